@@ -1,0 +1,107 @@
+"""Schemes: the choices that make a discretisation, as named presets.
+
+========  ==========  =============  ==================  ==========
+preset    quadrature  interpolation  degree, neighbours  boundary
+========  ==========  =============  ==================  ==========
+paper     21          nearest3       –                   shrink
+robust    21          delaunay       –                   shrink
+lsq       7           lsq            3, 20               shrink
+========  ==========  =============  ==================  ==========
+
+Every preset uses h = κ·dx with κ = 2 (dx the mean particle spacing); every field can be
+overridden. ``lsq`` is the default: the linear rules do not converge when h shrinks with
+dx (METHOD.md, "What we measured").
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, replace
+
+from .interpolation import INTERPOLATIONS, n_monomials
+from .quadrature import RULES
+
+__all__ = ["BOUNDARY_RULES", "PRESETS", "Scheme", "get_scheme"]
+
+BOUNDARY_RULES = ("shrink",)
+
+
+@dataclass(frozen=True)
+class Scheme:
+    """A complete choice of discretisation.
+
+    Attributes
+    ----------
+    name : str
+        The preset it came from (or ``custom``).
+    quadrature : int
+        Points of the circle rule, 7 or 21.
+    interpolation : str
+        ``nearest3``, ``delaunay`` or ``lsq``.
+    kappa : float
+        h = κ · dx.
+    degree, neighbours : int
+        Polynomial degree and neighbour count of ``lsq`` (ignored by the linear rules).
+    boundary : str
+        Near-boundary rule; ``shrink`` (the paper's: h_i = min(h, dist(x_i, ∂D)/ρ_max)).
+    """
+
+    name: str = "lsq"
+    quadrature: int = 7
+    interpolation: str = "lsq"
+    kappa: float = 2.0
+    degree: int = 3
+    neighbours: int = 20
+    boundary: str = "shrink"
+
+    def __post_init__(self):
+        if self.quadrature not in RULES:
+            raise ValueError(f"quadrature must be one of {list(RULES)}, got {self.quadrature!r}")
+        if self.interpolation not in INTERPOLATIONS:
+            raise ValueError(
+                f"interpolation must be one of {list(INTERPOLATIONS)}, got {self.interpolation!r}"
+            )
+        try:
+            ok = float(self.kappa) > 0 and float(self.kappa) < float("inf")
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            raise ValueError(f"kappa must be a positive number (h = kappa·dx), got {self.kappa!r}")
+        if self.boundary not in BOUNDARY_RULES:
+            raise ValueError(f"boundary must be one of {list(BOUNDARY_RULES)}, got {self.boundary!r}")
+        if self.interpolation == "lsq":
+            if self.degree not in (1, 2, 3, 4):
+                raise ValueError(f"degree must be 1, 2, 3 or 4, got {self.degree!r}")
+            nm = n_monomials(self.degree)
+            if not isinstance(self.neighbours, int) or self.neighbours < nm:
+                raise ValueError(
+                    f"neighbours must be an integer ≥ {nm} for a degree-{self.degree} "
+                    f"least-squares fit, got {self.neighbours!r}"
+                )
+
+    def as_dict(self) -> dict:
+        d = asdict(self)
+        if self.interpolation != "lsq":
+            d.pop("degree")
+            d.pop("neighbours")
+        return d
+
+
+PRESETS: dict[str, Scheme] = {
+    "paper": Scheme("paper", quadrature=21, interpolation="nearest3"),
+    "robust": Scheme("robust", quadrature=21, interpolation="delaunay"),
+    "lsq": Scheme("lsq", quadrature=7, interpolation="lsq", degree=3, neighbours=20),
+}
+
+
+def get_scheme(name: str = "lsq", **overrides) -> Scheme:
+    """The preset ``name`` with fields replaced by the non-None ``overrides``.
+
+    Examples
+    --------
+    >>> get_scheme("paper", kappa=3.0).kappa
+    3.0
+    """
+    if name not in PRESETS:
+        raise ValueError(f"scheme must be one of {list(PRESETS)}, got {name!r}")
+    fields = {k: v for k, v in overrides.items() if v is not None}
+    return replace(PRESETS[name], **fields) if fields else PRESETS[name]
