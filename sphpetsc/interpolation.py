@@ -29,6 +29,7 @@ Rules
 
 from __future__ import annotations
 
+import time
 from typing import NamedTuple
 
 import numpy as np
@@ -77,11 +78,14 @@ def barycentric(tri: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     return np.column_stack([1.0 - lb - lc, lb, lc]), det
 
 
-def _sorted_neighbours(tree: cKDTree, ids: np.ndarray, q: np.ndarray, k: int, workers: int):
+def _sorted_neighbours(tree: cKDTree, ids: np.ndarray, q: np.ndarray, k: int, workers: int,
+                       owner=None):
     """The k nearest source particles of each query, ties broken by global id.
 
-    Returns (indices (Q, k), squared distances (Q, k), reach (Q,)).
+    Returns (indices (Q, k), squared distances (Q, k), reach (Q,)). The time spent is added
+    to ``owner.search_seconds`` (the neighbour-search share of a stencil).
     """
+    t0 = time.perf_counter()
     kk = min(k + _EXTRA, tree.n)
     dist, idx = tree.query(q, k=kk, workers=workers)
     if kk == 1:
@@ -91,6 +95,8 @@ def _sorted_neighbours(tree: cKDTree, ids: np.ndarray, q: np.ndarray, k: int, wo
     order = np.lexsort((ids[idx], d2), axis=-1)[:, :k]
     idx = np.take_along_axis(idx, order, axis=1)
     d2 = np.take_along_axis(d2, order, axis=1)
+    if owner is not None:
+        owner.search_seconds += time.perf_counter() - t0
     return idx, d2, dist[:, -1]
 
 
@@ -98,6 +104,7 @@ class Nearest3Interpolator:
     """The paper's rule: linear interpolation on the three nearest particles."""
 
     name = "nearest3"
+    search_seconds = 0.0
 
     def __init__(self, points: np.ndarray, ids: np.ndarray, workers: int = 1):
         if len(points) < 3:
@@ -108,7 +115,7 @@ class Nearest3Interpolator:
     def __call__(self, q: np.ndarray) -> Interpolation:
         q = np.asarray(q, dtype=float)
         kk = min(8, len(self.points))
-        idx, d2, reach = _sorted_neighbours(self.tree, self.ids, q, kk, self.workers)
+        idx, d2, reach = _sorted_neighbours(self.tree, self.ids, q, kk, self.workers, self)
         pts = self.points[idx]  # (Q, kk, 2)
         e = pts[:, 1] - pts[:, 0]
         f = pts[:, 2:] - pts[:, :1]
@@ -150,6 +157,7 @@ class DelaunayInterpolator:
     """
 
     name = "delaunay"
+    search_seconds = 0.0
 
     def __init__(self, points: np.ndarray, ids: np.ndarray, spacing: float, workers: int = 1):
         if len(points) < 3:
@@ -204,6 +212,7 @@ class LeastSquaresInterpolator:
     """
 
     name = "lsq"
+    search_seconds = 0.0
 
     def __init__(self, points: np.ndarray, ids: np.ndarray, degree: int = 3, k: int = 20,
                  workers: int = 1):
@@ -235,7 +244,8 @@ class LeastSquaresInterpolator:
         reach = np.empty(n)
         for lo in range(0, n, _CHUNK):
             hi = min(n, lo + _CHUNK)
-            idx, d2, r = _sorted_neighbours(self.tree, self.ids, q[lo:hi], k, self.workers)
+            idx, d2, r = _sorted_neighbours(self.tree, self.ids, q[lo:hi], k, self.workers,
+                                            self)
             indices[lo:hi] = idx
             reach[lo:hi] = r
             coefs[lo:hi] = self._fit(q[lo:hi], idx, d2)

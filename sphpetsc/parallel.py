@@ -1,0 +1,287 @@
+"""The parallel layer: partition along a space-filling curve, halo exchange, numbering.
+
+Only this module (with :mod:`sphpetsc.solver` and :mod:`sphpetsc.output`) knows MPI; the
+communicator is always passed in.
+
+Partition
+    Every particle gets a Morton (Z-order) key of its position, quantised to 2²¹ cells per
+    axis of the domain's box. Particles are sorted globally by (key, global id) with a
+    sample sort, then split into contiguous, equal-count pieces. The result does not depend
+    on the number of ranks, only the cut points do: the PETSc numbering of the unknowns is
+    the position of a particle among the interior particles in that order, so the matrix
+    follows the curve (good for BoomerAMG) and is rank-count independent.
+Halo
+    Each rank's piece is a contiguous key range, i.e. a union of at most ~2·3·21 aligned
+    quadtree boxes. Ranks exchange their key ranges (2 numbers each) and a radius R; each
+    rank sends every other rank the particles within that rank's R of its boxes. That is
+    all a rank holds globally: O(ranks) numbers, nothing that grows with N.
+"""
+
+from __future__ import annotations
+
+from contextlib import contextmanager
+from dataclasses import dataclass
+
+import numpy as np
+
+from .particles import Particles
+
+__all__ = [
+    "LocalParticles",
+    "RankError",
+    "collective_errors",
+    "exchange_halo",
+    "morton_keys",
+    "partition",
+]
+
+_BITS = 21  # per axis: keys fit in 42 bits (exact in float64 too)
+_COLS = 5  # packed rows: x, y, id, boundary, key (or PETSc index)
+
+
+def _spread_bits(v: np.ndarray) -> np.ndarray:
+    """Insert a zero bit between the low 32 bits of v (uint64)."""
+    v = v.astype(np.uint64) & np.uint64(0xFFFFFFFF)
+    for shift, mask in ((16, 0x0000FFFF0000FFFF), (8, 0x00FF00FF00FF00FF),
+                        (4, 0x0F0F0F0F0F0F0F0F), (2, 0x3333333333333333),
+                        (1, 0x5555555555555555)):
+        v = (v | (v << np.uint64(shift))) & np.uint64(mask)
+    return v
+
+
+def _compact_bits(v: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`_spread_bits`: the even bits of v."""
+    v = v.astype(np.uint64) & np.uint64(0x5555555555555555)
+    for shift, mask in ((1, 0x3333333333333333), (2, 0x0F0F0F0F0F0F0F0F),
+                        (4, 0x00FF00FF00FF00FF), (8, 0x0000FFFF0000FFFF),
+                        (16, 0x00000000FFFFFFFF)):
+        v = (v | (v >> np.uint64(shift))) & np.uint64(mask)
+    return v
+
+
+def morton_keys(points: np.ndarray, bounds: tuple[float, float, float, float]) -> np.ndarray:
+    """Z-order keys (uint64, 42 bits) of points in the box ``bounds``."""
+    x0, y0, x1, y1 = bounds
+    side = max(x1 - x0, y1 - y0)  # square cells keep the curve's boxes square
+    scale = (1 << _BITS) / side
+    ix = np.clip(((points[:, 0] - x0) * scale).astype(np.int64), 0, (1 << _BITS) - 1)
+    iy = np.clip(((points[:, 1] - y0) * scale).astype(np.int64), 0, (1 << _BITS) - 1)
+    return _spread_bits(ix) | (_spread_bits(iy) << np.uint64(1))
+
+
+def key_range_boxes(kmin: int, kmax: int, bounds) -> np.ndarray:
+    """Aligned quadtree boxes (k, 4: xmin, ymin, xmax, ymax) whose union covers the cells of
+    keys kmin … kmax (inclusive)."""
+    x0, y0, x1, y1 = bounds
+    side = max(x1 - x0, y1 - y0)
+    cell = side / (1 << _BITS)
+    boxes = []
+    lo, hi = int(kmin), int(kmax) + 1
+    while lo < hi:
+        # largest aligned block of 4^l keys starting at lo that fits in [lo, hi)
+        level = 0
+        while level < _BITS:
+            size = 1 << (2 * (level + 1))
+            if lo % size or lo + size > hi:
+                break
+            level += 1
+        size = 1 << (2 * level)
+        ix = int(_compact_bits(np.array([lo], dtype=np.uint64))[0])
+        iy = int(_compact_bits(np.array([lo >> 1], dtype=np.uint64))[0])
+        w = cell * (1 << level)
+        boxes.append((x0 + ix * cell, y0 + iy * cell, x0 + ix * cell + w, y0 + iy * cell + w))
+        lo += size
+    return np.array(boxes, dtype=float).reshape(-1, 4)
+
+
+def _box_distance(points: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    """Distance from each point to the union of boxes."""
+    best = np.full(len(points), np.inf)
+    for bx in boxes:
+        dx = np.maximum.reduce([bx[0] - points[:, 0], np.zeros(len(points)), points[:, 0] - bx[2]])
+        dy = np.maximum.reduce([bx[1] - points[:, 1], np.zeros(len(points)), points[:, 1] - bx[3]])
+        np.minimum(best, np.hypot(dx, dy), out=best)
+    return best
+
+
+def _alltoallv(comm, rows: np.ndarray, dest: np.ndarray, size: int) -> np.ndarray:
+    """Send row k of ``rows`` (n, c float64) to rank dest[k]; return the rows received,
+    ordered by source rank (and by original order within a source)."""
+    from mpi4py import MPI
+
+    ncol = rows.shape[1]
+    order = np.argsort(dest, kind="stable")
+    send = np.ascontiguousarray(rows[order])
+    scount = np.bincount(dest, minlength=size).astype(np.int64)
+    rcount = np.empty(size, dtype=np.int64)
+    comm.Alltoall(scount, rcount)
+    recv = np.empty((int(rcount.sum()), ncol))
+    sdisp = np.concatenate([[0], np.cumsum(scount)[:-1]]) * ncol
+    rdisp = np.concatenate([[0], np.cumsum(rcount)[:-1]]) * ncol
+    comm.Alltoallv([send, (scount * ncol, sdisp), MPI.DOUBLE],
+                   [recv, (rcount * ncol, rdisp), MPI.DOUBLE])
+    return recv
+
+
+def _pack(p: Particles, extra: np.ndarray) -> np.ndarray:
+    return np.column_stack([p.points, p.ids.astype(float), p.boundary.astype(float),
+                            extra.astype(float)])
+
+
+def partition(comm, particles: Particles, bounds) -> tuple[Particles, np.ndarray]:
+    """Redistribute particles (any distribution over ranks) into equal-count pieces that
+    are contiguous along the Morton curve, sorted by (key, id) on every rank.
+
+    Returns this rank's particles and their keys.
+    """
+    size = comm.Get_size()
+    keys = morton_keys(particles.points, bounds)
+    data = _pack(particles, keys)
+    if size > 1:
+        # sample sort: regular samples of the locally sorted keys choose the splitters
+        local = np.sort(keys)
+        nsamp = 64
+        samp = local[np.linspace(0, len(local) - 1, nsamp).astype(int)] if len(local) else local
+        allsamp = np.sort(np.concatenate(comm.allgather(samp)))
+        if len(allsamp):
+            split = allsamp[(np.arange(1, size) * len(allsamp)) // size]
+        else:
+            split = np.zeros(size - 1, dtype=np.uint64)
+        dest = np.searchsorted(split, keys, side="right")
+        data = _alltoallv(comm, data, dest, size)
+    order = np.lexsort((data[:, 2], data[:, 4]))
+    data = data[order]
+    if size > 1:
+        # exact balance: rank r keeps global positions [T r / p, T (r + 1) / p)
+        n = len(data)
+        start = comm.exscan(n) or 0
+        total = comm.allreduce(n)
+        cuts = (np.arange(1, size) * total) // size
+        dest = np.searchsorted(cuts, start + np.arange(n), side="right")
+        data = _alltoallv(comm, data, dest, size)  # arrives in source order = global order
+    out = Particles(
+        points=np.ascontiguousarray(data[:, :2]),
+        boundary=data[:, 3] > 0.5,
+        ids=data[:, 2].astype(np.int64),
+        spacing=particles.spacing,
+        n_interior=particles.n_interior,
+        n_boundary=particles.n_boundary,
+        layout=particles.layout,
+    )
+    return out, data[:, 4].astype(np.uint64)
+
+
+@dataclass
+class LocalParticles:
+    """One rank's view: its own particles first, then the halo.
+
+    Attributes
+    ----------
+    particles : Particles
+        Own particles (``n_own``), then halo particles.
+    n_own : int
+    petsc_index : ndarray (n,) int64
+        Global row/column of each interior particle in the PETSc numbering; −1 for boundary
+        particles.
+    own_range : (int, int)
+        The PETSc ownership range of this rank's unknowns.
+    radius : float
+        The halo radius R: every particle within R of an own particle is present.
+    """
+
+    particles: Particles
+    n_own: int
+    petsc_index: np.ndarray
+    own_range: tuple[int, int]
+    radius: float
+
+    @property
+    def own(self) -> Particles:
+        return self.particles.take(slice(0, self.n_own))
+
+    @property
+    def own_rows(self) -> np.ndarray:
+        """Indices of own interior particles, in PETSc order."""
+        return np.flatnonzero(~self.particles.boundary[: self.n_own])
+
+
+def number_unknowns(comm, own: Particles) -> tuple[np.ndarray, tuple[int, int]]:
+    """PETSc indices of own interior particles: their position in the global curve order."""
+    nint = int(np.count_nonzero(~own.boundary))
+    start = comm.exscan(nint) or 0
+    idx = np.full(len(own), -1, dtype=np.int64)
+    idx[~own.boundary] = start + np.arange(nint)
+    return idx, (start, start + nint)
+
+
+def exchange_halo(comm, own: Particles, keys: np.ndarray, petsc_index: np.ndarray,
+                  own_range: tuple[int, int], radius: float, bounds) -> LocalParticles:
+    """Gather from the other ranks every particle within ``radius`` of this rank's piece.
+
+    ``radius`` may differ between ranks; each rank is sent what its own radius asks for.
+    """
+    size, rank = comm.Get_size(), comm.Get_rank()
+    if size == 1:
+        return LocalParticles(own, len(own), petsc_index, own_range, float(radius))
+    if len(keys):
+        kr = (int(keys.min()), int(keys.max()), float(radius))
+    else:
+        kr = None
+    ranges = comm.allgather(kr)
+    dest_list, rows_list = [], []
+    for s, info in enumerate(ranges):
+        if s == rank or info is None or not len(own):
+            continue
+        kmin, kmax, rs = info
+        boxes = key_range_boxes(kmin, kmax, bounds)
+        lo = boxes[:, :2].min(axis=0) - rs
+        hi = boxes[:, 2:].max(axis=0) + rs
+        cand = np.flatnonzero(np.all((own.points >= lo) & (own.points <= hi), axis=1))
+        if len(cand) == 0:
+            continue
+        near = cand[_box_distance(own.points[cand], boxes) <= rs]
+        rows_list.append(near)
+        dest_list.append(np.full(len(near), s, dtype=np.int64))
+    if rows_list:
+        sel = np.concatenate(rows_list)
+        dest = np.concatenate(dest_list)
+    else:
+        sel = np.zeros(0, dtype=np.int64)
+        dest = np.zeros(0, dtype=np.int64)
+    sub = own.take(sel)
+    halo = _alltoallv(comm, _pack(sub, petsc_index[sel]), dest, size)
+    hp = Particles(
+        points=np.vstack([own.points, halo[:, :2]]),
+        boundary=np.concatenate([own.boundary, halo[:, 3] > 0.5]),
+        ids=np.concatenate([own.ids, halo[:, 2].astype(np.int64)]),
+        spacing=own.spacing, n_interior=own.n_interior, n_boundary=own.n_boundary,
+        layout=own.layout,
+    )
+    pidx = np.concatenate([petsc_index, halo[:, 4].astype(np.int64)])
+    return LocalParticles(hp, len(own), pidx, own_range, float(radius))
+
+
+class RankError(RuntimeError):
+    """Raised on every rank when a step failed on some other rank."""
+
+
+@contextmanager
+def collective_errors(comm):
+    """Make a block's failure collective: if it raises on any rank, it raises on all.
+
+    The failing rank re-raises its own exception; the others raise :class:`RankError`
+    naming the first failing rank and its message. The block must not itself call
+    collectives that a failing rank could skip. One ``allgather`` per use.
+    """
+    err = None
+    try:
+        yield
+    except Exception as exc:  # noqa: BLE001 - re-raised below on every rank
+        err = exc
+    msgs = comm.allgather(None if err is None else str(err))
+    failed = [(r, m) for r, m in enumerate(msgs) if m is not None]
+    if err is not None:
+        raise err
+    if failed:
+        r, m = failed[0]
+        raise RankError(f"rank {r}: {m}")
