@@ -23,7 +23,7 @@ from __future__ import annotations
 import resource
 import time
 from dataclasses import dataclass, field
-from typing import Callable, Optional
+from typing import Callable
 
 import numpy as np
 
@@ -77,7 +77,7 @@ class Solution:
     comm: object
     particles: Particles
     u: np.ndarray
-    exact: Optional[np.ndarray]
+    exact: np.ndarray | None
     f: np.ndarray
     h: np.ndarray
     petsc_index: np.ndarray
@@ -127,9 +127,9 @@ def solve(
     scheme: Scheme,
     particles: Particles,
     stages=None,
-    log: Optional[Callable[[str], None]] = None,
-    rows_builder: Optional[Callable] = None,
-    label: Optional[str] = None,
+    log: Callable[[str], None] | None = None,
+    rows_builder: Callable | None = None,
+    label: str | None = None,
 ) -> Solution:
     """Partition, assemble and solve; collective over ``comm``.
 
@@ -172,7 +172,7 @@ def solve(
         pidx, own_range = parallel.number_unknowns(comm, own)
 
     radius = _initial_radius(scheme, particles.spacing)
-    rows_local: Optional[LocalRows] = None
+    rows_local: LocalRows | None = None
     for attempt in range(6):
         with stages("halo"):
             local = parallel.exchange_halo(comm, own, keys, pidx, own_range, radius, bounds)
@@ -261,7 +261,7 @@ def _build_rows(stages, lp: Particles, rows, domain, problem, scheme, rows_build
             return rows_builder(lp.points, lp.boundary, lp.ids, rows, problem, lp.spacing)
     with stages("neighbour search"):
         itp = make_interpolator(scheme.interpolation, lp.points, lp.ids, lp.spacing,
-                                scheme.degree, scheme.neighbours)
+                                scheme.degree, scheme.neighbours, bounds=domain.bounds)
     with stages("stencil"):
         out = assemble_rows(lp.points, lp.boundary, lp.ids, rows, domain, problem, scheme,
                             lp.spacing, interpolator=itp)

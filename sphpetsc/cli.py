@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from typing import Optional
 
 __all__ = ["main", "split_petsc_args"]
 
@@ -89,7 +88,7 @@ def _positive_float(s: str) -> float:
     return v
 
 
-def add_problem_args(p: argparse.ArgumentParser, particles_default: Optional[int] = 40_000):
+def add_problem_args(p: argparse.ArgumentParser, particles_default: int | None = 40_000):
     """The flags shared by every command that solves."""
     from .interpolation import INTERPOLATIONS
     from .particles import LAYOUTS
@@ -134,8 +133,10 @@ def _build_parser() -> argparse.ArgumentParser:
     o.add_argument("--output", default="sphpetsc-output/", metavar="PATH",
                    help="a .vtu or .pvtu file name, or a folder (sphpetsc-output/)")
     o.add_argument("--no-output", action="store_true", help="write no VTU files")
-    o.add_argument("--summary", metavar="FILE", default=None, help="also write the JSON summary here")
-    o.add_argument("--quiet", action="store_true", help="no progress lines (the summary is printed)")
+    o.add_argument("--summary", metavar="FILE", default=None,
+                   help="also write the JSON summary here")
+    o.add_argument("--quiet", action="store_true",
+                   help="no progress lines (the summary is printed)")
     return p
 
 
@@ -193,7 +194,7 @@ def run_solve(comm, args, stages) -> dict:
     return info
 
 
-def main(argv: Optional[list[str]] = None) -> int:
+def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
     ours, petsc_args = split_petsc_args(argv)

@@ -120,6 +120,6 @@ class Rectangle:
         return np.vstack([bottom, right, top, left])
 
 
-def UnitSquare() -> Rectangle:  # noqa: N802 - reads as a type at call sites
+def UnitSquare() -> Rectangle:
     """The unit square [0, 1]², the paper's domain."""
     return Rectangle(0.0, 0.0, 1.0, 1.0)

@@ -159,10 +159,12 @@ class DelaunayInterpolator:
     name = "delaunay"
     search_seconds = 0.0
 
-    def __init__(self, points: np.ndarray, ids: np.ndarray, spacing: float, workers: int = 1):
+    def __init__(self, points: np.ndarray, ids: np.ndarray, spacing: float, workers: int = 1,
+                 bounds: tuple[float, float, float, float] | None = None):
         if len(points) < 3:
             raise ValueError("delaunay interpolation needs at least 3 particles")
         self.points = points
+        self.bounds = bounds
         moved = points + 1e-7 * spacing * _tiebreak_offsets(ids)
         self.tri = Delaunay(moved)
         simp = self.tri.simplices
@@ -180,7 +182,23 @@ class DelaunayInterpolator:
             )
         tri_idx = self.tri.simplices[s].astype(np.int64)
         coef, _ = barycentric(self.points[tri_idx], q)
-        reach = np.hypot(*(q - self.center[s]).T) + self.radius[s]
+        c, r = self.center[s], self.radius[s]
+        if self.bounds is None:
+            reach = np.hypot(*(q - c).T) + r
+        else:
+            # No particle lies outside the domain's box: only the part of the circumdisk
+            # inside it must be empty. Thin triangles along ∂D have huge circumdisks that
+            # lie almost wholly outside; clipping keeps their reach to a few spacings.
+            x0, y0, x1, y1 = self.bounds
+            # half-widths of the disk within the box's horizontal and vertical bands
+            dy = np.maximum(np.maximum(y0 - c[:, 1], c[:, 1] - y1), 0.0)
+            dx = np.maximum(np.maximum(x0 - c[:, 0], c[:, 0] - x1), 0.0)
+            wx = np.sqrt(np.maximum(r**2 - dy**2, 0.0))
+            wy = np.sqrt(np.maximum(r**2 - dx**2, 0.0))
+            lo = np.maximum(c - np.column_stack([wx, wy]), [x0, y0])
+            hi = np.minimum(c + np.column_stack([wx, wy]), [x1, y1])
+            far = np.maximum(np.abs(lo - q), np.abs(hi - q))
+            reach = np.hypot(far[:, 0], far[:, 1])
         return Interpolation(tri_idx, coef, reach)
 
 
@@ -288,12 +306,17 @@ class LeastSquaresInterpolator:
 
 
 def make_interpolator(name: str, points: np.ndarray, ids: np.ndarray, spacing: float,
-                      degree: int = 3, neighbours: int = 20, workers: int = 1):
-    """The interpolator called ``name`` over source particles ``points`` with global ``ids``."""
+                      degree: int = 3, neighbours: int = 20, workers: int = 1,
+                      bounds: tuple[float, float, float, float] | None = None):
+    """The interpolator called ``name`` over source particles ``points`` with global ``ids``.
+
+    ``bounds``, a box containing every particle (the domain's), tightens the reported reach
+    of ``delaunay``.
+    """
     if name == "nearest3":
         return Nearest3Interpolator(points, ids, workers)
     if name == "delaunay":
-        return DelaunayInterpolator(points, ids, spacing, workers)
+        return DelaunayInterpolator(points, ids, spacing, workers, bounds)
     if name == "lsq":
         return LeastSquaresInterpolator(points, ids, degree, neighbours, workers)
     raise ValueError(f"interpolation must be one of {list(INTERPOLATIONS)}, got {name!r}")

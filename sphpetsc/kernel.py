@@ -3,7 +3,9 @@
     W(h, r) = 3 / (π h⁶) · (h² − r²)²   for r < h,   0 otherwise,
 
 normalised so that ∫_{|x|<h} W dx = 1. Brookshaw's approximation
-Δu(x_i) ≈ 2 ∫ (u(x) − u_i) W'(r)/r dx uses W'(r)/r = −12 (h² − r²) / (π h⁶).
+Δu(x_i) ≈ 2 ∫ (u_i − u(x)) W'(r)/r dx uses W'(r)/r = −12 (h² − r²) / (π h⁶) < 0, so
+Δu(x_i) ≈ 24/(π h⁶) ∫ (u(x) − u_i)(h² − r²) dx. (METHOD.md's first line writes
+(u(x) − u_i), a sign slip; its 24/(π h⁶) form, which the stencil uses, is right.)
 """
 
 from __future__ import annotations
@@ -45,7 +47,7 @@ def kernel_derivative(h: float | np.ndarray, r: np.ndarray) -> np.ndarray:
 def brookshaw_weight(h: float | np.ndarray, r: np.ndarray) -> np.ndarray:
     """The weight 2 W'(r)/r of Brookshaw's Laplacian, = −24 (h² − r²) / (π h⁶).
 
-    Δu(x_i) ≈ ∫ (u(x) − u_i) · brookshaw_weight(h, |x − x_i|) dx; the sign is negative,
+    Δu(x_i) ≈ ∫ (u_i − u(x)) · brookshaw_weight(h, |x − x_i|) dx: the weight is negative,
     which is why the discrete equation of METHOD.md carries a plus in front of 24/h².
     """
     h = np.asarray(h, dtype=float)

@@ -276,7 +276,7 @@ def collective_errors(comm):
     err = None
     try:
         yield
-    except Exception as exc:  # noqa: BLE001 - re-raised below on every rank
+    except Exception as exc:
         err = exc
     msgs = comm.allgather(None if err is None else str(err))
     failed = [(r, m) for r, m in enumerate(msgs) if m is not None]

@@ -133,7 +133,10 @@ def generate(
         raise ValueError(f"layout must be one of {list(LAYOUTS)}, got {layout!r}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
-    rank, size = part
+    if (not isinstance(part, tuple) or len(part) != 2
+            or not all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) for v in part)
+            or not 0 <= part[0] < part[1]):
+        raise ValueError(f"part must be (rank, size) with 0 ≤ rank < size, got {part!r}")
     if layout in ("grid", "jitter"):
         if not isinstance(domain, Rectangle):
             raise ValueError(
@@ -176,7 +179,6 @@ def generate(
     boundary = np.zeros(len(points), dtype=bool)
     boundary[len(pts):] = True
     ids = np.concatenate([np.arange(a, b), n_int + np.arange(ba, bb)]).astype(np.int64)
-    del rank, size
     return Particles(points, boundary, ids, spacing, n_int, nb, layout)
 
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Optional
+from typing import Callable
 
 import numpy as np
 
@@ -30,7 +30,7 @@ class Problem:
 
     f: Field
     g: Field
-    exact: Optional[Field] = None
+    exact: Field | None = None
     name: str = "user"
 
     @classmethod
@@ -44,7 +44,7 @@ class Problem:
     def boundary_values(self, points: np.ndarray) -> np.ndarray:
         return _evaluate(self.g, points, "g")
 
-    def exact_values(self, points: np.ndarray) -> Optional[np.ndarray]:
+    def exact_values(self, points: np.ndarray) -> np.ndarray | None:
         return None if self.exact is None else _evaluate(self.exact, points, "exact")
 
 

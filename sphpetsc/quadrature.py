@@ -6,7 +6,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 
@@ -60,7 +60,7 @@ def _ring(radius: float, count: int, weight: float) -> tuple[np.ndarray, np.ndar
     return pts, np.full(count, weight)
 
 
-@lru_cache(maxsize=None)
+@cache
 def circle_rule(n: int) -> CircleRule:
     """The n-point circle rule of METHOD.md: ``n`` is 7 (degree 5) or 21 (degree 9).
 

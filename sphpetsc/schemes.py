@@ -15,7 +15,10 @@ dx (METHOD.md, "What we measured").
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import asdict, dataclass, replace
+
+import numpy as np
 
 from .interpolation import INTERPOLATIONS, n_monomials
 from .quadrature import RULES
@@ -60,19 +63,19 @@ class Scheme:
             raise ValueError(
                 f"interpolation must be one of {list(INTERPOLATIONS)}, got {self.interpolation!r}"
             )
-        try:
-            ok = float(self.kappa) > 0 and float(self.kappa) < float("inf")
-        except (TypeError, ValueError):
-            ok = False
-        if not ok:
-            raise ValueError(f"kappa must be a positive number (h = kappa·dx), got {self.kappa!r}")
+        k = self.kappa
+        if isinstance(k, bool) or not isinstance(k, numbers.Real) or not 0 < k < float("inf"):
+            raise ValueError(f"kappa must be a positive number (h = kappa·dx), got {k!r}")
+        object.__setattr__(self, "kappa", float(k))
         if self.boundary not in BOUNDARY_RULES:
-            raise ValueError(f"boundary must be one of {list(BOUNDARY_RULES)}, got {self.boundary!r}")
+            raise ValueError(
+                f"boundary must be one of {list(BOUNDARY_RULES)}, got {self.boundary!r}"
+            )
         if self.interpolation == "lsq":
-            if self.degree not in (1, 2, 3, 4):
+            if not _is_int(self.degree) or self.degree not in (1, 2, 3, 4):
                 raise ValueError(f"degree must be 1, 2, 3 or 4, got {self.degree!r}")
             nm = n_monomials(self.degree)
-            if not isinstance(self.neighbours, int) or self.neighbours < nm:
+            if not _is_int(self.neighbours) or self.neighbours < nm:
                 raise ValueError(
                     f"neighbours must be an integer ≥ {nm} for a degree-{self.degree} "
                     f"least-squares fit, got {self.neighbours!r}"
@@ -84,6 +87,10 @@ class Scheme:
             d.pop("degree")
             d.pop("neighbours")
         return d
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
 
 
 PRESETS: dict[str, Scheme] = {

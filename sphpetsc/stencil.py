@@ -76,7 +76,8 @@ class LocalRows:
         return int(self.indptr[-1])
 
     def to_scipy(self, n_columns: int) -> sp.csr_matrix:
-        return sp.csr_matrix((self.data, self.indices, self.indptr), shape=(len(self.rows), n_columns))
+        return sp.csr_matrix((self.data, self.indices, self.indptr),
+                             shape=(len(self.rows), n_columns))
 
 
 def smoothing_lengths(points: np.ndarray, domain: Domain, h: float, rho_max: float) -> np.ndarray:
@@ -139,7 +140,8 @@ def assemble_rows(
         raise ValueError("assemble_rows: an interior particle lies on or outside ∂D")
     if interpolator is None:
         interpolator = make_interpolator(
-            scheme.interpolation, points, ids, spacing, scheme.degree, scheme.neighbours, workers
+            scheme.interpolation, points, ids, spacing, scheme.degree, scheme.neighbours, workers,
+            bounds=domain.bounds,
         )
     gvals = np.zeros(len(points))
     gvals[boundary] = problem.boundary_values(points[boundary])
