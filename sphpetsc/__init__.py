@@ -6,6 +6,7 @@ stencil, schemes) is plain numpy/scipy and needs no MPI. The parallel layer
 and petsc4py only when used.
 """
 
+from .api import Solution, make_particles, solve, write
 from .domain import Domain, Rectangle, UnitSquare
 from .errors import delta, l2_error
 from .particles import LAYOUTS, Particles, from_arrays, generate
@@ -28,6 +29,7 @@ __all__ = [
     "Problem",
     "Rectangle",
     "Scheme",
+    "Solution",
     "UnitSquare",
     "assemble_rows",
     "circle_rule",
@@ -37,5 +39,8 @@ __all__ = [
     "get_problem",
     "get_scheme",
     "l2_error",
+    "make_particles",
+    "solve",
     "solve_serial",
+    "write",
 ]
