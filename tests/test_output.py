@@ -292,7 +292,6 @@ def test_read_solution_errors(tmp_path):
 # MPI: 2 and 3 ranks
 
 MPI_WRITE = """
-import sys
 import numpy as np
 from mpi4py import MPI
 from sphpetsc.output import write_solution
@@ -423,7 +422,7 @@ sys.exit(3 if failed else 0)
     ("bad_length", 2, "RuntimeError: output failed on rank 1: ValueError: point_data['u']"),
     ("write_error", 3, "RuntimeError: output failed on rank 1: OSError: [Errno 28]"),
     ("names_differ", 2, "ValueError: write_solution: rank 1 gave point_data"),
-])
+], ids=["bad_length-2ranks", "write_error-3ranks", "names_differ-2ranks"])
 def test_mpi_failure_on_one_rank(tmp_path, mode, nranks, rank0_error):
     counts = [5] * nranks
     folder = tmp_path / "out"
