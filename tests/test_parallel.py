@@ -173,3 +173,11 @@ def test_bad_cli_input(tmp_path, args, needle):
     assert needle in mine[0]
     assert "Traceback" not in proc.stderr
     assert list(tmp_path.iterdir()) == [], "bad input must leave no files"
+
+
+def test_help_lists_the_flags():
+    proc = run_mpi(1, ["-m", "sphpetsc", "--help"], timeout=60)
+    for flag in ("--solution", "--particles", "--layout", "--seed", "--scheme", "--quadrature",
+                 "--interpolation", "--kappa", "--output", "--summary", "--quiet"):
+        assert flag in proc.stdout, flag
+    assert "u1" in proc.stdout and "halton" in proc.stdout and "nearest3" in proc.stdout
