@@ -196,9 +196,12 @@ def solve(
         cols = local.petsc_index[rows_local.indices]
         mat = build_matrix(comm, own_range, n_global_int, rows_local.indptr, cols,
                            rows_local.data)
-    minfo = mat.getInfo()  # collective: every rank calls it
-    u_int, sinfo = solve_system(mat, rows_local.rhs, own_range, n_global_int, stages)
-    mat.destroy()
+    try:
+        minfo = mat.getInfo()  # collective: every rank calls it
+        _check_zero_rows(comm, rows_local, scheme if rows_builder is None else None)
+        u_int, sinfo = solve_system(mat, rows_local.rhs, own_range, n_global_int, stages)
+    finally:
+        mat.destroy()
 
     # values on own particles: solution inside, g on the boundary
     ownp = local.own
@@ -267,6 +270,29 @@ def _build_rows(stages, lp: Particles, rows, domain, problem, scheme, rows_build
                             lp.spacing, interpolator=itp)
     out.search_seconds = itp.search_seconds
     return out
+
+
+def _check_zero_rows(comm, rows: LocalRows, scheme: Scheme | None) -> None:
+    """Refuse an exactly singular matrix: rows whose entries all (nearly) cancel.
+
+    The paper's rule does this near ∂D on scattered nodes: with h_i shrunk, every
+    quadrature point of particle i has the same three nearest particles, i itself among
+    them, and the symmetric rule sums the linear interpolant's increments to zero.
+    """
+    from .solver import SolverError
+
+    absrow = np.add.reduceat(np.abs(rows.data), rows.indptr[:-1]) if rows.nnz else np.zeros(0)
+    absrow[np.diff(rows.indptr) == 0] = 0.0
+    # relative to a typical row of this rank (rows are unit-scaled by default)
+    ref = float(np.median(absrow)) if len(absrow) else 0.0
+    nzero = comm.allreduce(int(np.count_nonzero(absrow <= 1e-10 * ref)))
+    if nzero:
+        hint = ""
+        if scheme is not None and scheme.interpolation == "nearest3":
+            hint = ("; the three-nearest rule (scheme 'paper') does this near ∂D on "
+                    "scattered particles: use scheme 'robust' or 'lsq', or layout 'grid'")
+        raise SolverError(f"singular matrix: {nzero} row(s) of −Δ_h vanish{hint}",
+                          reason="SINGULAR_MATRIX")
 
 
 def _lor():

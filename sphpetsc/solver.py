@@ -34,7 +34,12 @@ DEFAULT_OPTIONS = {
 
 
 class SolverError(RuntimeError):
-    """The linear solve did not converge."""
+    """The linear system could not be solved; ``reason`` is PETSc's converged reason
+    (``DIVERGED_…``) or ``SINGULAR_MATRIX`` (found before the solve)."""
+
+    def __init__(self, message: str, reason: str = "DIVERGED"):
+        super().__init__(message)
+        self.reason = reason
 
 
 def init_petsc(argv: list[str] | None = None):
@@ -179,7 +184,8 @@ def solve_system(mat, rhs: np.ndarray, own_range, n_global: int, stages: Stages,
             f"norm {rnorm:.3e} (rhs norm {bnorm:.3e}, ksp {info.ksp_type}, pc {info.pc_type}); "
             "try -ksp_max_it 5000, -ksp_gmres_restart 300, -pc_hypre_boomeramg_strong_threshold "
             "0.5, or a direct solver: -ksp_type preonly -pc_type lu -pc_factor_mat_solver_type "
-            "mumps; a nearly singular matrix (scheme 'paper' on scattered particles) needs "
-            "scheme 'robust' or 'lsq'"
+            "mumps; the paper's rule on scattered particles (scheme 'paper', layouts jitter and "
+            "halton) gives an indefinite or singular matrix: use scheme 'robust' or 'lsq'",
+            reason=info.converged_reason,
         )
     return u, info

@@ -1,0 +1,229 @@
+"""The studies double as tests at small sizes: ``table1`` and a short ``convergence``,
+through ``python -m sphpetsc`` under mpiexec, checked from their printed and CSV output."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import re
+
+import pytest
+from conftest import ROOT, run_mpi
+
+from sphpetsc.studies.convergence import counts_for, fit_orders
+from sphpetsc.studies.table1 import PAPER_TABLE1, SOLUTIONS, U1_TOL
+
+METHOD_MD = ROOT.parent / "shared" / "METHOD.md"
+
+
+def _read_csv(path):
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _method_table() -> dict[int, tuple[str, ...]]:
+    """Table 1 of the paper as METHOD.md prints it: particles → (δ1, δ2, δ3, δ4)."""
+    if not METHOD_MD.exists():
+        pytest.skip(f"{METHOD_MD} is absent: cannot compare with the paper's table")
+    rows = {}
+    for line in METHOD_MD.read_text().splitlines():
+        m = re.match(r"^\|\s*(\d+)\s*\|(.*)\|\s*$", line)
+        if m:
+            rows[int(m.group(1))] = tuple(c.strip() for c in m.group(2).split("|"))
+    assert rows, "no Table 1 rows found in METHOD.md"
+    return rows
+
+
+# ---------------------------------------------------------------------------- no MPI
+
+
+def test_paper_constant_is_method_md():
+    table = _method_table()
+    assert list(table) == list(PAPER_TABLE1)
+    for n, vals in table.items():
+        assert vals == PAPER_TABLE1[n], n
+
+
+def _args(**kw):
+    base = {"counts": None, "min_particles": 100, "max_particles": 409_600}
+    return argparse.Namespace(**{**base, **kw})
+
+
+def test_counts():
+    assert counts_for(_args()) == [100 * 4**k for k in range(7)]
+    assert counts_for(_args(max_particles=1_000_000))[-2:] == [409_600, 1_000_000]
+    assert counts_for(_args(max_particles=500)) == [100, 400]
+    assert counts_for(_args(counts=[50, 5000, 10**6], max_particles=10**5)) == [50, 5000]
+
+
+def test_fit_orders_on_exact_data():
+    rows = [{"scheme": "lsq", "layout": "grid", "solution": "u3", "status": "ok",
+             "particles": n, "requested_particles": n, "delta": repr(3.0 / n),
+             "l2_error": repr(1.0 / n**0.5), "seconds": "1", "iterations": 9}
+            for n in (100, 400, 1600, 6400)]
+    rows.append({"scheme": "lsq", "layout": "grid", "solution": "u3", "status": "diverged",
+                 "particles": None, "requested_particles": 10, "delta": "", "l2_error": "",
+                 "seconds": "1", "iterations": None})
+    (o,) = fit_orders(rows, 3)
+    assert o["order_delta"] == pytest.approx(2.0)
+    assert o["order_l2"] == pytest.approx(1.0)
+    assert (o["fit_min_particles"], o["fit_max_particles"], o["diverged"]) == (400, 6400, 1)
+
+
+# ---------------------------------------------------------------------------- table1
+
+
+@pytest.fixture(scope="module")
+def table1(tmp_path_factory):
+    out = tmp_path_factory.mktemp("table1")
+    proc = run_mpi(2, ["-m", "sphpetsc", "table1", "--seeds", "2", "--output", str(out)],
+                   timeout=300)
+    return proc.stdout, out
+
+
+def _printed_tables(stdout: str):
+    """{(scheme, layout): {N: tokens}} from the printed tables."""
+    tables, key = {}, None
+    for line in stdout.splitlines():
+        m = re.match(r"^scheme (\w+) .*, layout (\w+):", line)
+        if m:
+            key = (m.group(1), m.group(2))
+            tables[key] = {}
+            continue
+        tok = line.split()
+        if key and tok and tok[0].isdigit() and int(tok[0]) in PAPER_TABLE1:
+            tables[key][int(tok[0])] = tok
+        elif not line.strip():
+            key = None
+    return tables
+
+
+@pytest.mark.mpi
+def test_table1_paper_column_is_method_md(table1):
+    stdout, _ = table1
+    paper = _method_table()
+    tables = _printed_tables(stdout)
+    assert set(tables) == {(s, lay) for s in ("paper", "robust", "lsq")
+                           for lay in ("grid", "jitter", "halton")}
+    for key, rows in tables.items():
+        assert list(rows) == list(paper), key
+        for n, tok in rows.items():
+            # N, placement, then (ours, paper) for δ1..δ4, then failed
+            printed = tuple(tok[3:10:2])
+            assert printed == paper[n], (key, n)
+    assert "FRACTIONS" in stdout and "interior particles" in stdout
+
+
+@pytest.mark.mpi
+def test_table1_u1_exact(table1):
+    _, out = table1
+    runs = _read_csv(out / "table1_runs.csv")
+    u1 = [r for r in runs if r["solution"] == "u1"]
+    assert len(u1) == 5 * (3 * (1 + 2 + 2) + 1)  # 3 schemes × (grid + 2 seeds × 2) + fd5
+    singular = []
+    for r in u1:
+        if (r["scheme"], r["layout"]) == ("paper", "halton"):
+            # the paper's nearest-3 rule: rows of particles next to ∂D vanish (docs/table1.md)
+            singular.append(r)
+            continue
+        assert r["status"] == "ok", r
+        assert float(r["delta"]) <= U1_TOL, r
+    # the singular case is never passed off as exact: the solver refuses it
+    assert singular and all(r["status"] != "ok" for r in singular)
+    assert all(r["converged_reason"] == "SINGULAR_MATRIX" for r in singular), singular
+
+
+@pytest.mark.mpi
+def test_table1_fractions_check_and_files(table1):
+    stdout, out = table1
+    m = re.search(r"FD5 on a 15×15 grid: δ3 = (\S+)", stdout)
+    assert m, stdout
+    d3 = float(m.group(1))
+    assert d3 == pytest.approx(1.29e-2, rel=0.03)  # the paper's 228-point value, as a fraction
+    summary = _read_csv(out / "table1.csv")
+    cols = {"scheme", "layout", "paper_particles", "particles", "solution", "delta_median",
+            "delta_min", "delta_max", "paper_delta", "failed"}
+    assert cols <= set(summary[0])
+    lsq = {(int(r["paper_particles"]), r["solution"]): r for r in summary
+           if r["scheme"] == "lsq" and r["layout"] == "halton"}
+    for n in PAPER_TABLE1:
+        for k, sol in enumerate(SOLUTIONS):
+            r = lsq[(n, sol)]
+            assert int(r["particles"]) == n  # halton: exactly the paper's count
+            assert r["paper_delta"] == PAPER_TABLE1[n][k]
+            assert float(r["delta_min"]) <= float(r["delta_median"]) <= float(r["delta_max"])
+    md = (out / "table1.md").read_text()
+    assert "| 228 | paper | ? | 1.79E-14 | 2.49E-03 | 1.29E-02 | 0.41E-02 | |" in md
+    assert "FD5 on a 15×15 grid" in md
+
+
+# ---------------------------------------------------------------------------- convergence
+
+
+@pytest.mark.mpi
+def test_convergence_orders(tmp_path):
+    out = tmp_path / "conv"
+    proc = run_mpi(2, ["-m", "sphpetsc", "convergence", "--schemes", "lsq,fd5,p1fem,robust,paper",
+                       "--layouts", "grid,halton", "--solutions", "u3", "--min-particles",
+                       "400", "--max-particles", "25600", "--max-linear-particles", "1600",
+                       "--output", str(out), "--quiet"], timeout=300)
+    assert "Traceback" not in proc.stderr
+    rows = _read_csv(out / "convergence.csv")
+    for col in ("scheme", "layout", "solution", "particles", "delta", "l2_error",
+                "iterations", "seconds", "status"):
+        assert col in rows[0]
+    assert {r["scheme"] for r in rows} == {"lsq", "fd5", "p1fem", "robust", "paper"}
+    assert {r["layout"] for r in rows if r["scheme"] == "fd5"} == {"grid"}
+    # same particles for the method and the baselines
+    for n in ("400", "1600", "6400", "25600"):
+        sizes = {(r["particles"], r["boundary_particles"]) for r in rows
+                 if r["layout"] == "halton" and r["requested_particles"] == n
+                 and r["status"] == "ok"}
+        assert len(sizes) == 1, (n, sizes)
+    # the paper's rule on Halton nodes diverges: recorded, with empty errors
+    bad = [r for r in rows if r["status"] != "ok"]
+    assert bad and all(r["scheme"] == "paper" and r["layout"] == "halton" for r in bad)
+    assert all(r["delta"] == "" and (r["converged_reason"].startswith("DIVERGED")
+                                     or r["converged_reason"] == "SINGULAR_MATRIX") for r in bad)
+    orders = {(o["scheme"], o["layout"]): o for o in _read_csv(out / "orders.csv")}
+    for lay in ("grid", "halton"):
+        assert float(orders[("lsq", lay)]["order_delta"]) >= 1.8
+        assert abs(float(orders[("p1fem", lay)]["order_delta"]) - 2) <= 0.2
+        assert float(orders[("robust", lay)]["order_delta"]) < 0.5  # the plateau
+    assert abs(float(orders[("fd5", "grid")]["order_delta"]) - 2) <= 0.2
+    assert orders[("paper", "halton")]["order_delta"] == ""
+    for name in ("orders.md", "convergence_u3.png", "work_precision.png"):
+        assert (out / name).stat().st_size > 0, name
+
+
+BAD = [
+    (["table1", "--seeds", "0"], "--seeds"),
+    (["table1", "--schemes", "paper,fast"], "'fast'"),
+    (["table1", "--bogus"], "--bogus"),
+    (["convergence", "--layouts", "hex"], "'hex'"),
+    (["convergence", "--max-particles", "-5"], "--max-particles"),
+    (["convergence", "--schemes", "lsq", "--counts", "1,x"], "--counts"),
+]
+
+
+@pytest.mark.mpi
+@pytest.mark.parametrize("args,needle", BAD, ids=[" ".join(b[0]) for b in BAD])
+def test_bad_study_flags(tmp_path, args, needle):
+    proc = run_mpi(2, ["-m", "sphpetsc", *args], timeout=60, check=False, cwd=tmp_path)
+    assert proc.returncode == 2
+    mine = [ln for ln in proc.stderr.splitlines() if ln.startswith("sphpetsc: error:")]
+    assert len(mine) == 1, proc.stderr
+    assert needle in mine[0]
+    assert "Traceback" not in proc.stderr
+    assert list(tmp_path.iterdir()) == [], "bad input must leave no files"
+
+
+def test_nan_is_not_an_order():
+    rows = [{"scheme": "paper", "layout": "halton", "solution": "u2", "status": "diverged",
+             "particles": None, "requested_particles": n, "delta": "", "l2_error": "",
+             "seconds": "1", "iterations": None} for n in (100, 400, 1600)]
+    rows[0].update(status="ok", particles=100, delta="0.5", l2_error="0.1")
+    (o,) = fit_orders(rows, 3)
+    # the finest three counts, not the finest three that converged: one point, no order
+    assert math.isnan(o["order_delta"]) and o["fit_points"] == 1 and o["diverged"] == 2
