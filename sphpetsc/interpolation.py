@@ -3,9 +3,9 @@
 Every rule answers the same question — *quadrature point q is Σ_m c_m u_m over these
 particles m* — in one shape: for Q query points, ``indices (Q, M)`` into the source
 particles and ``coefficients (Q, M)`` (M = 3 for the linear rules, k for least squares).
-Each rule also reports ``reach (Q,)``: the radius around q within which every particle
-was considered. A caller that holds all particles within ``reach`` of q gets the same
-answer as one holding every particle; the parallel layer uses this to size its halo.
+Each rule also reports ``reach (Q,)``: a radius around q such that a caller that holds
+all particles within ``reach`` of q gets the same answer as one holding every particle;
+the parallel layer uses this to size its halo.
 
 Ties (equidistant particles, cocircular Delaunay vertices, both common on a grid) are
 broken by global particle id, never by storage order, so the answer does not depend on
@@ -22,9 +22,10 @@ Rules
 ``delaunay``
     The triangle of the Delaunay triangulation of all particles that contains q.
 ``lsq``
-    A least-squares polynomial of total degree 2 or 3 fitted to the k nearest particles,
+    A least-squares polynomial of total degree 1 to 4 fitted to the k nearest particles,
     evaluated at q (normal equations on monomials centred at q and scaled by the distance
-    of the k-th neighbour).
+    of the k-th neighbour); its reach is that distance. The search and the fits are
+    vectorised over batches of queries (see :class:`LeastSquaresInterpolator`).
 """
 
 from __future__ import annotations
@@ -220,6 +221,115 @@ def _monomial_exponents(degree: int) -> np.ndarray:
     return np.array([(d - j, j) for d in range(degree + 1) for j in range(d + 1)])
 
 
+def _monomial_index(a: int, b: int) -> int:
+    """Position of x^a y^b in :func:`_monomial_exponents` order (by degree, then by b)."""
+    d = a + b
+    return d * (d + 1) // 2 + b
+
+
+_FAR = 1e150  # coordinate of the padding "particle": d² ≈ 1e300, finite (sorts last)
+_BETA = 1.2  # candidate radius: query offset + β · (estimated k-th neighbour distance)
+_CENTRES = 256  # centres per vectorised batch of the search (bounds temporary memory)
+_FIT_CHUNK = 2048  # queries per vectorised batch of the fit
+_MAX_CANDIDATES = 512  # a denser candidate disk goes to the KD-tree path instead
+_OCCUPANCY = 0.5  # mean particles per cell of the cell index
+
+
+class _CellIndex:
+    """The source particles binned into square cells, sorted by cell (row-major).
+
+    It serves candidate sets: every particle within a radius R of a centre, gathered
+    one cell row at a time (the cells of a row are contiguous in cell order), and a local
+    density from a summed-area table of the cell counts. The cell size and the densities
+    only decide how much is gathered; the caller checks every answer against the radius
+    actually gathered, so they never change a result.
+    """
+
+    def __init__(self, points: np.ndarray, k: int = 20, occupancy: float | None = None):
+        occupancy = _OCCUPANCY if occupancy is None else occupancy
+        n = len(points)
+        lo = points.min(axis=0)
+        ext = points.max(axis=0) - lo
+        cell = float(np.sqrt(occupancy * ext[0] * ext[1] / n))
+        # never more than O(n) cells, even for particles on a line or in one point
+        cell = max(cell, float(ext.max()) / (4.0 * n), 1e-300)
+        self.lo, self.cell = lo, cell
+        self.ncx = int(ext[0] / cell) + 1
+        self.ncy = int(ext[1] / cell) + 1
+        cx, cy = self._cell_of(points)
+        key = cy * self.ncx + cx
+        order = np.argsort(key, kind="stable")
+        counts = np.bincount(key, minlength=self.ncx * self.ncy)
+        self.start = np.zeros(len(counts) + 1, dtype=np.int64)
+        np.cumsum(counts, out=self.start[1:])
+        self.sat = np.zeros((self.ncy + 1, self.ncx + 1))
+        self.sat[1:, 1:] = counts.reshape(self.ncy, self.ncx).cumsum(axis=0).cumsum(axis=1)
+        self.order = order
+        # density blocks of (2a+1)² cells hold about 4k particles at uniform density
+        self.block = max(1, round(float(np.sqrt(k / max(occupancy, 1e-12)))))
+        # rounding allowance of the gathered radius (coordinates far from the origin)
+        self.slack = 1e-12 * float(np.abs(points).max() + ext.max())
+
+    def _cell_of(self, p: np.ndarray):
+        cx = np.clip(np.floor((p[:, 0] - self.lo[0]) / self.cell), 0, self.ncx - 1)
+        cy = np.clip(np.floor((p[:, 1] - self.lo[1]) / self.cell), 0, self.ncy - 1)
+        return cx.astype(np.int64), cy.astype(np.int64)
+
+    def kth_distance(self, c: np.ndarray, k: int) -> np.ndarray:
+        """Estimated distance of the k-th nearest particle of each point of ``c``, from the
+        particle count in a block of cells around it (inf where the block is empty)."""
+        cx, cy = self._cell_of(c)
+        a = self.block
+        x0 = np.clip(cx - a, 0, self.ncx)
+        x1 = np.clip(cx + a + 1, 0, self.ncx)
+        y0 = np.clip(cy - a, 0, self.ncy)
+        y1 = np.clip(cy + a + 1, 0, self.ncy)
+        s = self.sat
+        count = s[y1, x1] - s[y0, x1] - s[y1, x0] + s[y0, x0]
+        area = ((2 * a + 1) * self.cell) ** 2
+        with np.errstate(divide="ignore"):
+            return np.sqrt(k * area / (np.pi * count))
+
+    def candidates(self, c: np.ndarray, radius: np.ndarray, k: int):
+        """Every particle within ``radius`` of each centre, as original indices padded with
+        ``n`` into a (M, K) array (K > k). A centre whose disk holds more than
+        ``_MAX_CANDIDATES`` particles gets none (the caller's check then fails)."""
+        m = len(c)
+        n = len(self.order)
+        cell = self.cell
+        fx = c[:, 0] - self.lo[0]
+        fy = c[:, 1] - self.lo[1]
+        r0 = np.maximum(np.floor((fy - radius) / cell), 0).astype(np.int64)
+        r1 = np.minimum(np.floor((fy + radius) / cell), self.ncy - 1).astype(np.int64)
+        nr = int(max((r1 - r0).max(initial=-1) + 1, 1))
+        rows = r0[:, None] + np.arange(nr)
+        ok = rows <= r1[:, None]
+        ylo = rows * cell
+        gap = np.maximum(np.maximum(ylo - fy[:, None], fy[:, None] - (ylo + cell)), 0.0)
+        w = np.sqrt(np.maximum(radius[:, None] ** 2 - gap**2, 0.0))
+        c0 = np.floor((fx[:, None] - w) / cell)
+        c1 = np.floor((fx[:, None] + w) / cell)
+        ok &= (gap <= radius[:, None]) & (c1 >= 0) & (c0 <= self.ncx - 1)
+        c0 = np.clip(c0, 0, self.ncx - 1).astype(np.int64)
+        c1 = np.clip(c1, 0, self.ncx - 1).astype(np.int64)
+        base = np.minimum(rows, self.ncy - 1) * self.ncx
+        first = self.start[base + c0]
+        length = np.where(ok, self.start[base + c1 + 1] - first, 0)
+        total = length.sum(axis=1)
+        big = total > _MAX_CANDIDATES
+        if np.any(big):
+            length[big] = 0
+            total[big] = 0
+        width = max(int(total.max(initial=0)), k) + 1
+        cand = np.full((m, width), n, dtype=np.int64)
+        lf = length.ravel()
+        excl = np.cumsum(lf) - lf
+        src = np.repeat(first.ravel() - excl, lf)
+        src += np.arange(len(src))
+        cand[np.arange(width) < total[:, None]] = self.order[src]
+        return cand
+
+
 class LeastSquaresInterpolator:
     """Least-squares polynomial of total degree ``degree`` through the ``k`` nearest
     particles, evaluated at the query point.
@@ -227,6 +337,15 @@ class LeastSquaresInterpolator:
     For query q with neighbours p_m, z_m = (p_m − q)/s (s = distance of the k-th
     neighbour) and Vandermonde V_ma = z_m^a; the value at q is e₀ᵀ (VᵀV)⁻¹ Vᵀ u, so the
     coefficients are c = V (VᵀV)⁻¹ e₀. VᵀV is built from the moments Σ_m z_m^(a+b).
+
+    The k nearest (ties at equal squared distance broken by global id) are found among
+    candidates: all particles within a radius R of a *centre* (the query itself, or with
+    :meth:`around` the particle whose quadrature points the queries are), gathered from a
+    cell index. The k smallest of the candidates are the k nearest of all particles when
+    the ball of radius d_k around q lies in the disk of radius R (d_k + |q − centre| ≤ R);
+    a query for which that fails is searched again with the KD-tree, so the answer never
+    depends on which particles beyond d_k are present. ``reach`` is d_k: every particle
+    within d_k of q (ties included) decides the answer, and nothing else does.
     """
 
     name = "lsq"
@@ -244,65 +363,251 @@ class LeastSquaresInterpolator:
             )
         if len(points) < k:
             raise ValueError(f"lsq interpolation needs at least {k} particles, got {len(points)}")
-        self.points, self.ids = points, ids
+        t0 = time.perf_counter()
+        self.points = points = np.ascontiguousarray(points, dtype=float)
+        self.ids = ids = np.asarray(ids)
         self.degree, self.k, self.workers = degree, int(k), workers
-        self.tree = cKDTree(points)
+        self._tree = None
+        self._work = None
+        self._bufs = {}
+        self.cells = _CellIndex(points, k=self.k)
+        # coordinates and ids, padded with one far-away "particle" (index n)
+        self._x = np.append(points[:, 0], _FAR)
+        self._y = np.append(points[:, 1], _FAR)
+        self._ids = np.append(ids.astype(np.int64), np.iinfo(np.int64).max)
         exps = _monomial_exponents(degree)
         self._exps = exps
-        # G[a, b] = moment of exponent exps[a] + exps[b]; moments indexed by (px, py)
-        self._gx = exps[:, None, 0] + exps[None, :, 0]
-        self._gy = exps[:, None, 1] + exps[None, :, 1]
+        # the Gram matrix in the basis order (x, y, x², …, 1): the constant last, so that
+        # (VᵀV)⁻¹ e₀ is one back substitution after the Cholesky factorisation
+        basis = np.r_[1:nm, 0]
+        sums = exps[basis][:, None, :] + exps[basis][None, :, :]
+        self._gidx = np.array([[_monomial_index(a, b) for a, b in row] for row in sums])
+        self.search_seconds += time.perf_counter() - t0
+
+    @property
+    def tree(self) -> cKDTree:
+        """The KD-tree of the source particles (built on first use: the fallback search)."""
+        if self._tree is None:
+            self._tree = cKDTree(self.points)
+        return self._tree
 
     def __call__(self, q: np.ndarray) -> Interpolation:
-        q = np.asarray(q, dtype=float)
-        n = len(q)
+        q = np.asarray(q, dtype=float).reshape(-1, 2)
+        return self.around(q, q[:, None, :])
+
+    def around(self, centres: np.ndarray, q: np.ndarray, valid: np.ndarray | None = None
+               ) -> Interpolation:
+        """The interpolation at query points grouped around centres.
+
+        ``q`` (M, P, 2) holds P query points near each of the M ``centres`` (M, 2) (the
+        grouping only speeds the search: all queries of a centre share one candidate
+        disk); ``valid`` (M, P) selects the queries wanted (all if omitted). Returns the
+        interpolation of ``q[valid]``, in that (row-major) order.
+        """
+        centres = np.asarray(centres, dtype=float).reshape(-1, 2)
+        q = np.asarray(q, dtype=float).reshape(len(centres), -1, 2)
+        if valid is None:
+            valid = np.ones(q.shape[:2], dtype=bool)
+        valid = np.asarray(valid, dtype=bool).reshape(q.shape[:2])
+        counts = valid.sum(axis=1)
+        nq = int(counts.sum())
         k = self.k
-        indices = np.empty((n, k), dtype=np.int64)
-        coefs = np.empty((n, k))
-        reach = np.empty(n)
-        for lo in range(0, n, _CHUNK):
-            hi = min(n, lo + _CHUNK)
-            idx, d2, r = _sorted_neighbours(self.tree, self.ids, q[lo:hi], k, self.workers,
-                                            self)
-            indices[lo:hi] = idx
-            reach[lo:hi] = r
-            coefs[lo:hi] = self._fit(q[lo:hi], idx, d2)
+        indices = np.empty((nq, k), dtype=np.int64)
+        coefs = np.empty((nq, k))
+        reach = np.empty(nq)
+        offsets = np.concatenate([[0], np.cumsum(counts)])
+        for lo in range(0, len(centres), _CENTRES):
+            hi = min(len(centres), lo + _CENTRES)
+            a, b = offsets[lo], offsets[hi]
+            if a == b:
+                continue
+            self._batch(centres[lo:hi], q[lo:hi], valid[lo:hi], indices[a:b], coefs[a:b],
+                        reach[a:b])
         return Interpolation(indices, coefs, reach)
 
-    def _fit(self, q: np.ndarray, idx: np.ndarray, d2: np.ndarray) -> np.ndarray:
-        s = np.sqrt(d2[:, -1])[:, None]
-        z = (self.points[idx] - q[:, None, :]) / s[..., None]  # (Q, k, 2)
-        deg2 = 2 * self.degree
-        px = np.empty((deg2 + 1, *z.shape[:2]))
-        py = np.empty_like(px)
-        px[0] = py[0] = 1.0
-        for p in range(1, deg2 + 1):
-            px[p] = px[p - 1] * z[..., 0]
-            py[p] = py[p - 1] * z[..., 1]
-        # moments M[a, b] = Σ_m x^a y^b for a + b ≤ 2·degree
-        mom = np.zeros((len(q), deg2 + 1, deg2 + 1))
-        for a in range(deg2 + 1):
-            for b in range(deg2 + 1 - a):
-                mom[:, a, b] = np.einsum("qk,qk->q", px[a], py[b])
-        gram = mom[:, self._gx, self._gy]  # (Q, nm, nm)
-        rhs = np.zeros((len(q), gram.shape[1]))
-        rhs[:, 0] = 1.0
-        try:
-            sol = np.linalg.solve(gram, rhs[..., None])[..., 0]  # (VᵀV)⁻¹ e₀
-        except np.linalg.LinAlgError:
-            sol = np.full_like(rhs, np.nan)
-        ex = self._exps
-        vand = px[ex[:, 0]] * py[ex[:, 1]]  # (nm, Q, k)
-        c = np.einsum("aqk,qa->qk", vand, sol)
-        bad = ~np.isfinite(c).all(axis=1) | (np.abs(c).sum(axis=1) > 1e6)
+    # ---------------------------------------------------------------------------- search
+
+    def _batch(self, c, q, valid, out_idx, out_coef, out_reach):
+        """Neighbours and fits of one batch of centres, written into the out arrays."""
+        t0 = time.perf_counter()
+        k = self.k
+        m, p = valid.shape
+        off = q - c[:, None, :]
+        rq = np.hypot(off[..., 0], off[..., 1])  # (m, p) distance of each query to its centre
+        radius = np.where(valid, rq, 0.0).max(axis=1) + _BETA * self.cells.kth_distance(c, k)
+        radius = np.where(np.isfinite(radius), radius, 0.0)
+        cand = self.cells.candidates(c, radius, k)
+        width = cand.shape[1]
+        # squared distances of all m·p queries to their centre's candidates, computed as
+        # (p − q)·(p − q) like every rank does; invalid queries are dropped afterwards
+        dx = self._scratch("dx", (m, p, width))
+        dy = self._scratch("dy", (m, p, width))
+        np.subtract(self._x[cand][:, None, :], q[..., 0, None], out=dx)
+        np.subtract(self._y[cand][:, None, :], q[..., 1, None], out=dy)
+        dx = dx.reshape(m * p, width)
+        dy = dy.reshape(m * p, width)
+        d2 = np.multiply(dx, dx, out=self._scratch("d2", (m * p, width)))
+        key = self._scratch("key", (m * p, width), np.int64)
+        d2 += np.multiply(dy, dy, out=key.view(np.float64))
+        # sort keys: d² with its low mantissa bits replaced by the candidate's slot, so a
+        # plain (fast) sort gives the order and the slots; keys equal when truncated at the
+        # k-th place are settled exactly below
+        bits = max(1, int(width - 1).bit_length())
+        mask = np.int64((1 << bits) - 1)
+        np.bitwise_and(d2.view(np.int64), ~mask, out=key)
+        key |= np.arange(width, dtype=np.int64)
+        key.view(np.float64).sort(axis=1)
+        if valid.all():
+            rows = np.arange(m * p)
+            key = key[:, : k + 1]
+        else:
+            rows = np.flatnonzero(valid.ravel())
+            key = key[rows, : k + 1]
+        centre = rows // p
+        rq = rq.ravel()[rows]
+        slots = key[:, :k] & mask
+        tie = (key[:, k - 1] >> bits) == (key[:, k] >> bits)
+        if np.any(tie):
+            t = np.flatnonzero(tie)
+            ids = self._ids[cand[centre[t]]]
+            slots[t] = np.lexsort((ids, d2[rows[t]]), axis=-1)[:, :k]
+        flat = slots + (rows * width)[:, None]
+        d2k = d2.ravel()[flat[:, k - 1]]
+        # s² = the largest d² of the k: keys equal when truncated may hold it out of place
+        near = (key[:, k - 2] >> bits) == (key[:, k - 1] >> bits) if k > 1 else tie
+        near &= ~tie
+        if np.any(near):
+            t = np.flatnonzero(near)
+            d2k[t] = d2.ravel()[flat[t]].max(axis=1)
+        dk = np.sqrt(d2k)
+        rc = radius[centre]
+        good = dk + rq <= rc - (1e-9 * rc + self.cells.slack)
+        px = dx.ravel()[flat]
+        py = dy.ravel()[flat]
+        idx = cand.ravel()[slots + (centre * width)[:, None]]
+        self.search_seconds += time.perf_counter() - t0
+        if not good.all():
+            bad = np.flatnonzero(~good)
+            qb = q.reshape(-1, 2)[rows[bad]]
+            bidx, bd2 = self._exact_neighbours(qb)
+            idx[bad] = bidx
+            px[bad] = self.points[bidx, 0] - qb[:, 0, None]
+            py[bad] = self.points[bidx, 1] - qb[:, 1, None]
+            dk[bad] = np.sqrt(bd2)
+        out_idx[:] = idx
+        out_reach[:] = dk
+        px /= dk[:, None]
+        py /= dk[:, None]
+        qv = q.reshape(-1, 2)
+        nq = len(rows)
+        for lo in range(0, nq, _FIT_CHUNK):
+            hi = min(nq, lo + _FIT_CHUNK)
+            self._fit(qv, rows[lo:hi], px[lo:hi], py[lo:hi], out_coef[lo:hi])
+
+    def _exact_neighbours(self, q: np.ndarray):
+        """The k nearest particles of each query (ties broken by id) with the KD-tree,
+        widening the query until no particle beyond the returned ones can tie.
+
+        Returns the indices (Q, k) and the squared distance of the k-th (Q,).
+        """
+        t0 = time.perf_counter()
+        k, n = self.k, len(self.points)
+        out = np.empty((len(q), k), dtype=np.int64)
+        out_d2 = np.empty(len(q))
+        todo = np.arange(len(q))
+        kk = min(k + _EXTRA, n)
+        while len(todo):
+            dist, idx = self.tree.query(q[todo], k=kk, workers=self.workers)
+            if kk == 1:
+                dist, idx = dist[:, None], idx[:, None]
+            d2 = np.sum((self.points[idx] - q[todo, None, :]) ** 2, axis=2)
+            order = np.lexsort((self.ids[idx], d2), axis=-1)[:, :k]
+            idx = np.take_along_axis(idx, order, axis=1)
+            d2k = np.take_along_axis(d2, order[:, -1:], axis=1)[:, 0]
+            done = (kk >= n) | (np.sqrt(d2k) < dist[:, -1] * (1.0 - 1e-12))
+            out[todo[done]] = idx[done]
+            out_d2[todo[done]] = d2k[done]
+            todo = todo[~done]
+            kk = min(2 * kk, n)
+        self.search_seconds += time.perf_counter() - t0
+        return out, out_d2
+
+    # ---------------------------------------------------------------------------- fit
+
+    def _scratch(self, name: str, shape: tuple, dtype=np.float64) -> np.ndarray:
+        """A scratch array kept between batches (fresh memory costs page faults)."""
+        size = int(np.prod(shape))
+        buf = self._bufs.get(name)
+        if buf is None or buf.size < size or buf.dtype != dtype:
+            buf = np.empty(size, dtype=dtype)
+            self._bufs[name] = buf
+        return buf[:size].reshape(shape)
+
+    def _workspace(self, nq: int):
+        """Scratch arrays of the fit for nq queries (kept: no page faults per batch)."""
+        n2, nm, k = n_monomials(2 * self.degree), n_monomials(self.degree), self.k
+        if self._work is None or self._work[0] < nq:
+            size = nq
+            self._work = (size, np.empty(n2 * size * k), np.empty(n2 * size),
+                          np.empty(nm * nm * size))
+        _, mon, mom, chol = self._work
+        return (mon[: n2 * nq * k].reshape(n2, nq, k), mom[: n2 * nq].reshape(n2, nq),
+                chol[: nm * nm * nq].reshape(nm, nm, nq))
+
+    def _fit(self, q: np.ndarray, rows: np.ndarray, zx: np.ndarray, zy: np.ndarray,
+             out: np.ndarray) -> None:
+        """Coefficients (Q, k) of the fits with scaled offsets z = (p − q)/s (Q, k), into
+        ``out``; ``q[rows]`` are the query points (for the error message)."""
+        nq, k = zx.shape
+        deg = self.degree
+        nm = n_monomials(deg)
+        mon, mom, chol = self._workspace(nq)
+        # monomials of degree 1 … 2·degree of every neighbour, by degree (x^d, …, y^d), and
+        # their sums, the moments Σ_m z_m^α (one matrix-vector product)
+        mon[1] = zx
+        mon[2] = zy
+        start = 1
+        for d in range(2, 2 * deg + 1):
+            prev, start = start, start + d
+            np.multiply(mon[prev:prev + d], zx, out=mon[start:start + d])
+            np.multiply(mon[prev + d - 1], zy, out=mon[start + d])
+        mom[0] = k
+        np.dot(mon[1:].reshape(-1, k), np.ones(k), out=mom[1:].reshape(-1))
+        # Cholesky factor L (lower) of the Gram matrix G_ab = mom[gidx[a, b]] (constant
+        # monomial last), vectorised over the queries; only the lower triangle is used
+        gidx = self._gidx
+        with np.errstate(invalid="ignore", divide="ignore"):
+            for j in range(nm):
+                lj = chol[j, :j]
+                piv = chol[j, j]
+                np.subtract(mom[gidx[j, j]], np.einsum("pq,pq->q", lj, lj), out=piv)
+                np.sqrt(piv, out=piv)
+                if j + 1 < nm:
+                    below = chol[j + 1:, j]
+                    np.take(mom, gidx[j + 1:, j], axis=0, out=below)
+                    if j:
+                        below -= np.einsum("ipq,pq->iq", chol[j + 1:, :j], lj)
+                    below /= piv
+            # (VᵀV) y = e_last: L w = e_last gives w = e_last / L_ll, then Lᵀ y = w
+            y = np.empty((nm, nq))
+            y[nm - 1] = 1.0 / chol[nm - 1, nm - 1] ** 2
+            for i in range(nm - 2, -1, -1):
+                y[i] = -np.einsum("pq,pq->q", chol[i + 1:, i], y[i + 1:]) / chol[i, i]
+        c = np.einsum("aqk,aq->qk", mon[1:nm], y[: nm - 1], out=out)
+        c += y[nm - 1][:, None]
+        # c is finite where y is (|z| ≤ 1 bounds every monomial by 1, so Σ_m |c_m| ≤
+        # k·Σ_a |y_a|): Σ_m |c_m| is summed only where that bound exceeds the limit
+        bad = ~np.isfinite(y).all(axis=0)
+        big = np.flatnonzero(k * np.abs(y).sum(axis=0) > 1e6)
+        if len(big):
+            bad[big] |= np.abs(c[big]).sum(axis=1) > 1e6
         if np.any(bad):
-            b = q[bad][0]
+            b = q[rows[bad][0]]
             raise ValueError(
                 f"lsq interpolation: the {self.k} particles nearest to ({b[0]:.6g}, {b[1]:.6g}) "
                 f"do not determine a degree-{self.degree} polynomial (nearly collinear); "
                 "use more neighbours or a lower degree"
             )
-        return c
 
 
 def make_interpolator(name: str, points: np.ndarray, ids: np.ndarray, spacing: float,

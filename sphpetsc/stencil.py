@@ -36,7 +36,7 @@ from .schemes import Scheme
 
 __all__ = ["LocalRows", "assemble_rows", "smoothing_lengths"]
 
-_ROW_CHUNK = 1 << 14
+_ROW_CHUNK = 1 << 11  # rows per vectorised batch (bounds temporary memory)
 _ON_BOUNDARY = 1e-9  # relative to h_i: a quadrature point this close to ∂D is on ∂D
 
 
@@ -117,7 +117,9 @@ def assemble_rows(
     workers : int
         Threads for the KD-tree queries (1 under MPI).
     interpolator : optional
-        A prebuilt interpolator over ``points`` (else one is made).
+        A prebuilt interpolator over ``points`` (else one is made). One with an
+        ``around(centres, q, valid)`` method (the least-squares rule) is given each row's
+        quadrature points grouped by row, which lets it share one search per row.
     row_scaling : {'unit', 'none'}
         Divide each row by Σ_j w_ij (default) or assemble −Δ_h as it is.
 
@@ -129,6 +131,7 @@ def assemble_rows(
         raise ValueError(f"row_scaling must be 'unit' or 'none', got {row_scaling!r}")
     points = np.asarray(points, dtype=float)
     rows = np.asarray(rows, dtype=np.int64)
+    boundary = np.asarray(boundary, dtype=bool)
     if np.any(boundary[rows]):
         raise ValueError("assemble_rows: rows must be interior particles")
     rule = circle_rule(scheme.quadrature)
@@ -143,63 +146,141 @@ def assemble_rows(
             scheme.interpolation, points, ids, spacing, scheme.degree, scheme.neighbours, workers,
             bounds=domain.bounds,
         )
-    gvals = np.zeros(len(points))
-    gvals[boundary] = problem.boundary_values(points[boundary])
+    n = len(points)
+    # boundary values, and a padding column n (no particle) with g = 0
+    gvals = np.zeros(n + 1)
+    gvals[:n][boundary] = problem.boundary_values(points[boundary])
+    is_bnd = np.append(boundary, True)
     f = problem.rhs(points[rows])
+    m_all = len(rows)
+    scale = h**2 / wq.sum() if row_scaling == "unit" else np.ones(m_all)  # 1 / Σ_j w_ij
 
-    blocks, rhs_parts, reach_parts = [], [], []
-    for lo in range(0, len(rows), _ROW_CHUNK):
-        hi = min(len(rows), lo + _ROW_CHUNK)
+    rhs = -f
+    reach = np.empty(m_all)
+    csr = _CsrBuilder(m_all)
+    around = getattr(interpolator, "around", None)
+    for lo in range(0, m_all, _ROW_CHUNK):
+        hi = min(m_all, lo + _ROW_CHUNK)
         r = rows[lo:hi]
         m = hi - lo
         hr = h[lo:hi]
-        q = points[r][:, None, :] + hr[:, None, None] * xi[None, :, :]  # (m, nq, 2)
-        q = q.reshape(-1, 2)
-        w = (wq[None, :] / hr[:, None] ** 2).reshape(-1)  # (m·nq,)
-        qrow = np.repeat(np.arange(m), nq)
-        on_bnd = domain.distance(q) <= _ON_BOUNDARY * np.repeat(hr, nq)
-        rhs = -f[lo:hi].copy()
-        reach = np.zeros(m)
-        if np.any(on_bnd):
-            gb = problem.boundary_values(domain.project(q[on_bnd]))
-            rhs += np.bincount(qrow[on_bnd], weights=w[on_bnd] * gb, minlength=m)
+        xr = points[r]
+        q = xr[:, None, :] + hr[:, None, None] * xi[None, :, :]  # (m, nq, 2)
+        w = wq[None, :] / hr[:, None] ** 2  # (m, nq)
+        on_bnd = (domain.distance(q.reshape(-1, 2)) <= _ON_BOUNDARY * np.repeat(hr, nq)
+                  ).reshape(m, nq)
         inner = ~on_bnd
-        itp = interpolator(q[inner])
-        wi, qi = w[inner], qrow[inner]
-        cols = itp.indices
-        vals = -wi[:, None] * itp.coefficients  # A_im = −w c
-        np.maximum.at(reach, qi, itp.reach + np.hypot(*(q[inner] - points[r][qi]).T))
-        is_b = boundary[cols]
-        rhs -= np.bincount(
-            np.broadcast_to(qi[:, None], cols.shape)[is_b],
-            weights=(vals * gvals[cols])[is_b],
-            minlength=m,
-        )
-        diag = np.bincount(qrow, weights=w, minlength=m)  # Σ_j w_ij (all nodes, incl. ∂D)
-        coo_r = np.concatenate([np.broadcast_to(qi[:, None], cols.shape)[~is_b], np.arange(m)])
-        coo_c = np.concatenate([cols[~is_b], r])
-        coo_v = np.concatenate([vals[~is_b], diag])
-        blk = sp.coo_matrix((coo_v, (coo_r, coo_c)), shape=(m, len(points))).tocsr()
-        blk.sum_duplicates()
-        blk.sort_indices()
-        blocks.append(blk)
-        rhs_parts.append(rhs)
-        reach_parts.append(np.maximum(reach, hr * rule.rho_max))
-    mat = sp.vstack(blocks, format="csr") if blocks else sp.csr_matrix((0, len(points)))
-    rhs = np.concatenate(rhs_parts) if rhs_parts else np.zeros(0)
-    scale = np.ones(len(rows))
-    if row_scaling == "unit":
-        scale = h**2 / wq.sum()  # 1 / Σ_j w_ij
-        mat = sp.diags(scale) @ mat
-        mat.sort_indices()
-        rhs = rhs * scale
-    return LocalRows(
-        rows=rows,
-        indptr=mat.indptr.astype(np.int64),
-        indices=mat.indices.astype(np.int64),
-        data=mat.data,
-        rhs=rhs,
-        h=h,
-        reach=np.concatenate(reach_parts) if reach_parts else np.zeros(0),
-        scale=scale,
-    )
+        if np.any(on_bnd):  # a node on ∂D takes g there
+            gq = np.zeros((m, nq))
+            gq[on_bnd] = w[on_bnd] * problem.boundary_values(domain.project(q[on_bnd]))
+            rhs[lo:hi] += gq.sum(axis=1)
+        if around is not None:
+            itp = around(xr, q, inner)
+        else:
+            itp = interpolator(q[inner])
+        mq = itp.indices.shape[1]
+        # entries of row i in one line: query j at j·mq … j·mq + mq − 1, the diagonal last
+        width = nq * mq + 1
+        cols = np.full((m, width), n, dtype=np.int64)
+        vals = np.zeros((m, width))
+        cq = cols[:, :-1].reshape(m, nq, mq)
+        vq = vals[:, :-1].reshape(m, nq, mq)
+        if inner.all():
+            cq[...] = itp.indices.reshape(m, nq, mq)
+            np.multiply(itp.coefficients.reshape(m, nq, mq), -w[:, :, None], out=vq)
+        else:
+            cq[inner] = itp.indices
+            vq[inner] = -w[inner][:, None] * itp.coefficients  # A_im = −w c
+        # per-query reach, grown by the distance of the query from its particle
+        rq = np.zeros((m, nq))
+        dq = (q - xr[:, None, :])[inner]
+        rq[inner] = itp.reach + np.hypot(dq[:, 0], dq[:, 1])
+        reach[lo:hi] = np.maximum(rq.max(axis=1), hr * rule.rho_max)
+        # boundary particles carry known values: to the right-hand side
+        bcol = is_bnd[cols]
+        bi, bj = np.nonzero(bcol)
+        rhs[lo:hi] -= np.bincount(bi, weights=vals[bi, bj] * gvals[cols[bi, bj]], minlength=m)
+        cols[bcol] = n
+        vals[bcol] = 0.0
+        cols[:, -1] = r
+        vals[:, -1] = w.sum(axis=1)  # Σ_j w_ij (all nodes, incl. ∂D)
+        csr.add(cols, vals, n, scale[lo:hi] if row_scaling == "unit" else None)
+    rhs *= scale
+    indptr, indices, data = csr.finish()
+    return LocalRows(rows=rows, indptr=indptr, indices=indices, data=data, rhs=rhs, h=h,
+                     reach=reach, scale=scale)
+
+
+class _CsrBuilder:
+    """CSR rows appended chunk by chunk, duplicates summed and columns sorted per row.
+
+    The arrays grow in place (``ndarray.resize``), sized from the first chunk, so the rows
+    are written once into their final storage."""
+
+    def __init__(self, m: int):
+        self.m = m
+        self.indptr = np.zeros(m + 1, dtype=np.int64)
+        self.row = 0
+        self.nnz = 0
+        self.indices = np.empty(0, dtype=np.int64)
+        self.data = np.empty(0)
+
+    def _reserve(self, need: int, per_row: float) -> None:
+        if need <= len(self.data):
+            return
+        if self.nnz == 0:  # first chunk: room for every row at its density, + 5 %
+            cap = max(need, int(1.05 * per_row * self.m) + 64)
+            self.indices = np.empty(cap, dtype=np.int64)
+            self.data = np.empty(cap)
+        else:
+            cap = max(need, int(1.25 * len(self.data)))
+            self.indices.resize(cap, refcheck=False)
+            self.data.resize(cap, refcheck=False)
+
+    def add(self, cols: np.ndarray, vals: np.ndarray, pad: int,
+            scale: np.ndarray | None = None) -> None:
+        """Append rows given as entries (m, W): columns ``cols`` (``pad`` = unused, value
+        0) and values ``vals``; equal columns of a row are summed. With ``scale`` (m,),
+        row i is multiplied by scale[i] after the sums, and entries that are then exactly
+        zero are dropped (as the product diag(scale)·A did)."""
+        m, width = cols.shape
+        bits = max(1, int(width - 1).bit_length())
+        # sort each row by (column, position): the key's float64 view sorts the same
+        # (non-negative, below 2⁶²) and faster
+        key = cols << bits
+        key |= np.arange(width, dtype=np.int64)
+        key.view(np.float64).sort(axis=1)
+        pos = key & np.int64((1 << bits) - 1)
+        pos += (np.arange(m, dtype=np.int64) * width)[:, None]
+        v = vals.ravel()[pos.ravel()]
+        key >>= bits  # the columns, sorted within each row
+        first = np.empty((m, width), dtype=bool)
+        first[:, 0] = True
+        np.not_equal(key[:, 1:], key[:, :-1], out=first[:, 1:])
+        first &= key != pad
+        starts = np.flatnonzero(first)
+        counts = np.count_nonzero(first, axis=1)
+        # a run of equal columns is summed up to the next start (pads carry 0)
+        sums = np.add.reduceat(v, starts)
+        cols_u = key.ravel()[starts]
+        if scale is not None:
+            sums *= np.repeat(scale, counts)
+            zero = sums == 0.0
+            if np.any(zero):
+                counts -= np.bincount(starts[zero] // width, minlength=m)
+                keep = ~zero
+                cols_u, sums = cols_u[keep], sums[keep]
+        a = self.nnz
+        b = a + len(sums)
+        self._reserve(b, len(sums) / m)
+        self.indices[a:b] = cols_u
+        self.data[a:b] = sums
+        np.cumsum(counts, out=self.indptr[self.row + 1:self.row + m + 1])
+        self.indptr[self.row + 1:self.row + m + 1] += a
+        self.row += m
+        self.nnz = b
+
+    def finish(self):
+        self.indices.resize(self.nnz, refcheck=False)
+        self.data.resize(self.nnz, refcheck=False)
+        return self.indptr, self.indices, self.data

@@ -1,0 +1,138 @@
+#!/usr/bin/env python
+"""Profile the pre-solve of the ``lsq`` preset: neighbour search, fits, row assembly.
+
+Runs :func:`sphpetsc.stencil.assemble_rows` serially (one core, as one MPI rank would) on
+N Halton particles of the unit square and prints microseconds per interior particle for
+
+* search   — building the interpolator (its search index) plus the neighbour queries and
+             their tie-breaking (what the solver reports as the "neighbour search" stage),
+* fit      — the least-squares fits (the rest of the interpolator's time),
+* assembly — everything else in ``assemble_rows`` (quadrature points, boundary terms,
+             CSR rows, row scaling),
+
+the median over ``--repeat`` runs (wall clock; ``cpu`` is the process's CPU time of the
+whole, less sensitive to other processes on a shared machine), and the process's peak RSS
+(at start and at the end). BLAS runs on one thread, as on an MPI rank (``scripts/mpienv``).
+
+    .venv/bin/python scripts/profile_stencil.py --particles 100000 --repeat 3
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import os
+import resource
+import statistics
+import sys
+import time
+
+# one thread per process, as the MPI ranks run (set before numpy loads BLAS)
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402
+
+
+def _rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+class _Timed:
+    """Wraps an interpolator: total time of its calls (search + fit)."""
+
+    def __init__(self, itp):
+        self.itp = itp
+        self.seconds = 0.0
+        if hasattr(itp, "around"):  # the grouped entry point, when the rule has one
+            self.around = self._around
+
+    def _timed(self, fun, *args):
+        t0 = time.perf_counter()
+        out = fun(*args)
+        self.seconds += time.perf_counter() - t0
+        return out
+
+    def __call__(self, q):
+        return self._timed(self.itp, q)
+
+    def _around(self, centres, q, valid=None):
+        return self._timed(self.itp.around, centres, q, valid)
+
+
+def run(n: int, layout: str = "halton", seed: int = 0, scheme_name: str = "lsq",
+        package: str = "sphpetsc"):
+    pkg = importlib.import_module(package)
+    UnitSquare = pkg.UnitSquare
+    make_interpolator = importlib.import_module(f"{package}.interpolation").make_interpolator
+    generate = importlib.import_module(f"{package}.particles").generate
+    get_problem, get_scheme = pkg.get_problem, pkg.get_scheme
+    assemble_rows = importlib.import_module(f"{package}.stencil").assemble_rows
+
+    dom = UnitSquare()
+    p = generate(dom, n, layout, seed=seed)
+    scheme = get_scheme(scheme_name)
+    rows = np.flatnonzero(~p.boundary)
+    c0 = time.process_time()
+    t0 = time.perf_counter()
+    itp = make_interpolator(scheme.interpolation, p.points, p.ids, p.spacing, scheme.degree,
+                            scheme.neighbours, workers=1, bounds=dom.bounds)
+    t_build = time.perf_counter() - t0
+    timed = _Timed(itp)
+    t0 = time.perf_counter()
+    lr = assemble_rows(p.points, p.boundary, p.ids, rows, dom, get_problem("u3"), scheme,
+                       p.spacing, workers=1, interpolator=timed)
+    t_total = time.perf_counter() - t0
+    cpu = time.process_time() - c0
+    search = t_build + getattr(itp, "search_seconds", 0.0)
+    fit = timed.seconds - getattr(itp, "search_seconds", 0.0)
+    assembly = t_total - timed.seconds
+    m = len(rows)
+    return {
+        "search": 1e6 * search / m,
+        "fit": 1e6 * fit / m,
+        "assembly": 1e6 * assembly / m,
+        "total": 1e6 * (t_build + t_total) / m,
+        "cpu": 1e6 * cpu / m,
+        "nnz_per_row": lr.nnz / m,
+        "rows": m,
+    }
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--particles", type=int, default=100_000, help="interior particles N")
+    ap.add_argument("--repeat", type=int, default=1, help="runs; the median is printed")
+    ap.add_argument("--layout", default="halton", choices=["halton", "grid", "jitter"])
+    ap.add_argument("--scheme", default="lsq")
+    ap.add_argument("--package", default="sphpetsc",
+                    help="import this package instead (e.g. a renamed copy of older code)")
+    ap.add_argument("--json", action="store_true", help="print one JSON line instead")
+    args = ap.parse_args(argv)
+    for mod in ("", ".interpolation", ".particles", ".stencil"):  # imports before RSS
+        importlib.import_module(args.package + mod)
+    pkg = importlib.import_module(args.package)
+    importlib.import_module(args.package + ".particles").generate(pkg.UnitSquare(), 10,
+                                                                  args.layout)  # its imports
+    rss0 = _rss_mb()
+    runs = [run(args.particles, args.layout, scheme_name=args.scheme, package=args.package)
+            for _ in range(max(1, args.repeat))]
+    med = {key: statistics.median(r[key] for r in runs) for key in runs[0]}
+    out = {**med, "particles": args.particles, "repeat": len(runs), "rss_start_mb": rss0,
+           "peak_rss_mb": _rss_mb()}
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    print(f"assemble_rows, scheme {args.scheme}, {args.layout}, N = {args.particles} "
+          f"({med['rows']:.0f} rows, {med['nnz_per_row']:.1f} nonzeros/row), "
+          f"median of {len(runs)}:")
+    for key in ("search", "fit", "assembly", "total", "cpu"):
+        vals = " ".join(f"{r[key]:7.2f}" for r in runs)
+        print(f"  {key:9s} {med[key]:8.2f} µs/particle   (runs: {vals})")
+    print(f"  peak RSS {out['peak_rss_mb']:.1f} MB (after the imports {rss0:.1f} MB)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
