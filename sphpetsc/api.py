@@ -192,13 +192,20 @@ def solve(
     else:  # pragma: no cover - the reach is bounded by a few spacings
         raise RuntimeError("halo radius did not settle after 6 attempts")
     search_t = getattr(rows_local, "search_seconds", 0.0)
+    _check_zero_rows(comm, rows_local, scheme if rows_builder is None else None)
     with stages("assembly"):
-        cols = local.petsc_index[rows_local.indices]
+        from petsc4py import PETSc
+
+        # PETSc's index type (int32 here) straight away, and our copies of the rows freed
+        # once PETSc holds them: they would otherwise double the peak memory of this stage
+        cols = local.petsc_index.astype(PETSc.IntType)[rows_local.indices]
+        rows_local.indices = None
         mat = build_matrix(comm, own_range, n_global_int, rows_local.indptr, cols,
                            rows_local.data)
+        del cols
+        rows_local.data = None
     try:
         minfo = mat.getInfo()  # collective: every rank calls it
-        _check_zero_rows(comm, rows_local, scheme if rows_builder is None else None)
         u_int, sinfo = solve_system(mat, rows_local.rhs, own_range, n_global_int, stages)
     finally:
         mat.destroy()

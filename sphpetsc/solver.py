@@ -111,7 +111,9 @@ def build_matrix(comm, own_range: tuple[int, int], n_global: int, indptr: np.nda
     it = PETSc.IntType
     mat = PETSc.Mat().createAIJ(
         size=((nloc, n_global), (nloc, n_global)),
-        csr=(indptr.astype(it), indices.astype(it), data.astype(PETSc.ScalarType)),
+        # copy=False: at 10^6 rows of ~50 entries every needless copy is 200–400 MB
+        csr=(indptr.astype(it, copy=False), indices.astype(it, copy=False),
+             data.astype(PETSc.ScalarType, copy=False)),
         comm=comm,
     )
     mat.assemble()

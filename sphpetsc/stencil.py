@@ -147,6 +147,8 @@ def assemble_rows(
             bounds=domain.bounds,
         )
     n = len(points)
+    if n >= 2**31 - 1:
+        raise ValueError("assemble_rows: more than 2^31 particles on one rank; use more ranks")
     # boundary values, and a padding column n (no particle) with g = 0
     gvals = np.zeros(n + 1)
     gvals[:n][boundary] = problem.boundary_values(points[boundary])
@@ -222,7 +224,8 @@ class _CsrBuilder:
         self.indptr = np.zeros(m + 1, dtype=np.int64)
         self.row = 0
         self.nnz = 0
-        self.indices = np.empty(0, dtype=np.int64)
+        # int32 columns: half the memory of the largest array of the pre-solve
+        self.indices = np.empty(0, dtype=np.int32)
         self.data = np.empty(0)
 
     def _reserve(self, need: int, per_row: float) -> None:
@@ -230,7 +233,7 @@ class _CsrBuilder:
             return
         if self.nnz == 0:  # first chunk: room for every row at its density, + 5 %
             cap = max(need, int(1.05 * per_row * self.m) + 64)
-            self.indices = np.empty(cap, dtype=np.int64)
+            self.indices = np.empty(cap, dtype=np.int32)
             self.data = np.empty(cap)
         else:
             cap = max(need, int(1.25 * len(self.data)))
