@@ -30,6 +30,13 @@ DEFAULT_OPTIONS = {
     "ksp_max_it": "1000",
     "pc_type": "hypre",
     "pc_hypre_type": "boomeramg",
+    # hypre's own modern defaults instead of PETSc's (Falgout, classical, SOR/Jacobi):
+    # 1.6x faster setup + solve on the lsq matrices at 10^6 (docs/amg_tuning.md)
+    "pc_hypre_boomeramg_coarsen_type": "HMIS",
+    "pc_hypre_boomeramg_interp_type": "ext+i",
+    "pc_hypre_boomeramg_P_max": "4",
+    "pc_hypre_boomeramg_relax_type_down": "l1-Gauss-Seidel",
+    "pc_hypre_boomeramg_relax_type_up": "backward-l1-Gauss-Seidel",
 }
 
 
