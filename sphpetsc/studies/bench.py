@@ -642,7 +642,13 @@ def _write_reports(comm, args, results: list[dict], tta: dict | None) -> None:
 def _fmt_s(t: float | None) -> str:
     if t is None:
         return "–"
-    return f"{t:.3g}" if t < 100 else f"{t:.0f}"
+    if t >= 100:
+        return f"{t:.0f}"
+    if t >= 10:
+        return f"{t:.1f}"
+    if t >= 1:
+        return f"{t:.2f}"
+    return f"{t:.3f}"
 
 
 def format_entry(e: dict) -> str:
@@ -1331,7 +1337,11 @@ def plot_stages(results: list[dict], path: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    ranks = sorted({e["ranks"] for e in results})
+    counts = {}
+    for e in results:
+        counts[e["ranks"]] = counts.get(e["ranks"], 0) + 1
+    # a rank count measured at one N only (e.g. a memory check) makes no curve
+    ranks = sorted(r for r, c in counts.items() if c > 1) or sorted(counts)
     if not ranks:
         raise ValueError("bench --plot: no results to plot")
     fig, axes = plt.subplots(1, len(ranks), figsize=(6.2 * len(ranks), 5.0), squeeze=False,
@@ -1343,7 +1353,7 @@ def plot_stages(results: list[dict], path: str) -> None:
         ns = np.array([e["interior_particles"] for e in es], dtype=float)
         for k, s in enumerate(STAGES):
             pts = [(n, e["times"][s]) for n, e in zip(ns, es) if e["times"].get(s)]
-            if pts:
+            if pts and max(t for _, t in pts) >= 1e-3:  # not a no-op (the halo on 1 rank)
                 x, y = zip(*pts)
                 ax.loglog(x, y, "o-", color=colors(k), label=s, ms=4)
         bk = [(n, e["baseline_ksp_s"]) for n, e in zip(ns, es) if e.get("baseline_ksp_s")]
@@ -1361,11 +1371,17 @@ def plot_stages(results: list[dict], path: str) -> None:
         ax.set_xlabel("interior particles N")
         ax.grid(True, which="both", alpha=0.3)
     axes[0][0].set_ylabel("seconds (max over ranks)")
-    axes[0][-1].legend(fontsize=8, loc="upper left")
+    handles, labels = {}, []
+    for ax in axes[0]:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            if lab not in handles:
+                handles[lab] = h
+                labels.append(lab)
     scheme = results[0].get("scheme", "")
     fig.suptitle(f"sphpetsc bench: time of each stage against N ({scheme}, "
                  f"{results[0].get('solution', '')}, {results[0].get('layout', '')})")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 0.86, 1))
+    fig.legend([handles[lab] for lab in labels], labels, loc="center right", fontsize=8)
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     tmp = p.with_name(f".{p.name}.tmp.png")
