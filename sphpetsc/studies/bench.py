@@ -85,7 +85,7 @@ from ..cli import (
 from ..domain import UnitSquare
 from ..problems import get_problem
 from ..schemes import get_scheme
-from ..solver import Stages
+from ..solver import DEFAULT_OPTIONS, Stages
 from .common import rank0_printer, run_case, write_text
 
 __all__ = [
@@ -115,13 +115,7 @@ KSP_STAGES = ("pc setup", "solve")
 #: ``-ksp_view`` with PETSc 3.18 / hypre 2.26), pinned so that tuning the method's defaults
 #: does not move the yardstick. The KSP settings are the method's.
 BASELINE_OPTIONS = {
-    "ksp_type": "gmres",
-    "ksp_pc_side": "right",
-    "ksp_rtol": "1e-12",
-    "ksp_gmres_restart": "100",
-    "ksp_max_it": "1000",
-    "pc_type": "hypre",
-    "pc_hypre_type": "boomeramg",
+    **{k: v for k, v in DEFAULT_OPTIONS.items() if not k.startswith("pc_hypre_boomeramg_")},
     "pc_hypre_boomeramg_coarsen_type": "Falgout",
     "pc_hypre_boomeramg_interp_type": "classical",
     "pc_hypre_boomeramg_strong_threshold": "0.25",
