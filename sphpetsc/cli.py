@@ -137,14 +137,6 @@ def _build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _rank0_printer(comm, quiet: bool):
-    def say(msg: str) -> None:
-        if not quiet and comm.Get_rank() == 0:
-            print(f"sphpetsc: {msg}", flush=True)
-
-    return say
-
-
 def make_scheme(args):
     from .schemes import get_scheme
 
@@ -158,8 +150,9 @@ def run_solve(comm, args, stages) -> dict:
     from .domain import UnitSquare
     from .output import resolve_output, write_json
     from .problems import get_problem
+    from .studies.common import rank0_printer
 
-    say = _rank0_printer(comm, args.quiet)
+    say = rank0_printer(comm, args.quiet, prefix="sphpetsc: ")
     scheme = make_scheme(args)
     problem = get_problem(args.solution)
     domain = UnitSquare()

@@ -48,12 +48,13 @@ def run_case(comm, method: str, solution: str, n: int, layout: str = "halton", s
     return sol.info
 
 
-def rank0_printer(comm, quiet: bool = False) -> Callable[[str], None]:
-    """A print that only rank 0 performs (and none with ``quiet``)."""
+def rank0_printer(comm, quiet: bool = False, prefix: str = "") -> Callable[[str], None]:
+    """A print that only rank 0 performs (and none with ``quiet``), each line after
+    ``prefix``."""
 
     def say(msg: str) -> None:
         if not quiet and comm.Get_rank() == 0:
-            print(msg, flush=True)
+            print(f"{prefix}{msg}", flush=True)
 
     return say
 
