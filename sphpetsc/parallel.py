@@ -19,11 +19,11 @@ Halo
 
 from __future__ import annotations
 
-from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
 
+from .collective import RankError, collective_errors
 from .particles import Particles
 
 __all__ = [
@@ -167,6 +167,8 @@ def partition(comm, particles: Particles, bounds) -> tuple[Particles, np.ndarray
         n_interior=particles.n_interior,
         n_boundary=particles.n_boundary,
         layout=particles.layout,
+        domain=particles.domain,
+        comm=comm,
     )
     return out, data[:, 4].astype(np.uint64)
 
@@ -255,33 +257,9 @@ def exchange_halo(comm, own: Particles, keys: np.ndarray, petsc_index: np.ndarra
         boundary=np.concatenate([own.boundary, halo[:, 3] > 0.5]),
         ids=np.concatenate([own.ids, halo[:, 2].astype(np.int64)]),
         spacing=own.spacing, n_interior=own.n_interior, n_boundary=own.n_boundary,
-        layout=own.layout,
+        layout=own.layout, domain=own.domain, comm=own.comm,
     )
     pidx = np.concatenate([petsc_index, halo[:, 4].astype(np.int64)])
     return LocalParticles(hp, len(own), pidx, own_range, float(radius))
 
 
-class RankError(RuntimeError):
-    """Raised on every rank when a step failed on some other rank."""
-
-
-@contextmanager
-def collective_errors(comm):
-    """Make a block's failure collective: if it raises on any rank, it raises on all.
-
-    The failing rank re-raises its own exception; the others raise :class:`RankError`
-    naming the first failing rank and its message. The block must not itself call
-    collectives that a failing rank could skip. One ``allgather`` per use.
-    """
-    err = None
-    try:
-        yield
-    except Exception as exc:
-        err = exc
-    msgs = comm.allgather(None if err is None else str(err))
-    failed = [(r, m) for r, m in enumerate(msgs) if m is not None]
-    if err is not None:
-        raise err
-    if failed:
-        r, m = failed[0]
-        raise RankError(f"rank {r}: {m}")

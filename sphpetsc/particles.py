@@ -20,7 +20,8 @@ can be generated on its own (see :func:`generate`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -58,6 +59,11 @@ class Particles:
         Global counts.
     layout : str
         How they were made (``grid``, ``jitter``, ``halton`` or ``user``).
+    domain : Domain or None
+        The domain D they fill (set by :func:`generate` and :func:`from_arrays`).
+    comm : mpi4py communicator or None
+        The ranks that share the set (``None``: held whole by one process). Like the mesh
+        of DOLFINx, the particles carry it, so no later call takes it again.
     """
 
     points: np.ndarray
@@ -67,6 +73,8 @@ class Particles:
     n_interior: int
     n_boundary: int
     layout: str = "user"
+    domain: Any = field(default=None, repr=False, compare=False)
+    comm: Any = field(default=None, repr=False, compare=False)
 
     def __len__(self) -> int:
         return len(self.ids)
@@ -179,7 +187,7 @@ def generate(
     boundary = np.zeros(len(points), dtype=bool)
     boundary[len(pts):] = True
     ids = np.concatenate([np.arange(a, b), n_int + np.arange(ba, bb)]).astype(np.int64)
-    return Particles(points, boundary, ids, spacing, n_int, nb, layout)
+    return Particles(points, boundary, ids, spacing, n_int, nb, layout, domain)
 
 
 def _jitter(seed: int, a: int, b: int) -> np.ndarray:
@@ -246,7 +254,7 @@ def from_arrays(
     ids = np.concatenate(
         [id_offset[0] + np.arange(len(interior)), n_tot + id_offset[1] + np.arange(len(boundary))]
     ).astype(np.int64)
-    return Particles(points, mask, ids, float(spacing), n_tot, nb_tot, "user")
+    return Particles(points, mask, ids, float(spacing), n_tot, nb_tot, "user", domain)
 
 
 def validate(domain: Domain, interior: np.ndarray, boundary: np.ndarray, spacing: float) -> None:
