@@ -1,12 +1,24 @@
 """sphpetsc: a meshfree (modified SPH) Poisson solver on MPI + PETSc.
 
-The numerical core (kernel, quadrature, domain, particles, problems, interpolation,
-stencil, schemes) is plain numpy/scipy and needs no MPI. The parallel layer
+The pipeline (:mod:`sphpetsc.api`): particles → :func:`assemble` → :class:`LinearSystem`
+→ ``.solve()`` → :class:`Solution` → :func:`write`, or :func:`solve` in one call. The
+numerical core (kernel, quadrature, domain, particles, problems, interpolation, stencil,
+schemes, baselines) is plain numpy/scipy and needs no MPI. The parallel layer
 (:mod:`sphpetsc.parallel`, :mod:`sphpetsc.solver`, :mod:`sphpetsc.output`) imports mpi4py
 and petsc4py only when used.
 """
 
-from .api import Solution, make_particles, solve, write
+from .api import (
+    METHODS,
+    LinearSystem,
+    Solution,
+    assemble,
+    get_method,
+    make_particles,
+    solve,
+    write,
+)
+from .baselines import Baseline
 from .domain import Domain, Rectangle, UnitSquare
 from .errors import delta, l2_error
 from .particles import LAYOUTS, Particles, from_arrays, generate
@@ -20,10 +32,13 @@ __version__ = "0.1.0"
 
 __all__ = [
     "LAYOUTS",
+    "METHODS",
     "PAPER_SOLUTIONS",
     "PRESETS",
+    "Baseline",
     "CircleRule",
     "Domain",
+    "LinearSystem",
     "LocalRows",
     "Particles",
     "Problem",
@@ -31,11 +46,13 @@ __all__ = [
     "Scheme",
     "Solution",
     "UnitSquare",
+    "assemble",
     "assemble_rows",
     "circle_rule",
     "delta",
     "from_arrays",
     "generate",
+    "get_method",
     "get_problem",
     "get_scheme",
     "l2_error",

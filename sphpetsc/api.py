@@ -1,61 +1,119 @@
-"""The library in a few calls: particles, solve, write, summary.
+"""The pipeline, entered at any step: particles → :func:`assemble` → :class:`LinearSystem`
+→ :meth:`LinearSystem.solve` → :class:`Solution` → :func:`write`.
 
     from mpi4py import MPI
     import sphpetsc
 
-    comm = MPI.COMM_WORLD
-    domain = sphpetsc.UnitSquare()
-    parts = sphpetsc.make_particles(comm, domain, 100_000, layout="halton", seed=0)
-    sol = sphpetsc.solve(comm, domain, sphpetsc.get_problem("u3"), sphpetsc.get_scheme("lsq"),
-                         parts)
-    path = sphpetsc.write(sol, "out/solution.pvtu")
-    print(sol.summary())            # the same numbers on every rank
+    parts = sphpetsc.make_particles(MPI.COMM_WORLD, sphpetsc.UnitSquare(), 100_000)
+    system = sphpetsc.assemble(parts, sphpetsc.get_problem("u3"))   # .A, .b, numbering
+    sol = system.solve(petsc_options={"ksp_monitor": None})           # a Solution
+    sphpetsc.write(sol, "out/solution.pvtu")
+    print(sol.delta, sol.iterations)                                  # the same on every rank
 
-Data flow: generate (each rank its block of ids) → partition along the Morton curve →
-halo → rows of −Δ_h (:func:`sphpetsc.stencil.assemble_rows`) → PETSc MPIAIJ → KSP →
-output. The halo radius is checked after the rows are built (every row reports the reach
-it depended on) and grown if any row needed more, so the answer never depends on the
-number of ranks.
+or in one call, ``sol = sphpetsc.solve(parts, problem, scheme)``. The particles carry their
+communicator and domain (like a DOLFINx mesh), so no later call takes them again.
+
+Data flow inside :func:`assemble`: partition along the Morton curve → halo → rows of −Δ_h
+(the scheme's stencil, or a baseline's rows) → PETSc MPIAIJ. The halo radius is checked
+after the rows are built (every row reports the reach it depended on) and grown if any row
+needed more, so the answer never depends on the number of ranks.
 """
 
 from __future__ import annotations
 
-import resource
 import time
-from dataclasses import dataclass, field
-from typing import Callable
+from dataclasses import dataclass, field, replace
+from typing import Any, Callable
 
 import numpy as np
 
-from . import parallel
-from .domain import Domain
+from . import errors, parallel
+from .baselines import BASELINES, Baseline
+from .collective import collective_errors
 from .interpolation import make_interpolator
+from .memory import peak_rss_mb
 from .particles import Particles, find_duplicates, generate
 from .problems import Problem
 from .quadrature import circle_rule
-from .schemes import Scheme
+from .schemes import PRESETS, Scheme, get_scheme
 from .stencil import LocalRows, assemble_rows
 
-__all__ = ["Solution", "make_particles", "solve", "write"]
+__all__ = [
+    "METHODS",
+    "LinearSystem",
+    "Solution",
+    "assemble",
+    "get_method",
+    "make_particles",
+    "solve",
+    "write",
+]
+
+#: Every discretisation by name: the method's scheme presets, then the baselines.
+METHODS = (*PRESETS, *BASELINES)
+
+Discretisation = Any  # a Scheme, or a Baseline (anything with ``local_rows``)
 
 
-def _rss_mb() -> float:
-    # ru_maxrss is in KiB on Linux
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+def get_method(name: str, **overrides: Any) -> Discretisation:
+    """The scheme preset or baseline called ``name``; ``overrides`` (non-None) replace
+    fields of a scheme preset (quadrature, interpolation, kappa, degree, neighbours, …).
+
+    Examples
+    --------
+    >>> get_method("fd5").name
+    'fd5'
+    >>> get_method("lsq", kappa=3.0).kappa
+    3.0
+    """
+    if name in BASELINES:
+        return Baseline(name)
+    if name in PRESETS:
+        return get_scheme(name, **overrides)
+    raise ValueError(f"method must be one of {list(METHODS)}, got {name!r}")
 
 
-def make_particles(comm, domain: Domain, n: int, layout: str = "halton", seed: int = 0
-                   ) -> Particles:
-    """This rank's block of the particles of :func:`sphpetsc.particles.generate`.
+def make_particles(comm, domain, n: int, layout: str = "halton", seed: int = 0) -> Particles:
+    """This rank's block of the particles of :func:`sphpetsc.particles.generate`, carrying
+    ``comm`` and ``domain`` (collective: a bad argument raises on every rank).
 
     Every rank makes only its own contiguous block of ids; nothing global is built.
     """
-    return generate(domain, n, layout, seed, part=(comm.Get_rank(), comm.Get_size()))
+    with collective_errors(comm):
+        parts = generate(domain, n, layout, seed, part=(comm.Get_rank(), comm.Get_size()))
+    return replace(parts, comm=comm)
+
+
+def _comm_of(particles: Particles):
+    if particles.comm is not None:
+        return particles.comm
+    from mpi4py import MPI
+
+    return MPI.COMM_SELF
+
+
+def _initial_radius(disc: Discretisation, spacing: float) -> float:
+    """A first halo radius: h·ρ_max plus the expected reach of the interpolation rule."""
+    if not isinstance(disc, Scheme):
+        return 3.0 * spacing
+    rule = circle_rule(disc.quadrature)
+    h = disc.kappa * spacing * rule.rho_max
+    if disc.interpolation == "lsq":
+        k = disc.neighbours + 8
+    elif disc.interpolation == "nearest3":
+        k = 8
+    else:
+        k = 12
+    return h + 1.5 * np.sqrt(k / np.pi) * spacing + spacing
+
+
+# ------------------------------------------------------------------------------- Solution
 
 
 @dataclass
 class Solution:
-    """A solved problem, distributed: this rank's own particles and values.
+    """A solved problem, distributed: this rank's own particles and values, and the numbers
+    of the solve (the same on every rank).
 
     Attributes
     ----------
@@ -69,19 +127,39 @@ class Solution:
         f(x_i) and the smoothing length h_i (0 at boundary particles).
     petsc_index : ndarray
         PETSc row of each own interior particle (−1 at boundary particles).
-    rank : int
-    info : dict
-        Summary numbers (identical on all ranks); see :meth:`summary`.
+    delta, l2_error : float or None
+        δ (max-norm relative error) and the discrete L2 error over all interior particles.
+    iterations : int
+    converged_reason : str
+        PETSc's ``KSPConvergedReason`` name.
+    residual_norm : float
+        The KSP's final residual norm (true residual: right preconditioning).
+    times : dict
+        Stage → seconds (maximum over ranks).
+    peak_rss_mb : list of float
+        Peak resident memory of every rank, MiB.
+    meta : dict
+        The other summary numbers (counts, scheme, solver, matrix, halo); see :meth:`to_dict`.
     """
 
-    comm: object
     particles: Particles
     u: np.ndarray
     exact: np.ndarray | None
     f: np.ndarray
     h: np.ndarray
     petsc_index: np.ndarray
-    info: dict = field(default_factory=dict)
+    delta: float | None = None
+    l2_error: float | None = None
+    iterations: int = 0
+    converged_reason: str = ""
+    residual_norm: float = 0.0
+    times: dict = field(default_factory=dict)
+    peak_rss_mb: list = field(default_factory=list)
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def comm(self):
+        return _comm_of(self.particles)
 
     @property
     def rank(self) -> int:
@@ -103,61 +181,233 @@ class Solution:
             data["error"] = self.u - self.exact
         return data
 
+    def to_dict(self) -> dict:
+        """The JSON summary (the keys of earlier versions, in their order)."""
+        m = self.meta
+        head = {k: m[k] for k in ("interior_particles", "boundary_particles", "ranks",
+                                  "layout", "spacing", "solution", "scheme",
+                                  "scheme_parameters") if k in m}
+        return {
+            **head,
+            "delta": self.delta,
+            "l2_error": self.l2_error,
+            "ksp_type": m.get("ksp_type"),
+            "pc_type": m.get("pc_type"),
+            "iterations": self.iterations,
+            "residual_norm": self.residual_norm,
+            "relative_residual": m.get("relative_residual"),
+            "converged_reason": self.converged_reason,
+            **{k: m[k] for k in ("nonzeros", "mallocs", "halo_radius_spacings",
+                                 "halo_particles") if k in m},
+            "times": dict(self.times),
+            "wall_time": m.get("wall_time"),
+            "peak_rss_mb": list(self.peak_rss_mb),
+        }
+
+    @property
+    def info(self) -> dict:
+        """The summary as a dict (:meth:`to_dict`)."""
+        return self.to_dict()
+
     def summary(self) -> dict:
-        return dict(self.info)
+        return self.to_dict()
 
 
-def _initial_radius(scheme: Scheme, spacing: float) -> float:
-    """A first halo radius: h·ρ_max plus the expected reach of the interpolation rule."""
-    rule = circle_rule(scheme.quadrature)
-    h = scheme.kappa * spacing * rule.rho_max
-    if scheme.interpolation == "lsq":
-        k = scheme.neighbours + 8
-    elif scheme.interpolation == "nearest3":
-        k = 8
-    else:
-        k = 12
-    return h + 1.5 * np.sqrt(k / np.pi) * spacing + spacing
+# --------------------------------------------------------------------------- LinearSystem
 
 
-def solve(
-    comm,
-    domain: Domain,
-    problem: Problem,
-    scheme: Scheme,
-    particles: Particles,
-    stages=None,
-    log: Callable[[str], None] | None = None,
-    rows_builder: Callable | None = None,
-    label: str | None = None,
-) -> Solution:
-    """Partition, assemble and solve; collective over ``comm``.
+@dataclass
+class LinearSystem:
+    """The assembled system A u = b of one problem on distributed particles.
+
+    Made by :func:`assemble`; the DOLFINx ``LinearProblem`` of this package. Solve it with
+    :meth:`solve` (several times, with other options or right-hand sides, if you like),
+    and free its PETSc objects with :meth:`destroy` (or use it in a ``with`` block).
+
+    Attributes
+    ----------
+    A : petsc4py.PETSc.Mat
+        −Δ_h (rows scaled to a unit diagonal), distributed by rows along the Morton curve.
+    b : petsc4py.PETSc.Vec
+        The right-hand side (f and the boundary values moved in).
+    P : petsc4py.PETSc.Mat or None
+        A separate preconditioning matrix (None: A itself).
+    solver : KrylovSolver or None
+        The KSP of the last :meth:`solve` (kept, so a later solve reuses its set-up).
+    particles : Particles
+        This rank's own particles (interior and boundary), in curve order.
+    petsc_index : ndarray
+        PETSc row of each own particle (−1 at boundary particles).
+    own_range : (int, int)
+        This rank's rows [start, end) of A.
+    h : ndarray
+        Smoothing length of each own interior particle, in row order.
+    problem, discretisation
+        What was assembled, and how.
+    times : dict
+        Stage → seconds of the assembly (maximum over ranks).
+    meta : dict
+        Counts, matrix and halo numbers for the summary.
+    """
+
+    A: Any
+    b: Any
+    particles: Particles
+    petsc_index: np.ndarray
+    own_range: tuple[int, int]
+    h: np.ndarray
+    problem: Problem
+    discretisation: Discretisation
+    stages: Any
+    meta: dict
+    P: Any = None
+    solver: Any = None
+    t_start: float = 0.0
+
+    @property
+    def comm(self):
+        return _comm_of(self.particles)
+
+    @property
+    def times(self) -> dict:
+        return self.stages.reduced()
+
+    @property
+    def interior(self) -> np.ndarray:
+        """Mask of the own particles that are unknowns (rows of A)."""
+        return ~self.particles.boundary
+
+    def solve(self, petsc_options: dict | None = None, ksp=None, rhs=None) -> Solution:
+        """Solve A u = b with GMRES + BoomerAMG (or what ``petsc_options`` say).
+
+        Parameters
+        ----------
+        petsc_options : dict, optional
+            PETSc options without the dash (``{"ksp_rtol": 1e-8, "ksp_monitor": None}``),
+            applied under the prefix ``sphpetsc_`` and removed afterwards. Passing options
+            makes a new KSP; without them a KSP of an earlier solve is reused (its AMG
+            set-up too).
+        ksp : petsc4py.PETSc.KSP, optional
+            Your own configured KSP instead of ours.
+        rhs : ndarray, optional
+            Another right-hand side for the same A, in this rank's row order (the default is
+            :attr:`b`). The returned solution's errors are then against the problem's exact
+            solution only if it still applies.
+
+        Returns
+        -------
+        Solution
+
+        Raises
+        ------
+        SolverError
+            On every rank, if the KSP diverged (the message names the reason and options
+            to try).
+        """
+        from .solver import KrylovSolver
+
+        comm = self.comm
+        if ksp is not None or petsc_options is not None or self.solver is None:
+            if self.solver is not None:
+                self.solver.destroy()
+            defaults = dict(getattr(self.discretisation, "solver_options", ()) or ())
+            self.solver = KrylovSolver(self.A, self.P, petsc_options, defaults, ksp=ksp)
+        b = self.b
+        if rhs is not None:
+            b = self.b.duplicate()
+            b.setArray(np.asarray(rhs, dtype=float))
+        x = self.A.createVecRight()
+        x.set(0.0)
+        try:
+            sinfo = self.solver.solve(b, x, self.stages)
+            u_int = x.getArray().copy()
+        finally:
+            x.destroy()
+            if b is not self.b:
+                b.destroy()
+
+        problem, ownp = self.problem, self.particles
+        inner = ~ownp.boundary
+        u = np.empty(len(ownp))
+        u[inner] = u_int
+        u[ownp.boundary] = problem.boundary_values(ownp.points[ownp.boundary])
+        exact = problem.exact_values(ownp.points)
+        f = np.zeros(len(ownp))
+        f[inner] = problem.rhs(ownp.points[inner])
+        h = np.zeros(len(ownp))
+        h[inner] = self.h
+        delta = l2 = None
+        if exact is not None:
+            delta = errors.delta(u[inner], exact[inner], comm=comm)
+            l2 = errors.l2_error(u[inner], exact[inner], self.particles.domain.area, comm=comm)
+        from mpi4py import MPI
+
+        meta = {
+            **self.meta,
+            "ksp_type": sinfo.ksp_type,
+            "pc_type": sinfo.pc_type,
+            "relative_residual": (sinfo.residual_norm / sinfo.rhs_norm
+                                  if sinfo.rhs_norm else 0.0),
+            "wall_time": comm.allreduce(time.perf_counter() - self.t_start, op=MPI.MAX),
+        }
+        return Solution(
+            ownp, u, exact, f, h, self.petsc_index, delta=delta, l2_error=l2,
+            iterations=sinfo.iterations, converged_reason=sinfo.converged_reason,
+            residual_norm=sinfo.residual_norm, times=self.times,
+            peak_rss_mb=comm.allgather(round(peak_rss_mb(), 1)), meta=meta,
+        )
+
+    def destroy(self) -> None:
+        """Free the PETSc objects (collective)."""
+        if self.solver is not None:
+            self.solver.destroy()
+            self.solver = None
+        for name in ("A", "b", "P"):
+            obj = getattr(self, name)
+            if obj is not None:
+                obj.destroy()
+                setattr(self, name, None)
+
+    def __enter__(self) -> LinearSystem:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.destroy()
+
+
+def assemble(particles: Particles, problem: Problem, scheme: Discretisation | None = None, *,
+             stages=None, log: Callable[[str], None] | None = None) -> LinearSystem:
+    """Partition the particles, build this rank's rows of −Δ_h and the PETSc system;
+    collective over the particles' communicator.
 
     Parameters
     ----------
-    comm : mpi4py communicator
-    domain, problem, scheme
-        What to solve and how.
     particles : Particles
-        This rank's share of the particles, distributed in any way (e.g. from
-        :func:`make_particles`, or a user's arrays via :func:`sphpetsc.from_arrays`).
+        This rank's share, distributed in any way (from :func:`make_particles`, or a user's
+        arrays via :func:`sphpetsc.from_arrays`); it carries the communicator and domain.
+    problem : Problem
+        f, g (and the exact solution, if known).
+    scheme : Scheme or Baseline, optional
+        How to discretise: a scheme (:func:`sphpetsc.get_scheme`; default the default
+        preset) or a baseline (``get_method("fd5")``, ``get_method("p1fem")``).
     stages : sphpetsc.solver.Stages, optional
-        Where to record stage times (a new one if omitted).
+        Where to record stage times (PETSc log stages; a new one if omitted).
     log : callable, optional
         Progress messages (the CLI passes a rank-0 printer).
-    rows_builder : callable, optional
-        ``f(points, boundary, ids, rows, problem, spacing) -> LocalRows`` replacing the
-        method's rows (used for the FD5 / P1-FEM baselines); its ``reach`` sizes the halo.
-    label : str, optional
-        Scheme name in the summary (default the scheme's).
 
     Returns
     -------
-    Solution
+    LinearSystem
     """
-    from .solver import Stages, build_matrix, solve_system
+    from .solver import Stages, build_matrix
 
     t_start = time.perf_counter()
+    comm = _comm_of(particles)
+    if particles.domain is None:
+        raise ValueError("particles have no domain: make them with make_particles or "
+                         "from_arrays (or pass domain= to Particles)")
+    disc = get_scheme() if scheme is None else scheme
+    domain = particles.domain
     say = log or (lambda msg: None)
     stages = stages or Stages(comm)
     size = comm.Get_size()
@@ -171,7 +421,7 @@ def solve(
         own, keys = parallel.partition(comm, particles, bounds)
         pidx, own_range = parallel.number_unknowns(comm, own)
 
-    radius = _initial_radius(scheme, particles.spacing)
+    radius = _initial_radius(disc, particles.spacing)
     rows_local: LocalRows | None = None
     for attempt in range(6):
         with stages("halo"):
@@ -182,8 +432,8 @@ def solve(
         rows = local.own_rows
         say(f"stencil: {len(rows)} rows on rank 0, halo radius {radius / particles.spacing:.2f}"
             f" dx (attempt {attempt + 1})")
-        with parallel.collective_errors(comm):
-            rows_local = _build_rows(stages, lp, rows, domain, problem, scheme, rows_builder)
+        with collective_errors(comm):
+            rows_local = _local_rows(disc, stages, lp, rows, domain, problem)
         need = float(rows_local.reach.max()) if len(rows) else 0.0
         grow = comm.allreduce(need > radius, op=_lor())
         if not grow or size == 1:
@@ -192,7 +442,7 @@ def solve(
     else:  # pragma: no cover - the reach is bounded by a few spacings
         raise RuntimeError("halo radius did not settle after 6 attempts")
     search_t = getattr(rows_local, "search_seconds", 0.0)
-    _check_zero_rows(comm, rows_local, scheme if rows_builder is None else None)
+    _check_zero_rows(comm, rows_local, disc)
     with stages("assembly"):
         from petsc4py import PETSc
 
@@ -204,82 +454,68 @@ def solve(
                            rows_local.data)
         del cols
         rows_local.data = None
-    try:
-        minfo = mat.getInfo()  # collective: every rank calls it
-        u_int, sinfo = solve_system(mat, rows_local.rhs, own_range, n_global_int, stages)
-    finally:
-        mat.destroy()
-
-    # values on own particles: solution inside, g on the boundary
-    ownp = local.own
-    u = np.empty(len(ownp))
-    u[~ownp.boundary] = u_int
-    u[ownp.boundary] = problem.boundary_values(ownp.points[ownp.boundary])
-    exact = problem.exact_values(ownp.points)
-    f = np.zeros(len(ownp))
-    f[~ownp.boundary] = problem.rhs(ownp.points[~ownp.boundary])
-    h = np.zeros(len(ownp))
-    h[~ownp.boundary] = rows_local.h
-
-    from mpi4py import MPI
-
-    info = {
+        b = mat.createVecLeft()
+        b.setArray(rows_local.rhs)
+    minfo = mat.getInfo()  # collective: every rank calls it
+    if search_t:  # the interpolator's search, timed inside the stencil stage
+        st = comm.allreduce(search_t, op=_max())
+        stages.times["neighbour search"] = stages.times.get("neighbour search", 0.0) + st
+        stages.times["stencil"] = max(0.0, stages.times.get("stencil", 0.0) - st)
+    meta = {
         "interior_particles": int(particles.n_interior),
         "boundary_particles": int(particles.n_boundary),
         "ranks": size,
         "layout": particles.layout,
         "spacing": particles.spacing,
         "solution": problem.name,
-        "scheme": label or scheme.name,
-        "scheme_parameters": scheme.as_dict() if rows_builder is None else {},
-        "delta": None,
-        "l2_error": None,
-        "ksp_type": sinfo.ksp_type,
-        "pc_type": sinfo.pc_type,
-        "iterations": sinfo.iterations,
-        "residual_norm": sinfo.residual_norm,
-        "relative_residual": sinfo.residual_norm / sinfo.rhs_norm if sinfo.rhs_norm else 0.0,
-        "converged_reason": sinfo.converged_reason,
+        "scheme": disc.name,
+        "scheme_parameters": disc.as_dict() if isinstance(disc, Scheme) else {},
         "nonzeros": int(minfo["nz_used"]),
         "mallocs": int(minfo["mallocs"]),
         "halo_radius_spacings": radius / particles.spacing,
         "halo_particles": comm.allreduce(len(lp) - local.n_own),
     }
-    if exact is not None:
-        inner = ~ownp.boundary
-        e = np.abs(u[inner] - exact[inner])
-        emax = comm.allreduce(float(e.max()) if e.size else 0.0, op=MPI.MAX)
-        umax = comm.allreduce(float(np.abs(exact[inner]).max()) if e.size else 0.0, op=MPI.MAX)
-        sq = comm.allreduce(float(np.sum(e**2)))
-        info["delta"] = emax / umax if umax > 0 else emax
-        info["l2_error"] = float(np.sqrt(domain.area * sq / n_global_int))
-    times = stages.reduced()
-    if search_t:
-        st = comm.allreduce(search_t, op=MPI.MAX)
-        times["neighbour search"] = times.get("neighbour search", 0.0) + st
-        times["stencil"] = max(0.0, times["stencil"] - st)
-    info["times"] = times
-    info["wall_time"] = comm.allreduce(time.perf_counter() - t_start, op=MPI.MAX)
-    info["peak_rss_mb"] = comm.allgather(round(_rss_mb(), 1))
-    return Solution(comm, ownp, u, exact, f, h, pidx, info)
+    return LinearSystem(mat, b, local.own, pidx, own_range, rows_local.h, problem, disc,
+                        stages, meta, t_start=t_start)
 
 
-def _build_rows(stages, lp: Particles, rows, domain, problem, scheme, rows_builder
+def solve(particles: Particles, problem: Problem, scheme: Discretisation | None = None, *,
+          petsc_options: dict | None = None, stages=None,
+          log: Callable[[str], None] | None = None) -> Solution:
+    """Assemble and solve in one call (collective); the system is freed afterwards.
+
+    Parameters
+    ----------
+    particles, problem, scheme, stages, log
+        As for :func:`assemble`.
+    petsc_options : dict, optional
+        As for :meth:`LinearSystem.solve`.
+
+    Returns
+    -------
+    Solution
+    """
+    with assemble(particles, problem, scheme, stages=stages, log=log) as system:
+        return system.solve(petsc_options=petsc_options)
+
+
+def _local_rows(disc: Discretisation, stages, lp: Particles, rows, domain, problem
                 ) -> LocalRows:
-    if rows_builder is not None:
+    """This rank's rows: a baseline's, or the scheme's stencil (search timed apart)."""
+    if not isinstance(disc, Scheme):
         with stages("stencil"):
-            return rows_builder(lp.points, lp.boundary, lp.ids, rows, problem, lp.spacing)
+            return disc.local_rows(lp.points, lp.boundary, lp.ids, rows, problem, lp.spacing)
     with stages("neighbour search"):
-        itp = make_interpolator(scheme.interpolation, lp.points, lp.ids, lp.spacing,
-                                scheme.degree, scheme.neighbours, bounds=domain.bounds)
+        itp = make_interpolator(disc.interpolation, lp.points, lp.ids, lp.spacing,
+                                disc.degree, disc.neighbours, bounds=domain.bounds)
     with stages("stencil"):
-        out = assemble_rows(lp.points, lp.boundary, lp.ids, rows, domain, problem, scheme,
+        out = assemble_rows(lp.points, lp.boundary, lp.ids, rows, domain, problem, disc,
                             lp.spacing, interpolator=itp)
     out.search_seconds = itp.search_seconds
     return out
 
 
-def _check_zero_rows(comm, rows: LocalRows, scheme: Scheme | None) -> None:
+def _check_zero_rows(comm, rows: LocalRows, disc: Discretisation) -> None:
     """Refuse an exactly singular matrix: rows whose entries all (nearly) cancel.
 
     The paper's rule does this near ∂D on scattered nodes: with h_i shrunk, every
@@ -295,7 +531,7 @@ def _check_zero_rows(comm, rows: LocalRows, scheme: Scheme | None) -> None:
     nzero = comm.allreduce(int(np.count_nonzero(absrow <= 1e-10 * ref)))
     if nzero:
         hint = ""
-        if scheme is not None and scheme.interpolation == "nearest3":
+        if isinstance(disc, Scheme) and disc.interpolation == "nearest3":
             hint = ("; the three-nearest rule (scheme 'paper') does this near ∂D on "
                     "scattered particles: use scheme 'robust' or 'lsq', or layout 'grid'")
         raise SolverError(f"singular matrix: {nzero} row(s) of −Δ_h vanish{hint}",
@@ -306,6 +542,12 @@ def _lor():
     from mpi4py import MPI
 
     return MPI.LOR
+
+
+def _max():
+    from mpi4py import MPI
+
+    return MPI.MAX
 
 
 def _check_distributed(comm, particles: Particles) -> None:
@@ -335,11 +577,8 @@ def _check_duplicates(comm, lp: Particles, n_own: int) -> None:
 
 def write(solution: Solution, path) -> str:
     """Write the solution as ``.vtu`` (one rank) or ``.vtu`` pieces + ``.pvtu`` (several);
-    collective. Returns the path of the main file."""
+    collective, all-or-nothing. Returns the path of the main file."""
     from .output import write_solution
 
-    out = write_solution(path, solution.particles.points, solution.point_data(),
-                         comm=solution.comm)
-    solution.info["output"] = str(out)
-    return str(out)
-
+    return str(write_solution(path, solution.particles.points, solution.point_data(),
+                              comm=solution.comm))

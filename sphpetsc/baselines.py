@@ -25,6 +25,8 @@ A u = b with A = −Δ_h (positive diagonal), b_i = −f(x_i) + boundary terms.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import Delaunay, cKDTree
@@ -33,7 +35,7 @@ from .interpolation import _tiebreak_offsets
 from .problems import Problem
 from .stencil import LocalRows
 
-__all__ = ["BASELINES", "FEM_RHS", "baseline_rows", "fd5_rows", "p1fem_rows"]
+__all__ = ["BASELINES", "FEM_RHS", "Baseline", "fd5_rows", "p1fem_rows"]
 
 BASELINES = ("fd5", "p1fem")
 FEM_RHS = ("consistent", "lumped")
@@ -304,20 +306,38 @@ def p1fem_rows(
     return _local_rows(rows, mat, out_rhs, h, reach * (1.0 + _REACH_MARGIN))
 
 
-def baseline_rows(
-    name: str,
-    points: np.ndarray,
-    boundary: np.ndarray,
-    ids: np.ndarray,
-    rows: np.ndarray,
-    problem: Problem,
-    spacing: float,
-    **options,
-) -> LocalRows:
-    """Rows of the baseline ``name`` (one of :data:`BASELINES`); ``options`` go to it
-    (e.g. ``rhs='lumped'`` for ``p1fem``)."""
-    if name == "fd5":
-        return fd5_rows(points, boundary, ids, rows, problem, spacing, **options)
-    if name == "p1fem":
-        return p1fem_rows(points, boundary, ids, rows, problem, spacing, **options)
-    raise ValueError(f"baseline must be one of {list(BASELINES)}, got {name!r}")
+@dataclass(frozen=True)
+class Baseline:
+    """A baseline discretisation that :func:`sphpetsc.assemble` accepts like a scheme.
+
+    Attributes
+    ----------
+    name : {'fd5', 'p1fem'}
+    rhs : {'consistent', 'lumped'}
+        The P1-FEM load vector (ignored by ``fd5``).
+
+    Examples
+    --------
+    >>> Baseline("p1fem").as_dict()
+    {'name': 'p1fem', 'rhs': 'consistent'}
+    """
+
+    name: str = "fd5"
+    rhs: str = "consistent"
+
+    def __post_init__(self):
+        if self.name not in BASELINES:
+            raise ValueError(f"baseline must be one of {list(BASELINES)}, got {self.name!r}")
+        if self.rhs not in FEM_RHS:
+            raise ValueError(f"rhs must be one of {list(FEM_RHS)}, got {self.rhs!r}")
+
+    def as_dict(self) -> dict:
+        return {"name": self.name, "rhs": self.rhs} if self.name == "p1fem" else {"name": "fd5"}
+
+    def local_rows(self, points: np.ndarray, boundary: np.ndarray, ids: np.ndarray,
+                   rows: np.ndarray, problem: Problem, spacing: float) -> LocalRows:
+        """Rows of −Δ_h for the interior particles ``rows`` (arguments as for
+        :func:`sphpetsc.stencil.assemble_rows`)."""
+        if self.name == "fd5":
+            return fd5_rows(points, boundary, ids, rows, problem, spacing)
+        return p1fem_rows(points, boundary, ids, rows, problem, spacing, rhs=self.rhs)

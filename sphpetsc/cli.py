@@ -1,128 +1,40 @@
 """Command line: ``mpiexec -n 2 python -m sphpetsc [COMMAND] [--options] [-petsc_options]``.
 
-Our own flags are ``--long-options``; every single-dash option (``-ksp_monitor``,
-``-pc_type lu``, ``-log_view`` …) goes unchanged to PETSc's options database.
+Our own flags are ``--long-options``; single-dash options go to PETSc. Solver options
+(``-ksp_*``, ``-pc_*``, as petsc4py users write them, or with our prefix
+``-sphpetsc_ksp_*``) configure our KSP and PC for this solve only; the others
+(``-log_view``, ``-options_left`` …) go to PETSc's global options database.
 
 Commands: ``solve`` (the default), ``table1``, ``convergence``, ``bench``.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 
-__all__ = ["main", "split_petsc_args"]
+from .cliutil import (
+    Parser,
+    UsageError,
+    add_problem_args,
+    make_method,
+    rank0_printer,
+    solver_options,
+    split_petsc_args,
+)
+
+__all__ = ["main"]
 
 COMMANDS = ("solve", "table1", "convergence", "bench")
 
 
-class UsageError(Exception):
-    """Bad command-line input (exit code 2)."""
-
-
-class _Parser(argparse.ArgumentParser):
-    """argparse that raises instead of printing usage, so errors are one line on rank 0."""
-
-    def error(self, message):
-        raise UsageError(f"{message} (see {self.prog} --help)")
-
-
-def split_petsc_args(argv: list[str]) -> tuple[list[str], list[str]]:
-    """Split argv into (ours, PETSc's): ``-word [value]`` goes to PETSc, ``--word`` is ours.
-
-    A value is the next token if it does not start with ``-`` (negative numbers count as
-    values).
-    """
-    ours, petsc = [], []
-    i = 0
-    while i < len(argv):
-        tok = argv[i]
-        if tok.startswith("-") and not tok.startswith("--") and len(tok) > 2 and tok[1].isalpha():
-            petsc.append(tok)
-            nxt = argv[i + 1] if i + 1 < len(argv) else None
-            if nxt is not None and (not nxt.startswith("-") or _is_number(nxt)):
-                petsc.append(nxt)
-                i += 1
-        else:
-            ours.append(tok)
-        i += 1
-    return ours, petsc
-
-
-def _is_number(s: str) -> bool:
-    try:
-        float(s)
-    except ValueError:
-        return False
-    return True
-
-
-def _int_at_least(lo: int, what: str):
-    def parse(s: str) -> int:
-        try:
-            v = int(s)
-        except ValueError:
-            v = lo - 1
-        if v < lo:
-            raise argparse.ArgumentTypeError(f"must be a {what} integer, got {s!r}")
-        return v
-
-    return parse
-
-
-_positive_int = _int_at_least(1, "positive")
-_nonneg_int = _int_at_least(0, "non-negative")
-
-
-def _positive_float(s: str) -> float:
-    try:
-        v = float(s)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {s!r}") from None
-    if not (v > 0 and v < float("inf")):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {s!r}")
-    return v
-
-
-def add_problem_args(p: argparse.ArgumentParser, particles_default: int | None = 40_000):
-    """The flags shared by every command that solves."""
-    from .interpolation import INTERPOLATIONS
-    from .particles import LAYOUTS
-    from .problems import PAPER_SOLUTIONS
-    from .quadrature import RULES
-    from .schemes import PRESETS
-
-    g = p.add_argument_group("problem and discretisation")
-    g.add_argument("--solution", choices=sorted(PAPER_SOLUTIONS), default="u3",
-                   help="exact solution of the paper whose Δu is the right-hand side (u3)")
-    if particles_default is not None:
-        g.add_argument("--particles", type=_positive_int, default=particles_default,
-                       metavar="N", help=f"interior particles, i.e. unknowns ({particles_default})")
-    g.add_argument("--layout", choices=LAYOUTS, default="halton",
-                   help="particle placement (halton)")
-    g.add_argument("--seed", type=_nonneg_int, default=0, help="seed of jitter/halton (0)")
-    g.add_argument("--scheme", choices=list(PRESETS), default="lsq",
-                   help="preset: paper = 21-pt + nearest3, robust = 21-pt + delaunay, "
-                        "lsq = 7-pt + cubic least squares (lsq)")
-    g.add_argument("--quadrature", type=int, choices=RULES, default=None,
-                   help="circle rule points (overrides the preset)")
-    g.add_argument("--interpolation", choices=INTERPOLATIONS, default=None,
-                   help="values at quadrature points (overrides the preset)")
-    g.add_argument("--kappa", type=_positive_float, default=None,
-                   help="h = kappa × mean particle spacing (2)")
-    g.add_argument("--degree", type=int, choices=(1, 2, 3, 4), default=None,
-                   help="lsq polynomial degree (3)")
-    g.add_argument("--neighbours", type=_positive_int, default=None,
-                   help="lsq neighbours per fit (20)")
-
-
-def _build_parser() -> argparse.ArgumentParser:
-    p = _Parser(
+def _build_parser() -> Parser:
+    p = Parser(
         prog="sphpetsc",
         description="Meshfree (modified SPH) Poisson solver on MPI + PETSc/hypre. "
                     "Commands: solve (default), table1, convergence, bench. "
-                    "Single-dash options (-ksp_monitor, -pc_type lu, -log_view, ...) go to PETSc.",
+                    "Single-dash options go to PETSc: solver ones (-ksp_*, -pc_*, also written "
+                    "-sphpetsc_ksp_*) to our KSP, the others (-log_view, ...) to PETSc itself.",
         epilog="Example: mpiexec -n 2 python -m sphpetsc --particles 100000 -ksp_monitor",
     )
     add_problem_args(p)
@@ -137,23 +49,16 @@ def _build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def make_scheme(args):
-    from .schemes import get_scheme
-
-    return get_scheme(args.scheme, quadrature=args.quadrature, interpolation=args.interpolation,
-                      kappa=args.kappa, degree=args.degree, neighbours=args.neighbours)
-
-
-def run_solve(comm, args, stages) -> dict:
+def run_solve(comm, args, stages, petsc_options: dict | None = None) -> dict:
     """The default command: one solve, its files and its summary."""
-    from . import api, parallel
+    from . import api
     from .domain import UnitSquare
+    from .memory import peak_rss_mb
     from .output import resolve_output, write_json
     from .problems import get_problem
-    from .studies.common import rank0_printer
 
     say = rank0_printer(comm, args.quiet, prefix="sphpetsc: ")
-    scheme = make_scheme(args)
+    scheme = make_method(args)
     problem = get_problem(args.solution)
     domain = UnitSquare()
     out_path = None
@@ -162,19 +67,17 @@ def run_solve(comm, args, stages) -> dict:
     say(f"{args.solution} on the unit square, {args.particles} {args.layout} particles, "
         f"scheme {scheme.name} ({scheme.quadrature}-point, {scheme.interpolation}, "
         f"kappa {scheme.kappa:g}), {comm.Get_size()} rank(s)")
-    with stages("particles"), parallel.collective_errors(comm):
+    with stages("particles"):
         parts = api.make_particles(comm, domain, args.particles, args.layout, args.seed)
-    sol = api.solve(comm, domain, problem, scheme, parts, stages=stages, log=say)
-    info = sol.info
-    say(f"solved: {info['iterations']} iterations, {info['converged_reason']}, "
-        f"delta {info['delta']:.3e}")
+    sol = api.solve(parts, problem, scheme, petsc_options=petsc_options, stages=stages, log=say)
+    say(f"solved: {sol.iterations} iterations, {sol.converged_reason}, delta {sol.delta:.3e}")
+    info = sol.to_dict()
+    info["output"] = None
     if out_path is not None:
         with stages("output"):
-            api.write(sol, out_path)
+            info["output"] = api.write(sol, out_path)
         info["times"]["output"] = stages.reduced()["output"]
-    else:
-        info["output"] = None
-    info["peak_rss_mb"] = comm.allgather(round(api._rss_mb(), 1))
+    info["peak_rss_mb"] = comm.allgather(round(peak_rss_mb(), 1))
     if args.summary and comm.Get_rank() == 0:
         write_json(args.summary, info)
     if comm.Get_rank() == 0:
@@ -193,7 +96,9 @@ def main(argv: list[str] | None = None) -> int:
         command = ours.pop(0)
     from .solver import init_petsc
 
-    init_petsc([sys.argv[0], *petsc_args])
+    # solver options (-ksp_*, -pc_*) go to our KSP under its prefix; the rest to PETSc
+    ksp_options, global_args = solver_options(petsc_args)
+    init_petsc([sys.argv[0], *global_args])
     from mpi4py import MPI
 
     comm = MPI.COMM_WORLD
@@ -203,11 +108,11 @@ def main(argv: list[str] | None = None) -> int:
             args = _build_parser().parse_args(ours)
             from .solver import Stages
 
-            run_solve(comm, args, Stages(comm))
+            run_solve(comm, args, Stages(comm), ksp_options or None)
         else:
             from . import studies
 
-            studies.main(command, comm, ours)
+            studies.main(command, comm, ours, ksp_options or None)
     except SystemExit as exc:  # --help
         return int(exc.code or 0)
     except UsageError as exc:

@@ -1,20 +1,22 @@
 """A serial reference solve with scipy: the whole method without MPI or PETSc.
 
-Used by the tests of the numerical core and as the yardstick of the parallel solve.
+The same arguments in the same order as :func:`sphpetsc.solve` —
+``solve_serial(particles, problem, scheme=None)`` — with the particles held whole. Used by
+the tests of the numerical core and as the yardstick of the parallel solve.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 import scipy.sparse.linalg as spla
 
-from .domain import Domain
 from .errors import delta, l2_error
 from .particles import Particles
 from .problems import Problem
-from .schemes import Scheme
+from .schemes import Scheme, get_scheme
 from .stencil import LocalRows, assemble_rows
 
 __all__ = ["SerialSolution", "assemble_serial", "solve_serial"]
@@ -33,32 +35,68 @@ class SerialSolution:
     rows: LocalRows
 
 
-def assemble_serial(particles: Particles, domain: Domain, problem: Problem, scheme: Scheme,
+def _old_order(particles: Particles, problem: Any, scheme: Any, rest: tuple):
+    # transitional: (particles, domain, problem, scheme) of version 0.1
+    if hasattr(problem, "distance") and not hasattr(problem, "rhs"):
+        particles = replace(particles, domain=problem)
+        problem, scheme = scheme, (rest[0] if rest else None)
+        rest = rest[1:]
+    return particles, problem, scheme, rest
+
+
+def _rows(particles: Particles, problem: Problem, scheme: Any, workers: int) -> LocalRows:
+    if particles.domain is None:
+        raise ValueError("particles have no domain: make them with generate or from_arrays")
+    rows = np.flatnonzero(~particles.boundary)
+    scheme = get_scheme() if scheme is None else scheme
+    if not isinstance(scheme, Scheme):  # a baseline (fd5, p1fem)
+        return scheme.local_rows(particles.points, particles.boundary, particles.ids, rows,
+                                 problem, particles.spacing)
+    return assemble_rows(particles.points, particles.boundary, particles.ids, rows,
+                         particles.domain, problem, scheme, particles.spacing, workers=workers)
+
+
+def assemble_serial(particles: Particles, problem: Problem, scheme: Any = None, *rest,
                     workers: int = -1):
     """Assemble A = −Δ_h and b over all interior particles.
 
     Returns the scipy CSR matrix (N × N, interior numbering), b and the :class:`LocalRows`.
     """
-    rows = np.flatnonzero(~particles.boundary)
-    lr = assemble_rows(particles.points, particles.boundary, particles.ids, rows, domain,
-                       problem, scheme, particles.spacing, workers=workers)
+    particles, problem, scheme, rest = _old_order(particles, problem, scheme, rest)
+    workers = rest[0] if rest else workers
+    lr = _rows(particles, problem, scheme, workers)
     # column j of the local CSR is a particle index; renumber to interior positions
-    pos = np.full(len(particles), -1, dtype=np.int64)
-    pos[rows] = np.arange(len(rows))
-    mat = lr.to_scipy(len(particles))[:, rows]
-    assert np.all(pos[lr.indices] >= 0)
+    mat = lr.to_scipy(len(particles))[:, lr.rows]
     return mat.tocsr(), lr.rhs, lr
 
 
-def solve_serial(particles: Particles, domain: Domain, problem: Problem, scheme: Scheme,
+def solve_serial(particles: Particles, problem: Problem, scheme: Any = None, *rest,
                  workers: int = -1) -> SerialSolution:
-    """Assemble and solve with a sparse direct solver (SuperLU)."""
-    mat, b, lr = assemble_serial(particles, domain, problem, scheme, workers)
+    """Assemble and solve with a sparse direct solver (SuperLU).
+
+    Parameters
+    ----------
+    particles : Particles
+        The whole set (it carries its domain).
+    problem : Problem
+    scheme : Scheme or Baseline, optional
+        Default: the default preset.
+    workers : int
+        Threads of the KD-tree queries (−1: all cores).
+
+    Raises
+    ------
+    FloatingPointError
+        If the solve produced non-finite values (a singular matrix).
+    """
+    particles, problem, scheme, rest = _old_order(particles, problem, scheme, rest)
+    workers = rest[0] if rest else workers
+    mat, b, lr = assemble_serial(particles, problem, scheme, workers=workers)
     u = spla.spsolve(mat.tocsc(), b)
     if not np.all(np.isfinite(u)):
         raise FloatingPointError("serial solve produced non-finite values (singular matrix?)")
     pts = particles.points[lr.rows]
     exact = problem.exact_values(pts)
     d = delta(u, exact) if exact is not None else None
-    l2 = l2_error(u, exact, domain.area) if exact is not None else None
+    l2 = l2_error(u, exact, particles.domain.area) if exact is not None else None
     return SerialSolution(u, pts, particles.ids[lr.rows], exact, d, l2, lr)

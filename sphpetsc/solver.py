@@ -5,22 +5,30 @@ The only module that imports petsc4py (besides the CLI, which initialises it).
 
 from __future__ import annotations
 
+import contextlib
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from typing import Iterator, Mapping
 
 import numpy as np
 
 __all__ = [
     "DEFAULT_OPTIONS",
+    "OPTIONS_PREFIX",
+    "KrylovSolver",
     "SolverError",
     "Stages",
     "build_matrix",
     "init_petsc",
-    "solve_system",
+    "pushed_options",
 ]
 
-#: Solver defaults, each overridable from the command line (``-ksp_type cg`` …).
+#: The options prefix of our KSP and PC (DOLFINx-style: ``-sphpetsc_ksp_type cg``).
+OPTIONS_PREFIX = "sphpetsc_"
+
+#: Solver defaults, each overridable (``petsc_options={"ksp_type": "cg"}`` in the library,
+#: ``-ksp_type cg`` or ``-sphpetsc_ksp_type cg`` on the command line).
 #: Right preconditioning: the relative tolerance then applies to the true residual.
 DEFAULT_OPTIONS = {
     "ksp_type": "gmres",
@@ -148,53 +156,132 @@ class SolveInfo:
     reason_code: int
 
 
-def solve_system(mat, rhs: np.ndarray, own_range, n_global: int, stages: Stages,
-                 options_prefix: str | None = None):
-    """Solve A u = b with KSP (defaults :data:`DEFAULT_OPTIONS`, overridable from the
-    options database). Returns this rank's part of u and a :class:`SolveInfo`.
+class _Absent:
+    pass
 
-    Raises
-    ------
-    SolverError
-        If the KSP diverged; the message names the reason, iterations and residual, and
-        suggests options to try.
+
+_ABSENT = _Absent()
+
+
+def _option_name(key: str, prefix: str) -> str:
+    name = str(key).lstrip("-")
+    return name[len(prefix):] if prefix and name.startswith(prefix) else name
+
+
+@contextmanager
+def pushed_options(values: Mapping[str, object] | None, prefix: str = OPTIONS_PREFIX,
+                   keep_existing: bool = False) -> Iterator[None]:
+    """Put ``values`` into PETSc's options database under ``prefix`` for the block, then
+    take them out again, restoring whatever was there before.
+
+    Parameters
+    ----------
+    values : mapping of option name (without the dash and prefix) to value
+        ``None`` or ``""`` for a flag such as ``ksp_monitor``.
+    prefix : str
+        Options prefix of the objects that read them.
+    keep_existing : bool
+        Leave options that are already set (e.g. from the command line) as they are: how
+        defaults are pushed.
     """
     PETSc = _petsc()
-    comm = mat.getComm()
-    opts = PETSc.Options(options_prefix)
-    for key, val in DEFAULT_OPTIONS.items():
-        if not opts.hasName(key):
-            opts.setValue(key, val)
-    b = mat.createVecLeft()
-    x = mat.createVecRight()
-    b.setArray(rhs)
-    x.set(0.0)
-    ksp = PETSc.KSP().create(comm=comm)
-    if options_prefix:
-        ksp.setOptionsPrefix(options_prefix)
-    ksp.setOperators(mat)
-    ksp.setFromOptions()
-    with stages("pc setup"):
-        ksp.setUp()
-    with stages("solve"):
-        ksp.solve(b, x)
-    reason = int(ksp.getConvergedReason())
-    its = int(ksp.getIterationNumber())
-    rnorm = float(ksp.getResidualNorm())
-    bnorm = float(b.norm())
-    info = SolveInfo(ksp.getType(), ksp.getPC().getType(), its, rnorm, bnorm,
-                     _reason_name(reason), reason)
-    u = x.getArray().copy()
-    for obj in (ksp, x, b):
-        obj.destroy()
-    if reason < 0:
-        raise SolverError(
-            f"linear solve diverged: {info.converged_reason} after {its} iterations, residual "
-            f"norm {rnorm:.3e} (rhs norm {bnorm:.3e}, ksp {info.ksp_type}, pc {info.pc_type}); "
-            "try -ksp_max_it 5000, -ksp_gmres_restart 300, -pc_hypre_boomeramg_strong_threshold "
-            "0.5, or a direct solver: -ksp_type preonly -pc_type lu -pc_factor_mat_solver_type "
-            "mumps; the paper's rule on scattered particles (scheme 'paper', layouts jitter and "
-            "halton) gives an indefinite or singular matrix: use scheme 'robust' or 'lsq'",
-            reason=info.converged_reason,
-        )
-    return u, info
+    opts = PETSc.Options(prefix)
+    saved: dict[str, object] = {}
+    try:
+        for key, val in (values or {}).items():
+            name = _option_name(key, prefix)
+            present = bool(opts.hasName(name))
+            if keep_existing and present:
+                continue
+            if name not in saved:
+                saved[name] = opts.getString(name, None) if present else _ABSENT
+            opts.setValue(name, None if val is None or val == "" else str(val))
+        yield
+    finally:
+        for name, old in saved.items():
+            if old is _ABSENT:
+                opts.delValue(name)
+            else:
+                opts.setValue(name, old)
+
+
+class KrylovSolver:
+    """A KSP for ``A`` (preconditioned with ``P``, default ``A``) under our options prefix.
+
+    Defaults (:data:`DEFAULT_OPTIONS` and a scheme's own ``defaults``) are pushed under the
+    prefix unless already set, then the caller's ``petsc_options`` over them; the KSP reads
+    them in ``setFromOptions`` (and, for ``-ksp_view``-like options, in the solve), and they
+    are removed again afterwards, so nothing of ours stays in PETSc's global database.
+
+    Parameters
+    ----------
+    A, P : petsc4py.PETSc.Mat
+        Operator and preconditioning matrix.
+    petsc_options : mapping, optional
+        Options without the leading dash (``{"ksp_type": "cg", "ksp_monitor": None}``); a
+        leading ``sphpetsc_`` is accepted and ignored.
+    defaults : mapping, optional
+        Defaults replacing :data:`DEFAULT_OPTIONS` entries (a scheme's tuned AMG settings).
+    ksp : petsc4py.PETSc.KSP, optional
+        A KSP of the caller's, used as it is configured (its operators are set).
+    prefix : str
+        The options prefix (``sphpetsc_``).
+    """
+
+    def __init__(self, A, P=None, petsc_options: Mapping[str, object] | None = None,
+                 defaults: Mapping[str, object] | None = None, ksp=None,
+                 prefix: str = OPTIONS_PREFIX):
+        PETSc = _petsc()
+        self.own = ksp is None
+        self.prefix = prefix
+        self.defaults = {**DEFAULT_OPTIONS, **(defaults or {})}
+        self.options = dict(petsc_options or {})
+        if ksp is None:
+            ksp = PETSc.KSP().create(comm=A.getComm())
+            ksp.setOptionsPrefix(prefix)
+        ksp.setOperators(A, A if P is None else P)
+        self.ksp = ksp
+        if self.own:
+            with self._options():
+                ksp.setFromOptions()
+
+    def _options(self):
+        if not self.own:
+            return contextlib.nullcontext()
+        stack = contextlib.ExitStack()
+        stack.enter_context(pushed_options(self.defaults, self.prefix, keep_existing=True))
+        stack.enter_context(pushed_options(self.options, self.prefix))
+        return stack
+
+    def solve(self, b, x, stages: Stages | None = None) -> SolveInfo:
+        """Solve A x = b (x is the initial guess); raise :class:`SolverError` on divergence."""
+        stages = stages or Stages(self.ksp.getComm())
+        ksp = self.ksp
+        with self._options():
+            with stages("pc setup"):
+                ksp.setUp()
+            with stages("solve"):
+                ksp.solve(b, x)
+        reason = int(ksp.getConvergedReason())
+        its = int(ksp.getIterationNumber())
+        rnorm = float(ksp.getResidualNorm())
+        bnorm = float(b.norm())
+        info = SolveInfo(ksp.getType(), ksp.getPC().getType(), its, rnorm, bnorm,
+                         _reason_name(reason), reason)
+        if reason < 0:
+            raise SolverError(
+                f"linear solve diverged: {info.converged_reason} after {its} iterations, "
+                f"residual norm {rnorm:.3e} (rhs norm {bnorm:.3e}, ksp {info.ksp_type}, pc "
+                f"{info.pc_type}); try -ksp_max_it 5000, -ksp_gmres_restart 300, "
+                "-pc_hypre_boomeramg_strong_threshold 0.5, or a direct solver: -ksp_type "
+                "preonly -pc_type lu -pc_factor_mat_solver_type mumps; the paper's rule on "
+                "scattered particles (scheme 'paper', layouts jitter and halton) gives an "
+                "indefinite or singular matrix: use scheme 'robust' or 'lsq'",
+                reason=info.converged_reason,
+            )
+        return info
+
+    def destroy(self) -> None:
+        if self.own and self.ksp is not None:
+            self.ksp.destroy()
+        self.ksp = None

@@ -8,7 +8,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.spatial import cKDTree
 
-from sphpetsc.baselines import BASELINES, baseline_rows, fd5_rows, p1fem_rows
+from sphpetsc.baselines import BASELINES, Baseline, fd5_rows, p1fem_rows
 from sphpetsc.domain import UnitSquare
 from sphpetsc.errors import delta
 from sphpetsc.particles import generate
@@ -32,7 +32,7 @@ def particles(n, layout="grid"):
 def serial_system(name, parts, problem, **options):
     """The N × N system over all interior particles, as sphpetsc.serial.assemble_serial."""
     rows = np.flatnonzero(~parts.boundary)
-    lr = baseline_rows(name, parts.points, parts.boundary, parts.ids, rows, problem,
+    lr = Baseline(name).local_rows(parts.points, parts.boundary, parts.ids, rows, problem,
                        parts.spacing, **options)
     assert np.all(~parts.boundary[lr.indices])
     mat = lr.to_scipy(len(parts))[:, rows].tocsr()
@@ -59,7 +59,7 @@ def order(name, layout, solution, n1=1600, n2=6400):
 def test_rows_have_the_local_rows_form(name, layout):
     parts = particles(400, layout)
     rows = np.flatnonzero(~parts.boundary)[::3]
-    lr = baseline_rows(name, parts.points, parts.boundary, parts.ids, rows,
+    lr = Baseline(name).local_rows(parts.points, parts.boundary, parts.ids, rows,
                        get_problem("u3"), parts.spacing)
     assert np.array_equal(lr.rows, rows)
     assert len(lr.indptr) == len(rows) + 1 and lr.indptr[0] == 0
@@ -197,8 +197,7 @@ def test_bad_names():
     parts = particles(100)
     rows = np.flatnonzero(~parts.boundary)
     with pytest.raises(ValueError, match="baseline must be one of"):
-        baseline_rows("fd9", parts.points, parts.boundary, parts.ids, rows, get_problem("u1"),
-                      parts.spacing)
+        Baseline("fd9")
     with pytest.raises(ValueError, match="rhs must be one of"):
         p1fem_rows(parts.points, parts.boundary, parts.ids, rows, get_problem("u1"),
                    parts.spacing, rhs="diagonal")
@@ -231,7 +230,7 @@ def test_rows_from_the_reach_subset_equal_rows_from_all(name, layout):
     pts = parts.points
     # rows in a band along ∂D and a blob inside: both kinds of neighbourhood
     chosen = interior[(pts[interior, 0] < 0.12) | (np.hypot(*(pts[interior] - 0.6).T) < 0.1)]
-    full = baseline_rows(name, pts, parts.boundary, parts.ids, chosen, prob, parts.spacing)
+    full = Baseline(name).local_rows(pts, parts.boundary, parts.ids, chosen, prob, parts.spacing)
     tree = cKDTree(pts)
     near = tree.query_ball_point(pts[chosen], r=full.reach)
     keep = np.unique(np.concatenate([np.asarray(k, dtype=np.int64) for k in near]))
@@ -241,7 +240,7 @@ def test_rows_from_the_reach_subset_equal_rows_from_all(name, layout):
     sub = parts.take(keep)
     pos = np.full(len(parts), -1, dtype=np.int64)
     pos[keep] = np.arange(len(keep))
-    part = baseline_rows(name, sub.points, sub.boundary, sub.ids, pos[chosen], prob,
+    part = Baseline(name).local_rows(sub.points, sub.boundary, sub.ids, pos[chosen], prob,
                          sub.spacing)
     a, b = _by_id(full, parts.ids, n_ids), _by_id(part, sub.ids, n_ids)
     scale = abs(a[0]).max()
@@ -272,7 +271,7 @@ def test_p1fem_reach_is_tight(layout):
         sub = parts.take(keep)
         j = np.searchsorted(keep, i)
         part = p1fem_rows(sub.points, sub.boundary, sub.ids, np.array([j]), prob, sub.spacing)
-        one = baseline_rows("p1fem", parts.points, parts.boundary, parts.ids, np.array([i]),
+        one = Baseline("p1fem").local_rows(parts.points, parts.boundary, parts.ids, np.array([i]),
                             prob, parts.spacing)
         a, b = _by_id(one, parts.ids, n_ids), _by_id(part, sub.ids, n_ids)
         changed = abs(a[0] - b[0]).max() > 1e-6 * abs(a[0]).max() or abs(a[2] - b[2]).max() > 0

@@ -9,7 +9,8 @@ __all__ = ["main"]
 _MODULES = {"table1": "table1", "convergence": "convergence", "bench": "bench"}
 
 
-def main(command: str, comm, argv: list[str]) -> None:
-    """Run study ``command`` with its own flags ``argv`` (collective)."""
+def main(command: str, comm, argv: list[str], petsc_options: dict | None = None) -> None:
+    """Run study ``command`` with its own flags ``argv`` and the solver options of the
+    command line (collective)."""
     mod = importlib.import_module(f".{_MODULES[command]}", __name__)
-    mod.main(comm, argv)
+    mod.main(comm, argv, petsc_options)

@@ -30,10 +30,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..cli import UsageError, _Parser, _positive_int
+from ..cliutil import Parser, UsageError, positive_int, rank0_printer
 from ..particles import LAYOUTS
 from ..problems import PAPER_SOLUTIONS
-from .common import METHODS, rank0_printer, write_csv, write_text
+from .common import METHODS, write_csv, write_text
 from .table1 import attempt_case, parse_list
 
 __all__ = ["COLUMNS", "LINEAR", "counts_for", "fit_orders", "main"]
@@ -65,8 +65,8 @@ def _count_list(text: str) -> list[int]:
     return sorted(set(vals))
 
 
-def _parser() -> _Parser:
-    p = _Parser(
+def _parser() -> Parser:
+    p = Parser(
         prog="sphpetsc convergence",
         description="Errors, iterations and times of every scheme and of the FD5 / P1-FEM "
                     "baselines against the number of interior particles.",
@@ -80,17 +80,17 @@ def _parser() -> _Parser:
     p.add_argument("--solutions", type=lambda s: parse_list(s, sorted(PAPER_SOLUTIONS), "solution"),
                    default=list(DEFAULT_SOLUTIONS), metavar="LIST",
                    help=f"comma-separated test functions ({','.join(DEFAULT_SOLUTIONS)})")
-    p.add_argument("--min-particles", type=_positive_int, default=100, metavar="N",
+    p.add_argument("--min-particles", type=positive_int, default=100, metavar="N",
                    help="smallest interior count (100)")
-    p.add_argument("--max-particles", type=_positive_int, default=409_600, metavar="N",
+    p.add_argument("--max-particles", type=positive_int, default=409_600, metavar="N",
                    help="largest interior count (409600); counts are min·4^k, plus N itself")
-    p.add_argument("--max-linear-particles", type=_positive_int, default=25_600, metavar="N",
+    p.add_argument("--max-linear-particles", type=positive_int, default=25_600, metavar="N",
                    help="largest count for the linear rules paper, robust (25600)")
     p.add_argument("--counts", type=_count_list, default=None, metavar="LIST",
                    help="explicit comma-separated counts instead of min·4^k (still bounded "
                         "by the maxima)")
     p.add_argument("--seed", type=int, default=0, help="seed of jitter/halton (0)")
-    p.add_argument("--fit-points", type=_positive_int, default=3, metavar="K",
+    p.add_argument("--fit-points", type=positive_int, default=3, metavar="K",
                    help="fit the order over the finest K converged counts (3)")
     p.add_argument("--output", default="sphpetsc-output/convergence", metavar="DIR",
                    help="folder of the CSVs, orders.md and PNGs (sphpetsc-output/convergence)")
@@ -371,7 +371,7 @@ def _slope_guide(ax, rs: list[dict]) -> None:
               label="order 2")
 
 
-def main(comm, argv: list[str]) -> None:
+def main(comm, argv: list[str], petsc_options: dict | None = None) -> None:
     """``python -m sphpetsc convergence`` (collective)."""
     args = _parser().parse_args(argv)
     if args.max_particles < args.min_particles and args.counts is None:
@@ -400,7 +400,8 @@ def main(comm, argv: list[str]) -> None:
         f"{comm.Get_size()} rank(s); {len(plan)} solves → {out_dir}")
     rows: list[dict] = []
     for k, (n, layout, sol, scheme) in enumerate(plan, 1):
-        info = attempt_case(comm, scheme, sol, n, layout, args.seed)
+        info = attempt_case(comm, scheme, sol, n, layout, args.seed,
+                            petsc_options=petsc_options)
         row = _row(info, n, args.seed)
         rows.append(row)
         if rank0:

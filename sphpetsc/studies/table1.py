@@ -33,12 +33,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..cli import UsageError, _Parser, _positive_float, _positive_int
+from ..cliutil import Parser, UsageError, positive_float, positive_int, rank0_printer
 from ..domain import UnitSquare
 from ..particles import LAYOUTS, grid_shape
 from ..schemes import PRESETS, get_scheme
 from ..solver import SolverError
-from .common import rank0_printer, run_case, write_csv, write_text
+from .common import run_case, write_csv, write_text
 
 __all__ = [
     "PAPER_COUNTS",
@@ -106,8 +106,8 @@ def attempt_case(comm, method: str, solution: str, n: int, layout: str, seed: in
     return info
 
 
-def _parser() -> _Parser:
-    p = _Parser(
+def _parser() -> Parser:
+    p = Parser(
         prog="sphpetsc table1",
         description="The paper's Table 1 (u1–u4 on the unit square at 19, 30, 67, 108, 228 "
                     "interior particles), ours beside the paper's, as fractions.",
@@ -118,9 +118,9 @@ def _parser() -> _Parser:
     p.add_argument("--layouts", type=lambda s: parse_list(s, LAYOUTS, "layout"),
                    default=list(LAYOUTS), metavar="LIST",
                    help=f"comma-separated placements ({','.join(LAYOUTS)})")
-    p.add_argument("--seeds", type=_positive_int, default=5, metavar="K",
+    p.add_argument("--seeds", type=positive_int, default=5, metavar="K",
                    help="seeds 0..K-1 of the scattered layouts (5)")
-    p.add_argument("--kappa", type=_positive_float, default=None,
+    p.add_argument("--kappa", type=positive_float, default=None,
                    help="h = kappa × mean spacing (the presets' 2)")
     p.add_argument("--output", default="sphpetsc-output/table1", metavar="DIR",
                    help="folder of table1.md, table1.csv, table1_runs.csv "
@@ -256,7 +256,7 @@ def _md_tables(schemes, layouts, seeds, cells, fd5, kappa) -> str:
     return "\n".join(out) + "\n"
 
 
-def main(comm, argv: list[str]) -> None:
+def main(comm, argv: list[str], petsc_options: dict | None = None) -> None:
     """``python -m sphpetsc table1`` (collective)."""
     args = _parser().parse_args(argv)
     say = rank0_printer(comm)
@@ -266,6 +266,7 @@ def main(comm, argv: list[str]) -> None:
         raise UsageError(f"--output {args.output!r} is not a folder")
     seeds = list(range(args.seeds))
     overrides = {"kappa": args.kappa} if args.kappa is not None else {}
+    overrides["petsc_options"] = petsc_options
     say("Table 1 of the paper: u1–u4 on the unit square, δ_k = max|u − u_h| / max|u| over "
         "interior particles, printed as FRACTIONS (the paper's 'percent' are fractions).")
     say("N = interior particles (unknowns); boundary particles on ∂D come on top. "
@@ -291,10 +292,10 @@ def main(comm, argv: list[str]) -> None:
     fd5 = {}
     for n in PAPER_COUNTS:
         for sol in SOLUTIONS:
-            info = attempt_case(comm, "fd5", sol, n, "grid")
+            info = attempt_case(comm, "fd5", sol, n, "grid", petsc_options=petsc_options)
             fd5[(n, sol)] = info
             runs.append(_run_row(info, "fd5", "grid", n, 0, sol))
-    chk = attempt_case(comm, "fd5", "u3", FD5_CHECK_GRID, "grid")
+    chk = attempt_case(comm, "fd5", "u3", FD5_CHECK_GRID, "grid", petsc_options=petsc_options)
     say("")
     say("FD5 (5-point finite differences) on the same grids, for reference:")
     say(f"{'N':>5} {'particles':>10} " + " ".join(f"{'δ' + str(k):>10}" for k in range(1, 5)))
