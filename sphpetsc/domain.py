@@ -12,7 +12,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["Domain", "Rectangle", "UnitSquare"]
+__all__ = ["Annulus", "Disk", "Domain", "LShape", "Polygon", "Rectangle", "UnitSquare",
+           "domain_from_spec"]
 
 
 @runtime_checkable
@@ -123,3 +124,586 @@ class Rectangle:
 def UnitSquare() -> Rectangle:
     """The unit square [0, 1]², the paper's domain."""
     return Rectangle(0.0, 0.0, 1.0, 1.0)
+
+
+# ---------------------------------------------------------------------------- curved domains
+
+
+def _points(points: np.ndarray) -> np.ndarray:
+    p = np.asarray(points, dtype=float)
+    return p.reshape(-1, 2)
+
+
+def _circle_points(cx: float, cy: float, r: float, spacing: float, clockwise: bool = False
+                   ) -> np.ndarray:
+    """Points on a circle at equal arc length about ``spacing`` apart (at least 8)."""
+    if not (spacing > 0 and np.isfinite(spacing)):
+        raise ValueError(f"boundary spacing must be positive, got {spacing!r}")
+    n = max(8, round(2.0 * np.pi * r / spacing))
+    t = 2.0 * np.pi * np.arange(n) / n
+    if clockwise:
+        t = -t
+    return np.column_stack([cx + r * np.cos(t), cy + r * np.sin(t)])
+
+
+def _onto_circle(p: np.ndarray, cx: float, cy: float, r: float) -> np.ndarray:
+    v = p - (cx, cy)
+    rr = np.hypot(v[:, 0], v[:, 1])
+    safe = np.where(rr > 0.0, rr, 1.0)
+    u = np.where((rr > 0.0)[:, None], v / safe[:, None], np.array([1.0, 0.0]))
+    return np.array([cx, cy]) + r * u
+
+
+def _check_finite(name: str, **vals: float) -> None:
+    bad = {k: v for k, v in vals.items() if not (isinstance(v, (int, float, np.floating,
+                                                                 np.integer))
+                                                 and np.isfinite(v))}
+    if bad:
+        raise ValueError(f"{name} needs finite numbers, got {bad}")
+
+
+@dataclass(frozen=True)
+class Disk:
+    """The disk |x − c| < r, with its exact circular boundary."""
+
+    cx: float = 0.0
+    cy: float = 0.0
+    r: float = 1.0
+
+    def __post_init__(self):
+        _check_finite("disk", cx=self.cx, cy=self.cy, r=self.r)
+        if not self.r > 0:
+            raise ValueError(f"disk needs a radius r > 0, got r={self.r}")
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        return (self.cx - self.r, self.cy - self.r, self.cx + self.r, self.cy + self.r)
+
+    @property
+    def area(self) -> float:
+        return float(np.pi * self.r**2)
+
+    @property
+    def perimeter(self) -> float:
+        return float(2.0 * np.pi * self.r)
+
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        p = _points(points)
+        return self.r - np.hypot(p[:, 0] - self.cx, p[:, 1] - self.cy)
+
+    def project(self, points: np.ndarray) -> np.ndarray:
+        return _onto_circle(_points(points), self.cx, self.cy, self.r)
+
+    def boundary_points(self, spacing: float) -> np.ndarray:
+        return _circle_points(self.cx, self.cy, self.r, spacing)
+
+
+@dataclass(frozen=True)
+class Annulus:
+    """The ring r0 < |x − c| < r1, with its two exact circles (outer first)."""
+
+    cx: float = 0.0
+    cy: float = 0.0
+    r0: float = 0.5
+    r1: float = 1.0
+
+    def __post_init__(self):
+        _check_finite("annulus", cx=self.cx, cy=self.cy, r0=self.r0, r1=self.r1)
+        if not 0 < self.r0 < self.r1:
+            raise ValueError(f"annulus needs radii 0 < r0 < r1, got r0={self.r0}, r1={self.r1}")
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        return (self.cx - self.r1, self.cy - self.r1, self.cx + self.r1, self.cy + self.r1)
+
+    @property
+    def area(self) -> float:
+        return float(np.pi * (self.r1**2 - self.r0**2))
+
+    @property
+    def perimeter(self) -> float:
+        return float(2.0 * np.pi * (self.r0 + self.r1))
+
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        p = _points(points)
+        rr = np.hypot(p[:, 0] - self.cx, p[:, 1] - self.cy)
+        return np.minimum(rr - self.r0, self.r1 - rr)
+
+    def project(self, points: np.ndarray) -> np.ndarray:
+        p = _points(points)
+        rr = np.hypot(p[:, 0] - self.cx, p[:, 1] - self.cy)
+        inner = np.abs(rr - self.r0) < np.abs(self.r1 - rr)
+        out = _onto_circle(p, self.cx, self.cy, self.r1)
+        out[inner] = _onto_circle(p[inner], self.cx, self.cy, self.r0)
+        return out
+
+    def boundary_points(self, spacing: float) -> np.ndarray:
+        return np.vstack([_circle_points(self.cx, self.cy, self.r1, spacing),
+                          _circle_points(self.cx, self.cy, self.r0, spacing, clockwise=True)])
+
+    def to_polygon(self, n: int = 256) -> Polygon:
+        """The annulus as a polygon of ``n`` vertices per circle (for composition)."""
+        return Polygon(_circle_points(self.cx, self.cy, self.r1, 2 * np.pi * self.r1 / n),
+                       [_circle_points(self.cx, self.cy, self.r0, 2 * np.pi * self.r0 / n)])
+
+
+def _disk_to_polygon(self: Disk, n: int = 256) -> Polygon:
+    """The disk as a polygon of ``n`` vertices (for composition with :class:`Polygon`)."""
+    return Polygon(_circle_points(self.cx, self.cy, self.r, 2 * np.pi * self.r / n))
+
+
+def _rectangle_to_polygon(self: Rectangle) -> Polygon:
+    """The rectangle as a :class:`Polygon` (for composition)."""
+    return Polygon([(self.x0, self.y0), (self.x1, self.y0), (self.x1, self.y1),
+                    (self.x0, self.y1)])
+
+
+Disk.to_polygon = _disk_to_polygon
+Rectangle.to_polygon = _rectangle_to_polygon
+
+
+# ---------------------------------------------------------------------------- polygons
+
+_CORNER_ANGLE = np.deg2rad(10.0)  # a vertex turning more than this keeps a boundary particle
+_LEAF = 4  # segments per leaf of the bounding-volume tree
+
+
+def _loop_array(loop, name: str) -> np.ndarray:
+    """A loop as a (k, 2) float array without repeated (closing) vertices."""
+    try:
+        v = np.asarray(loop, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"polygon {name} must be a sequence of (x, y) vertices") from None
+    if v.ndim != 2 or v.shape[1] != 2:
+        raise ValueError(f"polygon {name} must be an array of (x, y) vertices, got shape "
+                         f"{v.shape}")
+    if not np.all(np.isfinite(v)):
+        raise ValueError(f"polygon {name} has NaN or infinite coordinates")
+    if len(v):
+        keep = np.any(v != np.roll(v, 1, axis=0), axis=1)  # drop repeats, incl. closing one
+        if not keep.any():
+            keep[0] = True
+        v = v[keep]
+    if len(v) < 3:
+        raise ValueError(f"polygon {name} has {len(v)} distinct vertices; a loop needs at "
+                         "least 3")
+    return v
+
+
+def _signed_area(v: np.ndarray) -> float:
+    x, y = v[:, 0], v[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+def _where(reason: str) -> str:
+    """' near (x, y)' from a GEOS validity reason such as 'Self-intersection[0.5 0.5]'."""
+    if "[" in reason and reason.endswith("]"):
+        try:
+            xy = [float(s) for s in reason[reason.index("[") + 1:-1].split()[:2]]
+            return f" near ({xy[0]:.6g}, {xy[1]:.6g})"
+        except ValueError:
+            pass
+    return ""
+
+
+def _build_tree(a: np.ndarray, b: np.ndarray):
+    """A bounding-volume tree over segments a→b: (perm, lo, hi, left, right, start, end)."""
+    m = len(a)
+    mid = 0.5 * (a + b)
+    perm = np.arange(m)
+    lo, hi, left, right, start, end = [], [], [], [], [], []
+    segmin, segmax = np.minimum(a, b), np.maximum(a, b)
+
+    def node(s: int, e: int) -> int:
+        k = len(lo)
+        idx = perm[s:e]
+        lo.append(segmin[idx].min(axis=0))
+        hi.append(segmax[idx].max(axis=0))
+        left.append(-1)
+        right.append(-1)
+        start.append(s)
+        end.append(e)
+        return k
+
+    root = node(0, m)
+    stack = [root]
+    while stack:
+        k = stack.pop()
+        s, e = start[k], end[k]
+        if e - s <= _LEAF:
+            continue
+        idx = perm[s:e]
+        ext = mid[idx].max(axis=0) - mid[idx].min(axis=0)
+        axis = int(np.argmax(ext))
+        half = (e - s) // 2
+        order = np.argpartition(mid[idx, axis], half)
+        perm[s:e] = idx[order]
+        left[k] = node(s, s + half)
+        right[k] = node(s + half, e)
+        stack.extend([left[k], right[k]])
+    return (perm, np.array(lo), np.array(hi), np.array(left, dtype=np.int64),
+            np.array(right, dtype=np.int64), np.array(start, dtype=np.int64),
+            np.array(end, dtype=np.int64))
+
+
+_NEAREST = None
+
+
+def _nearest_kernel():
+    """The compiled nearest-segment query (numba, compiled once and cached on disk)."""
+    global _NEAREST
+    if _NEAREST is None:
+        import numba
+
+        @numba.njit(cache=True, nogil=True)
+        def nearest(px, py, order, ax, ay, bx, by, lo, hi, left, right, start, end, dist,
+                    qx, qy):
+            stack = np.empty(128, dtype=np.int64)
+            prev = 0
+            for ii in range(order.size):
+                i = order[ii]
+                x, y = px[i], py[i]
+                # the previous point's nearest segment bounds this one's distance
+                ex, ey = bx[prev] - ax[prev], by[prev] - ay[prev]
+                ll = ex * ex + ey * ey
+                t = ((x - ax[prev]) * ex + (y - ay[prev]) * ey) / ll if ll > 0 else 0.0
+                t = min(1.0, max(0.0, t))
+                bqx, bqy = ax[prev] + t * ex, ay[prev] + t * ey
+                best = (x - bqx) ** 2 + (y - bqy) ** 2
+                bseg = prev
+                stack[0] = 0
+                top = 1
+                while top > 0:
+                    top -= 1
+                    k = stack[top]
+                    ddx = max(lo[k, 0] - x, 0.0, x - hi[k, 0])
+                    ddy = max(lo[k, 1] - y, 0.0, y - hi[k, 1])
+                    if ddx * ddx + ddy * ddy >= best:
+                        continue
+                    if left[k] < 0:
+                        for s in range(start[k], end[k]):
+                            ex, ey = bx[s] - ax[s], by[s] - ay[s]
+                            ll = ex * ex + ey * ey
+                            t = ((x - ax[s]) * ex + (y - ay[s]) * ey) / ll if ll > 0 else 0.0
+                            t = min(1.0, max(0.0, t))
+                            cx, cy = ax[s] + t * ex, ay[s] + t * ey
+                            d2 = (x - cx) ** 2 + (y - cy) ** 2
+                            if d2 < best:
+                                best, bqx, bqy, bseg = d2, cx, cy, s
+                        continue
+                    lch, rch = left[k], right[k]
+                    dlx = max(lo[lch, 0] - x, 0.0, x - hi[lch, 0])
+                    dly = max(lo[lch, 1] - y, 0.0, y - hi[lch, 1])
+                    drx = max(lo[rch, 0] - x, 0.0, x - hi[rch, 0])
+                    dry = max(lo[rch, 1] - y, 0.0, y - hi[rch, 1])
+                    dl, dr = dlx * dlx + dly * dly, drx * drx + dry * dry
+                    # the nearer child is searched first (pushed last); far ones are skipped
+                    if dl <= dr:
+                        if dr < best:
+                            stack[top] = rch
+                            top += 1
+                        if dl < best:
+                            stack[top] = lch
+                            top += 1
+                    else:
+                        if dl < best:
+                            stack[top] = lch
+                            top += 1
+                        if dr < best:
+                            stack[top] = rch
+                            top += 1
+                prev = bseg
+                dist[i] = np.sqrt(best)
+                qx[i] = bqx
+                qy[i] = bqy
+
+        _NEAREST = nearest
+    return _NEAREST
+
+
+def _spatial_order(p: np.ndarray, bounds) -> np.ndarray:
+    """An order of the points along the rows of a grid of about one point per cell,
+    snaking, so that consecutive points are near each other (the previous nearest
+    segment is then a tight first bound)."""
+    n = len(p)
+    if n < 64:
+        return np.arange(n)
+    x0, y0, x1, y1 = bounds
+    w = max(x1 - x0, y1 - y0, 1e-300)
+    cells = max(1, int(np.sqrt(n)))
+    ix = np.clip(((p[:, 0] - x0) / w * cells).astype(np.int64), -1, cells)
+    iy = np.clip(((p[:, 1] - y0) / w * cells).astype(np.int64), -1, cells)
+    ix = np.where(iy % 2 == 0, ix, cells - ix)  # snake: neighbours across row ends too
+    return np.argsort((iy + 1) * (cells + 3) + ix + 1, kind="stable")
+
+
+class Polygon:
+    """A polygon with straight edges: an outer loop and any number of holes.
+
+    Parameters
+    ----------
+    outer : array_like, shape (k, 2)
+        Vertices of the outer loop, in either orientation (a repeated closing vertex is
+        dropped). Non-convex loops are fine.
+    holes : sequence of array_like, optional
+        Vertex loops of the holes, each strictly inside the outer loop (touching at a point
+        is allowed) and not overlapping another hole.
+
+    Notes
+    -----
+    Loops are stored with the domain on their left: the outer loop counter-clockwise, holes
+    clockwise. Queries are vectorised: ``distance`` and ``project`` search a bounding-volume
+    tree of the edges (compiled with numba), the inside test is shapely's prepared
+    ``contains_xy``. Validation uses shapely (GEOS).
+
+    Raises
+    ------
+    ValueError
+        One line each for a loop of fewer than 3 vertices, a loop of zero area, a loop that
+        intersects itself, a hole outside or crossing the outer loop, overlapping holes.
+    """
+
+    def __init__(self, outer, holes=()):
+        import shapely
+
+        if isinstance(holes, np.ndarray) and holes.ndim == 2:
+            holes = [holes]
+        loops = [_loop_array(outer, "outer loop")]
+        loops += [_loop_array(h, f"hole {i}") for i, h in enumerate(holes)]
+        names = ["outer loop"] + [f"hole {i}" for i in range(len(loops) - 1)]
+        for v, name in zip(loops, names):
+            span = float(np.max(v.max(axis=0) - v.min(axis=0)))
+            if abs(_signed_area(v)) <= 1e-12 * span * span:
+                raise ValueError(f"polygon {name} has zero area (its vertices are collinear)")
+            ring = shapely.LinearRing(v)
+            if not ring.is_simple:
+                where = _where(shapely.is_valid_reason(shapely.Polygon(v)))
+                raise ValueError(f"polygon {name} intersects itself{where}; a loop's edges "
+                                 "must not cross")
+        shell = shapely.Polygon(loops[0])
+        hole_polys = [shapely.Polygon(h) for h in loops[1:]]
+        for i, hp in enumerate(hole_polys):
+            if not shell.intersects(hp) or shell.touches(hp):
+                c = loops[i + 1][0]
+                raise ValueError(f"polygon hole {i} lies outside the outer loop (first vertex "
+                                 f"({c[0]:.6g}, {c[1]:.6g})); holes must be inside it")
+            if not shell.contains(hp):
+                x = shell.boundary.intersection(hp.boundary)
+                p = shapely.get_coordinates(x)
+                where = f" near ({p[0, 0]:.6g}, {p[0, 1]:.6g})" if len(p) else ""
+                raise ValueError(f"polygon hole {i} crosses the outer loop{where}; holes must "
+                                 "lie inside it")
+        for i in range(len(hole_polys)):
+            for j in range(i + 1, len(hole_polys)):
+                if hole_polys[i].intersects(hole_polys[j]) and not hole_polys[i].touches(
+                        hole_polys[j]):
+                    raise ValueError(f"polygon holes {i} and {j} overlap; merge them into one")
+        # the domain on the left of every edge: outer counter-clockwise, holes clockwise
+        loops = [v if (_signed_area(v) > 0) == (k == 0) else v[::-1]
+                 for k, v in enumerate(loops)]
+        geom = shapely.Polygon(loops[0], loops[1:])
+        if not geom.is_valid:
+            reason = shapely.is_valid_reason(geom)
+            raise ValueError(f"polygon is not a valid domain: {reason}")
+        shapely.prepare(geom)
+        self._geom = geom
+        self.loops: tuple[np.ndarray, ...] = tuple(loops)
+        a = np.vstack(loops)
+        b = np.vstack([np.roll(v, -1, axis=0) for v in loops])
+        self._edges = (a, b)
+        self._tree = None
+
+    # -- construction helpers
+
+    @classmethod
+    def from_shapely(cls, geom) -> Polygon:
+        """A :class:`Polygon` from a shapely ``Polygon`` (a one-part ``MultiPolygon`` too)."""
+        import shapely
+
+        if isinstance(geom, shapely.MultiPolygon) and len(geom.geoms) == 1:
+            geom = geom.geoms[0]
+        if not isinstance(geom, shapely.Polygon) or geom.is_empty:
+            parts = len(getattr(geom, "geoms", [])) or 0
+            raise ValueError(f"a domain must be one connected polygon, got a "
+                             f"{geom.geom_type} of {parts} part(s)")
+        return cls(np.asarray(geom.exterior.coords), [np.asarray(r.coords)
+                                                      for r in geom.interiors])
+
+    def _other(self, other):
+        if isinstance(other, Polygon):
+            return other._geom
+        if hasattr(other, "to_polygon"):
+            return other.to_polygon()._geom
+        raise ValueError(f"cannot combine a polygon with {type(other).__name__}")
+
+    def difference(self, other) -> Polygon:
+        """This polygon minus ``other`` (a Polygon, or a Disk/Rectangle/Annulus as polygon)."""
+        return Polygon.from_shapely(self._geom.difference(self._other(other)))
+
+    def union(self, other) -> Polygon:
+        """The union with ``other``; it must be connected."""
+        return Polygon.from_shapely(self._geom.union(self._other(other)))
+
+    def __sub__(self, other) -> Polygon:
+        return self.difference(other)
+
+    def __or__(self, other) -> Polygon:
+        return self.union(other)
+
+    def to_polygon(self) -> Polygon:
+        return self
+
+    @property
+    def outer(self) -> np.ndarray:
+        return self.loops[0]
+
+    @property
+    def holes(self) -> tuple[np.ndarray, ...]:
+        return self.loops[1:]
+
+    def __repr__(self) -> str:
+        nv = sum(len(v) for v in self.loops)
+        return f"Polygon({nv} vertices, {len(self.loops) - 1} hole(s), bounds={self.bounds})"
+
+    # -- the Domain protocol
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        return tuple(float(v) for v in self._geom.bounds)
+
+    @property
+    def area(self) -> float:
+        return float(self._geom.area)
+
+    @property
+    def perimeter(self) -> float:
+        a, b = self._edges
+        return float(np.hypot(*(b - a).T).sum())
+
+    def _nearest(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Unsigned distance to ∂D and the nearest point of ∂D."""
+        p = _points(points)
+        if self._tree is None:
+            a, b = self._edges
+            perm, lo, hi, left, right, start, end = _build_tree(a, b)
+            a, b = a[perm], b[perm]
+            self._tree = (np.ascontiguousarray(a[:, 0]), np.ascontiguousarray(a[:, 1]),
+                          np.ascontiguousarray(b[:, 0]), np.ascontiguousarray(b[:, 1]),
+                          lo, hi, left, right, start, end)
+        n = len(p)
+        dist, qx, qy = np.empty(n), np.empty(n), np.empty(n)
+        if n:
+            _nearest_kernel()(np.ascontiguousarray(p[:, 0]), np.ascontiguousarray(p[:, 1]),
+                              _spatial_order(p, self.bounds), *self._tree, dist, qx, qy)
+        return dist, np.column_stack([qx, qy])
+
+    def contains(self, points: np.ndarray) -> np.ndarray:
+        """True for points strictly inside D."""
+        import shapely
+
+        p = _points(points)
+        return shapely.contains_xy(self._geom, p[:, 0], p[:, 1])
+
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        p = _points(points)
+        d, _ = self._nearest(p)
+        return np.where(self.contains(p), d, -d)
+
+    def project(self, points: np.ndarray) -> np.ndarray:
+        return self._nearest(points)[1]
+
+    def boundary_points(self, spacing: float) -> np.ndarray:
+        if not (spacing > 0 and np.isfinite(spacing)):
+            raise ValueError(f"boundary spacing must be positive, got {spacing!r}")
+        return np.vstack([_loop_points(v, spacing) for v in self.loops])
+
+
+def _loop_points(v: np.ndarray, spacing: float) -> np.ndarray:
+    """Points along a closed loop at equal arc length between its corners, corners kept."""
+    e_in = v - np.roll(v, 1, axis=0)
+    e_out = np.roll(v, -1, axis=0) - v
+    turn = np.arctan2(e_in[:, 0] * e_out[:, 1] - e_in[:, 1] * e_out[:, 0],
+                      np.einsum("ij,ij->i", e_in, e_out))
+    corners = np.flatnonzero(np.abs(turn) > _CORNER_ANGLE)
+    seg = np.hypot(e_out[:, 0], e_out[:, 1])
+    s = np.concatenate([[0.0], np.cumsum(seg)])  # arc length at vertex k; s[-1] = perimeter
+    total = s[-1]
+    closed = np.vstack([v, v[:1]])
+    if len(corners) == 0:
+        n = max(3, round(total / spacing))
+        pos = total * np.arange(n) / n
+    else:
+        starts = s[corners]
+        lengths = np.diff(np.append(starts, starts[0] + total))
+        pos = np.concatenate([a + L * np.arange(max(1, round(L / spacing))) / max(1, round(
+            L / spacing)) for a, L in zip(starts, lengths)])
+        pos = np.mod(pos, total)
+    return np.column_stack([np.interp(pos, s, closed[:, 0]), np.interp(pos, s, closed[:, 1])])
+
+
+def LShape(size: float = 1.0) -> Polygon:
+    """The L-shaped domain (−s, s)² minus [0, s) × (−s, 0]: the re-entrant corner at the
+    origin (the NIST/hp-FEM corner-singularity benchmark with s = 1)."""
+    s = float(size)
+    if not (np.isfinite(s) and s > 0):
+        raise ValueError(f"L-shape size must be a positive number, got {size!r}")
+    return Polygon([(-s, -s), (0.0, -s), (0.0, 0.0), (s, 0.0), (s, s), (-s, s)])
+
+
+# ---------------------------------------------------------------------------- specs
+
+#: The accepted ``--domain`` forms, with an example each.
+DOMAIN_SPECS = (
+    ("square", "square", "the unit square (default)"),
+    ("rectangle:x0,y0,x1,y1", "rectangle:0,0,2,1", "an axis-aligned rectangle"),
+    ("disk:cx,cy,r", "disk:0,0,1", "a disk"),
+    ("annulus:cx,cy,r0,r1", "annulus:0,0,0.3,1", "a ring"),
+    ("lshape", "lshape", "(−1, 1)² minus [0, 1) × (−1, 0]"),
+    ("polygon:FILE", "polygon:plate.txt", "x y per line, a blank line between loops"),
+    ("mesh:FILE", "mesh:plate.msh", "the boundary of a 2D mesh meshio reads"),
+)
+
+
+def _spec_error(spec: str, why: str = "") -> ValueError:
+    forms = ", ".join(s for s, _, _ in DOMAIN_SPECS)
+    return ValueError(f"domain {spec!r}{': ' + why if why else ''}; accepted forms: {forms}")
+
+
+def domain_from_spec(spec: str) -> Domain:
+    """A domain from a command-line spec such as ``disk:0,0,1`` (see :data:`DOMAIN_SPECS`).
+
+    Raises
+    ------
+    ValueError
+        One line naming the spec and the accepted forms; a file that cannot be read gives
+        the reader's one-line error.
+    """
+    if not isinstance(spec, str) or not spec.strip():
+        raise _spec_error(str(spec), "empty")
+    kind, _, rest = spec.strip().partition(":")
+    kind = kind.lower()
+    if kind in ("square", "lshape"):
+        if rest:
+            raise _spec_error(spec, f"{kind} takes no parameters")
+        return UnitSquare() if kind == "square" else LShape()
+    if kind in ("polygon", "mesh"):
+        if not rest:
+            raise _spec_error(spec, f"{kind} needs a file name")
+        from . import geometry_io
+
+        return (geometry_io.read_polygon_file(rest) if kind == "polygon"
+                else geometry_io.read_mesh_geometry(rest))
+    want = {"rectangle": (4, Rectangle), "disk": (3, Disk), "annulus": (4, Annulus)}
+    if kind not in want:
+        raise _spec_error(spec, f"unknown kind {kind!r}")
+    n, cls = want[kind]
+    try:
+        vals = [float(s) for s in rest.split(",")] if rest else []
+    except ValueError:
+        raise _spec_error(spec, f"{kind} needs {n} comma-separated numbers") from None
+    if len(vals) != n:
+        raise _spec_error(spec, f"{kind} needs {n} comma-separated numbers, got {len(vals)}")
+    try:
+        return cls(*vals)
+    except ValueError as exc:
+        raise _spec_error(spec, str(exc)) from None
