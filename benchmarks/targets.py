@@ -1,0 +1,207 @@
+#!/usr/bin/env python
+"""Which targets of issue 11 a benchmark run meets: reads bench JSON (``scripts/bench``'s
+merged list) and time-to-accuracy JSON, prints a Markdown table of target, measured, verdict.
+
+    python benchmarks/targets.py docs/bench.json docs/bench_tta.json [more.json ...]
+    python benchmarks/targets.py docs/bench.json --output targets.md
+
+The thresholds live here and nowhere in the package: a run's numbers are the package's, the
+verdict is this script's. A target whose numbers are not in the files is "not measured".
+Targets are for 2 ranks, ratios taken within one run; the stencil cost per particle per
+rank is (neighbour search + stencil) × ranks / N at the largest N of each scheme.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Callable
+
+from sphpetsc.studies.bench.measure import STAGES
+from sphpetsc.studies.bench.report import load_results, split_results
+from sphpetsc.studies.common import write_text
+
+#: Stencil cost per particle per rank (µs): at or below the compiled peer's per-node cost.
+STENCIL_US = {"lsq": 15.0, "lsq4": 65.0, "lsq6": 140.0}
+PRESOLVE_OVER_KSP = 0.5   # lsq at 10^6: pre-solve ≤ 0.5 × KSP
+KSP_OVER_FD5 = 3.0        # lsq at 10^6: KSP ≤ 3 × the 5-point baseline's KSP
+MEMORY_SUM_GB = 2.0       # lsq at 10^6: peak RSS summed over ranks
+FOURTH_OVER_LSQ = 2.0     # lsq4 at 10^6: total ≤ 2 × lsq's total
+ITERATIONS_SPREAD = 0.3   # lsq4: iterations within ±30 % from 10^4 to 10^6
+TTA_OVER_FD5 = {1e-4: 2.0, 1e-6: 0.1}  # best scheme's time to δ over FD5's
+SPEEDUP_2_RANKS = 1.8     # 2 ranks over 1 rank at 10^6, end to end
+FLAT_RISE = 2.0           # per-particle cost of a stage "flat": rises by at most this
+BASELINES = ("fd5", "p1fem")
+RANKS = 2
+MILLION = 1_000_000
+
+Row = tuple[str, str, str]
+
+
+def _verdict(ok: bool) -> str:
+    return "met" if ok else "**missed**"
+
+
+def _get(results: list[dict], ranks: int, n: int, scheme: str) -> dict | None:
+    for e in results:
+        if e["ranks"] == ranks and e["interior_particles"] == n and e.get("scheme") == scheme:
+            return e
+    return None
+
+
+def _series(results: list[dict], ranks: int, scheme: str) -> list[dict]:
+    return sorted((e for e in results if e["ranks"] == ranks and e.get("scheme") == scheme),
+                  key=lambda e: e["interior_particles"])
+
+
+def stencil_rows(results: list[dict]) -> list[Row]:
+    rows = []
+    for scheme, limit in STENCIL_US.items():
+        es = _series(results, RANKS, scheme)
+        name = f"{scheme}: stencil (search + stencil) ≤ {limit:g} µs per particle per rank"
+        if not es:
+            rows.append((name, "not measured", "–"))
+            continue
+        e = es[-1]
+        t = e["times"].get("neighbour search", 0.0) + e["times"].get("stencil", 0.0)
+        us = 1e6 * t * e["ranks"] / e["interior_particles"]
+        rows.append((name, f"{us:.1f} µs at N = {e['interior_particles']:,}",
+                     _verdict(us <= limit)))
+    return rows
+
+
+def lsq_rows(results: list[dict]) -> list[Row]:
+    e = _get(results, RANKS, MILLION, "lsq")
+    names = [f"lsq at 10^6: pre-solve ≤ {PRESOLVE_OVER_KSP:g}× KSP",
+             f"lsq at 10^6: KSP ≤ {KSP_OVER_FD5:g}× the 5-point baseline's KSP",
+             f"lsq at 10^6: peak RSS summed ≤ {MEMORY_SUM_GB:g} GB"]
+    if e is None:
+        return [(n, "not measured", "–") for n in names]
+    rows = [(names[0], f"{e['presolve_s']:.2f} s / {e['ksp_s']:.2f} s = "
+             f"{e['presolve_s'] / e['ksp_s']:.2f}×",
+             _verdict(e["presolve_s"] <= PRESOLVE_OVER_KSP * e["ksp_s"]))]
+    b = e.get("baseline_ksp_s")
+    rows.append((names[1], f"{e['ksp_s']:.2f} s / {b:.2f} s = {e['ksp_s'] / b:.2f}×"
+                 if b else "no baseline", _verdict(bool(b) and e["ksp_s"] <= KSP_OVER_FD5 * b)
+                 if b else "–"))
+    gb = e["peak_rss_sum_mb"] / 1024
+    rows.append((names[2], f"{gb:.2f} GB", _verdict(gb <= MEMORY_SUM_GB)))
+    return rows
+
+
+def fourth_order_rows(results: list[dict]) -> list[Row]:
+    e4, e2 = _get(results, RANKS, MILLION, "lsq4"), _get(results, RANKS, MILLION, "lsq")
+    rows: list[Row] = []
+    name = "lsq4 at 10^6: completes"
+    rows.append((name, "not measured", "–") if e4 is None else
+                (name, f"{e4['converged_reason']}, {e4['iterations']} its",
+                 _verdict(e4["converged_reason"].startswith("CONVERGED"))))
+    name = f"lsq4 at 10^6: total ≤ {FOURTH_OVER_LSQ:g}× lsq's total"
+    rows.append((name, "not measured", "–") if e4 is None or e2 is None else
+                (name, f"{e4['total_s']:.1f} s / {e2['total_s']:.1f} s = "
+                 f"{e4['total_s'] / e2['total_s']:.2f}×",
+                 _verdict(e4["total_s"] <= FOURTH_OVER_LSQ * e2["total_s"])))
+    es = [e for e in _series(results, RANKS, "lsq4") if 10_000 <= e["interior_particles"]
+          <= MILLION]
+    name = f"lsq4: iterations flat within ±{100 * ITERATIONS_SPREAD:.0f} %, 10^4 – 10^6"
+    if len(es) < 2:
+        rows.append((name, "not measured", "–"))
+    else:
+        its = [e["iterations"] for e in es]
+        mid = 0.5 * (max(its) + min(its))
+        rows.append((name, f"{min(its)}–{max(its)} (±{100 * (max(its) - mid) / mid:.0f} %) "
+                     f"over {es[0]['interior_particles']:,}–{es[-1]['interior_particles']:,}",
+                     _verdict(max(its) <= (1 + ITERATIONS_SPREAD) * mid)))
+    return rows
+
+
+def tta_rows(ttas: list[dict]) -> list[Row]:
+    rows = []
+    for target, limit in TTA_OVER_FD5.items():
+        name = f"time to δ ≤ {target:g}: best scheme ≤ {limit:g}× FD5"
+        t = next((s for s in reversed(ttas) if abs(s["target_delta"] - target) <= 1e-12
+                  * target + 1e-300), None)
+        if t is None:
+            rows.append((name, "not measured", "–"))
+            continue
+        recs = t["time_to_accuracy"]
+        fd5 = recs.get("fd5") or {}
+        schemes = {k: r for k, r in recs.items() if k not in BASELINES and r.get("seconds")}
+        if not fd5.get("seconds") or not schemes:
+            rows.append((name, "FD5 or every scheme not reached", "**missed**"
+                         if fd5.get("seconds") else "–"))
+            continue
+        best = min(schemes, key=lambda k: schemes[k]["seconds"])
+        r = schemes[best]["seconds"] / fd5["seconds"]
+        rows.append((name, f"{best} {schemes[best]['seconds']:.2f} s / fd5 "
+                     f"{fd5['seconds']:.2f} s = {r:.2f}×", _verdict(r <= limit)))
+    return rows
+
+
+def speedup_rows(results: list[dict]) -> list[Row]:
+    e1, e2 = _get(results, 1, MILLION, "lsq"), _get(results, 2, MILLION, "lsq")
+    name = f"2 ranks ≥ {SPEEDUP_2_RANKS:g}× 1 rank at 10^6, end to end"
+    if e1 is None or e2 is None:
+        return [(name, "not measured", "–")]
+    sp = e1["total_s"] / e2["total_s"]
+    return [(name, f"{e1['total_s']:.1f} s / {e2['total_s']:.1f} s = {sp:.2f}×",
+             _verdict(sp >= SPEEDUP_2_RANKS))]
+
+
+def flatness(entries: list[dict]) -> dict[str, float]:
+    """Per stage: the largest rise of µs per particle from a smaller N to a larger one,
+    max over N_i < N_j of c(N_j) / c(N_i); 1 when it never rises."""
+    out = {}
+    for s in STAGES:
+        v = [e["us_per_particle"][s] for e in entries if s in e.get("us_per_particle", {})]
+        if len(v) > 1 and min(v) > 0:
+            out[s] = max([1.0] + [v[j] / v[i] for i in range(len(v))
+                                  for j in range(i + 1, len(v))])
+    return out
+
+
+def flat_rows(results: list[dict]) -> list[Row]:
+    es = _series(results, RANKS, "lsq")
+    name = f"lsq: µs per particle of every stage flat (rise ≤ {FLAT_RISE:g}×), 10^4 – 4·10^6"
+    if len(es) < 2:
+        return [(name, "not measured", "–")]
+    fl = flatness(es)
+    span = f"{es[0]['interior_particles']:,}–{es[-1]['interior_particles']:,}: "
+    return [(name, span + ", ".join(f"{k} {v:.2f}×" for k, v in fl.items()),
+             _verdict(max(fl.values(), default=1.0) <= FLAT_RISE))]
+
+
+SECTIONS: tuple[Callable, ...] = (stencil_rows, lsq_rows, fourth_order_rows, speedup_rows,
+                                  flat_rows)
+
+
+def targets(results: list[dict], ttas: list[dict]) -> list[Row]:
+    """(target, measured, verdict) of every target of issue 11."""
+    rows = [r for f in SECTIONS for r in f(results)]
+    return rows + tta_rows(ttas)
+
+
+def markdown(rows: list[Row]) -> str:
+    out = ["### Targets (issue 11)", "", "| target | measured | |", "|---|---|---|"]
+    return "\n".join(out + [f"| {a} | {b} | {c} |" for a, b, c in rows]) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("files", nargs="+", help="bench and time-to-accuracy JSON files")
+    ap.add_argument("--output", metavar="FILE", help="also write the Markdown table here")
+    args = ap.parse_args(argv)
+    try:
+        results, ttas = split_results(load_results(args.files))
+    except ValueError as exc:
+        print(f"targets: error: {exc}", file=sys.stderr)
+        return 2
+    text = markdown(targets(results, ttas))
+    print(text, end="")
+    if args.output:
+        write_text(args.output, text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

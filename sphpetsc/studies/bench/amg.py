@@ -1,0 +1,249 @@
+"""The AMG sweep: BoomerAMG option sets on the method's matrix, assembled once per N.
+
+Every set is a :meth:`~sphpetsc.api.LinearSystem.solve` with its options (a fresh KSP, so
+each pays its own set-up); round robin over the sets, so that a change of the machine's
+load hits every set alike. BoomerAMG's levels and complexities come from hypre's own
+statistics (``pc_hypre_boomeramg_print_statistics``, in one extra untimed application of
+the preconditioner).
+"""
+
+from __future__ import annotations
+
+import gc
+import os
+import re
+import sys
+import tempfile
+import time
+from contextlib import contextmanager
+from typing import Any, Callable, Iterator, Mapping
+
+from ... import api
+from ...domain import UnitSquare
+from ...problems import get_problem
+from ...solver import SolverError
+from .measure import AMG_PREFIX, BASELINE_OPTIONS, format_seconds, stage_increments
+
+__all__ = [
+    "AMG_DEFAULTS",
+    "AMG_SETS",
+    "amg_options",
+    "amg_statistics",
+    "amg_sweep",
+    "format_amg",
+    "format_amg_row",
+    "parse_statistics",
+]
+
+_HMIS = {"pc_hypre_boomeramg_coarsen_type": "HMIS", "pc_hypre_boomeramg_interp_type": "ext+i"}
+
+_HYPRE = {**_HMIS, "pc_hypre_boomeramg_P_max": "4",
+          "pc_hypre_boomeramg_relax_type_down": "l1-Gauss-Seidel",
+          "pc_hypre_boomeramg_relax_type_up": "backward-l1-Gauss-Seidel"}
+
+#: BoomerAMG option sets tried by ``--amg-tuning`` (name → options; {} = PETSc's defaults).
+AMG_SETS: dict[str, dict[str, str]] = {
+    "default": {},
+    "hmis-ext+i": dict(_HMIS),
+    "pmis-ext+i": {"pc_hypre_boomeramg_coarsen_type": "PMIS",
+                   "pc_hypre_boomeramg_interp_type": "ext+i"},
+    "hmis-ext+i-st0.5": {**_HMIS, "pc_hypre_boomeramg_strong_threshold": "0.5"},
+    "hmis-ext+i-st0.7": {**_HMIS, "pc_hypre_boomeramg_strong_threshold": "0.7"},
+    "hmis-ext+i-pmax4": {**_HMIS, "pc_hypre_boomeramg_P_max": "4"},
+    "hmis-ext+i-pmax4-trunc0.2": {**_HMIS, "pc_hypre_boomeramg_P_max": "4",
+                                  "pc_hypre_boomeramg_truncfactor": "0.2"},
+    "hmis-ext+i-agg1": {**_HMIS, "pc_hypre_boomeramg_agg_nl": "1"},
+    "hmis-ext+i-l1gs": {**_HMIS, "pc_hypre_boomeramg_relax_type_down": "l1-Gauss-Seidel",
+                        "pc_hypre_boomeramg_relax_type_up": "backward-l1-Gauss-Seidel"},
+    "hmis-ext+i-sorjac": {**_HMIS, "pc_hypre_boomeramg_relax_type_down": "SOR/Jacobi",
+                          "pc_hypre_boomeramg_relax_type_up": "SOR/Jacobi"},
+    "hmis-ext+i-trunc0.2": {**_HMIS, "pc_hypre_boomeramg_truncfactor": "0.2"},
+    "pmis-ext+i-l1gs": {"pc_hypre_boomeramg_coarsen_type": "PMIS",
+                        "pc_hypre_boomeramg_interp_type": "ext+i",
+                        "pc_hypre_boomeramg_relax_type_down": "l1-Gauss-Seidel",
+                        "pc_hypre_boomeramg_relax_type_up": "backward-l1-Gauss-Seidel"},
+    # hypre's own defaults (hypre ≥ 2.11), which PETSc replaces by the older ones above
+    "hypre-defaults": dict(_HYPRE),
+    "hypre-defaults-pmis": {**_HYPRE, "pc_hypre_boomeramg_coarsen_type": "PMIS"},
+    "hypre-defaults-st0.35": {**_HYPRE, "pc_hypre_boomeramg_strong_threshold": "0.35"},
+    "hypre-defaults-pmax3": {**_HYPRE, "pc_hypre_boomeramg_P_max": "3"},
+    "hypre-defaults-pmax6": {**_HYPRE, "pc_hypre_boomeramg_P_max": "6"},
+    "hypre-defaults-ext+i-mm": {**_HYPRE, "pc_hypre_boomeramg_interp_type": "ext+i-mm"},
+    "hypre-defaults-agg1": {**_HYPRE, "pc_hypre_boomeramg_agg_nl": "1"},
+    "hypre-defaults-trunc0.1": {**_HYPRE, "pc_hypre_boomeramg_truncfactor": "0.1"},
+    "falgout-ext+i": {"pc_hypre_boomeramg_interp_type": "ext+i"},
+}
+
+#: PETSc's BoomerAMG defaults (the part of the baseline's options the sets modify).
+AMG_DEFAULTS = {k: v for k, v in BASELINE_OPTIONS.items() if k.startswith(AMG_PREFIX)}
+
+
+def amg_options(name: str, petsc_options: Mapping[str, Any] | None = None) -> dict:
+    """The solve options of set ``name``: the command line's ``petsc_options``, then
+    PETSc's BoomerAMG defaults with the set's changes (so a set means the same whatever
+    :data:`sphpetsc.solver.DEFAULT_OPTIONS` holds).
+
+    Examples
+    --------
+    >>> amg_options("hmis-ext+i")["pc_hypre_boomeramg_coarsen_type"]
+    'HMIS'
+    >>> amg_options("default")["pc_hypre_boomeramg_coarsen_type"]
+    'Falgout'
+    """
+    if name not in AMG_SETS:
+        raise ValueError(f"AMG set must be one of {list(AMG_SETS)}, got {name!r}")
+    return {**(petsc_options or {}), **AMG_DEFAULTS, **AMG_SETS[name]}
+
+
+@contextmanager
+def _captured_stdout() -> Iterator[list[str]]:
+    """Capture what C code (hypre's printf) writes to file descriptor 1; yields a list that
+    holds the text afterwards."""
+    import ctypes
+
+    libc = ctypes.CDLL(None)
+    out: list[str] = []
+    with tempfile.TemporaryFile(mode="w+b") as tmp:
+        sys.stdout.flush()
+        libc.fflush(None)
+        saved = os.dup(1)
+        os.dup2(tmp.fileno(), 1)
+        try:
+            yield out
+        finally:
+            libc.fflush(None)
+            os.dup2(saved, 1)
+            os.close(saved)
+            tmp.seek(0)
+            out.append(tmp.read().decode(errors="replace"))
+
+
+_STATISTICS = (("levels", r"Num levels\s*=\s*(\d+)"), ("grid", r"grid\s*=\s*([\d.]+)"),
+               ("operator", r"operator\s*=\s*([\d.]+)"), ("memory", r"memory\s*=\s*([\d.]+)"))
+
+
+def parse_statistics(text: str) -> dict:
+    """Levels and grid / operator / memory complexities from hypre's statistics output.
+
+    Examples
+    --------
+    >>> parse_statistics("Num levels = 7\\n grid = 1.61\\n operator = 2.47\\n")
+    {'levels': 7, 'grid': 1.61, 'operator': 2.47}
+    """
+    stats: dict[str, Any] = {}
+    for key, pat in _STATISTICS:
+        m = re.search(pat, text)
+        if m:
+            stats[key] = float(m.group(1)) if "." in m.group(1) else int(m.group(1))
+    return stats
+
+
+def amg_statistics(system, options: Mapping[str, Any]) -> dict:
+    """BoomerAMG's levels and complexities on ``system`` with ``options`` (collective).
+
+    One untimed application of the preconditioner (``ksp_type preonly``) with hypre's
+    statistics switched on; hypre prints them on rank 0, whose numbers every rank gets.
+    """
+    opts = {**options, "ksp_type": "preonly", "ksp_pc_side": "left",
+            AMG_PREFIX + "print_statistics": "1"}
+    with _captured_stdout() as text:
+        system.solve(petsc_options=opts)
+    return system.comm.bcast(parse_statistics(text[0]), root=0)
+
+
+def _amg_run(system, name: str, petsc_options: Mapping[str, Any] | None) -> dict:
+    """PC setup + solve with AMG set ``name``: wall and CPU seconds (max over ranks; CPU
+    time does not count the time another process had the core), iterations."""
+    from mpi4py import MPI
+
+    comm = system.comm
+    gc.collect()
+    comm.Barrier()
+    err, sol = None, None
+    before = dict(system.stages.times)
+    c0 = time.process_time()
+    try:
+        sol = system.solve(petsc_options=amg_options(name, petsc_options))
+    except SolverError as exc:
+        err = str(exc)
+    cpu = comm.allreduce(time.process_time() - c0, op=MPI.MAX)
+    t = stage_increments(comm, system.stages, before)
+    rec = {"set": name, "options": AMG_SETS[name], "ranks": comm.Get_size(),
+           "interior_particles": system.meta["interior_particles"],
+           "pc_setup_s": t.get("pc setup"), "solve_s": t.get("solve"), "cpu_s": cpu,
+           "iterations": None if sol is None else sol.iterations,
+           "converged_reason": "DIVERGED" if sol is None else sol.converged_reason,
+           "delta": None if sol is None else sol.delta, "error": err}
+    rec["ksp_s"] = (rec["pc_setup_s"] or 0.0) + (rec["solve_s"] or 0.0)
+    return rec
+
+
+def amg_sweep(comm, scheme, counts: list[int], names: list[str], solution: str = "u3",
+              layout: str = "halton", seed: int = 0, repeat: int = 0,
+              petsc_options: Mapping[str, Any] | None = None,
+              on_row: Callable[[dict], None] | None = None) -> list[dict]:
+    """Every AMG set of ``names`` on the ``scheme`` matrix of every N in ``counts``
+    (collective): one assembly per N, ``1 + repeat`` solves per set, the fastest kept.
+
+    Returns
+    -------
+    list of dict
+        One record per (N, set): ``set``, ``options``, ``ranks``, ``interior_particles``,
+        ``pc_setup_s``, ``solve_s``, ``ksp_s``, ``cpu_s``, ``iterations``,
+        ``converged_reason``, ``delta``, ``error``, ``complexity``, ``runs``.
+
+    Raises
+    ------
+    SolverError
+        If no set converged at some N.
+    """
+    problem = get_problem(solution)
+    rows: list[dict] = []
+    for n in counts:
+        parts = api.make_particles(comm, UnitSquare(), n, layout, seed)
+        with api.assemble(parts, problem, scheme) as system:
+            del parts
+            best: dict[str, dict] = {}
+            for _ in range(1 + repeat):
+                for name in names:
+                    rec = _amg_run(system, name, petsc_options)
+                    if name not in best or rec["ksp_s"] < best[name]["ksp_s"]:
+                        best[name] = rec
+            if all(r["error"] is not None for r in best.values()):
+                raise SolverError(f"amg tuning: no option set converged at N = {n:,}")
+            for name in names:
+                rec = best[name]
+                rec["complexity"] = amg_statistics(system, amg_options(name, petsc_options))
+                rec["runs"] = 1 + repeat
+                rows.append(rec)
+                if on_row is not None:
+                    on_row(rec)
+    return rows
+
+
+def format_amg_row(r: dict) -> str:
+    """One line of a set's result."""
+    its = "–" if r["iterations"] is None else str(r["iterations"])
+    return (f"  {r['set']:<28}{r['interior_particles']:>10,}  setup "
+            f"{format_seconds(r['pc_setup_s'])} s, solve {format_seconds(r['solve_s'])} s "
+            f"(CPU {format_seconds(r['cpu_s'])} s), {its} its, {r['converged_reason']}, "
+            f"operator complexity {r['complexity'].get('operator', float('nan')):.3f}")
+
+
+def format_amg(rows: list[dict]) -> str:
+    """Markdown table of AMG tuning results, fastest first within each size."""
+    head = ("| N | ranks | option set | PC setup s | solve s | setup + solve s | CPU s | its | "
+            "levels | grid / operator complexity | result |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|")
+    out = [head]
+    key = sorted(rows, key=lambda r: (r["interior_particles"], r["ranks"],
+                                      r["error"] is not None, r["ksp_s"]))
+    for r in key:
+        its = "–" if r["iterations"] is None else r["iterations"]
+        c = r.get("complexity") or {}
+        cx = " / ".join(f"{c[k]:.3f}" if k in c else "?" for k in ("grid", "operator"))
+        out.append(f"| {r['interior_particles']:,} | {r['ranks']} | {r['set']} | "
+                   f"{format_seconds(r['pc_setup_s'])} | {format_seconds(r['solve_s'])} | "
+                   f"{format_seconds(r['ksp_s'])} | {format_seconds(r.get('cpu_s'))} | {its} | "
+                   f"{c.get('levels', '?')} | {cx} | {r['converged_reason']} |")
+    return "\n".join(out)

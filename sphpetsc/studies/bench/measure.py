@@ -1,0 +1,389 @@
+"""The measured solve: every stage of one full solve timed, with its memory, against the
+FD5 5-point baseline solved in the same run on the same ranks.
+
+Both go through the public pipeline (:func:`sphpetsc.assemble`, then
+:meth:`~sphpetsc.api.LinearSystem.solve`); the baseline's "best of R" is R solves with
+:data:`BASELINE_OPTIONS` on one assembled FD5 system (each solve a fresh KSP, so each pays
+its own AMG set-up).
+"""
+
+from __future__ import annotations
+
+import gc
+import shutil
+import tempfile
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from ... import api
+from ...domain import UnitSquare
+from ...memory import current_rss_mb, peak_rss_mb, reset_peak_rss
+from ...problems import get_problem
+from ...solver import DEFAULT_OPTIONS, OPTIONS_PREFIX, Stages
+from .machine import load_average, machine_info, utc_now
+
+__all__ = [
+    "AMG_PREFIX",
+    "BASELINE_OPTIONS",
+    "KSP_STAGES",
+    "PRESOLVE_STAGES",
+    "STAGES",
+    "MemoryStages",
+    "baseline_options",
+    "bench_entry",
+    "effective_options",
+    "format_entry",
+    "format_seconds",
+    "measure_baseline",
+    "measure_solve",
+    "stage_increments",
+    "start_run",
+]
+
+#: Every stage of a full solve, in order.
+STAGES = ("particles", "partition", "halo", "neighbour search", "stencil", "assembly",
+          "pc setup", "solve", "output")
+#: Everything before the PC setup.
+PRESOLVE_STAGES = STAGES[:6]
+#: The linear solve proper.
+KSP_STAGES = ("pc setup", "solve")
+
+#: Prefix of BoomerAMG's PETSc options.
+AMG_PREFIX = "pc_hypre_boomeramg_"
+
+#: The baseline's solver: GMRES + BoomerAMG with PETSc's BoomerAMG defaults (as reported by
+#: ``-ksp_view`` with PETSc 3.18 / hypre 2.26), pinned so that tuning the method's defaults
+#: does not move the yardstick. The KSP settings are the method's.
+BASELINE_OPTIONS = {
+    **{k: v for k, v in DEFAULT_OPTIONS.items() if not k.startswith(AMG_PREFIX)},
+    "pc_hypre_boomeramg_coarsen_type": "Falgout",
+    "pc_hypre_boomeramg_interp_type": "classical",
+    "pc_hypre_boomeramg_strong_threshold": "0.25",
+    "pc_hypre_boomeramg_P_max": "0",
+    "pc_hypre_boomeramg_truncfactor": "0",
+    "pc_hypre_boomeramg_agg_nl": "0",
+    "pc_hypre_boomeramg_relax_type_down": "symmetric-SOR/Jacobi",
+    "pc_hypre_boomeramg_relax_type_up": "symmetric-SOR/Jacobi",
+    "pc_hypre_boomeramg_relax_type_coarse": "Gaussian-elimination",
+}
+
+
+def _bare(key: str) -> str:
+    name = str(key).lstrip("-")
+    return name[len(OPTIONS_PREFIX):] if name.startswith(OPTIONS_PREFIX) else name
+
+
+def baseline_options(petsc_options: Mapping[str, Any] | None = None) -> dict:
+    """The baseline's solve options: the command line's (monitors, views …) without any
+    BoomerAMG setting, then :data:`BASELINE_OPTIONS` over them.
+
+    Examples
+    --------
+    >>> o = baseline_options({"ksp_monitor": None, "pc_hypre_boomeramg_P_max": "2"})
+    >>> "ksp_monitor" in o, o["pc_hypre_boomeramg_P_max"]
+    (True, '0')
+    """
+    user = {_bare(k): v for k, v in (petsc_options or {}).items()}
+    return {**{k: v for k, v in user.items() if not k.startswith(AMG_PREFIX)},
+            **BASELINE_OPTIONS}
+
+
+def effective_options(solver) -> dict:
+    """The options a :class:`~sphpetsc.solver.KrylovSolver` was configured with: its
+    defaults with the caller's options over them (names without dash or prefix)."""
+    return {**{_bare(k): v for k, v in solver.defaults.items()},
+            **{_bare(k): v for k, v in solver.options.items()}}
+
+
+@dataclass
+class MemoryStages(Stages):
+    """:class:`~sphpetsc.solver.Stages` that also note this rank's memory high-water mark
+    at the end of every stage (the mark only grows: the stage after which it jumps is the
+    one that set the peak)."""
+
+    hwm: dict = field(default_factory=dict)
+
+    @contextmanager
+    def __call__(self, name: str):
+        with Stages.__call__(self, name):
+            yield
+        self.hwm[name] = peak_rss_mb()
+
+
+def stage_increments(comm, stages: Stages, before: Mapping[str, float],
+                     names: tuple[str, ...] = KSP_STAGES) -> dict[str, float]:
+    """What ``names`` added to ``stages`` since ``before`` (a copy of ``stages.times``),
+    maximum over ranks (collective): the times of one solve among several on a system."""
+    from mpi4py import MPI
+
+    local = np.array([stages.times.get(k, 0.0) - before.get(k, 0.0) for k in names])
+    out = np.empty_like(local)
+    comm.Allreduce(local, out, op=MPI.MAX)
+    return {k: float(v) for k, v in zip(names, out)}
+
+
+def start_run(comm) -> bool:
+    """Collect garbage, reset the memory high-water mark, and line the ranks up; True if
+    every rank could reset its mark (collective)."""
+    from mpi4py import MPI
+
+    gc.collect()
+    ok = reset_peak_rss()
+    comm.Barrier()
+    return bool(comm.allreduce(int(ok), op=MPI.MIN) == 1)
+
+
+def _max_time(comm, seconds: float) -> float:
+    from mpi4py import MPI
+
+    return comm.allreduce(seconds, op=MPI.MAX)
+
+
+def _output_dir(comm, root: str | None, tag: str) -> tuple[str, bool]:
+    """The folder of one run's VTU output (the same on every rank) and whether it is
+    temporary."""
+    path = None
+    if comm.Get_rank() == 0:
+        if root is None:
+            path = tempfile.mkdtemp(prefix="sphpetsc-bench-")
+        else:
+            path = str(Path(root) / tag)
+            Path(path).mkdir(parents=True, exist_ok=True)
+    return comm.bcast(path, root=0), root is None
+
+
+def _remove_dir(comm, path: str) -> None:
+    comm.Barrier()
+    if comm.Get_rank() == 0:
+        shutil.rmtree(path, ignore_errors=True)
+
+
+def measure_solve(comm, n: int, scheme, solution: str = "u3", layout: str = "halton",
+                  seed: int = 0, output_root: str | None = None, write_output: bool = True,
+                  petsc_options: Mapping[str, Any] | None = None) -> dict:
+    """One full solve on ``n`` interior particles, every stage timed (collective).
+
+    Parameters
+    ----------
+    comm : mpi4py communicator
+    n : int
+        Interior particles.
+    scheme : Scheme or Baseline
+        The discretisation (:func:`sphpetsc.cliutil.make_method`).
+    solution, layout, seed
+        Problem and particle placement.
+    output_root : str, optional
+        Keep the VTU output under this folder (default: a temporary folder, removed).
+    write_output : bool
+        Write the output (the ``output`` stage) at all.
+    petsc_options : mapping, optional
+        The solve's PETSc options (as for :meth:`~sphpetsc.api.LinearSystem.solve`).
+
+    Returns
+    -------
+    dict
+        The solution's summary (:meth:`~sphpetsc.api.Solution.to_dict`) with ``times``
+        holding every stage in :data:`STAGES` order, ``total_s`` (end to end, max over
+        ranks), ``peak_rss_mb`` (per rank, this run's peak), ``rss_at_start_mb``,
+        ``rss_reset``, ``peak_rss_after_stage_mb`` and ``solver_options``.
+    """
+    stages = MemoryStages(comm)
+    reset = start_run(comm)
+    rss0 = comm.allgather(round(current_rss_mb(), 1))
+    t0 = time.perf_counter()
+    with stages("particles"):
+        parts = api.make_particles(comm, UnitSquare(), n, layout, seed)
+    # the matrix and the KSP are freed before the output, as a one-call solve does
+    with api.assemble(parts, get_problem(solution), scheme, stages=stages) as system:
+        sol = system.solve(petsc_options=dict(petsc_options) if petsc_options else None)
+        options = effective_options(system.solver)
+    del parts
+    info = sol.to_dict()
+    times = dict(info["times"])
+    folder, temporary = None, False
+    try:
+        if write_output:
+            folder, temporary = _output_dir(comm, output_root, f"{comm.Get_size()}ranks_{n}")
+            with stages("output"):
+                api.write(sol, folder + "/")
+            times["output"] = stages.reduced()["output"]
+        comm.Barrier()
+        total = _max_time(comm, time.perf_counter() - t0)
+    finally:
+        if temporary:
+            _remove_dir(comm, folder)
+    del sol
+    info["times"] = {s: times[s] for s in STAGES if s in times}
+    info["total_s"] = total
+    info["peak_rss_mb"] = comm.allgather(round(peak_rss_mb(), 1))
+    info["rss_at_start_mb"] = rss0
+    info["rss_reset"] = reset
+    hwm = comm.allgather(stages.hwm)
+    info["peak_rss_after_stage_mb"] = {
+        s: [round(h.get(s, 0.0), 1) for h in hwm] for s in STAGES if any(s in h for h in hwm)}
+    info["solver_options"] = options
+    return info
+
+
+def measure_baseline(comm, n: int, solution: str = "u3", repeat: int = 3,
+                     petsc_options: Mapping[str, Any] | None = None) -> dict:
+    """The FD5 baseline on a grid of about ``n`` unknowns with :data:`BASELINE_OPTIONS`
+    (collective).
+
+    The FD5 system is assembled once and solved ``repeat`` times, each with a fresh KSP;
+    the fastest PC setup + solve is reported (the yardstick should be as little noisy as
+    it can be).
+
+    Returns
+    -------
+    dict
+        The last solve's summary, with ``times`` (assembly stages and the fastest KSP
+        run's), ``ksp_runs`` (setup + solve of every run), ``peak_rss_mb``, ``rss_reset``
+        and ``solver_options``.
+    """
+    reset = start_run(comm)
+    stages = Stages(comm)
+    opts = baseline_options(petsc_options)
+    runs: list[dict[str, float]] = []
+    with stages("particles"):
+        parts = api.make_particles(comm, UnitSquare(), n, "grid", 0)
+    with api.assemble(parts, get_problem(solution), api.get_method("fd5"),
+                      stages=stages) as system:
+        for _ in range(max(1, repeat)):
+            before = dict(stages.times)
+            sol = system.solve(petsc_options=opts)
+            runs.append(stage_increments(comm, stages, before))
+        options = effective_options(system.solver)
+    del parts
+    info = sol.to_dict()
+    best = min(runs, key=lambda t: sum(t.values()))
+    info["times"] = {**{k: v for k, v in info["times"].items() if k not in KSP_STAGES},
+                     **best}
+    info["peak_rss_mb"] = comm.allgather(round(peak_rss_mb(), 1))
+    info["rss_reset"] = reset
+    info["solver_options"] = options
+    info["ksp_runs"] = [sum(t.values()) for t in runs]
+    return info
+
+
+def bench_entry(comm, n: int, scheme, *, solution: str = "u3", layout: str = "halton",
+                seed: int = 0, output_root: str | None = None, write_output: bool = True,
+                baseline_repeat: int = 3, petsc_options: Mapping[str, Any] | None = None
+                ) -> dict:
+    """The summary object of one (ranks, N): stages, ratios, memory, baseline (collective).
+
+    ``baseline_repeat`` 0 solves no baseline (then ``ratios`` and ``baseline`` are None).
+    """
+    load0 = load_average()
+    info = measure_solve(comm, n, scheme, solution, layout, seed, output_root, write_output,
+                         petsc_options)
+    times = info["times"]
+    nint = info["interior_particles"]
+    presolve = sum(times.get(s, 0.0) for s in PRESOLVE_STAGES)
+    ksp = sum(times.get(s, 0.0) for s in KSP_STAGES)
+    entry = {
+        "ranks": info["ranks"],
+        "interior_particles": nint,
+        "boundary_particles": info["boundary_particles"],
+        "scheme": info["scheme"],
+        "scheme_parameters": info["scheme_parameters"],
+        "solution": info["solution"],
+        "layout": info["layout"],
+        "times": times,
+        "presolve_s": presolve,
+        "ksp_s": ksp,
+        "output_s": times.get("output"),
+        "total_s": info["total_s"],
+        "baseline_ksp_s": None,
+        "ratios": None,
+        "us_per_particle": {s: 1e6 * t / nint for s, t in times.items()},
+        "iterations": info["iterations"],
+        "converged_reason": info["converged_reason"],
+        "relative_residual": info["relative_residual"],
+        "delta": info["delta"],
+        "nonzeros": info["nonzeros"],
+        "nonzeros_per_row": info["nonzeros"] / nint,
+        "halo_particles": info["halo_particles"],
+        "halo_radius_spacings": info["halo_radius_spacings"],
+        "peak_rss_mb": info["peak_rss_mb"],
+        "peak_rss_sum_mb": round(sum(info["peak_rss_mb"]), 1),
+        "rss_at_start_mb": info["rss_at_start_mb"],
+        "rss_reset": info["rss_reset"],
+        "peak_rss_after_stage_mb": info["peak_rss_after_stage_mb"],
+        "solver_options": info["solver_options"],
+        "baseline": None,
+    }
+    if baseline_repeat > 0:
+        b = measure_baseline(comm, n, solution, baseline_repeat, petsc_options)
+        bt = b["times"]
+        bksp = sum(bt.get(s, 0.0) for s in KSP_STAGES)
+        entry["baseline_ksp_s"] = bksp
+        entry["ratios"] = {
+            **{s: t / bksp for s, t in times.items()},
+            "presolve": presolve / bksp, "ksp": ksp / bksp, "total": info["total_s"] / bksp,
+        }
+        entry["baseline"] = {
+            "method": "fd5", "layout": "grid", "unknowns": b["interior_particles"],
+            "pc_setup_s": bt.get("pc setup"), "solve_s": bt.get("solve"),
+            "ksp_s": bksp, "ksp_runs_s": b["ksp_runs"], "assembly_s": bt.get("assembly"),
+            "times": bt,
+            "iterations": b["iterations"], "converged_reason": b["converged_reason"],
+            "delta": b["delta"], "nonzeros": b["nonzeros"], "peak_rss_mb": b["peak_rss_mb"],
+            "solver_options": b["solver_options"],
+        }
+    entry["load_before"] = load0
+    entry["load_after"] = load_average()
+    entry["date"] = utc_now()
+    entry["machine"] = machine_info()
+    return entry
+
+
+# --------------------------------------------------------------------------------------------
+# printing
+
+
+def format_seconds(t: float | None) -> str:
+    """Seconds with three significant digits or so ("–" for None)."""
+    if t is None:
+        return "–"
+    if t >= 100:
+        return f"{t:.0f}"
+    if t >= 10:
+        return f"{t:.1f}"
+    if t >= 1:
+        return f"{t:.2f}"
+    return f"{t:.3f}"
+
+
+def format_entry(e: dict) -> str:
+    """The plain-text table of one (ranks, N)."""
+    bksp = e.get("baseline_ksp_s")
+    n = e["interior_particles"]
+    lines = [f"bench: {e['ranks']} rank(s), N = {n:,} interior particles ({e['scheme']}, "
+             f"{e['solution']}, {e['layout']}), {e['iterations']} iterations, "
+             f"δ {e['delta']:.2e}, {e['nonzeros_per_row']:.1f} nonzeros/row",
+             f"  {'stage':<18}{'seconds':>10}{'/ FD5 KSP':>11}{'µs/particle':>13}"]
+    rows = [(s, e["times"].get(s)) for s in STAGES]
+    rows += [("pre-solve", e["presolve_s"]), ("KSP (setup+solve)", e["ksp_s"]),
+             ("total", e["total_s"])]
+    for name, t in rows:
+        if t is None:
+            lines.append(f"  {name:<18}{'–':>10}")
+            continue
+        ratio = f"{t / bksp:.2f}" if bksp else "–"
+        lines.append(f"  {name:<18}{t:>10.3f}{ratio:>11}{1e6 * t / n:>13.2f}")
+    b = e.get("baseline")
+    if b:
+        lines.append(f"  baseline FD5 on a grid of {b['unknowns']:,} unknowns: PC setup "
+                     f"{b['pc_setup_s']:.3f} s + solve {b['solve_s']:.3f} s = {bksp:.3f} s "
+                     f"(best of {len(b['ksp_runs_s'])}), {b['iterations']} iterations")
+    rss = e["peak_rss_mb"]
+    lines.append(f"  peak RSS per rank (MB): {', '.join(f'{v:.0f}' for v in rss)} "
+                 f"(sum {sum(rss):.0f}{'' if e['rss_reset'] else ', cumulative'}); "
+                 f"pre-solve / KSP = {e['presolve_s'] / e['ksp_s']:.2f}")
+    return "\n".join(lines)
