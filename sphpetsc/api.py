@@ -263,6 +263,7 @@ class LinearSystem:
     P: Any = None
     solver: Any = None
     t_start: float = 0.0
+    scale: np.ndarray | None = None
 
     @property
     def comm(self):
@@ -356,6 +357,35 @@ class LinearSystem:
             residual_norm=sinfo.residual_norm, times=self.times,
             peak_rss_mb=comm.allgather(round(peak_rss_mb(), 1)), meta=meta,
         )
+
+    def update_source(self, problem: Problem) -> None:
+        """Make :attr:`b` that of ``problem``, whose boundary values g are the same: only the
+        source f changes, so A, and the KSP's set-up with it, are reused (collective).
+
+        b is linear in f: row i holds −scale_i·f(x_i) plus boundary terms that depend on g
+        alone, so the new b is b + scale·(f_old − f_new) without rebuilding the stencil.
+
+        Raises
+        ------
+        ValueError
+            For a baseline discretisation (its load is not pointwise), or if ``problem``'s g
+            differs from the assembled one at this rank's boundary particles.
+        """
+        ownp = self.particles
+        with collective_errors(self.comm):
+            if self.scale is None:
+                raise ValueError(f"update_source: not available for {self.discretisation.name}"
+                                 "; assemble the new problem instead")
+            bnd = ownp.points[ownp.boundary]
+            if not np.allclose(problem.boundary_values(bnd), self.problem.boundary_values(bnd),
+                               rtol=1e-12, atol=1e-14):
+                raise ValueError("update_source: the new problem's boundary values g differ "
+                                 "from the assembled ones; only f may change (assemble "
+                                 "the new problem instead)")
+            pts = ownp.points[~ownp.boundary]
+            delta_b = self.scale * (self.problem.rhs(pts) - problem.rhs(pts))
+        self.b.setArray(self.b.getArray() + delta_b)
+        self.problem = problem
 
     def destroy(self) -> None:
         """Free the PETSc objects (collective)."""
@@ -476,7 +506,7 @@ def assemble(particles: Particles, problem: Problem, scheme: Discretisation | No
         "halo_particles": comm.allreduce(len(lp) - local.n_own),
     }
     return LinearSystem(mat, b, local.own, pidx, own_range, rows_local.h, problem, disc,
-                        stages, meta, t_start=t_start)
+                        stages, meta, t_start=t_start, scale=rows_local.scale)
 
 
 def solve(particles: Particles, problem: Problem, scheme: Discretisation | None = None, *,

@@ -59,7 +59,7 @@ def agree(comm: Any, err: BaseException | None, what: str = "") -> None:
     first failing rank and its message (``what`` is prepended, e.g. ``"output"``).
     """
     comm = SELF if comm is None else comm
-    msgs = comm.allgather(None if err is None else str(err) or type(err).__name__)
+    msgs = comm.allgather(None if err is None else f"{type(err).__name__}: {err}")
     if err is not None:
         raise err
     for rank, msg in enumerate(msgs):

@@ -28,6 +28,8 @@ from typing import TYPE_CHECKING, Any, Union
 import meshio
 import numpy as np
 
+from .collective import SELF, agree, collective_errors
+
 if TYPE_CHECKING:  # pragma: no cover
     from mpi4py import MPI
 
@@ -262,38 +264,6 @@ def _piece_name(main: Path, rank: int) -> str:
 # writing
 
 
-class _SelfComm:
-    """The few communicator methods used here, for a serial run (``comm=None``)."""
-
-    def Get_rank(self) -> int:
-        return 0
-
-    def Get_size(self) -> int:
-        return 1
-
-    def allgather(self, obj: Any) -> list[Any]:
-        return [obj]
-
-
-def _describe(exc: BaseException) -> str:
-    return f"{type(exc).__name__}: {exc}"
-
-
-def _agree(comm: Any, err: Exception | None) -> None:
-    """Collective: every rank learns whether any rank failed, and all fail together.
-
-    A rank with an error re-raises it; the others raise ``RuntimeError`` naming the first
-    failed rank. (An allgather of the status rather than an allreduce of a flag, so that the
-    message can say what went wrong where; the objects are tiny.)
-    """
-    statuses = comm.allgather(None if err is None else _describe(err))
-    if err is not None:
-        raise err
-    for rank, msg in enumerate(statuses):
-        if msg is not None:
-            raise RuntimeError(f"output failed on rank {rank}: {msg}")
-
-
 def _prepare(points: Any, point_data: Mapping[str, Any]
              ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Check and convert one rank's data: points → (n, 3) float64, fields → 1-D VTK types."""
@@ -399,7 +369,7 @@ def write_solution(path: PathLike, points: Any, point_data: Mapping[str, Any],
         between ranks (on all ranks), or a bad output name.
     OSError
         The write failed on this rank.
-    RuntimeError
+    sphpetsc.collective.RankError
         ``"output failed on rank k: ..."`` on the ranks that did not fail themselves.
 
     Notes
@@ -415,27 +385,14 @@ def write_solution(path: PathLike, points: Any, point_data: Mapping[str, Any],
     hangs. (Only a failure of the final renames themselves, which cannot run out of space,
     could leave new pieces beside an old index; all ranks raise then too.)
     """
-    comm_: Any = _SelfComm() if comm is None else comm
+    comm_: Any = SELF if comm is None else comm
     rank, size = comm_.Get_rank(), comm_.Get_size()
 
     # 1. check the input and the output name on every rank, then compare across ranks
-    err: Exception | None = None
-    main = Path()
-    pts = np.zeros((0, 3))
-    data: dict[str, np.ndarray] = {}
-    try:
+    with collective_errors(comm_, "output"):
         main = resolve_output(path, size, create=True)
         pts, data = _prepare(points, point_data)
-    except Exception as exc:
-        err = exc
-    info = comm_.allgather(
-        (None if err is None else _describe(err), os.fspath(main), pts.shape[0], _signature(data))
-    )
-    if err is not None:
-        raise err
-    for r, (msg, _, _, _) in enumerate(info):
-        if msg is not None:
-            raise RuntimeError(f"output failed on rank {r}: {msg}")
+    info = comm_.allgather((None, os.fspath(main), pts.shape[0], _signature(data)))
     if any(p != info[0][1] for _, p, _, _ in info):
         raise ValueError(f"write_solution: ranks gave different paths: {[i[1] for i in info]}")
     signature = _common_signature(info)
@@ -461,7 +418,7 @@ def write_solution(path: PathLike, points: Any, point_data: Mapping[str, Any],
     except Exception as exc:
         err = exc
     try:
-        _agree(comm_, err)
+        agree(comm_, err, "output")
         # 3. everyone succeeded: pieces into place, then the index
         err = None
         try:
@@ -469,7 +426,7 @@ def write_solution(path: PathLike, points: Any, point_data: Mapping[str, Any],
             tmp_piece = None
         except Exception as exc:
             err = exc
-        _agree(comm_, err)
+        agree(comm_, err, "output")
         err = None
         if tmp_index is not None:
             try:
@@ -478,7 +435,7 @@ def write_solution(path: PathLike, points: Any, point_data: Mapping[str, Any],
                 _fsync_dir(main.parent)
             except Exception as exc:
                 err = exc
-        _agree(comm_, err)
+        agree(comm_, err, "output")
     finally:
         _remove_quietly(tmp_piece)
         _remove_quietly(tmp_index)

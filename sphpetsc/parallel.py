@@ -23,13 +23,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .collective import RankError, collective_errors
 from .particles import Particles
 
 __all__ = [
     "LocalParticles",
-    "RankError",
-    "collective_errors",
     "exchange_halo",
     "morton_keys",
     "partition",

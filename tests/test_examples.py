@@ -1,22 +1,64 @@
-"""Scripts double as tests: the README's library example runs under mpiexec."""
+"""Every script in examples/ runs on 1 and on 2 ranks (DOLFINx's demo runner, our way):
+the numbers it prints are checked, and they agree between the rank counts."""
+
+from __future__ import annotations
 
 import re
 
 import pytest
 from conftest import ROOT, run_mpi
 
-from sphpetsc.output import read_solution
+EXAMPLES = ROOT / "examples"
+
+#: per example: a check of its printed numbers (a dict of name → value)
+CHECKS = {
+    "unit_square.py": lambda v: v["delta"] < 2e-4 and v["iterations"] <= 30,
+    "rectangle_problem.py": lambda v: v["delta"] < 1e-6 and v["l2_error"] < 5e-6,
+    "petsc_options.py": lambda v: (v["gmres_delta"] < 1e-5
+                                   and abs(v["bcgs_delta"] / v["gmres_delta"] - 1) < 0.05
+                                   and v["options_left"] == "[]"),
+    "several_sources.py": lambda v: all(v[f"k{k}_delta"] < 2e-5 for k in range(3)),
+}
+
+
+def _values(stdout: str) -> dict:
+    """``name value`` pairs of the printed lines (``k 1 delta 3e-6`` → ``k1_delta``)."""
+    out: dict = {}
+    for line in stdout.splitlines():
+        m = re.fullmatch(r"k (\d+) delta (\S+) iterations (\d+)", line.strip())
+        if m:
+            out[f"k{m[1]}_delta"] = float(m[2])
+            out[f"k{m[1]}_iterations"] = int(m[3])
+            continue
+        m = re.fullmatch(r"(gmres|bcgs) iterations (\d+) delta (\S+)", line.strip())
+        if m:
+            out[f"{m[1]}_iterations"], out[f"{m[1]}_delta"] = int(m[2]), float(m[3])
+            continue
+        m = re.fullmatch(r"(options left|delta|l2_error|iterations|output) (.+)", line.strip())
+        if m:
+            key, val = m[1].replace(" ", "_"), m[2]
+            out[key] = val if key in ("output", "options_left") else float(val)
+    return out
+
+
+def test_every_example_is_checked():
+    assert sorted(p.name for p in EXAMPLES.glob("*.py")) == sorted(CHECKS)
 
 
 @pytest.mark.mpi
-def test_library_example(tmp_path):
-    proc = run_mpi(2, [str(ROOT / "scripts" / "example_library.py"), str(tmp_path) + "/"],
-                   timeout=120)
-    m = re.search(r"delta (\S+) iterations (\d+) output (\S+)", proc.stdout)
-    assert m, proc.stdout
-    delta = float(m.group(1))
-    assert delta < 1e-4  # a harmonic function, cubic least squares at 20,000 particles
-    pts, data = read_solution(m.group(3))
-    assert len(pts) > 20_000
-    assert pts[:, 0].max() == pytest.approx(2.0)  # the 2 × 1 rectangle
-    assert set(data["rank"]) == {0, 1}
+@pytest.mark.parametrize("name", sorted(CHECKS))
+def test_example(name, tmp_path):
+    runs = {}
+    for n in (1, 2):
+        proc = run_mpi(n, ["-m", "mpi4py", str(EXAMPLES / name), f"{tmp_path}/out{n}/"],
+                       timeout=240, cwd=tmp_path)
+        runs[n] = _values(proc.stdout)
+        assert CHECKS[name](runs[n]), (n, proc.stdout)
+    for key, v1 in runs[1].items():  # the same numbers on 1 and 2 ranks, as printed
+        if ("delta" in key or "error" in key) and "bcgs" not in key:  # bcgs: rtol 1e-8
+            assert runs[2][key] == pytest.approx(v1, rel=2e-3), key
+    if "output" in runs[2]:
+        from sphpetsc.output import read_solution
+
+        pts, data = read_solution(runs[2]["output"])
+        assert len(pts) == len(data["u"]) > 40_000

@@ -419,8 +419,8 @@ sys.exit(3 if failed else 0)
 
 @pytest.mark.mpi
 @pytest.mark.parametrize(("mode", "nranks", "rank0_error"), [
-    ("bad_length", 2, "RuntimeError: output failed on rank 1: ValueError: point_data['u']"),
-    ("write_error", 3, "RuntimeError: output failed on rank 1: OSError: [Errno 28]"),
+    ("bad_length", 2, "RankError: output failed on rank 1: ValueError: point_data['u']"),
+    ("write_error", 3, "RankError: output failed on rank 1: OSError: [Errno 28]"),
     ("names_differ", 2, "ValueError: write_solution: rank 1 gave point_data"),
 ], ids=["bad_length-2ranks", "write_error-3ranks", "names_differ-2ranks"])
 def test_mpi_failure_on_one_rank(tmp_path, mode, nranks, rank0_error):

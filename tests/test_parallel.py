@@ -123,7 +123,7 @@ def test_lsq_delta3_matches_serial_core(tmp_path):
     _, info, _ = _solve(tmp_path, 2, "--particles", "25600", "--layout", "halton",
                         "--solution", "u3", "--no-output")
     dom = s.UnitSquare()
-    ref = s.solve_serial(s.generate(dom, 25600, "halton", 0), dom, s.get_problem("u3"),
+    ref = s.solve_serial(s.generate(dom, 25600, "halton", 0), s.get_problem("u3"),
                          s.get_scheme("lsq"))
     assert info["delta"] == pytest.approx(ref.delta, rel=1e-6)
     assert info["delta"] < 2e-4  # second order: 1.37e-4 measured

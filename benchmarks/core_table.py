@@ -1,5 +1,5 @@
 """delta1-delta4 and serial assembly time per particle of the three presets at 25,600 Halton
-particles (issue 2 closing numbers): .venv/bin/python scripts/core_table.py [N]"""
+particles, serial (scipy): .venv/bin/python benchmarks/core_table.py [N]"""
 
 import sys
 import time
@@ -11,15 +11,14 @@ import sphpetsc as s
 from sphpetsc.serial import assemble_serial
 
 N = int(sys.argv[1]) if len(sys.argv) > 1 else 25600
-D = s.UnitSquare()
-P = s.generate(D, N, "halton", 0)
-for sch in ["paper", "robust", "lsq"]:
+P = s.generate(s.UnitSquare(), N, "halton", 0)
+for sch in s.PRESETS:
     row, ts = [], []
     for sol in ["u1", "u2", "u3", "u4"]:
         pr = s.get_problem(sol)
         for _ in range(2):
             t = time.perf_counter()
-            A, b, lr = assemble_serial(P, D, pr, s.get_scheme(sch), workers=1)
+            A, b, lr = assemble_serial(P, pr, s.get_scheme(sch), workers=1)
             ts.append(time.perf_counter() - t)
         u = spla.spsolve(A.tocsc(), b)
         ex = pr.exact_values(P.points[lr.rows])
