@@ -22,9 +22,11 @@ Rules
 ``delaunay``
     The triangle of the Delaunay triangulation of all particles that contains q.
 ``lsq``
-    A least-squares polynomial of total degree 1 to 4 fitted to the k nearest particles,
-    evaluated at q (normal equations on monomials centred at q and scaled by the distance
-    of the k-th neighbour); its reach is that distance. The search and the fits are
+    A least-squares polynomial of total degree ``DEGREES`` (1 to 7) fitted to the k nearest
+    particles, evaluated at q, on monomials centred at q and scaled by the distance of the
+    k-th neighbour; its reach is that distance. Degrees ≤ 4 solve the normal equations by
+    Cholesky, degrees ≥ 5 (whose Gram matrix squares a condition number that is already
+    large) use a Householder QR of the Vandermonde matrix. The search and the fits are
     vectorised over batches of queries (see :class:`LeastSquaresInterpolator`).
 """
 
@@ -37,6 +39,8 @@ import numpy as np
 from scipy.spatial import Delaunay, cKDTree
 
 __all__ = [
+    "DEGREES",
+    "FITS",
     "INTERPOLATIONS",
     "DelaunayInterpolator",
     "Interpolation",
@@ -48,6 +52,11 @@ __all__ = [
 ]
 
 INTERPOLATIONS = ("nearest3", "delaunay", "lsq")
+#: Polynomial degrees the least-squares rule accepts.
+DEGREES = (1, 2, 3, 4, 5, 6, 7)
+#: How a least-squares fit is solved: normal equations by Cholesky, or Householder QR.
+FITS = ("cholesky", "qr")
+_QR_FROM = 5  # the default fit is QR from this degree on, Cholesky below it
 _EXTRA = 8  # extra candidates so that a tie at the k-th distance is resolved by id
 _CHUNK = 1 << 15  # queries per vectorised batch (bounds temporary memory)
 
@@ -335,8 +344,18 @@ class LeastSquaresInterpolator:
     particles, evaluated at the query point.
 
     For query q with neighbours p_m, z_m = (p_m − q)/s (s = distance of the k-th
-    neighbour) and Vandermonde V_ma = z_m^a; the value at q is e₀ᵀ (VᵀV)⁻¹ Vᵀ u, so the
-    coefficients are c = V (VᵀV)⁻¹ e₀. VᵀV is built from the moments Σ_m z_m^(a+b).
+    neighbour) and Vandermonde V_ma = z_m^a (k × nm, the monomials ordered x, y, x², xy,
+    y², …, by degree, with the constant *last*); the value at q is e_cᵀ (VᵀV)⁻¹ Vᵀ u
+    (e_c picks the constant), so the coefficients are c = V (VᵀV)⁻¹ e_c. Two recipes:
+
+    ``cholesky`` (default for degree ≤ 4)
+        VᵀV from the moments Σ_m z_m^(a+b), its Cholesky factor L, then (VᵀV) y = e_c by
+        two triangular solves (the first is one division: e_c is last) and c = V y.
+    ``qr`` (default for degree ≥ 5)
+        Householder QR of V (LAPACK geqrf; Q k × nm as its nm reflectors, R nm × nm); with
+        V = QR, c = Q R⁻ᵀ e_c, and as e_c is the last unit vector, R⁻ᵀ e_c = e_c / R_cc, so
+        c = Q e_c / R_cc (Q e_c by applying the reflectors to e_c). The error is O(κ(V) ε)
+        instead of O(κ(V)² ε).
 
     The k nearest (ties at equal squared distance broken by global id) are found among
     candidates: all particles within a radius R of a *centre* (the query itself, or with
@@ -352,14 +371,20 @@ class LeastSquaresInterpolator:
     search_seconds = 0.0
 
     def __init__(self, points: np.ndarray, ids: np.ndarray, degree: int = 3, k: int = 20,
-                 workers: int = 1):
-        if degree not in (1, 2, 3, 4):
-            raise ValueError(f"lsq degree must be 1, 2, 3 or 4, got {degree!r}")
+                 workers: int = 1, fit: str | None = None):
+        if isinstance(degree, bool) or degree not in DEGREES:
+            raise ValueError(f"lsq degree must be one of {list(DEGREES)}, got {degree!r}")
+        if fit is None:
+            fit = "qr" if degree >= _QR_FROM else "cholesky"
+        if fit not in FITS:
+            raise ValueError(f"lsq fit must be one of {list(FITS)}, got {fit!r}")
+        self.fit = fit
         nm = n_monomials(degree)
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < nm:
             raise ValueError(
                 f"lsq neighbours must be an integer ≥ {nm} (the number of monomials of degree "
-                f"{degree}); got {k!r}. Typical: 12 for degree 2, 20 for degree 3"
+                f"{degree}); got {k!r}. Typical: 12 for degree 2, 20 for degree 3, "
+                "30 for degree 5, 50 for degree 7"
             )
         if len(points) < k:
             raise ValueError(f"lsq interpolation needs at least {k} particles, got {len(points)}")
@@ -382,6 +407,7 @@ class LeastSquaresInterpolator:
         basis = np.r_[1:nm, 0]
         sums = exps[basis][:, None, :] + exps[basis][None, :, :]
         self._gidx = np.array([[_monomial_index(a, b) for a, b in row] for row in sums])
+        self._basis = exps[basis]  # the Vandermonde's columns (QR fit): constant last
         self.search_seconds += time.perf_counter() - t0
 
     @property
@@ -558,6 +584,56 @@ class LeastSquaresInterpolator:
              out: np.ndarray) -> None:
         """Coefficients (Q, k) of the fits with scaled offsets z = (p − q)/s (Q, k), into
         ``out``; ``q[rows]`` are the query points (for the error message)."""
+        if self.fit == "qr":
+            self._fit_qr(q, rows, zx, zy, out)
+        else:
+            self._fit_cholesky(q, rows, zx, zy, out)
+
+    def _fit_qr(self, q: np.ndarray, rows: np.ndarray, zx: np.ndarray, zy: np.ndarray,
+                out: np.ndarray) -> None:
+        """The QR recipe (class docstring): c = Q[:, c] / R_cc of V = QR, V (Q, k, nm)."""
+        nq, k = zx.shape
+        deg = self.degree
+        px = [np.ones_like(zx), zx]
+        py = [np.ones_like(zy), zy]
+        for _ in range(2, deg + 1):
+            px.append(px[-1] * zx)
+            py.append(py[-1] * zy)
+        vand = np.empty((nq, k, len(self._basis)))
+        for col, (a, b) in enumerate(self._basis):
+            np.multiply(px[a], py[b], out=vand[:, :, col])
+        nm = vand.shape[2]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            # Householder QR (LAPACK geqrf, as "raw": the reflectors v_i, τ_i and R in h,
+            # transposed); Q e_c = H_0 … H_(nm−1) e_c applied here, O(k) per reflector,
+            # instead of forming Q (orgqr), which costs as much again as the factorisation
+            h, tau = np.linalg.qr(vand, mode="raw")
+            x = out
+            x[:] = 0.0
+            x[:, nm - 1] = 1.0
+            for i in range(nm - 1, -1, -1):
+                v = h[:, i, i:]  # v_i below the diagonal; its leading 1 is implicit
+                xi = x[:, i:]
+                s = (xi[:, 0] + np.einsum("qk,qk->q", v[:, 1:], xi[:, 1:])) * tau[:, i]
+                xi[:, 0] -= s
+                xi[:, 1:] -= s[:, None] * v[:, 1:]
+            x /= h[:, nm - 1, nm - 1][:, None]  # R_cc
+        # |Q| ≤ 1, so Σ_m |c_m| ≤ √k / |R_cc|: a tiny R_cc is a V without full rank
+        self._check(q, rows, ~np.isfinite(out).all(axis=1) | (np.abs(out).sum(axis=1) > 1e6))
+
+    def _check(self, q: np.ndarray, rows: np.ndarray, bad: np.ndarray) -> None:
+        """One clear error for the first query whose fit is singular (``bad``)."""
+        if np.any(bad):
+            b = q[rows[bad][0]]
+            raise ValueError(
+                f"lsq interpolation: the {self.k} particles nearest to ({b[0]:.6g}, {b[1]:.6g}) "
+                f"do not determine a degree-{self.degree} polynomial (nearly collinear); "
+                "use more neighbours or a lower degree"
+            )
+
+    def _fit_cholesky(self, q: np.ndarray, rows: np.ndarray, zx: np.ndarray, zy: np.ndarray,
+                      out: np.ndarray) -> None:
+        """The normal-equations recipe (class docstring), vectorised over the queries."""
         nq, k = zx.shape
         deg = self.degree
         nm = n_monomials(deg)
@@ -601,27 +677,23 @@ class LeastSquaresInterpolator:
         big = np.flatnonzero(k * np.abs(y).sum(axis=0) > 1e6)
         if len(big):
             bad[big] |= np.abs(c[big]).sum(axis=1) > 1e6
-        if np.any(bad):
-            b = q[rows[bad][0]]
-            raise ValueError(
-                f"lsq interpolation: the {self.k} particles nearest to ({b[0]:.6g}, {b[1]:.6g}) "
-                f"do not determine a degree-{self.degree} polynomial (nearly collinear); "
-                "use more neighbours or a lower degree"
-            )
+        self._check(q, rows, bad)
 
 
 def make_interpolator(name: str, points: np.ndarray, ids: np.ndarray, spacing: float,
                       degree: int = 3, neighbours: int = 20, workers: int = 1,
-                      bounds: tuple[float, float, float, float] | None = None):
+                      bounds: tuple[float, float, float, float] | None = None,
+                      fit: str | None = None):
     """The interpolator called ``name`` over source particles ``points`` with global ``ids``.
 
     ``bounds``, a box containing every particle (the domain's), tightens the reported reach
-    of ``delaunay``.
+    of ``delaunay``. ``fit`` (``lsq`` only; one of :data:`FITS`) overrides the default
+    recipe of the degree (Cholesky below degree 5, QR from it).
     """
     if name == "nearest3":
         return Nearest3Interpolator(points, ids, workers)
     if name == "delaunay":
         return DelaunayInterpolator(points, ids, spacing, workers, bounds)
     if name == "lsq":
-        return LeastSquaresInterpolator(points, ids, degree, neighbours, workers)
+        return LeastSquaresInterpolator(points, ids, degree, neighbours, workers, fit=fit)
     raise ValueError(f"interpolation must be one of {list(INTERPOLATIONS)}, got {name!r}")

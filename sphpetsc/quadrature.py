@@ -1,6 +1,28 @@
 """Quadrature over the disk (METHOD.md, paper eqs. 8–10; Abramowitz & Stegun §25.4).
 
 (1 / (π h²)) ∫_{|x − c| < h} u(x) dx ≈ Σ_j B_j u(c + h ξ_j),   Σ_j B_j = 1.
+
+Rules, keyed by their point count (:data:`RULES`):
+
+=====  ======  =================================================================
+n      degree  nodes
+=====  ======  =================================================================
+7      5       the paper's: centre + 6 on one ring (A & S 25.4.61)
+21     9       the paper's: centre + 2 rings of 10 (A & S 25.4.62)
+43     13      ours: centre + 3 rings of 14, Gauss–Radau in t = ρ² (:func:`polar_rule`)
+56     13      ours: 4 rings of 14, Gauss–Legendre in t = ρ² (:func:`polar_rule`)
+=====  ======  =================================================================
+
+Polar product rules (:func:`polar_rule`, any degree d). In polar coordinates a monomial
+x^a y^b of degree n = a + b is ρⁿ times a trigonometric polynomial of frequencies ≤ n with
+the parity of n. A ring of m ≥ d + 1 equally spaced angles averages every frequency
+1 … d to zero, so only the angular mean survives, which is nonzero only for even n and
+then a multiple of ρⁿ = tⁿᐟ² (t = ρ²). The measure ρ dρ is dt/2, so the radii come from a
+Gauss rule in t on [0, 1] exact for t⁰ … t^⌊d/2⌋: Gauss–Legendre (no centre), or
+Gauss–Radau with the node t = 0 (the centre, one point instead of a ring: the free nodes
+are the Gauss nodes of the measure t dt). Degree 13: 4 rings of 14 (56 points) or the
+centre and 3 rings of 14 (43 points, against 112 for 8 Gauss–Legendre radii in ρ). Every
+ring is symmetric under x → −x and y → −y (the angles kπ/7 contain 0 and π).
 """
 
 from __future__ import annotations
@@ -9,10 +31,12 @@ from dataclasses import dataclass
 from functools import cache
 
 import numpy as np
+from scipy.special import roots_jacobi
 
-__all__ = ["RULES", "CircleRule", "circle_rule"]
+__all__ = ["RULES", "CircleRule", "circle_rule", "polar_rule"]
 
-RULES = (7, 21)
+#: The circle rules by point count (7 and 21 are the paper's).
+RULES = (7, 21, 43, 56)
 
 
 @dataclass(frozen=True)
@@ -22,7 +46,7 @@ class CircleRule:
     Attributes
     ----------
     points : ndarray, shape (n, 2)
-        Nodes ξ_j in the unit disk (the centre first).
+        Nodes ξ_j in the unit disk (the centre first, if the rule has it).
     weights : ndarray, shape (n,)
         Weights B_j, summing to 1 (the rule averages over the disk).
     degree : int
@@ -60,9 +84,74 @@ def _ring(radius: float, count: int, weight: float) -> tuple[np.ndarray, np.ndar
     return pts, np.full(count, weight)
 
 
+def _radial_gauss(count: int, centre: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Nodes t and weights (summing to 1) of a Gauss rule on [0, 1] for dt: Gauss–Legendre
+    with ``count`` nodes, or Gauss–Radau with the node t = 0 and ``count`` free nodes."""
+    if centre:
+        # the free nodes: the Gauss nodes of the measure t dt
+        x = roots_jacobi(count, 0.0, 1.0)[0] if count else np.empty(0)
+        t = np.r_[0.0, (x + 1.0) / 2.0]
+    else:
+        x, _ = np.polynomial.legendre.leggauss(count)
+        t = (x + 1.0) / 2.0
+    # the weights from the moment conditions Σ w t^k = 1/(k + 1), k < len(t): exact on
+    # the polynomials the nodes were chosen for (a small, well-conditioned system)
+    vand = np.vander(t, len(t), increasing=True).T
+    w = np.linalg.solve(vand, 1.0 / np.arange(1, len(t) + 1))
+    return t, w
+
+
+@cache
+def polar_rule(degree: int, centre: bool = False) -> CircleRule:
+    """A polar product rule on the unit disk exact for polynomials of total degree ``degree``.
+
+    ``degree + 1`` equally spaced angles (from 0) on rings whose radii ρ = √t come from a
+    Gauss rule in t = ρ² (the measure ρ dρ = dt/2) exact for t⁰ … t^⌊degree/2⌋:
+    Gauss–Legendre, or with ``centre`` Gauss–Radau with the centre as its fixed node (one
+    point replaces a ring). See the module docstring for why this is exact.
+
+    Parameters
+    ----------
+    degree : int
+        Total degree to integrate exactly (≥ 1).
+    centre : bool
+        Use the centre as a node (Gauss–Radau): 1 + r·(degree + 1) points instead of
+        r'·(degree + 1).
+
+    Returns
+    -------
+    CircleRule
+        Centre first (if used), then ring by ring, outwards.
+    """
+    if isinstance(degree, bool) or not isinstance(degree, (int, np.integer)) or degree < 1:
+        raise ValueError(f"polar_rule: degree must be an integer ≥ 1, got {degree!r}")
+    powers = degree // 2 + 1  # t⁰ … t^⌊d/2⌋
+    if centre:
+        free = powers // 2  # Radau with 1 + r nodes is exact to t^(2r)
+        t, wt = _radial_gauss(free, True)
+    else:
+        t, wt = _radial_gauss((powers + 1) // 2, False)  # Gauss: r nodes, to t^(2r − 1)
+    m = degree + 1
+    pts, wts = [], []
+    for tk, wk in zip(t, wt):
+        if tk == 0.0:
+            pts.append(np.zeros((1, 2)))
+            wts.append(np.array([wk]))
+        else:
+            p, w = _ring(float(np.sqrt(tk)), m, wk / m)
+            pts.append(p)
+            wts.append(w)
+    points = np.vstack(pts)
+    weights = np.concatenate(wts)
+    points.setflags(write=False)
+    weights.setflags(write=False)
+    return CircleRule(points=points, weights=weights, degree=int(degree))
+
+
 @cache
 def circle_rule(n: int) -> CircleRule:
-    """The n-point circle rule of METHOD.md: ``n`` is 7 (degree 5) or 21 (degree 9).
+    """The n-point circle rule: ``n`` is 7 (degree 5) or 21 (degree 9), the paper's rules of
+    METHOD.md, or 43 or 56 (degree 13, :func:`polar_rule`).
 
     Raises
     ------
@@ -81,6 +170,10 @@ def circle_rule(n: int) -> CircleRule:
         pts = np.vstack([[0.0, 0.0], r1, r2])
         wts = np.concatenate([[1.0 / 9.0], w1, w2])
         degree = 9
+    elif n == 43:
+        return polar_rule(13, centre=True)
+    elif n == 56:
+        return polar_rule(13, centre=False)
     else:
         raise ValueError(f"quadrature must be one of {RULES} (points per circle), got {n!r}")
     pts.setflags(write=False)

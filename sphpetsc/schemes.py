@@ -1,16 +1,21 @@
 """Schemes: the choices that make a discretisation, as named presets.
 
-========  ==========  =============  ==================  ==========
-preset    quadrature  interpolation  degree, neighbours  boundary
-========  ==========  =============  ==================  ==========
-paper     21          nearest3       –                   shrink
-robust    21          delaunay       –                   shrink
-lsq       7           lsq            3, 20               shrink
-========  ==========  =============  ==================  ==========
+========  ==========  =============  ==================  ==========  ==========  =====
+preset    quadrature  interpolation  degree, neighbours  kernel      boundary    order
+========  ==========  =============  ==================  ==========  ==========  =====
+paper     21          nearest3       –                   brookshaw   shrink      –
+robust    21          delaunay       –                   brookshaw   shrink      –
+lsq       7           lsq            3, 20               brookshaw   shrink      2
+lsq4      21          lsq            5, 30               corrected4  shrink      4
+lsq6      43          lsq            7, 50               corrected6  shrink      6
+========  ==========  =============  ==================  ==========  ==========  =====
 
 Every preset uses h = κ·dx with κ = 2 (dx the mean particle spacing); every field can be
 overridden. ``lsq`` is the default: the linear rules do not converge when h shrinks with
-dx (METHOD.md, "What we measured").
+dx (METHOD.md, "What we measured"). ``lsq4`` and ``lsq6`` are the moment-corrected kernels
+of docs/kernels.md: a kernel whose radial moments M₄ (and M₆) vanish, a fit of degree 5 (7)
+and a rule exact for the row's integrand (degree 9, 13); their neighbour counts were chosen
+by measurement on halton, jitter and grid particles (docs/highorder.md).
 """
 
 from __future__ import annotations
@@ -20,7 +25,8 @@ from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
-from .interpolation import INTERPOLATIONS, n_monomials
+from .interpolation import DEGREES, INTERPOLATIONS, n_monomials
+from .kernel import KERNELS
 from .quadrature import RULES
 
 __all__ = ["BOUNDARY_RULES", "PRESETS", "Scheme", "get_scheme"]
@@ -37,15 +43,19 @@ class Scheme:
     name : str
         The preset it came from (or ``custom``).
     quadrature : int
-        Points of the circle rule, 7 or 21.
+        Points of the circle rule, one of :data:`~sphpetsc.quadrature.RULES`.
     interpolation : str
         ``nearest3``, ``delaunay`` or ``lsq``.
     kappa : float
         h = κ · dx.
     degree, neighbours : int
-        Polynomial degree and neighbour count of ``lsq`` (ignored by the linear rules).
+        Polynomial degree (one of :data:`~sphpetsc.interpolation.DEGREES`) and neighbour
+        count of ``lsq`` (ignored by the linear rules).
     boundary : str
         Near-boundary rule; ``shrink`` (the paper's: h_i = min(h, dist(x_i, ∂D)/ρ_max)).
+    kernel : str
+        The radial weight of the row, one of :data:`~sphpetsc.kernel.KERNELS`:
+        ``brookshaw`` (the paper's) or a moment-corrected one.
     """
 
     name: str = "lsq"
@@ -55,6 +65,7 @@ class Scheme:
     degree: int = 3
     neighbours: int = 20
     boundary: str = "shrink"
+    kernel: str = "brookshaw"
 
     def __post_init__(self):
         if self.quadrature not in RULES:
@@ -71,9 +82,11 @@ class Scheme:
             raise ValueError(
                 f"boundary must be one of {list(BOUNDARY_RULES)}, got {self.boundary!r}"
             )
+        if self.kernel not in KERNELS:
+            raise ValueError(f"kernel must be one of {list(KERNELS)}, got {self.kernel!r}")
         if self.interpolation == "lsq":
-            if not _is_int(self.degree) or self.degree not in (1, 2, 3, 4):
-                raise ValueError(f"degree must be 1, 2, 3 or 4, got {self.degree!r}")
+            if not _is_int(self.degree) or self.degree not in DEGREES:
+                raise ValueError(f"degree must be one of {list(DEGREES)}, got {self.degree!r}")
             nm = n_monomials(self.degree)
             if not _is_int(self.neighbours) or self.neighbours < nm:
                 raise ValueError(
@@ -97,6 +110,10 @@ PRESETS: dict[str, Scheme] = {
     "paper": Scheme("paper", quadrature=21, interpolation="nearest3"),
     "robust": Scheme("robust", quadrature=21, interpolation="delaunay"),
     "lsq": Scheme("lsq", quadrature=7, interpolation="lsq", degree=3, neighbours=20),
+    "lsq4": Scheme("lsq4", quadrature=21, interpolation="lsq", degree=5, neighbours=30,
+                   kernel="corrected4"),
+    "lsq6": Scheme("lsq6", quadrature=43, interpolation="lsq", degree=7, neighbours=50,
+                   kernel="corrected6"),
 }
 
 

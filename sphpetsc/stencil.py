@@ -1,7 +1,8 @@
 """Rows of the discrete operator −Δ (METHOD.md eq. 14–15, with the corrected sign).
 
 For interior particle i with smoothing length h_i and the off-centre nodes ξ_j of the
-circle rule, x_ij = x_i + h_i ξ_j and w_ij = 24 B_j (1 − ρ_j²) / h_i²:
+circle rule, x_ij = x_i + h_i ξ_j and w_ij = B_j w(ρ_j) / h_i², w the scheme's kernel
+(:func:`sphpetsc.kernel.node_weights`; the paper's is Brookshaw's, w = 24 (1 − ρ²)):
 
     Δu(x_i) ≈ Σ_j w_ij (u(x_ij) − u_i),    u(x_ij) ≈ Σ_m c_ijm u_m.
 
@@ -10,14 +11,17 @@ The assembled system is A u = b with A = −Δ_h (positive diagonal, the form AM
     A_ii = Σ_j w_ij − (self-coefficients),  A_im = −Σ_j w_ij c_ijm  (m interior),
     b_i  = −f(x_i) + Σ_j w_ij Σ_{m ∈ ∂D} c_ijm g_m + Σ_{j: x_ij ∈ ∂D} w_ij g(x_ij).
 
-Near ∂D the paper's shrink rule sets h_i = min(h, dist(x_i, ∂D)/ρ_max), so every x_ij lies
-in D and the outermost may lie on ∂D, where it takes g directly.
+Near ∂D the scheme's boundary rule (:data:`NEAR_BOUNDARY`, by ``Scheme.boundary``) sets
+h_i; the paper's shrink rule h_i = min(h, dist(x_i, ∂D)/ρ_max) keeps every x_ij in D, and
+the outermost may lie on ∂D, where it takes g directly.
 
-Row scaling (ours): by default each row is divided by W_i = Σ_j w_ij, so it reads
-u_i − Σ_j (w_ij/W_i) Σ_m c_ijm u_m = −f_i/W_i + …: unit diagonal (before self-terms), the
-same solution. The shrink rule makes W_i ∝ 1/h_i² grow without bound near ∂D; unscaled
-rows then differ by (h/h_i)², and GMRES on the true residual needed 108 instead of 14
-iterations (25,600 Halton particles, rtol 1e-12). ``row_scaling="none"`` assembles the
+Row scaling (ours): by default each row is divided by W_i = Σ_j |w_ij|, so for Brookshaw's
+positive weights it reads u_i − Σ_j (w_ij/W_i) Σ_m c_ijm u_m = −f_i/W_i + …: unit diagonal
+(before self-terms), the same solution. The shrink rule makes W_i ∝ 1/h_i² grow without
+bound near ∂D; unscaled rows then differ by (h/h_i)², and GMRES on the true residual needed
+108 instead of 14 iterations (25,600 Halton particles, rtol 1e-12). (|w|, not w: the
+weights of a moment-corrected kernel change sign, and their plain sum over the off-centre
+nodes is 0 for corrected4 on the 21-point rule.) ``row_scaling="none"`` assembles the
 plain −Δ_h; ``LocalRows.scale`` holds the factors either way.
 """
 
@@ -30,11 +34,12 @@ import scipy.sparse as sp
 
 from .domain import Domain
 from .interpolation import make_interpolator
+from .kernel import node_weights
 from .problems import Problem
 from .quadrature import circle_rule
-from .schemes import Scheme
+from .schemes import BOUNDARY_RULES, Scheme
 
-__all__ = ["LocalRows", "assemble_rows", "smoothing_lengths"]
+__all__ = ["NEAR_BOUNDARY", "LocalRows", "assemble_rows", "smoothing_lengths"]
 
 _ROW_CHUNK = 1 << 11  # rows per vectorised batch (bounds temporary memory)
 _ON_BOUNDARY = 1e-9  # relative to h_i: a quadrature point this close to ∂D is on ∂D
@@ -83,6 +88,11 @@ class LocalRows:
 def smoothing_lengths(points: np.ndarray, domain: Domain, h: float, rho_max: float) -> np.ndarray:
     """The paper's shrink rule: h_i = min(h, dist(x_i, ∂D) / ρ_max)."""
     return np.minimum(h, domain.distance(points) / rho_max)
+
+
+#: Near-boundary rules by ``Scheme.boundary``: (points, domain, h, ρ_max) → h_i per point.
+NEAR_BOUNDARY = {"shrink": smoothing_lengths}
+assert set(NEAR_BOUNDARY) == set(BOUNDARY_RULES)
 
 
 def assemble_rows(
@@ -135,10 +145,12 @@ def assemble_rows(
     if np.any(boundary[rows]):
         raise ValueError("assemble_rows: rows must be interior particles")
     rule = circle_rule(scheme.quadrature)
-    xi = rule.points[1:]  # the centre adds nothing: u(x_i) − u_i = 0
-    wq = 24.0 * rule.weights[1:] * (1.0 - rule.radii[1:] ** 2)
+    off = rule.radii > 0.0  # the centre adds nothing: u(x_i) − u_i = 0
+    xi = rule.points[off]
+    wq = node_weights(scheme.kernel, rule.weights[off], rule.radii[off])
     nq = len(xi)
-    h = smoothing_lengths(points[rows], domain, scheme.kappa * spacing, rule.rho_max)
+    h = NEAR_BOUNDARY[scheme.boundary](points[rows], domain, scheme.kappa * spacing,
+                                       rule.rho_max)
     if np.any(h <= 0):
         raise ValueError("assemble_rows: an interior particle lies on or outside ∂D")
     if interpolator is None:
@@ -155,7 +167,7 @@ def assemble_rows(
     is_bnd = np.append(boundary, True)
     f = problem.rhs(points[rows])
     m_all = len(rows)
-    scale = h**2 / wq.sum() if row_scaling == "unit" else np.ones(m_all)  # 1 / Σ_j w_ij
+    scale = h**2 / np.abs(wq).sum() if row_scaling == "unit" else np.ones(m_all)  # 1/Σ|w_ij|
 
     rhs = -f
     reach = np.empty(m_all)

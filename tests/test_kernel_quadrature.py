@@ -1,15 +1,27 @@
-"""The kernel of METHOD.md (paper eq. 3) and the circle quadrature rules (paper eqs. 8–10)."""
+"""The kernel of METHOD.md (paper eq. 3), the kernel family of the stencil, and the circle
+quadrature rules (paper eqs. 8–10, and the degree-13 polar rules)."""
 
 from __future__ import annotations
 
+from fractions import Fraction
 from math import comb, gamma
 
 import numpy as np
 import pytest
 from scipy import integrate
 
-from sphpetsc.kernel import brookshaw_weight, kernel, kernel_derivative
-from sphpetsc.quadrature import RULES, circle_rule
+from sphpetsc.kernel import (
+    KERNELS,
+    brookshaw_weight,
+    kernel,
+    kernel_coefficients,
+    kernel_derivative,
+    kernel_order,
+    node_weights,
+    radial_moment,
+    radial_weight,
+)
+from sphpetsc.quadrature import RULES, circle_rule, polar_rule
 
 H_VALUES = (0.05, 0.3, 1.0, 2.5)
 
@@ -87,6 +99,85 @@ def test_brookshaw_laplacian_of_quadratic_sign(h):
     assert val == pytest.approx(4.0, rel=1e-12)
 
 
+# ---------------------------------------------------------------------------- kernel family
+
+
+def _moment_numeric(name, k):
+    # a polynomial integrand: 20-point Gauss–Legendre on [0, 1] is exact (to degree 39)
+    x, w = np.polynomial.legendre.leggauss(20)
+    r = (x + 1.0) / 2.0
+    return float(np.sum(w / 2.0 * r ** (k + 1) * radial_weight(name, r)))
+
+
+@pytest.mark.parametrize("name", KERNELS)
+def test_kernel_moment_conditions(name):
+    # M₂ = 2: the row is exact for u = x² + y² (Δu = 4); M₄ … M_(order) vanish; the next
+    # moment does not (else the order would be higher)
+    order = kernel_order(name)
+    assert radial_moment(name, 2) == 2
+    assert _moment_numeric(name, 2) == pytest.approx(2.0, rel=1e-13)
+    for k in range(4, order + 1, 2):
+        assert radial_moment(name, k) == 0
+        assert abs(_moment_numeric(name, k)) < 1e-13
+    assert radial_moment(name, order + 2) != 0
+    assert abs(_moment_numeric(name, order + 2)) > 1e-2
+
+
+def test_kernel_coefficients_match_method():
+    # METHOD.md: 24 (1 − ρ²); 240 (1 − ρ²)(3/5 − ρ²); 480 (1 − ρ²)(1 − 4ρ² + 7/2 ρ⁴)
+    assert kernel_coefficients("brookshaw") == (24,)
+    assert kernel_coefficients("corrected4") == (240 * Fraction(3, 5), -240)
+    assert kernel_coefficients("corrected6") == (480, -4 * 480, Fraction(7, 2) * 480)
+    rho = np.linspace(0.0, 1.0, 11)
+    t = rho**2
+    assert np.allclose(radial_weight("corrected4", rho), 240 * (1 - t) * (0.6 - t),
+                       rtol=1e-14, atol=1e-12)
+    assert np.allclose(radial_weight("corrected6", rho), 480 * (1 - t) * (1 - 4 * t + 3.5 * t**2),
+                       rtol=1e-14, atol=1e-12)
+    assert kernel_order("corrected6") == 6
+
+
+@pytest.mark.parametrize("name,h", [("brookshaw", 1.0), ("corrected4", 0.3),
+                                    ("corrected6", 0.05), ("corrected6", 0.7)])
+@pytest.mark.parametrize("extra", [1, 2])
+def test_kernel_row_on_polynomials(name, h, extra):
+    # with a rule exact for the integrand, the row Σ_j B_j w_j/h² (u(x + hξ_j) − u(x)) is
+    # the exact Laplacian of every polynomial of degree ≤ order + 1 (the Taylor terms beyond
+    # are Δ^m u with m > order/2, zero); one degree more and it is not
+    rule = circle_rule({"brookshaw": 21, "corrected4": 21, "corrected6": 43}[name])
+    w = node_weights(name, rule.weights, rule.radii)
+    x0 = np.array([0.3, -0.2])
+    deg = kernel_order(name) + extra
+    rng = np.random.default_rng(1)
+    coef = rng.normal(size=(deg + 1, deg + 1))
+
+    def u(p):
+        x, y = p[..., 0], p[..., 1]
+        return sum(coef[a, b] * x**a * y**b for a in range(deg + 1) for b in range(deg + 1 - a))
+
+    def lap(p):
+        x, y = p[..., 0], p[..., 1]
+        out = 0.0
+        for a in range(deg + 1):
+            for b in range(deg + 1 - a):
+                if a >= 2:
+                    out += coef[a, b] * a * (a - 1) * x ** (a - 2) * y**b
+                if b >= 2:
+                    out += coef[a, b] * b * (b - 1) * x**a * y ** (b - 2)
+        return out
+
+    row = np.sum(w * (u(x0 + h * rule.points) - u(x0))) / h**2
+    if extra == 1:
+        assert row == pytest.approx(lap(x0), rel=1e-10, abs=1e-9)
+    else:  # the first moment that does not vanish: an error of order h^order
+        assert abs(row - lap(x0)) > 1e-3 * h ** kernel_order(name)
+
+
+def test_kernel_rejects_unknown_name():
+    with pytest.raises(ValueError, match=r"kernel must be one of \['brookshaw', 'corrected4'"):
+        radial_weight("gauss", np.zeros(3))
+
+
 # ---------------------------------------------------------------------------- quadrature
 
 
@@ -136,7 +227,7 @@ def test_disk_moment_known_values():
     assert disk_moment(2, 2) == pytest.approx(np.pi / 24, rel=1e-15)
 
 
-@pytest.mark.parametrize("n,degree", [(7, 5), (21, 9)])
+@pytest.mark.parametrize("n,degree", [(7, 5), (21, 9), (43, 13), (56, 13)])
 def test_rule_exact_up_to_its_degree(n, degree):
     rule = circle_rule(n)
     assert rule.degree == degree
@@ -148,7 +239,7 @@ def test_rule_exact_up_to_its_degree(n, degree):
             assert abs(got - disk_moment(a, b)) < 1e-13, (n, a, b, got)
 
 
-@pytest.mark.parametrize("n,degree", [(7, 5), (21, 9)])
+@pytest.mark.parametrize("n,degree", [(7, 5), (21, 9), (43, 13), (56, 13)])
 def test_rule_not_exact_beyond_its_degree(n, degree):
     rule = circle_rule(n)
     d = degree + 1
@@ -165,8 +256,10 @@ def test_rule_weights_and_nodes(n):
     assert abs(np.sum(rule.weights) - 1.0) < 1e-15
     assert np.all(rule.weights > 0)
     assert np.all(rule.radii <= 1.0)
-    assert np.allclose(rule.points[0], 0.0)  # centre first
-    assert rule.radii[0] == 0.0
+    centred = np.flatnonzero(rule.radii == 0.0)
+    assert len(centred) == (0 if n == 56 else 1)
+    if len(centred):
+        assert centred[0] == 0  # centre first
     assert rule.rho_max == pytest.approx(float(np.max(np.hypot(*rule.points.T))), rel=0)
 
 
@@ -209,7 +302,32 @@ def test_shifted_formula_against_numeric():
     assert abs(val - disk_moment_shifted(3, 2, cx, cy, h)) < 1e-12
 
 
-@pytest.mark.parametrize("bad", [5, 0, 8, 20, -7])
+@pytest.mark.parametrize("degree", range(1, 18))
+@pytest.mark.parametrize("centre", [False, True])
+def test_polar_rule_exact_to_its_degree_and_not_beyond(degree, centre):
+    rule = polar_rule(degree, centre)
+    assert rule.degree == degree
+    assert abs(rule.weights.sum() - 1.0) < 1e-14 and np.all(rule.weights > 0)
+    err = [abs(rule.integrate(lambda x, y, a=a, b=d - a: x**a * y**b) - disk_moment(a, d - a))
+           for d in range(degree + 1) for a in range(d + 1)]
+    assert max(err) < 1e-13
+    d = degree + 1
+    beyond = [abs(rule.integrate(lambda x, y, a=a: x**a * y ** (d - a)) - disk_moment(a, d - a))
+              for a in range(d + 1)]
+    assert max(beyond) > 1e-8
+
+
+def test_polar_rule_sizes():
+    # degree 13: 4 rings of 14 (Gauss–Legendre in ρ²) or centre + 3 rings of 14 (Radau),
+    # against 8 × 14 = 112 for Gauss–Legendre in ρ
+    assert polar_rule(13).n == 56
+    assert polar_rule(13, centre=True).n == 43
+    assert circle_rule(43) is polar_rule(13, centre=True)
+    with pytest.raises(ValueError, match="degree must be an integer"):
+        polar_rule(0)
+
+
+@pytest.mark.parametrize("bad", [5, 0, 8, 20, -7, 112])
 def test_circle_rule_rejects_other_sizes(bad):
     with pytest.raises(ValueError, match=r"quadrature must be one of .*7.*21"):
         circle_rule(bad)
