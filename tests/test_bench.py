@@ -1,14 +1,18 @@
-"""``sphpetsc bench``: it completes and reports every stage (no timed assertions)."""
+"""``sphpetsc bench``: it completes and reports every stage (no timed assertions), its
+report and merge logic, the time-to-accuracy search, and the targets script."""
 
 from __future__ import annotations
 
 import json
 import math
+import subprocess
+import sys
 
 import pytest
-from conftest import run_mpi
+from conftest import ROOT, run_mpi
 
 from sphpetsc.studies import bench
+from sphpetsc.studies.bench import accuracy, amg, measure, report
 
 pytestmark = pytest.mark.mpi
 
@@ -19,7 +23,8 @@ def small_bench(tmp_path_factory):
     summ, table, plot = tmp / "bench.json", tmp / "bench.md", tmp / "stages.png"
     proc = run_mpi(2, ["-m", "sphpetsc", "bench", "--particles", "2000", "--summary",
                        str(summ), "--table", str(table), "--plot", str(plot),
-                       "--output", str(tmp / "vtu")], timeout=120)
+                       "--output", str(tmp / "vtu"), "--no-warmup", "-ksp_rtol", "1e-10"],
+                   timeout=120)
     return proc, json.loads(summ.read_text()), table, plot, tmp
 
 
@@ -38,11 +43,23 @@ def test_every_stage_is_timed(small_bench):
     assert e["presolve_s"] == pytest.approx(sum(e["times"][s] for s in bench.PRESOLVE_STAGES))
     assert e["ksp_s"] == pytest.approx(e["times"]["pc setup"] + e["times"]["solve"])
     assert e["total_s"] >= e["presolve_s"] + e["ksp_s"]
-    assert e["baseline_ksp_s"] > 0.0 and e["baseline"]["iterations"] > 0
-    assert abs(e["baseline"]["unknowns"] - 2000) <= 100
-    assert e["baseline"]["solver_options"]["pc_hypre_boomeramg_coarsen_type"] == "Falgout"
     assert e["iterations"] > 0 and e["converged_reason"].startswith("CONVERGED")
+    assert 1e-4 < e["delta"] < 1e-2  # lsq at N = 2000 (δ3 ≈ 1.3e-3 at 3000)
     assert len(e["peak_rss_mb"]) == 2 and all(v > 0 for v in e["peak_rss_mb"])
+
+
+def test_baseline_is_pinned_and_best_of_three(small_bench):
+    e = small_bench[1][0]
+    b = e["baseline"]
+    assert b["iterations"] > 0 and abs(b["unknowns"] - 2000) <= 100
+    assert len(b["ksp_runs_s"]) == 3 and e["baseline_ksp_s"] == pytest.approx(min(b["ksp_runs_s"]))
+    # the baseline keeps PETSc's BoomerAMG defaults and its rtol whatever the command line
+    # says; the method's solve takes the command line's options
+    assert b["solver_options"]["pc_hypre_boomeramg_coarsen_type"] == "Falgout"
+    assert b["solver_options"]["ksp_rtol"] == "1e-12"
+    assert e["solver_options"]["ksp_rtol"] == "1e-10"
+    assert e["solver_options"]["pc_hypre_boomeramg_coarsen_type"] == "HMIS"
+    assert 1e-10 * 0.01 < e["relative_residual"] <= 1e-10
 
 
 def test_stages_and_ratios_are_printed(small_bench):
@@ -58,37 +75,96 @@ def test_stages_and_ratios_are_printed(small_bench):
 def test_markdown_and_plot(small_bench):
     _, results, table, plot, _ = small_bench
     text = table.read_text()
-    for head in ("Stage times", "Ratio to the baseline", "Cost per particle", "memory",
-                 "Targets"):
+    for head in ("Stage times", "Ratio to the baseline", "Cost per particle", "memory"):
         assert head in text
     assert "| 2 | 2,000 |" in text
+    assert "### Targets" not in text and "missed" not in text  # verdicts are not ours
     assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    # merging is idempotent and keeps one entry per (ranks, N)
+    assert not list(plot.parent.glob(".*tmp*"))  # the atomic writer left nothing behind
+    # merging is idempotent and keeps one entry per (ranks, N, scheme)
     merged, tta = bench.merge_results([results, results])
     assert len(merged) == 1 and tta is None
+
+
+def _entry(ranks: int, n: int, scheme: str = "lsq", **over) -> dict:
+    times = {s: 1e-6 * n / ranks for s in bench.STAGES}
+    e = {"ranks": ranks, "interior_particles": n, "scheme": scheme, "times": times,
+         "presolve_s": 6e-6 * n / ranks, "ksp_s": 2e-6 * n / ranks, "total_s": 9e-6 * n / ranks,
+         "us_per_particle": {s: 1e6 * t / n for s, t in times.items()}, "iterations": 15,
+         "converged_reason": "CONVERGED_RTOL", "peak_rss_sum_mb": 1000.0,
+         "baseline_ksp_s": 1e-6 * n / ranks}
+    e.update(over)
+    return e
+
+
+def test_merge_keeps_the_later_entry_and_every_tta():
+    a, b = _entry(2, 1000, iterations=10), _entry(2, 1000, iterations=11)
+    t1 = {"time_to_accuracy": {}, "target_delta": 1e-4}
+    t2 = {"time_to_accuracy": {}, "target_delta": 1e-6}
+    entries, ttas = report.split_results([[a, _entry(1, 5000)], t1, [b], t2])
+    assert [(e["ranks"], e["interior_particles"]) for e in entries] == [(1, 5000), (2, 1000)]
+    assert entries[1]["iterations"] == 11 and ttas == [t1, t2]
+    assert bench.merge_results([t1, t2])[1] is t2
+    with pytest.raises(ValueError, match="lacks 'ranks'"):
+        report.split_results([[{"interior_particles": 3}]])
+
+
+def test_targets_script(tmp_path):
+    fd5 = {"reached": True, "seconds": 2.0}
+    results = [_entry(2, 10**6, total_s=10.0, presolve_s=1.0, ksp_s=4.0, baseline_ksp_s=1.0),
+               _entry(1, 10**6, total_s=19.0), _entry(2, 10**4),
+               _entry(2, 10**6, "lsq4", total_s=25.0, iterations=40),
+               _entry(2, 10**4, "lsq4", iterations=20)]
+    tta = {"time_to_accuracy": {"lsq": {"reached": True, "seconds": 3.0}, "fd5": fd5,
+                                "robust": {"reached": False, "seconds": None}},
+           "target_delta": 1e-4, "solution": "u3", "ranks": 2}
+    (tmp_path / "b.json").write_text(json.dumps(results))
+    (tmp_path / "t.json").write_text(json.dumps(tta))
+    proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "targets.py"),
+                           str(tmp_path / "b.json"), str(tmp_path / "t.json")],
+                          capture_output=True, text=True, timeout=60, check=True)
+    rows = {ln.split(" | ")[0].lstrip("| "): ln for ln in proc.stdout.splitlines()
+            if ln.startswith("| ") and " | " in ln}
+
+    def verdict(prefix: str) -> str:
+        (row,) = [v for k, v in rows.items() if k.startswith(prefix)]
+        return row.rstrip(" |").rsplit(" | ", 1)[1]
+
+    assert verdict("lsq at 10^6: pre-solve") == "met"  # 1.0 ≤ 0.5 × 4.0
+    assert verdict("lsq at 10^6: KSP") == "**missed**"  # 4 × the baseline
+    assert verdict("2 ranks") == "met"  # 19 / 10 = 1.9
+    assert verdict("lsq4 at 10^6: total") == "**missed**"  # 25 > 2 × 10
+    assert verdict("lsq4: iterations") == "**missed**"  # 20–40
+    assert verdict("time to δ ≤ 0.0001") == "met"  # 3 / 2 = 1.5 ≤ 2
+    assert verdict("time to δ ≤ 1e-06") == "–"  # not measured
 
 
 def test_time_to_accuracy(tmp_path):
     summ = tmp_path / "tta.json"
     target = 1e-2
     proc = run_mpi(2, ["-m", "sphpetsc", "bench", "--time-to-accuracy", "--target-delta",
-                       str(target), "--start", "1000", "--repeat", "0", "--summary", str(summ)],
-                   timeout=120)
+                       str(target), "--start", "1000", "--repeat", "0", "--max-particles",
+                       "4000", "--schemes", "robust,lsq,fd5", "--no-warmup",
+                       "--summary", str(summ)], timeout=120)
     tta = json.loads(summ.read_text())["time_to_accuracy"]
-    assert set(tta) == {"lsq", "p1fem", "fd5"}
-    for name, r in tta.items():
-        assert r["delta"] <= target, name
+    assert list(tta) == ["robust", "lsq", "fd5"]
+    for name in ("lsq", "fd5"):
+        r = tta[name]
+        assert r["reached"] and r["delta"] <= target, name
         assert r["seconds"] > 0 and r["particles"] > 0
         below, d_below = r["fails_below"]
         assert d_below > target and below < r["particles"] <= 1.15 * below + 1e-9, name
         assert name in proc.stdout
+    # the linear rule stops converging when h shrinks with dx: δ ≈ 0.2 at any N
+    assert not tta["robust"]["reached"] and tta["robust"]["delta"] > 0.1
+    assert "not reached by N_max = 4,000" in tta["robust"]["note"]
     assert tta["fd5"]["layout"] == "grid" and tta["lsq"]["layout"] == "halton"
-    assert "lsq / p1fem time" in proc.stdout
+    assert "/ fd5" in proc.stdout
 
 
 def test_amg_tuning_runs(tmp_path):
     summ = tmp_path / "amg.json"
-    proc = run_mpi(2, ["-m", "sphpetsc", "bench", "--amg-tuning", "--particles", "1500",
+    proc = run_mpi(2, ["-m", "sphpetsc", "bench", "--amg-tuning", "--particles", "1000",
                        "--amg-sets", "default", "hmis-ext+i", "--repeat", "0", "--summary",
                        str(summ)], timeout=120)
     rows = json.loads(summ.read_text())["amg_tuning"]
@@ -96,32 +172,64 @@ def test_amg_tuning_runs(tmp_path):
     for r in rows:
         assert r["iterations"] > 0 and r["converged_reason"].startswith("CONVERGED")
         assert r["complexity"]["operator"] >= 1.0 and r["complexity"]["levels"] >= 2
+    # one matrix, two preconditioners: the same discrete solution to the solver's tolerance
+    assert rows[0]["delta"] == pytest.approx(rows[1]["delta"], rel=1e-6)
+    # HMIS coarsens harder than Falgout: fewer levels' worth of operator
+    assert rows[1]["complexity"]["operator"] < rows[0]["complexity"]["operator"]
     assert "| option set |" in proc.stdout
+
+
+def test_amg_options_and_statistics():
+    assert amg.amg_options("default") == amg.AMG_DEFAULTS
+    o = amg.amg_options("hmis-ext+i", {"ksp_monitor": None})
+    assert o["pc_hypre_boomeramg_coarsen_type"] == "HMIS" and "ksp_monitor" in o
+    assert o["pc_hypre_boomeramg_relax_type_down"] == "symmetric-SOR/Jacobi"
+    with pytest.raises(ValueError, match="AMG set"):
+        amg.amg_options("nope")
+    text = " Num levels = 6\n  grid = 1.50\n operator = 2.25\n memory = 2.50\n"
+    assert amg.parse_statistics(text) == {"levels": 6, "grid": 1.5, "operator": 2.25,
+                                          "memory": 2.5}
+
+
+def test_baseline_options_pin_amg_only():
+    o = measure.baseline_options({"-sphpetsc_ksp_monitor": None, "ksp_rtol": "1e-6",
+                                  "pc_hypre_boomeramg_strong_threshold": "0.9"})
+    assert "ksp_monitor" in o and o["ksp_rtol"] == measure.BASELINE_OPTIONS["ksp_rtol"]
+    assert o["pc_hypre_boomeramg_strong_threshold"] == "0.25"
 
 
 @pytest.mark.parametrize("args,needle", [
     (["--particles", "0"], "--particles"),
     (["--time-to-accuracy", "--amg-tuning"], "exclude"),
     (["--amg-sets", "nope", "--amg-tuning"], "--amg-sets"),
-    (["--merge", "missing.json"], "missing.json"),
+    (["--time-to-accuracy", "--schemes", "lsq,nope"], "nope"),
 ])
-def test_bad_bench_input(tmp_path, args, needle):
-    proc = run_mpi(2, ["-m", "sphpetsc", "bench", *args], timeout=60, check=False,
-                   cwd=tmp_path)
-    assert proc.returncode != 0
+def test_bad_bench_input(capsys, args, needle):
+    from sphpetsc import cli
+
+    assert cli.main(["bench", *args]) == 2  # a usage error, before any solve
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith("sphpetsc: error:") and needle in err[0], err
+
+
+def test_bad_merge_input_fails_on_every_rank(tmp_path):
+    # the files are read on rank 0 only: the other rank must fail with it, not hang
+    proc = run_mpi(2, ["-m", "sphpetsc", "bench", "--merge", "missing.json"], timeout=60,
+                   check=False, cwd=tmp_path)
+    assert proc.returncode == 1
     mine = [ln for ln in proc.stderr.splitlines() if ln.startswith("sphpetsc: error:")]
-    assert len(mine) == 1 and needle in mine[0], proc.stderr
+    assert len(mine) == 1 and "missing.json" in mine[0], proc.stderr
     assert "Traceback" not in proc.stderr
 
 
-def _fake_run(c: float, count_of=int):
+def _fake_run(c: float, count_of=int, order: float = 1.0, floor: float = 0.0):
     calls = []
 
     def run(n):
         m = count_of(n)
         calls.append(m)
-        # second order with a wobble, as on Halton particles
-        d = c / m * (1.0 + 0.05 * math.sin(m))
+        # δ ∝ N^-order with a wobble, as on Halton particles, and an optional plateau
+        d = c / m**order * (1.0 + 0.05 * math.sin(m)) + floor
         return {"interior_particles": m, "delta": d, "seconds": 1e-3, "scheme": "fake"}
 
     return run, calls
@@ -130,7 +238,7 @@ def _fake_run(c: float, count_of=int):
 @pytest.mark.parametrize("layout", ["halton", "grid"])
 @pytest.mark.parametrize("start", [1000, 10_000, 300_000])
 def test_search_brackets_within_a_step(layout, start):
-    count_of = bench._grid_count if layout == "grid" else int
+    count_of = bench.grid_count if layout == "grid" else int
     run, calls = _fake_run(3.5, count_of)
     res = bench.search_count(run, start, 1e-4, count_of=count_of)
     n, below = res["particles"], res["below"]
@@ -138,3 +246,18 @@ def test_search_brackets_within_a_step(layout, start):
     assert below is not None and below[1] > 1e-4
     assert below[0] < n <= 1.15 * below[0]
     assert len(calls) <= 12, calls  # the order-based jump gets close at once
+
+
+def test_search_gives_up_on_a_plateau():
+    run, calls = _fake_run(3.5, floor=2e-4)  # never below 2e-4
+    with pytest.raises(accuracy.NotReached) as exc:
+        bench.search_count(run, 1000, 1e-4, max_n=4_000_000)
+    assert exc.value.delta > 2e-4 and exc.value.particles == max(calls)
+    assert len(calls) <= 4 and max(calls) < 4_000_000  # stopped on the measured order
+
+
+def test_search_not_reached_at_max():
+    run, calls = _fake_run(3.5)  # needs 35,000
+    with pytest.raises(accuracy.NotReached, match="by 20,000"):
+        bench.search_count(run, 1000, 1e-4, max_n=20_000)
+    assert max(calls) <= 20_000

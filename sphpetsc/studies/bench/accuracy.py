@@ -66,7 +66,7 @@ def search_count(run: Callable[[int], dict], start: int, target: float,
 
     ``run(n)`` solves at (about) ``n`` particles and returns a dict with ``delta``,
     ``seconds`` and ``interior_particles``; ``count_of(n)`` is the count that a request of
-    ``n`` makes (a grid rounds it to a lattice). The search jumps (at most twice, by at most
+    ``n`` makes (a grid rounds it to a lattice). The search jumps (up to six times, by at most
     ×16) to the count that the error order predicts — δ ∝ N^(−s), s = 1 (second order in
     2-D) at first, then the slope measured between the last two solves — and then walks in
     steps of at most ``step`` until a passing count has a failing one at most a step below.
@@ -122,7 +122,7 @@ def search_count(run: Callable[[int], dict], start: int, target: float,
 
     cur = ev(clamp(start))
     prev = None
-    for _ in range(3):  # jumps by the predicted order while far from the target
+    for _ in range(6):  # jumps by the predicted order while far from the target
         d, n = cur["delta"], cur["interior_particles"]
         if 0.7 * target <= d <= target or d <= 0:
             break
