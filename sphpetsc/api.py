@@ -406,7 +406,8 @@ class LinearSystem:
 
 
 def assemble(particles: Particles, problem: Problem, scheme: Discretisation | None = None, *,
-             stages=None, log: Callable[[str], None] | None = None) -> LinearSystem:
+             preconditioner: Discretisation | None = None, stages=None,
+             log: Callable[[str], None] | None = None) -> LinearSystem:
     """Partition the particles, build this rank's rows of −Δ_h and the PETSc system;
     collective over the particles' communicator.
 
@@ -420,6 +421,10 @@ def assemble(particles: Particles, problem: Problem, scheme: Discretisation | No
     scheme : Scheme or Baseline, optional
         How to discretise: a scheme (:func:`sphpetsc.get_scheme`; default the default
         preset) or a baseline (``get_method("fd5")``, ``get_method("p1fem")``).
+    preconditioner : Scheme or Baseline, optional
+        Build BoomerAMG from this discretisation's matrix P on the same particles instead of
+        from A (``KSP.setOperators(A, P)``): a sparser, closer-to-M-matrix P (``robust``,
+        ``p1fem``) makes the AMG set-up cheaper. Its rows are scaled to a unit diagonal.
     stages : sphpetsc.solver.Stages, optional
         Where to record stage times (PETSc log stages; a new one if omitted).
     log : callable, optional
@@ -464,7 +469,12 @@ def assemble(particles: Particles, problem: Problem, scheme: Discretisation | No
             f" dx (attempt {attempt + 1})")
         with collective_errors(comm):
             rows_local = _local_rows(disc, stages, lp, rows, domain, problem)
+            if preconditioner is not None:
+                rows_p = _local_rows(preconditioner, stages, lp, rows, domain, problem,
+                                     tag="pmat ")
         need = float(rows_local.reach.max()) if len(rows) else 0.0
+        if preconditioner is not None and len(rows):
+            need = max(need, float(rows_p.reach.max()))
         grow = comm.allreduce(need > radius, op=_lor())
         if not grow or size == 1:
             break
@@ -486,6 +496,13 @@ def assemble(particles: Particles, problem: Problem, scheme: Discretisation | No
         rows_local.data = None
         b = mat.createVecLeft()
         b.setArray(rows_local.rhs)
+        pmat = None
+        if preconditioner is not None:
+            _unit_diagonal(rows_p)
+            pcols = local.petsc_index.astype(PETSc.IntType)[rows_p.indices]
+            pmat = build_matrix(comm, own_range, n_global_int, rows_p.indptr, pcols,
+                                rows_p.data)
+            del pcols, rows_p
     minfo = mat.getInfo()  # collective: every rank calls it
     if search_t:  # the interpolator's search, timed inside the stencil stage
         st = comm.allreduce(search_t, op=_max())
@@ -505,18 +522,21 @@ def assemble(particles: Particles, problem: Problem, scheme: Discretisation | No
         "halo_radius_spacings": radius / particles.spacing,
         "halo_particles": comm.allreduce(len(lp) - local.n_own),
     }
+    if pmat is not None:
+        meta["pmat"] = preconditioner.name
+        meta["pmat_nonzeros"] = int(pmat.getInfo()["nz_used"])
     return LinearSystem(mat, b, local.own, pidx, own_range, rows_local.h, problem, disc,
-                        stages, meta, t_start=t_start, scale=rows_local.scale)
+                        stages, meta, P=pmat, t_start=t_start, scale=rows_local.scale)
 
 
 def solve(particles: Particles, problem: Problem, scheme: Discretisation | None = None, *,
-          petsc_options: dict | None = None, stages=None,
-          log: Callable[[str], None] | None = None) -> Solution:
+          petsc_options: dict | None = None, preconditioner: Discretisation | None = None,
+          stages=None, log: Callable[[str], None] | None = None) -> Solution:
     """Assemble and solve in one call (collective); the system is freed afterwards.
 
     Parameters
     ----------
-    particles, problem, scheme, stages, log
+    particles, problem, scheme, preconditioner, stages, log
         As for :func:`assemble`.
     petsc_options : dict, optional
         As for :meth:`LinearSystem.solve`.
@@ -525,24 +545,37 @@ def solve(particles: Particles, problem: Problem, scheme: Discretisation | None 
     -------
     Solution
     """
-    with assemble(particles, problem, scheme, stages=stages, log=log) as system:
+    with assemble(particles, problem, scheme, preconditioner=preconditioner, stages=stages,
+                  log=log) as system:
         return system.solve(petsc_options=petsc_options)
 
 
-def _local_rows(disc: Discretisation, stages, lp: Particles, rows, domain, problem
-                ) -> LocalRows:
-    """This rank's rows: a baseline's, or the scheme's stencil (search timed apart)."""
+def _local_rows(disc: Discretisation, stages, lp: Particles, rows, domain, problem,
+                tag: str = "") -> LocalRows:
+    """This rank's rows: a baseline's, or the scheme's stencil (search timed apart); stage
+    names start with ``tag``."""
     if not isinstance(disc, Scheme):
-        with stages("stencil"):
+        with stages(f"{tag}stencil"):
             return disc.local_rows(lp.points, lp.boundary, lp.ids, rows, problem, lp.spacing)
-    with stages("neighbour search"):
+    with stages(f"{tag}neighbour search"):
         itp = make_interpolator(disc.interpolation, lp.points, lp.ids, lp.spacing,
                                 disc.degree, disc.neighbours, bounds=domain.bounds)
-    with stages("stencil"):
+    with stages(f"{tag}stencil"):
         out = assemble_rows(lp.points, lp.boundary, lp.ids, rows, domain, problem, disc,
                             lp.spacing, interpolator=itp)
     out.search_seconds = itp.search_seconds
     return out
+
+
+def _unit_diagonal(rows: LocalRows) -> None:
+    """Scale each row (in place) so that its diagonal entry is 1: a preconditioning matrix
+    of another discretisation then matches A's unit-diagonal rows."""
+    counts = np.diff(rows.indptr)
+    row_of = np.repeat(np.arange(len(rows.rows)), counts)
+    on_diag = rows.indices == rows.rows[row_of]
+    diag = np.ones(len(rows.rows))
+    diag[row_of[on_diag]] = rows.data[on_diag]
+    rows.data = rows.data / np.repeat(np.abs(diag), counts)
 
 
 def _check_zero_rows(comm, rows: LocalRows, disc: Discretisation) -> None:

@@ -38,6 +38,12 @@ def _build_parser() -> Parser:
         epilog="Example: mpiexec -n 2 python -m sphpetsc --particles 100000 -ksp_monitor",
     )
     add_problem_args(p)
+    from .api import METHODS
+
+    s = p.add_argument_group("solver")
+    s.add_argument("--pmat", choices=["A", *METHODS], default="A",
+                   help="matrix BoomerAMG is built from: A itself (default), or a sparser "
+                        "discretisation on the same particles (robust, p1fem, ...)")
     o = p.add_argument_group("output")
     o.add_argument("--output", default="sphpetsc-output/", metavar="PATH",
                    help="a .vtu or .pvtu file name, or a folder (sphpetsc-output/)")
@@ -69,7 +75,9 @@ def run_solve(comm, args, stages, petsc_options: dict | None = None) -> dict:
         f"kappa {scheme.kappa:g}), {comm.Get_size()} rank(s)")
     with stages("particles"):
         parts = api.make_particles(comm, domain, args.particles, args.layout, args.seed)
-    sol = api.solve(parts, problem, scheme, petsc_options=petsc_options, stages=stages, log=say)
+    pmat = None if args.pmat == "A" else api.get_method(args.pmat)
+    sol = api.solve(parts, problem, scheme, petsc_options=petsc_options, preconditioner=pmat,
+                    stages=stages, log=say)
     say(f"solved: {sol.iterations} iterations, {sol.converged_reason}, delta {sol.delta:.3e}")
     info = sol.to_dict()
     info["output"] = None
