@@ -14,7 +14,7 @@ the median over ``--repeat`` runs (wall clock; ``cpu`` is the process's CPU time
 whole, less sensitive to other processes on a shared machine), and the process's peak RSS
 (at start and at the end). BLAS runs on one thread, as on an MPI rank (``scripts/mpienv``).
 
-    .venv/bin/python scripts/profile_stencil.py --particles 100000 --repeat 3
+    .venv/bin/python benchmarks/profile_stencil.py --particles 100000 --repeat 3
 """
 
 from __future__ import annotations
@@ -23,7 +23,6 @@ import argparse
 import importlib
 import json
 import os
-import resource
 import statistics
 import sys
 import time
@@ -34,9 +33,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
-
-def _rss_mb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+from sphpetsc.memory import peak_rss_mb  # noqa: E402
 
 
 class _Timed:
@@ -115,12 +112,12 @@ def main(argv=None) -> int:
     pkg = importlib.import_module(args.package)
     importlib.import_module(args.package + ".particles").generate(pkg.UnitSquare(), 10,
                                                                   args.layout)  # its imports
-    rss0 = _rss_mb()
+    rss0 = peak_rss_mb()
     runs = [run(args.particles, args.layout, scheme_name=args.scheme, package=args.package)
             for _ in range(max(1, args.repeat))]
     med = {key: statistics.median(r[key] for r in runs) for key in runs[0]}
     out = {**med, "particles": args.particles, "repeat": len(runs), "rss_start_mb": rss0,
-           "peak_rss_mb": _rss_mb()}
+           "peak_rss_mb": peak_rss_mb()}
     if args.json:
         print(json.dumps(out))
         return 0
