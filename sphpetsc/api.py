@@ -330,13 +330,14 @@ class LinearSystem:
         problem, ownp = self.problem, self.particles
         inner = ~ownp.boundary
         u = np.empty(len(ownp))
-        u[inner] = u_int
-        u[ownp.boundary] = problem.boundary_values(ownp.points[ownp.boundary])
-        exact = problem.exact_values(ownp.points)
         f = np.zeros(len(ownp))
-        f[inner] = problem.rhs(ownp.points[inner])
         h = np.zeros(len(ownp))
-        h[inner] = self.h
+        with collective_errors(comm):  # the user's functions may fail on one rank
+            u[inner] = u_int
+            u[ownp.boundary] = problem.boundary_values(ownp.points[ownp.boundary])
+            exact = problem.exact_values(ownp.points)
+            f[inner] = problem.rhs(ownp.points[inner])
+            h[inner] = self.h
         delta = l2 = None
         if exact is not None:
             delta = errors.delta(u[inner], exact[inner], comm=comm)

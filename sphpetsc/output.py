@@ -37,6 +37,7 @@ __all__ = [
     "atomic_write",
     "read_solution",
     "resolve_output",
+    "save_figure",
     "write_json",
     "write_solution",
 ]
@@ -175,6 +176,21 @@ def _to_builtin_key(key: Any) -> Any:
     if isinstance(key, os.PathLike):
         return os.fspath(key)
     return key
+
+
+def save_figure(fig: Any, path: PathLike, dpi: int = 110) -> Path:
+    """Save a matplotlib figure as PNG atomically (never a half-written picture); call on one
+    rank. The figure is closed afterwards."""
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        with atomic_write(path) as tmp:
+            fig.savefig(tmp, dpi=dpi, format="png")
+    finally:
+        plt.close(fig)
+    return path
 
 
 def write_json(path: PathLike, obj: Any) -> Path:

@@ -30,7 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..cliutil import Parser, UsageError, positive_int, rank0_printer
+from ..cliutil import Parser, UsageError, positive_int
+from ..output import rank0_printer, save_figure
 from ..particles import LAYOUTS
 from ..problems import PAPER_SOLUTIONS
 from .common import METHODS, write_csv, write_text
@@ -320,10 +321,7 @@ def plot(rows: list[dict], out_dir: Path, solutions, layouts) -> list[Path]:
         fig.suptitle(f"Convergence, {sol}: max-norm error against N "
                      "(dashed guide: order 2, δ ∝ 1/N = dx²)", fontsize=11)
         fig.tight_layout()
-        p = out_dir / f"convergence_{sol}.png"
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        paths.append(p)
+        paths.append(save_figure(fig, out_dir / f"convergence_{sol}.png"))
     # work-precision: error against wall time, a panel per solution
     fig, axes = plt.subplots(1, len(solutions), figsize=(4.6 * len(solutions) + 0.6, 4.4),
                              squeeze=False)
@@ -350,10 +348,7 @@ def plot(rows: list[dict], out_dir: Path, solutions, layouts) -> list[Path]:
     fig.suptitle(f"Work precision: error against wall time ({ranks} MPI ranks; "
                  "lower left is better)", fontsize=11)
     fig.tight_layout()
-    p = out_dir / "work_precision.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    paths.append(p)
+    paths.append(save_figure(fig, out_dir / "work_precision.png"))
     return paths
 
 
