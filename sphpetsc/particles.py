@@ -109,6 +109,22 @@ def _check_count(n) -> int:
     return int(n)
 
 
+def _check_part(part) -> tuple[int, int]:
+    if (not isinstance(part, tuple) or len(part) != 2
+            or not all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) for v in part)
+            or not 0 <= part[0] < part[1]):
+        raise ValueError(f"part must be (rank, size) with 0 ≤ rank < size, got {part!r}")
+    return int(part[0]), int(part[1])
+
+
+def _check_domain(domain) -> None:
+    if not isinstance(domain, Domain):
+        raise ValueError(
+            f"domain must be a Domain (Rectangle, Disk, Annulus, Polygon, …), got "
+            f"{type(domain).__name__}"
+        )
+
+
 def generate(
     domain: Domain,
     n: int,
@@ -121,10 +137,13 @@ def generate(
     Parameters
     ----------
     domain : Domain
-        Grid and jitter layouts need a :class:`~sphpetsc.domain.Rectangle`.
+        Any domain. On a :class:`~sphpetsc.domain.Rectangle` the layouts are the original
+        ones (grid and jitter round ``n`` to a full nx × ny lattice). On any other domain
+        every layout makes exactly ``n`` interior particles, all farther than
+        ``MIN_GAP · dx`` from ∂D (see Notes).
     n : int
-        Requested number of interior particles (unknowns). ``grid``/``jitter`` round it to
-        a full lattice; the returned ``n_interior`` is the count made.
+        Requested number of interior particles (unknowns); the returned ``n_interior`` is
+        the count made.
     layout : {'grid', 'jitter', 'halton'}
     seed : int
         Seed of the jitter and of the Halton scrambling.
@@ -135,22 +154,30 @@ def generate(
     Returns
     -------
     Particles
+
+    Notes
+    -----
+    Other domains, ``halton``: the scrambled Halton sequence of the bounding box, keeping
+    the points inside D (rejection) in sequence order until there are ``n``. A rank's
+    block [a, b) is known only after the inside test of every box point before it, so
+    rank r tests about (r + 1)/size · n · |box|/|D| points and keeps only its block
+    (memory O(n/size), time O(n) on the last rank).
+    ``grid`` / ``jitter``: a square lattice of step s over the box (jittered by ±s/4 per
+    lattice index), s tuned until at least ``n`` lattice points lie inside; the surplus
+    nearest to ∂D is dropped. Every rank evaluates the whole lattice (time O(n)) and
+    keeps its block. Boundary particles: :meth:`Domain.boundary_points` at spacing
+    dx (O(√n), cheap on every rank), each rank keeping its block.
     """
     n = _check_count(n)
     if layout not in LAYOUTS:
         raise ValueError(f"layout must be one of {list(LAYOUTS)}, got {layout!r}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
-    if (not isinstance(part, tuple) or len(part) != 2
-            or not all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) for v in part)
-            or not 0 <= part[0] < part[1]):
-        raise ValueError(f"part must be (rank, size) with 0 ≤ rank < size, got {part!r}")
+    part = _check_part(part)
+    if not isinstance(domain, Rectangle):
+        _check_domain(domain)
+        return _generate_general(domain, n, layout, seed, part)
     if layout in ("grid", "jitter"):
-        if not isinstance(domain, Rectangle):
-            raise ValueError(
-                f"layout {layout!r} needs a rectangular domain; use layout 'halton' for "
-                f"{type(domain).__name__}"
-            )
         nx, ny = grid_shape(domain, n)
         dx, dy = domain.width / (nx + 1), domain.height / (ny + 1)
         n_int = nx * ny
@@ -164,23 +191,20 @@ def generate(
         bnd_all = domain.boundary_points_counts(nx + 1, ny + 1)
         spacing = float(np.sqrt(dx * dy))
     else:
-        from scipy.stats import qmc
-
         n_int = n
         a, b = _split(n_int, part)
-        try:
-            engine = qmc.Halton(d=2, scramble=True, rng=np.random.default_rng(seed))
-        except TypeError:  # scipy < 1.15 names it seed
-            engine = qmc.Halton(d=2, scramble=True, seed=np.random.default_rng(seed))
+        engine = _halton_engine(seed)
         if a:
             engine.fast_forward(a)
         unit = engine.random(b - a)
         x0, y0, x1, y1 = domain.bounds
         pts = np.column_stack([x0 + (x1 - x0) * unit[:, 0], y0 + (y1 - y0) * unit[:, 1]])
-        if not isinstance(domain, Rectangle):
-            raise NotImplementedError("halton layout in non-rectangular domains")
         spacing = float(np.sqrt(domain.area / n_int))
         bnd_all = domain.boundary_points(spacing)
+    return _assemble(domain, pts, a, b, n_int, bnd_all, part, spacing, layout)
+
+
+def _assemble(domain, pts, a, b, n_int, bnd_all, part, spacing, layout) -> Particles:
     nb = len(bnd_all)
     ba, bb = _split(nb, part)
     points = np.vstack([pts, bnd_all[ba:bb]])
@@ -188,6 +212,86 @@ def generate(
     boundary[len(pts):] = True
     ids = np.concatenate([np.arange(a, b), n_int + np.arange(ba, bb)]).astype(np.int64)
     return Particles(points, boundary, ids, spacing, n_int, nb, layout, domain)
+
+
+def _halton_engine(seed: int):
+    from scipy.stats import qmc
+
+    try:
+        return qmc.Halton(d=2, scramble=True, rng=np.random.default_rng(seed))
+    except TypeError:  # scipy < 1.15 names it seed
+        return qmc.Halton(d=2, scramble=True, seed=np.random.default_rng(seed))
+
+
+#: Interior particles made by :func:`generate` in a non-rectangular domain keep more than
+#: this fraction of the spacing dx from ∂D. Zero: measured (benchmarks/near_boundary.py,
+#: disk, 4,000 Halton particles, scheme lsq) with 40 extra particles at ε·dx from ∂D,
+#: ε = 0.3 … 1e-8, δ stayed 3.7e-6, GMRES+BoomerAMG 12–13 iterations and cond₁(A) ≈ 1.8e3
+#: for every ε (the shrink rule and the unit row scaling keep such rows well scaled), so
+#: no minimum distance is imposed.
+MIN_GAP = 0.0
+
+
+def _generate_general(domain: Domain, n: int, layout: str, seed: int,
+                      part: tuple[int, int]) -> Particles:
+    area = float(domain.area)
+    spacing = float(np.sqrt(area / n))
+    x0, y0, x1, y1 = domain.bounds
+    gap = MIN_GAP * spacing
+    a, b = _split(n, part)
+    if layout == "halton":
+        engine = _halton_engine(seed)
+        box = (x1 - x0) * (y1 - y0)
+        chunk = max(1024, int(1.1 * b * box / area) + 256)
+        mine, seen = [], 0
+        while seen < b:
+            unit = engine.random(chunk)
+            cand = np.column_stack([x0 + (x1 - x0) * unit[:, 0], y0 + (y1 - y0) * unit[:, 1]])
+            cand = cand[domain.distance(cand) > gap]
+            lo, hi = max(a - seen, 0), min(b - seen, len(cand))
+            if hi > lo:
+                mine.append(cand[lo:hi])
+            seen += len(cand)
+            chunk = max(1024, int(1.1 * (b - seen) * box / area) + 256)
+        pts = np.vstack(mine) if mine else np.empty((0, 2))
+    else:
+        pts_all, spacing = _lattice_in(domain, n, layout, seed, gap)
+        pts = pts_all[a:b]
+    bnd_all = domain.boundary_points(spacing)
+    return _assemble(domain, pts, a, b, n, bnd_all, part, spacing, layout)
+
+
+def _lattice_in(domain: Domain, n: int, layout: str, seed: int, gap_frac_dx: float):
+    """Exactly n (jittered) lattice points in D, in lattice order, and the lattice step."""
+    x0, y0, x1, y1 = domain.bounds
+    s = float(np.sqrt(domain.area / n))
+    gap = gap_frac_dx
+
+    def lattice(step: float):
+        nx, ny = int(np.ceil((x1 - x0) / step)), int(np.ceil((y1 - y0) / step))
+        k = np.arange(nx * ny, dtype=np.int64)
+        p = np.column_stack([x0 + (k % nx + 0.5) * step, y0 + (k // nx + 0.5) * step])
+        if layout == "jitter":
+            p += _jitter(seed, 0, nx * ny) * step
+        d = domain.distance(p)
+        keep = d > gap * step / s
+        return p[keep], d[keep]
+
+    for _ in range(60):
+        p, d = lattice(s)
+        c = len(p)
+        # accept a surplus of at most about one layer along ∂D (it is trimmed below)
+        if n <= c <= n + max(4.0, 0.5 * domain.perimeter / s):
+            break
+        s *= np.sqrt(c / n) if c > n else min(np.sqrt(c / n), 0.999) if c else 0.5
+    else:
+        raise RuntimeError(f"could not fit a lattice of {n} points into {domain!r}")
+    if c > n:  # drop the surplus nearest to ∂D (stable: ties keep lattice order)
+        drop = np.argsort(d, kind="stable")[: c - n]
+        keep = np.ones(c, dtype=bool)
+        keep[drop] = False
+        p = p[keep]
+    return p, float(s)
 
 
 def _jitter(seed: int, a: int, b: int) -> np.ndarray:
@@ -202,6 +306,20 @@ def _jitter(seed: int, a: int, b: int) -> np.ndarray:
     return out
 
 
+def _as_points(arr, name: str) -> np.ndarray:
+    try:
+        pts = np.asarray(arr, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} particles must be an array of shape (n, 2) of numbers"
+                         ) from None
+    if pts.ndim != 2 or pts.shape[1] != 2:
+        if pts.size == 0:
+            return np.empty((0, 2))
+        raise ValueError(f"{name} particles must be an array of shape (n, 2), got shape "
+                         f"{pts.shape}")
+    return pts
+
+
 def from_arrays(
     domain: Domain,
     interior: np.ndarray,
@@ -209,52 +327,83 @@ def from_arrays(
     spacing: float | None = None,
     id_offset: tuple[int, int] = (0, 0),
     totals: tuple[int, int] | None = None,
+    comm: Any = None,
 ) -> Particles:
-    """Particles from a user's own arrays.
+    """Particles from a user's own arrays (the whole set, or this rank's share).
 
     Parameters
     ----------
     domain : Domain
     interior : array_like, shape (n, 2)
-        Interior particles, strictly inside ``domain``.
+        Interior particles, strictly inside ``domain``. A share may be empty (e.g. rank 0
+        passes everything and the other ranks empty arrays).
     boundary : array_like, shape (m, 2), optional
-        Particles on ∂D. If omitted, boundary particles are placed along ∂D at about the
-        mean interior spacing.
+        Particles on ∂D. If omitted (on every rank), boundary particles are placed along
+        ∂D at about the mean interior spacing; with ``comm`` each rank keeps its block.
     spacing : float, optional
-        The mean spacing dx (h = κ·dx); default sqrt(|D| / N).
+        The mean spacing dx (h = κ·dx); default sqrt(|D| / N), N the global count.
     id_offset, totals
-        For a share of a distributed set: the first global interior and boundary id of this
-        share, and the global counts (the defaults describe a set held whole).
+        Without ``comm``, for a share of a distributed set: the first global interior and
+        boundary id of this share, and the global counts (the defaults describe a set
+        held whole). With ``comm`` they are computed (ignored if given).
+    comm : mpi4py communicator, optional
+        The ranks sharing the set. Collective: every rank must call; if one rank's data is
+        bad, every rank raises (the others a :class:`~sphpetsc.collective.RankError`).
 
     Raises
     ------
     ValueError
         For non-finite coordinates, interior particles outside or on ∂D, boundary particles
-        off ∂D, or duplicate particles.
+        off ∂D, duplicate particles (within a rank's share), or no interior particle.
     """
-    interior = np.asarray(interior, dtype=float)
-    if interior.ndim != 2 or interior.shape[1] != 2 or len(interior) == 0:
-        raise ValueError(
-            f"interior particles must be a non-empty array of shape (n, 2), got shape "
-            f"{interior.shape}"
-        )
-    n_tot = totals[0] if totals else len(interior)
-    if spacing is None:
-        spacing = float(np.sqrt(domain.area / n_tot))
-    if not (spacing > 0 and np.isfinite(spacing)):
-        raise ValueError(f"spacing must be a positive number, got {spacing!r}")
-    if boundary is None:
-        boundary = domain.boundary_points(spacing)
-    boundary = np.asarray(boundary, dtype=float).reshape(-1, 2)
-    validate(domain, interior, boundary, spacing)
+    from .collective import collective_errors
+
+    with collective_errors(comm, "from_arrays"):
+        _check_domain(domain)
+        interior = _as_points(interior, "interior")
+        if boundary is not None:
+            boundary = _as_points(boundary, "boundary")
+        if comm is None and totals is None and len(interior) == 0:
+            raise ValueError(
+                f"interior particles must be a non-empty array of shape (n, 2), got shape "
+                f"{interior.shape}"
+            )
+    if comm is not None:
+        counts = comm.allgather((len(interior), None if boundary is None else len(boundary)))
+        rank = comm.Get_rank()
+        n_tot = sum(c[0] for c in counts)
+        place = all(c[1] is None for c in counts)
+        nb_counts = [c[1] or 0 for c in counts]
+        id_offset = (sum(c[0] for c in counts[:rank]), sum(nb_counts[:rank]))
+        totals = (n_tot, None if place else sum(nb_counts))
+    with collective_errors(comm, "from_arrays"):
+        n_tot = totals[0] if totals else len(interior)
+        if n_tot < 1:
+            raise ValueError("interior particles: every rank's share is empty; at least one "
+                             "interior particle is needed")
+        if spacing is None:
+            spacing = float(np.sqrt(domain.area / n_tot))
+        if not (isinstance(spacing, (int, float, np.floating, np.integer)) and spacing > 0
+                and np.isfinite(spacing)):
+            raise ValueError(f"spacing must be a positive number, got {spacing!r}")
+        if comm is not None and totals[1] is None:  # placed along ∂D, each rank its block
+            bnd_all = domain.boundary_points(spacing)
+            ba, bb = _split(len(bnd_all), (comm.Get_rank(), comm.Get_size()))
+            boundary = bnd_all[ba:bb]
+            id_offset = (id_offset[0], ba)
+            totals = (n_tot, len(bnd_all))
+        elif boundary is None:
+            boundary = domain.boundary_points(spacing)
+        boundary = boundary.reshape(-1, 2)
+        validate(domain, interior, boundary, spacing)
+        nb_tot = totals[1] if totals else len(boundary)
     points = np.vstack([interior, boundary])
     mask = np.zeros(len(points), dtype=bool)
     mask[len(interior):] = True
-    nb_tot = totals[1] if totals else len(boundary)
     ids = np.concatenate(
         [id_offset[0] + np.arange(len(interior)), n_tot + id_offset[1] + np.arange(len(boundary))]
     ).astype(np.int64)
-    return Particles(points, mask, ids, float(spacing), n_tot, nb_tot, "user", domain)
+    return Particles(points, mask, ids, float(spacing), n_tot, nb_tot, "user", domain, comm)
 
 
 def validate(domain: Domain, interior: np.ndarray, boundary: np.ndarray, spacing: float) -> None:
@@ -263,7 +412,7 @@ def validate(domain: Domain, interior: np.ndarray, boundary: np.ndarray, spacing
         if not np.all(np.isfinite(pts)):
             raise ValueError(f"{name} particles contain NaN or infinite coordinates")
     tol = 1e-9 * spacing
-    d = domain.distance(interior)
+    d = domain.distance(interior) if len(interior) else np.empty(0)
     bad = np.flatnonzero(d <= tol)
     if bad.size:
         p = interior[bad[0]]
