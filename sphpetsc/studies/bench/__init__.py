@@ -62,6 +62,7 @@ turns it off).
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 from typing import Any, Callable
 
@@ -212,7 +213,8 @@ def _on_rank0(comm, fn: Callable[[], Any]) -> None:
 def _write_reports(args, results: list[dict], tta) -> None:
     """``--table`` and ``--plot`` of ``results`` (call on one rank)."""
     if args.table:
-        write_text(args.table, markdown_report(results, tta))
+        plot = os.path.relpath(args.plot, Path(args.table).resolve().parent) if args.plot else None
+        write_text(args.table, markdown_report(results, tta, plot))
     if args.plot:
         plot_stages(results, args.plot)
 

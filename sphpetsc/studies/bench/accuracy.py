@@ -47,14 +47,17 @@ class NotReached(RuntimeError):
     predicted : int or None
         The count the measured order predicts (when the search stopped on a prediction
         rather than a solve at ``max_n``).
+    order : float or None
+        That measured order: the slope of −log δ against log N over the last two solves.
     """
 
     def __init__(self, message: str, particles: int, delta: float,
-                 predicted: int | None = None):
+                 predicted: int | None = None, order: float | None = None):
         super().__init__(message)
         self.particles = particles
         self.delta = delta
         self.predicted = predicted
+        self.order = order
 
 
 def search_count(run: Callable[[int], dict], start: int, target: float,
@@ -99,13 +102,15 @@ def search_count(run: Callable[[int], dict], start: int, target: float,
     def clamp(n: float) -> int:
         return int(min(max(round(n), min_n), max_n))
 
-    def not_reached(cur: dict, predicted: int | None = None) -> NotReached:
+    def not_reached(cur: dict, predicted: int | None = None,
+                    order: float | None = None) -> NotReached:
         n, d = cur["interior_particles"], cur["delta"]
-        why = (f"its measured order predicts {predicted:,} particles" if predicted
-               else f"δ {d:.3e} at {n:,} particles")
+        why = f"δ {d:.3e} at {n:,} particles"
+        if predicted:
+            why += f"; δ ∝ N^(−{order:.2f}) measured, which needs {predicted:.1e}"
         return NotReached(f"time to accuracy: {cur['scheme']} does not reach δ ≤ {target:g} "
                           f"by {max_n:,} particles ({why}); raise --max-particles", n, d,
-                          predicted)
+                          predicted, order)
 
     def request(n: int, up: bool) -> int | None:
         """A request whose count is new and at most one step above (below) n."""
@@ -126,13 +131,13 @@ def search_count(run: Callable[[int], dict], start: int, target: float,
         d, n = cur["delta"], cur["interior_particles"]
         if 0.7 * target <= d <= target or d <= 0:
             break
-        s, measured = 1.0, False
+        s, slope = 1.0, None
         if prev is not None and prev["delta"] > 0 and prev["interior_particles"] != n:
             slope = -math.log(d / prev["delta"]) / math.log(n / prev["interior_particles"])
-            s, measured = min(max(slope, 0.25), 3.0), True
+            s = min(max(slope, 0.25), 3.0)
         want = n * (d / target) ** (1.0 / s) * (1.03 if d > target else 1.0)
-        if measured and want > max_n and d > target:
-            raise not_reached(cur, int(want))
+        if slope is not None and want > max_n and d > target:
+            raise not_reached(cur, min(int(want), 10**18), slope)
         guess = clamp(min(max(want, n / _MAX_JUMP), n * _MAX_JUMP))
         if abs(math.log(guess / n)) < math.log(step) or count_of(guess) in seen:
             break
@@ -231,10 +236,12 @@ def time_to_accuracy(comm, methods: list[tuple[str, Any, str]], solution: str = 
             res = search_count(lambda n, d=disc, lay=layout: solve(d, lay, n), start, target,
                                count_of=count_of, max_n=max_n, log=say)
         except NotReached as exc:
-            record.update(delta=exc.delta, note=f"not reached by N_max = {max_n:,}: δ "
-                          f"{exc.delta:.2e} at {exc.particles:,}" +
-                          (f", its order predicts {exc.predicted:,}" if exc.predicted else ""),
-                          largest_particles=exc.particles, predicted_particles=exc.predicted)
+            note = f"not reached by N_max = {max_n:,}: δ {exc.delta:.2e} at {exc.particles:,}"
+            if exc.predicted:
+                note += (f"; measured δ ∝ N^(−{exc.order:.2f}) would need "
+                         f"{exc.predicted:.1e}")
+            record.update(delta=exc.delta, note=note, largest_particles=exc.particles,
+                          predicted_particles=exc.predicted, measured_order=exc.order)
             say(f"  {record['note']}")
             out[name] = record
             continue
@@ -273,6 +280,21 @@ def _ratio_to(tta: Mapping[str, dict], name: str, ref: str = "fd5") -> float | N
     return None
 
 
+def _why_not(r: Mapping[str, Any], summary: Mapping[str, Any]) -> str:
+    """Why a method has no count: not reached (δ at the largest count solved, the measured
+    order and the count it would need), or the solver's failure."""
+    if r.get("largest_particles") is None:
+        return r.get("note") or "not reached"
+    cap = summary.get("max_particles")
+    text = (f"not reached by {cap:,}" if cap else "not reached") + \
+        f": δ {r['delta']:.2e} at {r['largest_particles']:,}"
+    if r.get("measured_order") is not None:
+        text += f", measured order {r['measured_order']:.2f}"
+    if r.get("predicted_particles"):
+        text += f", would need ~{r['predicted_particles']:.0e}"
+    return text
+
+
 def tta_rows(summary: Mapping[str, Any]) -> list[list[str]]:
     """One row of cells per method: name, layout, particles, δ, fails at, seconds,
     time / FD5's, iterations (the table both the text and the Markdown print)."""
@@ -287,8 +309,7 @@ def tta_rows(summary: Mapping[str, Any]) -> list[list[str]]:
                          f"{r['seconds']:.3f}", "–" if ratio is None else f"{ratio:.2f}",
                          str(r["iterations"])])
         else:
-            rows.append([name, r["layout"], "–", "–", r.get("note") or "not reached", "–",
-                         "–", "–"])
+            rows.append([name, r["layout"], "–", "–", _why_not(r, summary), "–", "–", "–"])
     return rows
 
 

@@ -181,13 +181,44 @@ def tta_section(tta: dict) -> list[str]:
     """The Markdown time-to-accuracy table of one summary."""
     out = [f"### Time to accuracy ({tta['solution']}, δ ≤ {tta['target_delta']:g}, "
            f"{tta['ranks']} ranks)", ""]
+    if tta.get("date"):
+        load = tta.get("load") or ["?"]
+        out += [f"Run {tta['date'][:16]} UTC, 1-minute load average {load[0]}; *wall s*: a "
+                "full solve at the count found, the best of the search's and the repeats; "
+                "*/ fd5*: that time over FD5's.", ""]
     return out + _table(TTA_HEADER, tta_rows(tta))
 
 
-def markdown_report(results: list[dict], tta: dict | list[dict] | None = None) -> str:
-    """The Markdown page: machine, stage times, ratios, per-particle costs, iterations,
-    memory, and time to accuracy (one summary or several, e.g. two targets)."""
-    out = ["## Benchmark", ""]
+#: What the page says about how it was made (the same for every run).
+HOW = """\
+```bash
+scripts/bench --particles 10000 100000 1000000 --summary docs/bench.json \\
+    --table docs/bench.md --plot docs/bench_stages.png  # 1 and 2 ranks, a process each
+scripts/run bench --time-to-accuracy --target-delta 1e-4 --summary docs/bench_tta.json
+python -m sphpetsc bench --merge docs/bench.json docs/bench_tta.json --table docs/bench.md
+python benchmarks/targets.py docs/bench.json docs/bench_tta.json   # which targets are met
+```
+
+- **A full solve**, every stage timed: particle generation, Morton partition, halo,
+  neighbour search, stencil, PETSc assembly, PC setup, KSP solve, VTU/PVTU output. Each
+  stage is a PETSc log stage (`-log_view` breaks it down); its time is the wall time
+  between push and pop, the maximum over ranks.
+- **A baseline in the same run on the same ranks**: GMRES + BoomerAMG on the 5-point
+  Laplacian (FD5 on a grid of about N unknowns), assembled once and solved 3 times with
+  PETSc's BoomerAMG defaults (`bench.BASELINE_OPTIONS`), the fastest counting. Ratios to
+  its KSP time keep numbers of a noisy machine comparable across runs.
+- **Memory**: each rank's resident-set high-water mark, reset at the start of each run.
+- **Time to accuracy**: the smallest count (steps ≤ 15 %) at which each method reaches
+  the target δ, and the wall time of a full solve there (generation to solution).
+"""
+
+
+def markdown_report(results: list[dict], tta: dict | list[dict] | None = None,
+                    plot: str | None = None) -> str:
+    """The Markdown page: how it was made, machine, stage times, ratios, per-particle
+    costs, iterations, memory, time to accuracy (one summary or several, e.g. two
+    targets), and the stage plot if ``plot`` (its path relative to the page) is given."""
+    out = ["## Benchmark", "", HOW]
     if results:
         e0 = results[0]
         out += _machine_lines(results)
@@ -200,6 +231,8 @@ def markdown_report(results: list[dict], tta: dict | list[dict] | None = None) -
     ttas = [] if tta is None else [tta] if isinstance(tta, dict) else list(tta)
     for t in ttas:
         out += ["", *tta_section(t)]
+    if plot and results:
+        out += ["", f"![Time of each stage against N, log-log]({plot})"]
     out += ["", "Targets: `python benchmarks/targets.py <this JSON> [time-to-accuracy JSON "
             "…]` says which are met."]
     return "\n".join(out) + "\n"
