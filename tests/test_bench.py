@@ -261,3 +261,17 @@ def test_search_not_reached_at_max():
     with pytest.raises(accuracy.NotReached, match="by 20,000"):
         bench.search_count(run, 1000, 1e-4, max_n=20_000)
     assert max(calls) <= 20_000
+
+
+def test_bench_leaves_no_options_behind(capsys, tmp_path):
+    from petsc4py import PETSc
+
+    from sphpetsc import cli
+
+    before = PETSc.Options().getAll()
+    assert cli.main(["bench", "--particles", "500", "--no-output", "--no-warmup",
+                     "--baseline-repeat", "1", "--summary", str(tmp_path / "b.json")]) == 0
+    assert PETSc.Options().getAll() == before
+    e = json.loads((tmp_path / "b.json").read_text())[0]
+    assert e["ranks"] == 1 and e["iterations"] > 0 and e["baseline"]["iterations"] > 0
+    assert "baseline FD5" in capsys.readouterr().out
