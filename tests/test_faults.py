@@ -1,0 +1,248 @@
+"""Faults: a rank killed mid-solve, an unwritable output folder, a full disk, a diverging KSP.
+
+Each case runs the CLI under ``timeout -k`` and checks three things: the job ends with a
+non-zero exit (never a hang), the error is one clear line, and an existing good output at
+the same path is left byte-identical with no temporary or partial file beside it.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from conftest import MPI_ENV, run_mpi
+
+from sphpetsc.output import read_solution
+
+SMALL = ["--particles", "400", "--layout", "grid", "--quiet"]
+
+
+def cli(n: int, args: list[str], timeout: float = 90, **kw) -> subprocess.CompletedProcess:
+    """``python -m sphpetsc ARGS`` on ``n`` ranks, without failing on a non-zero exit."""
+    return run_mpi(n, ["-m", "sphpetsc", *args], timeout=timeout, check=False, **kw)
+
+
+def snapshot(folder: Path) -> dict[str, bytes]:
+    """Every file under ``folder`` (hidden ones too) by relative name → its bytes."""
+    return {str(p.relative_to(folder)): p.read_bytes()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def good_output(folder: Path, ranks: int = 2) -> dict[str, bytes]:
+    """A finished small run's files in ``folder`` (``solution.pvtu`` + pieces)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    proc = cli(ranks, [*SMALL, "--output", str(folder / "solution.pvtu")])
+    assert proc.returncode == 0, proc.stderr
+    files = snapshot(folder)
+    assert sorted(files) == ["solution.pvtu", *[f"solution_{r:04d}.vtu" for r in range(ranks)]]
+    pts, data = read_solution(folder / "solution.pvtu")
+    assert len(pts) == len(data["id"]) > 400
+    return files
+
+
+def error_lines(stderr: str) -> list[str]:
+    """The lines the CLI itself wrote to stderr (its errors start with ``sphpetsc:``)."""
+    return [ln for ln in stderr.splitlines() if ln.startswith("sphpetsc:")]
+
+
+def assert_one_clear_error(proc: subprocess.CompletedProcess, *words: str) -> str:
+    """Non-zero exit, no traceback, exactly one ``sphpetsc: error:`` line naming ``words``."""
+    assert proc.returncode not in (0, 124), (proc.returncode, proc.stderr)
+    assert "Traceback" not in proc.stderr, proc.stderr
+    lines = error_lines(proc.stderr)
+    assert len(lines) == 1 and lines[0].startswith("sphpetsc: error: "), proc.stderr
+    for w in words:
+        assert w.lower() in lines[0].lower(), lines[0]
+    return lines[0]
+
+
+# --------------------------------------------------------------------------------------------
+# a rank killed mid-solve
+
+
+def _children(pid: int) -> list[int]:
+    """All descendants of ``pid`` (from /proc)."""
+    by_parent: dict[int, list[int]] = {}
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        by_parent.setdefault(int(fields[1]), []).append(int(d.name))
+    out, todo = [], [pid]
+    while todo:
+        kids = by_parent.get(todo.pop(), [])
+        out += kids
+        todo += kids
+    return out
+
+
+def _rank_pid(job_pid: int, rank: int) -> int | None:
+    """The pid of MPI rank ``rank`` below ``job_pid`` (by OMPI_COMM_WORLD_RANK)."""
+    for pid in _children(job_pid):
+        try:
+            env = Path(f"/proc/{pid}/environ").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if f"OMPI_COMM_WORLD_RANK={rank}".encode() in env:
+            return pid
+    return None
+
+
+def test_rank_killed_mid_solve_ends_the_job_and_keeps_the_old_output(tmp_path):
+    out = tmp_path / "out"
+    before = good_output(out)
+    # a solve that cannot converge (rtol = atol = 0), so the kill surely lands inside it;
+    # -ksp_monitor prints one line per iteration from inside KSPSolve
+    cmd = ["timeout", "-k", "5", "120", shutil.which("mpiexec"), "-n", "2",
+           sys.executable, "-m", "sphpetsc", "--particles", "20000", "--output",
+           str(out / "solution.pvtu"), "-ksp_monitor", "-ksp_rtol", "0", "-ksp_atol", "0",
+           "-ksp_max_it", "100000"]
+    job = subprocess.Popen(cmd, env={**os.environ, **MPI_ENV}, stdout=subprocess.PIPE,
+                           stderr=subprocess.PIPE, text=True, bufsize=1)
+    killed = survivor = None
+    try:
+        for line in job.stdout:
+            if "KSP Residual norm" in line and line.split()[0] == "2":  # iteration 2
+                killed, survivor = _rank_pid(job.pid, 1), _rank_pid(job.pid, 0)
+                assert killed is not None and survivor is not None, "ranks not found"
+                os.kill(killed, signal.SIGKILL)
+                break
+        t0 = time.monotonic()
+        _, err = job.communicate(timeout=60)
+        waited = time.monotonic() - t0
+    finally:
+        if job.poll() is None:  # never leave the job behind, even when the test fails
+            job.kill()
+            job.wait()
+    assert killed is not None, f"the solve never started:\n{err}"
+    assert job.returncode not in (0, 124), (job.returncode, err)  # 124: timeout had to act
+    assert waited < 30, f"rank 0 outlived its killed peer by {waited:.0f} s"
+    assert "signal 9" in err or "Killed" in err, err
+    # mpiexec may return a moment before its other rank is gone (reaped by init)
+    deadline = time.monotonic() + 15
+    while Path(f"/proc/{survivor}").exists() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not Path(f"/proc/{survivor}").exists(), "rank 0 outlived the job"
+    assert snapshot(out) == before  # byte-identical, no hidden temporary file beside it
+
+
+# --------------------------------------------------------------------------------------------
+# output folder not writable (we run as root: permission bits do not stop us)
+
+
+def test_output_under_a_file_is_one_clear_error(tmp_path):
+    blocker = tmp_path / "results"
+    blocker.write_text("a file where the output folder should be\n")
+    proc = cli(2, [*SMALL, "--output", str(blocker / "run" / "solution.pvtu")])
+    assert_one_clear_error(proc, str(blocker))
+    assert blocker.read_text().startswith("a file")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["results"]
+
+
+def test_output_folder_replaced_by_a_file_keeps_the_old_output(tmp_path):
+    """The output folder is a file: nothing is written, nothing the user had is changed."""
+    out = tmp_path / "out"
+    before = good_output(out)
+    proc = cli(2, [*SMALL, "--output", str(out / "solution.pvtu" / "x.pvtu")])
+    assert_one_clear_error(proc, "solution.pvtu")
+    assert snapshot(out) == before
+
+
+def _mount(args: list[str]) -> bool:
+    """Try a mount; False where this machine does not allow it (then the test skips)."""
+    try:
+        return subprocess.run(["mount", *args], capture_output=True, timeout=20).returncode == 0
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+
+
+def _umount(path: Path) -> None:
+    subprocess.run(["umount", "-l", str(path)], capture_output=True, timeout=20)
+
+
+def test_read_only_folder_is_one_clear_error_and_no_partial_pvtu(tmp_path):
+    out = tmp_path / "out"
+    before = good_output(out)
+    if not _mount(["--bind", str(out), str(out)]):
+        pytest.skip("bind mounts are not allowed here")
+    try:
+        if not _mount(["-o", "remount,bind,ro", str(out)]):
+            pytest.skip("read-only remounts are not allowed here")
+        proc = cli(2, [*SMALL, "--output", str(out / "solution.pvtu")])
+        assert_one_clear_error(proc, "read-only")
+        assert snapshot(out) == before
+    finally:
+        _umount(out)
+
+
+# --------------------------------------------------------------------------------------------
+# disk full
+
+
+#: Runs the CLI with the file size limit set after MPI_Init (MPI's own shared-memory files
+#: are made at init and would not survive the limit) and SIGXFSZ ignored (EFBIG instead of
+#: a core dump), as on a full disk.
+LIMITED = """
+import resource, runpy, signal, sys
+from mpi4py import MPI
+limit = int(sys.argv.pop(1))
+resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+sys.argv[0] = "sphpetsc"
+runpy.run_module("sphpetsc", run_name="__main__")
+"""
+
+
+@pytest.mark.parametrize("ranks", [1, 2])
+def test_file_size_limit_is_one_clear_error_and_old_file_untouched(tmp_path, ranks):
+    """RLIMIT_FSIZE: a write past 64 KiB fails with EFBIG, as on a full disk."""
+    out = tmp_path / "out"
+    before = good_output(out, ranks=2)
+    name = "solution.pvtu"
+    proc = run_mpi(ranks, ["-c", LIMITED, str(64 * 1024), "--particles", "20000", "--quiet",
+                           "--output", str(out / name)], timeout=90, check=False)
+    if "signal 25" in proc.stderr:
+        pytest.fail(f"a rank was killed by SIGXFSZ instead of seeing EFBIG:\n{proc.stderr}")
+    assert_one_clear_error(proc, "too large")
+    assert snapshot(out) == before
+
+
+def test_full_tmpfs_is_one_clear_error_and_old_file_untouched(tmp_path):
+    out = tmp_path / "small"
+    out.mkdir()
+    if not _mount(["-t", "tmpfs", "-o", "size=256k", "tmpfs", str(out)]):
+        pytest.skip("tmpfs mounts are not allowed here")
+    try:
+        before = good_output(out)
+        proc = cli(2, ["--particles", "20000", "--quiet", "--output", str(out / "solution.pvtu")])
+        assert_one_clear_error(proc, "no space")
+        assert snapshot(out) == before
+    finally:
+        _umount(out)
+
+
+# --------------------------------------------------------------------------------------------
+# a diverging KSP
+
+
+@pytest.mark.parametrize("ranks", [1, 2])
+def test_diverging_ksp_names_reason_iterations_residual_and_a_hint(tmp_path, ranks):
+    out = tmp_path / "out"
+    before = good_output(out)
+    proc = cli(ranks, ["--particles", "4000", "--quiet", "--output", str(out / "solution.pvtu"),
+                       "-ksp_max_it", "2"])
+    line = assert_one_clear_error(proc, "DIVERGED_MAX_IT", "after 2 iterations", "residual norm",
+                                  "try -ksp_max_it")
+    res = float(line.split("residual norm ")[1].split()[0])
+    assert 0 < res < float("inf")
+    assert proc.stdout.strip() == ""  # no summary for a failed solve
+    assert snapshot(out) == before
