@@ -8,7 +8,6 @@ are reused — the situation of a pressure solve whose source changes every step
     mpiexec -n 2 python -m mpi4py examples/several_sources.py
 """
 
-import numpy as np
 from mpi4py import MPI
 
 import sphpetsc

@@ -19,8 +19,10 @@ from .api import (
     write,
 )
 from .baselines import Baseline
-from .domain import Domain, Rectangle, UnitSquare
+from .domain import Annulus, Disk, Domain, LShape, Polygon, Rectangle, UnitSquare, domain_from_spec
 from .errors import delta, l2_error
+from .expressions import problem_from_strings
+from .geometry_io import read_mesh_geometry, read_particles, read_polygon_file
 from .particles import LAYOUTS, Particles, from_arrays, generate
 from .problems import PAPER_SOLUTIONS, Problem, get_problem
 from .quadrature import CircleRule, circle_rule
@@ -35,12 +37,16 @@ __all__ = [
     "METHODS",
     "PAPER_SOLUTIONS",
     "PRESETS",
+    "Annulus",
     "Baseline",
     "CircleRule",
+    "Disk",
     "Domain",
+    "LShape",
     "LinearSystem",
     "LocalRows",
     "Particles",
+    "Polygon",
     "Problem",
     "Rectangle",
     "Scheme",
@@ -50,6 +56,7 @@ __all__ = [
     "assemble_rows",
     "circle_rule",
     "delta",
+    "domain_from_spec",
     "from_arrays",
     "generate",
     "get_method",
@@ -57,6 +64,10 @@ __all__ = [
     "get_scheme",
     "l2_error",
     "make_particles",
+    "problem_from_strings",
+    "read_mesh_geometry",
+    "read_particles",
+    "read_polygon_file",
     "solve",
     "solve_serial",
     "write",

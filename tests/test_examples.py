@@ -18,6 +18,7 @@ CHECKS = {
                                    and abs(v["bcgs_delta"] / v["gmres_delta"] - 1) < 0.05
                                    and v["options_left"] == "[]"),
     "several_sources.py": lambda v: all(v[f"k{k}_delta"] < 2e-5 for k in range(3)),
+    "own_particles.py": lambda v: v["particles"] > 20_000 and v["delta"] < 1e-5,
 }
 
 
@@ -34,7 +35,8 @@ def _values(stdout: str) -> dict:
         if m:
             out[f"{m[1]}_iterations"], out[f"{m[1]}_delta"] = int(m[2]), float(m[3])
             continue
-        m = re.fullmatch(r"(options left|delta|l2_error|iterations|output) (.+)", line.strip())
+        m = re.fullmatch(r"(options left|delta|l2_error|iterations|output|particles) (.+)",
+                         line.strip())
         if m:
             key, val = m[1].replace(" ", "_"), m[2]
             out[key] = val if key in ("output", "options_left") else float(val)
