@@ -1,0 +1,548 @@
+"""Compiled (numba) kernel of the least-squares stencil: exact k-nearest search and fits.
+
+It computes what :meth:`sphpetsc.interpolation.LeastSquaresInterpolator.around` returns —
+for every query point, the k nearest source particles (ties at equal squared distance
+broken by global id), the least-squares coefficients and the reach — in one compiled pass
+per query, on one thread. The numpy path stays the reference the tests compare against.
+
+Search
+    The particles are binned once into square cells (:func:`build_cells`, a counting sort
+    in cell order with the coordinates and ids copied in that order). Each query gathers
+    the square block of cells that covers a disk of radius r₀ = β·(estimated k-th distance,
+    from a summed-area table of the cell counts), keeps the k smallest (d², id) by
+    insertion, and certifies the answer: every particle outside the block is farther than
+    the block's inner gap, so d_k < gap proves the k are the k nearest of *all* particles.
+    When that fails the block is regrown to d_k (or doubled while it holds fewer than k).
+    Squared distances are computed as (p_x − q_x)² + (p_y − q_y)², in that order and
+    without contraction, so they carry the same bits as the numpy path's. The k are
+    returned in (d², id) order, which is independent of how particles are stored.
+Fit (z = (p − q)/s, s = d_k)
+    degree ≤ 4: the numpy path's normal equations — moments Σ z^α, the Gram matrix with
+    the constant monomial last, Cholesky, c = V (VᵀV)⁻¹ e_const;
+    degree 5–7: Householder QR of the scaled Vandermonde V (constant column last), so that
+    c = Q R⁻ᵀ e_const = q_last / r_last,last: the residual r of fitting the constant by the
+    other monomials, c = r / (r·r).
+    A stencil with a non-finite coefficient or Σ|c| > 1e6 (nearly collinear neighbours), or
+    one that does not reproduce the monomials of its degree (a rank-deficient V, see
+    ``_EXACTNESS``), is flagged in ``bad``; :class:`CompiledLeastSquares` turns the first
+    one into the same one-line ``ValueError`` as the numpy path.
+
+``cache=True`` stores the machine code under ``__pycache__`` (or ``NUMBA_CACHE_DIR``): the
+compile (several seconds) is paid once per machine, not once per run.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from .interpolation import Interpolation, _monomial_exponents, _monomial_index, n_monomials
+
+__all__ = ["MAX_DEGREE", "CellList", "CompiledLeastSquares", "build_cells", "lsq_around"]
+
+MAX_DEGREE = 7
+_QR_DEGREE = 5  # from this degree on the fit is a Householder QR (normal equations below)
+_OCCUPANCY = 1.0  # mean particles per cell
+_BETA = 1.15  # first block radius: β · (estimated k-th neighbour distance)
+_LIMIT = 1e6  # Σ|c| above this: a near-singular stencil
+# A rank-deficient V (the k nearest on ≤ degree lines of a grid) need not give a large
+# Σ|c|: the value at q is then arbitrary, yet may be small, and the normal equations'
+# pivots cannot tell it from a merely ill-conditioned fit. What fails is exactness: such c
+# cannot reproduce the monomials (Vᵀc = e_const has no solution). So a fit is refused when
+# max_α |Σ_m c_m z_m^α − δ_α0| exceeds _EXACTNESS (well-posed fits: ≲ 1e-6 even at
+# cond(VᵀV) ~ 1e10; rank-deficient ones: O(1)).
+_EXACTNESS = 1e-4
+# the fits may reassociate and fuse (vectorised sums); never assume finite values: the
+# non-finite check must see NaN and inf
+_FIT_MATH = {"reassoc", "contract", "arcp"}
+
+
+class CellList(NamedTuple):
+    """Source particles binned into square cells, stored in cell (row-major) order."""
+
+    lo: np.ndarray  #: (2,) lower-left corner of the cell grid
+    cell: float  #: cell side
+    ncx: int  #: cells per row
+    ncy: int  #: rows of cells
+    start: np.ndarray  #: (ncx·ncy + 1,) first particle of each cell in the sorted arrays
+    x: np.ndarray  #: (n,) x of the particles in cell order
+    y: np.ndarray  #: (n,) y in cell order
+    ids: np.ndarray  #: (n,) global ids in cell order
+    order: np.ndarray  #: (n,) original index of each sorted particle
+    sat: np.ndarray  #: (ncy + 1, ncx + 1) summed-area table of the cell counts
+    block: int  #: half-width (cells) of the density block of the first-radius estimate
+    slack: float  #: rounding allowance of the certified radius
+
+
+@njit(cache=True)
+def _bin(points, cell, lox, loy, ncx, ncy):
+    n = points.shape[0]
+    key = np.empty(n, dtype=np.int64)
+    counts = np.zeros(ncx * ncy + 1, dtype=np.int64)
+    for i in range(n):
+        cx = int(np.floor((points[i, 0] - lox) / cell))
+        cy = int(np.floor((points[i, 1] - loy) / cell))
+        cx = min(max(cx, 0), ncx - 1)
+        cy = min(max(cy, 0), ncy - 1)
+        key[i] = cy * ncx + cx
+        counts[key[i] + 1] += 1
+    start = np.cumsum(counts)
+    fill = start[:-1].copy()
+    order = np.empty(n, dtype=np.int64)
+    for i in range(n):  # stable counting sort
+        order[fill[key[i]]] = i
+        fill[key[i]] += 1
+    sat = np.zeros((ncy + 1, ncx + 1))
+    for cy in range(ncy):
+        row = 0.0
+        for cx in range(ncx):
+            row += start[cy * ncx + cx + 1] - start[cy * ncx + cx]
+            sat[cy + 1, cx + 1] = sat[cy, cx + 1] + row
+    return start, order, sat
+
+
+def build_cells(points: np.ndarray, ids: np.ndarray, k: int = 20,
+                occupancy: float = _OCCUPANCY) -> CellList:
+    """Bin source particles into a :class:`CellList` (once per source set).
+
+    Parameters
+    ----------
+    points : ndarray, shape (n, 2)
+    ids : ndarray of int, shape (n,)
+        Global ids (the tie-break at equal distance).
+    k : int
+        Neighbours wanted (sizes the density block of the first-radius estimate).
+    occupancy : float
+        Mean particles per cell; it changes only the speed, never a result.
+    """
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    ids = np.ascontiguousarray(ids, dtype=np.int64)
+    n = len(points)
+    if points.ndim != 2 or points.shape[1] != 2 or n == 0 or ids.shape != (n,):
+        raise ValueError(f"build_cells: need points (n, 2) with n > 0 and ids (n,), got "
+                         f"{points.shape} and {ids.shape}")
+    if not np.isfinite(points).all():
+        raise ValueError("build_cells: particle coordinates must be finite")
+    lo = points.min(axis=0)
+    ext = points.max(axis=0) - lo
+    cell = float(np.sqrt(occupancy * ext[0] * ext[1] / n))
+    # never more than O(n) cells, even for particles on a line or in one point
+    cell = max(cell, float(ext.max()) / (4.0 * n), 1e-300)
+    ncx, ncy = int(ext[0] / cell) + 1, int(ext[1] / cell) + 1
+    start, order, sat = _bin(points, cell, float(lo[0]), float(lo[1]), ncx, ncy)
+    block = max(1, round(float(np.sqrt(k / max(occupancy, 1e-12)))))
+    slack = 1e-12 * float(np.abs(points).max() + ext.max())
+    return CellList(lo, cell, ncx, ncy, start, np.ascontiguousarray(points[order, 0]),
+                    np.ascontiguousarray(points[order, 1]), ids[order], order, sat, block,
+                    slack)
+
+
+# ------------------------------------------------------------------------------ search
+
+
+@njit(cache=True)
+def _first_radius(qx, qy, lox, loy, cell, ncx, ncy, sat, block, k, beta, fallback):
+    """β · the k-th neighbour distance estimated from the count in a block of cells."""
+    cx = min(max(int(np.floor((qx - lox) / cell)), 0), ncx - 1)
+    cy = min(max(int(np.floor((qy - loy) / cell)), 0), ncy - 1)
+    x0, x1 = max(cx - block, 0), min(cx + block + 1, ncx)
+    y0, y1 = max(cy - block, 0), min(cy + block + 1, ncy)
+    count = sat[y1, x1] - sat[y0, x1] - sat[y1, x0] + sat[y0, x0]
+    if count <= 0.0:
+        return fallback
+    area = ((2 * block + 1) * cell) ** 2
+    return beta * np.sqrt(k * area / (np.pi * count))
+
+
+@njit(cache=True, error_model="numpy")
+def _knn(qx, qy, r, lox, loy, cell, ncx, ncy, start, sx, sy, sid, k, slack,
+         bd2, bid, bslot, bdx, bdy):
+    """The k nearest sorted particles of (qx, qy) by (d², id), into bd2/bid/bslot (sorted
+    slots) and bdx/bdy (offsets p − q); ``r`` is the first block radius."""
+    while True:
+        cx0 = int(np.floor((qx - r - lox) / cell))
+        cx1 = int(np.floor((qx + r - lox) / cell))
+        cy0 = int(np.floor((qy - r - loy) / cell))
+        cy1 = int(np.floor((qy + r - loy) / cell))
+        # the gap: no particle outside the block lies nearer to q than this
+        gap = np.inf
+        if cx0 > 0:
+            gap = min(gap, qx - (lox + cx0 * cell))
+        if cx1 < ncx - 1:
+            gap = min(gap, lox + (cx1 + 1) * cell - qx)
+        if cy0 > 0:
+            gap = min(gap, qy - (loy + cy0 * cell))
+        if cy1 < ncy - 1:
+            gap = min(gap, loy + (cy1 + 1) * cell - qy)
+        cx0, cx1 = max(cx0, 0), min(cx1, ncx - 1)
+        cy0, cy1 = max(cy0, 0), min(cy1, ncy - 1)
+        found = 0
+        for cy in range(cy0, cy1 + 1):
+            base = cy * ncx
+            for j in range(start[base + cx0], start[base + cx1 + 1]):
+                dx = sx[j] - qx
+                dy = sy[j] - qy
+                d2 = dx * dx + dy * dy
+                ident = sid[j]
+                if found == k:
+                    last = bd2[k - 1]
+                    if d2 > last or (d2 == last and ident > bid[k - 1]):
+                        continue
+                    pos = k - 1
+                else:
+                    pos = found
+                    found += 1
+                # insertion: shift the larger (d², id) up by one
+                while pos > 0 and (bd2[pos - 1] > d2 or (bd2[pos - 1] == d2
+                                                         and bid[pos - 1] > ident)):
+                    bd2[pos] = bd2[pos - 1]
+                    bid[pos] = bid[pos - 1]
+                    bslot[pos] = bslot[pos - 1]
+                    bdx[pos] = bdx[pos - 1]
+                    bdy[pos] = bdy[pos - 1]
+                    pos -= 1
+                bd2[pos] = d2
+                bid[pos] = ident
+                bslot[pos] = j
+                bdx[pos] = dx
+                bdy[pos] = dy
+        if found == k:
+            dk = np.sqrt(bd2[k - 1])
+            if gap == np.inf or dk < gap * (1.0 - 1e-12) - slack:
+                return dk
+            r = max(dk * (1.0 + 1e-9) + 4.0 * slack, 1.001 * r)
+        else:
+            r = 2.0 * r + cell
+
+
+# ------------------------------------------------------------------------------ fits
+
+
+@njit(cache=True, fastmath=_FIT_MATH, error_model="numpy")
+def _fit_normal(zx, zy, k, nm, n2, src, by_y, gidx, mon, mom, chol, y, c):
+    """Normal-equation fit of the numpy path (constant monomial last) into ``c``."""
+    for m in range(k):
+        mon[1, m] = zx[m]
+        mon[2, m] = zy[m]
+    for a in range(3, n2):
+        s = src[a]
+        if by_y[a]:
+            for m in range(k):
+                mon[a, m] = mon[s, m] * zy[m]
+        else:
+            for m in range(k):
+                mon[a, m] = mon[s, m] * zx[m]
+    mom[0] = k
+    for a in range(1, n2):
+        t = 0.0
+        for m in range(k):
+            t += mon[a, m]
+        mom[a] = t
+    # Cholesky (lower) of G_ab = mom[gidx[a, b]]
+    for j in range(nm):
+        t = mom[gidx[j, j]]
+        for p in range(j):
+            t -= chol[j, p] * chol[j, p]
+        piv = np.sqrt(t)
+        chol[j, j] = piv
+        for i in range(j + 1, nm):
+            t = mom[gidx[i, j]]
+            for p in range(j):
+                t -= chol[i, p] * chol[j, p]
+            chol[i, j] = t / piv
+    # G y = e_last: L w = e_last gives w = e_last / L_ll, then Lᵀ y = w
+    y[nm - 1] = 1.0 / chol[nm - 1, nm - 1] ** 2
+    for i in range(nm - 2, -1, -1):
+        t = 0.0
+        for p in range(i + 1, nm):
+            t += chol[p, i] * y[p]
+        y[i] = -t / chol[i, i]
+    for m in range(k):
+        c[m] = y[nm - 1]
+    for a in range(nm - 1):
+        ya = y[a]
+        for m in range(k):
+            c[m] += mon[a + 1, m] * ya
+
+
+@njit(cache=True, fastmath=_FIT_MATH, error_model="numpy")
+def _fit_qr(zx, zy, k, nm, src, by_y, vand, tau, c):
+    """Householder QR fit: c = Q R⁻ᵀ e_const with the constant column last.
+
+    ``vand`` (nm, k) holds the columns of V (one contiguous row per monomial): the
+    non-constant monomials 1 … nm−1 in rows 0 … nm−2, the constant in row nm−1.
+    """
+    for m in range(k):
+        vand[0, m] = zx[m]
+        vand[1, m] = zy[m]
+        vand[nm - 1, m] = 1.0
+    for a in range(3, nm):  # monomial a in row a − 1
+        s = src[a] - 1
+        if by_y[a]:
+            for m in range(k):
+                vand[a - 1, m] = vand[s, m] * zy[m]
+        else:
+            for m in range(k):
+                vand[a - 1, m] = vand[s, m] * zx[m]
+    for j in range(nm - 1):
+        t = 0.0
+        for i in range(j, k):
+            t += vand[j, i] * vand[j, i]
+        nrm = np.sqrt(t)
+        x0 = vand[j, j]
+        v0 = x0 + nrm if x0 >= 0.0 else x0 - nrm  # v = x + sign(x₀)‖x‖ e₁
+        vand[j, j] = v0
+        tj = 1.0 / (nrm * abs(v0))  # 2 / vᵀv
+        tau[j] = tj
+        for col in range(j + 1, nm):
+            t = 0.0
+            for i in range(j, k):
+                t += vand[j, i] * vand[col, i]
+            t *= tj
+            for i in range(j, k):
+                vand[col, i] -= t * vand[j, i]
+    # residual of the constant column: zero its first nm−1 entries, transform back
+    rr = 0.0
+    for i in range(nm - 1):
+        c[i] = 0.0
+    for i in range(nm - 1, k):
+        c[i] = vand[nm - 1, i]
+        rr += c[i] * c[i]
+    for j in range(nm - 2, -1, -1):
+        t = 0.0
+        for i in range(j, k):
+            t += vand[j, i] * c[i]
+        t *= tau[j]
+        for i in range(j, k):
+            c[i] -= t * vand[j, i]
+    inv = 1.0 / rr
+    for i in range(k):
+        c[i] *= inv
+
+
+@njit(cache=True, fastmath=_FIT_MATH, error_model="numpy")
+def _exactness_error(zx, zy, k, nm, src, by_y, mon, c):
+    """max over the monomials α of the degree of |Σ_m c_m z_m^α − δ_α0| (``mon`` scratch)."""
+    err = 0.0
+    t = -1.0
+    for m in range(k):
+        t += c[m]
+    err = max(err, abs(t))
+    for m in range(k):
+        mon[1, m] = zx[m]
+        mon[2, m] = zy[m]
+    for a in range(3, nm):
+        s = src[a]
+        if by_y[a]:
+            for m in range(k):
+                mon[a, m] = mon[s, m] * zy[m]
+        else:
+            for m in range(k):
+                mon[a, m] = mon[s, m] * zx[m]
+    for a in range(1, nm):
+        t = 0.0
+        for m in range(k):
+            t += c[m] * mon[a, m]
+        err = max(err, abs(t))
+    return err
+
+
+@njit(cache=True, error_model="numpy")
+def _around(qs, valid, degree, k, lox, loy, cell, ncx, ncy, start, sx, sy, sid, order, sat,
+            block, slack, beta, fallback, src, by_y, gidx, out_idx, out_coef, out_reach,
+            out_bad, out_err):
+    """All queries of ``qs`` (M, P, 2) with ``valid``; flags near-singular fits in out_bad."""
+    nm = (degree + 1) * (degree + 2) // 2
+    n2 = (2 * degree + 1) * (2 * degree + 2) // 2
+    bd2 = np.empty(k)
+    bid = np.empty(k, dtype=np.int64)
+    bslot = np.empty(k, dtype=np.int64)
+    bdx = np.empty(k)
+    bdy = np.empty(k)
+    zx = np.empty(k)
+    zy = np.empty(k)
+    c = np.empty(k)
+    mon = np.empty((n2, k))
+    mom = np.empty(n2)
+    chol = np.empty((nm, nm))
+    y = np.empty(nm)
+    vand = np.empty((nm, k))
+    tau = np.empty(nm)
+    row = 0
+    for i in range(qs.shape[0]):
+        for j in range(qs.shape[1]):
+            if not valid[i, j]:
+                continue
+            qx, qy = qs[i, j, 0], qs[i, j, 1]
+            r0 = _first_radius(qx, qy, lox, loy, cell, ncx, ncy, sat, block, k, beta,
+                               fallback)
+            dk = _knn(qx, qy, r0, lox, loy, cell, ncx, ncy, start, sx, sy, sid, k, slack,
+                      bd2, bid, bslot, bdx, bdy)
+            out_reach[row] = dk
+            for m in range(k):
+                out_idx[row, m] = order[bslot[m]]
+                zx[m] = bdx[m] / dk
+                zy[m] = bdy[m] / dk
+            if degree < _QR_DEGREE:
+                _fit_normal(zx, zy, k, nm, n2, src, by_y, gidx, mon, mom, chol, y, c)
+            else:
+                _fit_qr(zx, zy, k, nm, src, by_y, vand, tau, c)
+            exact = _exactness_error(zx, zy, k, nm, src, by_y, mon, c)
+            total = 0.0
+            for m in range(k):
+                out_coef[row, m] = c[m]
+                total += abs(c[m])
+            out_bad[row] = not (total <= _LIMIT and exact <= _EXACTNESS)  # NaN too
+            out_err[row] = exact
+            row += 1
+
+
+def _recurrence(degree: int):
+    """For each monomial a (by degree, x^d … y^d) of degree ≤ 2·degree: the monomial one
+    degree lower that times x (or y, where ``by_y``) gives it — the numpy path's order."""
+    n2 = n_monomials(2 * degree)
+    src = np.zeros(n2, dtype=np.int64)
+    by_y = np.zeros(n2, dtype=np.bool_)
+    start = 1
+    for d in range(1, 2 * degree + 1):
+        prev = start - d  # the first monomial of degree d − 1
+        for i in range(d):
+            src[start + i] = prev + i
+        src[start + d] = prev + d - 1
+        by_y[start + d] = True
+        start += d + 1
+    return src, by_y
+
+
+def _gram_index(degree: int) -> np.ndarray:
+    """gidx[a, b]: the moment of monomials a·b in the basis (x, y, x², …, 1)."""
+    nm = n_monomials(degree)
+    exps = _monomial_exponents(degree)
+    basis = np.r_[1:nm, 0]
+    sums = exps[basis][:, None, :] + exps[basis][None, :, :]
+    return np.array([[_monomial_index(a, b) for a, b in row] for row in sums], dtype=np.int64)
+
+
+def lsq_around(cells: CellList, degree: int, k: int, q: np.ndarray,
+               valid: np.ndarray | None = None, beta: float = _BETA,
+               return_error: bool = False):
+    """k nearest neighbours and least-squares coefficients of query points.
+
+    Parameters
+    ----------
+    cells : CellList
+        The source particles (:func:`build_cells`); at least ``k`` of them.
+    degree : int
+        Total degree of the fit, 1 … 7 (normal equations up to 4, Householder QR above).
+    k : int
+        Neighbours per query, ≥ the number of monomials of ``degree``.
+    q : ndarray, shape (M, P, 2)
+        Query points (P per centre; any (…, 2) shape is taken row-major).
+    valid : ndarray of bool, shape (M, P), optional
+        The queries wanted (all if omitted).
+    beta : float
+        First block radius over the estimated k-th distance (speed only).
+    return_error : bool
+        Also return each fit's exactness error max_α |Σ_m c_m z_m^α − δ_α0| (Q,).
+
+    Returns
+    -------
+    indices : ndarray of int64, shape (Q, k)
+        Original indices of the k nearest of each valid query, in (d², id) order.
+    coefficients : ndarray, shape (Q, k)
+    reach : ndarray, shape (Q,)
+        Distance of the k-th neighbour.
+    bad : ndarray of bool, shape (Q,)
+        Near-singular stencils: a non-finite coefficient, Σ|c| > 1e6, or a fit that does
+        not reproduce its monomials to 1e-4 (rank-deficient V; the coefficients are
+        meaningless).
+    """
+    if isinstance(degree, bool) or degree not in range(1, MAX_DEGREE + 1):
+        raise ValueError(f"lsq degree must be an integer 1 … {MAX_DEGREE}, got {degree!r}")
+    if not n_monomials(degree) <= k <= len(cells.x):
+        raise ValueError(f"lsq_around: k = {k} must lie between the number of monomials "
+                         f"({n_monomials(degree)}) and the number of particles ({len(cells.x)})")
+    q = np.asarray(q, dtype=np.float64)
+    if q.ndim != 3:
+        q = q.reshape(-1, 1, 2)
+    q = np.ascontiguousarray(q)
+    valid = (np.ones(q.shape[:2], dtype=np.bool_) if valid is None
+             else np.ascontiguousarray(valid, dtype=np.bool_).reshape(q.shape[:2]))
+    nq = int(valid.sum())
+    indices = np.empty((nq, k), dtype=np.int64)
+    coefs = np.empty((nq, k))
+    reach = np.empty(nq)
+    bad = np.empty(nq, dtype=np.bool_)
+    err = np.empty(nq)
+    src, by_y = _recurrence(degree)
+    gidx = _gram_index(degree)
+    n = len(cells.x)
+    # first radius where the density block is empty: the global mean spacing's estimate
+    span = cells.cell * max(cells.ncx, cells.ncy)
+    fallback = beta * span * np.sqrt(k / (np.pi * n)) + cells.cell
+    _around(q, valid, int(degree), int(k), float(cells.lo[0]), float(cells.lo[1]),
+                  float(cells.cell), int(cells.ncx), int(cells.ncy), cells.start, cells.x,
+                  cells.y, cells.ids, cells.order, cells.sat, int(cells.block),
+                  float(cells.slack), float(beta), float(fallback), src, by_y, gidx,
+                  indices, coefs, reach, bad, err)
+    if return_error:
+        return indices, coefs, reach, bad, err
+    return indices, coefs, reach, bad
+
+
+class CompiledLeastSquares:
+    """The least-squares rule through the compiled kernel: a drop-in for
+    :class:`~sphpetsc.interpolation.LeastSquaresInterpolator` (``__call__``, ``around``)
+    that also takes degrees 5–7.
+
+    Parameters
+    ----------
+    points : ndarray, shape (n, 2)
+    ids : ndarray of int, shape (n,)
+    degree : int
+        1 … 7.
+    k : int
+        Neighbours per query, ≥ (degree + 1)(degree + 2)/2.
+    """
+
+    name = "lsq"
+    search_seconds = 0.0
+
+    def __init__(self, points: np.ndarray, ids: np.ndarray, degree: int = 3, k: int = 20):
+        if isinstance(degree, bool) or degree not in range(1, MAX_DEGREE + 1):
+            raise ValueError(f"lsq degree must be an integer 1 … {MAX_DEGREE}, got {degree!r}")
+        nm = n_monomials(degree)
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < nm:
+            raise ValueError(
+                f"lsq neighbours must be an integer ≥ {nm} (the number of monomials of degree "
+                f"{degree}); got {k!r}. Typical: 12 for degree 2, 20 for degree 3"
+            )
+        if len(points) < k:
+            raise ValueError(f"lsq interpolation needs at least {k} particles, got {len(points)}")
+        self.degree, self.k = int(degree), int(k)
+        self.cells = build_cells(points, ids, self.k)
+
+    def __call__(self, q: np.ndarray) -> Interpolation:
+        q = np.asarray(q, dtype=float).reshape(-1, 2)
+        return self.around(q, q[:, None, :])
+
+    def around(self, centres: np.ndarray, q: np.ndarray, valid: np.ndarray | None = None
+               ) -> Interpolation:
+        """The interpolation of ``q[valid]`` (row-major), as the numpy path's ``around``.
+
+        ``centres`` only gives the grouping's shape: each query's search is its own.
+        """
+        centres = np.asarray(centres, dtype=float).reshape(-1, 2)
+        q = np.asarray(q, dtype=float).reshape(len(centres), -1, 2)
+        idx, coef, reach, bad = lsq_around(self.cells, self.degree, self.k, q, valid)
+        if bad.any():
+            sel = q.reshape(-1, 2) if valid is None else q[np.asarray(valid, dtype=bool)]
+            b = sel[np.argmax(bad)]
+            raise ValueError(
+                f"lsq interpolation: the {self.k} particles nearest to ({b[0]:.6g}, {b[1]:.6g}) "
+                f"do not determine a degree-{self.degree} polynomial (nearly collinear); "
+                "use more neighbours or a lower degree"
+            )
+        return Interpolation(idx, coef, reach)
