@@ -473,7 +473,8 @@ class Polygon:
         names = ["outer loop"] + [f"hole {i}" for i in range(len(loops) - 1)]
         for v, name in zip(loops, names):
             span = float(np.max(v.max(axis=0) - v.min(axis=0)))
-            if abs(_signed_area(v)) <= 1e-12 * span * span:
+            flat = np.linalg.svd(v - v.mean(axis=0), compute_uv=False)[-1]
+            if flat <= 1e-12 * span * np.sqrt(len(v)):
                 raise ValueError(f"polygon {name} has zero area (its vertices are collinear)")
             ring = shapely.LinearRing(v)
             if not ring.is_simple:

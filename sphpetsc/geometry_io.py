@@ -45,8 +45,9 @@ def _read_mesh(path):
         raise _fail(path, "no such file")
     try:
         return meshio.read(p)
-    except Exception as exc:  # meshio raises many types (ReadError, KeyError, ValueError …)
-        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    except (Exception, SystemExit) as exc:  # meshio raises many types, even SystemExit
+        msg = ("meshio could not parse it" if isinstance(exc, SystemExit) or not str(exc).strip()
+               else str(exc).strip().splitlines()[0])
         raise _fail(path, f"cannot be read as a mesh ({msg}); use a format meshio reads "
                           "(.msh, .vtu, .vtk, .obj, …)") from None
 
