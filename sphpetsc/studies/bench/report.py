@@ -1,9 +1,9 @@
 """Reports of bench results: reading and merging JSON, the Markdown page, the stage plot.
 
 No solve and no MPI here (the caller writes on one rank); files go through
-:func:`sphpetsc.output.atomic_write`, so a report is never half-written. Acceptance
-thresholds are not here either: ``benchmarks/targets.py`` reads the JSON and says which
-targets are met.
+:func:`sphpetsc.output.atomic_write` (:func:`~sphpetsc.output.save_figure` for the plot),
+so a report is never half-written. Acceptance thresholds are not here either:
+``benchmarks/targets.py`` reads the JSON and says which targets are met.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from ...output import atomic_write
+from ...output import save_figure
 from .accuracy import TTA_HEADER, tta_rows
 from .measure import STAGES, format_seconds
 
@@ -240,7 +240,7 @@ def markdown_report(results: list[dict], tta: dict | list[dict] | None = None,
 
 def plot_stages(results: list[dict], path: str | Path) -> Path:
     """Log-log time against N of every stage, one panel per rank count (matplotlib, Agg),
-    written atomically."""
+    written atomically (:func:`sphpetsc.output.save_figure`)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -287,9 +287,4 @@ def plot_stages(results: list[dict], path: str | Path) -> Path:
                  f"{e0.get('solution', '')}, {e0.get('layout', '')})")
     fig.tight_layout(rect=(0, 0, 0.86, 1))
     fig.legend(list(handles.values()), list(handles), loc="center right", fontsize=8)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_write(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
