@@ -239,7 +239,7 @@ def test_assemble_rows_generic_and_grouped_paths_agree():
 
 
 def test_profile_script_runs_small():
-    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "profile_stencil.py"),
+    out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "profile_stencil.py"),
                           "--particles", "400", "--repeat", "2"],
                          capture_output=True, text=True, timeout=120, check=True).stdout
     for part in ("search", "fit", "assembly", "total", "peak RSS"):
