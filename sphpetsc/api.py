@@ -135,7 +135,8 @@ class Solution:
     residual_norm : float
         The KSP's final residual norm (true residual: right preconditioning).
     times : dict
-        Stage → seconds (maximum over ranks).
+        Stage → seconds (maximum over ranks): the assembly's, and this solve's pc setup and
+        solve.
     peak_rss_mb : list of float
         Peak resident memory of every rank, MiB.
     meta : dict
@@ -319,6 +320,7 @@ class LinearSystem:
             b.setArray(np.asarray(rhs, dtype=float))
         x = self.A.createVecRight()
         x.set(0.0)
+        before = dict(self.stages.times)
         try:
             sinfo = self.solver.solve(b, x, self.stages)
             u_int = x.getArray().copy()
@@ -355,7 +357,8 @@ class LinearSystem:
         return Solution(
             ownp, u, exact, f, h, self.petsc_index, delta=delta, l2_error=l2,
             iterations=sinfo.iterations, converged_reason=sinfo.converged_reason,
-            residual_norm=sinfo.residual_norm, times=self.times,
+            residual_norm=sinfo.residual_norm,
+            times={**self.stages.reduced(), **self.stages.increments(before)},
             peak_rss_mb=comm.allgather(round(peak_rss_mb(), 1)), meta=meta,
         )
 

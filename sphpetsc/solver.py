@@ -103,12 +103,21 @@ class Stages:
             stage.pop()
             self.times[name] = self.times.get(name, 0.0) + dt
 
+    def increments(self, before: dict, names: tuple[str, ...] = ("pc setup", "solve")
+                   ) -> dict:
+        """What the stages ``names`` added since ``before`` (a copy of :attr:`times`),
+        maximum over ranks (collective): the times of one solve among several."""
+        return self._max({n: self.times.get(n, 0.0) - before.get(n, 0.0) for n in names})
+
     def reduced(self) -> dict:
         """Stage times, maximum over ranks (collective)."""
+        return self._max(self.times)
+
+    def _max(self, times: dict) -> dict:
         from mpi4py import MPI
 
-        names = list(self.times)
-        vals = np.array([self.times[n] for n in names])
+        names = list(times)
+        vals = np.array([times[n] for n in names], dtype=float)
         out = np.empty_like(vals)
         self.comm.Allreduce(vals, out, op=MPI.MAX)
         return {n: float(v) for n, v in zip(names, out)}

@@ -22,7 +22,7 @@ from ... import api
 from ...domain import UnitSquare
 from ...problems import get_problem
 from ...solver import SolverError
-from .measure import AMG_PREFIX, BASELINE_OPTIONS, format_seconds, stage_increments
+from .measure import AMG_PREFIX, BASELINE_OPTIONS, format_seconds
 
 __all__ = [
     "AMG_DEFAULTS",
@@ -167,7 +167,7 @@ def _amg_run(system, name: str, petsc_options: Mapping[str, Any] | None) -> dict
     except SolverError as exc:
         err = str(exc)
     cpu = comm.allreduce(time.process_time() - c0, op=MPI.MAX)
-    t = stage_increments(comm, system.stages, before)
+    t = system.stages.increments(before)
     rec = {"set": name, "options": AMG_SETS[name], "ranks": comm.Get_size(),
            "interior_particles": system.meta["interior_particles"],
            "pc_setup_s": t.get("pc setup"), "solve_s": t.get("solve"), "cpu_s": cpu,

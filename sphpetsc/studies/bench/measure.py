@@ -18,8 +18,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-import numpy as np
-
 from ... import api
 from ...domain import UnitSquare
 from ...memory import current_rss_mb, peak_rss_mb, reset_peak_rss
@@ -41,7 +39,6 @@ __all__ = [
     "format_seconds",
     "measure_baseline",
     "measure_solve",
-    "stage_increments",
     "start_run",
 ]
 
@@ -113,18 +110,6 @@ class MemoryStages(Stages):
         with Stages.__call__(self, name):
             yield
         self.hwm[name] = peak_rss_mb()
-
-
-def stage_increments(comm, stages: Stages, before: Mapping[str, float],
-                     names: tuple[str, ...] = KSP_STAGES) -> dict[str, float]:
-    """What ``names`` added to ``stages`` since ``before`` (a copy of ``stages.times``),
-    maximum over ranks (collective): the times of one solve among several on a system."""
-    from mpi4py import MPI
-
-    local = np.array([stages.times.get(k, 0.0) - before.get(k, 0.0) for k in names])
-    out = np.empty_like(local)
-    comm.Allreduce(local, out, op=MPI.MAX)
-    return {k: float(v) for k, v in zip(names, out)}
 
 
 def start_run(comm) -> bool:
@@ -257,7 +242,7 @@ def measure_baseline(comm, n: int, solution: str = "u3", repeat: int = 3,
         for _ in range(max(1, repeat)):
             before = dict(stages.times)
             sol = system.solve(petsc_options=opts)
-            runs.append(stage_increments(comm, stages, before))
+            runs.append(stages.increments(before, KSP_STAGES))
         options = effective_options(system.solver)
     del parts
     info = sol.to_dict()
