@@ -5,9 +5,9 @@ from __future__ import annotations
 import meshio
 import numpy as np
 import pytest
+from conftest import run_mpi_code, write_plate_mesh
 
 import sphpetsc
-from conftest import run_mpi_code, write_plate_mesh
 from sphpetsc.domain import Disk, Polygon, Rectangle, domain_from_spec
 from sphpetsc.expressions import problem_from_strings
 from sphpetsc.geometry_io import read_mesh_geometry, read_particles, read_polygon_file

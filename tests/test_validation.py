@@ -50,13 +50,14 @@ def test_unknown_layout():
 
 
 def test_unknown_scheme():
-    with pytest.raises(ValueError, match=r"scheme must be one of \['paper', 'robust', 'lsq'\]"):
+    msg = r"scheme must be one of \['paper', 'robust', 'lsq'[^]]*\]"
+    with pytest.raises(ValueError, match=msg):
         get_scheme("fem")
 
 
 @pytest.mark.parametrize("q", [5, 0, 9, 20])
 def test_unknown_quadrature(q):
-    with pytest.raises(ValueError, match=r"quadrature must be one of \[7, 21\]"):
+    with pytest.raises(ValueError, match=r"quadrature must be one of \[7, 21[^]]*\]"):
         get_scheme("lsq", quadrature=q)
     with pytest.raises(ValueError, match=r"quadrature must be one of .*7, 21"):
         Scheme(quadrature=q)
@@ -129,12 +130,12 @@ def test_lsq_neighbours_nine_for_cubic():
     assert get_scheme("lsq", neighbours=10).neighbours == 10
 
 
-@pytest.mark.parametrize("degree", [0, 5, -1])
+@pytest.mark.parametrize("degree", [0, 8, -1])
 def test_lsq_bad_degree(degree):
-    with pytest.raises(ValueError, match=r"degree must be 1, 2, 3 or 4"):
+    with pytest.raises(ValueError, match=r"degree must be (1, 2, 3 or 4|one of \[1, 2, 3,[^]]*\])"):
         get_scheme("lsq", degree=degree)
     pts = np.random.default_rng(0).random((40, 2))
-    with pytest.raises(ValueError, match=r"degree must be 1, 2, 3 or 4"):
+    with pytest.raises(ValueError, match=r"degree must be (1, 2, 3 or 4|one of \[1, 2, 3,[^]]*\])"):
         LeastSquaresInterpolator(pts, np.arange(40), degree=degree, k=30)
 
 
@@ -197,10 +198,19 @@ def test_boundary_particle_off_boundary():
         from_arrays(DOM, np.array([[0.5, 0.5]]), boundary=b)
 
 
-@pytest.mark.parametrize("pts", [np.zeros((0, 2)), np.zeros((3, 3)), np.zeros(4)])
+@pytest.mark.parametrize("pts", [np.zeros((0, 2)), np.zeros((3, 3)), np.zeros(4), [[1, "a"]]])
 def test_bad_interior_shape(pts):
-    with pytest.raises(ValueError, match=r"interior particles must be a non-empty array of shape"):
+    with pytest.raises(ValueError, match=r"interior particles must be (a non-empty|an) "
+                                         r"array of shape"):
         from_arrays(DOM, pts)
+
+
+def test_empty_share_accepted_with_totals():
+    """A rank's empty share of a distributed set (the README's rank-0-holds-all case)."""
+    p = from_arrays(DOM, np.zeros((0, 2)), np.zeros((0, 2)), spacing=0.1, totals=(100, 40))
+    assert len(p) == 0 and p.n_interior == 100
+    with pytest.raises(ValueError, match=r"every rank's share is empty"):
+        from_arrays(DOM, np.zeros((0, 2)), np.zeros((0, 2)), spacing=0.1, totals=(0, 0))
 
 
 def test_non_finite_coordinates():
@@ -229,12 +239,22 @@ def test_bad_rectangle(args):
         Rectangle(*args)
 
 
-def test_grid_layout_needs_rectangle():
-    class Disk:
+def test_generate_needs_a_domain():
+    class NotADomain:
         area = np.pi
 
-    with pytest.raises(ValueError, match=r"layout 'grid' needs a rectangular domain.*halton"):
-        generate(Disk(), 50, "grid")
+    with pytest.raises(ValueError, match=r"domain must be a Domain \(Rectangle, Disk, Annulus, "
+                                         r"Polygon, …\), got NotADomain"):
+        generate(NotADomain(), 50, "grid")
+    with pytest.raises(ValueError, match=r"domain must be a Domain"):
+        from_arrays(NotADomain(), np.array([[0.5, 0.5]]))
+
+
+def test_grid_layout_in_a_disk():
+    from sphpetsc.domain import Disk
+
+    p = generate(Disk(), 50, "grid")
+    assert p.n_interior == 50 and np.count_nonzero(~p.boundary) == 50
 
 
 @pytest.mark.parametrize("part", [(0, 0), (3, 2), (-1, 2)])
