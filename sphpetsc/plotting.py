@@ -11,7 +11,20 @@ import numpy as np
 
 from .domain import Domain
 
-__all__ = ["plot_solution"]
+__all__ = ["masked_triangulation", "plot_solution"]
+
+
+def masked_triangulation(points: np.ndarray, domain: Domain):
+    """A Delaunay triangulation of ``points`` with the triangles outside D masked (a
+    triangle is outside when its centroid is: across a hole or a re-entrant corner)."""
+    from matplotlib.tri import Triangulation
+
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    tri = Triangulation(pts[:, 0], pts[:, 1])
+    cen = pts[tri.triangles].mean(axis=1)
+    spacing = float(np.sqrt(domain.area / len(pts)))
+    tri.set_mask(domain.distance(cen) < -1e-9 * spacing)
+    return tri
 
 
 def _outlines(domain: Domain, spacing: float) -> list[np.ndarray]:
@@ -61,7 +74,6 @@ def plot_solution(path, points: np.ndarray, u: np.ndarray, domain: Domain,
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.tri import Triangulation
 
     from .output import atomic_write
 
@@ -80,10 +92,8 @@ def plot_solution(path, points: np.ndarray, u: np.ndarray, domain: Domain,
             ex = np.concatenate([ex, bv])
     if len(pts) < 3:
         raise ValueError(f"plot: at least 3 points are needed, got {len(pts)}")
-    tri = Triangulation(pts[:, 0], pts[:, 1])
-    cen = pts[tri.triangles].mean(axis=1)
+    tri = masked_triangulation(pts, domain)
     spacing = float(np.sqrt(domain.area / len(pts)))
-    tri.set_mask(domain.distance(cen) < -1e-9 * spacing)
     panels = [("u", vals)] + ([("error u − u_exact", vals - ex)] if ex is not None else [])
     x0, y0, x1, y1 = domain.bounds
     aspect = (y1 - y0) / max(x1 - x0, 1e-300)

@@ -245,3 +245,31 @@ def test_order_on_msh_domain(tmp_path):
     exact = sphpetsc.solve_serial(generate(dom, 800, "halton"), get_problem("u1"),
                                   sphpetsc.get_scheme("lsq"))
     assert exact.delta < 1e-10
+
+
+# ---------------------------------------------------------------------------- the picture
+
+
+def test_plot_solution(tmp_path):
+    from sphpetsc.plotting import masked_triangulation, plot_solution
+
+    dom = read_mesh_geometry(write_plate_mesh(tmp_path / "plate.vtu", n=16, holes=HOLES))
+    parts = generate(dom, 1500, "halton", seed=0)
+    prob = problem_from_strings(exact="x*y + x")
+    sol = sphpetsc.solve_serial(parts, prob, sphpetsc.get_scheme("lsq"))
+    bnd = parts.points[parts.boundary]
+    pts = np.vstack([sol.points, bnd])
+    tri = masked_triangulation(pts, dom)
+    live = tri.triangles[~tri.mask]
+    assert tri.mask.sum() > 0  # triangles across the holes are masked
+    assert dom.distance(pts[live].mean(axis=1)).min() > -1e-12
+    # no live triangle covers a hole's centre
+    finder = tri.get_trifinder()
+    assert all(finder(cx, cy) == -1 for cx, cy, _ in HOLES)
+    out = plot_solution(tmp_path / "u.png", sol.points, sol.u, dom, exact=sol.exact,
+                        boundary=(bnd, prob.boundary_values(bnd)), title="plate")
+    data = (tmp_path / "u.png").read_bytes()
+    assert out == str(tmp_path / "u.png") and data[:8] == b"\x89PNG\r\n\x1a\n"
+    assert sorted(p.name for p in tmp_path.iterdir() if p.suffix == ".png") == ["u.png"]
+    with pytest.raises(ValueError, match=r"plot: 1500 points but 3 values of u"):
+        plot_solution(tmp_path / "v.png", sol.points, sol.u[:3], dom)
