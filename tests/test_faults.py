@@ -246,3 +246,80 @@ def test_diverging_ksp_names_reason_iterations_residual_and_a_hint(tmp_path, ran
     assert 0 < res < float("inf")
     assert proc.stdout.strip() == ""  # no summary for a failed solve
     assert snapshot(out) == before
+
+
+# --------------------------------------------------------------------------------------------
+# scale guards: the memory estimate and the index range (no large allocation needed)
+
+
+def test_memory_estimate_matches_the_recorded_peaks_within_30_percent():
+    """docs/memory.json holds the measured runs (benchmarks/memory_estimate.py)."""
+    import json
+
+    from conftest import ROOT
+
+    from sphpetsc import memory
+
+    runs = json.loads((ROOT / "docs" / "memory.json").read_text())["runs"]
+    assert {r["interior_particles"] for r in runs} >= {10**5, 10**6, 4 * 10**6}
+    for r in runs:
+        est = memory.estimate_peak_mb(r["interior_particles"], r["ranks"], scheme=r["scheme"])
+        assert abs(est / max(r["peak_rss_mb"]) - 1) <= 0.3, (r, est)
+
+
+def test_memory_estimate_scales_with_particles_ranks_and_stencil():
+    from sphpetsc.memory import estimate_peak_mb
+
+    one, two = estimate_peak_mb(10**6, 1), estimate_peak_mb(10**6, 2)
+    assert one > two > estimate_peak_mb(10**6, 4) > 0
+    assert estimate_peak_mb(4 * 10**6, 2) > 3 * two - 2 * estimate_peak_mb(1, 2)
+    assert estimate_peak_mb(10**6, 2, nnz_per_row=20) < estimate_peak_mb(10**6, 2, scheme="lsq")
+    for bad in (0, -5, 1.5, True):
+        with pytest.raises(ValueError, match="n_interior must be a positive integer"):
+            estimate_peak_mb(bad, 2)
+    with pytest.raises(ValueError, match="ranks must be"):
+        estimate_peak_mb(10, 0)
+    with pytest.raises(ValueError, match="scheme must be one of"):
+        estimate_peak_mb(10, 1, scheme="fd5")
+    with pytest.raises(ValueError, match="nnz_per_row"):
+        estimate_peak_mb(10, 1, nnz_per_row=float("nan"))
+
+
+def test_check_fits_refuses_with_one_line_and_accepts_what_fits(tmp_path):
+    from sphpetsc.memory import InsufficientMemoryError, available_mb, check_fits
+
+    check_fits(100.0, ranks=2, available=1000.0)
+    with pytest.raises(InsufficientMemoryError) as exc:
+        check_fits(3 * 1024.0, ranks=2, available=4 * 1024.0)
+    msg = str(exc.value)
+    assert isinstance(exc.value, MemoryError) and isinstance(exc.value, ValueError)
+    assert "\n" not in msg
+    assert msg.startswith("needs about 3 GiB per rank (6 GiB on 2 ranks), the machine has "
+                          "4 GiB available: use fewer particles or more ranks"), msg
+    # ranks on other machines do not count against this one's memory
+    check_fits(3 * 1024.0, ranks=4, ranks_here=1, available=4 * 1024.0)
+    # the machine's own MemAvailable: nothing fits 10^9 MiB, a few MiB always do
+    real = available_mb()
+    assert real is not None and real > 0
+    with pytest.raises(InsufficientMemoryError, match="the machine has"):
+        check_fits(1e9, ranks=1)
+    check_fits(1.0, ranks=1)
+    fake = tmp_path / "meminfo"
+    fake.write_text("MemTotal:       16000000 kB\nMemAvailable:    2097152 kB\n")
+    assert available_mb(str(fake)) == 2048.0
+    assert available_mb(str(tmp_path / "missing")) is None
+
+
+def test_index_range_guard_at_the_32_bit_limit_without_allocating():
+    import numpy as np
+    from petsc4py import PETSc
+
+    from sphpetsc.memory import check_index_range
+
+    assert np.dtype(PETSc.IntType) == np.int32  # this PETSc: 32-bit PetscInt
+    check_index_range(2**31 - 1, 2**31 - 1, PETSc.IntType)
+    with pytest.raises(ValueError, match=r"2147483648 unknowns exceed PETSc's 32-bit"):
+        check_index_range(2**31, 0, PETSc.IntType)
+    with pytest.raises(ValueError, match=r"nonzeros on one rank exceed .* use more ranks"):
+        check_index_range(10**6, 2**31 + 7, PETSc.IntType)
+    check_index_range(2**40, 2**40, np.int64)  # a 64-bit-index PETSc takes them
