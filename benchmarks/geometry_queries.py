@@ -31,13 +31,16 @@ def star_polygon(m: int, holes: int = 2) -> Polygon:
     return Polygon(outer, hs)
 
 
-def best(fun, repeat: int = 3) -> float:
-    t = []
+def best(fun, repeat: int = 3) -> str:
+    """Best wall time and best CPU time of ``repeat`` runs (CPU time is what one core spends,
+    less disturbed than wall time on a shared machine)."""
+    wall, cpu = [], []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fun()
-        t.append(time.perf_counter() - t0)
-    return min(t)
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return f"{min(wall):6.3f} s ({min(cpu):5.3f} cpu)"
 
 
 def main() -> None:
@@ -52,14 +55,13 @@ def main() -> None:
     poly.distance(pts[:10])  # compile the numba kernel, build the tree
     t_build = best(lambda: star_polygon(args.edges), 1)
     print(f"polygon: {sum(len(v) for v in poly.loops)} edges, {len(poly.holes)} holes; "
-          f"{args.points:,} points; construction (validation + loops) {t_build:.3f} s")
+          f"{args.points:,} points; construction (validation + loops) {t_build}")
     for name, dom in (("polygon", poly), ("unit square", UnitSquare()), ("disk", Disk())):
         inside = dom.contains if name == "polygon" else (lambda q, d=dom: d.distance(q) > 0)
         t_in = best(lambda f=inside: f(pts))
         t_d = best(lambda d=dom: d.distance(pts))
         t_p = best(lambda d=dom: d.project(pts))
-        print(f"{name:12s} inside {t_in:6.3f} s   signed distance {t_d:6.3f} s   "
-              f"projection {t_p:6.3f} s")
+        print(f"{name:12s} inside {t_in}   signed distance {t_d}   projection {t_p}")
 
 
 if __name__ == "__main__":

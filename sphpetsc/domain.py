@@ -356,8 +356,8 @@ def _nearest_kernel():
         import numba
 
         @numba.njit(cache=True, nogil=True)
-        def nearest(px, py, order, ax, ay, bx, by, lo, hi, left, right, start, end, dist,
-                    qx, qy):
+        def nearest(px, py, order, ax, ay, bx, by, prv, nxt, lo, hi, left, right, start, end,
+                    dist, qx, qy, sign):
             stack = np.empty(128, dtype=np.int64)
             prev = 0
             for ii in range(order.size):
@@ -370,7 +370,7 @@ def _nearest_kernel():
                 t = min(1.0, max(0.0, t))
                 bqx, bqy = ax[prev] + t * ex, ay[prev] + t * ey
                 best = (x - bqx) ** 2 + (y - bqy) ** 2
-                bseg = prev
+                bseg, bt = prev, t
                 stack[0] = 0
                 top = 1
                 while top > 0:
@@ -389,7 +389,7 @@ def _nearest_kernel():
                             cx, cy = ax[s] + t * ex, ay[s] + t * ey
                             d2 = (x - cx) ** 2 + (y - cy) ** 2
                             if d2 < best:
-                                best, bqx, bqy, bseg = d2, cx, cy, s
+                                best, bqx, bqy, bseg, bt = d2, cx, cy, s, t
                         continue
                     lch, rch = left[k], right[k]
                     dlx = max(lo[lch, 0] - x, 0.0, x - hi[lch, 0])
@@ -416,6 +416,22 @@ def _nearest_kernel():
                 dist[i] = np.sqrt(best)
                 qx[i] = bqx
                 qy[i] = bqy
+                # inside/outside from the nearest feature (the domain is left of every
+                # edge): an edge's side, or at a vertex the sum of its two edges' outward
+                # normals (the pseudo-normal)
+                s = bseg
+                ex, ey = bx[s] - ax[s], by[s] - ay[s]
+                if 0.0 < bt < 1.0:
+                    side = ex * (y - ay[s]) - ey * (x - ax[s])
+                else:
+                    o = prv[s] if bt <= 0.0 else nxt[s]
+                    fx, fy = bx[o] - ax[o], by[o] - ay[o]
+                    l1 = np.sqrt(ex * ex + ey * ey)
+                    l2 = np.sqrt(fx * fx + fy * fy)
+                    nx = ey / l1 + fy / l2
+                    ny = -ex / l1 - fx / l2
+                    side = -((x - bqx) * nx + (y - bqy) * ny)
+                sign[i] = 1.0 if side > 0.0 else -1.0
 
         _NEAREST = nearest
     return _NEAREST
@@ -453,7 +469,9 @@ class Polygon:
     -----
     Loops are stored with the domain on their left: the outer loop counter-clockwise, holes
     clockwise. Queries are vectorised: ``distance`` and ``project`` search a bounding-volume
-    tree of the edges (compiled with numba), the inside test is shapely's prepared
+    tree of the edges (compiled with numba; points taken in a spatial order so that each
+    search starts from its neighbour's nearest edge), the sign comes from the nearest edge
+    (or, at a vertex, its pseudo-normal); ``contains`` is shapely's prepared
     ``contains_xy``. Validation uses shapely (GEOS).
 
     Raises
@@ -582,21 +600,31 @@ class Polygon:
         return float(np.hypot(*(b - a).T).sum())
 
     def _nearest(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Unsigned distance to ∂D and the nearest point of ∂D."""
+        """Unsigned distance to ∂D, the nearest point of ∂D, and ±1 for inside/outside."""
         p = _points(points)
         if self._tree is None:
             a, b = self._edges
             perm, lo, hi, left, right, start, end = _build_tree(a, b)
+            # the edges before and after each edge in its loop, in tree order
+            sizes = [len(v) for v in self.loops]
+            first = np.repeat(np.cumsum([0, *sizes[:-1]]), sizes)
+            k = np.arange(len(a))
+            size = np.repeat(sizes, sizes)
+            prv_e = first + (k - first - 1) % size
+            nxt_e = first + (k - first + 1) % size
+            where = np.empty_like(perm)
+            where[perm] = np.arange(len(perm))
             a, b = a[perm], b[perm]
             self._tree = (np.ascontiguousarray(a[:, 0]), np.ascontiguousarray(a[:, 1]),
                           np.ascontiguousarray(b[:, 0]), np.ascontiguousarray(b[:, 1]),
+                          where[prv_e[perm]], where[nxt_e[perm]],
                           lo, hi, left, right, start, end)
         n = len(p)
-        dist, qx, qy = np.empty(n), np.empty(n), np.empty(n)
+        dist, qx, qy, sign = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
         if n:
             _nearest_kernel()(np.ascontiguousarray(p[:, 0]), np.ascontiguousarray(p[:, 1]),
-                              _spatial_order(p, self.bounds), *self._tree, dist, qx, qy)
-        return dist, np.column_stack([qx, qy])
+                              _spatial_order(p, self.bounds), *self._tree, dist, qx, qy, sign)
+        return dist, np.column_stack([qx, qy]), sign
 
     def contains(self, points: np.ndarray) -> np.ndarray:
         """True for points strictly inside D."""
@@ -606,9 +634,8 @@ class Polygon:
         return shapely.contains_xy(self._geom, p[:, 0], p[:, 1])
 
     def distance(self, points: np.ndarray) -> np.ndarray:
-        p = _points(points)
-        d, _ = self._nearest(p)
-        return np.where(self.contains(p), d, -d)
+        d, _, sign = self._nearest(points)
+        return sign * d
 
     def project(self, points: np.ndarray) -> np.ndarray:
         return self._nearest(points)[1]

@@ -97,7 +97,16 @@ def test_polygon_query_large():
     e = b - a
     tt = np.clip(np.einsum("pke,ke->pk", pts[:, None, :] - a[None], e) / (e * e).sum(1), 0, 1)
     brute = np.hypot(*(pts[:, None, :] - (a + tt[..., None] * e)).transpose(2, 0, 1)).min(1)
-    assert np.allclose(np.abs(dom.distance(pts)), brute, atol=1e-14)
+    d = dom.distance(pts)
+    assert np.allclose(np.abs(d), brute, atol=1e-14)
+    assert np.array_equal(d > 0, dom.contains(pts))
+    # near the vertices (where the sign comes from the pseudo-normal), inside and outside
+    v = np.vstack(dom.loops)
+    rng = np.random.default_rng(1)
+    near = np.repeat(v, 3, axis=0) + rng.normal(scale=1e-4, size=(3 * len(v), 2))
+    dn = dom.distance(near)
+    far = np.abs(dn) > 1e-12
+    assert np.array_equal((dn > 0)[far], dom.contains(near)[far])
 
 
 @pytest.mark.parametrize("name", list(DOMAINS))
