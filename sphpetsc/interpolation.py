@@ -365,13 +365,22 @@ class LeastSquaresInterpolator:
     a query for which that fails is searched again with the KD-tree, so the answer never
     depends on which particles beyond d_k are present. ``reach`` is d_k: every particle
     within d_k of q (ties included) decides the answer, and nothing else does.
+
+    Widening (degree ≥ 5 by default, ``widen``): k points that lie on ``degree`` lines do not
+    determine a polynomial of that degree (a quintic on 5 grid rows), which happens next to
+    a straight boundary on a grid, where the k nearest of a quadrature point fill a half
+    disk. Such a query is fitted again to its ⌈1.5 k'⌉ nearest (k' = k, then the last
+    count) until the fit is determined; its reach is then the distance of the last
+    neighbour used. The decision depends only on the k' nearest, so the answer is still
+    independent of the particles beyond the reach. The result is padded to the widest fit
+    (index of the nearest neighbour, coefficient 0).
     """
 
     name = "lsq"
     search_seconds = 0.0
 
     def __init__(self, points: np.ndarray, ids: np.ndarray, degree: int = 3, k: int = 20,
-                 workers: int = 1, fit: str | None = None):
+                 workers: int = 1, fit: str | None = None, widen: bool | None = None):
         if isinstance(degree, bool) or degree not in DEGREES:
             raise ValueError(f"lsq degree must be one of {list(DEGREES)}, got {degree!r}")
         if fit is None:
@@ -379,6 +388,7 @@ class LeastSquaresInterpolator:
         if fit not in FITS:
             raise ValueError(f"lsq fit must be one of {list(FITS)}, got {fit!r}")
         self.fit = fit
+        self.widen = degree >= _QR_FROM if widen is None else bool(widen)
         nm = n_monomials(degree)
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < nm:
             raise ValueError(
@@ -442,19 +452,69 @@ class LeastSquaresInterpolator:
         coefs = np.empty((nq, k))
         reach = np.empty(nq)
         offsets = np.concatenate([[0], np.cumsum(counts)])
+        wide = []
         for lo in range(0, len(centres), _CENTRES):
             hi = min(len(centres), lo + _CENTRES)
             a, b = offsets[lo], offsets[hi]
             if a == b:
                 continue
-            self._batch(centres[lo:hi], q[lo:hi], valid[lo:hi], indices[a:b], coefs[a:b],
-                        reach[a:b])
+            bad = self._batch(centres[lo:hi], q[lo:hi], valid[lo:hi], indices[a:b],
+                              coefs[a:b], reach[a:b])
+            if len(bad):
+                qb = q[lo:hi][valid[lo:hi]][bad]
+                wide.append((a + bad, *self._widened(qb)))
+        if wide:  # pad every fit to the widest (nearest neighbour, coefficient 0)
+            width = max(w[1].shape[1] for w in wide)
+            indices = np.concatenate(
+                [indices, np.repeat(indices[:, :1], width - k, axis=1)], axis=1)
+            coefs = np.concatenate([coefs, np.zeros((nq, width - k))], axis=1)
+            for pos, idx, coef, rch in wide:
+                kw = idx.shape[1]
+                indices[pos, :kw] = idx
+                indices[pos, kw:] = idx[:, :1]
+                coefs[pos, :kw] = coef
+                coefs[pos, kw:] = 0.0
+                reach[pos] = rch
         return Interpolation(indices, coefs, reach)
+
+    def _widened(self, q: np.ndarray):
+        """Fits of the queries ``q`` whose k nearest did not determine the polynomial, to
+        ever more neighbours (class docstring). Returns (indices, coefficients, reach)."""
+        n = len(self.points)
+        k = self.k
+        out = None
+        todo = np.arange(len(q))
+        while len(todo):
+            k = min(n, -(-3 * k // 2))
+            idx, d2 = self._exact_neighbours(q[todo], k)
+            dk = np.sqrt(d2)
+            zx = (self.points[idx, 0] - q[todo, 0, None]) / dk[:, None]
+            zy = (self.points[idx, 1] - q[todo, 1, None]) / dk[:, None]
+            coef = np.empty_like(zx)
+            bad = self._fit_qr(zx, zy, coef)
+            if out is None:
+                out = (np.empty((len(q), k), dtype=np.int64), np.zeros((len(q), k)),
+                       np.empty(len(q)))
+            else:  # later rounds are wider: grow the result, padded
+                grow = k - out[0].shape[1]
+                out = (np.concatenate([out[0], np.repeat(out[0][:, :1], grow, 1)], axis=1),
+                       np.concatenate([out[1], np.zeros((len(q), grow))], axis=1), out[2])
+            done = todo[~bad]
+            out[0][done] = idx[~bad]
+            out[1][done] = coef[~bad]
+            out[2][done] = dk[~bad]
+            if np.any(bad) and k == n:
+                self._raise(q[todo[bad][0]])
+            todo = todo[bad]
+        return out
 
     # ---------------------------------------------------------------------------- search
 
-    def _batch(self, c, q, valid, out_idx, out_coef, out_reach):
-        """Neighbours and fits of one batch of centres, written into the out arrays."""
+    def _batch(self, c, q, valid, out_idx, out_coef, out_reach) -> np.ndarray:
+        """Neighbours and fits of one batch of centres, written into the out arrays.
+
+        Returns the positions (in the batch's valid queries) of the fits that were not
+        determined (only with widening; otherwise they raise)."""
         t0 = time.perf_counter()
         k = self.k
         m, p = valid.shape
@@ -526,18 +586,25 @@ class LeastSquaresInterpolator:
         py /= dk[:, None]
         qv = q.reshape(-1, 2)
         nq = len(rows)
+        bad = []
         for lo in range(0, nq, _FIT_CHUNK):
             hi = min(nq, lo + _FIT_CHUNK)
-            self._fit(qv, rows[lo:hi], px[lo:hi], py[lo:hi], out_coef[lo:hi])
+            b = self._fit(px[lo:hi], py[lo:hi], out_coef[lo:hi])
+            if np.any(b):
+                if not self.widen:
+                    self._raise(qv[rows[lo:hi][b][0]])
+                bad.append(lo + np.flatnonzero(b))
+        return np.concatenate(bad) if bad else np.empty(0, dtype=np.int64)
 
-    def _exact_neighbours(self, q: np.ndarray):
+    def _exact_neighbours(self, q: np.ndarray, k: int | None = None):
         """The k nearest particles of each query (ties broken by id) with the KD-tree,
         widening the query until no particle beyond the returned ones can tie.
 
         Returns the indices (Q, k) and the squared distance of the k-th (Q,).
         """
         t0 = time.perf_counter()
-        k, n = self.k, len(self.points)
+        k = self.k if k is None else k
+        n = len(self.points)
         out = np.empty((len(q), k), dtype=np.int64)
         out_d2 = np.empty(len(q))
         todo = np.arange(len(q))
@@ -580,18 +647,15 @@ class LeastSquaresInterpolator:
         return (mon[: n2 * nq * k].reshape(n2, nq, k), mom[: n2 * nq].reshape(n2, nq),
                 chol[: nm * nm * nq].reshape(nm, nm, nq))
 
-    def _fit(self, q: np.ndarray, rows: np.ndarray, zx: np.ndarray, zy: np.ndarray,
-             out: np.ndarray) -> None:
+    def _fit(self, zx: np.ndarray, zy: np.ndarray, out: np.ndarray) -> np.ndarray:
         """Coefficients (Q, k) of the fits with scaled offsets z = (p − q)/s (Q, k), into
-        ``out``; ``q[rows]`` are the query points (for the error message)."""
+        ``out``. Returns a mask (Q,) of the fits that are not determined."""
         if self.fit == "qr":
-            self._fit_qr(q, rows, zx, zy, out)
-        else:
-            self._fit_cholesky(q, rows, zx, zy, out)
+            return self._fit_qr(zx, zy, out)
+        return self._fit_cholesky(zx, zy, out)
 
-    def _fit_qr(self, q: np.ndarray, rows: np.ndarray, zx: np.ndarray, zy: np.ndarray,
-                out: np.ndarray) -> None:
-        """The QR recipe (class docstring): c = Q[:, c] / R_cc of V = QR, V (Q, k, nm)."""
+    def _fit_qr(self, zx: np.ndarray, zy: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """The QR recipe (class docstring): c = Q e_c / R_cc of V = QR, V (Q, k, nm)."""
         nq, k = zx.shape
         deg = self.degree
         px = [np.ones_like(zx), zx]
@@ -619,20 +683,17 @@ class LeastSquaresInterpolator:
                 xi[:, 1:] -= s[:, None] * v[:, 1:]
             x /= h[:, nm - 1, nm - 1][:, None]  # R_cc
         # |Q| ≤ 1, so Σ_m |c_m| ≤ √k / |R_cc|: a tiny R_cc is a V without full rank
-        self._check(q, rows, ~np.isfinite(out).all(axis=1) | (np.abs(out).sum(axis=1) > 1e6))
+        return ~np.isfinite(out).all(axis=1) | (np.abs(out).sum(axis=1) > 1e6)
 
-    def _check(self, q: np.ndarray, rows: np.ndarray, bad: np.ndarray) -> None:
-        """One clear error for the first query whose fit is singular (``bad``)."""
-        if np.any(bad):
-            b = q[rows[bad][0]]
-            raise ValueError(
-                f"lsq interpolation: the {self.k} particles nearest to ({b[0]:.6g}, {b[1]:.6g}) "
-                f"do not determine a degree-{self.degree} polynomial (nearly collinear); "
-                "use more neighbours or a lower degree"
-            )
+    def _raise(self, b: np.ndarray) -> None:
+        """One clear error for a query point ``b`` whose fit is not determined."""
+        raise ValueError(
+            f"lsq interpolation: the {self.k} particles nearest to ({b[0]:.6g}, {b[1]:.6g}) "
+            f"do not determine a degree-{self.degree} polynomial (nearly collinear); "
+            "use more neighbours or a lower degree"
+        )
 
-    def _fit_cholesky(self, q: np.ndarray, rows: np.ndarray, zx: np.ndarray, zy: np.ndarray,
-                      out: np.ndarray) -> None:
+    def _fit_cholesky(self, zx: np.ndarray, zy: np.ndarray, out: np.ndarray) -> np.ndarray:
         """The normal-equations recipe (class docstring), vectorised over the queries."""
         nq, k = zx.shape
         deg = self.degree
@@ -677,7 +738,7 @@ class LeastSquaresInterpolator:
         big = np.flatnonzero(k * np.abs(y).sum(axis=0) > 1e6)
         if len(big):
             bad[big] |= np.abs(c[big]).sum(axis=1) > 1e6
-        self._check(q, rows, bad)
+        return bad
 
 
 def make_interpolator(name: str, points: np.ndarray, ids: np.ndarray, spacing: float,
