@@ -168,8 +168,8 @@ def read_mesh_geometry(path) -> Polygon:
 def read_polygon_file(path) -> Polygon:
     """A polygon from a text file: ``x y`` or ``x,y`` per line, a blank line between loops.
 
-    Lines starting with ``#`` are comments. The loop of largest area is the outer loop;
-    the others are holes.
+    Lines starting with ``#`` are comments, a first line of names (``x,y``) is a header.
+    The loop of largest area is the outer loop; the others are holes.
 
     Raises
     ------
@@ -196,6 +196,8 @@ def read_polygon_file(path) -> Polygon:
             vals = [float(v) for v in fields]
         except ValueError:
             vals = []
+        if not vals and not loops and not cur and all(f.isidentifier() for f in fields):
+            continue  # a header line such as "x,y"
         if len(vals) != 2 or not np.all(np.isfinite(vals)):
             raise _fail(path, f"line {num}: expected two numbers 'x y', got {line.strip()!r}")
         cur.append(vals)

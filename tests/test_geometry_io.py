@@ -100,6 +100,9 @@ def test_polygon_file(tmp_path):
     dom = read_polygon_file(path)  # the larger loop is the outer one, whatever the order
     assert dom.area == pytest.approx(0.96) and len(dom.holes) == 1
     assert isinstance(domain_from_spec(f"polygon:{path}"), Polygon)
+    csv = tmp_path / "tri.csv"
+    csv.write_text("x,y\n0,0\n1,0\n0,1\n")
+    assert read_polygon_file(csv).area == pytest.approx(0.5)
 
 
 @pytest.mark.parametrize("text,msg", [
