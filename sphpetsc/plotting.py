@@ -47,7 +47,7 @@ def plot_solution(path, points: np.ndarray, u: np.ndarray, domain: Domain,
     Parameters
     ----------
     path : str or os.PathLike
-        The PNG file; written atomically.
+        The PNG file; written atomically (:func:`sphpetsc.output.save_figure`).
     points : ndarray (n, 2)
         Interior particles (gathered from all ranks).
     u : ndarray (n,)
@@ -75,7 +75,7 @@ def plot_solution(path, points: np.ndarray, u: np.ndarray, domain: Domain,
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .output import atomic_write
+    from .output import save_figure
 
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
     vals = np.asarray(u, dtype=float).ravel()
@@ -112,7 +112,5 @@ def plot_solution(path, points: np.ndarray, u: np.ndarray, domain: Domain,
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    with atomic_write(path) as tmp:
-        fig.savefig(tmp, dpi=120, format="png")
-    plt.close(fig)
+    save_figure(fig, path, dpi=120)
     return str(path)
