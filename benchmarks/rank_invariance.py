@@ -39,6 +39,19 @@ RECTANGLE = (0.5, -0.25, 3.5, 0.75)
 CASES = [("paper", "grid"), ("robust", "grid"), ("robust", "halton"), ("lsq", "grid"),
          ("lsq", "halton")]
 
+#: What is known about cases that are not rank invariant (written under the table).
+KNOWN_CAUSES = {
+    ("robust", "grid"): (
+        "On a lattice every cell's four particles are cocircular, so the Delaunay "
+        "triangulation of a cell is ambiguous; Qhull resolves the tie differently for "
+        "different local point sets (own particles + halo), so the quadrature points of "
+        "those cells are interpolated from different triangles, and the matrices differ "
+        "(by a few stored entries, and in values: both triangles are exact for linear u, "
+        "not for u3, so the difference is O(h²)). A tie-break that does not depend on "
+        "the local set (e.g. triangulate the points shifted by a tiny deterministic "
+        "per-id offset, then interpolate with the true coordinates) would fix it."),
+}
+
 MPI_ENV = {
     "OMPI_ALLOW_RUN_AS_ROOT": "1",
     "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
@@ -176,9 +189,8 @@ def write_page(rows: list[dict], n: int, command: str, path: Path = DOC) -> None
         f"[{RECTANGLE[0]}, {RECTANGLE[2]}] × [{RECTANGLE[1]}, {RECTANGLE[3]}] (aspect 3), "
         "problem u3, solved on each rank count (7 ranks oversubscribe the 2 cores). The "
         "written `.pvtu` is read back and u is compared by global id with the 1-rank run. "
-        "The KSP stops at a relative residual of 1e-12, so the differences are the "
-        "solver's tolerance, not the discretisation: every rank count builds the same "
-        "matrix rows.",
+        "The KSP stops at a relative residual of 1e-12, so differences of about 1e-12 "
+        "are the solver's tolerance.",
         "",
         "| scheme | layout | ranks | points | same ids | max \\|u − u₁\\| | δ | iterations | "
         "nonzeros |",
@@ -192,10 +204,18 @@ def write_page(rows: list[dict], n: int, command: str, path: Path = DOC) -> None
         )
     lines += ["", f"Largest difference: {worst:.1e} "
               f"({'all within' if ok else '**not** all within'} 1e-10).", ""]
+    bad = sorted({(r["scheme"], r["layout"]) for r in rows
+                  if not (r["same_ids"] and r["max_diff"] <= 1e-10)})
+    for case in bad:
+        lines += [f"**{case[0]} on {case[1]}: the answer depends on the rank count.** "
+                  + KNOWN_CAUSES.get(case, "Cause not yet known."), ""]
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp")
     tmp.write_text("\n".join(lines), encoding="utf-8")
     os.replace(tmp, path)
+    raw = path.with_suffix(".json")
+    tmp.write_text(json.dumps({"particles": n, "rows": rows}, indent=2) + "\n")
+    os.replace(tmp, raw)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -206,9 +226,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--ranks", type=int, nargs="+", default=[1, 2, 3, 4, 7])
     p.add_argument("--particles", type=int, default=6000)
     p.add_argument("--output", type=Path, default=DOC)
+    p.add_argument("--from", dest="source", type=Path, help="saved rows (the page's .json)")
     a = p.parse_args(argv)
-    with tempfile.TemporaryDirectory(prefix="rank_invariance-") as tmp:
-        rows = compare(CASES, a.ranks, a.particles, Path(tmp))
+    if a.source:
+        saved = json.loads(a.source.read_text())
+        rows, a.particles = saved["rows"], saved["particles"]
+    else:
+        with tempfile.TemporaryDirectory(prefix="rank_invariance-") as tmp:
+            rows = compare(CASES, a.ranks, a.particles, Path(tmp))
     for r in rows:
         print(f"{r['scheme']:7s} {r['layout']:7s} {r['ranks']} ranks: max diff "
               f"{r['max_diff']:.1e}, {r['iterations']} its", flush=True)

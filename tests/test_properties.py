@@ -291,8 +291,12 @@ class Worker:
         self.job = subprocess.Popen(cmd, env={**os.environ, **_MPI_ENV}, stdout=self.log,
                                     stderr=subprocess.STDOUT)
 
-    def solve(self, case: Case, timeout: float = CASE_TIMEOUT) -> list[dict] | str:
-        """The per-rank outcomes, or ``"hang"`` / ``"died: ..."`` (the worker restarts)."""
+    def solve(self, case: Case, timeout: float | None = None) -> list[dict] | str:
+        """The per-rank outcomes, or ``"hang"`` / ``"died: ..."`` (the worker restarts).
+
+        ``timeout`` defaults to the module's :data:`CASE_TIMEOUT` (read at call time).
+        """
+        timeout = CASE_TIMEOUT if timeout is None else timeout
         if self.job is None or self.job.poll() is not None:
             self._start()
         k = self.k
@@ -410,6 +414,31 @@ def test_serial_reference_refuses_the_singular_paper_matrix():
     pts = np.random.default_rng(0).uniform(0, 1, (20, 2))
     res = solve_one((0.0, 0.0, 1.0, 1.0), pts, "paper")
     assert res["outcome"] == "error" and "singular" in res["message"], res
+
+
+#: Found by the long profile (benchmarks/properties_long.py): 5 particles in a thin strip.
+FEW_IN_A_STRIP = Case(
+    (0.0, 0.7761803380989827, 1.0, 0.9085873702351667),
+    np.array([[0.60159186, 0.80675929], [0.37687713, 0.86263975], [0.54813134, 0.78459947],
+              [0.5930433, 0.82499527], [0.36726142, 0.8994224]]),
+    "paper", 3, np.array([1, 0, 1, 1, 1]), "few", "random")
+
+
+@pytest.mark.xfail(strict=True, reason="defect: api.assemble calls comm.allreduce under "
+                   "`if search_t:` (a rank-local time; 0 on a rank without rows): ranks hang")
+def test_few_particles_in_a_strip_on_3_ranks_does_not_hang(workers):
+    res = workers[3].solve(FEW_IN_A_STRIP, timeout=20)
+    assert res != "hang"
+
+
+@pytest.mark.xfail(strict=True, reason="defect: the paper rule with one interior particle "
+                   "gives a wrong answer (delta 0.99 for x + y), no error")
+def test_one_particle_in_a_strip_is_exact_or_an_error():
+    from mpi4py import MPI
+
+    case = FEW_IN_A_STRIP
+    res = [solve_one(case.bounds, case.interior[1:2], "paper", MPI.COMM_WORLD)]
+    assert judge(case, res) is None, res
 
 
 def test_judge_catches_wrong_answers_and_disagreement():

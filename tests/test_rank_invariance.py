@@ -1,7 +1,8 @@
 """Rank invariance on a rectangle: 1, 2, 3 and 4 ranks agree to 1e-10 by global id.
 
 Every scheme preset (``paper`` on the grid layout only, ``robust`` and ``lsq`` on grid and
-halton), read back from the written files. The full table with 7 ranks is
+halton), read back from the written files (robust on a lattice is a known defect: see
+the xfail). The full table with 7 ranks is
 ``benchmarks/rank_invariance.py`` → ``docs/rank_invariance.md``.
 """
 
@@ -62,3 +63,12 @@ def test_rank_counts_really_differ(rows):
     for r in rows:
         assert r["ranks_in_file"] == r["ranks"], r
         assert r["points"] > N
+
+
+@pytest.mark.xfail(strict=True, reason="defect: the Delaunay rule's tie-break on a lattice "
+                   "depends on the local point set (see docs/rank_invariance.md)")
+def test_robust_on_a_lattice_is_rank_invariant_at_4000(tmp_path):
+    """Found by benchmarks/rank_invariance.py: 1 and 2 ranks differ by about 1e-3 here."""
+    rows = rank_invariance.compare([("robust", "grid")], [1, 2], 4000, tmp_path)
+    assert rows[1]["same_ids"]
+    assert rows[1]["max_diff"] <= 1e-10, rows[1]
