@@ -42,9 +42,10 @@ CASES = [("paper", "grid"), ("robust", "grid"), ("robust", "halton"), ("lsq", "g
 #: What is known about cases that are not rank invariant (written under the table).
 KNOWN_CAUSES = {
     ("robust", "grid"): (
-        "On a lattice every cell's four particles are cocircular, so the Delaunay "
-        "triangulation of a cell is ambiguous; Qhull resolves the tie differently for "
-        "different local point sets (own particles + halo), so the quadrature points of "
+        "Likely cause (seen: the stored nonzeros differ by a few between rank counts; "
+        "not isolated further): on a lattice every cell's four particles are cocircular, "
+        "so the Delaunay triangulation of a cell is ambiguous; Qhull resolves the tie "
+        "differently for different local point sets (own particles + halo), so the quadrature points of "
         "those cells are interpolated from different triangles, and the matrices differ "
         "(by a few stored entries, and in values: both triangles are exact for linear u, "
         "not for u3, so the difference is O(h²)). A tie-break that does not depend on "
