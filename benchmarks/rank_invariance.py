@@ -42,15 +42,15 @@ CASES = [("paper", "grid"), ("robust", "grid"), ("robust", "halton"), ("lsq", "g
 #: What is known about cases that are not rank invariant (written under the table).
 KNOWN_CAUSES = {
     ("robust", "grid"): (
-        "Likely cause (seen: the stored nonzeros differ by a few between rank counts; "
-        "not isolated further): on a lattice every cell's four particles are cocircular, "
-        "so the Delaunay triangulation of a cell is ambiguous; Qhull resolves the tie "
-        "differently for different local point sets (own particles + halo), so the quadrature points of "
-        "those cells are interpolated from different triangles, and the matrices differ "
-        "(by a few stored entries, and in values: both triangles are exact for linear u, "
-        "not for u3, so the difference is O(h²)). A tie-break that does not depend on "
-        "the local set (e.g. triangulate the points shifted by a tiny deterministic "
-        "per-id offset, then interpolate with the true coordinates) would fix it."),
+        "Likely cause (seen: the stored nonzeros differ by a few between rank counts; not "
+        "isolated further): on a lattice every cell's four particles are cocircular, so the "
+        "Delaunay triangulation of a cell is ambiguous; Qhull resolves the tie differently "
+        "for different local point sets (own particles + halo), so the quadrature points of "
+        "those cells are interpolated from different triangles, and the matrices differ (by a"
+        " few stored entries, and in values: both triangles are exact for linear u, not for "
+        "u3, so the difference is O(h²)). A tie-break that does not depend on the local set "
+        "(e.g. triangulate the points shifted by a tiny deterministic per-id offset, then "
+        "interpolate with the true coordinates) would fix it."),
 }
 
 MPI_ENV = {
