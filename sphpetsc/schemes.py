@@ -56,6 +56,10 @@ class Scheme:
     kernel : str
         The radial weight of the row, one of :data:`~sphpetsc.kernel.KERNELS`:
         ``brookshaw`` (the paper's) or a moment-corrected one.
+    solver_options : tuple of (str, str)
+        PETSc options of this scheme's own (name without the leading dash → value), applied
+        as defaults over the solver's and under the user's: e.g. BoomerAMG settings that
+        suit the matrix of a corrected kernel.
     """
 
     name: str = "lsq"
@@ -66,6 +70,7 @@ class Scheme:
     neighbours: int = 20
     boundary: str = "shrink"
     kernel: str = "brookshaw"
+    solver_options: tuple[tuple[str, str], ...] = ()
 
     def __post_init__(self):
         if self.quadrature not in RULES:
@@ -82,6 +87,18 @@ class Scheme:
             raise ValueError(
                 f"boundary must be one of {list(BOUNDARY_RULES)}, got {self.boundary!r}"
             )
+        opts = self.solver_options
+        if isinstance(opts, dict):
+            opts = tuple(opts.items())
+        try:
+            opts = tuple((str(k), str(v)) for k, v in opts)
+        except (TypeError, ValueError):
+            raise ValueError("solver_options must be pairs (PETSc option name without the "
+                             f"dash, value), got {self.solver_options!r}") from None
+        if any(k.startswith("-") or not k for k, _ in opts):
+            raise ValueError(f"solver_options: option names go without the leading dash, "
+                             f"got {[k for k, _ in opts]!r}")
+        object.__setattr__(self, "solver_options", opts)
         if self.kernel not in KERNELS:
             raise ValueError(f"kernel must be one of {list(KERNELS)}, got {self.kernel!r}")
         if self.interpolation == "lsq":
@@ -99,6 +116,10 @@ class Scheme:
         if self.interpolation != "lsq":
             d.pop("degree")
             d.pop("neighbours")
+        if self.solver_options:
+            d["solver_options"] = dict(self.solver_options)
+        else:
+            d.pop("solver_options")
         return d
 
 
