@@ -158,3 +158,25 @@ def test_lsq4_fourth_order():
 def test_lsq6_sixth_order():
     order = _order("lsq6", "halton", (400, 900), "u4")
     assert 5.0 <= order <= 8.0, order
+
+
+def test_brookshaw_node_weights_are_the_papers():
+    # the stencil's weights of the default kernel: 24 B_j (1 − ρ_j²) (METHOD.md eq. 14)
+    from sphpetsc.kernel import node_weights
+
+    for n in (7, 21):
+        rule = circle_rule(n)
+        want = 24.0 * rule.weights * (1.0 - rule.radii**2)
+        got = node_weights("brookshaw", rule.weights, rule.radii)
+        assert np.allclose(got, want, rtol=1e-15, atol=0.0)
+
+
+def test_solver_options_validated():
+    s = get_scheme("lsq4", solver_options={"pc_hypre_boomeramg_strong_threshold": 0.5})
+    assert s.solver_options == (("pc_hypre_boomeramg_strong_threshold", "0.5"),)
+    assert s.as_dict()["solver_options"] == {"pc_hypre_boomeramg_strong_threshold": "0.5"}
+    assert "solver_options" not in get_scheme("lsq", solver_options=()).as_dict()
+    with pytest.raises(ValueError, match="without the leading dash"):
+        Scheme(solver_options=(("-ksp_type", "cg"),))
+    with pytest.raises(ValueError, match="solver_options must be pairs"):
+        Scheme(solver_options=(1, 2))
