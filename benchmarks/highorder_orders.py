@@ -33,6 +33,7 @@ import fcntl
 import json
 import platform
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -173,7 +174,7 @@ def run_section(cfg: dict, section: str) -> list:
         scheme, n = cfg["floor"]
         return [floor(scheme, n, "cholesky")]
     if kind == "big":
-        return [measure(scheme, "halton", cfg["big"][scheme], problems=("u3",))]
+        return [measure(scheme, "halton", cfg["big"][scheme])]
     if kind == "neighbours":
         ks, n = cfg["neighbours"][scheme]
         return [measure(scheme, layout, n, neighbours=k) for layout in LAYOUTS for k in ks]
@@ -229,9 +230,11 @@ def report(res: dict, command: str) -> str:
                      f"{_fmt(r['u4'])} | {o4} | {r.get('nnz_per_row', 0):.0f} | "
                      f"{r['t_u3']:.1f} |")
     if res["big"]:
-        lines += ["", "## At large N (Halton)", "", "| scheme | N | δ3 | s |", "|---|---|---|---|"]
+        lines += ["", "## At large N (Halton)", "", "| scheme | N | δ3 | δ4 | s (u3) |",
+                  "|---|---|---|---|---|"]
         for r in res["big"]:
-            lines.append(f"| {r['scheme']} | {r['n']:,} | {_fmt(r['u3'])} | {r['t_u3']:.0f} |")
+            lines.append(f"| {r['scheme']} | {r['n']:,} | {_fmt(r['u3'])} | "
+                         f"{_fmt(r.get('u4'))} | {r['t_u3']:.0f} |")
     if res["neighbours"]:
         lines += ["", "## Neighbour count", "",
                   "δ3 / δ4 for k neighbours per fit (a fit whose k nearest do not determine "
@@ -267,7 +270,7 @@ def main(argv=None) -> None:
     for section in args.sections.split(","):
         found = run_section(cfg, section)
         # merge under a lock: other processes may be running other sections
-        with open(store.with_suffix(".lock"), "w") as lock:
+        with open(Path(tempfile.gettempdir()) / "sphpetsc-highorder.lock", "w") as lock:
             fcntl.flock(lock, fcntl.LOCK_EX)
             res = json.loads(store.read_text()) if store.exists() else {}
             res[section] = found
