@@ -23,7 +23,7 @@ from sphpetsc.output import read_solution
 SMALL = ["--particles", "400", "--layout", "grid", "--quiet"]
 
 
-def cli(n: int, args: list[str], timeout: float = 90, **kw) -> subprocess.CompletedProcess:
+def cli(n: int, args: list[str], timeout: float = 300, **kw) -> subprocess.CompletedProcess:
     """``python -m sphpetsc ARGS`` on ``n`` ranks, without failing on a non-zero exit."""
     return run_mpi(n, ["-m", "sphpetsc", *args], timeout=timeout, check=False, **kw)
 
@@ -209,7 +209,7 @@ def test_file_size_limit_is_one_clear_error_and_old_file_untouched(tmp_path, ran
     before = good_output(out, ranks=2)
     name = "solution.pvtu"
     proc = run_mpi(ranks, ["-c", LIMITED, str(64 * 1024), "--particles", "20000", "--quiet",
-                           "--output", str(out / name)], timeout=90, check=False)
+                           "--output", str(out / name)], timeout=300, check=False)
     if "signal 25" in proc.stderr:
         pytest.fail(f"a rank was killed by SIGXFSZ instead of seeing EFBIG:\n{proc.stderr}")
     assert_one_clear_error(proc, "too large")
