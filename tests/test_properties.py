@@ -21,9 +21,11 @@ runs the long profile with the same strategies and oracle.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import textwrap
@@ -243,21 +245,16 @@ comm = MPI.COMM_WORLD
 folder = Path(sys.argv[1])
 k = 0
 while True:
-    msg = None
-    if comm.Get_rank() == 0:
-        while msg is None:
-            case, stop = folder / f"case-{k}.npz", folder / "stop"
-            if case.exists():
-                z = np.load(case)
-                msg = (tuple(z["bounds"]), z["interior"], str(z["scheme"]), z["owner"])
-            elif stop.exists():
-                msg = "stop"
-            else:
-                time.sleep(0.01)
-    msg = comm.bcast(msg, root=0)
-    if msg == "stop":
+    # every rank waits on the file system, not in a collective: an idle MPI rank in a
+    # blocking call spins at 100 % CPU
+    case, stop = folder / f"case-{k}.npz", folder / "stop"
+    while not case.exists() and not stop.exists():
+        time.sleep(0.01)
+    if not case.exists():
         break
-    bounds, interior, scheme, owner = msg
+    z = np.load(case)
+    bounds, interior, scheme, owner = (tuple(z["bounds"]), z["interior"], str(z["scheme"]),
+                                       z["owner"])
     mine = interior[owner == comm.Get_rank()]
     res = comm.gather(solve_one(bounds, mine, scheme, comm), root=0)
     if comm.Get_rank() == 0:
@@ -267,6 +264,24 @@ while True:
         os.replace(tmp, out)
     k += 1
 '''
+
+
+def _descendants(pid: int) -> list[int]:
+    """All processes below ``pid`` (from /proc)."""
+    by_parent: dict[int, list[int]] = {}
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+            by_parent.setdefault(ppid, []).append(int(d.name))
+    out, todo = [], [pid]
+    while todo:
+        kids = by_parent.get(todo.pop(), [])
+        out += kids
+        todo += kids
+    return out
 
 
 class Worker:
@@ -328,8 +343,18 @@ class Worker:
             except subprocess.TimeoutExpired:
                 kill = True
         if kill and self.job.poll() is None:
-            self.job.kill()  # timeout's child (mpiexec) follows via -k
-            self.job.wait()
+            # SIGTERM to timeout reaches mpiexec, which ends its ranks; whatever is left
+            # (a rank stuck in a collective) is killed by pid
+            below = _descendants(self.job.pid)
+            self.job.terminate()
+            try:
+                self.job.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                self.job.kill()
+                self.job.wait()
+            for pid in below:
+                with contextlib.suppress(OSError):
+                    os.kill(pid, signal.SIGKILL)
         self.job = None
         self.log.close()
 
