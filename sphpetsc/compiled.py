@@ -157,10 +157,9 @@ def _first_radius(qx, qy, lox, loy, cell, ncx, ncy, sat, block, k, beta, fallbac
 
 
 @njit(cache=True, error_model="numpy")
-def _knn(qx, qy, r, lox, loy, cell, ncx, ncy, start, sx, sy, sid, k, slack,
-         bd2, bid, bslot, bdx, bdy):
-    """The k nearest sorted particles of (qx, qy) by (d², id), into bd2/bid/bslot (sorted
-    slots) and bdx/bdy (offsets p − q); ``r`` is the first block radius."""
+def _knn(qx, qy, r, lox, loy, cell, ncx, ncy, start, sx, sy, sid, k, slack, bd2, bslot):
+    """The k nearest sorted particles of (qx, qy) by (d², id): their d² and sorted slots
+    into bd2, bslot; ``r`` is the first block radius. Returns the k-th distance."""
     while True:
         cx0 = int(np.floor((qx - r - lox) / cell))
         cx1 = int(np.floor((qx + r - lox) / cell))
@@ -179,35 +178,32 @@ def _knn(qx, qy, r, lox, loy, cell, ncx, ncy, start, sx, sy, sid, k, slack,
         cx0, cx1 = max(cx0, 0), min(cx1, ncx - 1)
         cy0, cy1 = max(cy0, 0), min(cy1, ncy - 1)
         found = 0
+        last = np.inf
         for cy in range(cy0, cy1 + 1):
             base = cy * ncx
             for j in range(start[base + cx0], start[base + cx1 + 1]):
                 dx = sx[j] - qx
                 dy = sy[j] - qy
                 d2 = dx * dx + dy * dy
-                ident = sid[j]
-                if found == k:
-                    last = bd2[k - 1]
-                    if d2 > last or (d2 == last and ident > bid[k - 1]):
-                        continue
-                    pos = k - 1
-                else:
+                if d2 > last:
+                    continue
+                if d2 == last and sid[j] > sid[bslot[k - 1]]:
+                    continue
+                if found < k:
                     pos = found
                     found += 1
-                # insertion: shift the larger (d², id) up by one
+                else:
+                    pos = k - 1
+                # insertion: shift the larger (d², id) up by one (ids only read on a tie)
                 while pos > 0 and (bd2[pos - 1] > d2 or (bd2[pos - 1] == d2
-                                                         and bid[pos - 1] > ident)):
+                                                         and sid[bslot[pos - 1]] > sid[j])):
                     bd2[pos] = bd2[pos - 1]
-                    bid[pos] = bid[pos - 1]
                     bslot[pos] = bslot[pos - 1]
-                    bdx[pos] = bdx[pos - 1]
-                    bdy[pos] = bdy[pos - 1]
                     pos -= 1
                 bd2[pos] = d2
-                bid[pos] = ident
                 bslot[pos] = j
-                bdx[pos] = dx
-                bdy[pos] = dy
+                if found == k:
+                    last = bd2[k - 1]
         if found == k:
             dk = np.sqrt(bd2[k - 1])
             if gap == np.inf or dk < gap * (1.0 - 1e-12) - slack:
@@ -226,19 +222,17 @@ def _fit_normal(zx, zy, k, nm, n2, src, by_y, gidx, mon, mom, chol, y, c):
     for m in range(k):
         mon[1, m] = zx[m]
         mon[2, m] = zy[m]
-    for a in range(3, n2):
-        s = src[a]
-        if by_y[a]:
-            for m in range(k):
-                mon[a, m] = mon[s, m] * zy[m]
-        else:
-            for m in range(k):
-                mon[a, m] = mon[s, m] * zx[m]
+    for a in range(3, n2):  # 1-d row slices: unit-stride loops LLVM vectorises
+        ma, ms = mon[a], mon[src[a]]
+        z = zy if by_y[a] else zx
+        for m in range(k):
+            ma[m] = ms[m] * z[m]
     mom[0] = k
     for a in range(1, n2):
+        ma = mon[a]
         t = 0.0
         for m in range(k):
-            t += mon[a, m]
+            t += ma[m]
         mom[a] = t
     # Cholesky (lower) of G_ab = mom[gidx[a, b]]
     for j in range(nm):
@@ -263,8 +257,9 @@ def _fit_normal(zx, zy, k, nm, n2, src, by_y, gidx, mon, mom, chol, y, c):
         c[m] = y[nm - 1]
     for a in range(nm - 1):
         ya = y[a]
+        ma = mon[a + 1]
         for m in range(k):
-            c[m] += mon[a + 1, m] * ya
+            c[m] += ma[m] * ya
 
 
 @njit(cache=True, fastmath=_FIT_MATH, error_model="numpy")
@@ -279,30 +274,31 @@ def _fit_qr(zx, zy, k, nm, src, by_y, vand, tau, c):
         vand[1, m] = zy[m]
         vand[nm - 1, m] = 1.0
     for a in range(3, nm):  # monomial a in row a − 1
-        s = src[a] - 1
-        if by_y[a]:
-            for m in range(k):
-                vand[a - 1, m] = vand[s, m] * zy[m]
-        else:
-            for m in range(k):
-                vand[a - 1, m] = vand[s, m] * zx[m]
+        va, vs = vand[a - 1], vand[src[a] - 1]
+        z = zy if by_y[a] else zx
+        for m in range(k):
+            va[m] = vs[m] * z[m]
+    # 1-d row slices: LLVM then sees unit-stride loops it can vectorise (4× faster)
     for j in range(nm - 1):
+        vj = vand[j, j:]
+        n = vj.shape[0]
         t = 0.0
-        for i in range(j, k):
-            t += vand[j, i] * vand[j, i]
+        for i in range(n):
+            t += vj[i] * vj[i]
         nrm = np.sqrt(t)
-        x0 = vand[j, j]
+        x0 = vj[0]
         v0 = x0 + nrm if x0 >= 0.0 else x0 - nrm  # v = x + sign(x₀)‖x‖ e₁
-        vand[j, j] = v0
+        vj[0] = v0
         tj = 1.0 / (nrm * abs(v0))  # 2 / vᵀv
         tau[j] = tj
         for col in range(j + 1, nm):
+            vc = vand[col, j:]
             t = 0.0
-            for i in range(j, k):
-                t += vand[j, i] * vand[col, i]
+            for i in range(n):
+                t += vj[i] * vc[i]
             t *= tj
-            for i in range(j, k):
-                vand[col, i] -= t * vand[j, i]
+            for i in range(n):
+                vc[i] -= t * vj[i]
     # residual of the constant column: zero its first nm−1 entries, transform back
     rr = 0.0
     for i in range(nm - 1):
@@ -311,12 +307,14 @@ def _fit_qr(zx, zy, k, nm, src, by_y, vand, tau, c):
         c[i] = vand[nm - 1, i]
         rr += c[i] * c[i]
     for j in range(nm - 2, -1, -1):
+        vj = vand[j, j:]
+        cj = c[j:]
         t = 0.0
-        for i in range(j, k):
-            t += vand[j, i] * c[i]
+        for i in range(vj.shape[0]):
+            t += vj[i] * cj[i]
         t *= tau[j]
-        for i in range(j, k):
-            c[i] -= t * vand[j, i]
+        for i in range(vj.shape[0]):
+            cj[i] -= t * vj[i]
     inv = 1.0 / rr
     for i in range(k):
         c[i] *= inv
@@ -334,17 +332,15 @@ def _exactness_error(zx, zy, k, nm, src, by_y, mon, c):
         mon[1, m] = zx[m]
         mon[2, m] = zy[m]
     for a in range(3, nm):
-        s = src[a]
-        if by_y[a]:
-            for m in range(k):
-                mon[a, m] = mon[s, m] * zy[m]
-        else:
-            for m in range(k):
-                mon[a, m] = mon[s, m] * zx[m]
+        ma, ms = mon[a], mon[src[a]]
+        z = zy if by_y[a] else zx
+        for m in range(k):
+            ma[m] = ms[m] * z[m]
     for a in range(1, nm):
+        ma = mon[a]
         t = 0.0
         for m in range(k):
-            t += c[m] * mon[a, m]
+            t += c[m] * ma[m]
         err = max(err, abs(t))
     return err
 
@@ -357,10 +353,7 @@ def _around(qs, valid, degree, k, lox, loy, cell, ncx, ncy, start, sx, sy, sid, 
     nm = (degree + 1) * (degree + 2) // 2
     n2 = (2 * degree + 1) * (2 * degree + 2) // 2
     bd2 = np.empty(k)
-    bid = np.empty(k, dtype=np.int64)
     bslot = np.empty(k, dtype=np.int64)
-    bdx = np.empty(k)
-    bdy = np.empty(k)
     zx = np.empty(k)
     zy = np.empty(k)
     c = np.empty(k)
@@ -379,12 +372,13 @@ def _around(qs, valid, degree, k, lox, loy, cell, ncx, ncy, start, sx, sy, sid, 
             r0 = _first_radius(qx, qy, lox, loy, cell, ncx, ncy, sat, block, k, beta,
                                fallback)
             dk = _knn(qx, qy, r0, lox, loy, cell, ncx, ncy, start, sx, sy, sid, k, slack,
-                      bd2, bid, bslot, bdx, bdy)
+                      bd2, bslot)
             out_reach[row] = dk
             for m in range(k):
-                out_idx[row, m] = order[bslot[m]]
-                zx[m] = bdx[m] / dk
-                zy[m] = bdy[m] / dk
+                j = bslot[m]
+                out_idx[row, m] = order[j]
+                zx[m] = (sx[j] - qx) / dk  # p − q as in the search: the same bits
+                zy[m] = (sy[j] - qy) / dk
             if degree < _QR_DEGREE:
                 _fit_normal(zx, zy, k, nm, n2, src, by_y, gidx, mon, mom, chol, y, c)
             else:
