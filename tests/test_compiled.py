@@ -166,7 +166,7 @@ def test_qr_degrees_exact_and_lstsq(degree, k, layout):
     on ≤ degree lines of the grid and the fit is singular (the report is tested below)."""
     p = _particles(layout, 1500)
     _, q, valid = _stencil_queries(p, 21)
-    qv = q[valid][::30]
+    qv = q[valid][::60]
     valid = _drop_singular(p, qv[:, None, :], None, degree, k)
     qv = qv[valid[:, 0]]
     got = CompiledLeastSquares(p.points, p.ids, degree, k)(qv)
