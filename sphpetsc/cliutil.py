@@ -12,9 +12,11 @@ from typing import Any, Callable
 __all__ = [
     "Parser",
     "UsageError",
+    "add_list_arg",
     "add_problem_args",
     "make_method",
     "nonneg_int",
+    "parse_list",
     "positive_float",
     "positive_int",
     "rank0_printer",
@@ -129,6 +131,32 @@ def positive_float(s: str) -> float:
     if not (v > 0 and v < float("inf")):
         raise argparse.ArgumentTypeError(f"must be a positive number, got {s!r}")
     return v
+
+
+def parse_list(text: str, allowed, what: str) -> list[str]:
+    """``a,b,c`` → ['a', 'b', 'c'], each in ``allowed`` (else a one-line usage error).
+
+    Examples
+    --------
+    >>> parse_list("lsq, fd5,lsq", ["lsq", "fd5", "p1fem"], "scheme")
+    ['lsq', 'fd5']
+    """
+    items = [t.strip() for t in text.split(",") if t.strip()]
+    if not items:
+        raise argparse.ArgumentTypeError(f"give at least one {what} of {list(allowed)}")
+    bad = [t for t in items if t not in allowed]
+    if bad:
+        raise argparse.ArgumentTypeError(
+            f"unknown {what} {', '.join(map(repr, bad))}; choose from {list(allowed)}")
+    return list(dict.fromkeys(items))
+
+
+def add_list_arg(p: Any, flag: str, allowed, what: str, default=None, note: str = "") -> None:
+    """A ``--flag a,b,c`` option whose items must be in ``allowed`` (default: all of them)."""
+    allowed = list(allowed)
+    p.add_argument(flag, type=lambda s: parse_list(s, allowed, what),
+                   default=list(allowed if default is None else default), metavar="LIST",
+                   help=f"comma-separated {what}s ({','.join(allowed)}){note}")
 
 
 def add_problem_args(p: argparse.ArgumentParser, particles_default: int | None = 40_000,

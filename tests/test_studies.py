@@ -77,8 +77,8 @@ def test_fit_orders_on_exact_data():
 @pytest.fixture(scope="module")
 def table1(tmp_path_factory):
     out = tmp_path_factory.mktemp("table1")
-    proc = run_mpi(2, ["-m", "sphpetsc", "table1", "--seeds", "2", "--output", str(out)],
-                   timeout=300)
+    proc = run_mpi(2, ["-m", "sphpetsc", "table1", "--seeds", "2", "--output", str(out),
+                       "--schemes", "paper,robust,lsq,lsq4"], timeout=600)
     return proc.stdout, out
 
 
@@ -104,8 +104,9 @@ def test_table1_paper_column_is_method_md(table1):
     stdout, _ = table1
     paper = _method_table()
     tables = _printed_tables(stdout)
-    assert set(tables) == {(s, lay) for s in ("paper", "robust", "lsq")
+    assert set(tables) == {(s, lay) for s in ("paper", "robust", "lsq", "lsq4")
                            for lay in ("grid", "jitter", "halton")}
+    assert tables[("lsq4", "halton")][19][2] == "—"  # too few particles for 30 neighbours
     for key, rows in tables.items():
         assert list(rows) == list(paper), key
         for n, tok in rows.items():
@@ -120,9 +121,12 @@ def test_table1_u1_exact(table1):
     _, out = table1
     runs = _read_csv(out / "table1_runs.csv")
     u1 = [r for r in runs if r["solution"] == "u1"]
-    assert len(u1) == 5 * (3 * (1 + 2 + 2) + 1)  # 3 schemes × (grid + 2 seeds × 2) + fd5
-    singular = []
+    assert len(u1) == 5 * (4 * (1 + 2 + 2) + 1)  # 4 schemes × (grid + 2 seeds × 2) + fd5
+    singular, too_few = [], []
     for r in u1:
+        if r["status"] == "too few":  # a quintic fit to 30 neighbours needs 30 particles
+            too_few.append(r)
+            continue
         if (r["scheme"], r["layout"]) == ("paper", "halton"):
             # the paper's nearest-3 rule: rows of particles next to ∂D vanish (docs/table1.md)
             singular.append(r)
@@ -132,6 +136,8 @@ def test_table1_u1_exact(table1):
     # the singular case is never passed off as exact: the solver refuses it
     assert singular and all(r["status"] != "ok" for r in singular)
     assert all(r["converged_reason"] == "SINGULAR_MATRIX" for r in singular), singular
+    assert too_few and {r["scheme"] for r in too_few} == {"lsq4"}
+    assert all(int(r["paper_particles"]) <= 30 for r in too_few), too_few
 
 
 @pytest.mark.mpi

@@ -30,12 +30,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..cliutil import Parser, UsageError, positive_int
-from ..output import rank0_printer, save_figure
+from ..cliutil import Parser, UsageError, add_list_arg, positive_int, rank0_printer
+from ..output import save_figure
 from ..particles import LAYOUTS
 from ..problems import PAPER_SOLUTIONS
 from .common import METHODS, write_csv, write_text
-from .table1 import attempt_case, parse_list
+from .table1 import attempt_case
 
 __all__ = ["COLUMNS", "LINEAR", "counts_for", "fit_orders", "main"]
 
@@ -72,15 +72,10 @@ def _parser() -> Parser:
         description="Errors, iterations and times of every scheme and of the FD5 / P1-FEM "
                     "baselines against the number of interior particles.",
     )
-    p.add_argument("--schemes", type=lambda s: parse_list(s, METHODS, "scheme"),
-                   default=list(METHODS), metavar="LIST",
-                   help=f"comma-separated schemes and baselines ({','.join(METHODS)})")
-    p.add_argument("--layouts", type=lambda s: parse_list(s, LAYOUTS, "layout"),
-                   default=list(LAYOUTS), metavar="LIST",
-                   help=f"comma-separated placements ({','.join(LAYOUTS)}); fd5 runs on grid only")
-    p.add_argument("--solutions", type=lambda s: parse_list(s, sorted(PAPER_SOLUTIONS), "solution"),
-                   default=list(DEFAULT_SOLUTIONS), metavar="LIST",
-                   help=f"comma-separated test functions ({','.join(DEFAULT_SOLUTIONS)})")
+    add_list_arg(p, "--schemes", METHODS, "scheme")
+    add_list_arg(p, "--layouts", LAYOUTS, "layout", note="; fd5 runs on grid only")
+    add_list_arg(p, "--solutions", sorted(PAPER_SOLUTIONS), "solution",
+                 default=DEFAULT_SOLUTIONS)
     p.add_argument("--min-particles", type=positive_int, default=100, metavar="N",
                    help="smallest interior count (100)")
     p.add_argument("--max-particles", type=positive_int, default=409_600, metavar="N",

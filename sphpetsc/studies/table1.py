@@ -26,14 +26,14 @@ others carries a ``*`` and the ``failed`` column counts the failures.
 
 from __future__ import annotations
 
-import argparse
 import math
 import time
 from pathlib import Path
 
 import numpy as np
 
-from ..cliutil import Parser, UsageError, positive_float, positive_int, rank0_printer
+from ..cliutil import Parser, UsageError, add_list_arg, positive_float, positive_int, rank0_printer
+from ..collective import RankError
 from ..domain import UnitSquare
 from ..particles import LAYOUTS, grid_shape
 from ..schemes import PRESETS, get_scheme
@@ -46,7 +46,6 @@ __all__ = [
     "SOLUTIONS",
     "attempt_case",
     "main",
-    "parse_list",
 ]
 
 #: Table 1 of the paper (METHOD.md), verbatim: particles → (δ1, δ2, δ3, δ4), fractions.
@@ -69,34 +68,27 @@ TABLE_COLUMNS = ["scheme", "layout", "paper_particles", "particles", "boundary_p
                  "delta_max", "paper_delta"]
 
 
-def parse_list(text: str, allowed, what: str) -> list[str]:
-    """``a,b,c`` → ['a', 'b', 'c'], each in ``allowed`` (else a one-line usage error)."""
-    items = [t.strip() for t in text.split(",") if t.strip()]
-    if not items:
-        raise argparse.ArgumentTypeError(f"give at least one {what} of {list(allowed)}")
-    bad = [t for t in items if t not in allowed]
-    if bad:
-        raise argparse.ArgumentTypeError(
-            f"unknown {what} {', '.join(map(repr, bad))}; choose from {list(allowed)}")
-    return list(dict.fromkeys(items))
-
-
 def attempt_case(comm, method: str, solution: str, n: int, layout: str, seed: int = 0,
                  **overrides) -> dict:
-    """:func:`run_case`, with a diverged Krylov solve recorded instead of raised (collective).
+    """:func:`run_case`, with a diverged Krylov solve, or a stencil that needs more particles
+    than there are, recorded instead of raised (collective).
 
     Returns the summary dict with ``status`` ``'ok'``, or a dict with ``status``
-    ``'diverged'``, ``message`` and ``wall_time`` (NaN errors).
+    ``'diverged'`` or ``'too few'``, ``message`` and ``wall_time`` (NaN errors).
     """
     t0 = time.perf_counter()
     try:
         info = run_case(comm, method, solution, n, layout, seed, **overrides)
-    except SolverError as exc:  # raised on every rank alike (the KSP reason is collective)
+    except (SolverError, ValueError, RankError) as exc:  # on every rank alike (collective)
         from mpi4py import MPI
 
+        too_few = not isinstance(exc, SolverError)
+        if too_few and not ("needs at least" in str(exc) or "do not determine" in str(exc)):
+            raise  # only a stencil too large for so few particles is a result
         dt = comm.allreduce(time.perf_counter() - t0, op=MPI.MAX)
-        reason = exc.reason
-        return {"status": "diverged", "message": str(exc).split(";")[0],
+        reason = "TOO_FEW_PARTICLES" if too_few else exc.reason
+        return {"status": "too few" if too_few else "diverged",
+                "message": str(exc).split(";")[0],
                 "converged_reason": reason, "scheme": method, "layout": layout,
                 "solution": solution, "delta": math.nan, "l2_error": math.nan,
                 "iterations": None, "wall_time": dt, "interior_particles": None,
@@ -112,12 +104,8 @@ def _parser() -> Parser:
         description="The paper's Table 1 (u1–u4 on the unit square at 19, 30, 67, 108, 228 "
                     "interior particles), ours beside the paper's, as fractions.",
     )
-    p.add_argument("--schemes", type=lambda s: parse_list(s, PRESETS, "scheme"),
-                   default=list(PRESETS), metavar="LIST",
-                   help=f"comma-separated presets ({','.join(PRESETS)})")
-    p.add_argument("--layouts", type=lambda s: parse_list(s, LAYOUTS, "layout"),
-                   default=list(LAYOUTS), metavar="LIST",
-                   help=f"comma-separated placements ({','.join(LAYOUTS)})")
+    add_list_arg(p, "--schemes", PRESETS, "scheme")
+    add_list_arg(p, "--layouts", LAYOUTS, "layout")
     p.add_argument("--seeds", type=positive_int, default=5, metavar="K",
                    help="seeds 0..K-1 of the scattered layouts (5)")
     p.add_argument("--kappa", type=positive_float, default=None,
@@ -158,7 +146,7 @@ def _cell(stats: dict) -> tuple[str, str]:
     """(median text, spread text) of one (count, solution) over seeds."""
     ok = stats["values"]
     if not ok:
-        return "diverged", ""
+        return ("—" if stats.get("too_few") else "diverged"), ""
     med = _fmt(float(np.median(ok)))
     if stats["failed"]:
         med += "*"
@@ -171,7 +159,8 @@ def _summarise(runs: list[dict]) -> dict:
     sizes = [(r["interior_particles"], r["boundary_particles"]) for r in runs
              if r["interior_particles"] is not None] or [(None, None)]
     return {"values": vals, "failed": sum(r["status"] != "ok" for r in runs), "runs": len(runs),
-            "particles": sizes[0][0], "boundary_particles": sizes[0][1]}
+            "particles": sizes[0][0], "boundary_particles": sizes[0][1],
+            "too_few": all(r["status"] == "too few" for r in runs)}
 
 
 def _text_table(scheme: str, layout: str, seeds: list[int], cells: dict, kappa) -> str:
@@ -227,8 +216,9 @@ def _md_tables(schemes, layouts, seeds, cells, fd5, kappa) -> str:
            "**fractions**. N counts interior particles (unknowns). "
            + "; ".join(LAYOUT_TEXT[lay] for lay in layouts)
            + (f". Scattered layouts: median over seeds {seeds[0]}–{seeds[-1]} (min–max in "
-              "brackets; `*` = some seeds diverged, `diverged` = all did)."
-              if len(seeds) > 1 else "."), ""]
+              "brackets; `*` = some seeds diverged, `diverged` = all did)"
+              if len(seeds) > 1 else "")
+           + ". `—`: fewer particles than the scheme's stencil needs.", ""]
     for scheme in schemes:
         out.append(f"**{scheme}** — {_describe_scheme(scheme, kappa)}")
         out.append("")

@@ -70,6 +70,7 @@ from ...api import METHODS
 from ...cliutil import (
     Parser,
     UsageError,
+    add_list_arg,
     add_problem_args,
     make_method,
     nonneg_int,
@@ -80,7 +81,6 @@ from ...cliutil import (
 from ...collective import collective_errors
 from ...output import write_json
 from ..common import write_text
-from ..table1 import parse_list
 from .accuracy import format_tta, grid_count, search_count, time_to_accuracy
 from .amg import AMG_DEFAULTS, AMG_SETS, amg_options, amg_sweep, format_amg, format_amg_row
 from .machine import load_average, machine_info, utc_now
@@ -152,9 +152,7 @@ def _parser() -> Parser:
                    help="smallest count (steps ≤ 15%%) at which every method of --schemes "
                         "reaches the target (fd5 on a grid, the others on --layout "
                         "particles), and the wall time of a full solve there")
-    t.add_argument("--schemes", type=lambda s: parse_list(s, METHODS, "scheme"),
-                   default=list(METHODS), metavar="LIST",
-                   help=f"comma-separated methods to compare ({','.join(METHODS)})")
+    add_list_arg(t, "--schemes", METHODS, "method", note=" to compare")
     t.add_argument("--target-delta", type=positive_float, default=1e-4, metavar="D",
                    help="target max-norm relative error δ (1e-4)")
     t.add_argument("--start", type=positive_int, default=10_000, metavar="N",
