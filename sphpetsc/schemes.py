@@ -14,8 +14,12 @@ Every preset uses h = κ·dx with κ = 2 (dx the mean particle spacing); every f
 overridden. ``lsq`` is the default: the linear rules do not converge when h shrinks with
 dx (METHOD.md, "What we measured"). ``lsq4`` and ``lsq6`` are the moment-corrected kernels
 of docs/kernels.md: a kernel whose radial moments M₄ (and M₆) vanish, a fit of degree 5 (7)
-and a rule exact for the row's integrand (degree 9, 13); their neighbour counts were chosen
-by measurement on halton, jitter and grid particles (docs/highorder.md).
+and a rule exact for the row's integrand (degree 9, 13). Neighbour counts, measured
+(docs/highorder.md): for ``lsq4`` k = 30 is best on jitter and grid particles and second on
+Halton (where 25 is 3x better, but 25 is 2.4x worse on grid); for ``lsq6`` only Halton was
+measured (1,600 particles: k = 40 / 50 / 60 give δ3 = 8.1e-7 / 2.9e-6 / 7.0e-6), and 50 is
+kept until jitter and grid are measured: with 40 (36 monomials) the fits next to a grid
+boundary widen more often.
 """
 
 from __future__ import annotations
