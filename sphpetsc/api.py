@@ -591,8 +591,10 @@ def _check_zero_rows(comm, rows: LocalRows, disc: Discretisation) -> None:
     """
     from .solver import SolverError
 
-    absrow = np.add.reduceat(np.abs(rows.data), rows.indptr[:-1]) if rows.nnz else np.zeros(0)
-    absrow[np.diff(rows.indptr) == 0] = 0.0
+    counts = np.diff(rows.indptr)
+    # Σ_m |A_im| per row (bincount, not reduceat: empty rows at the end are fine)
+    absrow = np.bincount(np.repeat(np.arange(len(counts)), counts), minlength=len(counts),
+                         weights=np.abs(rows.data[: rows.nnz]))
     # relative to a typical row of this rank (rows are unit-scaled by default)
     ref = float(np.median(absrow)) if len(absrow) else 0.0
     nzero = comm.allreduce(int(np.count_nonzero(absrow <= 1e-10 * ref)))

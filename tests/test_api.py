@@ -126,3 +126,22 @@ def test_solution_summary_keys():
     sol = Solution(parts, parts.points[:, 0], None, parts.points[:, 0], parts.points[:, 0],
                    parts.ids, meta={k: 0 for k in SUMMARY_KEYS})
     assert list(sol.to_dict()) == SUMMARY_KEYS
+
+
+def test_zero_row_check_with_empty_last_rows():
+    # a rank's last rows empty (found by the long property profile: reduceat IndexError)
+    import numpy as np
+
+    from sphpetsc.api import _check_zero_rows
+    from sphpetsc.collective import SELF
+    from sphpetsc.solver import SolverError
+    from sphpetsc.stencil import LocalRows
+
+    rows = LocalRows(rows=np.arange(3), indptr=np.array([0, 2, 2, 2]),
+                     indices=np.array([0, 1]), data=np.array([1.0, -0.5]),
+                     rhs=np.zeros(3), h=np.ones(3), reach=np.ones(3))
+    with pytest.raises(SolverError, match="2 row"):
+        _check_zero_rows(SELF, rows, sphpetsc.get_scheme("lsq"))
+    rows.indptr = np.array([0, 1, 2, 2])
+    with pytest.raises(SolverError, match="1 row"):
+        _check_zero_rows(SELF, rows, sphpetsc.get_scheme("lsq"))
