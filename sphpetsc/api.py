@@ -36,7 +36,7 @@ from .particles import Particles, find_duplicates, generate
 from .problems import Problem
 from .quadrature import circle_rule
 from .schemes import PRESETS, Scheme, get_scheme
-from .stencil import LocalRows, assemble_rows
+from .stencil import LocalRows, assemble_rows, check_singular_rows
 
 __all__ = [
     "METHODS",
@@ -79,6 +79,8 @@ def make_particles(comm, domain, n: int, layout: str = "halton", seed: int = 0) 
 
     Every rank makes only its own contiguous block of ids; nothing global is built.
     """
+    if isinstance(n, (int, np.integer)) and not isinstance(n, bool) and n > 0:
+        _check_scale(comm, int(n), None, get_scheme().name)  # before generating n particles
     with collective_errors(comm):
         parts = generate(domain, n, layout, seed, part=(comm.Get_rank(), comm.Get_size()))
     return replace(parts, comm=comm)
@@ -453,6 +455,7 @@ def assemble(particles: Particles, problem: Problem, scheme: Discretisation | No
     bounds = domain.bounds
     n_global_int = particles.n_interior
     _check_distributed(comm, particles)
+    _check_scale(comm, particles.n_interior, particles.n_boundary, disc.name)
 
     say(f"partition: {particles.n_interior} interior + {particles.n_boundary} boundary "
         f"particles on {size} rank(s) along the Morton curve")
@@ -486,7 +489,7 @@ def assemble(particles: Particles, problem: Problem, scheme: Discretisation | No
     else:  # pragma: no cover - the reach is bounded by a few spacings
         raise RuntimeError("halo radius did not settle after 6 attempts")
     search_t = getattr(rows_local, "search_seconds", 0.0)
-    _check_zero_rows(comm, rows_local, disc)
+    check_singular_rows(rows_local, disc, comm)
     with stages("assembly"):
         from petsc4py import PETSc
 
@@ -508,8 +511,10 @@ def assemble(particles: Particles, problem: Problem, scheme: Discretisation | No
                                 rows_p.data)
             del pcols, rows_p
     minfo = mat.getInfo()  # collective: every rank calls it
-    if search_t:  # the interpolator's search, timed inside the stencil stage
-        st = comm.allreduce(search_t, op=_max())
+    # the interpolator's search, timed inside the stencil stage (collective on every rank:
+    # a rank without rows has no search time but must reduce all the same)
+    st = comm.allreduce(search_t, op=_max())
+    if st:
         stages.times["neighbour search"] = stages.times.get("neighbour search", 0.0) + st
         stages.times["stencil"] = max(0.0, stages.times.get("stencil", 0.0) - st)
     meta = {
@@ -582,31 +587,6 @@ def _unit_diagonal(rows: LocalRows) -> None:
     rows.data = rows.data / np.repeat(np.abs(diag), counts)
 
 
-def _check_zero_rows(comm, rows: LocalRows, disc: Discretisation) -> None:
-    """Refuse an exactly singular matrix: rows whose entries all (nearly) cancel.
-
-    The paper's rule does this near ∂D on scattered nodes: with h_i shrunk, every
-    quadrature point of particle i has the same three nearest particles, i itself among
-    them, and the symmetric rule sums the linear interpolant's increments to zero.
-    """
-    from .solver import SolverError
-
-    counts = np.diff(rows.indptr)
-    # Σ_m |A_im| per row (bincount, not reduceat: empty rows at the end are fine)
-    absrow = np.bincount(np.repeat(np.arange(len(counts)), counts), minlength=len(counts),
-                         weights=np.abs(rows.data[: rows.nnz]))
-    # relative to a typical row of this rank (rows are unit-scaled by default)
-    ref = float(np.median(absrow)) if len(absrow) else 0.0
-    nzero = comm.allreduce(int(np.count_nonzero(absrow <= 1e-10 * ref)))
-    if nzero:
-        hint = ""
-        if isinstance(disc, Scheme) and disc.interpolation == "nearest3":
-            hint = ("; the three-nearest rule (scheme 'paper') does this near ∂D on "
-                    "scattered particles: use scheme 'robust' or 'lsq', or layout 'grid'")
-        raise SolverError(f"singular matrix: {nzero} row(s) of −Δ_h vanish{hint}",
-                          reason="SINGULAR_MATRIX")
-
-
 def _lor():
     from mpi4py import MPI
 
@@ -617,6 +597,30 @@ def _max():
     from mpi4py import MPI
 
     return MPI.MAX
+
+
+#: nonzeros per row of the presets without a measured value in sphpetsc.memory
+_NNZ_PER_ROW = {"lsq4": 71.0, "lsq6": 100.0, "fd5": 5.0, "p1fem": 7.0}
+
+
+def _check_scale(comm, n_interior: int, n_boundary: int | None, name: str) -> None:
+    """Refuse, before allocating, a run that cannot fit in this machine's memory or whose
+    numbers PETSc's integers cannot hold (collective: every rank raises alike)."""
+    from mpi4py import MPI
+    from petsc4py import PETSc
+
+    from . import memory
+
+    node = comm.Split_type(MPI.COMM_TYPE_SHARED)
+    here = node.Get_size()
+    node.Free()
+    nnz = memory.NNZ_PER_ROW.get(name, _NNZ_PER_ROW.get(name, 51.0))
+    with collective_errors(comm):
+        nb = 4 * int(np.sqrt(n_interior)) if n_boundary is None else n_boundary
+        memory.check_index_range(n_interior + nb, index_dtype=PETSc.IntType)
+        est = memory.estimate_peak_mb(n_interior, comm.Get_size(), nnz_per_row=nnz,
+                                      n_boundary=nb)
+        memory.check_fits(est, comm.Get_size(), ranks_here=here)
 
 
 def _check_distributed(comm, particles: Particles) -> None:

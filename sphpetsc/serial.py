@@ -17,7 +17,7 @@ from .errors import delta, l2_error
 from .particles import Particles
 from .problems import Problem
 from .schemes import Scheme, get_scheme
-from .stencil import LocalRows, assemble_rows
+from .stencil import LocalRows, assemble_rows, check_singular_rows
 
 __all__ = ["SerialSolution", "assemble_serial", "solve_serial"]
 
@@ -92,6 +92,7 @@ def solve_serial(particles: Particles, problem: Problem, scheme: Any = None, *re
     particles, problem, scheme, rest = _old_order(particles, problem, scheme, rest)
     workers = rest[0] if rest else workers
     mat, b, lr = assemble_serial(particles, problem, scheme, workers=workers)
+    check_singular_rows(lr, get_scheme() if scheme is None else scheme)
     u = spla.spsolve(mat.tocsc(), b)
     if not np.all(np.isfinite(u)):
         raise FloatingPointError("serial solve produced non-finite values (singular matrix?)")

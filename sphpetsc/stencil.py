@@ -28,6 +28,7 @@ plain −Δ_h; ``LocalRows.scale`` holds the factors either way.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -39,7 +40,13 @@ from .problems import Problem
 from .quadrature import circle_rule
 from .schemes import BOUNDARY_RULES, Scheme
 
-__all__ = ["NEAR_BOUNDARY", "LocalRows", "assemble_rows", "smoothing_lengths"]
+__all__ = [
+    "NEAR_BOUNDARY",
+    "LocalRows",
+    "assemble_rows",
+    "check_singular_rows",
+    "smoothing_lengths",
+]
 
 _ROW_CHUNK = 1 << 11  # rows per vectorised batch (bounds temporary memory)
 _ON_BOUNDARY = 1e-9  # relative to h_i: a quadrature point this close to ∂D is on ∂D
@@ -299,3 +306,40 @@ class _CsrBuilder:
         self.indices.resize(self.nnz, refcheck=False)
         self.data.resize(self.nnz, refcheck=False)
         return self.indptr, self.indices, self.data
+
+
+def check_singular_rows(rows: LocalRows, disc: Any, comm: Any = None) -> None:
+    """Refuse an exactly singular matrix: rows whose entries all (nearly) cancel.
+
+    The paper's rule does this near ∂D on scattered nodes: with h_i shrunk, every
+    quadrature point of particle i has the same three nearest particles, i itself among
+    them, and the symmetric rule sums the linear interpolant's increments to zero.
+    ``disc`` is the scheme (or a baseline) that made the rows; with ``comm`` the count is
+    summed over its ranks (collective), so every rank raises alike.
+
+    Raises
+    ------
+    sphpetsc.solver.SolverError
+        ``reason='SINGULAR_MATRIX'``, naming how many rows vanish.
+    """
+    from .solver import SolverError
+
+    counts = np.diff(rows.indptr)
+    # Σ_m |A_im| per row (bincount, not reduceat: empty rows at the end are fine)
+    absrow = np.bincount(np.repeat(np.arange(len(counts)), counts), minlength=len(counts),
+                         weights=np.abs(rows.data[: rows.nnz]))
+    # a scheme's rows are scaled to a unit weight sum: each row is its own yardstick (a
+    # rank with one row must be judged too); a baseline's against a typical row
+    if isinstance(disc, Scheme):
+        ref = 1.0
+    else:
+        ref = float(np.median(absrow)) if len(absrow) else 0.0
+    nzero = int(np.count_nonzero(absrow <= 1e-10 * ref))
+    nzero = nzero if comm is None else comm.allreduce(nzero)
+    if nzero:
+        hint = ""
+        if isinstance(disc, Scheme) and disc.interpolation == "nearest3":
+            hint = ("; the three-nearest rule (scheme 'paper') does this near ∂D on "
+                    "scattered particles: use scheme 'robust' or 'lsq', or layout 'grid'")
+        raise SolverError(f"singular matrix: {nzero} row(s) of −Δ_h vanish{hint}",
+                          reason="SINGULAR_MATRIX")

@@ -132,16 +132,14 @@ def test_zero_row_check_with_empty_last_rows():
     # a rank's last rows empty (found by the long property profile: reduceat IndexError)
     import numpy as np
 
-    from sphpetsc.api import _check_zero_rows
-    from sphpetsc.collective import SELF
     from sphpetsc.solver import SolverError
-    from sphpetsc.stencil import LocalRows
+    from sphpetsc.stencil import LocalRows, check_singular_rows
 
     rows = LocalRows(rows=np.arange(3), indptr=np.array([0, 2, 2, 2]),
                      indices=np.array([0, 1]), data=np.array([1.0, -0.5]),
                      rhs=np.zeros(3), h=np.ones(3), reach=np.ones(3))
     with pytest.raises(SolverError, match="2 row"):
-        _check_zero_rows(SELF, rows, sphpetsc.get_scheme("lsq"))
+        check_singular_rows(rows, sphpetsc.get_scheme("lsq"))
     rows.indptr = np.array([0, 1, 2, 2])
     with pytest.raises(SolverError, match="1 row"):
-        _check_zero_rows(SELF, rows, sphpetsc.get_scheme("lsq"))
+        check_singular_rows(rows, sphpetsc.get_scheme("lsq"))

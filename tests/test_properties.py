@@ -428,13 +428,11 @@ def test_bad_share_on_one_rank_fails_on_every_rank(workers):
     assert judge(case, res) is None
 
 
-@pytest.mark.xfail(strict=True, reason="defect: solve_serial does not refuse a singular matrix "
-                   "(the parallel path's _check_zero_rows); SuperLU returns garbage")
 def test_serial_reference_refuses_the_singular_paper_matrix():
     """Found by the properties: the paper's rule on 20 scattered particles (3 vanishing rows).
 
-    The library raises ``singular matrix: 3 row(s) of −Δ_h vanish``; the serial reference
-    solve returns δ ≈ 12 for u = x + y instead.
+    The serial reference solve returned δ ≈ 12 for u = x + y; now both paths raise
+    ``singular matrix: 3 row(s) of −Δ_h vanish`` (the one check, stencil.check_singular_rows).
     """
     pts = np.random.default_rng(0).uniform(0, 1, (20, 2))
     res = solve_one((0.0, 0.0, 1.0, 1.0), pts, "paper")
@@ -449,16 +447,14 @@ FEW_IN_A_STRIP = Case(
     "paper", 3, np.array([1, 0, 1, 1, 1]), "few", "random")
 
 
-@pytest.mark.xfail(strict=True, reason="defect: api.assemble calls comm.allreduce under "
-                   "`if search_t:` (a rank-local time; 0 on a rank without rows): ranks hang")
 def test_few_particles_in_a_strip_on_3_ranks_does_not_hang(workers):
+    # was a hang: an allreduce that a rank without rows skipped
     res = workers[3].solve(FEW_IN_A_STRIP, timeout=20)
     assert res != "hang"
 
 
-@pytest.mark.xfail(strict=True, reason="defect: the paper rule with one interior particle "
-                   "gives a wrong answer (delta 0.99 for x + y), no error")
 def test_one_particle_in_a_strip_is_exact_or_an_error():
+    # was δ 0.99 for x + y: the vanishing row of a rank's only row is now refused
     from mpi4py import MPI
 
     case = FEW_IN_A_STRIP
