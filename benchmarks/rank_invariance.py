@@ -30,6 +30,9 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+from conftest import MPI_ENV  # noqa: E402  (the one copy of the MPI environment)
+
 DOC = ROOT / "docs" / "rank_invariance.md"
 
 #: The domain of every case: a rectangle of aspect ratio 3 away from the origin.
@@ -53,13 +56,6 @@ KNOWN_CAUSES = {
         "interpolate with the true coordinates) would fix it."),
 }
 
-MPI_ENV = {
-    "OMPI_ALLOW_RUN_AS_ROOT": "1",
-    "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
-    "OMPI_MCA_rmaps_base_oversubscribe": "1",
-    "OMP_NUM_THREADS": "1",
-    "OPENBLAS_NUM_THREADS": "1",
-}
 
 
 # --------------------------------------------------------------------------------------------

@@ -74,3 +74,21 @@ def write_plate_mesh(path, n: int = 24, holes=((0.3, 0.35, 0.12), (0.68, 0.62, 0
     meshio.write(path, meshio.Mesh(pts, [("triangle", tri[keep])]), file_format=fmt,
                  **({"binary": False} if fmt else {}))
     return path
+
+
+def descendants(pid: int) -> list[int]:
+    """All processes below ``pid`` (from /proc): the ranks under an mpiexec."""
+    by_parent: dict[int, list[int]] = {}
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+            by_parent.setdefault(ppid, []).append(int(d.name))
+    out, todo = [], [pid]
+    while todo:
+        kids = by_parent.get(todo.pop(), [])
+        out += kids
+        todo += kids
+    return out

@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import MPI_ENV, run_mpi
+from conftest import MPI_ENV, descendants, run_mpi
 
 from sphpetsc.output import read_solution
 
@@ -66,28 +66,9 @@ def assert_one_clear_error(proc: subprocess.CompletedProcess, *words: str) -> st
 # a rank killed mid-solve
 
 
-def _children(pid: int) -> list[int]:
-    """All descendants of ``pid`` (from /proc)."""
-    by_parent: dict[int, list[int]] = {}
-    for d in Path("/proc").iterdir():
-        if not d.name.isdigit():
-            continue
-        try:
-            fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        by_parent.setdefault(int(fields[1]), []).append(int(d.name))
-    out, todo = [], [pid]
-    while todo:
-        kids = by_parent.get(todo.pop(), [])
-        out += kids
-        todo += kids
-    return out
-
-
 def _rank_pid(job_pid: int, rank: int) -> int | None:
     """The pid of MPI rank ``rank`` below ``job_pid`` (by OMPI_COMM_WORLD_RANK)."""
-    for pid in _children(job_pid):
+    for pid in descendants(job_pid):
         try:
             env = Path(f"/proc/{pid}/environ").read_bytes().split(b"\0")
         except OSError:

@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import MPI_ENV, descendants
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -46,14 +47,6 @@ KINDS = ("uniform", "clustered", "graded", "lattice", "near_boundary", "near_dup
 SHARES = ("random", "blocks", "all_on_rank0", "one_rank_empty")
 #: Seconds a worker may take for one case before the case counts as a hang.
 CASE_TIMEOUT = 90.0
-
-_MPI_ENV = {
-    "OMPI_ALLOW_RUN_AS_ROOT": "1",
-    "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
-    "OMPI_MCA_rmaps_base_oversubscribe": "1",
-    "OMP_NUM_THREADS": "1",
-    "OPENBLAS_NUM_THREADS": "1",
-}
 
 
 # --------------------------------------------------------------------------------------------
@@ -266,24 +259,6 @@ while True:
 '''
 
 
-def _descendants(pid: int) -> list[int]:
-    """All processes below ``pid`` (from /proc)."""
-    by_parent: dict[int, list[int]] = {}
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
-            except (OSError, IndexError, ValueError):
-                continue
-            by_parent.setdefault(ppid, []).append(int(d.name))
-    out, todo = [], [pid]
-    while todo:
-        kids = by_parent.get(todo.pop(), [])
-        out += kids
-        todo += kids
-    return out
-
-
 class Worker:
     """A long-lived ``mpiexec -n ranks`` job that solves the cases it is sent."""
 
@@ -303,7 +278,7 @@ class Worker:
                str(self.ranks), "-x", "OMP_NUM_THREADS", sys.executable, "-c",
                textwrap.dedent(WORKER), str(self.folder)]
         self.log = open(self.folder.parent / f"worker-{self.ranks}.log", "a")
-        self.job = subprocess.Popen(cmd, env={**os.environ, **_MPI_ENV}, stdout=self.log,
+        self.job = subprocess.Popen(cmd, env={**os.environ, **MPI_ENV}, stdout=self.log,
                                     stderr=subprocess.STDOUT)
 
     def solve(self, case: Case, timeout: float | None = None) -> list[dict] | str:
@@ -345,7 +320,7 @@ class Worker:
         if kill and self.job.poll() is None:
             # SIGTERM to timeout reaches mpiexec, which ends its ranks; whatever is left
             # (a rank stuck in a collective) is killed by pid
-            below = _descendants(self.job.pid)
+            below = descendants(self.job.pid)
             self.job.terminate()
             try:
                 self.job.wait(timeout=15)
