@@ -78,7 +78,7 @@ def test_fit_orders_on_exact_data():
 def table1(tmp_path_factory):
     out = tmp_path_factory.mktemp("table1")
     proc = run_mpi(2, ["-m", "sphpetsc", "table1", "--seeds", "2", "--output", str(out),
-                       "--schemes", "paper,robust,lsq,lsq4"], timeout=600)
+                       "--schemes", "paper,robust,lsq,lsq6"], timeout=600)
     return proc.stdout, out
 
 
@@ -104,9 +104,9 @@ def test_table1_paper_column_is_method_md(table1):
     stdout, _ = table1
     paper = _method_table()
     tables = _printed_tables(stdout)
-    assert set(tables) == {(s, lay) for s in ("paper", "robust", "lsq", "lsq4")
+    assert set(tables) == {(s, lay) for s in ("paper", "robust", "lsq", "lsq6")
                            for lay in ("grid", "jitter", "halton")}
-    assert tables[("lsq4", "halton")][19][2] == "—"  # too few particles for 30 neighbours
+    assert tables[("lsq6", "halton")][19][2] == "—"  # too few particles for 50 neighbours
     for key, rows in tables.items():
         assert list(rows) == list(paper), key
         for n, tok in rows.items():
@@ -124,7 +124,7 @@ def test_table1_u1_exact(table1):
     assert len(u1) == 5 * (4 * (1 + 2 + 2) + 1)  # 4 schemes × (grid + 2 seeds × 2) + fd5
     singular, too_few = [], []
     for r in u1:
-        if r["status"] == "too few":  # a quintic fit to 30 neighbours needs 30 particles
+        if r["status"] == "too few":  # a degree-7 fit to 50 neighbours needs 50 particles
             too_few.append(r)
             continue
         if (r["scheme"], r["layout"]) == ("paper", "halton"):
@@ -136,7 +136,7 @@ def test_table1_u1_exact(table1):
     # the singular case is never passed off as exact: the solver refuses it
     assert singular and all(r["status"] != "ok" for r in singular)
     assert all(r["converged_reason"] == "SINGULAR_MATRIX" for r in singular), singular
-    assert too_few and {r["scheme"] for r in too_few} == {"lsq4"}
+    assert too_few and {r["scheme"] for r in too_few} == {"lsq6"}
     assert all(int(r["paper_particles"]) <= 30 for r in too_few), too_few
 
 
