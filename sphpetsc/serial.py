@@ -7,7 +7,7 @@ the tests of the numerical core and as the yardstick of the parallel solve.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -35,15 +35,6 @@ class SerialSolution:
     rows: LocalRows
 
 
-def _old_order(particles: Particles, problem: Any, scheme: Any, rest: tuple):
-    # transitional: (particles, domain, problem, scheme) of version 0.1
-    if hasattr(problem, "distance") and not hasattr(problem, "rhs"):
-        particles = replace(particles, domain=problem)
-        problem, scheme = scheme, (rest[0] if rest else None)
-        rest = rest[1:]
-    return particles, problem, scheme, rest
-
-
 def _rows(particles: Particles, problem: Problem, scheme: Any, workers: int) -> LocalRows:
     if particles.domain is None:
         raise ValueError("particles have no domain: make them with generate or from_arrays")
@@ -56,21 +47,19 @@ def _rows(particles: Particles, problem: Problem, scheme: Any, workers: int) -> 
                          particles.domain, problem, scheme, particles.spacing, workers=workers)
 
 
-def assemble_serial(particles: Particles, problem: Problem, scheme: Any = None, *rest,
+def assemble_serial(particles: Particles, problem: Problem, scheme: Any = None,
                     workers: int = -1):
     """Assemble A = −Δ_h and b over all interior particles.
 
     Returns the scipy CSR matrix (N × N, interior numbering), b and the :class:`LocalRows`.
     """
-    particles, problem, scheme, rest = _old_order(particles, problem, scheme, rest)
-    workers = rest[0] if rest else workers
     lr = _rows(particles, problem, scheme, workers)
     # column j of the local CSR is a particle index; renumber to interior positions
     mat = lr.to_scipy(len(particles))[:, lr.rows]
     return mat.tocsr(), lr.rhs, lr
 
 
-def solve_serial(particles: Particles, problem: Problem, scheme: Any = None, *rest,
+def solve_serial(particles: Particles, problem: Problem, scheme: Any = None,
                  workers: int = -1) -> SerialSolution:
     """Assemble and solve with a sparse direct solver (SuperLU).
 
@@ -89,8 +78,6 @@ def solve_serial(particles: Particles, problem: Problem, scheme: Any = None, *re
     FloatingPointError
         If the solve produced non-finite values (a singular matrix).
     """
-    particles, problem, scheme, rest = _old_order(particles, problem, scheme, rest)
-    workers = rest[0] if rest else workers
     mat, b, lr = assemble_serial(particles, problem, scheme, workers=workers)
     check_singular_rows(lr, get_scheme() if scheme is None else scheme)
     u = spla.spsolve(mat.tocsc(), b)

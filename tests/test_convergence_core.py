@@ -37,7 +37,7 @@ PROBLEMS = ("u2", "u3", "u4")
 def _deltas(scheme: str, layout: str, n: int, seed: int = 0) -> dict[str, float]:
     p = generate(DOM, n, layout, seed=seed)
     sch = get_scheme(scheme)
-    return {u: solve_serial(p, DOM, get_problem(u), sch).delta for u in PROBLEMS}
+    return {u: solve_serial(p, get_problem(u), sch).delta for u in PROBLEMS}
 
 
 @pytest.fixture(scope="module")

@@ -99,8 +99,8 @@ def test_bad_kappa(kappa):
 
 def test_good_kappa_changes_h():
     p = generate(DOM, 100, "halton")
-    s1 = solve_serial(p, DOM, get_problem("u3"), get_scheme("robust", kappa=1.5))
-    s2 = solve_serial(p, DOM, get_problem("u3"), get_scheme("robust", kappa=3.0))
+    s1 = solve_serial(p, get_problem("u3"), get_scheme("robust", kappa=1.5))
+    s2 = solve_serial(p, get_problem("u3"), get_scheme("robust", kappa=3.0))
     assert s1.rows.h.max() == pytest.approx(1.5 * p.spacing)
     assert s2.rows.h.max() == pytest.approx(3.0 * p.spacing)
 
@@ -145,7 +145,7 @@ def test_lsq_float_degree_rejected_or_works():
         sch = get_scheme("lsq", degree=2.0, neighbours=12)
     except ValueError:
         return
-    assert solve_serial(p, DOM, get_problem("u1"), sch).delta < 1e-10
+    assert solve_serial(p, get_problem("u1"), sch).delta < 1e-10
 
 
 def test_lsq_too_few_particles():
