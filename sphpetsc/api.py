@@ -30,7 +30,7 @@ import numpy as np
 from . import errors, parallel
 from .baselines import BASELINES, Baseline
 from .collective import collective_errors
-from .interpolation import make_interpolator
+from .interpolation import LEAST_SQUARES, make_interpolator
 from .memory import peak_rss_mb
 from .particles import Particles, find_duplicates, generate
 from .problems import Problem
@@ -100,7 +100,7 @@ def _initial_radius(disc: Discretisation, spacing: float) -> float:
         return 3.0 * spacing
     rule = circle_rule(disc.quadrature)
     h = disc.kappa * spacing * rule.rho_max
-    if disc.interpolation == "lsq":
+    if disc.interpolation in LEAST_SQUARES:
         k = disc.neighbours + 8
     elif disc.interpolation == "nearest3":
         k = 8

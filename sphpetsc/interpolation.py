@@ -42,6 +42,7 @@ __all__ = [
     "DEGREES",
     "FITS",
     "INTERPOLATIONS",
+    "LEAST_SQUARES",
     "DelaunayInterpolator",
     "Interpolation",
     "LeastSquaresInterpolator",
@@ -52,6 +53,8 @@ __all__ = [
 ]
 
 INTERPOLATIONS = ("nearest3", "delaunay", "lsq")
+#: The least-squares rules: they take ``degree`` and ``neighbours``.
+LEAST_SQUARES = ("lsq",)
 #: Polynomial degrees the least-squares rule accepts.
 DEGREES = (1, 2, 3, 4, 5, 6, 7)
 #: How a least-squares fit is solved: normal equations by Cholesky, or Householder QR.

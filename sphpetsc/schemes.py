@@ -29,7 +29,7 @@ from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
-from .interpolation import DEGREES, INTERPOLATIONS, n_monomials
+from .interpolation import DEGREES, INTERPOLATIONS, LEAST_SQUARES, n_monomials
 from .kernel import KERNELS
 from .quadrature import RULES
 
@@ -105,7 +105,7 @@ class Scheme:
         object.__setattr__(self, "solver_options", opts)
         if self.kernel not in KERNELS:
             raise ValueError(f"kernel must be one of {list(KERNELS)}, got {self.kernel!r}")
-        if self.interpolation == "lsq":
+        if self.interpolation in LEAST_SQUARES:
             if not _is_int(self.degree) or self.degree not in DEGREES:
                 raise ValueError(f"degree must be one of {list(DEGREES)}, got {self.degree!r}")
             nm = n_monomials(self.degree)
@@ -117,7 +117,7 @@ class Scheme:
 
     def as_dict(self) -> dict:
         d = asdict(self)
-        if self.interpolation != "lsq":
+        if self.interpolation not in LEAST_SQUARES:
             d.pop("degree")
             d.pop("neighbours")
         if self.solver_options:

@@ -35,6 +35,7 @@ import numpy as np
 from ..cliutil import Parser, UsageError, add_list_arg, positive_float, positive_int, rank0_printer
 from ..collective import RankError
 from ..domain import UnitSquare
+from ..interpolation import LEAST_SQUARES
 from ..particles import LAYOUTS, grid_shape
 from ..schemes import PRESETS, get_scheme
 from ..solver import SolverError
@@ -130,7 +131,8 @@ def _placement(layout: str, n: int) -> str:
 
 def _describe_scheme(name: str, kappa) -> str:
     s = get_scheme(name, kappa=kappa)
-    extra = f" degree {s.degree} from {s.neighbours} neighbours" if s.interpolation == "lsq" else ""
+    extra = (f" degree {s.degree} from {s.neighbours} neighbours"
+             if s.interpolation in LEAST_SQUARES else "")
     return (f"{s.quadrature}-point circle rule, {s.interpolation}{extra} interpolation, "
             f"h = {s.kappa:g}·dx, {s.boundary} near ∂D")
 
