@@ -233,3 +233,25 @@ def test_nan_is_not_an_order():
     (o,) = fit_orders(rows, 3)
     # the finest three counts, not the finest three that converged: one point, no order
     assert math.isnan(o["order_delta"]) and o["fit_points"] == 1 and o["diverged"] == 2
+
+
+def test_round_off_floor_leaves_the_fit():
+    """Runs at δ ≤ FLOOR are round-off: the order comes from the runs above it (here an
+    exact fourth order), and a series that is all floor reads "exact", not an order."""
+    from sphpetsc.studies.convergence import FLOOR, orders_markdown
+
+    def row(sol, n, d):
+        return {"scheme": "lsq4", "layout": "halton", "solution": sol, "status": "ok",
+                "particles": n, "requested_particles": n, "delta": repr(d),
+                "l2_error": repr(d / 3), "seconds": "1", "iterations": 20}
+
+    ns = (1_000, 4_000, 16_000, 64_000)
+    # δ ∝ N^-2 = dx^4 down to 1e-9, then one run at the floor (no longer a slope of 4)
+    u3 = [row("u3", n, 1e-3 * (1_000 / n) ** 2) for n in ns[:3]] + [row("u3", ns[3], FLOOR / 2)]
+    u2 = [row("u2", n, 1e-13) for n in ns[:2]]
+    orders = {o["solution"]: o for o in fit_orders(u3 + u2, 3)}
+    assert orders["u3"]["order_delta"] == pytest.approx(4.0, abs=1e-9)
+    assert orders["u3"]["fit_max_particles"] == 16_000 and orders["u3"]["at_floor"] == 1
+    assert orders["u2"]["fit_points"] == 0 and orders["u2"]["at_floor"] == 2
+    md = orders_markdown(list(orders.values()), ["u2", "u3"], 3, 2)
+    assert "| lsq4 | halton | 1,000–16,000 | exact (δ ≤ 1e-11) | 4.00 (4.00) |" in md

@@ -7,7 +7,12 @@ solver, from about 10^2 to 10^6 interior particles.
 * Counts: ``--min-particles`` · 4^k up to ``--max-particles`` (and that count itself if it
   is not in the sequence), interior particles; ``grid``/``jitter`` round a count to a full
   lattice and the CSV records the count made. The linear rules (``paper``, ``robust``) only
-  run up to ``--max-linear-particles``: they do not converge (the plateau shows early).
+  run up to ``--max-linear-particles``: they do not converge (the plateau shows early); the
+  high-order presets (``lsq4``, ``lsq6``) up to ``--max-highorder-particles``.
+* Round-off floor: with rtol 1e-12 a δ at or below :data:`FLOOR` (1e-11) is round-off, not
+  discretisation error. A (scheme, layout, solution) whose δ reaches it runs no larger
+  count, and fits leave such runs out: u2 is a quartic, which ``lsq4`` and ``lsq6`` reproduce
+  to round-off, so their u2 order reads "exact".
 * Baselines through the same partition, assembly and GMRES + BoomerAMG: ``fd5`` (5-point
   finite differences, grid layout only) and ``p1fem`` (P1 finite elements on the Delaunay
   triangulation of the same particles, consistent-mass right-hand side: the P1 interpolant
@@ -15,7 +20,8 @@ solver, from about 10^2 to 10^6 interior particles.
 * A solve whose Krylov method diverges (``paper`` on scattered nodes) is a CSV row with
   status ``diverged`` and empty errors, left out of the fits and plots.
 * Observed order: minus the least-squares slope of log δ against log sqrt(N) over the
-  finest ``--fit-points`` (3) converged counts of each (scheme, layout, solution).
+  finest ``--fit-points`` (3) converged counts above the floor of each (scheme, layout,
+  solution).
 
 Output (rank 0): ``convergence.csv`` (every run, rewritten after each), ``orders.csv``,
 ``orders.md``, ``convergence_u2.png`` … (δ against N, a panel per layout),
@@ -37,9 +43,12 @@ from ..problems import PAPER_SOLUTIONS
 from .common import METHODS, write_csv, write_text
 from .table1 import attempt_case
 
-__all__ = ["COLUMNS", "LINEAR", "counts_for", "fit_orders", "main"]
+__all__ = ["COLUMNS", "FLOOR", "HIGH_ORDER", "LINEAR", "counts_for", "fit_orders", "main"]
 
 LINEAR = ("paper", "robust")  # linear interpolation: no convergence when h ∝ dx
+HIGH_ORDER = ("lsq4", "lsq6")  # their error reaches the floor early; their stencils cost more
+#: δ at or below this is round-off (rtol 1e-12), not discretisation error (module doc).
+FLOOR = 1e-11
 DEFAULT_SOLUTIONS = ("u2", "u3", "u4")
 COLUMNS = ["scheme", "layout", "solution", "requested_particles", "particles",
            "boundary_particles", "delta", "l2_error", "iterations", "seconds",
@@ -47,10 +56,12 @@ COLUMNS = ["scheme", "layout", "solution", "requested_particles", "particles",
            "seed", "status", "converged_reason", "message"]
 ORDER_COLUMNS = ["scheme", "layout", "solution", "order_delta", "order_l2", "fit_points",
                  "fit_min_particles", "fit_max_particles", "particles_max", "delta_at_max",
-                 "l2_at_max", "seconds_at_max", "iterations_at_max", "runs", "diverged"]
+                 "l2_at_max", "seconds_at_max", "iterations_at_max", "runs", "diverged",
+                 "at_floor"]
 FEM_RHS_TEXT = "consistent mass right-hand side"
 
 _STYLE = {"paper": ("tab:red", "v"), "robust": ("tab:orange", "D"), "lsq": ("tab:blue", "o"),
+          "lsq4": ("tab:purple", "P"), "lsq6": ("tab:brown", "X"),
           "fd5": ("black", "s"), "p1fem": ("tab:green", "^")}
 _LAYOUT_STYLE = {"grid": ("-", "o"), "jitter": (":", "s"), "halton": ("--", "^")}
 
@@ -82,6 +93,9 @@ def _parser() -> Parser:
                    help="largest interior count (409600); counts are min·4^k, plus N itself")
     p.add_argument("--max-linear-particles", type=positive_int, default=25_600, metavar="N",
                    help="largest count for the linear rules paper, robust (25600)")
+    p.add_argument("--max-highorder-particles", type=positive_int, default=102_400,
+                   metavar="N", help="largest count for lsq4, lsq6 (102400); they also stop "
+                                     "at the round-off floor δ ≤ 1e-11")
     p.add_argument("--counts", type=_count_list, default=None, metavar="LIST",
                    help="explicit comma-separated counts instead of min·4^k (still bounded "
                         "by the maxima)")
@@ -121,6 +135,8 @@ def _plan(args) -> list[tuple[int, str, str, str]]:
                     if scheme == "fd5" and layout != "grid":
                         continue
                     if scheme in LINEAR and n > args.max_linear_particles:
+                        continue
+                    if scheme in HIGH_ORDER and n > args.max_highorder_particles:
                         continue
                     plan.append((n, layout, sol, scheme))
     return plan
@@ -172,7 +188,9 @@ def fit_orders(rows: list[dict], fit_points: int = 3) -> list[dict]:
     out = []
     for (scheme, layout, sol), rs in groups.items():
         # the finest ``fit_points`` counts run; those that diverged drop out of the fit
-        finest = sorted(rs, key=lambda r: int(r["requested_particles"]))[-fit_points:]
+        # (runs at the round-off floor drop out first: their δ is not the scheme's error)
+        above = [r for r in rs if not _at_floor(r)]
+        finest = sorted(above, key=lambda r: int(r["requested_particles"]))[-fit_points:]
         fit = [r for r in finest if r["status"] == "ok"]
         ok = sorted((r for r in rs if r["status"] == "ok"), key=lambda r: int(r["particles"]))
         n = np.array([int(r["particles"]) for r in fit], dtype=float)
@@ -190,9 +208,14 @@ def fit_orders(rows: list[dict], fit_points: int = 3) -> list[dict]:
             "seconds_at_max": last["seconds"] if last else "",
             "iterations_at_max": last["iterations"] if last else "",
             "runs": len(rs), "diverged": sum(r["status"] != "ok" for r in rs),
+            "at_floor": sum(_at_floor(r) for r in rs),
         })
     return sorted(out, key=lambda o: (_order_key(o["scheme"]), LAYOUTS.index(o["layout"]),
                                       o["solution"]))
+
+
+def _at_floor(r: dict) -> bool:
+    return r["status"] == "ok" and _f(r["delta"]) <= FLOOR
 
 
 def _order_key(scheme: str) -> int:
@@ -216,7 +239,9 @@ def orders_markdown(orders: list[dict], solutions, fit_points: int, ranks: int) 
              "−d log δ / d log √N; "
              f"{ranks} MPI rank(s), GMRES + BoomerAMG for every method. fd5 = 5-point finite "
              f"differences (grid only), p1fem = P1 FEM on the Delaunay triangulation of the "
-             f"same particles ({FEM_RHS_TEXT}).", ""]
+             f"same particles ({FEM_RHS_TEXT}). Runs at the round-off floor δ ≤ {FLOOR:g} "
+             "(rtol 1e-12) are left out of the fits, and end their series: "
+             "\"exact\" means every run was there.", ""]
     by = {(o["scheme"], o["layout"]): {} for o in orders}
     for o in orders:
         by[(o["scheme"], o["layout"])][o["solution"]] = o
@@ -224,12 +249,15 @@ def orders_markdown(orders: list[dict], solutions, fit_points: int, ranks: int) 
                  + " | diverged |")
     lines.append("|---|---|---|" + "---|" * len(solutions) + "---|")
     for (scheme, layout), d in by.items():
-        any_o = next(iter(d.values()))
-        rng = (f"{any_o['fit_min_particles']:,}–{any_o['fit_max_particles']:,}"
-               if any_o["fit_points"] >= 2 else "–")
+        fitted = [o for o in d.values() if o["fit_points"] >= 2]
+        rng = (f"{min(o['fit_min_particles'] for o in fitted):,}–"
+               f"{max(o['fit_max_particles'] for o in fitted):,}" if fitted else "–")
         cells = []
         for s in solutions:
             o = d.get(s)
+            if o is not None and o["at_floor"] and not o["fit_points"]:
+                cells.append("exact (δ ≤ 1e-11)")
+                continue
             cells.append("–" if o is None else
                          f"{_fo(o['order_delta'])} ({_fo(o['order_l2'])})")
         ndiv = sum(o["diverged"] for o in d.values())
@@ -386,14 +414,21 @@ def main(comm, argv: list[str], petsc_options: dict | None = None) -> None:
     say(f"convergence: schemes {','.join(args.schemes)}; layouts {','.join(args.layouts)}; "
         f"solutions {','.join(args.solutions)}; interior counts {counts} (linear rules "
         f"{', '.join(s for s in args.schemes if s in LINEAR) or '–'} up to "
-        f"{args.max_linear_particles}); fd5 on grid only; p1fem with {FEM_RHS_TEXT}; "
-        f"{comm.Get_size()} rank(s); {len(plan)} solves → {out_dir}")
+        f"{args.max_linear_particles}, high order "
+        f"{', '.join(s for s in args.schemes if s in HIGH_ORDER) or '–'} up to "
+        f"{args.max_highorder_particles} or δ ≤ {FLOOR:g}); fd5 on grid only; p1fem with "
+        f"{FEM_RHS_TEXT}; {comm.Get_size()} rank(s); at most {len(plan)} solves → {out_dir}")
     rows: list[dict] = []
+    floored: set = set()  # (scheme, layout, solution) whose δ reached the floor
     for k, (n, layout, sol, scheme) in enumerate(plan, 1):
+        if (scheme, layout, sol) in floored:
+            continue
         info = attempt_case(comm, scheme, sol, n, layout, args.seed,
                             petsc_options=petsc_options)
         row = _row(info, n, args.seed)
         rows.append(row)
+        if _at_floor(row):
+            floored.add((scheme, layout, sol))
         if rank0:
             write_csv(csv_path, _sorted(rows), COLUMNS)
         if info["status"] == "ok":
