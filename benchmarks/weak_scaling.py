@@ -521,7 +521,9 @@ def main(argv: list[str] | None = None) -> int:
               f"{sum(rec['summary']['cpu_max'].values()):.1f} s, job "
               f"{time.perf_counter() - t0:.0f} s, load {rec['load_before']}", flush=True)
     proj = project([r for r in recs if r["scheme"] == a.schemes[0]])
-    command = "python benchmarks/weak_scaling.py " + " ".join(argv)
+    nice = os.nice(0)
+    command = (f"nice -n {nice} " if nice else "") + "python benchmarks/weak_scaling.py " \
+        + " ".join(argv)
     a.json.write_text(json.dumps({"command": command, "runs": recs, "projection": proj},
                                  indent=1))
     write_page(recs, proj, command.strip(), a.doc)

@@ -1,0 +1,269 @@
+"""The preconditioning matrix, measured: BoomerAMG built from A itself or from another
+discretisation's matrix P on the same particles (``assemble(..., preconditioner=P)``).
+
+For each scheme (``lsq``, ``lsq4``), particle count and P (``A``, ``robust``, ``p1fem``, and
+``lsq`` for ``lsq4``, whose A has negative weights), on 2 ranks: GMRES iterations, the time
+to build P (its search, stencil; its PETSc insertion is inside the shared assembly stage),
+PC setup, KSP solve, the pre-solve and the total, BoomerAMG's levels and operator
+complexity, δ, and the load average at the time. Each system is assembled once and solved
+``--repeat`` times with a fresh KSP (each paying its AMG set-up): the fastest setup + solve
+counts. Writes ``docs/preconditioner.md`` and ``docs/preconditioner.json``; a later run
+merges into the JSON (same scheme, N and P replaced), so the big counts can be run apart:
+
+    nice -n 19 .venv/bin/python benchmarks/preconditioner.py --particles 100000 1000000
+    nice -n 19 .venv/bin/python benchmarks/preconditioner.py --particles 4000000 \\
+        --schemes lsq --pmats A robust
+
+Each (scheme, N) is one ``mpiexec`` job of this file's ``--worker`` under ``timeout -k``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+from conftest import MPI_ENV  # noqa: E402  (the one copy of the MPI environment)
+
+DOC = ROOT / "docs" / "preconditioner.md"
+JSON = ROOT / "docs" / "preconditioner.json"
+
+#: The preconditioning matrices tried per scheme ("A": BoomerAMG on A itself).
+PMATS = {"lsq": ["A", "robust", "p1fem"], "lsq4": ["A", "robust", "p1fem", "lsq"]}
+#: Stages before the PC setup (P's own ones start with "pmat ").
+KSP_STAGES = ("pc setup", "solve")
+
+
+# --------------------------------------------------------------------------------------------
+# the MPI side
+
+
+def measure(comm, n: int, scheme_name: str, pmat: str, repeat: int = 2,
+            solution: str = "u3", amg_stats: bool = True) -> dict:
+    """One (scheme, N, P): assemble once, solve ``repeat`` times (collective)."""
+    import sphpetsc
+    from sphpetsc.solver import Stages
+    from sphpetsc.studies.bench.amg import amg_statistics
+    from sphpetsc.studies.bench.measure import effective_options
+
+    problem = sphpetsc.get_problem(solution)
+    scheme = sphpetsc.get_method(scheme_name)
+    pre = None if pmat == "A" else sphpetsc.get_method(pmat)
+    load0 = [round(v, 2) for v in os.getloadavg()]
+    stages = Stages(comm)
+    comm.Barrier()
+    with stages("particles"):
+        parts = sphpetsc.make_particles(comm, sphpetsc.UnitSquare(), n)
+    runs = []
+    with sphpetsc.assemble(parts, problem, scheme, preconditioner=pre,
+                           stages=stages) as system:
+        for _ in range(max(1, repeat)):
+            sol = system.solve(petsc_options={})  # a fresh KSP: pays its own AMG set-up
+            runs.append({k: sol.times[k] for k in KSP_STAGES})
+        stats = amg_statistics(system, effective_options(system.solver)) if amg_stats else {}
+        meta = dict(system.meta)
+        times = system.times
+    best = min(runs, key=lambda t: sum(t.values()))
+    build_p = sum(v for k, v in times.items() if k.startswith("pmat "))
+    presolve = sum(v for k, v in times.items() if k not in KSP_STAGES)
+    ksp = sum(best.values())
+    return {
+        "scheme": scheme_name, "pmat": pmat, "n": n, "ranks": comm.Get_size(),
+        "interior_particles": meta["interior_particles"], "iterations": sol.iterations,
+        "converged_reason": sol.converged_reason, "delta": sol.delta,
+        "relative_residual": sol.meta.get("relative_residual"),
+        "nonzeros": meta["nonzeros"], "pmat_nonzeros": meta.get("pmat_nonzeros"),
+        "times": {k: v for k, v in times.items() if k not in KSP_STAGES},
+        "pc_setup_s": best["pc setup"], "solve_s": best["solve"], "ksp_s": ksp,
+        "ksp_runs_s": [sum(t.values()) for t in runs], "build_p_s": build_p,
+        "presolve_s": presolve, "total_s": presolve + ksp, "amg": stats,
+        "peak_rss_mb": sol.peak_rss_mb, "load_before": load0,
+        "load_after": [round(v, 2) for v in os.getloadavg()],
+        "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
+
+
+def _worker(argv: list[str]) -> int:
+    p = argparse.ArgumentParser()
+    p.add_argument("--n", type=int, required=True)
+    p.add_argument("--scheme", required=True)
+    p.add_argument("--pmats", nargs="+", required=True)
+    p.add_argument("--repeat", type=int, default=2)
+    p.add_argument("--no-amg-stats", action="store_true")
+    a = p.parse_args(argv)
+    from mpi4py import MPI
+
+    comm = MPI.COMM_WORLD
+    import sphpetsc
+
+    # warm-up: imports, numba's cache and hypre's first use stay out of the numbers
+    sphpetsc.solve(sphpetsc.make_particles(comm, sphpetsc.UnitSquare(), 4000),
+                   sphpetsc.get_problem("u3"), sphpetsc.get_method(a.scheme))
+    for pm in a.pmats:
+        rec = measure(comm, a.n, a.scheme, pm, a.repeat, amg_stats=not a.no_amg_stats)
+        if comm.Get_rank() == 0:
+            print("RESULT " + json.dumps(rec), flush=True)
+    return 0
+
+
+# --------------------------------------------------------------------------------------------
+# the driver side (no MPI in this process)
+
+
+def run_job(n: int, scheme: str, pmats: list[str], ranks: int = 2, repeat: int = 2,
+            amg_stats: bool = True, timeout: float = 1800) -> list[dict]:
+    """One ``mpiexec`` job: every P for one (scheme, N), in turn.
+
+    Raises
+    ------
+    RuntimeError
+        If the job fails or times out (its output is in the message).
+    """
+    cmd = ["timeout", "-k", "5", str(int(timeout)), shutil.which("mpiexec") or "mpiexec",
+           "-n", str(ranks), "-x", "OMP_NUM_THREADS", sys.executable, str(Path(__file__)),
+           "--worker", "--n", str(n), "--scheme", scheme, "--pmats", *pmats,
+           "--repeat", str(repeat)]
+    if not amg_stats:
+        cmd.append("--no-amg-stats")
+    proc = subprocess.run(cmd, env={**os.environ, **MPI_ENV}, capture_output=True, text=True,
+                          timeout=timeout + 30, cwd=ROOT)
+    recs = [json.loads(ln[len("RESULT "):]) for ln in proc.stdout.splitlines()
+            if ln.startswith("RESULT ")]
+    if proc.returncode != 0 or len(recs) != len(pmats):
+        raise RuntimeError(f"{scheme} at N = {n} failed (rc {proc.returncode}):\n"
+                           f"{proc.stdout[-2000:]}\n{proc.stderr[-4000:]}")
+    return recs
+
+
+def _f(t: float | None) -> str:
+    if t is None:
+        return "–"
+    if t >= 100:
+        return f"{t:.0f}"
+    if t >= 10:
+        return f"{t:.1f}"
+    if t >= 1:
+        return f"{t:.2f}"
+    return f"{t:.3f}"
+
+
+def choose(recs: list[dict]) -> dict[str, dict]:
+    """Per scheme: the P with the least total at the largest N measured with more than one
+    P, and its total against P = A's there."""
+    out = {}
+    for scheme in dict.fromkeys(r["scheme"] for r in recs):
+        mine = [r for r in recs if r["scheme"] == scheme]
+        counts = [n for n in dict.fromkeys(r["n"] for r in mine)
+                  if sum(r["n"] == n for r in mine) > 1]
+        if not counts:
+            continue
+        n = max(counts)
+        at = [r for r in mine if r["n"] == n]
+        best = min(at, key=lambda r: r["total_s"])
+        a = next((r for r in at if r["pmat"] == "A"), None)
+        out[scheme] = {"n": n, "pmat": best["pmat"], "total_s": best["total_s"],
+                       "vs_A": best["total_s"] / a["total_s"] if a else None,
+                       "ksp_vs_A": best["ksp_s"] / a["ksp_s"] if a else None}
+    return out
+
+
+def write_page(recs: list[dict], commands: list[str], path: Path = DOC) -> None:
+    """The Markdown page: one table per scheme, and the choice."""
+    lines = ["# The preconditioning matrix: BoomerAMG on A or on a sparser P", "",
+             "Written by:", "", "```bash", *commands, "```", "",
+             "GMRES (right preconditioning, rtol 1e-12) solves A u = b with BoomerAMG (the "
+             "library's default settings) built from P: `assemble(particles, problem, "
+             "scheme, preconditioner=get_method(P))`, CLI `--pmat P`; P = A is the default. "
+             "u3 on Halton particles in the unit square, 2 ranks, one process per core. "
+             "*build P* = P's neighbour search + stencil (its PETSc insertion is in the "
+             "shared assembly stage and not separated); *pre-solve* = every stage before the "
+             "PC setup, P included; *KSP* = PC setup + solve, the fastest of the repeats "
+             "(each a fresh KSP); *total* = pre-solve + KSP. Times are the maximum over "
+             "ranks (wall clock) on a 2-core machine shared with other work: the load "
+             "average (1 min) before each run is in the last column; compare rows within one"
+             " N, which ran one after the other.", ""]
+    for scheme in dict.fromkeys(r["scheme"] for r in recs):
+        lines += [f"## {scheme}", "",
+                  "| N | P | nnz/row of P | its | build P s | PC setup s | solve s | KSP s |"
+                  " pre-solve s | total s | total / P=A | AMG levels | operator cx | δ | "
+                  "load |", "|" + "---|" * 15]
+        mine = sorted((r for r in recs if r["scheme"] == scheme),
+                      key=lambda r: (r["n"], r["pmat"] != "A"))
+        for r in mine:
+            a = next((x for x in mine if x["n"] == r["n"] and x["pmat"] == "A"), None)
+            nnz = r["pmat_nonzeros"] if r["pmat_nonzeros"] else r["nonzeros"]
+            lines.append(
+                f"| {r['interior_particles']:,} | {r['pmat']} | "
+                f"{nnz / r['interior_particles']:.1f} | {r['iterations']} | "
+                f"{_f(r['build_p_s'])} | {_f(r['pc_setup_s'])} | {_f(r['solve_s'])} | "
+                f"{_f(r['ksp_s'])} | {_f(r['presolve_s'])} | {_f(r['total_s'])} | "
+                + (f"{r['total_s'] / a['total_s']:.2f}" if a else "–")
+                + f" | {r['amg'].get('levels', '–')} | {r['amg'].get('operator', '–')} | "
+                f"{r['delta']:.2e} | {r['load_before'][0]} |")
+        lines.append("")
+    ch = choose(recs)
+    lines += ["## Which P should be the default", ""]
+    for scheme, c in ch.items():
+        vs = (f": total {c['vs_A']:.2f}× and KSP {c['ksp_vs_A']:.2f}× P = A's"
+              if c["vs_A"] else "")
+        lines.append(f"- **{scheme}**: the least total at N = {c['n']:,} is P = "
+                     f"**{c['pmat']}** ({_f(c['total_s'])} s{vs}).")
+    path.write_text("\n".join(lines) + "\n")
+
+
+def _key(r: dict) -> tuple:
+    return (r["scheme"], r["n"], r["pmat"])
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["--worker"]:
+        return _worker(argv[1:])
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--particles", type=int, nargs="+", default=[100_000, 1_000_000])
+    p.add_argument("--schemes", nargs="+", default=["lsq", "lsq4"])
+    p.add_argument("--pmats", nargs="+", help="default: every P of the scheme (PMATS)")
+    p.add_argument("--ranks", type=int, default=2)
+    p.add_argument("--repeat", type=int, default=2)
+    p.add_argument("--no-amg-stats", action="store_true")
+    p.add_argument("--json", type=Path, default=JSON)
+    p.add_argument("--doc", type=Path, default=DOC)
+    p.add_argument("--fresh", action="store_true", help="do not merge into the JSON")
+    p.add_argument("--timeout", type=float, default=1800)
+    a = p.parse_args(argv)
+    old = {"commands": [], "runs": []}
+    if a.json.exists() and not a.fresh:
+        old = json.loads(a.json.read_text())
+    runs = {_key(r): r for r in old["runs"]}
+    nice = os.nice(0)
+    command = (f"nice -n {nice} " if nice else "") + "python benchmarks/preconditioner.py " \
+        + " ".join(argv)
+    for n in a.particles:
+        for scheme in a.schemes:
+            pmats = a.pmats or PMATS.get(scheme, ["A", "robust", "p1fem"])
+            t0 = time.perf_counter()
+            for rec in run_job(n, scheme, pmats, a.ranks, a.repeat, not a.no_amg_stats,
+                               a.timeout):
+                runs[_key(rec)] = rec
+                print(f"{scheme} N={n:,} P={rec['pmat']}: {rec['iterations']} its, build P "
+                      f"{rec['build_p_s']:.2f} s, KSP {rec['ksp_s']:.2f} s, total "
+                      f"{rec['total_s']:.2f} s, load {rec['load_before']}", flush=True)
+            print(f"  job {time.perf_counter() - t0:.0f} s", flush=True)
+            # written after every job, so that a stopped run keeps what it measured
+            commands = [*old["commands"], command.strip()]
+            a.json.write_text(json.dumps({"commands": commands, "runs": list(runs.values())},
+                                         indent=1))
+            write_page(list(runs.values()), commands, a.doc)
+    print(f"wrote {a.doc} and {a.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
