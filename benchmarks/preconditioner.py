@@ -31,6 +31,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 from conftest import MPI_ENV  # noqa: E402  (the one copy of the MPI environment)
+from weak_scaling import YIELD_ENV, cpu_stages  # noqa: E402
 
 DOC = ROOT / "docs" / "preconditioner.md"
 JSON = ROOT / "docs" / "preconditioner.json"
@@ -48,8 +49,9 @@ KSP_STAGES = ("pc setup", "solve")
 def measure(comm, n: int, scheme_name: str, pmat: str, repeat: int = 2,
             solution: str = "u3", amg_stats: bool = True) -> dict:
     """One (scheme, N, P): assemble once, solve ``repeat`` times (collective)."""
+    from mpi4py import MPI
+
     import sphpetsc
-    from sphpetsc.solver import Stages
     from sphpetsc.studies.bench.amg import amg_statistics
     from sphpetsc.studies.bench.measure import effective_options
 
@@ -57,23 +59,33 @@ def measure(comm, n: int, scheme_name: str, pmat: str, repeat: int = 2,
     scheme = sphpetsc.get_method(scheme_name)
     pre = None if pmat == "A" else sphpetsc.get_method(pmat)
     load0 = [round(v, 2) for v in os.getloadavg()]
-    stages = Stages(comm)
+    stages = cpu_stages(comm)
     comm.Barrier()
     with stages("particles"):
         parts = sphpetsc.make_particles(comm, sphpetsc.UnitSquare(), n)
-    runs = []
+    runs, cruns = [], []
     with sphpetsc.assemble(parts, problem, scheme, preconditioner=pre,
                            stages=stages) as system:
         for _ in range(max(1, repeat)):
+            c0 = dict(stages.cpu)
             sol = system.solve(petsc_options={})  # a fresh KSP: pays its own AMG set-up
             runs.append({k: sol.times[k] for k in KSP_STAGES})
+            cruns.append({k: comm.allreduce(stages.cpu[k] - c0.get(k, 0.0), op=MPI.MAX)
+                          for k in KSP_STAGES})
         stats = amg_statistics(system, effective_options(system.solver)) if amg_stats else {}
         meta = dict(system.meta)
         times = system.times
     best = min(runs, key=lambda t: sum(t.values()))
+    cbest = min(cruns, key=lambda t: sum(t.values()))
     build_p = sum(v for k, v in times.items() if k.startswith("pmat "))
     presolve = sum(v for k, v in times.items() if k not in KSP_STAGES)
     ksp = sum(best.values())
+    # each rank's CPU time of the stages before the solve (the search/stencil split is
+    # not needed here), maximum over ranks
+    cpu_pre = {k: comm.allreduce(v, op=MPI.MAX) for k, v in stages.cpu.items()
+               if k not in KSP_STAGES}
+    cpu_build_p = sum(v for k, v in cpu_pre.items() if k.startswith("pmat "))
+    cpu_presolve = sum(cpu_pre.values())
     return {
         "scheme": scheme_name, "pmat": pmat, "n": n, "ranks": comm.Get_size(),
         "interior_particles": meta["interior_particles"], "iterations": sol.iterations,
@@ -84,6 +96,10 @@ def measure(comm, n: int, scheme_name: str, pmat: str, repeat: int = 2,
         "pc_setup_s": best["pc setup"], "solve_s": best["solve"], "ksp_s": ksp,
         "ksp_runs_s": [sum(t.values()) for t in runs], "build_p_s": build_p,
         "presolve_s": presolve, "total_s": presolve + ksp, "amg": stats,
+        "cpu": {"stages": cpu_pre, "build_p_s": cpu_build_p, "presolve_s": cpu_presolve,
+                "pc_setup_s": cbest["pc setup"], "solve_s": cbest["solve"],
+                "ksp_s": sum(cbest.values()),
+                "total_s": cpu_presolve + sum(cbest.values())},
         "peak_rss_mb": sol.peak_rss_mb, "load_before": load0,
         "load_after": [round(v, 2) for v in os.getloadavg()],
         "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
@@ -132,8 +148,8 @@ def run_job(n: int, scheme: str, pmats: list[str], ranks: int = 2, repeat: int =
            "--repeat", str(repeat)]
     if not amg_stats:
         cmd.append("--no-amg-stats")
-    proc = subprocess.run(cmd, env={**os.environ, **MPI_ENV}, capture_output=True, text=True,
-                          timeout=timeout + 30, cwd=ROOT)
+    proc = subprocess.run(cmd, env={**os.environ, **MPI_ENV, **YIELD_ENV}, capture_output=True,
+                          text=True, timeout=timeout + 30, cwd=ROOT)
     recs = [json.loads(ln[len("RESULT "):]) for ln in proc.stdout.splitlines()
             if ln.startswith("RESULT ")]
     if proc.returncode != 0 or len(recs) != len(pmats):
@@ -155,8 +171,8 @@ def _f(t: float | None) -> str:
 
 
 def choose(recs: list[dict]) -> dict[str, dict]:
-    """Per scheme: the P with the least total at the largest N measured with more than one
-    P, and its total against P = A's there."""
+    """Per scheme: the P with the least total CPU time at the largest N measured with more
+    than one P, and its totals against P = A's there."""
     out = {}
     for scheme in dict.fromkeys(r["scheme"] for r in recs):
         mine = [r for r in recs if r["scheme"] == scheme]
@@ -166,11 +182,12 @@ def choose(recs: list[dict]) -> dict[str, dict]:
             continue
         n = max(counts)
         at = [r for r in mine if r["n"] == n]
-        best = min(at, key=lambda r: r["total_s"])
+        best = min(at, key=lambda r: r["cpu"]["total_s"])
         a = next((r for r in at if r["pmat"] == "A"), None)
-        out[scheme] = {"n": n, "pmat": best["pmat"], "total_s": best["total_s"],
-                       "vs_A": best["total_s"] / a["total_s"] if a else None,
-                       "ksp_vs_A": best["ksp_s"] / a["ksp_s"] if a else None}
+        out[scheme] = {"n": n, "pmat": best["pmat"], "cpu_total_s": best["cpu"]["total_s"],
+                       "vs_A": best["cpu"]["total_s"] / a["cpu"]["total_s"] if a else None,
+                       "ksp_vs_A": best["cpu"]["ksp_s"] / a["cpu"]["ksp_s"] if a else None,
+                       "wall_vs_A": best["total_s"] / a["total_s"] if a else None}
     return out
 
 
@@ -181,40 +198,50 @@ def write_page(recs: list[dict], commands: list[str], path: Path = DOC) -> None:
              "GMRES (right preconditioning, rtol 1e-12) solves A u = b with BoomerAMG (the "
              "library's default settings) built from P: `assemble(particles, problem, "
              "scheme, preconditioner=get_method(P))`, CLI `--pmat P`; P = A is the default. "
-             "u3 on Halton particles in the unit square, 2 ranks, one process per core. "
+             "u3 on Halton particles in the unit square, 2 ranks. Each system is assembled "
+             "once and solved twice, each time with a fresh KSP (paying its own AMG set-up); "
+             "the faster counts.", "",
+             "The machine (2 cores) was shared with other heavy work (load average before "
+             "each run in the last column, often 5–20), so the times are each rank's **CPU "
+             "time** (`time.process_time` around every stage, the maximum over ranks): it "
+             "counts the rank's own work, not the time another process held the core. In the"
+             " PC setup and solve it also counts some waiting for the other rank (the jobs "
+             "run with Open MPI's `mpi_yield_when_idle`, so a waiting rank mostly gives its "
+             "core away). Wall times (maximum over ranks) are in the JSON and in the *wall* "
+             "column, for reference only.", "",
              "*build P* = P's neighbour search + stencil (its PETSc insertion is in the "
-             "shared assembly stage and not separated); *pre-solve* = every stage before the "
-             "PC setup, P included; *KSP* = PC setup + solve, the fastest of the repeats "
-             "(each a fresh KSP); *total* = pre-solve + KSP. Times are the maximum over "
-             "ranks (wall clock) on a 2-core machine shared with other work: the load "
-             "average (1 min) before each run is in the last column; compare rows within one"
-             " N, which ran one after the other.", ""]
+             "shared assembly stage, not separated); *pre-solve* = every stage before the PC "
+             "setup, P included; *KSP* = PC setup + solve; *total* = pre-solve + KSP.", ""]
     for scheme in dict.fromkeys(r["scheme"] for r in recs):
         lines += [f"## {scheme}", "",
-                  "| N | P | nnz/row of P | its | build P s | PC setup s | solve s | KSP s |"
-                  " pre-solve s | total s | total / P=A | AMG levels | operator cx | δ | "
-                  "load |", "|" + "---|" * 15]
+                  "| N | P | nnz/row of P | its | build P | PC setup | solve | KSP | "
+                  "pre-solve | total | total / P=A | KSP / P=A | wall total | AMG levels | "
+                  "operator cx | δ | load |", "|" + "---|" * 17]
         mine = sorted((r for r in recs if r["scheme"] == scheme),
                       key=lambda r: (r["n"], r["pmat"] != "A"))
         for r in mine:
             a = next((x for x in mine if x["n"] == r["n"] and x["pmat"] == "A"), None)
+            c = r["cpu"]
             nnz = r["pmat_nonzeros"] if r["pmat_nonzeros"] else r["nonzeros"]
             lines.append(
                 f"| {r['interior_particles']:,} | {r['pmat']} | "
                 f"{nnz / r['interior_particles']:.1f} | {r['iterations']} | "
-                f"{_f(r['build_p_s'])} | {_f(r['pc_setup_s'])} | {_f(r['solve_s'])} | "
-                f"{_f(r['ksp_s'])} | {_f(r['presolve_s'])} | {_f(r['total_s'])} | "
-                + (f"{r['total_s'] / a['total_s']:.2f}" if a else "–")
-                + f" | {r['amg'].get('levels', '–')} | {r['amg'].get('operator', '–')} | "
-                f"{r['delta']:.2e} | {r['load_before'][0]} |")
+                f"{_f(c['build_p_s'])} | {_f(c['pc_setup_s'])} | {_f(c['solve_s'])} | "
+                f"{_f(c['ksp_s'])} | {_f(c['presolve_s'])} | {_f(c['total_s'])} | "
+                + (f"{c['total_s'] / a['cpu']['total_s']:.2f} | "
+                   f"{c['ksp_s'] / a['cpu']['ksp_s']:.2f}" if a else "– | –")
+                + f" | {_f(r['total_s'])} | {r['amg'].get('levels', '–')} | "
+                f"{r['amg'].get('operator', '–')} | {r['delta']:.2e} | "
+                f"{r['load_before'][0]} |")
         lines.append("")
     ch = choose(recs)
-    lines += ["## Which P should be the default", ""]
+    lines += ["## Which P should be the default", "",
+              "The least total CPU time at the largest N measured with more than one P:", ""]
     for scheme, c in ch.items():
-        vs = (f": total {c['vs_A']:.2f}× and KSP {c['ksp_vs_A']:.2f}× P = A's"
-              if c["vs_A"] else "")
-        lines.append(f"- **{scheme}**: the least total at N = {c['n']:,} is P = "
-                     f"**{c['pmat']}** ({_f(c['total_s'])} s{vs}).")
+        vs = (f": total {c['vs_A']:.2f}× and KSP {c['ksp_vs_A']:.2f}× P = A's (wall total "
+              f"{c['wall_vs_A']:.2f}×)" if c["vs_A"] else "")
+        lines.append(f"- **{scheme}** at N = {c['n']:,}: P = **{c['pmat']}** "
+                     f"({_f(c['cpu_total_s'])} s{vs}).")
     path.write_text("\n".join(lines) + "\n")
 
 
@@ -252,9 +279,11 @@ def main(argv: list[str] | None = None) -> int:
             for rec in run_job(n, scheme, pmats, a.ranks, a.repeat, not a.no_amg_stats,
                                a.timeout):
                 runs[_key(rec)] = rec
-                print(f"{scheme} N={n:,} P={rec['pmat']}: {rec['iterations']} its, build P "
-                      f"{rec['build_p_s']:.2f} s, KSP {rec['ksp_s']:.2f} s, total "
-                      f"{rec['total_s']:.2f} s, load {rec['load_before']}", flush=True)
+                c = rec["cpu"]
+                print(f"{scheme} N={n:,} P={rec['pmat']}: {rec['iterations']} its, CPU: "
+                      f"build P {c['build_p_s']:.2f} s, KSP {c['ksp_s']:.2f} s, total "
+                      f"{c['total_s']:.2f} s; wall total {rec['total_s']:.2f} s, load "
+                      f"{rec['load_before']}", flush=True)
             print(f"  job {time.perf_counter() - t0:.0f} s", flush=True)
             # written after every job, so that a stopped run keeps what it measured
             commands = [*old["commands"], command.strip()]

@@ -69,7 +69,14 @@ EXCHANGES_PER_LEVEL = 5
 # the MPI side
 
 
+#: Open MPI: a rank waiting for a message yields its core (sched_yield) instead of
+#: polling flat out, so on a loaded or oversubscribed machine the waiting is mostly given to
+#: runnable processes rather than counted as this rank's CPU time.
+YIELD_ENV = {"OMPI_MCA_mpi_yield_when_idle": "1"}
+
+
 def _stages_class():
+    """The class of :func:`cpu_stages` (made on first use: it needs petsc4py)."""
     from sphpetsc.solver import Stages
 
     @dataclass
@@ -89,6 +96,12 @@ def _stages_class():
             self.wall[name] = self.wall.get(name, 0.0) + time.perf_counter() - w0
 
     return CpuStages
+
+
+def cpu_stages(comm):
+    """A :class:`sphpetsc.solver.Stages` that also keeps this rank's own CPU time
+    (``.cpu``) and wall time (``.wall``) of every stage, unreduced."""
+    return _stages_class()(comm)
 
 
 def ghost_columns(system) -> tuple[int, int]:
@@ -120,7 +133,7 @@ def measure(comm, per_rank: int, scheme_name: str, solution: str, amg_stats: boo
     warm = sphpetsc.make_particles(comm, sphpetsc.UnitSquare(), 2000 * size)
     sphpetsc.solve(warm, problem, scheme)
     comm.Barrier()
-    stages = _stages_class()(comm)
+    stages = cpu_stages(comm)
     t0 = time.perf_counter()
     with stages("particles"):
         parts = sphpetsc.make_particles(comm, sphpetsc.UnitSquare(), per_rank * size)
@@ -207,8 +220,8 @@ def run_job(ranks: int, per_rank: int, scheme: str, solution: str = "u3",
     if not amg_stats:
         cmd.append("--no-amg-stats")
     before = load()
-    proc = subprocess.run(cmd, env={**os.environ, **MPI_ENV}, capture_output=True, text=True,
-                          timeout=timeout + 30, cwd=ROOT)
+    proc = subprocess.run(cmd, env={**os.environ, **MPI_ENV, **YIELD_ENV}, capture_output=True,
+                          text=True, timeout=timeout + 30, cwd=ROOT)
     rec = None
     for ln in proc.stdout.splitlines():
         if ln.startswith("RESULT "):
@@ -244,11 +257,15 @@ def summarise(rec: dict) -> dict:
 
 def _fit_log(xs: list[float], ys: list[float]) -> tuple[float, float]:
     """Least-squares y = a + b·log10(x)."""
-    lx = [math.log10(x) for x in xs]
-    n = len(lx)
-    mx, my = sum(lx) / n, sum(ys) / n
-    sxx = sum((v - mx) ** 2 for v in lx)
-    b = sum((v - mx) * (y - my) for v, y in zip(lx, ys)) / sxx if sxx else 0.0
+    return _fit_lin([math.log10(x) for x in xs], ys)
+
+
+def _fit_lin(xs: list[float], ys: list[float]) -> tuple[float, float]:
+    """Least-squares y = a + b·x (b = 0 from a single distinct x)."""
+    n = len(xs)
+    mx, my = sum(xs) / n, sum(ys) / n
+    sxx = sum((v - mx) ** 2 for v in xs)
+    b = sum((v - mx) * (y - my) for v, y in zip(xs, ys)) / sxx if sxx else 0.0
     return my - b * mx, b
 
 
@@ -257,11 +274,11 @@ def project(recs: list[dict]) -> dict:
     n_rank = PROJ_N // PROJ_RANKS
     clean = [r for r in recs if r["ranks"] <= 2]  # one rank per core: CPU = the rank's work
     # per-particle CPU cost of each stage at one rank per core and the largest per-rank
-    # count: the least of those runs (the machine's load only ever adds)
+    # count: the run of those with the least total CPU (the machine's load only ever adds)
     top = max(r["per_rank"] for r in clean)
     tops = [r for r in clean if r["per_rank"] == top]
-    us = {st: min(r["summary"]["us_per_particle_cpu"][st] for r in tops) for st in STAGES}
-    big = min(tops, key=lambda r: r["summary"]["solve_cpu_per_iteration"])
+    big = min(tops, key=lambda r: sum(r["summary"]["cpu_max"].values()))
+    us = {st: big["summary"]["us_per_particle_cpu"][st] for st in STAGES}
     # iterations: a + b log10 N over every run (iterations are exact even when oversubscribed)
     a, b = _fit_log([r["interior_particles"] for r in recs], [r["iterations"] for r in recs])
     its = a + b * math.log10(PROJ_N)
@@ -283,6 +300,13 @@ def project(recs: list[dict]) -> dict:
     setup = us["pc setup"] * 1e-6 * n_rank
     per_it = big["summary"]["solve_cpu_per_iteration"] / big["per_rank"] * n_rank
     compute = {st: us[st] * 1e-6 * n_rank for st in STAGES if st not in ("pc setup", "solve")}
+    # the halo step tests this rank's particles against every other rank's key range: its
+    # cost per particle grows ∝ P − 1 (fit over the multi-rank runs; CPU at 4 and 8 ranks
+    # includes waiting, so this is an upper bound)
+    ha, hb = _fit_lin([r["ranks"] - 1 for r in multi],
+                      [r["summary"]["us_per_particle_cpu"]["halo"] for r in multi])
+    halo_us = max(ha + hb * (PROJ_RANKS - 1), us["halo"])
+    compute["halo"] = halo_us * 1e-6 * n_rank
     compute["pc setup"] = setup
     compute["solve"] = per_it * its
     log2p = math.ceil(math.log2(PROJ_RANKS))
@@ -300,10 +324,11 @@ def project(recs: list[dict]) -> dict:
                      "partition_comm_s": part_t})
     total = sum(compute.values())
     return {"n": PROJ_N, "ranks": PROJ_RANKS, "per_rank": n_rank, "from_run":
-            {"ranks": [r["ranks"] for r in tops], "per_rank": top},
+            {"ranks": big["ranks"], "per_rank": top},
             "us_per_particle_cpu": us, "iterations_fit": [a, b], "iterations": its,
             "levels": levels, "c_halo": c_halo, "c_ghost": c_ghost, "halo_per_rank": halo,
-            "ghosts_per_rank": ghost, "compute_s": compute, "compute_total_s": total,
+            "ghosts_per_rank": ghost, "halo_fit_us": [ha, hb], "compute_s": compute,
+            "compute_total_s": total,
             "solve_per_iteration_s": per_it, "networks": nets,
             "bound": max(compute, key=compute.get)}
 
@@ -318,7 +343,7 @@ def _f(t: float) -> str:
     return f"{t:.3f}"
 
 
-def write_page(recs: list[dict], proj: dict, command: str, path: Path = DOC) -> None:
+def write_page(recs: list[dict], proj: dict, commands: list[str], path: Path = DOC) -> None:
     """The Markdown page (tables, projection, the cross-node draft)."""
     head = ["particles", "partition", "halo", "neighbour search", "stencil", "assembly",
             "pc setup", "solve"]
@@ -326,7 +351,11 @@ def write_page(recs: list[dict], proj: dict, command: str, path: Path = DOC) -> 
     lines = [
         "# Weak scaling: measured, and projected to 10^8 particles on 100 ranks",
         "",
-        f"Written by `{command}`.",
+        "Written by:",
+        "",
+        "```bash",
+        *commands,
+        "```",
         "",
         "Fixed interior particles per rank, scheme `lsq` (unless the table says otherwise), "
         "u3, Halton, GMRES + BoomerAMG with the library's defaults, on this 2-core machine: "
@@ -335,9 +364,10 @@ def write_page(recs: list[dict], proj: dict, command: str, path: Path = DOC) -> 
         "CPU time is the rank's work in the stages without communication (generation, "
         "search, stencil); in partition, halo, assembly, PC setup and solve it also counts "
         "Open MPI's busy polling while a rank waits for another that the OS has descheduled,"
-        " so at 4 and 8 ranks those columns are upper bounds. Counts (iterations, halo "
-        "particles, MatMult ghosts, AMG levels) are exact at any rank count. A warm-up solve"
-        " in the same job keeps imports and compilation out.",
+        " so at 4 and 8 ranks those columns are upper bounds (the jobs run with Open MPI's "
+        "`mpi_yield_when_idle`, so a waiting rank mostly yields its core). Counts "
+        "(iterations, halo particles, MatMult ghosts, AMG levels) are exact at any rank "
+        "count. A warm-up solve in the same job keeps imports and compilation out.",
         "",
         "## CPU seconds per stage (max over ranks)",
         "",
@@ -402,10 +432,11 @@ def write_page(recs: list[dict], proj: dict, command: str, path: Path = DOC) -> 
         "",
         "The model, term by term (every input is measured above unless marked *assumed*):",
         "",
-        f"1. **Per-rank work is constant per own particle**: each stage's CPU µs/particle, "
-        f"the least of the 1- and 2-rank runs at {p['from_run']['per_rank']:,}/rank (one "
-        "rank per core, so CPU = work; load only adds), × 10^6. The per-particle columns "
-        "above show how flat this is across rank counts and sizes.",
+        f"1. **Per-rank work is constant per own particle**: each stage's CPU µs/particle "
+        f"from the {p['from_run']['ranks']}-rank run at {p['from_run']['per_rank']:,}/rank "
+        "(of the 1- and 2-rank runs there, the one with the least CPU: one rank per core, "
+        "so CPU = work, and load only adds) × 10^6. The per-particle columns above show "
+        "how flat this is across rank counts and sizes.",
         f"2. **Iterations** grow as {ia:.2f} + {ib:.2f}·log10 N (least squares over every "
         f"run): {p['iterations']:.1f} at 10^8.",
         f"3. **KSP solve** = iterations × the measured CPU per iteration per particle × 10^6"
@@ -431,7 +462,8 @@ def write_page(recs: list[dict], proj: dict, command: str, path: Path = DOC) -> 
         "|---|---|---|",
     ]
     basis = {"particles": "µs/particle × 10^6", "partition": "µs/particle × 10^6 (local sort)",
-             "halo": "µs/particle × 10^6 (local box tests)",
+             "halo": f"({p['halo_fit_us'][0]:.2f} + {p['halo_fit_us'][1]:.3f}·(P − 1)) "
+                     "µs/particle × 10^6, P = 100 (box tests against every rank's range)",
              "neighbour search": "µs/particle × 10^6", "stencil": "µs/particle × 10^6",
              "assembly": "µs/particle × 10^6", "pc setup": "µs/particle × 10^6",
              "solve": f"{p['iterations']:.1f} its × {p['solve_per_iteration_s']:.2f} s"}
@@ -457,11 +489,12 @@ def write_page(recs: list[dict], proj: dict, command: str, path: Path = DOC) -> 
         + ". Communication on either assumed network is a small fraction (table above): "
         "at 10^6 particles per rank the fine-level work per iteration (seconds) dwarfs the "
         "per-iteration latency (tens to hundreds of µs). The model leaves out what this "
-        "machine cannot measure: load imbalance from the Morton pieces' shapes, hypre's "
-        "coarse levels becoming latency-bound at larger P, and the halo step's O(P) loop "
-        "over every other rank's key range (each rank tests its own particles against all "
-        "P − 1 ranges: ∝ P·N/rank box tests, ~10^8 at P = 100; the halo column's growth "
-        "from 2 to 8 ranks above is that term plus waiting).",
+        "machine cannot measure: load imbalance from the Morton pieces' shapes (the max "
+        "over ranks above includes today's), hypre's coarse levels becoming latency-bound "
+        "at larger P beyond the per-level count in item 4, and contention on a real "
+        "network. The halo step's O(P) loop (each rank tests its particles against all "
+        "P − 1 other ranks' key ranges) is in the model through the halo fit; at 10^4 "
+        "ranks it would need a spatial index of the ranges instead.",
         "",
         "## Running across nodes (draft for the README)",
         "",
@@ -507,10 +540,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", type=Path, default=JSON)
     p.add_argument("--doc", type=Path, default=DOC)
     p.add_argument("--timeout", type=float, default=900)
+    p.add_argument("--merge", action="store_true",
+                   help="add to the runs in --json (same scheme, ranks, N/rank replaced)")
     a = p.parse_args(argv)
     jobs = [(s, r, n) for s in a.schemes for n in a.per_rank for r in a.ranks]
     if a.big:
         jobs += [(s, r, a.big) for s in a.schemes for r in a.ranks if r <= 2]
+    old = {"commands": [], "runs": []}
+    if a.merge and a.json.exists():
+        old = json.loads(a.json.read_text())
+        old.setdefault("commands", [old.get("command", "")])
     recs = []
     for scheme, ranks, n in jobs:
         t0 = time.perf_counter()
@@ -520,13 +559,20 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{scheme} {ranks} ranks × {n:,}: {rec['iterations']} its, CPU "
               f"{sum(rec['summary']['cpu_max'].values()):.1f} s, job "
               f"{time.perf_counter() - t0:.0f} s, load {rec['load_before']}", flush=True)
-    proj = project([r for r in recs if r["scheme"] == a.schemes[0]])
+    key = lambda r: (r["scheme"], r["ranks"], r["per_rank"])  # noqa: E731
+    merged = {key(r): r for r in old["runs"]}
+    merged.update({key(r): r for r in recs})
+    recs = sorted(merged.values(), key=lambda r: (r["scheme"] != "lsq", r["scheme"],
+                                                  r["per_rank"], r["ranks"]))
+    first = "lsq" if any(r["scheme"] == "lsq" for r in recs) else recs[0]["scheme"]
+    proj = project([r for r in recs if r["scheme"] == first])
     nice = os.nice(0)
     command = (f"nice -n {nice} " if nice else "") + "python benchmarks/weak_scaling.py " \
         + " ".join(argv)
-    a.json.write_text(json.dumps({"command": command, "runs": recs, "projection": proj},
+    commands = [c for c in old["commands"] if c] + [command.strip()]
+    a.json.write_text(json.dumps({"commands": commands, "runs": recs, "projection": proj},
                                  indent=1))
-    write_page(recs, proj, command.strip(), a.doc)
+    write_page(recs, proj, commands, a.doc)
     print(f"wrote {a.doc} and {a.json}; bound by {proj['bound']}")
     return 0
 
