@@ -59,14 +59,15 @@ FULL = {
                "lsq6": {"halton": (1600, 3200, 6400), "jitter": (1600, 3200),
                         "grid": (1600, 3200)}},
     "big": {"lsq4": 100000, "lsq6": 20000},
-    "neighbours": {"lsq4": ((25, 30, 35, 40), 2500), "lsq6": ((40, 50, 60), 1600)},
+    # k, counts; the preset's own k is the order table's run at the same count
+    "neighbours": {"lsq4": ((25, 30, 35, 40), (2500,)), "lsq6": ((40, 45), (1600, 3200))},
     "floor": ("lsq6", 6400),
 }
 QUICK = {
     "counts": {"lsq4": {lay: (900, 1600) for lay in LAYOUTS},
                "lsq6": {lay: (900, 1600) for lay in LAYOUTS}},
     "big": {},
-    "neighbours": {"lsq4": ((30, 40), 900)},
+    "neighbours": {"lsq4": ((30, 40), (900,)), "lsq6": ((40,), (900, 1600))},
     "floor": ("lsq6", 1600),
 }
 SECTIONS = ("orders:lsq4", "orders:lsq6", "floor", "neighbours:lsq4", "neighbours:lsq6",
@@ -164,21 +165,28 @@ def floor(scheme: str, n: int, fit: str = "cholesky", layout: str = "halton") ->
     return {"scheme": scheme, "n": n, "layout": layout, "fit": fit, "u4": d}
 
 
-def run_section(cfg: dict, section: str) -> list:
-    """The results of one section of the study."""
+def run_section(cfg: dict, section: str):
+    """The results of one section of the study, one at a time (so that each is kept as
+    soon as it is measured)."""
     kind, _, scheme = section.partition(":")
     if kind == "orders":
-        return [measure(scheme, layout, n) for layout, counts in cfg["counts"][scheme].items()
-                for n in counts]
-    if kind == "floor":
+        for layout, counts in cfg["counts"][scheme].items():
+            for n in counts:
+                yield measure(scheme, layout, n)
+    elif kind == "floor":
         scheme, n = cfg["floor"]
-        return [floor(scheme, n, "cholesky")]
-    if kind == "big":
-        return [measure(scheme, "halton", cfg["big"][scheme])]
-    if kind == "neighbours":
-        ks, n = cfg["neighbours"][scheme]
-        return [measure(scheme, layout, n, neighbours=k) for layout in LAYOUTS for k in ks]
-    raise ValueError(f"unknown section {section!r}; one of {list(SECTIONS)}")
+        yield floor(scheme, n, "cholesky")
+    elif kind == "big":
+        yield measure(scheme, "halton", cfg["big"][scheme])
+    elif kind == "neighbours":
+        ks, counts = cfg["neighbours"][scheme]
+        counts = (counts,) if isinstance(counts, int) else counts
+        for n in counts:
+            for k in ks:
+                for layout in LAYOUTS:
+                    yield measure(scheme, layout, n, neighbours=k)
+    else:
+        raise ValueError(f"unknown section {section!r}; one of {list(SECTIONS)}")
 
 
 def _merged(res: dict) -> dict:
@@ -244,10 +252,44 @@ def report(res: dict, command: str) -> str:
         table: dict = {}
         for r in res["neighbours"]:
             table.setdefault((r["scheme"], r["n"], r["neighbours"]), {})[r["layout"]] = r
-        for (scheme, n, k), row in table.items():
+        # the preset's own k at the same counts: the order table's runs
+        for scheme, n in {(r["scheme"], r["n"]) for r in res["neighbours"]}:
+            k0 = get_scheme(scheme).neighbours
+            for r in res["orders"]:
+                if (r["scheme"], r["n"]) == (scheme, n) and (scheme, n, k0) not in table:
+                    table[(scheme, n, k0, "preset")] = {}
+            for r in res["orders"]:
+                if (r["scheme"], r["n"]) == (scheme, n):
+                    table.get((scheme, n, k0, "preset"), {})[r["layout"]] = r
+        keys = sorted(table, key=lambda t: (t[0], t[1], t[2]))
+        for key in keys:
+            scheme, n, k = key[:3]
+            row = table[key]
             cells = [f"{_fmt(row[lay]['u3'])} | {_fmt(row[lay]['u4'])}" if lay in row
                      else "– | –" for lay in LAYOUTS]
-            lines.append(f"| {scheme} | {n:,} | {k} | " + " | ".join(cells) + " |")
+            mark = " (preset; order table)" if len(key) > 3 else ""
+            lines.append(f"| {scheme} | {n:,} | {k}{mark} | " + " | ".join(cells) + " |")
+        # observed orders between consecutive counts of the same scheme and k
+        by_k: dict = {}
+        for key in keys:
+            by_k.setdefault((key[0], key[2]), []).append((key[1], table[key]))
+        orders = [(sk, runs) for sk, runs in by_k.items() if len(runs) > 1]
+        if orders:
+            lines += ["", "Observed orders δ3 / δ4 between consecutive counts:", "",
+                      "| scheme | k | N₁ → N₂ | halton | jitter | grid |",
+                      "|---|---|---|---|---|---|"]
+            for (scheme, k), runs in sorted(orders):
+                for (n1, a), (n2, b) in zip(runs, runs[1:]):
+                    cells = []
+                    for lay in LAYOUTS:
+                        if lay in a and lay in b and None not in (
+                                a[lay]["u3"], b[lay]["u3"], a[lay]["u4"], b[lay]["u4"]):
+                            cells.append(f"{_order(a[lay]['u3'], b[lay]['u3'], n1, n2):.2f} / "
+                                         f"{_order(a[lay]['u4'], b[lay]['u4'], n1, n2):.2f}")
+                        else:
+                            cells.append("–")
+                    lines.append(f"| {scheme} | {k} | {n1:,} → {n2:,} | " + " | ".join(cells)
+                                 + " |")
     if res["floor"]:
         lines += ["", "## The floor of δ4: normal equations against QR", "",
                   "| scheme | layout | N | fit | δ4 |", "|---|---|---|---|---|"]
@@ -268,17 +310,29 @@ def main(argv=None) -> None:
     command = "python benchmarks/highorder_orders.py" + (" --quick" if args.quick else "")
     store = args.output.with_suffix(".json")
     for section in args.sections.split(","):
-        found = run_section(cfg, section)
-        # merge under a lock: other processes may be running other sections
-        with open(Path(tempfile.gettempdir()) / "sphpetsc-highorder.lock", "w") as lock:
-            fcntl.flock(lock, fcntl.LOCK_EX)
-            res = json.loads(store.read_text()) if store.exists() else {}
-            res[section] = found
-            with atomic_write(store) as tmp:
-                tmp.write_text(json.dumps(res, indent=1))
-            with atomic_write(args.output) as tmp:
-                tmp.write_text(report(res, command))
-        _log(f"wrote {args.output} ({section})")
+        if section not in SECTIONS:
+            raise SystemExit(f"unknown section {section!r}; one of {', '.join(SECTIONS)}")
+        first = True
+        for found in run_section(cfg, section):
+            # merge under a lock: other processes may be running other sections; a rerun of
+            # a section replaces its old results, result by result (same key)
+            with open(Path(tempfile.gettempdir()) / "sphpetsc-highorder.lock", "w") as lock:
+                fcntl.flock(lock, fcntl.LOCK_EX)
+                res = json.loads(store.read_text()) if store.exists() else {}
+                old = [] if first else res.get(section, [])
+                key = _key(found)
+                res[section] = [r for r in old if _key(r) != key] + [found]
+                with atomic_write(store) as tmp:
+                    tmp.write_text(json.dumps(res, indent=1))
+                with atomic_write(args.output) as tmp:
+                    tmp.write_text(report(res, command))
+            first = False
+            _log(f"wrote {args.output} ({section}: {key})")
+
+
+def _key(r: dict) -> tuple:
+    """What a result measures (scheme, layout, count, neighbours, fit)."""
+    return (r["scheme"], r["layout"], r["n"], r.get("neighbours"), r.get("fit"))
 
 
 if __name__ == "__main__":

@@ -82,7 +82,16 @@ from ...collective import collective_errors
 from ...output import write_json
 from ..common import write_text
 from .accuracy import format_tta, grid_count, search_count, time_to_accuracy
-from .amg import AMG_DEFAULTS, AMG_SETS, amg_options, amg_sweep, format_amg, format_amg_row
+from .amg import (
+    AMG_DEFAULTS,
+    AMG_SETS,
+    amg_options,
+    amg_section,
+    amg_sweep,
+    format_amg,
+    format_amg_row,
+    write_amg_section,
+)
 from .machine import load_average, machine_info, utc_now
 from .measure import (
     BASELINE_OPTIONS,
@@ -167,6 +176,29 @@ def _parser() -> Parser:
                    help="run every BoomerAMG option set on the scheme's matrix")
     a.add_argument("--amg-sets", nargs="+", metavar="NAME", choices=list(AMG_SETS),
                    default=None, help=f"sets to try (all): {', '.join(AMG_SETS)}")
+    a.add_argument("--amg-pmat", choices=["A", *METHODS], default="A", metavar="METHOD",
+                   help="build the preconditioner from this method's matrix on the same "
+                        "particles (A: the scheme's own)")
+    a.add_argument("--amg-doc", metavar="FILE", default=None,
+                   help="write the results as a section of this Markdown page (e.g. "
+                        "docs/amg_tuning.md), replacing the section of the same --amg-key")
+    a.add_argument("--amg-key", metavar="KEY", default=None,
+                   help="the section's key in --amg-doc (default: scheme-layout-pmat)")
+    a.add_argument("--amg-title", metavar="TEXT", default=None,
+                   help="the section's title in --amg-doc")
+    q = p.add_argument_group("the peer (pycompadre GMLS)")
+    q.add_argument("--peer", action="store_true",
+                   help="pycompadre's GMLS Laplacians (SuperLU) beside --schemes on the same "
+                        "particles, for --solutions at every --particles count")
+    q.add_argument("--peer-degrees", type=positive_int, nargs="+", default=None,
+                   metavar="D", help="GMLS degrees (3 5 6)")
+    q.add_argument("--peer-python", metavar="PATH", default=None,
+                   help="the peer environment's Python (default $SPHPETSC_PEER_PYTHON, "
+                        "else .venv-peers/bin/python)")
+    q.add_argument("--solutions", nargs="+", default=["u3", "u4"], metavar="U",
+                   help="manufactured solutions of the peer comparison (u3 u4)")
+    q.add_argument("--peer-doc", metavar="FILE", default=None,
+                   help="write the comparison page here (e.g. docs/peer.md)")
     m = p.add_argument_group("reports (no solve)")
     m.add_argument("--merge", nargs="+", metavar="FILE", default=None,
                    help="merge bench/time-to-accuracy JSON files instead of solving")
@@ -181,9 +213,10 @@ def main(comm, argv: list[str], petsc_options: dict | None = None) -> None:
     """Run the benchmark with flags ``argv`` and the command line's solver options
     ``petsc_options`` (collective)."""
     args = _parser().parse_args(argv)
-    modes = [args.merge is not None, args.time_to_accuracy, args.amg_tuning]
+    modes = [args.merge is not None, args.time_to_accuracy, args.amg_tuning, args.peer]
     if sum(modes) > 1:
-        raise UsageError("--merge, --time-to-accuracy and --amg-tuning exclude each other")
+        raise UsageError("--merge, --time-to-accuracy, --amg-tuning and --peer exclude each "
+                         "other")
     if args.output and args.no_output:
         raise UsageError("--output and --no-output exclude each other")
     if args.output:
@@ -196,7 +229,9 @@ def main(comm, argv: list[str], petsc_options: dict | None = None) -> None:
     elif args.time_to_accuracy:
         _tta_mode(comm, args, say, petsc_options)
     elif args.amg_tuning:
-        _amg_mode(comm, args, say, petsc_options)
+        _amg_mode(comm, args, say, petsc_options, argv)
+    elif args.peer:
+        _peer_mode(comm, args, say, petsc_options, argv)
     else:
         _bench_mode(comm, args, say, petsc_options)
 
@@ -268,18 +303,21 @@ def _tta_mode(comm, args, say, petsc_options) -> None:
         _on_rank0(comm, lambda: _write_reports(args, [], summary))
 
 
-def _amg_mode(comm, args, say, petsc_options) -> None:
+def _amg_mode(comm, args, say, petsc_options, argv: list[str]) -> None:
     scheme = make_method(args)
     names = args.amg_sets or list(AMG_SETS)
-    say(f"bench: AMG tuning on the {scheme.name} matrix, {comm.Get_size()} rank(s), sets "
-        f"{', '.join(names)}")
+    pmat = None if args.amg_pmat == "A" else _method(args, args.amg_pmat)
+    say(f"bench: AMG tuning on the {scheme.name} matrix"
+        + (f" (preconditioner from {pmat.name})" if pmat else "")
+        + f", {comm.Get_size()} rank(s), sets {', '.join(names)}")
+    load0 = load_average()
 
     def show(rec: dict) -> None:
         if comm.Get_rank() == 0 and not args.quiet:
             print(format_amg_row(rec), flush=True)
 
     rows = amg_sweep(comm, scheme, args.particles, names, args.solution, args.layout,
-                     args.seed, args.repeat, petsc_options, on_row=show)
+                     args.seed, args.repeat, petsc_options, on_row=show, preconditioner=pmat)
     if comm.Get_rank() == 0:
         print(format_amg(rows), flush=True)
     if args.summary:
@@ -288,6 +326,54 @@ def _amg_mode(comm, args, say, petsc_options) -> None:
         _on_rank0(comm, lambda: write_json(args.summary, summary))
     if args.table:
         _on_rank0(comm, lambda: write_text(args.table, format_amg(rows) + "\n"))
+    if args.amg_doc:
+        key = args.amg_key or f"{scheme.name}-{args.layout}-{args.amg_pmat}"
+        title = args.amg_title or (f"{scheme.name}, {args.layout} particles, P = "
+                                   f"{args.amg_pmat}, {comm.Get_size()} ranks")
+        command = (f"mpiexec -n {comm.Get_size()} python -m sphpetsc bench "
+                   + " ".join(argv) + "".join(f" -{k} {v}" if v is not None else f" -{k}"
+                                              for k, v in (petsc_options or {}).items()))
+        load = f"{_fmt_load(load0)} at the start, {_fmt_load(load_average())} at the end"
+        text = amg_section(rows, title, command, load, names)
+        _on_rank0(comm, lambda: write_amg_section(args.amg_doc, key, text))
+
+
+def _peer_mode(comm, args, say, petsc_options, argv: list[str]) -> None:
+    from ...problems import get_problem
+    from .peer import PEER_DEGREES, peer_python, peer_report, peer_study
+
+    for u in args.solutions:
+        if get_problem(u).exact is None:
+            raise UsageError(f"--solutions: {u!r} has no exact solution to compare with")
+    try:
+        python = peer_python(args.peer_python)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    # our presets of the same orders unless --schemes names others
+    schemes = ([s for s in args.schemes if s not in ("fd5", "p1fem")]
+               if any(a.startswith("--schemes") for a in argv) else ["lsq", "lsq4", "lsq6"])
+    degrees = args.peer_degrees or list(PEER_DEGREES)
+    say(f"bench: the peer (pycompadre GMLS, degrees {degrees}) beside {', '.join(schemes)}, "
+        f"{args.layout} particles, seed {args.seed}, N = "
+        f"{', '.join(f'{n:,}' for n in args.particles)}")
+    load0 = load_average()
+    rows = peer_study(comm, args.particles, args.solutions, schemes, degrees, python,
+                      args.layout, args.seed, petsc_options, log=say)
+    if args.summary:
+        summary = {"peer": rows, "machine": machine_info(), "date": utc_now(),
+                   "load": load_average()}
+        _on_rank0(comm, lambda: write_json(args.summary, summary))
+    if args.peer_doc:
+        command = f"mpiexec -n {comm.Get_size()} python -m sphpetsc bench " + " ".join(argv)
+        load = f"{_fmt_load(load0)} at the start, {_fmt_load(load_average())} at the end"
+        _on_rank0(comm, lambda: write_text(args.peer_doc, peer_report(rows, command, load)))
+
+
+def _fmt_load(load) -> str:
+    """The 1-minute load average of :func:`load_average`'s answer."""
+    if isinstance(load, (list, tuple)) and load:
+        return f"{load[0]:.1f}"
+    return str(load)
 
 
 def _merge(args) -> None:

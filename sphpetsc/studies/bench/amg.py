@@ -9,6 +9,7 @@ the preconditioner).
 
 from __future__ import annotations
 
+import dataclasses
 import gc
 import os
 import re
@@ -28,14 +29,20 @@ __all__ = [
     "AMG_DEFAULTS",
     "AMG_SETS",
     "amg_options",
+    "amg_section",
     "amg_statistics",
     "amg_sweep",
     "format_amg",
+    "format_amg_pivot",
     "format_amg_row",
     "parse_statistics",
+    "write_amg_section",
 ]
 
 _HMIS = {"pc_hypre_boomeramg_coarsen_type": "HMIS", "pc_hypre_boomeramg_interp_type": "ext+i"}
+
+_ST = "pc_hypre_boomeramg_strong_threshold"
+_SW = "pc_hypre_boomeramg_grid_sweeps_all"
 
 _HYPRE = {**_HMIS, "pc_hypre_boomeramg_P_max": "4",
           "pc_hypre_boomeramg_relax_type_down": "l1-Gauss-Seidel",
@@ -72,6 +79,41 @@ AMG_SETS: dict[str, dict[str, str]] = {
     "hypre-defaults-agg1": {**_HYPRE, "pc_hypre_boomeramg_agg_nl": "1"},
     "hypre-defaults-trunc0.1": {**_HYPRE, "pc_hypre_boomeramg_truncfactor": "0.1"},
     "falgout-ext+i": {"pc_hypre_boomeramg_interp_type": "ext+i"},
+    # for the high-order matrices (lsq4, lsq6: negative outer-ring weights, far from an
+    # M-matrix): fewer, stronger connections, more smoothing, other smoothers and cycles
+    "hd-st0.5": {**_HYPRE, _ST: "0.5"},
+    "hd-st0.6": {**_HYPRE, _ST: "0.6"},
+    "hd-st0.7": {**_HYPRE, _ST: "0.7"},
+    "hd-sw2": {**_HYPRE, _SW: "2"},
+    "hd-st0.5-sw2": {**_HYPRE, _ST: "0.5", _SW: "2"},
+    "hd-st0.6-sw2": {**_HYPRE, _ST: "0.6", _SW: "2"},
+    "hd-st0.5-pmax6": {**_HYPRE, _ST: "0.5", "pc_hypre_boomeramg_P_max": "6"},
+    "hd-st0.5-pmax0": {**_HYPRE, _ST: "0.5", "pc_hypre_boomeramg_P_max": "0"},
+    "hd-st0.5-W": {**_HYPRE, _ST: "0.5", "pc_hypre_boomeramg_cycle_type": "W"},
+    "hd-st0.5-agg1": {**_HYPRE, _ST: "0.5", "pc_hypre_boomeramg_agg_nl": "1"},
+    "hd-st0.5-pmis": {**_HYPRE, _ST: "0.5", "pc_hypre_boomeramg_coarsen_type": "PMIS"},
+    "hd-st0.5-falgout": {**_HYPRE, _ST: "0.5", "pc_hypre_boomeramg_coarsen_type": "Falgout"},
+    "hd-st0.5-cheb": {**_HYPRE, _ST: "0.5", "pc_hypre_boomeramg_relax_type_down": "Chebyshev",
+                      "pc_hypre_boomeramg_relax_type_up": "Chebyshev"},
+    "hd-st0.5-sorjac": {**_HYPRE, _ST: "0.5",
+                        "pc_hypre_boomeramg_relax_type_down": "symmetric-SOR/Jacobi",
+                        "pc_hypre_boomeramg_relax_type_up": "symmetric-SOR/Jacobi"},
+    "hd-st0.5-rowsum1": {**_HYPRE, _ST: "0.5", "pc_hypre_boomeramg_max_row_sum": "1.0"},
+    "hd-st0.5-euclid": {**_HYPRE, _ST: "0.5", "pc_hypre_boomeramg_smooth_type": "Euclid",
+                        "pc_hypre_boomeramg_smooth_num_levels": "2"},
+    "hd-st0.5-euclid1": {**_HYPRE, _ST: "0.5", "pc_hypre_boomeramg_smooth_type": "Euclid",
+                         "pc_hypre_boomeramg_smooth_num_levels": "1"},
+    "hd-st0.5-pmax6-sw2": {**_HYPRE, _ST: "0.5", "pc_hypre_boomeramg_P_max": "6", _SW: "2"},
+    "hd-st0.5-pmis-sw2": {**_HYPRE, _ST: "0.5", "pc_hypre_boomeramg_coarsen_type": "PMIS",
+                          _SW: "2"},
+    "hd-st0.5-schwarz": {**_HYPRE, _ST: "0.5",
+                         "pc_hypre_boomeramg_smooth_type": "Schwarz-smoothers",
+                         "pc_hypre_boomeramg_smooth_num_levels": "2"},
+    # approximate ideal restriction (hypre's AIR, for nonsymmetric matrices)
+    "hd-air": {**_HYPRE, "pc_hypre_boomeramg_restriction_type": "1"},
+    "hd-st0.5-fgmres": {**_HYPRE, _ST: "0.5", "ksp_type": "fgmres"},
+    "hd-st0.5-restart30": {**_HYPRE, _ST: "0.5", "ksp_gmres_restart": "30"},
+    "hd-restart300": {**_HYPRE, "ksp_gmres_restart": "300"},
 }
 
 #: PETSc's BoomerAMG defaults (the part of the baseline's options the sets modify).
@@ -181,9 +223,16 @@ def _amg_run(system, name: str, petsc_options: Mapping[str, Any] | None) -> dict
 def amg_sweep(comm, scheme, counts: list[int], names: list[str], solution: str = "u3",
               layout: str = "halton", seed: int = 0, repeat: int = 0,
               petsc_options: Mapping[str, Any] | None = None,
-              on_row: Callable[[dict], None] | None = None) -> list[dict]:
+              on_row: Callable[[dict], None] | None = None,
+              preconditioner=None) -> list[dict]:
     """Every AMG set of ``names`` on the ``scheme`` matrix of every N in ``counts``
     (collective): one assembly per N, ``1 + repeat`` solves per set, the fastest kept.
+
+    The scheme's own ``solver_options`` are left out, so that a set means the same thing
+    whatever a preset's defaults are. With ``preconditioner`` (a scheme or baseline), the
+    preconditioning matrix is that method's on the same particles (``assemble(...,
+    preconditioner=...)``, the CLI's ``--pmat``); every record then has its name in
+    ``pmat`` (else ``"A"``).
 
     Returns
     -------
@@ -198,10 +247,13 @@ def amg_sweep(comm, scheme, counts: list[int], names: list[str], solution: str =
         If no set converged at some N.
     """
     problem = get_problem(solution)
+    if getattr(scheme, "solver_options", ()):
+        scheme = dataclasses.replace(scheme, solver_options=())
+    pmat = "A" if preconditioner is None else preconditioner.name
     rows: list[dict] = []
     for n in counts:
         parts = api.make_particles(comm, UnitSquare(), n, layout, seed)
-        with api.assemble(parts, problem, scheme) as system:
+        with api.assemble(parts, problem, scheme, preconditioner=preconditioner) as system:
             del parts
             best: dict[str, dict] = {}
             for _ in range(1 + repeat):
@@ -215,6 +267,10 @@ def amg_sweep(comm, scheme, counts: list[int], names: list[str], solution: str =
                 rec = best[name]
                 rec["complexity"] = amg_statistics(system, amg_options(name, petsc_options))
                 rec["runs"] = 1 + repeat
+                rec.update(scheme=scheme.name, pmat=pmat, layout=layout, n=n,
+                           nnz_per_row=system.meta["nonzeros"] / max(1, system.meta[
+                               "interior_particles"]),
+                           stencil_s=system.stages.times.get("stencil"))
                 rows.append(rec)
                 if on_row is not None:
                     on_row(rec)
@@ -247,3 +303,68 @@ def format_amg(rows: list[dict]) -> str:
                    f"{format_seconds(r['ksp_s'])} | {format_seconds(r.get('cpu_s'))} | {its} | "
                    f"{c.get('levels', '?')} | {cx} | {r['converged_reason']} |")
     return "\n".join(out)
+
+
+def format_amg_pivot(rows: list[dict], names: list[str] | None = None) -> str:
+    """Markdown table with one row per (scheme, P, N) and one column per set: iterations,
+    setup + solve s (wall) and CPU s, so that a before (the solver's defaults) and an after
+    sit side by side."""
+    names = names or list(dict.fromkeys(r["set"] for r in rows))
+    head = ("| matrix | P | N | nnz/row | " + " | ".join(f"`{n}`" for n in names) + " |\n"
+            "|---|---|---|---|" + "---|" * len(names))
+    table: dict = {}
+    for r in rows:
+        key = (r.get("scheme", "?"), r.get("pmat", "A"), r["interior_particles"])
+        table.setdefault(key, {"nnz": r.get("nnz_per_row")})[r["set"]] = r
+    out = [head]
+    for (scheme, pmat, n), cells in table.items():
+        nnz = cells.pop("nnz")
+        txt = []
+        for name in names:
+            r = cells.get(name)
+            if r is None:
+                txt.append("")
+            elif r["iterations"] is None:
+                txt.append("diverged")
+            else:
+                txt.append(f"{r['iterations']} its, {format_seconds(r['ksp_s'])} s "
+                           f"(CPU {format_seconds(r['cpu_s'])})")
+        nz = "?" if nnz is None else f"{nnz:.0f}"
+        out.append(f"| {scheme} | {pmat} | {n:,} | {nz} | " + " | ".join(txt) + " |")
+    return "\n".join(out)
+
+
+def amg_section(rows: list[dict], title: str, command: str, load: str,
+                names: list[str] | None = None) -> str:
+    """A results section for docs/amg_tuning.md: the command, the load, the side-by-side
+    table and the full table."""
+    return "\n".join([
+        f"### {title}", "",
+        f"Written by `{command}` (load average {load}).", "",
+        "Each cell: iterations, PC setup + solve wall seconds (the fastest of the runs) and "
+        "the largest per-rank CPU seconds of that run (the figure to read under load).", "",
+        format_amg_pivot(rows, names), "",
+        "<details><summary>every set, fastest first</summary>", "",
+        format_amg(rows), "", "</details>", ""])
+
+
+def write_amg_section(path, key: str, text: str) -> None:
+    """Put ``text`` into the Markdown file ``path`` between the markers
+    ``<!-- amg:key -->`` and ``<!-- /amg:key -->``: replaced if there, appended if not
+    (so a rerun of one sweep rewrites only its own section)."""
+    from pathlib import Path
+
+    from ...output import atomic_write
+
+    p = Path(path)
+    old = p.read_text() if p.exists() else ""
+    start, end = f"<!-- amg:{key} -->", f"<!-- /amg:{key} -->"
+    block = f"{start}\n{text.rstrip()}\n{end}"
+    if start in old and end in old:
+        head, _, rest = old.partition(start)
+        _, _, tail = rest.partition(end)
+        new = head + block + tail
+    else:
+        new = old.rstrip() + "\n\n" + block + "\n"
+    with atomic_write(p) as tmp:
+        tmp.write_text(new)
