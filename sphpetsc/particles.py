@@ -131,6 +131,7 @@ def generate(
     layout: str = "halton",
     seed: int = 0,
     part: tuple[int, int] = (0, 1),
+    density=None,
 ) -> Particles:
     """Make ``n`` interior particles in ``domain`` and boundary particles along ∂D.
 
@@ -150,6 +151,12 @@ def generate(
     part : (rank, size)
         Make only the ``rank``-th of ``size`` contiguous blocks of ids (interior and
         boundary separately). The union over ranks equals the ``(0, 1)`` result.
+    density : callable, optional
+        Graded particles (``halton`` only): ``density(points (m, 2)) → (m,)`` values in
+        (0, 1], the acceptance probability of a candidate, so the particle density is
+        proportional to it. Exactly ``n`` interior particles, independent of the split;
+        boundary particles follow the same density along ∂D (spacing ∝ density^(-1/2)).
+        ``spacing`` is still the mean sqrt(|D|/n): use ``Scheme(smoothing="local")``.
 
     Returns
     -------
@@ -174,6 +181,15 @@ def generate(
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
     part = _check_part(part)
+    if density is not None:
+        if layout != "halton":
+            raise ValueError(f"density (graded particles) needs layout 'halton', got "
+                             f"{layout!r}")
+        if not callable(density):
+            raise ValueError(f"density must be a function of points (m, 2) → (m,) values "
+                             f"in (0, 1], got {type(density).__name__}")
+        _check_domain(domain)
+        return _generate_graded(domain, n, seed, part, density)
     if not isinstance(domain, Rectangle):
         _check_domain(domain)
         return _generate_general(domain, n, layout, seed, part)
@@ -214,13 +230,13 @@ def _assemble(domain, pts, a, b, n_int, bnd_all, part, spacing, layout) -> Parti
     return Particles(points, boundary, ids, spacing, n_int, nb, layout, domain)
 
 
-def _halton_engine(seed: int):
+def _halton_engine(seed: int, d: int = 2):
     from scipy.stats import qmc
 
     try:
-        return qmc.Halton(d=2, scramble=True, rng=np.random.default_rng(seed))
+        return qmc.Halton(d=d, scramble=True, rng=np.random.default_rng(seed))
     except TypeError:  # scipy < 1.15 names it seed
-        return qmc.Halton(d=2, scramble=True, seed=np.random.default_rng(seed))
+        return qmc.Halton(d=d, scramble=True, seed=np.random.default_rng(seed))
 
 
 #: Interior particles made by :func:`generate` in a non-rectangular domain keep more than
@@ -259,6 +275,80 @@ def _generate_general(domain: Domain, n: int, layout: str, seed: int,
         pts = pts_all[a:b]
     bnd_all = domain.boundary_points(spacing)
     return _assemble(domain, pts, a, b, n, bnd_all, part, spacing, layout)
+
+
+def _density_values(density, pts: np.ndarray) -> np.ndarray:
+    vals = np.asarray(density(pts), dtype=float)
+    if vals.shape != (len(pts),):
+        raise ValueError(f"density must return one value per point, shape ({len(pts)},), got "
+                         f"shape {vals.shape}")
+    bad = ~((vals > 0) & (vals <= 1))
+    if np.any(bad):
+        p = pts[np.flatnonzero(bad)[0]]
+        raise ValueError(f"density must lie in (0, 1] (an acceptance probability), got "
+                         f"{vals[bad][0]!r} at ({p[0]:.6g}, {p[1]:.6g}); divide it by its "
+                         f"maximum")
+    return vals
+
+
+def _generate_graded(domain: Domain, n: int, seed: int, part: tuple[int, int],
+                     density) -> Particles:
+    """Halton points in the box (3 dimensions: x, y and the acceptance draw t), kept when
+    inside D and t < density(x, y), in sequence order until there are n."""
+    area = float(domain.area)
+    spacing = float(np.sqrt(area / n))
+    x0, y0, x1, y1 = domain.bounds
+    box = (x1 - x0) * (y1 - y0)
+    a, b = _split(n, part)
+    engine = _halton_engine(seed, d=3)
+    # mean acceptance over D, from a fixed probe set (the same on every rank)
+    probe = _halton_engine(seed + 1).random(4096)
+    probe = np.column_stack([x0 + (x1 - x0) * probe[:, 0], y0 + (y1 - y0) * probe[:, 1]])
+    probe = probe[domain.distance(probe) > 0]
+    mean_acc = float(_density_values(density, probe).mean()) if len(probe) else 1.0
+    rate = mean_acc * area / box
+    chunk = max(1024, int(1.1 * b / rate) + 256)
+    mine, seen = [], 0
+    while seen < b:
+        unit = engine.random(chunk)
+        cand = np.column_stack([x0 + (x1 - x0) * unit[:, 0], y0 + (y1 - y0) * unit[:, 1]])
+        inside = domain.distance(cand) > 0
+        keep = np.zeros(len(cand), dtype=bool)
+        keep[inside] = unit[inside, 2] < _density_values(density, cand[inside])
+        cand = cand[keep]
+        lo, hi = max(a - seen, 0), min(b - seen, len(cand))
+        if hi > lo:
+            mine.append(cand[lo:hi])
+        seen += len(cand)
+        chunk = max(1024, int(1.1 * (b - seen) / rate) + 256)
+    pts = np.vstack(mine) if mine else np.empty((0, 2))
+    bnd_all = _graded_boundary(domain, spacing, density, mean_acc)
+    return _assemble(domain, pts, a, b, n, bnd_all, part, spacing, "halton")
+
+
+def _graded_boundary(domain: Domain, spacing: float, density, mean_acc: float) -> np.ndarray:
+    """Boundary particles at the local spacing spacing·sqrt(mean/density(x)): a fine set
+    along ∂D (corners kept) thinned by arc length, every turn of the fine set kept."""
+    coarse = domain.boundary_points(spacing / 4)
+    top = float(_density_values(density, coarse).max())
+    fine_step = spacing * np.sqrt(mean_acc / top) / 4
+    fine = domain.boundary_points(min(fine_step, spacing / 4))
+    target = spacing * np.sqrt(mean_acc / _density_values(density, fine))
+    step = np.hypot(*(np.roll(fine, -1, axis=0) - fine).T)
+    # a corner (or a loop's end): the direction turns by more than 10° there
+    e_in = fine - np.roll(fine, 1, axis=0)
+    e_out = np.roll(fine, -1, axis=0) - fine
+    cosang = (e_in * e_out).sum(axis=1) / np.maximum(
+        np.hypot(*e_in.T) * np.hypot(*e_out.T), 1e-300)
+    corner = cosang < np.cos(np.radians(10.0))
+    keep = np.zeros(len(fine), dtype=bool)
+    acc = np.inf
+    for i in range(len(fine)):  # O(√n · grading) points: a plain loop is fine
+        if corner[i] or acc >= 1.0 - 1e-9:
+            keep[i] = True
+            acc = 0.0
+        acc += step[i] / target[i]
+    return fine[keep]
 
 
 def _lattice_in(domain: Domain, n: int, layout: str, seed: int, gap_frac_dx: float):

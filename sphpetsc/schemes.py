@@ -10,8 +10,9 @@ lsq4      21          lsq            5, 30               corrected4  shrink     
 lsq6      43          lsq            7, 50               corrected6  shrink      6
 ========  ==========  =============  ==================  ==========  ==========  =====
 
-Every preset uses h = κ·dx with κ = 2 (dx the mean particle spacing); every field can be
-overridden. ``lsq`` is the default: the linear rules do not converge when h shrinks with
+Every preset uses h = κ·dx with κ = 2 (dx the mean particle spacing; ``smoothing="local"``
+takes κ times each particle's own spacing instead, for graded particles); every field can
+be overridden. ``lsq`` is the default: the linear rules do not converge when h shrinks with
 dx (METHOD.md, "What we measured"). ``lsq4`` and ``lsq6`` are the moment-corrected kernels
 of docs/kernels.md: a kernel whose radial moments M₄ (and M₆) vanish, a fit of degree 5 (7)
 and a rule exact for the row's integrand (degree 9, 13). Neighbour counts, measured
@@ -32,6 +33,7 @@ import numpy as np
 from .interpolation import DEGREES, INTERPOLATIONS, LEAST_SQUARES, n_monomials
 from .kernel import KERNELS
 from .quadrature import RULES
+from .smoothing import SMOOTHING
 
 __all__ = ["BOUNDARY_RULES", "PRESETS", "Scheme", "get_scheme"]
 
@@ -60,6 +62,10 @@ class Scheme:
     kernel : str
         The radial weight of the row, one of :data:`~sphpetsc.kernel.KERNELS`:
         ``brookshaw`` (the paper's) or a moment-corrected one.
+    smoothing : str
+        ``global`` (h = κ·dx, dx the mean spacing; the paper's) or ``local`` (h_i = κ·s_i,
+        s_i the particle's own spacing from its nearest neighbours, smoothed; for graded
+        particles: :mod:`sphpetsc.smoothing`). The boundary rule applies on top of either.
     solver_options : tuple of (str, str)
         PETSc options of this scheme's own (name without the leading dash → value), applied
         as defaults over the solver's and under the user's: e.g. BoomerAMG settings that
@@ -74,6 +80,7 @@ class Scheme:
     neighbours: int = 20
     boundary: str = "shrink"
     kernel: str = "brookshaw"
+    smoothing: str = "global"
     solver_options: tuple[tuple[str, str], ...] = ()
 
     def __post_init__(self):
@@ -103,6 +110,9 @@ class Scheme:
             raise ValueError(f"solver_options: option names go without the leading dash, "
                              f"got {[k for k, _ in opts]!r}")
         object.__setattr__(self, "solver_options", opts)
+        if self.smoothing not in SMOOTHING:
+            raise ValueError(f"smoothing must be one of {list(SMOOTHING)}, got "
+                             f"{self.smoothing!r}")
         if self.kernel not in KERNELS:
             raise ValueError(f"kernel must be one of {list(KERNELS)}, got {self.kernel!r}")
         if self.interpolation in LEAST_SQUARES:
@@ -120,6 +130,8 @@ class Scheme:
         if self.interpolation not in LEAST_SQUARES:
             d.pop("degree")
             d.pop("neighbours")
+        if self.smoothing == "global":  # the default: summaries read as before
+            d.pop("smoothing")
         if self.solver_options:
             d["solver_options"] = dict(self.solver_options)
         else:

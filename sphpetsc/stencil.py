@@ -11,9 +11,11 @@ The assembled system is A u = b with A = −Δ_h (positive diagonal, the form AM
     A_ii = Σ_j w_ij − (self-coefficients),  A_im = −Σ_j w_ij c_ijm  (m interior),
     b_i  = −f(x_i) + Σ_j w_ij Σ_{m ∈ ∂D} c_ijm g_m + Σ_{j: x_ij ∈ ∂D} w_ij g(x_ij).
 
-Near ∂D the scheme's boundary rule (:data:`NEAR_BOUNDARY`, by ``Scheme.boundary``) sets
-h_i; the paper's shrink rule h_i = min(h, dist(x_i, ∂D)/ρ_max) keeps every x_ij in D, and
-the outermost may lie on ∂D, where it takes g directly.
+h_i is the scheme's smoothing-length rule (``Scheme.smoothing``: the global h = κ·dx or
+a local one, :mod:`sphpetsc.smoothing`); near ∂D the scheme's boundary rule
+(:data:`NEAR_BOUNDARY`, by ``Scheme.boundary``) caps it; the paper's shrink rule
+h_i = min(h, dist(x_i, ∂D)/ρ_max) keeps every x_ij in D, and the outermost may lie on ∂D,
+where it takes g directly.
 
 Row scaling (ours): by default each row is divided by W_i = Σ_j |w_ij|, so for Brookshaw's
 positive weights it reads u_i − Σ_j (w_ij/W_i) Σ_m c_ijm u_m = −f_i/W_i + …: unit diagonal
@@ -39,6 +41,7 @@ from .kernel import node_weights
 from .problems import Problem
 from .quadrature import circle_rule
 from .schemes import BOUNDARY_RULES, Scheme
+from .smoothing import NEAR_BOUNDARY, row_smoothing_lengths, smoothing_lengths
 
 __all__ = [
     "NEAR_BOUNDARY",
@@ -92,13 +95,6 @@ class LocalRows:
                              shape=(len(self.rows), n_columns))
 
 
-def smoothing_lengths(points: np.ndarray, domain: Domain, h: float, rho_max: float) -> np.ndarray:
-    """The paper's shrink rule: h_i = min(h, dist(x_i, ∂D) / ρ_max)."""
-    return np.minimum(h, domain.distance(points) / rho_max)
-
-
-#: Near-boundary rules by ``Scheme.boundary``: (points, domain, h, ρ_max) → h_i per point.
-NEAR_BOUNDARY = {"shrink": smoothing_lengths}
 assert set(NEAR_BOUNDARY) == set(BOUNDARY_RULES)
 
 
@@ -156,8 +152,9 @@ def assemble_rows(
     xi = rule.points[off]
     wq = node_weights(scheme.kernel, rule.weights[off], rule.radii[off])
     nq = len(xi)
-    h = NEAR_BOUNDARY[scheme.boundary](points[rows], domain, scheme.kappa * spacing,
-                                       rule.rho_max)
+    h, h_reach = row_smoothing_lengths(points, ids, rows, domain, scheme.smoothing,
+                                       scheme.boundary, scheme.kappa * spacing, scheme.kappa,
+                                       rule.rho_max, workers)
     if np.any(h <= 0):
         raise ValueError("assemble_rows: an interior particle lies on or outside ∂D")
     if interpolator is None:
@@ -216,7 +213,8 @@ def assemble_rows(
         rq = np.zeros((m, nq))
         dq = (q - xr[:, None, :])[inner]
         rq[inner] = itp.reach + np.hypot(dq[:, 0], dq[:, 1])
-        reach[lo:hi] = np.maximum(rq.max(axis=1), hr * rule.rho_max)
+        reach[lo:hi] = np.maximum(np.maximum(rq.max(axis=1), hr * rule.rho_max),
+                                  h_reach[lo:hi])
         # boundary particles carry known values: to the right-hand side
         bcol = is_bnd[cols]
         bi, bj = np.nonzero(bcol)
