@@ -8,6 +8,7 @@ import math
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 from conftest import ROOT, run_mpi
 
@@ -275,3 +276,106 @@ def test_bench_leaves_no_options_behind(capsys, tmp_path):
     e = json.loads((tmp_path / "b.json").read_text())[0]
     assert e["ranks"] == 1 and e["iterations"] > 0 and e["baseline"]["iterations"] > 0
     assert "baseline FD5" in capsys.readouterr().out
+
+
+# --------------------------------------------------------------------------------------------
+# the AMG sweep's section writer, the preconditioning matrix, the peer
+
+
+def test_amg_sweep_with_pmat_writes_its_section(tmp_path):
+    doc = tmp_path / "amg.md"
+    doc.write_text("# AMG\n\nkept text\n")
+    args = ["-m", "sphpetsc", "bench", "--amg-tuning", "--scheme", "lsq4", "--particles",
+            "1200", "--amg-sets", "hypre-defaults", "hd-st0.5-sw2", "--repeat", "0",
+            "--amg-doc", str(doc), "--amg-key", "t"]
+    run_mpi(2, [*args, "--summary", str(tmp_path / "a.json")], timeout=180)
+    run_mpi(2, [*args, "--amg-pmat", "lsq", "--summary", str(tmp_path / "p.json")],
+            timeout=180)
+    a = json.loads((tmp_path / "a.json").read_text())["amg_tuning"]
+    p = json.loads((tmp_path / "p.json").read_text())["amg_tuning"]
+    assert [r["pmat"] for r in a + p] == ["A", "A", "lsq", "lsq"]
+    # more sweeps per level and a higher threshold: fewer iterations on the lsq4 matrix
+    assert a[1]["iterations"] < a[0]["iterations"]
+    # the preconditioner changes, the matrix does not: the same solution
+    assert p[0]["delta"] == pytest.approx(a[0]["delta"], rel=1e-6)
+    assert a[0]["nnz_per_row"] > p[0]["nnz_per_row"] or a[0]["nnz_per_row"] > 40
+    text = doc.read_text()
+    # the second run replaced the first one's section (same key), the rest is kept
+    assert text.startswith("# AMG\n\nkept text\n") and text.count("<!-- amg:t -->") == 1
+    assert "--amg-pmat lsq" in text and "| lsq4 | lsq | " in text
+
+
+def test_amg_pivot_and_section_replace(tmp_path):
+    rows = [{"set": s, "scheme": "lsq4", "pmat": "A", "interior_particles": n,
+             "nnz_per_row": 71.0, "iterations": its, "ksp_s": 1.0, "cpu_s": 0.5,
+             "pc_setup_s": 0.4, "solve_s": 0.6, "ranks": 2, "error": None,
+             "converged_reason": "CONVERGED_RTOL", "complexity": {}}
+            for s, n, its in (("a", 100, 29), ("b", 100, 21), ("a", 400, 35))]
+    table = amg.format_amg_pivot(rows).splitlines()
+    assert table[0] == "| matrix | P | N | nnz/row | `a` | `b` |"
+    assert table[2].startswith("| lsq4 | A | 100 | 71 | 29 its, 1.00 s")
+    assert table[3].endswith("|  |")  # set b not run at N = 400
+    f = tmp_path / "x.md"
+    amg.write_amg_section(f, "k", "one")
+    amg.write_amg_section(f, "j", "two")
+    amg.write_amg_section(f, "k", "three")
+    text = f.read_text()
+    assert "one" not in text and text.index("three") < text.index("two")
+
+
+def test_peer_rows_solve_a_quadratic_exactly():
+    # the 5-point Laplacian as 'peer weights' on a lattice: exact for a quadratic, so the
+    # assembly of the rows, the boundary values and the SuperLU solve are checked
+    from sphpetsc import Problem, UnitSquare, from_arrays
+    from sphpetsc.studies.bench import peer
+
+    m = 12
+    x = np.linspace(0.0, 1.0, m + 2)
+    X, Y = np.meshgrid(x, x)
+    ring = (X == 0) | (X == 1) | (Y == 0) | (Y == 1)
+    pts = np.column_stack([X.ravel(), Y.ravel()])
+    parts = from_arrays(UnitSquare(), pts[~ring.ravel()], pts[ring.ravel()])
+    prob = Problem.from_solution(lambda x, y: x**2 + 3 * y**2 + x * y,
+                                 lambda x, y: np.full_like(x, 8.0))
+    rows = np.flatnonzero(~parts.boundary)
+    nb, win = peer.gmls_neighbours(parts.points, parts.points[rows], 5)
+    assert (nb[:, 0] == rows).all() and np.allclose(win, peer.WINDOW_FACTOR * x[1])
+    h2 = x[1] ** 2
+    w = np.tile([-4.0 / h2] + [1.0 / h2] * 4, (len(rows), 1))
+    u, _ = peer.solve_rows(parts, prob, rows, nb, w)
+    exact = prob.exact_values(parts.points[rows])
+    assert np.abs(u - exact).max() < 1e-12 * np.abs(exact).max()
+    assert [peer.monomials(d) for d in peer.PEER_DEGREES] == [10, 21, 28]
+    with pytest.raises(ValueError, match="only 196 particles"):
+        peer.gmls_neighbours(parts.points, parts.points[rows], 197)
+
+
+def test_peer_report_and_missing_python(capsys, tmp_path):
+    from sphpetsc import cli
+    from sphpetsc.studies.bench import peer
+
+    rows = [{"n": 100, "solution": "u3", "method": "lsq", "delta": 3e-4,
+             "interior_particles": 100},
+            {"n": 100, "solution": "u3", "method": "gmls3", "delta": 1.6e-3,
+             "interior_particles": 100, "degree": 3, "neighbours": 20, "us_per_node": 12.5,
+             "weights_s": 0.00125, "solve_s": 0.01, "version": "1.7.6"}]
+    text = peer.peer_report(rows, "cmd", "0.1")
+    assert "| u3 | 100 | 3.00e-04 | 1.60e-03 |" in text and "| 12.5 |" in text
+    assert "pycompadre 1.7.6" in text
+    missing = str(tmp_path / "nope" / "python")
+    assert cli.main(["bench", "--peer", "--peer-python", missing]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and "scripts/setup --peers" in err[0] and missing in err[0], err
+
+
+@pytest.mark.skipif(not (ROOT / ".venv-peers" / "bin" / "python").exists(),
+                    reason="the peer environment (scripts/setup --peers) is not installed")
+def test_peer_gmls_converges():
+    from sphpetsc import UnitSquare, generate, get_problem
+    from sphpetsc.studies.bench import peer
+
+    prob = get_problem("u3")
+    py = peer.peer_python()
+    d = [peer.solve_gmls(generate(UnitSquare(), n, "halton", 0), prob, 3, py)["delta"]
+         for n in (1000, 4000)]
+    assert d[1] < d[0] / 3  # second order or better: halving the spacing gains ≥ 3x

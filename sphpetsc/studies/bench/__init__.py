@@ -194,11 +194,14 @@ def _parser() -> Parser:
                    metavar="D", help="GMLS degrees (3 5 6)")
     q.add_argument("--peer-python", metavar="PATH", default=None,
                    help="the peer environment's Python (default $SPHPETSC_PEER_PYTHON, "
-                        "else .venv-peers/bin/python)")
+                        "else .venv-peers/bin/python); 'quoted': do not run the peer, "
+                        "put issue 9's quoted numbers beside ours")
     q.add_argument("--solutions", nargs="+", default=["u3", "u4"], metavar="U",
                    help="manufactured solutions of the peer comparison (u3 u4)")
     q.add_argument("--peer-doc", metavar="FILE", default=None,
                    help="write the comparison page here (e.g. docs/peer.md)")
+    q.add_argument("--peer-note", metavar="TEXT", default="",
+                   help="a closing paragraph for --peer-doc (e.g. how the peer was built)")
     m = p.add_argument_group("reports (no solve)")
     m.add_argument("--merge", nargs="+", metavar="FILE", default=None,
                    help="merge bench/time-to-accuracy JSON files instead of solving")
@@ -345,10 +348,12 @@ def _peer_mode(comm, args, say, petsc_options, argv: list[str]) -> None:
     for u in args.solutions:
         if get_problem(u).exact is None:
             raise UsageError(f"--solutions: {u!r} has no exact solution to compare with")
-    try:
-        python = peer_python(args.peer_python)
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
+    python = None  # --peer-python quoted: issue 9's numbers for the peer
+    if args.peer_python != "quoted":
+        try:
+            python = peer_python(args.peer_python)
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
     # our presets of the same orders unless --schemes names others
     schemes = ([s for s in args.schemes if s not in ("fd5", "p1fem")]
                if any(a.startswith("--schemes") for a in argv) else ["lsq", "lsq4", "lsq6"])
@@ -366,7 +371,8 @@ def _peer_mode(comm, args, say, petsc_options, argv: list[str]) -> None:
     if args.peer_doc:
         command = f"mpiexec -n {comm.Get_size()} python -m sphpetsc bench " + " ".join(argv)
         load = f"{_fmt_load(load0)} at the start, {_fmt_load(load_average())} at the end"
-        _on_rank0(comm, lambda: write_text(args.peer_doc, peer_report(rows, command, load)))
+        _on_rank0(comm, lambda: write_text(args.peer_doc, peer_report(rows, command, load,
+                                                                   args.peer_note)))
 
 
 def _fmt_load(load) -> str:

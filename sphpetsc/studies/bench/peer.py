@@ -32,11 +32,16 @@ import time
 
 import numpy as np
 
-__all__ = ["PEER_DEGREES", "gmls_neighbours", "monomials", "peer_python", "peer_report",
+__all__ = ["PEER_DEGREES", "QUOTED", "gmls_neighbours", "monomials", "peer_python", "peer_report",
            "peer_study", "solve_gmls", "solve_rows"]
 
 #: GMLS degrees compared with our schemes (3 ~ lsq, 5 ~ lsq4, 6 ~ lsq6's order).
 PEER_DEGREES = (3, 5, 6)
+
+#: pycompadre 1.7.6's δ3 as issue 9 quotes it (u3, scrambled Halton seed 0, unit square,
+#: QR, k = 2 × monomials, SuperLU): used, and labelled quoted, where the peer cannot run.
+QUOTED = {("u3", 10_000): {3: 1.6e-3, 5: 4.4e-6, 6: 3.9e-8},
+          ("u3", 40_000): {3: 4.2e-4, 5: 2.8e-7, 6: 4.4e-10}}
 
 #: The window of each target, in units of the distance to its farthest neighbour.
 WINDOW_FACTOR = 1.5
@@ -197,7 +202,10 @@ def peer_study(comm, counts: list[int], solutions: list[str], schemes: list[str]
                degrees: list[int], python: str, layout: str = "halton", seed: int = 0,
                petsc_options: dict | None = None, log=print) -> list[dict]:
     """Our schemes (MPI, collective) and the peer's GMLS (on rank 0) on the same particles
-    for every N and solution. One record per (N, solution, method) on every rank."""
+    for every N and solution. One record per (N, solution, method) on every rank.
+
+    With ``python=None`` the peer is not run: its records are issue 9's quoted numbers
+    (:data:`QUOTED`, marked ``quoted``) where there are any."""
     from ... import api
     from ...domain import UnitSquare
     from ...particles import generate
@@ -218,7 +226,13 @@ def peer_study(comm, counts: list[int], solutions: list[str], schemes: list[str]
                     f"{sol.iterations} its, {rec['seconds']:.1f} s")
                 out.append(rec)
             peer: list[dict] = []
-            if comm.Get_rank() == 0:
+            if python is None:  # quoted numbers only
+                for d, v in QUOTED.get((name, n), {}).items():
+                    if d in degrees:
+                        peer.append({"n": n, "solution": name, "method": f"gmls{d}",
+                                     "degree": d, "delta": v, "quoted": True,
+                                     "interior_particles": out[-1]["interior_particles"]})
+            elif comm.Get_rank() == 0:
                 parts = generate(UnitSquare(), n, layout, seed)
                 for d in degrees:
                     r = solve_gmls(parts, problem, d, python)
@@ -230,13 +244,24 @@ def peer_study(comm, counts: list[int], solutions: list[str], schemes: list[str]
     return out
 
 
-def peer_report(rows: list[dict], command: str, load: str) -> str:
-    """docs/peer.md: δ of every method side by side per (solution, N)."""
+def peer_report(rows: list[dict], command: str, load: str, note: str = "") -> str:
+    """docs/peer.md: δ of every method side by side per (solution, N), then the peer's
+    times, our solves and ``note`` (a paragraph of Markdown)."""
     methods = list(dict.fromkeys(r["method"] for r in rows))
-    version = next((r["version"] for r in rows if "version" in r), "?")
+    version = next((r["version"] for r in rows if "version" in r), "1.7.6")
+    quoted = any(r.get("quoted") for r in rows)
     lines = [
         "# Our schemes against a peer: pycompadre GMLS Laplacians", "",
-        f"Written by `{command}` (load average {load}).", "",
+        f"Written by `{command}` (load average {load}).", ""]
+    if quoted:
+        lines += [
+            "**The GMLS columns are quoted from issue 9, not measured here**: pycompadre "
+            "1.7.6 needs numpy ≥ 2.1 (this project pins numpy < 2) and builds from source "
+            "(cmake + Kokkos); see the note at the end. They were computed by the issue's "
+            "author on scrambled Halton particles with seed 0 (their generator; the same "
+            "counts, not necessarily the same points). Our columns are measured by this "
+            "run.", ""]
+    lines += [
         f"Peer: pycompadre {version} (Sandia Compadre, GMLS), QR fits, power weight "
         "(exponent 2), k = 2 × the monomial count nearest particles per interior particle "
         f"(itself and boundary particles included), window {WINDOW_FACTOR} × the farthest "
@@ -252,16 +277,27 @@ def peer_report(rows: list[dict], command: str, load: str) -> str:
     for (u, _n), cells in table.items():
         ni = next(iter(cells.values()))["interior_particles"]
         lines.append(f"| {u} | {ni:,} | " + " | ".join(
-            f"{cells[m]['delta']:.2e}" if m in cells else "" for m in methods) + " |")
-    lines += ["", "The peer's weights (``generateAlphas``, one thread) per interior particle, "
-              "and SuperLU's time:", "",
-              "| solution | N | degree | k | µs / node | weights s | SuperLU s |",
-              "|---|---|---|---|---|---|---|"]
-    for r in rows:
-        if r["method"].startswith("gmls"):
-            lines.append(f"| {r['solution']} | {r['n']:,} | {r['degree']} | "
-                         f"{r['neighbours']} | {r['us_per_node']:.1f} | {r['weights_s']:.2f} | "
-                         f"{r['solve_s']:.2f} |")
+            (f"{cells[m]['delta']:.2e}" + (" (quoted)" if cells[m].get("quoted") else ""))
+            if m in cells else "" for m in methods) + " |")
+    measured = [r for r in rows if r["method"].startswith("gmls") and not r.get("quoted")]
+    if measured:
+        lines += ["", "The peer's weights (`generateAlphas`, one thread) per interior "
+                  "particle, and SuperLU's time:", "",
+                  "| solution | N | degree | k | µs / node | weights s | SuperLU s |",
+                  "|---|---|---|---|---|---|---|"]
+    for r in measured:
+        lines.append(f"| {r['solution']} | {r['n']:,} | {r['degree']} | "
+                     f"{r['neighbours']} | {r['us_per_node']:.1f} | {r['weights_s']:.2f} | "
+                     f"{r['solve_s']:.2f} |")
+    ours = [r for r in rows if "iterations" in r]
+    if ours:
+        lines += ["", "Our solves (2 ranks, generation to solution, wall s under the load "
+                  "above):", "", "| solution | N | scheme | δ | iterations | s |",
+                  "|---|---|---|---|---|---|"]
+        lines += [f"| {r['solution']} | {r['n']:,} | {r['method']} | {r['delta']:.2e} | "
+                  f"{r['iterations']} | {r['seconds']:.1f} |" for r in ours]
+    if note:
+        lines += ["", "## Note", "", note]
     return "\n".join(lines) + "\n"
 
 
