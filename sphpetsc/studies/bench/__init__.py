@@ -315,9 +315,25 @@ def _amg_mode(comm, args, say, petsc_options, argv: list[str]) -> None:
         + f", {comm.Get_size()} rank(s), sets {', '.join(names)}")
     load0 = load_average()
 
+    done: list[dict] = []
+
+    def section() -> None:
+        key = args.amg_key or f"{scheme.name}-{args.layout}-{args.amg_pmat}"
+        title = args.amg_title or (f"{scheme.name}, {args.layout} particles, P = "
+                                   f"{args.amg_pmat}, {comm.Get_size()} ranks")
+        command = (f"mpiexec -n {comm.Get_size()} python -m sphpetsc bench "
+                   + " ".join(argv) + "".join(f" -{k} {v}" if v is not None else f" -{k}"
+                                              for k, v in (petsc_options or {}).items()))
+        load = f"{_fmt_load(load0)} at the start, {_fmt_load(load_average())} at the end"
+        text = amg_section(done, title, command, load, names)
+        _on_rank0(comm, lambda: write_amg_section(args.amg_doc, key, text))
+
     def show(rec: dict) -> None:
         if comm.Get_rank() == 0 and not args.quiet:
             print(format_amg_row(rec), flush=True)
+        done.append(rec)
+        if args.amg_doc and len(done) % len(names) == 0:  # after every N: kept if stopped
+            section()
 
     rows = amg_sweep(comm, scheme, args.particles, names, args.solution, args.layout,
                      args.seed, args.repeat, petsc_options, on_row=show, preconditioner=pmat)
@@ -329,16 +345,6 @@ def _amg_mode(comm, args, say, petsc_options, argv: list[str]) -> None:
         _on_rank0(comm, lambda: write_json(args.summary, summary))
     if args.table:
         _on_rank0(comm, lambda: write_text(args.table, format_amg(rows) + "\n"))
-    if args.amg_doc:
-        key = args.amg_key or f"{scheme.name}-{args.layout}-{args.amg_pmat}"
-        title = args.amg_title or (f"{scheme.name}, {args.layout} particles, P = "
-                                   f"{args.amg_pmat}, {comm.Get_size()} ranks")
-        command = (f"mpiexec -n {comm.Get_size()} python -m sphpetsc bench "
-                   + " ".join(argv) + "".join(f" -{k} {v}" if v is not None else f" -{k}"
-                                              for k, v in (petsc_options or {}).items()))
-        load = f"{_fmt_load(load0)} at the start, {_fmt_load(load_average())} at the end"
-        text = amg_section(rows, title, command, load, names)
-        _on_rank0(comm, lambda: write_amg_section(args.amg_doc, key, text))
 
 
 def _peer_mode(comm, args, say, petsc_options, argv: list[str]) -> None:

@@ -352,19 +352,23 @@ def write_amg_section(path, key: str, text: str) -> None:
     """Put ``text`` into the Markdown file ``path`` between the markers
     ``<!-- amg:key -->`` and ``<!-- /amg:key -->``: replaced if there, appended if not
     (so a rerun of one sweep rewrites only its own section)."""
+    import fcntl
     from pathlib import Path
 
     from ...output import atomic_write
 
     p = Path(path)
-    old = p.read_text() if p.exists() else ""
     start, end = f"<!-- amg:{key} -->", f"<!-- /amg:{key} -->"
     block = f"{start}\n{text.rstrip()}\n{end}"
-    if start in old and end in old:
-        head, _, rest = old.partition(start)
-        _, _, tail = rest.partition(end)
-        new = head + block + tail
-    else:
-        new = old.rstrip() + "\n\n" + block + "\n"
-    with atomic_write(p) as tmp:
-        tmp.write_text(new)
+    # under a lock: two sweeps (one per scheme) may share the page
+    with open(Path(tempfile.gettempdir()) / f"sphpetsc-amg-{p.name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        old = p.read_text() if p.exists() else ""
+        if start in old and end in old:
+            head, _, rest = old.partition(start)
+            _, _, tail = rest.partition(end)
+            new = head + block + tail
+        else:
+            new = old.rstrip() + "\n\n" + block + "\n"
+        with atomic_write(p) as tmp:
+            tmp.write_text(new)
