@@ -321,9 +321,7 @@ def _amg_mode(comm, args, say, petsc_options, argv: list[str]) -> None:
         key = args.amg_key or f"{scheme.name}-{args.layout}-{args.amg_pmat}"
         title = args.amg_title or (f"{scheme.name}, {args.layout} particles, P = "
                                    f"{args.amg_pmat}, {comm.Get_size()} ranks")
-        command = (f"mpiexec -n {comm.Get_size()} python -m sphpetsc bench "
-                   + " ".join(argv) + "".join(f" -{k} {v}" if v is not None else f" -{k}"
-                                              for k, v in (petsc_options or {}).items()))
+        command = _command(comm, argv, petsc_options)
         load = f"{_fmt_load(load0)} at the start, {_fmt_load(load_average())} at the end"
         text = amg_section(done, title, command, load, names)
         _on_rank0(comm, lambda: write_amg_section(args.amg_doc, key, text))
@@ -375,10 +373,19 @@ def _peer_mode(comm, args, say, petsc_options, argv: list[str]) -> None:
                    "load": load_average()}
         _on_rank0(comm, lambda: write_json(args.summary, summary))
     if args.peer_doc:
-        command = f"mpiexec -n {comm.Get_size()} python -m sphpetsc bench " + " ".join(argv)
+        command = _command(comm, argv, petsc_options)
         load = f"{_fmt_load(load0)} at the start, {_fmt_load(load_average())} at the end"
         _on_rank0(comm, lambda: write_text(args.peer_doc, peer_report(rows, command, load,
                                                                    args.peer_note)))
+
+
+def _command(comm, argv: list[str], petsc_options: dict | None) -> str:
+    """The command line of this run, for the pages it writes."""
+    import shlex
+
+    return (f"mpiexec -n {comm.Get_size()} python -m sphpetsc bench " + shlex.join(argv)
+            + "".join(f" -{k} {v}" if v is not None else f" -{k}"
+                      for k, v in (petsc_options or {}).items()))
 
 
 def _fmt_load(load) -> str:
