@@ -1,12 +1,20 @@
-"""The least-squares stencil kernel: numpy path against the compiled (numba) one.
+"""The least-squares stencil: the compiled (numba) kernel, the default, against numpy.
 
-µs per particle (all off-centre nodes of one particle's circle rule = one particle: 6 for
-the 7-point rule, 20 for the 21-point rule) on Halton points in the unit square, one
-thread, best of ``--repeats``; wall and CPU time (the CPU time is the steadier number on a
-shared machine). The compile is measured apart, in a child process with a fresh
-``NUMBA_CACHE_DIR`` (a cold cache), and again with that cache warm.
+Writes ``docs/compiled_kernel.md`` (``--out``) with:
 
-    .venv/bin/python benchmarks/compiled_kernel.py [--sizes 100000 1000000] [--repeats 3]
+* the stencil's cost (``assemble_rows`` of one rank, one thread, Halton particles in the
+  unit square, best of ``--repeats``) in µs per particle for ``lsq``, ``lsq4``, ``lsq6``
+  and their one-fit-per-particle variants (interpolation ``lsqp``), split into search
+  index / fits / the stencil's own numpy (``benchmarks/profile_stencil.py``), wall and CPU
+  time, the compiled kernel against the numpy path (``SPHPETSC_KERNEL=numpy``), against
+  the targets of issue 11 (≤ 15, ≤ 65, ≤ 140 µs);
+* the compile: import + first calls in a child process with a fresh ``NUMBA_CACHE_DIR``
+  (cold cache), then again with that cache warm — kept out of the numbers above;
+* the default run (``scripts/run --quiet``, 2 ranks) wall time with a cold and a warm
+  cache.
+
+    .venv/bin/python benchmarks/compiled_kernel.py [--particles 40000] [--numpy-particles
+        10000] [--repeats 3] [--skip-run]
 """
 
 from __future__ import annotations
@@ -22,23 +30,26 @@ import subprocess  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
+from pathlib import Path  # noqa: E402
 
-import numpy as np  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from sphpetsc import UnitSquare, generate  # noqa: E402
-from sphpetsc.compiled import CompiledLeastSquares, lsq_around  # noqa: E402
-from sphpetsc.interpolation import LeastSquaresInterpolator  # noqa: E402
-from sphpetsc.quadrature import circle_rule  # noqa: E402
-from sphpetsc.stencil import smoothing_lengths  # noqa: E402
+import profile_stencil  # noqa: E402
+
+#: issue 11's targets, µs per particle per rank (the compiled peer's per-node cost)
+TARGETS = {"lsq": 15.0, "lsq4": 65.0, "lsq6": 140.0}
 
 _COMPILE = """
 import time
 t0 = time.perf_counter()
 import numpy as np
-from sphpetsc.compiled import CompiledLeastSquares
-pts = np.random.default_rng(0).random((200, 2))
-for degree, k in ((3, 20), (5, 30)):  # one specialisation serves every degree
-    CompiledLeastSquares(pts, np.arange(200), degree, k)(pts[:4] + 1e-3)
+from sphpetsc.interpolation import make_interpolator
+pts = np.random.default_rng(0).random((400, 2))
+for name in ("lsq", "lsqp"):
+    for degree, k in ((3, 20), (5, 30)):  # one specialisation serves every degree
+        itp = make_interpolator(name, pts, np.arange(400), 0.05, degree, k, backend="numba")
+        itp.around(pts[:4], pts[:4, None, :] + 1e-3)
 print(time.perf_counter() - t0)
 """
 
@@ -47,78 +58,108 @@ def compile_seconds(cache_dir: str) -> float:
     """Import + first calls in a child process whose numba cache is ``cache_dir``."""
     env = {**os.environ, "NUMBA_CACHE_DIR": cache_dir}
     out = subprocess.run([sys.executable, "-c", _COMPILE], env=env, capture_output=True,
-                         text=True, check=True, timeout=600)
+                         text=True, check=True, timeout=900, cwd=ROOT)
     return float(out.stdout.split()[-1])
 
 
-def stencil_queries(n: int, nodes: int):
-    """Centres and queries x_i + h ξ_j as assemble_rows makes them (h = 2·dx)."""
-    dom = UnitSquare()
-    p = generate(dom, n, "halton")
-    rows = np.flatnonzero(~p.boundary)
-    rule = circle_rule(nodes)
-    xi = rule.points[1:]
-    centres = p.points[rows]
-    h = smoothing_lengths(centres, dom, 2.0 * p.spacing, rule.rho_max)
-    q = centres[:, None, :] + h[:, None, None] * xi[None]
-    valid = dom.distance(q.reshape(-1, 2)).reshape(q.shape[:2]) > 1e-12
-    return p, centres, q, valid
+def default_run_seconds(cache_dir: str) -> float:
+    """Wall time of ``scripts/run --quiet`` (2 ranks) with numba cache ``cache_dir``."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": cache_dir}
+    t0 = time.perf_counter()
+    subprocess.run([str(ROOT / "scripts" / "run"), "--quiet"], env=env, check=True,
+                   timeout=1200, cwd=ROOT, capture_output=True)
+    return time.perf_counter() - t0
 
 
-def best(fn, repeats: int):
-    """Best wall and best CPU seconds of ``repeats`` calls."""
-    wall, cpu = np.inf, np.inf
-    for _ in range(repeats):
-        w0, c0 = time.perf_counter(), time.process_time()
-        fn()
-        wall = min(wall, time.perf_counter() - w0)
-        cpu = min(cpu, time.process_time() - c0)
-    return wall, cpu
+def best(n: int, preset: str, interpolation: str | None, backend: str, repeats: int) -> dict:
+    """The run (profile_stencil.run) with the least CPU time of ``repeats``."""
+    runs = [profile_stencil.run(n, "halton", scheme_name=preset, interpolation=interpolation,
+                                backend=backend) for _ in range(repeats)]
+    return min(runs, key=lambda r: r["cpu"])
 
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", type=int, nargs="+", default=[100_000, 1_000_000])
+    ap.add_argument("--particles", type=int, default=40_000)
+    ap.add_argument("--numpy-particles", type=int, default=10_000,
+                    help="particles of the (slow) numpy reference runs")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--skip-compile", action="store_true")
+    ap.add_argument("--skip-run", action="store_true", help="no scripts/run timing")
+    ap.add_argument("--out", default=str(ROOT / "docs" / "compiled_kernel.md"))
     args = ap.parse_args(argv)
+    load = os.getloadavg()
+    lines = [
+        "# The compiled stencil kernel",
+        "",
+        "Written by `" + " ".join(["benchmarks/compiled_kernel.py", *(argv or sys.argv[1:])])
+        + "`.",
+        "",
+        f"Load average at the start: {load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} "
+        f"(2 cores). Absolute times are taken under that load; compare ratios within a "
+        "table.",
+        "",
+    ]
+    # warm this process's cache first: the stencil numbers exclude the compile
+    profile_stencil.run(500, "halton", scheme_name="lsq", backend="numba")
+    profile_stencil.run(500, "halton", scheme_name="lsq", interpolation="lsqp",
+                        backend="numba")
+
+    lines += ["## Stencil cost per particle per rank", "",
+              "`assemble_rows` on one core; µs per interior particle; `search` = the search "
+              "index (the compiled kernel fuses the k-nearest search with the fits, so its "
+              "queries count as `fit`), `fit` = the interpolator's calls, `stencil numpy` = "
+              "the rest of `assemble_rows` (quadrature points, boundary terms, CSR). Best "
+              f"CPU time of {args.repeats}.", "",
+              "| preset | rule | kernel | N | search | fit | stencil numpy | wall | CPU | "
+              "target | CPU vs numpy |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for preset in ("lsq", "lsq4", "lsq6"):
+        for interpolation in (None, "lsqp"):
+            ref = best(args.numpy_particles, preset, interpolation, "numpy",
+                       max(1, args.repeats - 2))
+            fast = best(args.particles, preset, interpolation, "numba", args.repeats)
+            rule = interpolation or "lsq"
+            for name, r, n in (("numpy", ref, args.numpy_particles),
+                               ("numba", fast, args.particles)):
+                ratio = f"{r['cpu'] / ref['cpu']:.3f}"
+                tgt = f"≤ {TARGETS[preset]:.0f}"
+                lines.append(f"| {preset} | {rule} | {name} | {n:,} | {r['search']:.2f} | "
+                             f"{r['fit']:.2f} | {r['assembly']:.2f} | {r['total']:.2f} | "
+                             f"{r['cpu']:.2f} | {tgt} | {ratio} |")
+                print(lines[-1], flush=True)
+    lines.append("")
 
     if not args.skip_compile:
         with tempfile.TemporaryDirectory() as tmp:
             cold = compile_seconds(tmp)
             warm = compile_seconds(tmp)
-        print(f"compile: cold cache {cold:.1f} s, warm cache {warm:.1f} s "
-              "(import + first calls, child process)")
-
-    cases = [(n, 3, 20, 7) for n in args.sizes] + [(min(args.sizes), 5, 30, 21)]
-    print(f"\n{'particles':>10} {'deg':>3} {'k':>3} {'nodes':>5} {'path':>26} "
-          f"{'wall µs/p':>10} {'cpu µs/p':>9} {'cpu ratio':>9}")
-    for case in cases:
-        measure(*case, args.repeats)
-
-
-def measure(n: int, degree: int, k: int, nodes: int, repeats: int) -> None:
-    """Print the numpy path's and the kernel's cost per particle for one case."""
-    p, centres, q, valid = stencil_queries(n, nodes)
-    m = len(centres)
-    comp = CompiledLeastSquares(p.points, p.ids, degree, k)
-    comp.around(centres[:10], q[:10], valid[:10])  # compile outside the clock
-    rows = []
-    try:
-        LeastSquaresInterpolator(p.points, p.ids, degree, k)
-        rows.append(("numpy", best(lambda: LeastSquaresInterpolator(
-            p.points, p.ids, degree, k).around(centres, q, valid), repeats)))
-    except ValueError:  # a degree the numpy path does not have
-        pass
-    rows.append(("compiled (build + around)", best(lambda: CompiledLeastSquares(
-        p.points, p.ids, degree, k).around(centres, q, valid), repeats)))
-    # where the time goes: the search with a trivial (degree-1) fit, same k
-    rows.append(("compiled search, deg-1 fit", best(
-        lambda: lsq_around(comp.cells, 1, k, q, valid), repeats)))
-    base = rows[0][1][1]
-    for name, (wall, cpu) in rows:
-        print(f"{n:>10} {degree:>3} {k:>3} {nodes:>5} {name:>26} {wall / m * 1e6:>10.2f} "
-              f"{cpu / m * 1e6:>9.2f} {cpu / base:>9.2f}", flush=True)
+        lines += ["## Compile", "",
+                  f"Import + first calls of `lsq` and `lsqp` (degrees 3 and 5) in a child "
+                  f"process with a fresh `NUMBA_CACHE_DIR`: **{cold:.1f} s** cold, "
+                  f"**{warm:.1f} s** with that cache warm.", ""]
+        print(lines[-2], flush=True)
+    if not args.skip_run:
+        with tempfile.TemporaryDirectory() as tmp:
+            cold = default_run_seconds(tmp)
+            warm = default_run_seconds(tmp)
+        lines += ["## The default run", "",
+                  f"`scripts/run --quiet` (2 ranks), wall: **{cold:.1f} s** with a cold "
+                  f"numba cache (every compiled function of the package, both ranks "
+                  f"compiling), **{warm:.1f} s** warm.", ""]
+        print(lines[-2], flush=True)
+    lines += ["## Where the cache lives", "",
+              "numba's `cache=True` writes next to the sources "
+              "(`sphpetsc/__pycache__/*.nbi, *.nbc`), so a fresh clone compiles once and "
+              "reuses it. `NUMBA_CACHE_DIR` overrides the place. When the package directory "
+              "is not writable, numba uses its user-wide cache (`~/.cache/numba`); where "
+              "neither is, `sphpetsc.compiled` points numba at a directory under the "
+              "system's temp dir before it compiles anything (the compile is then paid once "
+              "per boot), and if numba still cannot cache or does not import, the "
+              "least-squares rules use the numpy path (same rows to rounding). "
+              "`SPHPETSC_KERNEL=numpy` forces the numpy path.", ""]
+    Path(args.out).write_text("\n".join(lines))
+    print(f"wrote {args.out}")
 
 
 if __name__ == "__main__":

@@ -5,7 +5,8 @@ Runs :func:`sphpetsc.stencil.assemble_rows` serially (one core, as one MPI rank 
 N Halton particles of the unit square and prints microseconds per interior particle for
 
 * search   — building the interpolator (its search index) plus the neighbour queries and
-             their tie-breaking (what the solver reports as the "neighbour search" stage),
+             their tie-breaking (what the solver reports as the "neighbour search" stage;
+             the compiled kernel fuses search and fit, so there it is the index alone),
 * fit      — the least-squares fits (the rest of the interpolator's time),
 * assembly — everything else in ``assemble_rows`` (quadrature points, boundary terms,
              CSR rows, row scaling),
@@ -20,6 +21,7 @@ whole, less sensitive to other processes on a shared machine), and the process's
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib
 import json
 import os
@@ -59,7 +61,11 @@ class _Timed:
 
 
 def run(n: int, layout: str = "halton", seed: int = 0, scheme_name: str = "lsq",
-        package: str = "sphpetsc"):
+        package: str = "sphpetsc", interpolation: str | None = None,
+        backend: str | None = None):
+    """µs per interior particle of each part (module docstring); ``interpolation``
+    replaces the preset's rule (e.g. ``lsqp``), ``backend`` picks the least-squares
+    kernel (``make_interpolator``; default: ``SPHPETSC_KERNEL``, else numba)."""
     pkg = importlib.import_module(package)
     UnitSquare = pkg.UnitSquare
     make_interpolator = importlib.import_module(f"{package}.interpolation").make_interpolator
@@ -70,11 +76,14 @@ def run(n: int, layout: str = "halton", seed: int = 0, scheme_name: str = "lsq",
     dom = UnitSquare()
     p = generate(dom, n, layout, seed=seed)
     scheme = get_scheme(scheme_name)
+    if interpolation is not None:
+        scheme = dataclasses.replace(scheme, interpolation=interpolation)
+    extra = {} if backend is None else {"backend": backend}
     rows = np.flatnonzero(~p.boundary)
     c0 = time.process_time()
     t0 = time.perf_counter()
     itp = make_interpolator(scheme.interpolation, p.points, p.ids, p.spacing, scheme.degree,
-                            scheme.neighbours, workers=1, bounds=dom.bounds)
+                            scheme.neighbours, workers=1, bounds=dom.bounds, **extra)
     t_build = time.perf_counter() - t0
     timed = _Timed(itp)
     t0 = time.perf_counter()
@@ -103,6 +112,9 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=1, help="runs; the median is printed")
     ap.add_argument("--layout", default="halton", choices=["halton", "grid", "jitter"])
     ap.add_argument("--scheme", default="lsq")
+    ap.add_argument("--interpolation", default=None, help="replace the preset's rule (lsqp)")
+    ap.add_argument("--backend", default=None, choices=["auto", "numba", "numpy"],
+                    help="least-squares kernel (default: SPHPETSC_KERNEL, else numba)")
     ap.add_argument("--package", default="sphpetsc",
                     help="import this package instead (e.g. a renamed copy of older code)")
     ap.add_argument("--json", action="store_true", help="print one JSON line instead")
@@ -113,8 +125,13 @@ def main(argv=None) -> int:
     importlib.import_module(args.package + ".particles").generate(pkg.UnitSquare(), 10,
                                                                   args.layout)  # its imports
     rss0 = peak_rss_mb()
-    runs = [run(args.particles, args.layout, scheme_name=args.scheme, package=args.package)
-            for _ in range(max(1, args.repeat))]
+    kw = {}
+    if args.interpolation:
+        kw["interpolation"] = args.interpolation
+    if args.backend:
+        kw["backend"] = args.backend
+    runs = [run(args.particles, args.layout, scheme_name=args.scheme, package=args.package,
+                **kw) for _ in range(max(1, args.repeat))]
     med = {key: statistics.median(r[key] for r in runs) for key in runs[0]}
     out = {**med, "particles": args.particles, "repeat": len(runs), "rss_start_mb": rss0,
            "peak_rss_mb": peak_rss_mb()}

@@ -33,16 +33,63 @@ compile (several seconds) is paid once per machine, not once per run.
 
 from __future__ import annotations
 
+import os
+import tempfile
+import time
 from typing import NamedTuple
 
+import numba
 import numpy as np
 from numba import njit
 
-from .interpolation import Interpolation, _monomial_exponents, _monomial_index, n_monomials
+from .interpolation import (
+    Interpolation,
+    _monomial_exponents,
+    _monomial_index,
+    _not_determined,
+    _per_particle_widened,
+    _widen_rows,
+    n_monomials,
+)
 
-__all__ = ["MAX_DEGREE", "CellList", "CompiledLeastSquares", "build_cells", "lsq_around"]
+__all__ = [
+    "MAX_DEGREE",
+    "CellList",
+    "CompiledLeastSquares",
+    "CompiledPerParticle",
+    "build_cells",
+    "lsq_around",
+    "particle_around",
+]
 
 MAX_DEGREE = 7
+
+
+def _writable(path: str) -> bool:
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError:
+        return False
+    return os.access(path, os.W_OK)
+
+
+def _cache_fallback() -> None:
+    """Where neither this package's ``__pycache__`` nor numba's user-wide cache can be
+    written (a read-only install without a home), cache under the system's temp dir rather
+    than fail at import (numba raises when no cache location is writable)."""
+    if numba.config.CACHE_DIR:
+        return
+    here = os.path.join(os.path.dirname(os.path.abspath(__file__)), "__pycache__")
+    if _writable(here):
+        return
+    from numba.misc.appdirs import AppDirs
+
+    if _writable(AppDirs(appname="numba", appauthor=False).user_cache_dir):
+        return
+    numba.config.CACHE_DIR = os.path.join(tempfile.gettempdir(), "sphpetsc-numba-cache")
+
+
+_cache_fallback()
 _QR_DEGREE = 5  # from this degree on the fit is a Householder QR (normal equations below)
 _OCCUPANCY = 1.0  # mean particles per cell
 _BETA = 1.15  # first block radius: β · (estimated k-th neighbour distance)
@@ -54,6 +101,10 @@ _LIMIT = 1e6  # Σ|c| above this: a near-singular stencil
 # max_α |Σ_m c_m z_m^α − δ_α0| exceeds _EXACTNESS (well-posed fits: ≲ 1e-6 even at
 # cond(VᵀV) ~ 1e10; rank-deficient ones: O(1)).
 _EXACTNESS = 1e-4
+# The QR fits: a column of V whose part orthogonal to the others is below _RANK of its
+# norm makes V rank deficient (grid rows: ~1e-16; Halton, degree 7: > 1e-6); then c is not
+# unique (two correct solvers may differ by O(1)), so the fit is refused (and widened)
+_RANK = 1e-10
 # the fits may reassociate and fuse (vectorised sums); never assume finite values: the
 # non-finite check must see NaN and inf
 _FIT_MATH = {"reassoc", "contract", "arcp"}
@@ -263,11 +314,12 @@ def _fit_normal(zx, zy, k, nm, n2, src, by_y, gidx, mon, mom, chol, y, c):
 
 
 @njit(cache=True, fastmath=_FIT_MATH, error_model="numpy")
-def _fit_qr(zx, zy, k, nm, src, by_y, vand, tau, c):
+def _fit_qr(zx, zy, k, nm, src, by_y, vand, tau, cnorm, c):
     """Householder QR fit: c = Q R⁻ᵀ e_const with the constant column last.
 
     ``vand`` (nm, k) holds the columns of V (one contiguous row per monomial): the
-    non-constant monomials 1 … nm−1 in rows 0 … nm−2, the constant in row nm−1.
+    non-constant monomials 1 … nm−1 in rows 0 … nm−2, the constant in row nm−1. Returns
+    min_j |R_jj| / ‖V_j‖ (below ``_RANK``: V is rank deficient, c is not unique).
     """
     for m in range(k):
         vand[0, m] = zx[m]
@@ -278,6 +330,13 @@ def _fit_qr(zx, zy, k, nm, src, by_y, vand, tau, c):
         z = zy if by_y[a] else zx
         for m in range(k):
             va[m] = vs[m] * z[m]
+    for a in range(nm - 1):
+        va = vand[a]
+        t = 0.0
+        for m in range(k):
+            t += va[m] * va[m]
+        cnorm[a] = np.sqrt(t)
+    worst = np.inf
     # 1-d row slices: LLVM then sees unit-stride loops it can vectorise (4× faster)
     for j in range(nm - 1):
         vj = vand[j, j:]
@@ -286,6 +345,7 @@ def _fit_qr(zx, zy, k, nm, src, by_y, vand, tau, c):
         for i in range(n):
             t += vj[i] * vj[i]
         nrm = np.sqrt(t)
+        worst = min(worst, nrm / cnorm[j])
         x0 = vj[0]
         v0 = x0 + nrm if x0 >= 0.0 else x0 - nrm  # v = x + sign(x₀)‖x‖ e₁
         vj[0] = v0
@@ -318,6 +378,7 @@ def _fit_qr(zx, zy, k, nm, src, by_y, vand, tau, c):
     inv = 1.0 / rr
     for i in range(k):
         c[i] *= inv
+    return min(worst, np.sqrt(rr / k))
 
 
 @njit(cache=True, fastmath=_FIT_MATH, error_model="numpy")
@@ -363,6 +424,7 @@ def _around(qs, valid, degree, k, lox, loy, cell, ncx, ncy, start, sx, sy, sid, 
     y = np.empty(nm)
     vand = np.empty((nm, k))
     tau = np.empty(nm)
+    cnorm = np.empty(nm)
     row = 0
     for i in range(qs.shape[0]):
         for j in range(qs.shape[1]):
@@ -379,16 +441,18 @@ def _around(qs, valid, degree, k, lox, loy, cell, ncx, ncy, start, sx, sy, sid, 
                 out_idx[row, m] = order[j]
                 zx[m] = (sx[j] - qx) / dk  # p − q as in the search: the same bits
                 zy[m] = (sy[j] - qy) / dk
+            rank = np.inf
             if degree < _QR_DEGREE:
                 _fit_normal(zx, zy, k, nm, n2, src, by_y, gidx, mon, mom, chol, y, c)
             else:
-                _fit_qr(zx, zy, k, nm, src, by_y, vand, tau, c)
+                rank = _fit_qr(zx, zy, k, nm, src, by_y, vand, tau, cnorm, c)
             exact = _exactness_error(zx, zy, k, nm, src, by_y, mon, c)
             total = 0.0
             for m in range(k):
                 out_coef[row, m] = c[m]
                 total += abs(c[m])
-            out_bad[row] = not (total <= _LIMIT and exact <= _EXACTNESS)  # NaN too
+            out_bad[row] = not (total <= _LIMIT and exact <= _EXACTNESS
+                                and rank > _RANK)  # NaN too
             out_err[row] = exact
             row += 1
 
@@ -486,10 +550,212 @@ def lsq_around(cells: CellList, degree: int, k: int, q: np.ndarray,
     return indices, coefs, reach, bad
 
 
+@njit(cache=True, fastmath=_FIT_MATH, error_model="numpy")
+def _qr_factor(zx, zy, k, nm, src, by_y, vt, tau, rdiag, cnorm):
+    """Householder QR of the Vandermonde V (k × nm, monomials in the standard order with
+    the constant first), stored transposed in ``vt`` (nm, k): afterwards vt[j, j:] holds
+    reflector j (its first entry v₀ explicit), vt[c, j] = R[j, c] for j < c, rdiag the
+    diagonal of R, cnorm the column norms of V. Returns min_j |R_jj| / ‖V_j‖."""
+    for m in range(k):
+        vt[0, m] = 1.0
+        vt[1, m] = zx[m]
+        vt[2, m] = zy[m]
+    for a in range(3, nm):
+        va, vs = vt[a], vt[src[a]]
+        z = zy if by_y[a] else zx
+        for m in range(k):
+            va[m] = vs[m] * z[m]
+    for a in range(nm):
+        t = 0.0
+        va = vt[a]
+        for m in range(k):
+            t += va[m] * va[m]
+        cnorm[a] = np.sqrt(t)
+    worst = np.inf
+    for j in range(nm):
+        vj = vt[j, j:]
+        n = vj.shape[0]
+        t = 0.0
+        for i in range(n):
+            t += vj[i] * vj[i]
+        nrm = np.sqrt(t)
+        x0 = vj[0]
+        v0 = x0 + nrm if x0 >= 0.0 else x0 - nrm
+        rdiag[j] = -nrm if x0 >= 0.0 else nrm
+        worst = min(worst, nrm / cnorm[j])
+        vj[0] = v0
+        tj = 1.0 / (nrm * abs(v0))
+        tau[j] = tj
+        for col in range(j + 1, nm):
+            vc = vt[col, j:]
+            t = 0.0
+            for i in range(n):
+                t += vj[i] * vc[i]
+            t *= tj
+            for i in range(n):
+                vc[i] -= t * vj[i]
+    return worst
+
+
+@njit(cache=True, fastmath=_FIT_MATH, error_model="numpy")
+def _qr_evaluate(ex, ey, k, nm, src, by_y, vt, tau, rdiag, phi, w, c):
+    """Coefficients c (k,) of the fitted polynomial's value at the scaled point (ex, ey):
+    c = Q R⁻ᵀ φ(e), from the factors of :func:`_qr_factor`."""
+    phi[0] = 1.0
+    phi[1] = ex
+    phi[2] = ey
+    for a in range(3, nm):
+        phi[a] = phi[src[a]] * (ey if by_y[a] else ex)
+    for a in range(nm):  # Rᵀ w = φ (forward substitution; R[b, a] = vt[a, b])
+        t = phi[a]
+        va = vt[a]
+        for b in range(a):
+            t -= va[b] * w[b]
+        w[a] = t / rdiag[a]
+    for i in range(nm):
+        c[i] = w[i]
+    for i in range(nm, k):
+        c[i] = 0.0
+    for j in range(nm - 1, -1, -1):  # Q [w; 0] = H₀ … H_(nm−1) [w; 0]
+        vj = vt[j, j:]
+        cj = c[j:]
+        t = 0.0
+        for i in range(vj.shape[0]):
+            t += vj[i] * cj[i]
+        t *= tau[j]
+        for i in range(vj.shape[0]):
+            cj[i] -= t * vj[i]
+
+
+@njit(cache=True, error_model="numpy")
+def _around_particle(centres, qs, valid, degree, k, lox, loy, cell, ncx, ncy, start, sx, sy,
+                     sid, order, sat, block, slack, beta, fallback, src, by_y, out_idx,
+                     out_coef, out_reach, out_bad):
+    """One fit per centre (its k nearest), evaluated at each of its valid queries.
+
+    Row r of the outputs is the r-th valid query (row-major). ``out_bad[i]`` (per centre):
+    1 = V rank deficient or a coefficient sum above the limit, 2 = the fit's disk
+    (radius d_k) does not cover the centre's queries; 0 = fine."""
+    nm = (degree + 1) * (degree + 2) // 2
+    bd2 = np.empty(k)
+    bslot = np.empty(k, dtype=np.int64)
+    zx = np.empty(k)
+    zy = np.empty(k)
+    c = np.empty(k)
+    vt = np.empty((nm, k))
+    tau = np.empty(nm)
+    rdiag = np.empty(nm)
+    cnorm = np.empty(nm)
+    phi = np.empty(nm)
+    w = np.empty(nm)
+    row = 0
+    for i in range(qs.shape[0]):
+        out_bad[i] = 0
+        first = row
+        rmax = 0.0
+        for j in range(qs.shape[1]):
+            if valid[i, j]:
+                ox = qs[i, j, 0] - centres[i, 0]
+                oy = qs[i, j, 1] - centres[i, 1]
+                rmax = max(rmax, np.sqrt(ox * ox + oy * oy))
+                row += 1
+        if row == first:
+            continue
+        cx, cy = centres[i, 0], centres[i, 1]
+        r0 = _first_radius(cx, cy, lox, loy, cell, ncx, ncy, sat, block, k, beta, fallback)
+        dk = _knn(cx, cy, r0, lox, loy, cell, ncx, ncy, start, sx, sy, sid, k, slack, bd2,
+                  bslot)
+        for m in range(k):
+            s = bslot[m]
+            zx[m] = (sx[s] - cx) / dk
+            zy[m] = (sy[s] - cy) / dk
+        worst = _qr_factor(zx, zy, k, nm, src, by_y, vt, tau, rdiag, cnorm)
+        if not worst > _RANK:  # NaN too
+            out_bad[i] = 1
+        elif dk < rmax:
+            out_bad[i] = 2
+        r = first
+        for j in range(qs.shape[1]):
+            if not valid[i, j]:
+                continue
+            ox = qs[i, j, 0] - cx
+            oy = qs[i, j, 1] - cy
+            for m in range(k):
+                out_idx[r, m] = order[bslot[m]]
+            out_reach[r] = dk + np.sqrt(ox * ox + oy * oy)
+            if out_bad[i] == 0:
+                _qr_evaluate(ox / dk, oy / dk, k, nm, src, by_y, vt, tau, rdiag, phi, w, c)
+                total = 0.0
+                for m in range(k):
+                    out_coef[r, m] = c[m]
+                    total += abs(c[m])
+                if not total <= _LIMIT:
+                    out_bad[i] = 1
+            r += 1
+
+
+def _kernel_args(cells: CellList, degree: int, k: int, beta: float):
+    """The cell list, the first-radius fallback and the monomial recurrence as the kernels
+    take them."""
+    n = len(cells.x)
+    # first radius where the density block is empty: the global mean spacing's estimate
+    span = cells.cell * max(cells.ncx, cells.ncy)
+    fallback = beta * span * np.sqrt(k / (np.pi * n)) + cells.cell
+    src, by_y = _recurrence(degree)
+    return (float(cells.lo[0]), float(cells.lo[1]), float(cells.cell), int(cells.ncx),
+            int(cells.ncy), cells.start, cells.x, cells.y, cells.ids, cells.order, cells.sat,
+            int(cells.block), float(cells.slack), float(beta), float(fallback), src, by_y)
+
+
+def particle_around(cells: CellList, degree: int, k: int, centres: np.ndarray, q: np.ndarray,
+                    valid: np.ndarray | None = None, beta: float = _BETA):
+    """One least-squares fit per centre, evaluated at that centre's query points.
+
+    Parameters
+    ----------
+    cells : CellList
+        The source particles; at least ``k`` of them.
+    degree, k : int
+        Degree of the fit (1 … 7, always Householder QR) and neighbours of each centre.
+    centres : ndarray, shape (M, 2)
+    q : ndarray, shape (M, P, 2)
+        The query points of each centre.
+    valid : ndarray of bool, shape (M, P), optional
+
+    Returns
+    -------
+    indices, coefficients : ndarray, shape (Q, k)
+        Per valid query (row-major): the centre's k nearest in (d², id) order and the
+        coefficients of the fit's value at the query.
+    reach : ndarray, shape (Q,)
+        d_k of the centre plus the query's distance from it.
+    bad : ndarray of int8, shape (M,)
+        Per centre: 1 not determined (V rank deficient, or Σ|c| > 1e6), 2 the fit's disk
+        does not cover the queries (d_k below the farthest query's distance), 0 fine.
+    """
+    if isinstance(degree, bool) or degree not in range(1, MAX_DEGREE + 1):
+        raise ValueError(f"lsqp degree must be an integer 1 … {MAX_DEGREE}, got {degree!r}")
+    if not n_monomials(degree) <= k <= len(cells.x):
+        raise ValueError(f"particle_around: k = {k} must lie between the number of monomials "
+                         f"({n_monomials(degree)}) and the number of particles ({len(cells.x)})")
+    centres = np.ascontiguousarray(centres, dtype=np.float64).reshape(-1, 2)
+    q = np.ascontiguousarray(q, dtype=np.float64).reshape(len(centres), -1, 2)
+    valid = (np.ones(q.shape[:2], dtype=np.bool_) if valid is None
+             else np.ascontiguousarray(valid, dtype=np.bool_).reshape(q.shape[:2]))
+    nq = int(valid.sum())
+    indices = np.empty((nq, k), dtype=np.int64)
+    coefs = np.zeros((nq, k))
+    reach = np.empty(nq)
+    bad = np.empty(len(centres), dtype=np.int8)
+    _around_particle(centres, q, valid, int(degree), int(k),
+                     *_kernel_args(cells, degree, k, beta), indices, coefs, reach, bad)
+    return indices, coefs, reach, bad
+
+
 class CompiledLeastSquares:
-    """The least-squares rule through the compiled kernel: a drop-in for
-    :class:`~sphpetsc.interpolation.LeastSquaresInterpolator` (``__call__``, ``around``)
-    that also takes degrees 5–7.
+    """The least-squares rule ``lsq`` through the compiled kernel: a drop-in for
+    :class:`~sphpetsc.interpolation.LeastSquaresInterpolator` (``__call__``, ``around``,
+    the same widening rule).
 
     Parameters
     ----------
@@ -499,24 +765,34 @@ class CompiledLeastSquares:
         1 … 7.
     k : int
         Neighbours per query, ≥ (degree + 1)(degree + 2)/2.
+    widen : bool, optional
+        Refit a query whose k nearest do not determine the polynomial to its ⌈1.5 k'⌉
+        nearest until one does (default: from degree 5 on, as the numpy path); without it
+        such a query raises ``ValueError``.
     """
 
     name = "lsq"
     search_seconds = 0.0
 
-    def __init__(self, points: np.ndarray, ids: np.ndarray, degree: int = 3, k: int = 20):
+    def __init__(self, points: np.ndarray, ids: np.ndarray, degree: int = 3, k: int = 20,
+                 widen: bool | None = None):
         if isinstance(degree, bool) or degree not in range(1, MAX_DEGREE + 1):
-            raise ValueError(f"lsq degree must be an integer 1 … {MAX_DEGREE}, got {degree!r}")
+            raise ValueError(f"{self.name} degree must be an integer 1 … {MAX_DEGREE}, "
+                             f"got {degree!r}")
         nm = n_monomials(degree)
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < nm:
             raise ValueError(
-                f"lsq neighbours must be an integer ≥ {nm} (the number of monomials of degree "
-                f"{degree}); got {k!r}. Typical: 12 for degree 2, 20 for degree 3"
+                f"{self.name} neighbours must be an integer ≥ {nm} (the number of monomials "
+                f"of degree {degree}); got {k!r}. Typical: 12 for degree 2, 20 for degree 3"
             )
         if len(points) < k:
-            raise ValueError(f"lsq interpolation needs at least {k} particles, got {len(points)}")
+            raise ValueError(f"{self.name} interpolation needs at least {k} particles, "
+                             f"got {len(points)}")
+        t0 = time.perf_counter()
         self.degree, self.k = int(degree), int(k)
+        self.widen = degree >= _QR_DEGREE if widen is None else bool(widen)
         self.cells = build_cells(points, ids, self.k)
+        self.search_seconds = time.perf_counter() - t0  # the search is fused with the fits
 
     def __call__(self, q: np.ndarray) -> Interpolation:
         q = np.asarray(q, dtype=float).reshape(-1, 2)
@@ -532,11 +808,59 @@ class CompiledLeastSquares:
         q = np.asarray(q, dtype=float).reshape(len(centres), -1, 2)
         idx, coef, reach, bad = lsq_around(self.cells, self.degree, self.k, q, valid)
         if bad.any():
-            sel = q.reshape(-1, 2) if valid is None else q[np.asarray(valid, dtype=bool)]
-            b = sel[np.argmax(bad)]
-            raise ValueError(
-                f"lsq interpolation: the {self.k} particles nearest to ({b[0]:.6g}, {b[1]:.6g}) "
-                f"do not determine a degree-{self.degree} polynomial (nearly collinear); "
-                "use more neighbours or a lower degree"
-            )
+            qv = q.reshape(-1, 2) if valid is None else q[np.asarray(valid, dtype=bool)]
+            if not self.widen:
+                raise _not_determined(self.name, self.k, self.degree, qv[np.argmax(bad)])
+            pos = np.flatnonzero(bad)
+            idx, coef, reach = _widen_rows(idx, coef, reach, pos, *self._widened(qv[pos]))
         return Interpolation(idx, coef, reach)
+
+    def _widened(self, q: np.ndarray):
+        """Fits of ``q`` to ever more neighbours (⌈1.5 k'⌉) until each is determined."""
+        n = len(self.cells.x)
+        k = self.k
+        out = None
+        todo = np.arange(len(q))
+        while len(todo):
+            k = min(n, -(-3 * k // 2))
+            idx, coef, reach, bad = lsq_around(self.cells, self.degree, k, q[todo])
+            if bad.any() and k == n:
+                raise _not_determined(self.name, k, self.degree, q[todo[np.argmax(bad)]])
+            done = ~bad
+            if out is None:  # the first round: every query, the bad ones redone below
+                out = (idx, coef, reach)
+            else:
+                out = _widen_rows(*out, todo[done], idx[done], coef[done], reach[done])
+            todo = todo[bad]
+        return out
+
+
+class CompiledPerParticle(CompiledLeastSquares):
+    """The rule ``lsqp`` through the compiled kernel: one fit per centre over its k nearest,
+    evaluated at every query of that centre (:func:`particle_around`); a drop-in for
+    :class:`~sphpetsc.interpolation.PerParticleLeastSquares`.
+
+    A centre whose k nearest do not determine the polynomial, or whose fit disk (radius
+    d_k) does not reach its farthest query, is refitted to its ⌈1.5 k'⌉ nearest until both
+    hold (``widen``, default on; off: ``ValueError``).
+    """
+
+    name = "lsqp"
+
+    def __init__(self, points: np.ndarray, ids: np.ndarray, degree: int = 3, k: int = 20,
+                 widen: bool | None = True):
+        super().__init__(points, ids, degree, k, True if widen is None else widen)
+
+    def around(self, centres: np.ndarray, q: np.ndarray, valid: np.ndarray | None = None
+               ) -> Interpolation:
+        """The interpolation of ``q[valid]`` (row-major), one fit per row of ``centres``."""
+        centres = np.asarray(centres, dtype=float).reshape(-1, 2)
+        q = np.asarray(q, dtype=float).reshape(len(centres), -1, 2)
+        valid = (np.ones(q.shape[:2], dtype=bool) if valid is None
+                 else np.asarray(valid, dtype=bool).reshape(q.shape[:2]))
+
+        def fit(k, c, qc, vc):
+            return particle_around(self.cells, self.degree, k, c, qc, vc)
+
+        return _per_particle_widened(fit, centres, q, valid, self.k, len(self.cells.x),
+                                     self.widen, self.name, self.degree)

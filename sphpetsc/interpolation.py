@@ -39,6 +39,7 @@ import numpy as np
 from scipy.spatial import Delaunay, cKDTree
 
 __all__ = [
+    "BACKENDS",
     "DEGREES",
     "FITS",
     "INTERPOLATIONS",
@@ -47,18 +48,26 @@ __all__ = [
     "Interpolation",
     "LeastSquaresInterpolator",
     "Nearest3Interpolator",
+    "PerParticleLeastSquares",
     "barycentric",
     "make_interpolator",
     "n_monomials",
 ]
 
-INTERPOLATIONS = ("nearest3", "delaunay", "lsq")
+INTERPOLATIONS = ("nearest3", "delaunay", "lsq", "lsqp")
 #: The least-squares rules: they take ``degree`` and ``neighbours``.
-LEAST_SQUARES = ("lsq",)
+LEAST_SQUARES = ("lsq", "lsqp")
+#: Implementations of the least-squares rules: ``numba`` (compiled, :mod:`sphpetsc.compiled`),
+#: ``numpy`` (vectorised, the reference), ``auto`` (numba when it imports). The default is
+#: the environment variable ``SPHPETSC_KERNEL``, else ``auto``.
+BACKENDS = ("auto", "numba", "numpy")
 #: Polynomial degrees the least-squares rule accepts.
 DEGREES = (1, 2, 3, 4, 5, 6, 7)
 #: How a least-squares fit is solved: normal equations by Cholesky, or Householder QR.
 FITS = ("cholesky", "qr")
+_RANK = 1e-10  # lsqp: V is rank deficient when some |R_jj| < _RANK · ‖V_j‖ (QR of V)
+_LIMIT = 1e6  # Σ|c| above this: a near-singular stencil
+_EXACTNESS = 1e-4  # max_α |Σ_m c_m z_m^α − δ_α0| above this: V rank deficient
 _QR_FROM = 5  # the default fit is QR from this degree on, Cholesky below it
 _EXTRA = 8  # extra candidates so that a tie at the k-th distance is resolved by id
 _CHUNK = 1 << 15  # queries per vectorised batch (bounds temporary memory)
@@ -686,7 +695,16 @@ class LeastSquaresInterpolator:
                 xi[:, 1:] -= s[:, None] * v[:, 1:]
             x /= h[:, nm - 1, nm - 1][:, None]  # R_cc
         # |Q| ≤ 1, so Σ_m |c_m| ≤ √k / |R_cc|: a tiny R_cc is a V without full rank
-        return ~np.isfinite(out).all(axis=1) | (np.abs(out).sum(axis=1) > 1e6)
+        bad = ~np.isfinite(out).all(axis=1) | (np.abs(out).sum(axis=1) > _LIMIT)
+        # ... but a rank-deficient V need not give a large Σ|c|: what fails then is
+        # exactness, Vᵀc = e_c (the compiled kernel's test, sphpetsc.compiled._EXACTNESS)
+        moments = np.einsum("qk,qka->qa", out, vand)
+        moments[:, nm - 1] -= 1.0
+        # and a rank-deficient V has no unique c (two correct solvers differ by O(1))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            rank = (np.abs(np.diagonal(h, axis1=1, axis2=2))
+                    / np.linalg.norm(vand, axis=1)).min(axis=1)
+            return bad | ~(np.abs(moments).max(axis=1) <= _EXACTNESS) | ~(rank > _RANK)
 
     def _raise(self, b: np.ndarray) -> None:
         """One clear error for a query point ``b`` whose fit is not determined."""
@@ -738,26 +756,210 @@ class LeastSquaresInterpolator:
         # c is finite where y is (|z| ≤ 1 bounds every monomial by 1, so Σ_m |c_m| ≤
         # k·Σ_a |y_a|): Σ_m |c_m| is summed only where that bound exceeds the limit
         bad = ~np.isfinite(y).all(axis=0)
-        big = np.flatnonzero(k * np.abs(y).sum(axis=0) > 1e6)
+        big = np.flatnonzero(k * np.abs(y).sum(axis=0) > _LIMIT)
         if len(big):
-            bad[big] |= np.abs(c[big]).sum(axis=1) > 1e6
-        return bad
+            bad[big] |= np.abs(c[big]).sum(axis=1) > _LIMIT
+        # exactness Vᵀc = e_c (a rank-deficient V; see _fit_qr)
+        err = np.abs(c.sum(axis=1) - 1.0)
+        for a in range(1, nm):
+            np.maximum(err, np.abs(np.einsum("qk,qk->q", c, mon[a])), out=err)
+        with np.errstate(invalid="ignore"):
+            return bad | ~(err <= _EXACTNESS)
+
+
+def _not_determined(name: str, k: int, degree: int, b: np.ndarray) -> ValueError:
+    """The one-line error of a fit whose neighbours do not determine its polynomial."""
+    return ValueError(
+        f"{name} interpolation: the {k} particles nearest to ({b[0]:.6g}, {b[1]:.6g}) do "
+        f"not determine a degree-{degree} polynomial (nearly collinear); use more "
+        "neighbours or a lower degree"
+    )
+
+
+def _pad(idx: np.ndarray, coef: np.ndarray, width: int):
+    """(indices, coefficients) padded to ``width`` columns with the nearest neighbour's
+    index and coefficient 0."""
+    grow = width - idx.shape[1]
+    if grow <= 0:
+        return idx, coef
+    return (np.concatenate([idx, np.repeat(idx[:, :1], grow, axis=1)], axis=1),
+            np.concatenate([coef, np.zeros((len(coef), grow))], axis=1))
+
+
+def _widen_rows(idx, coef, reach, pos, w_idx, w_coef, w_reach):
+    """Rows ``pos`` of a result replaced by wider fits, everything padded to the widest."""
+    width = max(idx.shape[1], w_idx.shape[1])
+    idx, coef = _pad(idx, coef, width)
+    w_idx, w_coef = _pad(w_idx, w_coef, width)
+    idx[pos] = w_idx
+    coef[pos] = w_coef
+    reach[pos] = w_reach
+    return idx, coef, reach
+
+
+def _per_particle_widened(fit, centres, q, valid, k, n, widen, name, degree) -> Interpolation:
+    """One fit per centre (``fit(k, centres, q, valid)`` → indices, coefficients, reach,
+    bad per centre: 0 fine, 1 not determined, 2 not covering its queries), each bad centre
+    refitted to its ⌈1.5 k'⌉ nearest until it is fine (``widen``; else ``ValueError``)."""
+    idx, coef, reach, bad = fit(k, centres, q, valid)
+    counts = valid.sum(axis=1)
+    first = np.concatenate([[0], np.cumsum(counts)])
+    while bad.any():
+        which = np.flatnonzero(bad)
+        if not widen or k == n:
+            b = centres[which[0]]
+            if bad[which[0]] == 1:
+                raise _not_determined(name, k, degree, b)
+            raise ValueError(f"{name} interpolation: the {k} particles nearest to "
+                             f"({b[0]:.6g}, {b[1]:.6g}) do not reach its farthest quadrature "
+                             "point; use more neighbours")
+        k = min(n, -(-3 * k // 2))
+        w_idx, w_coef, w_reach, w_bad = fit(k, centres[which], q[which], valid[which])
+        ok = w_bad == 0
+        rows = (np.concatenate([np.arange(first[c], first[c + 1]) for c in which[ok]])
+                if ok.any() else np.empty(0, dtype=np.int64))
+        sub = np.repeat(ok, counts[which])
+        idx, coef, reach = _widen_rows(idx, coef, reach, rows, w_idx[sub], w_coef[sub],
+                                       w_reach[sub])
+        bad = np.zeros_like(bad)
+        bad[which] = w_bad
+    return Interpolation(idx, coef, reach)
+
+
+class PerParticleLeastSquares(LeastSquaresInterpolator):
+    """The rule ``lsqp``: one least-squares fit per particle, evaluated at all its nodes.
+
+    With :meth:`around`, the polynomial of total degree ``degree`` is fitted once around
+    each *centre* x_i to its k nearest particles (ties by id), by Householder QR of the
+    Vandermonde V on z = (p − x_i)/d_k (V = QR), and the coefficients of its value at each
+    query q of that centre are c = V (VᵀV)⁻¹ φ(z_q) = Q R⁻ᵀ φ(z_q). This costs one fit per
+    particle instead of one per quadrature node; the per-node rule ``lsq`` is the paper's
+    reading. The reach of a query is d_k + |q − x_i|: the answer depends on the particles
+    within d_k of x_i, which lie within that radius of q.
+
+    A centre is refitted to its ⌈1.5 k'⌉ nearest (``widen``, default on) while V is rank
+    deficient (min_j |R_jj|/‖V_j‖ ≤ 1e-10), Σ|c| > 1e6 at a query, or d_k is below the
+    distance of its farthest query (the fit's disk must cover every node). Called on
+    query points alone (``__call__``), each query is its own centre (the ``lsq`` fit,
+    by QR).
+    """
+
+    name = "lsqp"
+
+    def __init__(self, points: np.ndarray, ids: np.ndarray, degree: int = 3, k: int = 20,
+                 workers: int = 1, widen: bool | None = True):
+        super().__init__(points, ids, degree, k, workers, fit="qr",
+                         widen=True if widen is None else widen)
+
+    def around(self, centres: np.ndarray, q: np.ndarray, valid: np.ndarray | None = None
+               ) -> Interpolation:
+        """The interpolation of ``q[valid]`` (row-major), one fit per row of ``centres``."""
+        centres = np.asarray(centres, dtype=float).reshape(-1, 2)
+        q = np.asarray(q, dtype=float).reshape(len(centres), -1, 2)
+        valid = (np.ones(q.shape[:2], dtype=bool) if valid is None
+                 else np.asarray(valid, dtype=bool).reshape(q.shape[:2]))
+        return _per_particle_widened(self._fit_centres, centres, q, valid, self.k,
+                                     len(self.points), self.widen, self.name, self.degree)
+
+    def _fit_centres(self, k: int, centres: np.ndarray, q: np.ndarray, valid: np.ndarray):
+        """One QR fit per centre to its k nearest (see the class docstring)."""
+        nq = int(valid.sum())
+        out_idx = np.empty((nq, k), dtype=np.int64)
+        out_coef = np.zeros((nq, k))
+        out_reach = np.empty(nq)
+        bad = np.zeros(len(centres), dtype=np.int8)
+        counts = valid.sum(axis=1)
+        first = np.concatenate([[0], np.cumsum(counts)])
+        ex = self._exps  # standard order, the constant first
+        for lo in range(0, len(centres), _FIT_CHUNK):
+            hi = min(len(centres), lo + _FIT_CHUNK)
+            sel = lo + np.flatnonzero(counts[lo:hi])
+            if not len(sel):
+                continue
+            c = centres[sel]
+            idx, d2k = self._exact_neighbours(c, k)
+            dk = np.sqrt(d2k)
+            z = (self.points[idx] - c[:, None, :]) / dk[:, None, None]
+            vand = z[..., 0, None] ** ex[:, 0] * z[..., 1, None] ** ex[:, 1]  # (m, k, nm)
+            qq, rr = np.linalg.qr(vand)
+            diag = np.abs(np.diagonal(rr, axis1=1, axis2=2))
+            with np.errstate(invalid="ignore", divide="ignore"):
+                worst = (diag / np.linalg.norm(vand, axis=1)).min(axis=1)
+            off = q[sel] - c[:, None, :]
+            dist = np.hypot(off[..., 0], off[..., 1])
+            v = valid[sel]
+            rmax = np.where(v, dist, 0.0).max(axis=1)
+            sing = ~(worst > _RANK)
+            rr[sing] = np.eye(rr.shape[1])  # placeholder: these centres are refitted
+            e = off / dk[:, None, None]
+            phi = e[..., 0, None] ** ex[:, 0] * e[..., 1, None] ** ex[:, 1]  # (m, P, nm)
+            w = np.linalg.solve(np.transpose(rr, (0, 2, 1)), np.transpose(phi, (0, 2, 1)))
+            coef = np.transpose(qq @ w, (0, 2, 1))  # (m, P, k)
+            rows = np.concatenate([np.arange(first[i], first[i + 1]) for i in sel])
+            out_idx[rows] = np.repeat(idx, counts[sel], axis=0)
+            out_reach[rows] = (dk[:, None] + dist)[v]
+            cv = coef[v]
+            big = np.zeros(len(sel), dtype=bool)
+            np.logical_or.at(big, np.repeat(np.arange(len(sel)), counts[sel]),
+                             ~(np.abs(cv).sum(axis=1) <= _LIMIT))
+            cv[np.repeat(sing | big, counts[sel])] = 0.0
+            out_coef[rows] = cv
+            bad[sel] = np.where(sing | big, 1, np.where(dk < rmax, 2, 0))
+        return out_idx, out_coef, out_reach, bad
+
+
+def _backend(backend: str | None) -> str:
+    """``numba`` or ``numpy``: the implementation of the least-squares rules to use."""
+    import os
+
+    choice = os.environ.get("SPHPETSC_KERNEL", "auto") if backend is None else backend
+    if choice not in BACKENDS:
+        src = "backend" if backend is not None else "SPHPETSC_KERNEL"
+        raise ValueError(f"{src} must be one of {list(BACKENDS)}, got {choice!r}")
+    if choice == "numpy":
+        return "numpy"
+    try:
+        from . import compiled  # noqa: F401
+    except (ImportError, RuntimeError, OSError) as err:  # no numba, or it cannot cache
+        if choice == "numba":
+            raise ValueError("the numba kernel was asked for (backend or SPHPETSC_KERNEL "
+                             f"'numba') but sphpetsc.compiled does not import ({err}); "
+                             "install numba or use 'numpy'") from None
+        return "numpy"
+    return "numba"
 
 
 def make_interpolator(name: str, points: np.ndarray, ids: np.ndarray, spacing: float,
                       degree: int = 3, neighbours: int = 20, workers: int = 1,
                       bounds: tuple[float, float, float, float] | None = None,
-                      fit: str | None = None):
+                      fit: str | None = None, backend: str | None = None):
     """The interpolator called ``name`` over source particles ``points`` with global ``ids``.
 
     ``bounds``, a box containing every particle (the domain's), tightens the reported reach
     of ``delaunay``. ``fit`` (``lsq`` only; one of :data:`FITS`) overrides the default
-    recipe of the degree (Cholesky below degree 5, QR from it).
+    recipe of the degree (Cholesky below degree 5, QR from it); an override that is not the
+    default is served by the numpy path. ``backend`` (one of :data:`BACKENDS`; default the
+    environment variable ``SPHPETSC_KERNEL``, else ``auto``) picks the implementation of
+    the least-squares rules: the compiled kernel (numba, one thread; ``workers`` is then
+    unused) or the numpy reference. Both give the same rows to rounding.
     """
     if name == "nearest3":
         return Nearest3Interpolator(points, ids, workers)
     if name == "delaunay":
         return DelaunayInterpolator(points, ids, spacing, workers, bounds)
-    if name == "lsq":
-        return LeastSquaresInterpolator(points, ids, degree, neighbours, workers, fit=fit)
+    if name in LEAST_SQUARES:
+        use = _backend(backend)
+        default_fit = "qr" if degree >= _QR_FROM else "cholesky"
+        if name == "lsq" and fit is not None and fit != default_fit:
+            use = "numpy"
+        if name == "lsqp" and fit not in (None, "qr"):
+            raise ValueError(f"lsqp fits by QR only, got fit={fit!r}")
+        if use == "numba" and isinstance(degree, (int, np.integer)) and degree in DEGREES:
+            from . import compiled
+
+            cls = compiled.CompiledLeastSquares if name == "lsq" else compiled.CompiledPerParticle
+            return cls(points, ids, degree, neighbours)
+        if name == "lsq":
+            return LeastSquaresInterpolator(points, ids, degree, neighbours, workers, fit=fit)
+        return PerParticleLeastSquares(points, ids, degree, neighbours, workers)
     raise ValueError(f"interpolation must be one of {list(INTERPOLATIONS)}, got {name!r}")

@@ -5,10 +5,12 @@ regrown block), and the near-singular report."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
-from sphpetsc import UnitSquare, generate
+from sphpetsc import UnitSquare, generate, get_problem, get_scheme
 from sphpetsc.compiled import CompiledLeastSquares, build_cells, lsq_around
 from sphpetsc.interpolation import LeastSquaresInterpolator, _monomial_exponents, n_monomials
 from sphpetsc.quadrature import circle_rule
@@ -252,3 +254,148 @@ def test_bad_arguments():
         CompiledLeastSquares(pts[:20], np.arange(20), 5, 30)
     with pytest.raises(ValueError, match="must be finite"):
         build_cells(np.array([[0.0, np.nan]]), np.arange(1))
+
+
+# ------------------------------------------------------------------ the default path, lsqp
+
+
+def _rows(p, scheme, backend, row_scaling="unit"):
+    from sphpetsc.interpolation import make_interpolator
+    from sphpetsc.stencil import assemble_rows
+
+    itp = make_interpolator(scheme.interpolation, p.points, p.ids, p.spacing, scheme.degree,
+                            scheme.neighbours, backend=backend)
+    rows = np.flatnonzero(~p.boundary)
+    return itp, assemble_rows(p.points, p.boundary, p.ids, rows, DOM, get_problem("u3"),
+                              scheme, p.spacing, interpolator=itp, row_scaling=row_scaling)
+
+
+@pytest.mark.parametrize("preset,interpolation,layout,n", [
+    ("lsq", "lsq", "halton", 500), ("lsq4", "lsq", "grid", 500),
+    ("lsq4", "lsq", "jitter", 500), ("lsq6", "lsq", "grid", 400),
+    ("lsq", "lsqp", "grid", 500), ("lsq4", "lsqp", "halton", 500),
+    ("lsq6", "lsqp", "jitter", 400)])
+def test_assembled_rows_match_numpy_path(preset, interpolation, layout, n):
+    """The default (compiled) path against the numpy reference, as assembled rows (the
+    order within a row differs): to 1e-12 of the row's size (degree 7: 2e-11), widened
+    fits included (on a grid, lsq4's and lsq6's nodes next to ∂D widen); the same reach."""
+    p = generate(DOM, n, layout, seed=3)
+    scheme = replace(get_scheme(preset), interpolation=interpolation)
+    itp_a, a = _rows(p, scheme, "numpy")
+    itp_b, b = _rows(p, scheme, "numba")
+    assert type(itp_b).__module__ == "sphpetsc.compiled"
+    assert type(itp_a).__module__ == "sphpetsc.interpolation"
+    ma, mb = a.to_scipy(len(p.points)), b.to_scipy(len(p.points))
+    size = abs(ma).max(axis=1).toarray()[:, 0]
+    dev = abs(ma - mb).max(axis=1).toarray()[:, 0]
+    # degree 7: two Householder QRs of the same V differ by ~κ(V)·ε, κ(V) up to ~1e4 here
+    tol = 1e-12 if scheme.degree <= 5 else 2e-11
+    assert np.all(dev <= tol * size), np.max(dev / size)
+    np.testing.assert_allclose(b.rhs, a.rhs, rtol=tol, atol=tol * np.abs(a.rhs).max())
+    np.testing.assert_allclose(b.reach, a.reach, rtol=1e-14, atol=0)
+
+
+def test_backend_choice(monkeypatch):
+    from sphpetsc.compiled import CompiledPerParticle
+    from sphpetsc.interpolation import PerParticleLeastSquares, make_interpolator
+
+    p = _particles("halton", 200)
+    args = (p.points, p.ids, p.spacing, 3, 20)
+    assert isinstance(make_interpolator("lsq", *args), CompiledLeastSquares)
+    assert isinstance(make_interpolator("lsqp", *args), CompiledPerParticle)
+    assert isinstance(make_interpolator("lsq", *args, backend="numpy"),
+                      LeastSquaresInterpolator)
+    # a fit recipe that is not the degree's default is the numpy path's
+    assert isinstance(make_interpolator("lsq", *args, fit="qr"), LeastSquaresInterpolator)
+    monkeypatch.setenv("SPHPETSC_KERNEL", "numpy")
+    assert isinstance(make_interpolator("lsqp", *args), PerParticleLeastSquares)
+    assert isinstance(make_interpolator("lsqp", *args, backend="numba"), CompiledPerParticle)
+    monkeypatch.setenv("SPHPETSC_KERNEL", "fortran")
+    with pytest.raises(ValueError, match=r"^SPHPETSC_KERNEL must be one of \['auto', "
+                       r"'numba', 'numpy'\], got 'fortran'$"):
+        make_interpolator("lsq", *args)
+
+
+def _fitted_polynomial(p, centre, u, degree, k):
+    """The least-squares polynomial of ``u`` on the k nearest of ``centre`` (brute force,
+    np.linalg.lstsq): its value and its Laplacian at the centre."""
+    order, d2k = _brute(p.points, p.ids, centre[None], k)
+    s = np.sqrt(d2k[0])
+    ex = _monomial_exponents(degree)
+    z = (p.points[order[0]] - centre) / s
+    vand = z[:, 0, None] ** ex[:, 0] * z[:, 1, None] ** ex[:, 1]
+    a = np.linalg.lstsq(vand, u[order[0]], rcond=None)[0]
+    lap = 2.0 * (a[3] + a[5]) / s**2  # x² and y² are monomials 3 and 5
+    return a[0], lap
+
+
+@pytest.mark.parametrize("preset", ["lsq", "lsq4", "lsq6"])
+def test_per_particle_row_is_laplacian_of_the_fit(preset):
+    """docs/kernels.md: with one fit P per particle and a rule exact for w·P, row i of
+    Δ_h applied to any data u is ΔP(x_i) + (P(x_i) − u_i) Σ_j w_ij (the Laplacian of the
+    fit, plus the fit's residual at x_i times the weight sum). Checked on random data (no
+    polynomial anywhere) to 1e-10 of the row's size, through the stencil's own rows, for
+    the three kernels; the per-node rule (lsq) does not have this property."""
+    from sphpetsc.kernel import node_weights
+
+    base = get_scheme(preset)
+    p = _particles("halton", 900)
+    u = np.random.default_rng(1).standard_normal(len(p.points))
+    rule = circle_rule(base.quadrature)
+    off = rule.radii > 0
+    wsum = node_weights(base.kernel, rule.weights[off], rule.radii[off]).sum()
+    for interpolation in ("lsqp", "lsq"):
+        scheme = replace(base, interpolation=interpolation)
+        _, lr = _rows(p, scheme, None, row_scaling="none")
+        # rows whose stencil holds no boundary particle (those went to the rhs)
+        far = np.flatnonzero(DOM.distance(p.points[lr.rows]) > lr.reach)[:40]
+        assert len(far) >= 10
+        mat = lr.to_scipy(len(p.points))[far]
+        row = -(mat @ u)
+        ref = np.empty(len(far))
+        for t, r in enumerate(far):
+            i = lr.rows[r]
+            val, lap = _fitted_polynomial(p, p.points[i], u, base.degree, base.neighbours)
+            ref[t] = lap + (val - u[i]) * wsum / lr.h[r] ** 2
+        size = abs(mat).sum(axis=1).A[:, 0] * np.abs(u).max()
+        dev = np.abs(row - ref) / size
+        if interpolation == "lsqp":
+            assert dev.max() < 1e-10, dev.max()
+        else:
+            assert dev.max() > 1e-6
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_per_particle_reach_and_coverage(backend):
+    """lsqp: a query's answer depends only on the particles within its reach (dropping
+    the rest changes nothing); a centre whose k nearest do not reach its farthest node is
+    widened until they do, and without widening that is one clear error."""
+    from sphpetsc.interpolation import make_interpolator
+
+    p = _particles("jitter", 600)
+    centres, q, valid = _stencil_queries(p, 21)
+    itp = make_interpolator("lsqp", p.points, p.ids, p.spacing, 5, 30, backend=backend)
+    for i in range(100, 105):
+        # the 30 nearest of the centre and every particle tied with the 30th
+        _, d2k = _brute(p.points, p.ids, centres[i:i + 1], 30)
+        keep = np.flatnonzero(np.sum((p.points - centres[i]) ** 2, axis=1) <= d2k[0])
+        sub = make_interpolator("lsqp", p.points[keep], p.ids[keep], p.spacing, 5, 30,
+                                backend=backend)
+        a = sub.around(centres[i:i + 1], q[i:i + 1], valid[i:i + 1])
+        b = itp.around(centres[i:i + 1], q[i:i + 1], valid[i:i + 1])
+        assert np.array_equal(keep[a.indices], b.indices)
+        np.testing.assert_allclose(a.coefficients, b.coefficients, rtol=0, atol=1e-12)
+        # the reported reach covers that disk: d_k + |q − x_i|
+        dq = np.hypot(*(q[i][valid[i]] - centres[i]).T)
+        np.testing.assert_allclose(b.reach, np.sqrt(d2k[0]) + dq, rtol=1e-14)
+    # nodes at 4 spacings: the 30 nearest (d_30 ≈ 3.1 dx) do not reach them
+    far = centres[200:201, None, :] + 4.0 * p.spacing * np.array([[[1.0, 0.0], [0.0, -1.0]]])
+    wide = itp.around(centres[200:201], far)
+    assert wide.indices.shape[1] > 30
+    d = np.hypot(*(p.points[wide.indices[0]] - centres[200]).T)
+    assert d.max() >= 4.0 * p.spacing
+    cls = type(itp)
+    strict = cls(p.points, p.ids, 5, 30, widen=False)
+    with pytest.raises(ValueError, match=r"^lsqp interpolation: the 30 particles nearest to "
+                       r"\(.*\) do not reach its farthest quadrature point"):
+        strict.around(centres[200:201], far)
