@@ -366,17 +366,19 @@ def _peer_mode(comm, args, say, petsc_options, argv: list[str]) -> None:
         f"{args.layout} particles, seed {args.seed}, N = "
         f"{', '.join(f'{n:,}' for n in args.particles)}")
     load0 = load_average()
-    rows = peer_study(comm, args.particles, args.solutions, schemes, degrees, python,
-                      args.layout, args.seed, petsc_options, log=say)
-    if args.summary:
-        summary = {"peer": rows, "machine": machine_info(), "date": utc_now(),
-                   "load": load_average()}
-        _on_rank0(comm, lambda: write_json(args.summary, summary))
-    if args.peer_doc:
-        command = _command(comm, argv, petsc_options)
-        load = f"{_fmt_load(load0)} at the start, {_fmt_load(load_average())} at the end"
-        _on_rank0(comm, lambda: write_text(args.peer_doc, peer_report(rows, command, load,
-                                                                   args.peer_note)))
+    rows: list[dict] = []
+    for n in args.particles:  # the outputs are rewritten after every N: kept if stopped
+        rows += peer_study(comm, [n], args.solutions, schemes, degrees, python,
+                           args.layout, args.seed, petsc_options, log=say)
+        if args.summary:
+            summary = {"peer": rows, "machine": machine_info(), "date": utc_now(),
+                       "load": load_average()}
+            _on_rank0(comm, lambda: write_json(args.summary, summary))
+        if args.peer_doc:
+            command = _command(comm, argv, petsc_options)
+            load = f"{_fmt_load(load0)} at the start, {_fmt_load(load_average())} at the end"
+            text = peer_report(rows, command, load, args.peer_note)
+            _on_rank0(comm, lambda: write_text(args.peer_doc, text))
 
 
 def _command(comm, argv: list[str], petsc_options: dict | None) -> str:
