@@ -373,12 +373,12 @@ def _peer_mode(comm, args, say, petsc_options, argv: list[str]) -> None:
         if args.summary:
             summary = {"peer": rows, "machine": machine_info(), "date": utc_now(),
                        "load": load_average()}
-            _on_rank0(comm, lambda: write_json(args.summary, summary))
+            _on_rank0(comm, lambda s=summary: write_json(args.summary, s))
         if args.peer_doc:
             command = _command(comm, argv, petsc_options)
             load = f"{_fmt_load(load0)} at the start, {_fmt_load(load_average())} at the end"
             text = peer_report(rows, command, load, args.peer_note)
-            _on_rank0(comm, lambda: write_text(args.peer_doc, text))
+            _on_rank0(comm, lambda t=text: write_text(args.peer_doc, t))
 
 
 def _command(comm, argv: list[str], petsc_options: dict | None) -> str:
