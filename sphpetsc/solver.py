@@ -20,8 +20,10 @@ __all__ = [
     "SolverError",
     "Stages",
     "build_matrix",
+    "diverged_error",
     "init_petsc",
     "pushed_options",
+    "residual_trend",
 ]
 
 #: The options prefix of our KSP and PC (DOLFINx-style: ``-sphpetsc_ksp_type cg``).
@@ -50,11 +52,92 @@ DEFAULT_OPTIONS = {
 
 class SolverError(RuntimeError):
     """The linear system could not be solved; ``reason`` is PETSc's converged reason
-    (``DIVERGED_…``) or ``SINGULAR_MATRIX`` (found before the solve)."""
+    (``DIVERGED_…``) or ``SINGULAR_MATRIX`` (found before the solve).
 
-    def __init__(self, message: str, reason: str = "DIVERGED"):
+    A failed Krylov solve also carries ``iterations``, ``residuals`` (the last values of
+    the residual history, oldest first), ``trend`` (``growing``, ``stagnating`` or
+    ``falling``) and ``hint`` (what to try), all of them in the one-line message too.
+    """
+
+    def __init__(self, message: str, reason: str = "DIVERGED", iterations: int | None = None,
+                 residuals: tuple[float, ...] = (), trend: str = "", hint: str = ""):
         super().__init__(message)
         self.reason = reason
+        self.iterations = iterations
+        self.residuals = tuple(residuals)
+        self.trend = trend
+        self.hint = hint
+
+
+#: Residuals of the history quoted in a :class:`SolverError`, and the window (iterations)
+#: over which the trend is judged.
+LAST_RESIDUALS = 5
+TREND_WINDOW = 10
+#: Over the window, a residual that fell by less than this fraction counts as stagnating.
+STAGNATION = 0.1
+
+
+def residual_trend(history: np.ndarray, window: int = TREND_WINDOW) -> tuple[str, str]:
+    """How a residual history ends: (``growing`` | ``stagnating`` | ``falling`` | ``""``,
+    a few words with the factor over the last ``window`` iterations).
+
+    Examples
+    --------
+    >>> residual_trend(np.array([1.0, 0.5, 0.25]))
+    ('falling', 'fell 4x over the last 2 iterations')
+    >>> residual_trend(np.array([1.0, 0.99, 0.98]))[0]
+    'stagnating'
+    """
+    h = np.asarray(history, dtype=float)
+    h = h[np.isfinite(h)]
+    if len(h) < 2 or not h[-1 - min(window, len(h) - 1)] > 0:
+        return "", ""
+    m = min(window, len(h) - 1)
+    ratio = h[-1] / h[-1 - m]
+    its = f"the last {m} iteration{'s' if m > 1 else ''}"
+    if ratio > 1.0:
+        return "growing", f"grew {ratio:.3g}x over {its}"
+    if ratio > 1.0 - STAGNATION:
+        return "stagnating", f"fell only {100 * (1 - ratio):.2g}% over {its}"
+    return "falling", f"fell {1 / ratio:.3g}x over {its}"
+
+
+#: What to try, by how the residual history ends.
+_HINTS = {
+    "falling": "still converging: try more iterations, -ksp_max_it 5000 (or a looser "
+               "-ksp_rtol)",
+    "stagnating": "try -ksp_max_it 5000, -ksp_gmres_restart 300, "
+                  "-pc_hypre_boomeramg_strong_threshold 0.5, or a direct solver: -ksp_type "
+                  "preonly -pc_type lu -pc_factor_mat_solver_type mumps",
+    "growing": "the iteration diverges: the matrix may be indefinite or singular; try a "
+               "direct solver (-ksp_type preonly -pc_type lu -pc_factor_mat_solver_type "
+               "mumps) or another scheme",
+    "": "try -ksp_max_it 5000, -ksp_gmres_restart 300, "
+        "-pc_hypre_boomeramg_strong_threshold 0.5, or a direct solver: -ksp_type preonly "
+        "-pc_type lu -pc_factor_mat_solver_type mumps",
+}
+_PAPER_HINT = ("; the paper's rule on scattered particles (scheme 'paper', layouts jitter and "
+               "halton) gives an indefinite or singular matrix: use scheme 'robust' or 'lsq'")
+
+
+def diverged_error(info: SolveInfo, history: np.ndarray) -> SolverError:
+    """The one-line :class:`SolverError` of a failed solve: PETSc's reason, the iterations,
+    the last residuals of ``history``, their trend and a hint that follows from it."""
+    h = np.asarray(history, dtype=float)
+    last = tuple(float(v) for v in h[-LAST_RESIDUALS:])
+    trend, words = residual_trend(h)
+    hint = _HINTS[trend]
+    if len(last):
+        first = len(h) - len(last)
+        hist = (f"; last residuals (iterations {first}-{len(h) - 1}): "
+                + ", ".join(f"{v:.3e}" for v in last) + (f", {trend}: {words}" if trend else ""))
+    else:
+        hist = "; no residual history recorded"
+    msg = (f"linear solve diverged: {info.converged_reason} after {info.iterations} "
+           f"iterations, residual norm {info.residual_norm:.3e} (rhs norm {info.rhs_norm:.3e}, "
+           f"ksp {info.ksp_type}, pc {info.pc_type}){hist}; {hint}{_PAPER_HINT}")
+    return SolverError(msg, reason=info.converged_reason, iterations=info.iterations,
+                       residuals=last, trend=trend, hint=hint)
 
 
 def init_petsc(argv: list[str] | None = None):
@@ -266,6 +349,11 @@ class KrylovSolver:
         """Solve A x = b (x is the initial guess); raise :class:`SolverError` on divergence."""
         stages = stages or Stages(self.ksp.getComm())
         ksp = self.ksp
+        # the residual history, for the error message of a failed solve (a caller's own
+        # KSP keeps whatever history it was given)
+        if self.own:
+            its_max = min(int(ksp.getTolerances()[3]), 10**6)
+            ksp.setConvergenceHistory(length=its_max + 1, reset=True)
         with self._options():
             with stages("pc setup"):
                 ksp.setUp()
@@ -278,16 +366,7 @@ class KrylovSolver:
         info = SolveInfo(ksp.getType(), ksp.getPC().getType(), its, rnorm, bnorm,
                          _reason_name(reason), reason)
         if reason < 0:
-            raise SolverError(
-                f"linear solve diverged: {info.converged_reason} after {its} iterations, "
-                f"residual norm {rnorm:.3e} (rhs norm {bnorm:.3e}, ksp {info.ksp_type}, pc "
-                f"{info.pc_type}); try -ksp_max_it 5000, -ksp_gmres_restart 300, "
-                "-pc_hypre_boomeramg_strong_threshold 0.5, or a direct solver: -ksp_type "
-                "preonly -pc_type lu -pc_factor_mat_solver_type mumps; the paper's rule on "
-                "scattered particles (scheme 'paper', layouts jitter and halton) gives an "
-                "indefinite or singular matrix: use scheme 'robust' or 'lsq'",
-                reason=info.converged_reason,
-            )
+            raise diverged_error(info, np.asarray(ksp.getConvergenceHistory(), dtype=float))
         return info
 
     def destroy(self) -> None:

@@ -222,11 +222,85 @@ def test_diverging_ksp_names_reason_iterations_residual_and_a_hint(tmp_path, ran
     proc = cli(ranks, ["--particles", "4000", "--quiet", "--output", str(out / "solution.pvtu"),
                        "-ksp_max_it", "2"])
     line = assert_one_clear_error(proc, "DIVERGED_MAX_IT", "after 2 iterations", "residual norm",
-                                  "try -ksp_max_it")
+                                  "last residuals (iterations 0-2): ", "falling: fell",
+                                  "try more iterations, -ksp_max_it 5000")
     res = float(line.split("residual norm ")[1].split()[0])
     assert 0 < res < float("inf")
     assert proc.stdout.strip() == ""  # no summary for a failed solve
     assert snapshot(out) == before
+
+
+def _krylov_failure(matrix, options: dict):
+    """Solve ``matrix`` x = 1 in-process (one rank) with ``options``; the SolverError."""
+    import numpy as np
+    from petsc4py import PETSc
+
+    from sphpetsc.solver import KrylovSolver, SolverError
+
+    n = len(matrix)
+    A = PETSc.Mat().createAIJ([n, n], comm=PETSc.COMM_SELF)
+    A.setUp()
+    A.setValues(range(n), range(n), np.asarray(matrix, dtype=float))
+    A.assemble()
+    b, x = A.createVecLeft(), A.createVecRight()
+    b.set(1.0)
+    x.set(0.0)
+    solver = KrylovSolver(A, petsc_options=options)
+    try:
+        with pytest.raises(SolverError) as exc:
+            solver.solve(b, x)
+    finally:
+        solver.destroy()
+        A.destroy()
+    err = exc.value
+    assert "\n" not in str(err) and str(err).startswith("linear solve diverged: ")
+    return err
+
+
+def test_stagnating_ksp_quotes_the_last_residuals_and_says_stagnating():
+    """GMRES(1) without a preconditioner on 90° rotations: r never changes (exact)."""
+    import numpy as np
+
+    rot = np.kron(np.eye(4), np.array([[0.0, 1.0], [-1.0, 0.0]]))
+    err = _krylov_failure(rot, {"ksp_type": "gmres", "ksp_gmres_restart": 1,
+                                "pc_type": "none", "ksp_max_it": 12})
+    assert err.reason == "DIVERGED_MAX_IT" and err.iterations == 12
+    assert err.trend == "stagnating"
+    r0 = np.sqrt(8.0)  # ||b|| = ||1|| of length 8, never reduced
+    assert len(err.residuals) == 5 and np.allclose(err.residuals, r0, rtol=1e-12)
+    msg = str(err)
+    assert "DIVERGED_MAX_IT after 12 iterations" in msg
+    assert "last residuals (iterations 8-12): " + ", ".join(["2.828e+00"] * 5) in msg
+    assert "stagnating: fell only 0% over the last 10 iterations" in msg
+    assert "-ksp_gmres_restart 300" in msg and err.hint in msg
+
+
+def test_growing_ksp_quotes_the_last_residuals_and_says_growing():
+    """Richardson on 3·I: the residual doubles every step until PETSc's divergence test."""
+    import numpy as np
+
+    err = _krylov_failure(3.0 * np.eye(5), {"ksp_type": "richardson", "pc_type": "none",
+                                           "ksp_max_it": 100, "ksp_pc_side": "left"})
+    assert err.reason == "DIVERGED_DTOL" and 0 < err.iterations < 100
+    assert err.trend == "growing"
+    res = np.array(err.residuals)
+    assert len(res) == 5 and np.allclose(res[1:] / res[:-1], 2.0, rtol=1e-12)
+    assert "grew 1.02e+03x over the last 10 iterations" in str(err)
+    assert "the iteration diverges" in str(err) and err.hint in str(err)
+
+
+def test_residual_trend_words():
+    import numpy as np
+
+    from sphpetsc.solver import residual_trend
+
+    assert residual_trend(np.array([1.0])) == ("", "")
+    assert residual_trend(np.array([4.0, 2.0, 1.0])) == ("falling", "fell 4x over the last 2 "
+                                                          "iterations")
+    assert residual_trend(np.geomspace(1, 0.95, 30))[0] == "stagnating"
+    assert residual_trend(np.array([1.0, 3.0])) == ("growing", "grew 3x over the last "
+                                                     "1 iteration")
+    assert residual_trend(np.array([0.0, 0.0])) == ("", "")
 
 
 # --------------------------------------------------------------------------------------------
