@@ -16,6 +16,7 @@ No module-level import of mpi4py: the communicator is always passed in (``None``
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
 import secrets
@@ -34,7 +35,9 @@ if TYPE_CHECKING:  # pragma: no cover
     from mpi4py import MPI
 
 __all__ = [
+    "OutputNotWritableError",
     "atomic_write",
+    "check_writable",
     "read_solution",
     "resolve_output",
     "save_figure",
@@ -271,6 +274,88 @@ def resolve_output(path: PathLike, nranks: int, create: bool = False) -> Path:
     return p
 
 
+class OutputNotWritableError(OSError, ValueError):
+    """The output folder cannot take files (read-only, no permission, full): one line that
+    names the folder, the cause and the fix. An ``OSError`` and a ``ValueError`` (bad input)."""
+
+
+#: Causes of a failed probe file, by errno.
+_CAUSES = {errno.EROFS: "read-only file system", errno.EACCES: "permission denied",
+           errno.EPERM: "permission denied", errno.ENOSPC: "no space left on the device",
+           errno.EDQUOT: "disk quota exceeded", errno.EFBIG: "file too large"}
+
+
+def _existing_folder(folder: Path) -> Path:
+    """The folder itself, or its nearest existing ancestor (the writer makes the rest)."""
+    f = folder.absolute()
+    while not f.exists() and f != f.parent:
+        f = f.parent
+    return f
+
+
+def check_writable(path: PathLike, comm: MPI.Comm | None = None) -> Path:
+    """Check, before a long solve, that the output can be written (collective over ``comm``).
+
+    Every rank creates (and removes) a one-byte hidden file in the folder that will hold
+    the output, or in its nearest existing ancestor when the folder does not exist yet
+    (the writer creates it; nothing is created here), so a read-only, forbidden or full
+    folder is found in seconds, not after the solve.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The output name, as for :func:`write_solution` (a ``.vtu``/``.pvtu`` file or a
+        folder).
+    comm : mpi4py.MPI.Comm or None
+        The ranks that will write (``None``: serial).
+
+    Returns
+    -------
+    pathlib.Path
+        The main output file (:func:`resolve_output` for ``comm``'s size).
+
+    Raises
+    ------
+    OutputNotWritableError
+        One line: the folder, why (read-only file system, permission denied, no space …)
+        and what to do; on the ranks that did not fail themselves a
+        :class:`~sphpetsc.collective.RankError` naming the rank that did.
+    ValueError
+        A bad output name (:func:`resolve_output`).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     check_writable(d + "/new/run.vtu").name
+    'run.vtu'
+    """
+    comm_: Any = SELF if comm is None else comm
+    with collective_errors(comm_, "output"):
+        main = resolve_output(path, comm_.Get_size())
+        folder = _existing_folder(main.parent)
+        if not folder.is_dir():
+            raise OutputNotWritableError(
+                f"cannot write output {os.fspath(main)!r}: {os.fspath(folder)!r} is not a "
+                "folder; choose another output name")
+        probe = folder / f".{main.name}.writable-{secrets.token_hex(4)}-{comm_.Get_rank()}"
+        try:
+            fd = os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+            try:
+                os.write(fd, b"\0")
+            finally:
+                os.close(fd)
+        except OSError as exc:
+            cause = _CAUSES.get(exc.errno or 0, exc.strerror or type(exc).__name__)
+            raise OutputNotWritableError(
+                f"cannot write output {os.fspath(main)!r}: folder {os.fspath(folder)!r} is not "
+                f"writable ({cause}); choose another output folder or make this one "
+                "writable") from None
+        finally:
+            _remove_quietly(probe)
+    return main
+
+
 def _piece_name(main: Path, rank: int) -> str:
     """File name (no folder) of rank ``rank``'s piece of the pvtu ``main``."""
     return f"{main.stem}_{rank:04d}.vtu"
@@ -405,6 +490,8 @@ def write_solution(path: PathLike, points: Any, point_data: Mapping[str, Any],
     rank, size = comm_.Get_rank(), comm_.Get_size()
 
     # 1. check the input and the output name on every rank, then compare across ranks
+    # (an unwritable folder is one clear line, the same as the up-front check's)
+    check_writable(path, comm_)
     with collective_errors(comm_, "output"):
         main = resolve_output(path, size, create=True)
         pts, data = _prepare(points, point_data)

@@ -450,3 +450,101 @@ def test_mpi_failure_on_one_rank(tmp_path, mode, nranks, rank0_error):
     # nothing new on disk, no temp files, the previous result intact and readable
     assert {name: (folder / name).read_bytes() for name in files_in(folder)} == before
     check_parallel_result(target, counts)
+
+
+# --------------------------------------------------------------------------------------------
+# the up-front check that the output folder takes files
+
+
+def _read_only_bind(folder: Path) -> bool:
+    """Remount ``folder`` onto itself read-only; False where mounts are not allowed."""
+    import subprocess
+
+    def mount(*args: str) -> bool:
+        try:
+            return subprocess.run(["mount", *args], capture_output=True,
+                                  timeout=20).returncode == 0
+        except (OSError, subprocess.TimeoutExpired):
+            return False
+
+    if not mount("--bind", str(folder), str(folder)):
+        return False
+    if not mount("-o", "remount,bind,ro", str(folder)):
+        subprocess.run(["umount", "-l", str(folder)], capture_output=True, timeout=20)
+        return False
+    return True
+
+
+def _umount(folder: Path) -> None:
+    import subprocess
+
+    subprocess.run(["umount", "-l", str(folder)], capture_output=True, timeout=20)
+
+
+def test_check_writable_accepts_a_new_folder_without_creating_it(tmp_path):
+    main = output.check_writable(tmp_path / "a" / "b" / "run.vtu")
+    assert main == tmp_path / "a" / "b" / "run.vtu"
+    assert list(tmp_path.iterdir()) == []  # no probe file and no folder left behind
+    assert output.check_writable(tmp_path) == tmp_path / "solution.vtu"
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_check_writable_names_a_file_in_the_way(tmp_path):
+    (tmp_path / "f").write_text("x")
+    with pytest.raises(output.OutputNotWritableError, match=r"'.*/f' is not a folder") as exc:
+        output.check_writable(tmp_path / "f" / "run.vtu")
+    assert isinstance(exc.value, ValueError) and isinstance(exc.value, OSError)
+    with pytest.raises(ValueError, match=r"use a \.vtu or \.pvtu file name"):
+        output.check_writable(tmp_path / "run.txt")
+
+
+def test_read_only_folder_fails_up_front_and_in_write_solution(tmp_path):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    pts, data = sample(10)
+    write_solution(ro / "old.vtu", pts, data)
+    before = (ro / "old.vtu").read_bytes()
+    if not _read_only_bind(ro):
+        pytest.skip("read-only bind mounts are not allowed here")
+    try:
+        want = (rf"^cannot write output '{ro}/(new/)?run.vtu': folder '{ro}' is not writable "
+                r"\(read-only file system\); choose another output folder or make this one "
+                r"writable$")
+        for name in ("run.vtu", "new/run.vtu"):
+            with pytest.raises(output.OutputNotWritableError, match=want):
+                output.check_writable(ro / name)
+        with pytest.raises(output.OutputNotWritableError, match=want):
+            write_solution(ro / "run.vtu", pts, data)
+        assert sorted(p.name for p in ro.iterdir()) == ["old.vtu"]
+        assert (ro / "old.vtu").read_bytes() == before
+    finally:
+        _umount(ro)
+
+
+def test_check_writable_is_collective(tmp_path):
+    """Rank 1's folder is read-only: both ranks raise (rank 0 names rank 1), none waits."""
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    if not _read_only_bind(ro):
+        pytest.skip("read-only bind mounts are not allowed here")
+    try:
+        proc = run_mpi_code(2, f"""
+            from mpi4py import MPI
+            from sphpetsc import output
+            comm = MPI.COMM_WORLD
+            path = {str(ro)!r} if comm.rank == 1 else {str(tmp_path / "ok")!r}
+            try:
+                output.check_writable(path + "/", comm)
+            except Exception as exc:
+                print(f"rank {{comm.rank}}: {{type(exc).__name__}}: {{exc}}", flush=True)
+            """)
+    finally:
+        _umount(ro)
+    lines = sorted(ln for ln in proc.stdout.splitlines() if ln.startswith("rank "))
+    assert len(lines) == 2, proc.stdout
+    assert lines[0].startswith("rank 0: RankError: output failed on rank 1: "
+                               "OutputNotWritableError: cannot write output"), lines
+    assert "(read-only file system)" in lines[0]
+    assert lines[1].startswith(f"rank 1: OutputNotWritableError: cannot write output "
+                               f"'{ro}/solution.pvtu'"), lines
+    assert not (tmp_path / "ok").exists()
