@@ -2,6 +2,7 @@
 
     python benchmarks/properties_long.py --cases 2000            # writes docs/properties.md
     python benchmarks/properties_long.py --cases 200 --seed 5 --output /tmp/p.md
+    python benchmarks/properties_long.py --schemes paper,robust,lsq,lsq4,lsq6 --seed 2
 
 The strategies, the oracle (u = x + y exact to δ ≤ 1e-8, or one clear error on every rank)
 and the MPI workers are those of ``tests/test_properties.py``. Unlike the test, a defect
@@ -139,9 +140,13 @@ def main(argv: list[str] | None = None) -> int:
                    help="seconds without an answer that make a case a hang")
     p.add_argument("--time-limit", type=float, default=float("inf"),
                    help="stop starting new cases after this many seconds")
+    p.add_argument("--schemes", default=",".join(props.SCHEMES),
+                   help="comma-separated presets to draw from (default: the quick profile's)")
     p.add_argument("--output", type=Path, default=ROOT / "docs" / "properties.md")
     a = p.parse_args(argv)
     props.CASE_TIMEOUT = a.case_timeout
+    # the strategy reads the module's SCHEMES when it draws, and the page lists them
+    props.SCHEMES = tuple(s.strip() for s in a.schemes.split(",") if s.strip())
     with tempfile.TemporaryDirectory(prefix="properties-") as tmp:
         result = run(a.cases, a.seed, Path(tmp), a.max_n, a.time_limit)
     write_page(result, a.output, "python benchmarks/properties_long.py " + " ".join(argv))
