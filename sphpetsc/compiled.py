@@ -47,7 +47,7 @@ from .interpolation import (
     _monomial_exponents,
     _monomial_index,
     _not_determined,
-    _per_particle_widened,
+    _per_particle,
     _widen_rows,
     n_monomials,
 )
@@ -837,7 +837,8 @@ class CompiledLeastSquares:
 
 class CompiledPerParticle(CompiledLeastSquares):
     """The rule ``lsqp`` through the compiled kernel: one fit per centre over its k nearest,
-    evaluated at every query of that centre (:func:`particle_around`); a drop-in for
+    evaluated at every query of that centre (:func:`particle_around`) and anchored at the
+    centre's particle like the numpy path; a drop-in for
     :class:`~sphpetsc.interpolation.PerParticleLeastSquares`.
 
     A centre whose k nearest do not determine the polynomial, or whose fit disk (radius
@@ -848,8 +849,11 @@ class CompiledPerParticle(CompiledLeastSquares):
     name = "lsqp"
 
     def __init__(self, points: np.ndarray, ids: np.ndarray, degree: int = 3, k: int = 20,
-                 widen: bool | None = True):
+                 widen: bool | None = True, anchor: bool = False):
         super().__init__(points, ids, degree, k, True if widen is None else widen)
+        self.points = np.asarray(points, dtype=float)
+        self.anchor = bool(anchor)
+        self.name = "lsqpa" if anchor else "lsqp"
 
     def around(self, centres: np.ndarray, q: np.ndarray, valid: np.ndarray | None = None
                ) -> Interpolation:
@@ -862,5 +866,5 @@ class CompiledPerParticle(CompiledLeastSquares):
         def fit(k, c, qc, vc):
             return particle_around(self.cells, self.degree, k, c, qc, vc)
 
-        return _per_particle_widened(fit, centres, q, valid, self.k, len(self.cells.x),
-                                     self.widen, self.name, self.degree)
+        return _per_particle(fit, self.points, centres, q, valid, self.k, self.widen,
+                             self.name, self.degree, self.anchor)

@@ -54,9 +54,9 @@ __all__ = [
     "n_monomials",
 ]
 
-INTERPOLATIONS = ("nearest3", "delaunay", "lsq", "lsqp")
+INTERPOLATIONS = ("nearest3", "delaunay", "lsq", "lsqp", "lsqpa")
 #: The least-squares rules: they take ``degree`` and ``neighbours``.
-LEAST_SQUARES = ("lsq", "lsqp")
+LEAST_SQUARES = ("lsq", "lsqp", "lsqpa")
 #: Implementations of the least-squares rules: ``numba`` (compiled, :mod:`sphpetsc.compiled`),
 #: ``numpy`` (vectorised, the reference), ``auto`` (numba when it imports). The default is
 #: the environment variable ``SPHPETSC_KERNEL``, else ``auto``.
@@ -826,16 +826,48 @@ def _per_particle_widened(fit, centres, q, valid, k, n, widen, name, degree) -> 
     return Interpolation(idx, coef, reach)
 
 
+def _per_particle(fit, points, centres, q, valid, k, widen, name, degree,
+                  anchor: bool) -> Interpolation:
+    """The rules ``lsqp``/``lsqpa`` (:class:`PerParticleLeastSquares`) from a per-centre
+    ``fit`` (see :func:`_per_particle_widened`): the fit P_i evaluated at every query;
+    with ``anchor``, where the centre is a particle m, the value at q is taken as
+    u_m + P_i(q) − P_i(x_i) (exact for the same polynomials)."""
+    if not anchor:
+        return _per_particle_widened(fit, centres, q, valid, k, len(points), widen, name,
+                                     degree)
+    active = valid.any(axis=1)
+    q2 = np.concatenate([q, centres[:, None, :]], axis=1)
+    v2 = np.concatenate([valid, active[:, None]], axis=1)
+    res = _per_particle_widened(fit, centres, q2, v2, k, len(points), widen, name, degree)
+    counts = v2.sum(axis=1)
+    last = np.cumsum(counts) - 1  # each centre's own row (its query list ends with it)
+    grp = np.repeat(np.arange(len(centres)), counts)
+    own = last[grp]
+    me = res.indices[own, 0]  # the nearest: the centre's own particle, if it is one
+    hit = np.all(points[me] == centres[grp], axis=1)
+    coef = res.coefficients - np.where(hit[:, None], res.coefficients[own], 0.0)
+    keep = np.ones(len(grp), dtype=bool)
+    keep[last[active]] = False
+    return Interpolation(np.column_stack([res.indices, me])[keep],
+                         np.column_stack([coef, hit.astype(float)])[keep], res.reach[keep])
+
+
 class PerParticleLeastSquares(LeastSquaresInterpolator):
     """The rule ``lsqp``: one least-squares fit per particle, evaluated at all its nodes.
 
-    With :meth:`around`, the polynomial of total degree ``degree`` is fitted once around
-    each *centre* x_i to its k nearest particles (ties by id), by Householder QR of the
-    Vandermonde V on z = (p − x_i)/d_k (V = QR), and the coefficients of its value at each
-    query q of that centre are c = V (VᵀV)⁻¹ φ(z_q) = Q R⁻ᵀ φ(z_q). This costs one fit per
-    particle instead of one per quadrature node; the per-node rule ``lsq`` is the paper's
-    reading. The reach of a query is d_k + |q − x_i|: the answer depends on the particles
-    within d_k of x_i, which lie within that radius of q.
+    With :meth:`around`, the polynomial P_i of total degree ``degree`` is fitted once
+    around each *centre* x_i to its k nearest particles (ties by id), by Householder QR of
+    the Vandermonde V on z = (p − x_i)/d_k (V = QR); the coefficients of its value at a
+    query q are c(q) = V (VᵀV)⁻¹ φ(z_q) = Q R⁻ᵀ φ(z_q) (rule ``lsqp``). With ``anchor``
+    (rule ``lsqpa``), where the centre is a particle m (the stencil's case), the value at
+    q is u_m + P_i(q) − P_i(x_i), coefficients c(q) − c(x_i) + e_m, so that the stencil's
+    row Σ_j w_j (u(x_ij) − u_i) is Σ_j w_j (P_i(x_ij) − P_i(x_i)) = ΔP_i(x_i) for a rule
+    exact for w·P_i, whatever the kernel (a GMLS Laplacian); ``lsqp``'s row is that plus
+    (P_i(x_i) − u_i) Σ_j w_j (docs/kernels.md). Both are exact for the polynomials of the
+    degree, as ``lsq`` is. This
+    costs one fit per particle instead of one per quadrature node; the per-node rule
+    ``lsq`` is the paper's reading. The reach of a query is d_k + |q − x_i|: the answer
+    depends on the particles within d_k of x_i, which lie within that radius of q.
 
     A centre is refitted to its ⌈1.5 k'⌉ nearest (``widen``, default on) while V is rank
     deficient (min_j |R_jj|/‖V_j‖ ≤ 1e-10), Σ|c| > 1e6 at a query, or d_k is below the
@@ -847,9 +879,11 @@ class PerParticleLeastSquares(LeastSquaresInterpolator):
     name = "lsqp"
 
     def __init__(self, points: np.ndarray, ids: np.ndarray, degree: int = 3, k: int = 20,
-                 workers: int = 1, widen: bool | None = True):
+                 workers: int = 1, widen: bool | None = True, anchor: bool = False):
         super().__init__(points, ids, degree, k, workers, fit="qr",
                          widen=True if widen is None else widen)
+        self.anchor = bool(anchor)
+        self.name = "lsqpa" if anchor else "lsqp"
 
     def around(self, centres: np.ndarray, q: np.ndarray, valid: np.ndarray | None = None
                ) -> Interpolation:
@@ -858,8 +892,8 @@ class PerParticleLeastSquares(LeastSquaresInterpolator):
         q = np.asarray(q, dtype=float).reshape(len(centres), -1, 2)
         valid = (np.ones(q.shape[:2], dtype=bool) if valid is None
                  else np.asarray(valid, dtype=bool).reshape(q.shape[:2]))
-        return _per_particle_widened(self._fit_centres, centres, q, valid, self.k,
-                                     len(self.points), self.widen, self.name, self.degree)
+        return _per_particle(self._fit_centres, self.points, centres, q, valid, self.k,
+                             self.widen, self.name, self.degree, self.anchor)
 
     def _fit_centres(self, k: int, centres: np.ndarray, q: np.ndarray, valid: np.ndarray):
         """One QR fit per centre to its k nearest (see the class docstring)."""
@@ -952,14 +986,16 @@ def make_interpolator(name: str, points: np.ndarray, ids: np.ndarray, spacing: f
         default_fit = "qr" if degree >= _QR_FROM else "cholesky"
         if name == "lsq" and fit is not None and fit != default_fit:
             use = "numpy"
-        if name == "lsqp" and fit not in (None, "qr"):
-            raise ValueError(f"lsqp fits by QR only, got fit={fit!r}")
+        if name != "lsq" and fit not in (None, "qr"):
+            raise ValueError(f"{name} fits by QR only, got fit={fit!r}")
+        anchor = {"anchor": True} if name == "lsqpa" else {}
         if use == "numba" and isinstance(degree, (int, np.integer)) and degree in DEGREES:
             from . import compiled
 
-            cls = compiled.CompiledLeastSquares if name == "lsq" else compiled.CompiledPerParticle
-            return cls(points, ids, degree, neighbours)
+            if name == "lsq":
+                return compiled.CompiledLeastSquares(points, ids, degree, neighbours)
+            return compiled.CompiledPerParticle(points, ids, degree, neighbours, **anchor)
         if name == "lsq":
             return LeastSquaresInterpolator(points, ids, degree, neighbours, workers, fit=fit)
-        return PerParticleLeastSquares(points, ids, degree, neighbours, workers)
+        return PerParticleLeastSquares(points, ids, degree, neighbours, workers, **anchor)
     raise ValueError(f"interpolation must be one of {list(INTERPOLATIONS)}, got {name!r}")

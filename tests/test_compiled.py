@@ -332,10 +332,11 @@ def _fitted_polynomial(p, centre, u, degree, k):
 @pytest.mark.parametrize("preset", ["lsq", "lsq4", "lsq6"])
 def test_per_particle_row_is_laplacian_of_the_fit(preset):
     """docs/kernels.md: with one fit P per particle and a rule exact for w·P, row i of
-    Δ_h applied to any data u is ΔP(x_i) + (P(x_i) − u_i) Σ_j w_ij (the Laplacian of the
-    fit, plus the fit's residual at x_i times the weight sum). Checked on random data (no
-    polynomial anywhere) to 1e-10 of the row's size, through the stencil's own rows, for
-    the three kernels; the per-node rule (lsq) does not have this property."""
+    Δ_h applied to any data u is ΔP(x_i) for the anchored rule ``lsqpa``, and
+    ΔP(x_i) + (P(x_i) − u_i) Σ_j w_ij for ``lsqp`` (the fit's residual at x_i times the
+    weight sum). Checked on random data (no polynomial anywhere) to 1e-10 of the row's
+    size, through the stencil's own rows, for the three kernels; the per-node rule (lsq)
+    has neither property (the check can fail)."""
     from sphpetsc.kernel import node_weights
 
     base = get_scheme(preset)
@@ -344,7 +345,8 @@ def test_per_particle_row_is_laplacian_of_the_fit(preset):
     rule = circle_rule(base.quadrature)
     off = rule.radii > 0
     wsum = node_weights(base.kernel, rule.weights[off], rule.radii[off]).sum()
-    for interpolation in ("lsqp", "lsq"):
+    assert abs(wsum) > 1.0  # the two identities differ
+    for interpolation in ("lsqpa", "lsqp", "lsq"):
         scheme = replace(base, interpolation=interpolation)
         _, lr = _rows(p, scheme, None, row_scaling="none")
         # rows whose stencil holds no boundary particle (those went to the rhs)
@@ -352,17 +354,21 @@ def test_per_particle_row_is_laplacian_of_the_fit(preset):
         assert len(far) >= 10
         mat = lr.to_scipy(len(p.points))[far]
         row = -(mat @ u)
-        ref = np.empty(len(far))
+        lap = np.empty(len(far))
+        resid = np.empty(len(far))
         for t, r in enumerate(far):
             i = lr.rows[r]
-            val, lap = _fitted_polynomial(p, p.points[i], u, base.degree, base.neighbours)
-            ref[t] = lap + (val - u[i]) * wsum / lr.h[r] ** 2
+            val, lap[t] = _fitted_polynomial(p, p.points[i], u, base.degree, base.neighbours)
+            resid[t] = (val - u[i]) * wsum / lr.h[r] ** 2
         size = abs(mat).sum(axis=1).A[:, 0] * np.abs(u).max()
-        dev = np.abs(row - ref) / size
-        if interpolation == "lsqp":
-            assert dev.max() < 1e-10, dev.max()
+        dev_a = np.abs(row - lap).max() / size.max()
+        dev_p = np.abs(row - lap - resid).max() / size.max()
+        if interpolation == "lsqpa":
+            assert dev_a < 1e-10, dev_a
+        elif interpolation == "lsqp":
+            assert dev_p < 1e-10 < dev_a, (dev_p, dev_a)
         else:
-            assert dev.max() > 1e-6
+            assert min(dev_a, dev_p) > 1e-6
 
 
 @pytest.mark.parametrize("backend", ["numpy", "numba"])
