@@ -28,6 +28,14 @@ Rules
     Cholesky, degrees ≥ 5 (whose Gram matrix squares a condition number that is already
     large) use a Householder QR of the Vandermonde matrix. The search and the fits are
     vectorised over batches of queries (see :class:`LeastSquaresInterpolator`).
+``lsqp``, ``lsqpa``
+    One least-squares fit per particle (the centre of :meth:`around`'s queries) to its k
+    nearest, evaluated at all its quadrature points; ``lsqpa`` anchors it at the particle
+    (see :class:`PerParticleLeastSquares`). The per-node ``lsq`` is the paper's reading.
+
+The least-squares rules run through the compiled kernel (:mod:`sphpetsc.compiled`, numba)
+when it imports, and through the numpy code here otherwise; ``SPHPETSC_KERNEL=numpy`` (or
+``make_interpolator(..., backend="numpy")``) forces the numpy path, the reference.
 """
 
 from __future__ import annotations

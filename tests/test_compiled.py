@@ -274,7 +274,7 @@ def _rows(p, scheme, backend, row_scaling="unit"):
     ("lsq", "lsq", "halton", 500), ("lsq4", "lsq", "grid", 500),
     ("lsq4", "lsq", "jitter", 500), ("lsq6", "lsq", "grid", 400),
     ("lsq", "lsqp", "grid", 500), ("lsq4", "lsqp", "halton", 500),
-    ("lsq6", "lsqp", "jitter", 400)])
+    ("lsq6", "lsqp", "jitter", 400), ("lsq4", "lsqpa", "grid", 500)])
 def test_assembled_rows_match_numpy_path(preset, interpolation, layout, n):
     """The default (compiled) path against the numpy reference, as assembled rows (the
     order within a row differs): to 1e-12 of the row's size (degree 7: 2e-11), widened
