@@ -67,9 +67,13 @@ BASE_MB = 129.0
 BYTES_PER_PARTICLE = 487.0
 BYTES_PER_NONZERO = 29.1
 
-#: Measured nonzeros per matrix row of the presets (``lsq`` and ``robust`` at N = 10^6 on
-#: halton particles, ``paper`` on a 200 × 200 grid).
-NNZ_PER_ROW: dict[str, float] = {"lsq": 51.0, "robust": 23.1, "paper": 20.6}
+#: Nonzeros per matrix row of every discretisation the library runs: the one table the
+#: memory guard and :func:`estimate_peak_mb` use. ``lsq`` and ``robust`` measured at
+#: N = 10^6 on halton particles, ``paper`` on a 200 × 200 grid, ``lsq4`` and ``lsq6`` at
+#: N = 20,000 halton particles in the unit square; the baselines by their stencils (``fd5``:
+#: the 5-point star, ``p1fem``: a vertex and its 6 neighbours of a regular P1 mesh).
+NNZ_PER_ROW: dict[str, float] = {"lsq": 51.0, "robust": 23.1, "paper": 20.6, "lsq4": 71.0,
+                                 "lsq6": 100.0, "fd5": 5.0, "p1fem": 7.0}
 
 
 def estimate_peak_mb(n_interior: int, ranks: int = 1, nnz_per_row: float | None = None,
@@ -83,12 +87,13 @@ def estimate_peak_mb(n_interior: int, ranks: int = 1, nnz_per_row: float | None 
     ranks : int
         MPI ranks sharing the particles evenly.
     nnz_per_row : float, optional
-        Nonzeros per row of −Δ_h (the scheme's stencil size); default the measured value of
-        the preset ``scheme`` (:data:`NNZ_PER_ROW`).
+        Nonzeros per row of −Δ_h (the scheme's stencil size); default the value of
+        ``scheme`` in :data:`NNZ_PER_ROW`.
     n_boundary : int, optional
         Global number of boundary particles; default 4·sqrt(n_interior) (the unit square).
     scheme : str
-        Preset whose stencil size is used when ``nnz_per_row`` is not given.
+        Preset or baseline (any name of :data:`NNZ_PER_ROW`, e.g. ``"lsq6"`` or ``"fd5"``)
+        whose stencil size is used when ``nnz_per_row`` is not given.
 
     Returns
     -------
@@ -98,7 +103,7 @@ def estimate_peak_mb(n_interior: int, ranks: int = 1, nnz_per_row: float | None 
     Raises
     ------
     ValueError
-        For a non-positive count or rank number, or an unknown preset.
+        For a non-positive count or rank number, or a name not in :data:`NNZ_PER_ROW`.
 
     Examples
     --------

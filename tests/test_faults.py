@@ -323,7 +323,7 @@ def test_memory_estimate_matches_the_recorded_peaks_within_30_percent():
 
 
 def test_memory_estimate_scales_with_particles_ranks_and_stencil():
-    from sphpetsc.memory import estimate_peak_mb
+    from sphpetsc.memory import NNZ_PER_ROW, estimate_peak_mb
 
     one, two = estimate_peak_mb(10**6, 1), estimate_peak_mb(10**6, 2)
     assert one > two > estimate_peak_mb(10**6, 4) > 0
@@ -335,7 +335,12 @@ def test_memory_estimate_scales_with_particles_ranks_and_stencil():
     with pytest.raises(ValueError, match="ranks must be"):
         estimate_peak_mb(10, 0)
     with pytest.raises(ValueError, match="scheme must be one of"):
-        estimate_peak_mb(10, 1, scheme="fd5")
+        estimate_peak_mb(10, 1, scheme="fd7")
+    # every preset and baseline has a stencil size: the estimates order as the stencils do
+    est = {s: estimate_peak_mb(10**6, 2, scheme=s) for s in NNZ_PER_ROW}
+    assert set(est) >= {"paper", "robust", "lsq", "lsq4", "lsq6", "fd5", "p1fem"}
+    assert est["fd5"] < est["p1fem"] < est["paper"] < est["robust"] < est["lsq"] < est["lsq4"]
+    assert est["lsq4"] < est["lsq6"]
     with pytest.raises(ValueError, match="nnz_per_row"):
         estimate_peak_mb(10, 1, nnz_per_row=float("nan"))
 
