@@ -1,13 +1,16 @@
 """Rank invariance: the same particles on 1, 2, 3, 4 and 7 ranks give the same solution.
 
-For every scheme preset (``paper`` on the grid layout only: its three-nearest rule is
-singular near ∂D on scattered particles; ``robust`` and ``lsq`` on grid and halton) on a
-3 × 1 rectangle, solve on each rank count, read the written ``.pvtu``/``.vtu`` back with
-:func:`sphpetsc.output.read_solution`, and compare u by global id with the 1-rank result.
-Writes ``docs/rank_invariance.md``.
+For every scheme preset on a 3 × 1 rectangle (``paper`` on the grid layout only: its
+three-nearest rule is singular near ∂D on scattered particles; ``robust``, ``lsq``,
+``lsq4`` and ``lsq6`` on grid and halton), and on the geometry domains — a plate with two
+holes (a polygon file), a disk and an annulus — for every preset but ``paper`` (singular
+near a curved or holed ∂D on either layout), solve on each rank count, read the written
+``.pvtu``/``.vtu`` back with :func:`sphpetsc.output.read_solution`, and compare u by
+global id with the 1-rank result. Writes ``docs/rank_invariance.md``.
 
     python benchmarks/rank_invariance.py                     # the full table (7 oversubscribed)
     python benchmarks/rank_invariance.py --ranks 1 2 --particles 2000
+    python benchmarks/rank_invariance.py --cases robust:grid:rectangle lsq6:halton:disk
 
 Each rank count is one ``python benchmarks/rank_invariance.py --worker ...`` job under
 ``mpiexec`` solving every case in turn (the worker holds the only MPI code here).
@@ -35,26 +38,52 @@ from conftest import MPI_ENV  # noqa: E402  (the one copy of the MPI environment
 
 DOC = ROOT / "docs" / "rank_invariance.md"
 
-#: The domain of every case: a rectangle of aspect ratio 3 away from the origin.
+#: The rectangle: aspect ratio 3, away from the origin.
 RECTANGLE = (0.5, -0.25, 3.5, 0.75)
 
-#: (scheme, layout) cases: paper on the grid only.
-CASES = [("paper", "grid"), ("robust", "grid"), ("robust", "halton"), ("lsq", "grid"),
-         ("lsq", "halton")]
+#: The domains by short name: their ``--domain`` specs (the plate's file under ROOT).
+DOMAINS = {
+    "rectangle": "rectangle:" + ",".join(f"{v:g}" for v in RECTANGLE),
+    "plate": f"polygon:{ROOT / 'examples' / 'plate.txt'}",
+    "disk": "disk:0.3,-0.2,1.1",
+    "annulus": "annulus:0,0,0.4,1",
+}
+
+#: (scheme, layout, domain) cases: every preset on the rectangle (paper on the grid only),
+#: every preset but paper on the geometry domains (grid and halton for robust, whose
+#: lattice ties are the hard case, halton for the least-squares presets).
+CASES = (
+    [("paper", "grid", "rectangle")]
+    + [(s, lay, "rectangle") for s in ("robust", "lsq", "lsq4", "lsq6")
+       for lay in ("grid", "halton")]
+    + [(s, lay, dom) for dom in ("plate", "disk", "annulus")
+       for s, lay in (("robust", "grid"), ("robust", "halton"), ("lsq", "halton"),
+                      ("lsq4", "halton"), ("lsq6", "halton"))]
+)
 
 #: What is known about cases that are not rank invariant (written under the table).
-KNOWN_CAUSES = {
-    ("robust", "grid"): (
-        "Likely cause (seen: the stored nonzeros differ by a few between rank counts; not "
-        "isolated further): on a lattice every cell's four particles are cocircular, so the "
-        "Delaunay triangulation of a cell is ambiguous; Qhull resolves the tie differently "
-        "for different local point sets (own particles + halo), so the quadrature points of "
-        "those cells are interpolated from different triangles, and the matrices differ (by a"
-        " few stored entries, and in values: both triangles are exact for linear u, not for "
-        "u3, so the difference is O(h²)). A tie-break that does not depend on the local set "
-        "(e.g. triangulate the points shifted by a tiny deterministic per-id offset, then "
-        "interpolate with the true coordinates) would fix it."),
-}
+_DELAUNAY_TIES = (
+    "Cause (isolated serially: the Delaunay rule built on a subset of the grid, as a rank's "
+    "own particles + halo, against the whole set): the 1e-7·dx per-id offsets make almost "
+    "every grid cell's four cocircular particles non-cocircular, but for a few cells in "
+    "10^3 the offsets nearly cancel in the incircle determinant (1e-17 against 1e-6 for "
+    "the other neighbours, below Qhull's round-off), Qhull merges the two triangles and "
+    "re-splits the cell by the order in which it met the particles, which depends on the "
+    "local point set. Those cells' quadrature points are then interpolated from the other "
+    "diagonal: exact for linear u, not for u3 (a difference of O(h²)). Fix: "
+    "`/tmp/patches/delaunay.patch` (interpolation.DelaunayInterpolator re-triangulates "
+    "every face that is cocircular to round-off as the fan from its smallest global id).")
+
+_OUTSIDE_HULL = (
+    "Cause: along a curved ∂D the boundary particles make a polygon inscribed in the curve; "
+    "quadrature points between a chord and its arc lie in D but outside the triangulated "
+    "particles, which the Delaunay rule refuses (the same on every rank count, so not a "
+    "rank-invariance defect: the robust preset does not run on curved domains).")
+
+#: What is known about cases that are not rank invariant or fail (written under the table).
+KNOWN_CAUSES = {("robust", "grid", dom): _DELAUNAY_TIES for dom in DOMAINS}
+KNOWN_CAUSES.update({("robust", lay, dom): _OUTSIDE_HULL for dom in ("disk", "annulus")
+                     for lay in ("grid", "halton")})
 
 
 
@@ -62,15 +91,18 @@ KNOWN_CAUSES = {
 # the MPI side
 
 
-def solve_and_write(comm, scheme: str, layout: str, n: int, solution: str, path: str) -> dict:
-    """Solve on the rectangle and write the result to ``path``; returns the summary.
+def solve_and_write(comm, scheme: str, layout: str, n: int, solution: str, path: str,
+                    domain: str = "rectangle") -> dict:
+    """Solve on ``domain`` (a name of :data:`DOMAINS`) and write the result to ``path``;
+    returns the summary.
 
     Works with both library shapes: ``solve(comm, domain, problem, scheme, particles)`` and
     ``solve(particles, problem, scheme)`` with particles that carry comm and domain.
     """
     import sphpetsc
+    from sphpetsc.domain import domain_from_spec
 
-    domain = sphpetsc.Rectangle(*RECTANGLE)
+    domain = domain_from_spec(DOMAINS[domain])
     problem = sphpetsc.get_problem(solution)
     sch = sphpetsc.get_scheme(scheme)
     parts = sphpetsc.make_particles(comm, domain, n, layout=layout, seed=3)
@@ -87,7 +119,7 @@ def solve_and_write(comm, scheme: str, layout: str, n: int, solution: str, path:
 
 def _worker(argv: list[str]) -> int:
     p = argparse.ArgumentParser()
-    p.add_argument("--cases", nargs="+", help="scheme:layout ...")
+    p.add_argument("--cases", nargs="+", help="scheme:layout:domain ...")
     p.add_argument("--particles", type=int)
     p.add_argument("--solution", default="u3")
     p.add_argument("--folder")
@@ -95,10 +127,13 @@ def _worker(argv: list[str]) -> int:
     from mpi4py import MPI
 
     for case in a.cases:
-        scheme, layout = case.split(":")
-        out = Path(a.folder) / f"{scheme}-{layout}" / "solution.pvtu"
-        info = solve_and_write(MPI.COMM_WORLD, scheme, layout, a.particles, a.solution,
-                               str(out))
+        scheme, layout, domain = case.split(":")
+        out = Path(a.folder) / f"{scheme}-{layout}-{domain}" / "solution.pvtu"
+        try:
+            info = solve_and_write(MPI.COMM_WORLD, scheme, layout, a.particles, a.solution,
+                                   str(out), domain)
+        except (ValueError, RuntimeError) as exc:  # collective: every rank raises alike
+            info = {"error": f"{type(exc).__name__}: {exc}".splitlines()[0]}
         if MPI.COMM_WORLD.Get_rank() == 0:
             print(f"RESULT {case} " + json.dumps(info), flush=True)
     return 0
@@ -108,13 +143,15 @@ def _worker(argv: list[str]) -> int:
 # the driver side (no MPI in this process)
 
 
-def run_job(ranks: int, cases: list[tuple[str, str]], n: int, folder: Path,
-            solution: str = "u3", timeout: float = 600
-            ) -> dict[tuple[str, str], tuple[dict, np.ndarray, np.ndarray]]:
+def run_job(ranks: int, cases: list[tuple[str, str, str]], n: int, folder: Path,
+            solution: str = "u3", timeout: float = 3600
+            ) -> dict[tuple[str, str, str], tuple[dict, np.ndarray, np.ndarray]]:
     """One ``mpiexec`` job on ``ranks`` ranks solving every case in turn.
 
-    Returns, for each (scheme, layout), the summary (with ``ranks_in_file``: how many ranks
-    own points in the file) and the ids (sorted) and u read back from the written file.
+    Returns, for each (scheme, layout, domain), the summary (with ``ranks_in_file``: how many ranks
+    own points in the file) and the ids (sorted) and u read back from the written file; a
+    case that failed with one clear error has the summary ``{"error": message}`` and no
+    arrays.
 
     Raises
     ------
@@ -126,7 +163,7 @@ def run_job(ranks: int, cases: list[tuple[str, str]], n: int, folder: Path,
     job = folder / f"ranks-{ranks}"
     cmd = ["timeout", "-k", "5", str(int(timeout)), shutil.which("mpiexec") or "mpiexec",
            "-n", str(ranks), "-x", "OMP_NUM_THREADS", sys.executable, str(Path(__file__)),
-           "--worker", "--cases", *[f"{s}:{lay}" for s, lay in cases], "--particles", str(n),
+           "--worker", "--cases", *[":".join(c) for c in cases], "--particles", str(n),
            "--solution", solution, "--folder", str(job)]
     proc = subprocess.run(cmd, env={**os.environ, **MPI_ENV}, capture_output=True, text=True,
                           timeout=timeout + 30)
@@ -139,15 +176,18 @@ def run_job(ranks: int, cases: list[tuple[str, str]], n: int, folder: Path,
         raise RuntimeError(f"{ranks} rank(s) failed (rc {proc.returncode}):\n"
                            f"{proc.stdout[-2000:]}\n{proc.stderr[-4000:]}")
     out = {}
-    for scheme, layout in cases:
-        _, data = read_solution(job / f"{scheme}-{layout}" / "solution.pvtu")
+    for case in cases:
+        if "error" in found[case]:
+            out[case] = (found[case], None, None)
+            continue
+        _, data = read_solution(job / "-".join(case) / "solution.pvtu")
         order = np.argsort(data["id"], kind="stable")
-        info = dict(found[(scheme, layout)], ranks_in_file=len(np.unique(data["rank"])))
-        out[(scheme, layout)] = (info, data["id"][order], data["u"][order])
+        info = dict(found[case], ranks_in_file=len(np.unique(data["rank"])))
+        out[case] = (info, data["id"][order], data["u"][order])
     return out
 
 
-def compare(cases: list[tuple[str, str]], ranks: list[int], n: int, folder: Path
+def compare(cases: list[tuple[str, str, str]], ranks: list[int], n: int, folder: Path
             ) -> list[dict]:
     """Rows of the table: per case and rank count, max |u − u_1rank| by id, the run's numbers.
 
@@ -164,48 +204,99 @@ def compare(cases: list[tuple[str, str]], ranks: list[int], n: int, folder: Path
         _, ref_ids, ref_u = results[ranks[0]][case]
         for r in ranks:
             info, ids, u = results[r][case]
+            if ids is None or ref_ids is None:  # the case failed (on this or 1 rank)
+                rows.append({"scheme": case[0], "layout": case[1], "domain": case[2],
+                             "ranks": r, "error": info.get("error", "failed on 1 rank"),
+                             "job_wall": walls[r]})
+                continue
             same_ids = bool(np.array_equal(ids, ref_ids))
             diff = float(np.max(np.abs(u - ref_u))) if same_ids else float("nan")
-            rows.append({"scheme": case[0], "layout": case[1], "ranks": r, "points": len(ids),
+            rows.append({"scheme": case[0], "layout": case[1], "domain": case[2], "ranks": r,
+                         "points": len(ids),
                          "same_ids": same_ids, "max_diff": diff, "delta": info["delta"],
                          "iterations": info["iterations"], "nonzeros": info["nonzeros"],
                          "ranks_in_file": info["ranks_in_file"], "job_wall": walls[r]})
     return rows
 
 
+def _ok(r: dict) -> bool:
+    return "error" not in r and bool(r["same_ids"] and r["max_diff"] <= 1e-10)
+
+
 def write_page(rows: list[dict], n: int, command: str, path: Path = DOC) -> None:
-    """The Markdown page: one row per case and rank count."""
-    worst = max((r["max_diff"] for r in rows), default=float("nan"))
-    ok = all(r["same_ids"] and r["max_diff"] <= 1e-10 for r in rows)
+    """The Markdown page: a summary per case, then one row per case and rank count."""
+    for r in rows:  # rows saved before the geometry domains were added
+        r.setdefault("domain", "rectangle")
+    ran = [r for r in rows if "error" not in r]
+    failed = [r for r in rows if "error" in r]
+    worst = max((r["max_diff"] for r in ran), default=float("nan"))
+    ok = all(_ok(r) for r in rows)
+    cases = list(dict.fromkeys((r["scheme"], r["layout"], r["domain"]) for r in rows))
+    ranks = sorted({r["ranks"] for r in rows})
     lines = [
         "# Rank invariance",
         "",
         f"Written by `{command}`.",
         "",
-        f"The same {n} requested interior particles (seed 3) on the rectangle "
-        f"[{RECTANGLE[0]}, {RECTANGLE[2]}] × [{RECTANGLE[1]}, {RECTANGLE[3]}] (aspect 3), "
-        "problem u3, solved on each rank count (7 ranks oversubscribe the 2 cores). The "
+        f"The same {n} requested interior particles (seed 3), problem u3, solved on "
+        f"{', '.join(map(str, ranks))} ranks (more than 2 oversubscribe the 2 cores). "
+        "Domains: `rectangle` [{0}, {2}] × [{1}, {3}] (aspect 3); `plate` the plate with two "
+        "holes of `examples/plate.txt` (a polygon); `disk` `{4}`; `annulus` `{5}`. The "
         "written `.pvtu` is read back and u is compared by global id with the 1-rank run. "
-        "The KSP stops at a relative residual of 1e-12, so differences of about 1e-12 "
-        "are the solver's tolerance.",
+        "The KSP stops at a relative residual of 1e-12, so differences of about 1e-12 are "
+        "the solver's tolerance. `paper` runs on the rectangle's grid only: its "
+        "three-nearest rule is singular near ∂D on scattered particles and near the curved "
+        "or holed boundaries on either layout.".format(*RECTANGLE, DOMAINS["disk"],
+                                                       DOMAINS["annulus"]),
         "",
-        "| scheme | layout | ranks | points | same ids | max \\|u − u₁\\| | δ | iterations | "
-        "nonzeros |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "## Summary",
+        "",
+        "| domain | scheme | layout | points | max \\|u − u₁\\| over the ranks | same ids "
+        "| same nonzeros | δ (1 rank) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
-    for r in rows:
+    for case in cases:
+        mine = [r for r in rows if (r["scheme"], r["layout"], r["domain"]) == case]
+        if any("error" in r for r in mine):
+            lines.append(f"| {case[2]} | {case[0]} | {case[1]} | — | **failed** | — | — | — |")
+            continue
+        diff = max(r["max_diff"] for r in mine)
+        mark = "" if all(_ok(r) for r in mine) else " **(> 1e-10)**"
         lines.append(
-            f"| {r['scheme']} | {r['layout']} | {r['ranks']} | {r['points']} | "
+            f"| {case[2]} | {case[0]} | {case[1]} | {mine[0]['points']} | {diff:.1e}{mark} | "
+            f"{'yes' if all(r['same_ids'] for r in mine) else '**no**'} | "
+            f"{'yes' if len({r['nonzeros'] for r in mine}) == 1 else 'no'} | "
+            f"{mine[0]['delta']:.3e} |")
+    lines += ["", f"Largest difference: {worst:.1e} "
+              f"({'all within' if ok else '**not** all within'} 1e-10"
+              + (f"; {len({(r['scheme'], r['layout'], r['domain']) for r in failed})} case(s) "
+                 "failed with one clear error on every rank count" if failed else "")
+              + ").", ""]
+    for case in dict.fromkeys((r["scheme"], r["layout"], r["domain"]) for r in failed):
+        msg = next(r["error"] for r in failed
+                   if (r["scheme"], r["layout"], r["domain"]) == case)
+        lines += [f"**{case[0]} on the {case[1]} of the {case[2]} fails**: `{msg}`. "
+                  + KNOWN_CAUSES.get(case, ""), ""]
+    bad = [c for c in cases
+           if c not in {(r["scheme"], r["layout"], r["domain"]) for r in failed}
+           and not all(_ok(r) for r in rows if (r["scheme"], r["layout"], r["domain"]) == c)]
+    for case in bad:
+        lines += [f"**{case[0]} on the {case[1]} of the {case[2]}: the answer depends on the "
+                  "rank count.** " + KNOWN_CAUSES.get(case, "Cause not yet known."), ""]
+    lines += [
+        "## Every run",
+        "",
+        "| domain | scheme | layout | ranks | points | same ids | max \\|u − u₁\\| | δ | "
+        "iterations | nonzeros |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in ran:
+        lines.append(
+            f"| {r['domain']} | {r['scheme']} | {r['layout']} | {r['ranks']} | {r['points']} | "
             f"{'yes' if r['same_ids'] else '**no**'} | {r['max_diff']:.1e} | "
             f"{r['delta']:.3e} | {r['iterations']} | {r['nonzeros']} |"
         )
-    lines += ["", f"Largest difference: {worst:.1e} "
-              f"({'all within' if ok else '**not** all within'} 1e-10).", ""]
-    bad = sorted({(r["scheme"], r["layout"]) for r in rows
-                  if not (r["same_ids"] and r["max_diff"] <= 1e-10)})
-    for case in bad:
-        lines += [f"**{case[0]} on {case[1]}: the answer depends on the rank count.** "
-                  + KNOWN_CAUSES.get(case, "Cause not yet known."), ""]
+    lines.append("")
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp")
     tmp.write_text("\n".join(lines), encoding="utf-8")
@@ -224,20 +315,32 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--particles", type=int, default=6000)
     p.add_argument("--output", type=Path, default=DOC)
     p.add_argument("--from", dest="source", type=Path, help="saved rows (the page's .json)")
+    p.add_argument("--cases", nargs="+", metavar="SCHEME:LAYOUT:DOMAIN",
+                   help="a subset of the cases (default all)")
     a = p.parse_args(argv)
+    cases = CASES if not a.cases else [tuple(c.split(":")) for c in a.cases]
+    unknown = [c for c in cases if len(c) != 3 or c[2] not in DOMAINS]
+    if unknown:
+        p.error(f"cases must be scheme:layout:domain with a domain of {list(DOMAINS)}, got "
+                f"{[':'.join(c) for c in unknown]}")
     if a.source:
         saved = json.loads(a.source.read_text())
         rows, a.particles = saved["rows"], saved["particles"]
     else:
         with tempfile.TemporaryDirectory(prefix="rank_invariance-") as tmp:
-            rows = compare(CASES, a.ranks, a.particles, Path(tmp))
+            rows = compare(cases, a.ranks, a.particles, Path(tmp))
     for r in rows:
-        print(f"{r['scheme']:7s} {r['layout']:7s} {r['ranks']} ranks: max diff "
+        if "error" in r:
+            print(f"{r['domain']:9s} {r['scheme']:7s} {r['layout']:7s} {r['ranks']} ranks: "
+                  f"{r['error']}", flush=True)
+            continue
+        print(f"{r.get('domain', 'rectangle'):9s} {r['scheme']:7s} {r['layout']:7s} "
+              f"{r['ranks']} ranks: max diff "
               f"{r['max_diff']:.1e}, {r['iterations']} its", flush=True)
     cmd = "python benchmarks/rank_invariance.py " + " ".join(argv)
     write_page(rows, a.particles, cmd.strip(), a.output)
     print(f"wrote {a.output}")
-    return 0 if all(r["same_ids"] and r["max_diff"] <= 1e-10 for r in rows) else 1
+    return 0 if all(_ok(r) for r in rows) else 1
 
 
 if __name__ == "__main__":

@@ -1,9 +1,12 @@
-"""Rank invariance on a rectangle: 1, 2, 3 and 4 ranks agree to 1e-10 by global id.
+"""Rank invariance: 1, 2, 3 and 4 ranks agree to 1e-10 by global id.
 
-Every scheme preset (``paper`` on the grid layout only, ``robust`` and ``lsq`` on grid and
-halton), read back from the written files (robust on a lattice is a known defect: see
-the xfail). The full table with 7 ranks is
-``benchmarks/rank_invariance.py`` → ``docs/rank_invariance.md``.
+A quick subset of ``benchmarks/rank_invariance.py`` (read back from the written files):
+every preset on the rectangle (``paper`` on the grid layout only), and the least-squares
+presets and ``robust`` on scattered particles in the geometry domains (the plate with two
+holes, a disk, an annulus; ``robust`` refuses curved boundaries, see the page). ``robust``
+on a lattice is a known defect (Qhull's tie-break
+of cocircular cells depends on the local point set): see the strict xfail. The full table
+with 7 ranks is ``benchmarks/rank_invariance.py`` → ``docs/rank_invariance.md``.
 """
 
 from __future__ import annotations
@@ -21,19 +24,31 @@ _spec.loader.exec_module(rank_invariance)
 
 RANKS = [1, 2, 3, 4]
 N = 600
+#: The quick subset: every preset, and every geometry domain once.
+QUICK = [("paper", "grid", "rectangle"), ("robust", "grid", "rectangle"),
+         ("robust", "halton", "rectangle"), ("lsq", "grid", "rectangle"),
+         ("lsq", "halton", "rectangle"), ("lsq4", "halton", "rectangle"),
+         ("lsq6", "grid", "rectangle"), ("robust", "halton", "plate"),
+         ("lsq", "halton", "annulus"), ("lsq4", "halton", "disk")]
 
 
 @pytest.fixture(scope="module")
 def rows(tmp_path_factory):
-    return rank_invariance.compare(rank_invariance.CASES, RANKS, N,
-                                   tmp_path_factory.mktemp("ranks"))
+    return rank_invariance.compare(QUICK, RANKS, N, tmp_path_factory.mktemp("ranks"))
+
+
+def test_quick_subset_covers_every_preset_and_domain():
+    from sphpetsc.schemes import PRESETS
+
+    assert set(QUICK) <= set(rank_invariance.CASES)
+    assert {c[0] for c in QUICK} == set(PRESETS)
+    assert {c[2] for c in QUICK} == set(rank_invariance.DOMAINS)
+    assert {c[0] for c in rank_invariance.CASES} == set(PRESETS)
 
 
 def test_every_case_and_rank_count_ran(rows):
-    got = {(r["scheme"], r["layout"], r["ranks"]) for r in rows}
-    want = {(s, lay, n) for s, lay in rank_invariance.CASES for n in RANKS}
-    assert got == want
-    assert {s for s, _ in rank_invariance.CASES} == {"paper", "robust", "lsq"}
+    got = {(r["scheme"], r["layout"], r["domain"], r["ranks"]) for r in rows}
+    assert got == {(*c, n) for c in QUICK for n in RANKS}
 
 
 def test_same_ids_and_values_on_every_rank_count(rows):
@@ -43,13 +58,12 @@ def test_same_ids_and_values_on_every_rank_count(rows):
 
 
 def test_same_matrix_and_accuracy_on_every_rank_count(rows):
-    for case in rank_invariance.CASES:
-        mine = [r for r in rows if (r["scheme"], r["layout"]) == case]
+    for case in QUICK:
+        mine = [r for r in rows if (r["scheme"], r["layout"], r["domain"]) == case]
         nnz = np.array([r["nonzeros"] for r in mine])
-        if case == ("robust", "grid"):
-            # on a lattice, Delaunay triangles are ambiguous (four cocircular points) and
-            # quadrature points land on triangle edges: a coefficient that is 0 up to
-            # round-off is stored or not depending on the halo, so a few entries differ
+        if case[:2] == ("robust", "grid"):
+            # on a lattice, quadrature points land on triangle edges: a coefficient that is
+            # 0 up to round-off is stored or not depending on the halo
             assert np.ptp(nnz) <= 1e-3 * nnz.max(), mine
         else:
             assert np.ptp(nnz) == 0, mine  # the same rows on every rank count
@@ -66,9 +80,10 @@ def test_rank_counts_really_differ(rows):
 
 
 @pytest.mark.xfail(strict=True, reason="defect: the Delaunay rule's tie-break on a lattice "
-                   "depends on the local point set (see docs/rank_invariance.md)")
+                   "depends on the local point set (fix: /tmp/patches/delaunay.patch, see "
+                   "docs/rank_invariance.md)")
 def test_robust_on_a_lattice_is_rank_invariant_at_4000(tmp_path):
     """Found by benchmarks/rank_invariance.py: 1 and 2 ranks differ by about 1e-3 here."""
-    rows = rank_invariance.compare([("robust", "grid")], [1, 2], 4000, tmp_path)
+    rows = rank_invariance.compare([("robust", "grid", "rectangle")], [1, 2], 4000, tmp_path)
     assert rows[1]["same_ids"]
     assert rows[1]["max_diff"] <= 1e-10, rows[1]
