@@ -72,8 +72,8 @@ BYTES_PER_NONZERO = 29.1
 #: N = 10^6 on halton particles, ``paper`` on a 200 × 200 grid, ``lsq4`` and ``lsq6`` at
 #: N = 20,000 halton particles in the unit square; the baselines by their stencils (``fd5``:
 #: the 5-point star, ``p1fem``: a vertex and its 6 neighbours of a regular P1 mesh).
-NNZ_PER_ROW: dict[str, float] = {"lsq": 51.0, "robust": 23.1, "paper": 20.6, "lsq4": 71.0,
-                                 "lsq6": 100.0, "fd5": 5.0, "p1fem": 7.0}
+NNZ_PER_ROW: dict[str, float] = {"lsq": 51.0, "robust": 23.1, "paper": 20.6, "lsq4": 72.3,
+                                 "lsq6": 104.5, "fd5": 5.0, "p1fem": 7.0}
 
 
 def estimate_peak_mb(n_interior: int, ranks: int = 1, nnz_per_row: float | None = None,
