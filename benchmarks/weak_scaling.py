@@ -269,7 +269,22 @@ def _fit_lin(xs: list[float], ys: list[float]) -> tuple[float, float]:
     return my - b * mx, b
 
 
-def project(recs: list[dict]) -> dict:
+def box_test_us(n: int = 10**6, repeat: int = 5) -> float:
+    """CPU µs per particle of one bounding-box test of the halo step (numpy, this process):
+    the work each rank does per other rank's key range."""
+    import numpy as np
+
+    pts = np.random.default_rng(0).random((n, 2))
+    lo, hi = np.array([0.3, 0.3]), np.array([0.5, 0.5])
+    best = float("inf")
+    for _ in range(repeat):
+        c0 = time.process_time()
+        np.flatnonzero(np.all((pts >= lo) & (pts <= hi), axis=1))
+        best = min(best, time.process_time() - c0)
+    return 1e6 * best / n
+
+
+def project(recs: list[dict], box_us: float) -> dict:
     """The model for :data:`PROJ_N` particles on :data:`PROJ_RANKS` ranks (see the page)."""
     n_rank = PROJ_N // PROJ_RANKS
     clean = [r for r in recs if r["ranks"] <= 2]  # one rank per core: CPU = the rank's work
@@ -301,12 +316,23 @@ def project(recs: list[dict]) -> dict:
     per_it = big["summary"]["solve_cpu_per_iteration"] / big["per_rank"] * n_rank
     compute = {st: us[st] * 1e-6 * n_rank for st in STAGES if st not in ("pc setup", "solve")}
     # the halo step tests this rank's particles against every other rank's key range: its
-    # cost per particle grows ∝ P − 1 (fit over the multi-rank runs; CPU at 4 and 8 ranks
-    # includes waiting, so this is an upper bound)
+    # cost per particle grows ∝ P − 1. Model: the 2-rank cost + box_us·(P − 2), box_us
+    # from a numpy micro-benchmark of that test; the fit over the multi-rank runs (whose
+    # CPU at 4 and 8 ranks includes waiting) is kept as an upper bound
     ha, hb = _fit_lin([r["ranks"] - 1 for r in multi],
                       [r["summary"]["us_per_particle_cpu"]["halo"] for r in multi])
-    halo_us = max(ha + hb * (PROJ_RANKS - 1), us["halo"])
+    two = [r for r in multi if r["ranks"] == 2 and r["per_rank"] == top] or multi
+    halo2 = min(r["summary"]["us_per_particle_cpu"]["halo"] for r in two)
+    halo_us = halo2 + box_us * (PROJ_RANKS - 2)
     compute["halo"] = halo_us * 1e-6 * n_rank
+    # generation: scipy's Halton fast_forward(a) draws and drops a points, so rank r pays
+    # for all r·N/P points before its own: per own particle a + b·(P − 1) (fit at N/rank =
+    # top); with the engine's start index set directly it would be a alone
+    at_top = [r for r in recs if r["per_rank"] == top]
+    ga, gb = _fit_lin([r["ranks"] - 1 for r in at_top],
+                      [r["summary"]["us_per_particle_cpu"]["particles"] for r in at_top])
+    compute["particles"] = (ga + gb * (PROJ_RANKS - 1)) * 1e-6 * n_rank
+    fixed_particles = max(ga, 0.0) * 1e-6 * n_rank
     compute["pc setup"] = setup
     compute["solve"] = per_it * its
     log2p = math.ceil(math.log2(PROJ_RANKS))
@@ -327,8 +353,11 @@ def project(recs: list[dict]) -> dict:
             {"ranks": big["ranks"], "per_rank": top},
             "us_per_particle_cpu": us, "iterations_fit": [a, b], "iterations": its,
             "levels": levels, "c_halo": c_halo, "c_ghost": c_ghost, "halo_per_rank": halo,
-            "ghosts_per_rank": ghost, "halo_fit_us": [ha, hb], "compute_s": compute,
-            "compute_total_s": total,
+            "ghosts_per_rank": ghost, "halo_fit_us": [ha, hb], "halo_2rank_us": halo2,
+            "box_test_us": box_us, "halo_upper_s": max(ha + hb * (PROJ_RANKS - 1), 0) * 1e-6
+            * n_rank, "gen_fit_us": [ga, gb], "compute_s": compute, "compute_total_s": total,
+            "fixed_total_s": total - compute["particles"] + fixed_particles,
+            "fixed_particles_s": fixed_particles,
             "solve_per_iteration_s": per_it, "networks": nets,
             "bound": max(compute, key=compute.get)}
 
@@ -426,6 +455,8 @@ def write_page(recs: list[dict], proj: dict, commands: list[str], path: Path = D
     n_rank = p["per_rank"]
     c = p["compute_s"]
     ia, ib = p["iterations_fit"]
+    ga, gb = p["gen_fit_us"]
+    ha, hb = p["halo_fit_us"]
     lines += [
         "",
         f"## Projection: {p['n']:.0e} particles on {p['ranks']} ranks ({n_rank:.0e} per rank)",
@@ -457,19 +488,34 @@ def write_page(recs: list[dict], proj: dict, commands: list[str], path: Path = D
         "(VecMDot, VecNorm). Latency and bandwidth are *assumed*: "
         + "; ".join(f"{1e6 * n['latency_s']:.0f} µs and {n['bandwidth'] / 1e9:.1f} GB/s"
                     for n in p["networks"]) + " (InfiniBand-class; 10 GbE TCP).",
+        f"7. **Particle generation is not per rank today**: its CPU per own particle grows "
+        f"as {ga:.2f} + {gb:.2f}·(P − 1) µs (fit at {p['from_run']['per_rank']:,}/rank), "
+        "because scipy's `Halton.fast_forward(a)` (scipy 1.10) draws and discards the a "
+        "points before a rank's block: the last rank of 100 draws ~10^8 points (and "
+        "allocates them at once, 1.6 GB). Setting the engine's `num_generated = a` "
+        "instead gives bit-identical points (checked) at the cost of the rank's own block.",
+        f"8. **The halo step's O(P) loop**: each rank tests its own particles against "
+        f"every other rank's key-range box; one box test costs {p['box_test_us']:.3f} µs "
+        "per particle (numpy micro-benchmark on this machine), added to the 2-rank halo "
+        "cost once per further rank.",
         "",
         "| stage | per-rank compute s | basis |",
         "|---|---|---|",
     ]
-    basis = {"particles": "µs/particle × 10^6", "partition": "µs/particle × 10^6 (local sort)",
-             "halo": f"({p['halo_fit_us'][0]:.2f} + {p['halo_fit_us'][1]:.3f}·(P − 1)) "
-                     "µs/particle × 10^6, P = 100 (box tests against every rank's range)",
+    basis = {"particles": f"({ga:.2f} + {gb:.2f}·(P − 1)) µs/particle × 10^6 at P = 100: "
+                          "scipy's Halton `fast_forward` (item 7)",
+             "partition": "µs/particle × 10^6 (local sort)",
+             "halo": f"({p['halo_2rank_us']:.2f} + {p['box_test_us']:.3f}·(P − 2)) "
+                     "µs/particle × 10^6 at P = 100 (item 8; upper bound from the fit "
+                     f"{ha:.2f} + {hb:.2f}·(P − 1): {_f(p['halo_upper_s'])} s)",
              "neighbour search": "µs/particle × 10^6", "stencil": "µs/particle × 10^6",
              "assembly": "µs/particle × 10^6", "pc setup": "µs/particle × 10^6",
              "solve": f"{p['iterations']:.1f} its × {p['solve_per_iteration_s']:.2f} s"}
     for st in STAGES:
         lines.append(f"| {st} | {_f(c[st])} | {basis[st]} |")
     lines.append(f"| **total** | **{_f(p['compute_total_s'])}** | |")
+    lines.append(f"| total with the generation fixed (item 7) | {_f(p['fixed_total_s'])} | "
+                 f"particles {_f(p['fixed_particles_s'])} s |")
     lines += ["", "| network (*assumed*) | allreduce µs | comm / iteration µs | comm in KSP s |"
               " halo comm s | partition comm s | comm share of total |",
               "|---|---|---|---|---|---|---|"]
@@ -486,15 +532,19 @@ def write_page(recs: list[dict], proj: dict, commands: list[str], path: Path = D
         f"**What bounds it**: per-rank compute, {_f(p['compute_total_s'])} s, led by "
         + ", ".join(f"{st} {_f(c[st])} s ({100 * c[st] / p['compute_total_s']:.0f} %)"
                     for st in order[:3])
+        + f". With the generation fixed (item 7): {_f(p['fixed_total_s'])} s, led by "
+        + ", ".join(f"{st} {_f(c[st])} s" for st in
+                    sorted((k for k in c if k != "particles"), key=c.get, reverse=True)[:3])
         + ". Communication on either assumed network is a small fraction (table above): "
         "at 10^6 particles per rank the fine-level work per iteration (seconds) dwarfs the "
         "per-iteration latency (tens to hundreds of µs). The model leaves out what this "
         "machine cannot measure: load imbalance from the Morton pieces' shapes (the max "
         "over ranks above includes today's), hypre's coarse levels becoming latency-bound "
         "at larger P beyond the per-level count in item 4, and contention on a real "
-        "network. The halo step's O(P) loop (each rank tests its particles against all "
-        "P − 1 other ranks' key ranges) is in the model through the halo fit; at 10^4 "
-        "ranks it would need a spatial index of the ranges instead.",
+        "network. The halo step's O(P) loop is in the model (item 8: "
+        f"{100 * c['halo'] / p['compute_total_s']:.0f} % of the total at P = 100); at "
+        f"10^4 ranks it would be {_f(p['box_test_us'] * 1e4 * n_rank * 1e-6)} s per rank "
+        "and need a spatial index of the ranges, or the Morton neighbours only.",
         "",
         "## Running across nodes (draft for the README)",
         "",
@@ -507,9 +557,10 @@ def write_page(recs: list[dict], proj: dict, commands: list[str], path: Path = D
         "",
         "- The venv and the checkout must be at the same path on every node (a shared file "
         "system, or the same `scripts/setup` on each); numba's cache is per node.",
-        "- **Per rank, nothing global:** particle generation (each rank makes its own "
-        "contiguous block of Halton ids, fast-forwarding the sequence), the neighbour "
-        "search, the stencil, the rows of A and b, the VTU piece of the output.",
+        "- **Per rank, nothing global:** particle generation in memory (each rank makes its"
+        " own contiguous block of Halton ids; in time, not yet: scipy's fast-forward makes "
+        "rank r draw and drop the r·N/P points before its block, item 7 above), the "
+        "neighbour search, the stencil, the rows of A and b, the VTU piece of the output.",
         "- **Global (every rank, O(boundary) or O(P)):** the boundary particles are sampled "
         "in full by every rank (≈ 4√N points: 4·10^4 at 10^8, a few ms), then each keeps "
         "its share; the partition's sample sort allgathers 64 keys per rank and does two "
@@ -540,9 +591,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", type=Path, default=JSON)
     p.add_argument("--doc", type=Path, default=DOC)
     p.add_argument("--timeout", type=float, default=900)
+    p.add_argument("--render", action="store_true",
+                   help="no runs: the page again from --json (e.g. after a model change)")
     p.add_argument("--merge", action="store_true",
                    help="add to the runs in --json (same scheme, ranks, N/rank replaced)")
     a = p.parse_args(argv)
+    if a.render:
+        a.merge, a.ranks, a.big = True, [], 0
     jobs = [(s, r, n) for s in a.schemes for n in a.per_rank for r in a.ranks]
     if a.big:
         jobs += [(s, r, a.big) for s in a.schemes for r in a.ranks if r <= 2]
@@ -565,11 +620,12 @@ def main(argv: list[str] | None = None) -> int:
     recs = sorted(merged.values(), key=lambda r: (r["scheme"] != "lsq", r["scheme"],
                                                   r["per_rank"], r["ranks"]))
     first = "lsq" if any(r["scheme"] == "lsq" for r in recs) else recs[0]["scheme"]
-    proj = project([r for r in recs if r["scheme"] == first])
+    box_us = box_test_us()
+    proj = project([r for r in recs if r["scheme"] == first], box_us)
     nice = os.nice(0)
     command = (f"nice -n {nice} " if nice else "") + "python benchmarks/weak_scaling.py " \
         + " ".join(argv)
-    commands = [c for c in old["commands"] if c] + [command.strip()]
+    commands = [c for c in old["commands"] if c] + ([] if a.render else [command.strip()])
     a.json.write_text(json.dumps({"commands": commands, "runs": recs, "projection": proj},
                                  indent=1))
     write_page(recs, proj, commands, a.doc)
