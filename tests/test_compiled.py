@@ -5,6 +5,7 @@ regrown block), and the near-singular report."""
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 
 import numpy as np
@@ -405,3 +406,50 @@ def test_per_particle_reach_and_coverage(backend):
     with pytest.raises(ValueError, match=r"^lsqp interpolation: the 30 particles nearest to "
                        r"\(.*\) do not reach its farthest quadrature point"):
         strict.around(centres[200:201], far)
+
+
+_RANKS_CODE = r"""
+import json
+import numpy as np
+from mpi4py import MPI
+import sphpetsc
+from sphpetsc.domain import UnitSquare
+
+comm = MPI.COMM_WORLD
+out = {}
+for layout in ("halton", "grid"):
+    for rule in ("lsqp", "lsqpa"):
+        sch = sphpetsc.get_scheme("lsq4", interpolation=rule, solver_options=(
+            ("ksp_type", "preonly"), ("pc_type", "lu"),
+            ("pc_factor_mat_solver_type", "mumps")))
+        parts = sphpetsc.make_particles(comm, UnitSquare(), 700, layout=layout, seed=3)
+        sol = sphpetsc.solve(parts, sphpetsc.get_problem("u3"), sch)
+        ids = comm.allgather(sol.particles.ids)
+        u = comm.allgather(sol.u)
+        if comm.rank == 0:
+            ids, u = np.concatenate(ids), np.concatenate(u)
+            out[f"{layout}:{rule}"] = [u[np.argsort(ids)].tolist(), sol.delta]
+if comm.rank == 0:
+    print("RESULT " + json.dumps(out))
+"""
+
+
+@pytest.mark.mpi
+def test_per_particle_rules_rank_invariant():
+    """lsqp and lsqpa through the MPI pipeline: 1, 2 and 3 ranks agree to 1e-10 (the
+    reach d_k + |q − x_i| sizes the halo; on a grid some centres widen). MUMPS, not the
+    default GMRES + BoomerAMG: with lsq4's kernel the per-particle matrices make AMG
+    stagnate (DIVERGED_BREAKDOWN at 700 particles, measured)."""
+    from conftest import run_mpi_code
+
+    res = {}
+    for n in (1, 2, 3):
+        out = run_mpi_code(n, _RANKS_CODE, timeout=300).stdout
+        line = next(ln for ln in out.splitlines() if ln.startswith("RESULT "))
+        res[n] = json.loads(line[7:])
+    for case, (u1, d1) in res[1].items():
+        for n in (2, 3):
+            u, d = res[n][case]
+            assert np.abs(np.array(u) - np.array(u1)).max() < 1e-10, (case, n)
+            assert d == pytest.approx(d1, rel=1e-8)
+        assert d1 < 1e-2  # a real solve (lsq4 at 700 particles: ~1e-4 … 1e-3)
