@@ -33,11 +33,11 @@ import numpy as np
 from .interpolation import DEGREES, INTERPOLATIONS, LEAST_SQUARES, n_monomials
 from .kernel import KERNELS
 from .quadrature import RULES
-from .smoothing import SMOOTHING
+from .smoothing import NEAR_BOUNDARY, OUTSIDE_NODES, SMOOTHING
 
 __all__ = ["BOUNDARY_RULES", "PRESETS", "Scheme", "get_scheme"]
 
-BOUNDARY_RULES = ("shrink",)
+BOUNDARY_RULES = tuple(NEAR_BOUNDARY)
 
 
 @dataclass(frozen=True)
@@ -58,7 +58,9 @@ class Scheme:
         Polynomial degree (one of :data:`~sphpetsc.interpolation.DEGREES`) and neighbour
         count of ``lsq`` (ignored by the linear rules).
     boundary : str
-        Near-boundary rule; ``shrink`` (the paper's: h_i = min(h, dist(x_i, ∂D)/ρ_max)).
+        Near-boundary rule: ``shrink`` (the paper's: h_i = min(h, dist(x_i, ∂D)/ρ_max)) or
+        ``floor`` (the same, but h_i ≥ h/2; the quadrature points that then fall outside D
+        take the least-squares fit's value; ``lsq`` interpolation only; docs/boundary.md).
     kernel : str
         The radial weight of the row, one of :data:`~sphpetsc.kernel.KERNELS`:
         ``brookshaw`` (the paper's) or a moment-corrected one.
@@ -98,6 +100,10 @@ class Scheme:
             raise ValueError(
                 f"boundary must be one of {list(BOUNDARY_RULES)}, got {self.boundary!r}"
             )
+        if self.boundary in OUTSIDE_NODES and self.interpolation not in LEAST_SQUARES:
+            raise ValueError(f"boundary {self.boundary!r} puts quadrature points outside D, "
+                             f"which only a least-squares fit can value; use interpolation "
+                             f"'lsq' or boundary 'shrink'")
         opts = self.solver_options
         if isinstance(opts, dict):
             opts = tuple(opts.items())

@@ -29,10 +29,13 @@ from scipy.spatial import cKDTree
 from .domain import Domain
 
 __all__ = [
+    "FLOOR",
     "LOCAL_NEIGHBOURS",
     "LOCAL_PASSES",
     "NEAR_BOUNDARY",
+    "OUTSIDE_NODES",
     "SMOOTHING",
+    "floored_lengths",
     "local_spacing",
     "row_smoothing_lengths",
     "smoothing_lengths",
@@ -53,8 +56,25 @@ def smoothing_lengths(points: np.ndarray, domain: Domain, h, rho_max: float) -> 
     return np.minimum(h, domain.distance(points) / rho_max)
 
 
+#: The ``floor`` rule never shrinks h_i below this fraction of the particle's unshrunk h.
+FLOOR = 0.5
+
+
+def floored_lengths(points: np.ndarray, domain: Domain, h, rho_max: float) -> np.ndarray:
+    """The shrink rule with a floor: h_i = min(h_i, max(dist(x_i, ∂D)/ρ_max, FLOOR·h_i)).
+
+    Quadrature points of a particle closer than FLOOR·h_i·ρ_max to ∂D then lie outside D
+    (at most that far); the least-squares fit, which includes the boundary particles and
+    their known values, extends u there. Why: with the plain shrink a particle at distance
+    ε from ∂D gets h_i = ε/ρ_max, and its row divides the fit error by h_i² (→ ∞).
+    """
+    return np.minimum(h, np.maximum(domain.distance(points) / rho_max, FLOOR * h))
+
+
 #: Near-boundary rules by ``Scheme.boundary``: (points, domain, h, ρ_max) → h_i per point.
-NEAR_BOUNDARY = {"shrink": smoothing_lengths}
+NEAR_BOUNDARY = {"shrink": smoothing_lengths, "floor": floored_lengths}
+#: The rules whose quadrature points may lie outside D (they need a fit that extends u).
+OUTSIDE_NODES = ("floor",)
 
 
 def _disk_area_inside(r: np.ndarray, d: np.ndarray) -> np.ndarray:

@@ -41,7 +41,7 @@ from .kernel import node_weights
 from .problems import Problem
 from .quadrature import circle_rule
 from .schemes import BOUNDARY_RULES, Scheme
-from .smoothing import NEAR_BOUNDARY, row_smoothing_lengths, smoothing_lengths
+from .smoothing import NEAR_BOUNDARY, OUTSIDE_NODES, row_smoothing_lengths, smoothing_lengths
 
 __all__ = [
     "NEAR_BOUNDARY",
@@ -155,6 +155,7 @@ def assemble_rows(
     h, h_reach = row_smoothing_lengths(points, ids, rows, domain, scheme.smoothing,
                                        scheme.boundary, scheme.kappa * spacing, scheme.kappa,
                                        rule.rho_max, workers)
+    outside_ok = scheme.boundary in OUTSIDE_NODES
     if np.any(h <= 0):
         raise ValueError("assemble_rows: an interior particle lies on or outside ∂D")
     if interpolator is None:
@@ -185,8 +186,10 @@ def assemble_rows(
         xr = points[r]
         q = xr[:, None, :] + hr[:, None, None] * xi[None, :, :]  # (m, nq, 2)
         w = wq[None, :] / hr[:, None] ** 2  # (m, nq)
-        on_bnd = (domain.distance(q.reshape(-1, 2)) <= _ON_BOUNDARY * np.repeat(hr, nq)
-                  ).reshape(m, nq)
+        dq_bnd = domain.distance(q.reshape(-1, 2))
+        if outside_ok:  # nodes outside D (the boundary rule puts them there): the fit's
+            dq_bnd = np.abs(dq_bnd)
+        on_bnd = (dq_bnd <= _ON_BOUNDARY * np.repeat(hr, nq)).reshape(m, nq)
         inner = ~on_bnd
         if np.any(on_bnd):  # a node on ∂D takes g there
             gq = np.zeros((m, nq))

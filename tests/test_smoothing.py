@@ -174,3 +174,18 @@ def test_scheme_smoothing_field():
     assert get_scheme("lsq", smoothing="local").as_dict()["smoothing"] == "local"
     with pytest.raises(ValueError, match="smoothing must be one of"):
         get_scheme("lsq", smoothing="adaptive")
+
+
+def test_floor_rule_keeps_h_above_half_and_reproduces_linear_u():
+    from sphpetsc.domain import Disk
+
+    dom = Disk(0.0, 0.0, 1.0)
+    p = generate(dom, 1500, "halton", seed=3)
+    sol = solve_serial(p, get_problem("u1"), get_scheme("lsq", boundary="floor"))
+    assert sol.delta < 1e-11
+    h0 = 2 * p.spacing
+    assert sol.rows.h.min() >= 0.5 * h0 * (1 - 1e-12)
+    shrunk = solve_serial(p, get_problem("u1"), get_scheme("lsq")).rows.h
+    assert shrunk.min() < 0.1 * h0  # the paper's rule does shrink here
+    with pytest.raises(ValueError, match="only a least-squares fit"):
+        get_scheme("robust", boundary="floor")

@@ -1,0 +1,67 @@
+"""Write a gmsh mesh of a plate with two circular holes, and a particle file, reproducibly.
+
+Run: ``.venv/bin/python examples/plate_mesh.py [DIR]`` (default: examples/). Writes
+
+* ``plate_holes.msh``: an ASCII gmsh 2.2 triangle mesh of the unit square minus the disks
+  (0.3, 0.35; 0.12) and (0.68, 0.62; 0.15) (a Delaunay triangulation of a lattice and of
+  points on the circles, triangles inside the holes dropped), for ``--domain mesh:FILE``;
+* ``plate_particles.vtu``: 20,000 Halton particles in that domain with a ``boundary``
+  point field (1 on ∂D), for ``--particles-file FILE`` (binary VTU: not committed).
+
+Then, on 2 ranks::
+
+    scripts/run --domain mesh:examples/plate_holes.msh --exact "sin(3*x)*cos(2*y) + x**2" \\
+        --particles 40000
+    scripts/run --domain mesh:examples/plate_holes.msh \\
+        --particles-file examples/plate_particles.vtu --exact "sin(3*x)*cos(2*y) + x**2"
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import meshio
+import numpy as np
+from scipy.spatial import Delaunay
+
+HOLES = ((0.3, 0.35, 0.12), (0.68, 0.62, 0.15))
+
+
+def plate_mesh(n: int = 40) -> meshio.Mesh:
+    """The plate as a triangle mesh with about n cells along a side."""
+    t = np.linspace(0.0, 1.0, n + 1)
+    x, y = np.meshgrid(t, t)
+    pts = np.column_stack([x.ravel(), y.ravel()])
+    for cx, cy, r in HOLES:
+        pts = pts[np.hypot(pts[:, 0] - cx, pts[:, 1] - cy) > r + 0.5 / n]
+        m = max(12, int(2 * np.pi * r * n * 1.2))
+        a = 2 * np.pi * np.arange(m) / m
+        pts = np.vstack([pts, np.column_stack([cx + r * np.cos(a), cy + r * np.sin(a)])])
+    tri = Delaunay(pts).simplices
+    c = pts[tri].mean(axis=1)
+    keep = np.ones(len(tri), dtype=bool)
+    for cx, cy, r in HOLES:
+        keep &= np.hypot(c[:, 0] - cx, c[:, 1] - cy) > r
+    return meshio.Mesh(np.column_stack([pts, np.zeros(len(pts))]), [("triangle", tri[keep])])
+
+
+def main() -> None:
+    out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).resolve().parent
+    msh = out / "plate_holes.msh"
+    meshio.write(msh, plate_mesh(), file_format="gmsh22", binary=False)
+    from sphpetsc.geometry_io import read_mesh_geometry
+    from sphpetsc.particles import generate
+
+    dom = read_mesh_geometry(str(msh))
+    p = generate(dom, 20000, "halton", seed=5)
+    pts = np.column_stack([p.points, np.zeros(len(p))])
+    meshio.write(out / "plate_particles.vtu",
+                 meshio.Mesh(pts, [("vertex", np.arange(len(p))[:, None])],
+                             point_data={"boundary": p.boundary.astype(np.int32)}))
+    print(f"wrote {msh} ({len(dom.loops)} loops) and {out / 'plate_particles.vtu'} "
+          f"({p.n_interior} interior + {p.n_boundary} boundary particles)")
+
+
+if __name__ == "__main__":
+    main()
