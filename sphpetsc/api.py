@@ -599,10 +599,6 @@ def _max():
     return MPI.MAX
 
 
-#: nonzeros per row of the presets without a measured value in sphpetsc.memory
-_NNZ_PER_ROW = {"lsq4": 71.0, "lsq6": 100.0, "fd5": 5.0, "p1fem": 7.0}
-
-
 def _check_scale(comm, n_interior: int, n_boundary: int | None, name: str) -> None:
     """Refuse, before allocating, a run that cannot fit in this machine's memory or whose
     numbers PETSc's integers cannot hold (collective: every rank raises alike)."""
@@ -614,7 +610,8 @@ def _check_scale(comm, n_interior: int, n_boundary: int | None, name: str) -> No
     node = comm.Split_type(MPI.COMM_TYPE_SHARED)
     here = node.Get_size()
     node.Free()
-    nnz = memory.NNZ_PER_ROW.get(name, _NNZ_PER_ROW.get(name, 51.0))
+    # a custom scheme's stencil size is unknown: the default preset's is a fair guess
+    nnz = memory.NNZ_PER_ROW.get(name, memory.NNZ_PER_ROW["lsq"])
     with collective_errors(comm):
         nb = 4 * int(np.sqrt(n_interior)) if n_boundary is None else n_boundary
         memory.check_index_range(n_interior + nb, index_dtype=PETSc.IntType)
