@@ -70,7 +70,8 @@ def main() -> None:
                   (f"P1 FEM, graded β={beta:g}", beta, fem)]
     res: dict[str, dict] = {}
     for label, beta, method in cases:
-        rec = res.setdefault(label, {"N": [], "delta": [], "l2": [], "seconds": []})
+        rec = res.setdefault(label, {"N": [], "delta": [], "l2": [], "seconds": [],
+                                     "r_worst": [], "delta_away": []})
         for n in counts:
             dens = None if beta is None else graded(beta)
             p = generate(dom, n, "halton", seed=0, density=dens)
@@ -80,6 +81,11 @@ def main() -> None:
             rec["delta"].append(s.delta)
             rec["l2"].append(s.l2_error)
             rec["seconds"].append(time.perf_counter() - t)
+            err = np.abs(s.u - s.exact)
+            r = np.hypot(s.points[:, 0], s.points[:, 1])
+            rec["r_worst"].append(float(r[np.argmax(err)]))
+            # the max error away from the corner (r > 0.1), where u is smooth
+            rec["delta_away"].append(float(err[r > 0.1].max() / np.abs(s.exact).max()))
             print(f"{label:32s} N={n:7d} delta={s.delta:.3e} L2={s.l2_error:.3e} "
                   f"({rec['seconds'][-1]:.1f} s)", flush=True)
     out = Path(args.out)
@@ -136,6 +142,18 @@ def _page(res, counts, args, path: Path) -> None:
             + f" | {order(rec['N'], rec['delta']):.2f} | "
             + " | ".join(f"{v:.2e}" for v in rec["l2"])
             + f" | {order(rec['N'], rec['l2']):.2f} |")
+    lines += [
+        "",
+        "Where the max error sits: r of the worst particle, and the max relative error "
+        "over the particles with r > 0.1 (away from the corner, where u is smooth):",
+        "",
+        "| case | " + " | ".join(f"r worst, N={n:,}" for n in counts) + " | "
+        + " | ".join(f"δ(r>0.1), N={n:,}" for n in counts) + " |",
+        "|---|" + "---|" * (2 * len(counts)),
+    ]
+    for label, rec in res.items():
+        lines.append(f"| {label} | " + " | ".join(f"{v:.3f}" for v in rec["r_worst"]) + " | "
+                     + " | ".join(f"{v:.2e}" for v in rec["delta_away"]) + " |")
     lines += ["", "![δ and L2 error against N](lshape.png)", ""]
     path.write_text("\n".join(lines))
 
