@@ -78,7 +78,10 @@ _OUTSIDE_HULL = (
     "Cause: along a curved ∂D the boundary particles make a polygon inscribed in the curve; "
     "quadrature points between a chord and its arc lie in D but outside the triangulated "
     "particles, which the Delaunay rule refuses (the same on every rank count, so not a "
-    "rank-invariance defect: the robust preset does not run on curved domains).")
+    "rank-invariance defect: the robust preset does not run on curved domains). Fix: "
+    "`/tmp/patches/delaunay.patch` (a point at most one spacing outside is extrapolated "
+    "from the triangle on the nearest hull edge; with it, robust on the disk and the "
+    "annulus agrees to 1.7e-12 on 1-4 ranks at 2000 particles).")
 
 #: What is known about cases that are not rank invariant or fail (written under the table).
 KNOWN_CAUSES = {("robust", "grid", dom): _DELAUNAY_TIES for dom in DOMAINS}

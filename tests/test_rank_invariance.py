@@ -87,3 +87,67 @@ def test_robust_on_a_lattice_is_rank_invariant_at_4000(tmp_path):
     rows = rank_invariance.compare([("robust", "grid", "rectangle")], [1, 2], 4000, tmp_path)
     assert rows[1]["same_ids"]
     assert rows[1]["max_diff"] <= 1e-10, rows[1]
+
+
+# --------------------------------------------------------------------------------------------
+# the Delaunay rule on a rank's share, serially (the cause of the defects above)
+
+
+def _local_sets_disagree(domain, n: int) -> int:
+    """Triangles of the Delaunay rule built on a left or right share of the particles (as
+    a rank's own + halo set) whose circumdisk lies well inside the share, that the rule
+    built on all particles does not have."""
+    from mpi4py import MPI
+
+    import sphpetsc
+    from sphpetsc.interpolation import DelaunayInterpolator
+
+    p = sphpetsc.make_particles(MPI.COMM_SELF, domain, n, layout="grid", seed=3)
+    pts, ids = p.points, p.ids
+
+    def triangles(mask):
+        d = DelaunayInterpolator(pts[mask], ids[mask], p.spacing, bounds=domain.bounds)
+        simp = getattr(d, "simplices", d.tri.simplices)
+        return d, np.sort(ids[mask][simp], axis=1)
+
+    _, all_tri = triangles(np.ones(len(pts), dtype=bool))
+    whole = {tuple(t) for t in all_tri}
+    x0, _, x1, _ = domain.bounds
+    bad = 0
+    for cut in np.linspace(x0 + 0.2 * (x1 - x0), x1 - 0.2 * (x1 - x0), 7):
+        for side in (1.0, -1.0):
+            d, tri = triangles(side * pts[:, 0] < side * cut)
+            far = side * (d.center[:, 0] + side * d.radius) < side * cut - 2 * p.spacing
+            bad += sum(tuple(t) not in whole for t, ok in zip(tri, far) if ok)
+    return bad
+
+
+@pytest.mark.xfail(strict=True, reason="defect: Qhull re-splits cells whose per-id offsets "
+                   "nearly cancel by the local point order (fix: /tmp/patches/delaunay.patch)")
+@pytest.mark.parametrize("spec", ["rectangle", "disk"])
+def test_delaunay_triangles_do_not_depend_on_the_local_share(spec):
+    from sphpetsc.domain import domain_from_spec
+
+    assert _local_sets_disagree(domain_from_spec(rank_invariance.DOMAINS[spec]), 4000) == 0
+
+
+@pytest.mark.xfail(strict=True, reason="defect: quadrature points between a curved ∂D and "
+                   "its boundary particles' polygon are refused (fix: "
+                   "/tmp/patches/delaunay.patch)")
+def test_robust_runs_on_a_disk_and_is_exact_for_linear_u():
+    from mpi4py import MPI
+
+    import sphpetsc
+    from sphpetsc.problems import Problem
+
+    def lin(x, y):
+        return 2 * x - y
+
+    def zero(x, y):
+        return np.zeros_like(x)
+
+    domain = sphpetsc.Disk(0.3, -0.2, 1.1)
+    parts = sphpetsc.make_particles(MPI.COMM_SELF, domain, 600, layout="halton", seed=3)
+    sol = sphpetsc.solve(parts, Problem(f=zero, g=lin, exact=lin, name="2x-y"),
+                         sphpetsc.get_scheme("robust"))
+    assert sol.delta < 1e-9
