@@ -14,7 +14,7 @@ Writes ``docs/compiled_kernel.md`` (``--out``) with:
   cache.
 
     .venv/bin/python benchmarks/compiled_kernel.py [--particles 40000] [--numpy-particles
-        10000] [--repeats 3] [--skip-run]
+        10000] [--repeats 3] [--skip-compile] [--skip-run] [--skip-stencil]
 """
 
 from __future__ import annotations
@@ -86,8 +86,14 @@ def main(argv=None) -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--skip-compile", action="store_true")
     ap.add_argument("--skip-run", action="store_true", help="no scripts/run timing")
+    ap.add_argument("--skip-stencil", action="store_true",
+                    help="only the compile and default-run timings (written to --out-timings)")
     ap.add_argument("--out", default=str(ROOT / "docs" / "compiled_kernel.md"))
+    ap.add_argument("--out-timings", default=str(ROOT / "docs" / "compiled_kernel_compile.md"),
+                    help="the page of the compile and default-run timings")
     args = ap.parse_args(argv)
+    if args.skip_stencil:
+        args.out = args.out_timings
     load = os.getloadavg()
     lines = [
         "# The compiled stencil kernel",
@@ -100,12 +106,20 @@ def main(argv=None) -> None:
         "table.",
         "",
     ]
+    if not args.skip_stencil:
+        lines += stencil_table(args)
+    timings(args, lines)
+    Path(args.out).write_text("\n".join(lines))
+    print(f"wrote {args.out}")
+
+
+def stencil_table(args) -> list[str]:
+    """The stencil-cost section (module docstring)."""
     # warm this process's cache first: the stencil numbers exclude the compile
     profile_stencil.run(500, "halton", scheme_name="lsq", backend="numba")
     profile_stencil.run(500, "halton", scheme_name="lsq", interpolation="lsqp",
                         backend="numba")
-
-    lines += ["## Stencil cost per particle per rank", "",
+    lines = ["## Stencil cost per particle per rank", "",
               "`assemble_rows` on one core; µs per interior particle; `search` = the search "
               "index (the compiled kernel fuses the k-nearest search with the fits, so its "
               "queries count as `fit`), `fit` = the interpolator's calls, `stencil numpy` = "
@@ -129,7 +143,11 @@ def main(argv=None) -> None:
                              f"{r['cpu']:.2f} | {tgt} | {ratio} |")
                 print(lines[-1], flush=True)
     lines.append("")
+    return lines
 
+
+def timings(args, lines: list[str]) -> None:
+    """The compile, default-run and cache sections, appended to ``lines``."""
     if not args.skip_compile:
         with tempfile.TemporaryDirectory() as tmp:
             cold = compile_seconds(tmp)
@@ -158,8 +176,6 @@ def main(argv=None) -> None:
               "per boot), and if numba still cannot cache or does not import, the "
               "least-squares rules use the numpy path (same rows to rounding). "
               "`SPHPETSC_KERNEL=numpy` forces the numpy path.", ""]
-    Path(args.out).write_text("\n".join(lines))
-    print(f"wrote {args.out}")
 
 
 if __name__ == "__main__":

@@ -85,14 +85,16 @@ def run(n: int, layout: str = "halton", seed: int = 0, scheme_name: str = "lsq",
     itp = make_interpolator(scheme.interpolation, p.points, p.ids, p.spacing, scheme.degree,
                             scheme.neighbours, workers=1, bounds=dom.bounds, **extra)
     t_build = time.perf_counter() - t0
+    s_build = getattr(itp, "search_seconds", 0.0)  # the build, already in t_build
     timed = _Timed(itp)
     t0 = time.perf_counter()
     lr = assemble_rows(p.points, p.boundary, p.ids, rows, dom, get_problem("u3"), scheme,
                        p.spacing, workers=1, interpolator=timed)
     t_total = time.perf_counter() - t0
     cpu = time.process_time() - c0
-    search = t_build + getattr(itp, "search_seconds", 0.0)
-    fit = timed.seconds - getattr(itp, "search_seconds", 0.0)
+    queries = getattr(itp, "search_seconds", 0.0) - s_build  # the queries' search share
+    search = t_build + queries
+    fit = timed.seconds - queries
     assembly = t_total - timed.seconds
     m = len(rows)
     return {
@@ -124,12 +126,14 @@ def main(argv=None) -> int:
     pkg = importlib.import_module(args.package)
     importlib.import_module(args.package + ".particles").generate(pkg.UnitSquare(), 10,
                                                                   args.layout)  # its imports
-    rss0 = peak_rss_mb()
     kw = {}
     if args.interpolation:
         kw["interpolation"] = args.interpolation
     if args.backend:
         kw["backend"] = args.backend
+    # first calls outside the clock (numba loads its cached machine code on the first call)
+    run(600, args.layout, scheme_name=args.scheme, package=args.package, **kw)
+    rss0 = peak_rss_mb()
     runs = [run(args.particles, args.layout, scheme_name=args.scheme, package=args.package,
                 **kw) for _ in range(max(1, args.repeat))]
     med = {key: statistics.median(r[key] for r in runs) for key in runs[0]}
