@@ -152,6 +152,10 @@ def run_job(n: int, scheme: str, pmats: list[str], ranks: int = 2, repeat: int =
                           text=True, timeout=timeout + 30, cwd=ROOT)
     recs = [json.loads(ln[len("RESULT "):]) for ln in proc.stdout.splitlines()
             if ln.startswith("RESULT ")]
+    if recs and proc.returncode != 0:  # keep what finished before a timeout
+        print(f"warning: {scheme} at N = {n}: {len(recs)} of {len(pmats)} P finished (rc "
+              f"{proc.returncode})", flush=True)
+        return recs
     if proc.returncode != 0 or len(recs) != len(pmats):
         raise RuntimeError(f"{scheme} at N = {n} failed (rc {proc.returncode}):\n"
                            f"{proc.stdout[-2000:]}\n{proc.stderr[-4000:]}")
@@ -254,7 +258,8 @@ def main(argv: list[str] | None = None) -> int:
     if argv[:1] == ["--worker"]:
         return _worker(argv[1:])
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--particles", type=int, nargs="+", default=[100_000, 1_000_000])
+    p.add_argument("--particles", type=int, nargs="*", default=[100_000, 1_000_000],
+                   help="none: only merge --add-json and write the page")
     p.add_argument("--schemes", nargs="+", default=["lsq", "lsq4"])
     p.add_argument("--pmats", nargs="+", help="default: every P of the scheme (PMATS)")
     p.add_argument("--ranks", type=int, default=2)
@@ -264,14 +269,26 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--doc", type=Path, default=DOC)
     p.add_argument("--fresh", action="store_true", help="do not merge into the JSON")
     p.add_argument("--timeout", type=float, default=1800)
+    p.add_argument("--add-json", type=Path, nargs="+", default=[],
+                   help="merge the runs of these JSON files (of separate runs) too")
     a = p.parse_args(argv)
     old = {"commands": [], "runs": []}
     if a.json.exists() and not a.fresh:
         old = json.loads(a.json.read_text())
+    for extra in a.add_json:
+        more = json.loads(extra.read_text())
+        old["commands"] += [c for c in more["commands"] if c not in old["commands"]]
+        old["runs"] += more["runs"]
     runs = {_key(r): r for r in old["runs"]}
     nice = os.nice(0)
     command = (f"nice -n {nice} " if nice else "") + "python benchmarks/preconditioner.py " \
         + " ".join(argv)
+    if not a.particles:
+        a.json.write_text(json.dumps({"commands": old["commands"],
+                                      "runs": list(runs.values())}, indent=1))
+        write_page(list(runs.values()), old["commands"], a.doc)
+        print(f"wrote {a.doc} and {a.json}")
+        return 0
     for n in a.particles:
         for scheme in a.schemes:
             pmats = a.pmats or PMATS.get(scheme, ["A", "robust", "p1fem"])
