@@ -187,27 +187,33 @@ def choose(recs: list[dict]) -> dict[str, dict]:
         n = max(counts)
         at = [r for r in mine if r["n"] == n]
         best = min(at, key=lambda r: r["cpu"]["total_s"])
+        fast = min(at, key=lambda r: r["cpu"]["ksp_s"])
         a = next((r for r in at if r["pmat"] == "A"), None)
         out[scheme] = {"n": n, "pmat": best["pmat"], "cpu_total_s": best["cpu"]["total_s"],
                        "vs_A": best["cpu"]["total_s"] / a["cpu"]["total_s"] if a else None,
                        "ksp_vs_A": best["cpu"]["ksp_s"] / a["cpu"]["ksp_s"] if a else None,
-                       "wall_vs_A": best["total_s"] / a["total_s"] if a else None}
+                       "wall_vs_A": best["total_s"] / a["total_s"] if a else None,
+                       "fastest_ksp": fast["pmat"],
+                       "ksp_saving_s": a["cpu"]["ksp_s"] - fast["cpu"]["ksp_s"] if a else None,
+                       "fastest_ksp_build_s": fast["cpu"]["build_p_s"]}
     return out
 
 
 def write_page(recs: list[dict], commands: list[str], path: Path = DOC) -> None:
     """The Markdown page: one table per scheme, and the choice."""
+    loads = [r["load_before"][0] for r in recs] or [0.0]
     lines = ["# The preconditioning matrix: BoomerAMG on A or on a sparser P", "",
              "Written by:", "", "```bash", *commands, "```", "",
              "GMRES (right preconditioning, rtol 1e-12) solves A u = b with BoomerAMG (the "
              "library's default settings) built from P: `assemble(particles, problem, "
              "scheme, preconditioner=get_method(P))`, CLI `--pmat P`; P = A is the default. "
              "u3 on Halton particles in the unit square, 2 ranks. Each system is assembled "
-             "once and solved twice, each time with a fresh KSP (paying its own AMG set-up); "
-             "the faster counts.", "",
-             "The machine (2 cores) was shared with other heavy work (load average before "
-             "each run in the last column, often 5–20), so the times are each rank's **CPU "
-             "time** (`time.process_time` around every stage, the maximum over ranks): it "
+             "once and solved `--repeat` times (2 unless the command says otherwise), each "
+             "time with a fresh KSP (paying its own AMG set-up); the fastest counts.", "",
+             "The machine (2 cores) was shared with other heavy work (1-minute load average "
+             f"before each run in the last column: {min(loads):.0f}–{max(loads):.0f}), so "
+             "the times are each rank's **CPU time** (`time.process_time` around every "
+             "stage, the maximum over ranks): it "
              "counts the rank's own work, not the time another process held the core. In the"
              " PC setup and solve it also counts some waiting for the other rank (the jobs "
              "run with Open MPI's `mpi_yield_when_idle`, so a waiting rank mostly gives its "
@@ -246,6 +252,10 @@ def write_page(recs: list[dict], commands: list[str], path: Path = DOC) -> None:
               f"{c['wall_vs_A']:.2f}×)" if c["vs_A"] else "")
         lines.append(f"- **{scheme}** at N = {c['n']:,}: P = **{c['pmat']}** "
                      f"({_f(c['cpu_total_s'])} s{vs}).")
+        if c["fastest_ksp"] != c["pmat"] and c["ksp_saving_s"] is not None:
+            lines.append(f"  The fastest KSP is P = {c['fastest_ksp']}'s, "
+                         f"{_f(c['ksp_saving_s'])} s less than P = A's, but building that P"
+                         f" takes {_f(c['fastest_ksp_build_s'])} s.")
     path.write_text("\n".join(lines) + "\n")
 
 
