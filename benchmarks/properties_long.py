@@ -8,7 +8,7 @@ The strategies, the oracle (u = x + y exact to δ ≤ 1e-8, or one clear error o
 and the MPI workers are those of ``tests/test_properties.py``. Unlike the test, a defect
 does not stop the run: every case is recorded, defects are grouped by their message (numbers
 stripped), and the smallest case of each group is saved as a reproducer
-(``<output folder>/properties_repro/<group>.npz``; load it with ``numpy.load`` and pass
+(``<output folder>/properties_repro<page suffix>/<group>.npz``; load it with ``numpy.load`` and pass
 ``bounds``, ``interior``, ``scheme``, ``owner`` to ``solve_one`` as the worker does).
 """
 
@@ -89,7 +89,11 @@ def run(n_cases: int, seed: int, folder: Path, max_n: int = 300,
 
 def write_page(result: dict, path: Path, command: str) -> None:
     stats, defects = result["stats"], result["defects"]
-    repro = path.parent / "properties_repro"
+    # one reproducer folder per page (properties_seed2.md → properties_repro_seed2/), so a
+    # second seed's run does not overwrite the first one's reproducers
+    stem = path.stem
+    repro = path.parent / ("properties_repro" + stem[len("properties"):]
+                           if stem.startswith("properties") else f"{stem}_repro")
     repro.mkdir(parents=True, exist_ok=True)
     lines = [
         "# Property-based profile (long)",
