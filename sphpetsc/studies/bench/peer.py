@@ -43,6 +43,9 @@ PEER_DEGREES = (3, 5, 6)
 QUOTED = {("u3", 10_000): {3: 1.6e-3, 5: 4.4e-6, 6: 3.9e-8},
           ("u3", 40_000): {3: 4.2e-4, 5: 2.8e-7, 6: 4.4e-10}}
 
+#: Our scheme and the GMLS degree of the same order, side by side in the report.
+PAIRS = (("lsq", "gmls3"), ("lsq4", "gmls5"), ("lsq6", "gmls6"))
+
 #: The window of each target, in units of the distance to its farthest neighbour.
 WINDOW_FACTOR = 1.5
 
@@ -261,14 +264,23 @@ def peer_report(rows: list[dict], command: str, load: str, note: str = "") -> st
             "author on scrambled Halton particles with seed 0 (their generator; the same "
             "counts, not necessarily the same points). Our columns are measured by this "
             "run.", ""]
+    if quoted:
+        lines += [
+            "Peer (as the issue describes it): pycompadre 1.7.6 GMLS Laplacians, QR fits, "
+            "k = 2 × the monomial count neighbours, solved with SuperLU; u3 on scrambled "
+            "Halton particles, unit square. Ours: `sphpetsc.generate(UnitSquare(), N, "
+            "'halton', seed)` particles, GMRES + BoomerAMG to rtol 1e-12 on 2 ranks. "
+            "δ = max-norm error relative to max |u|.", ""]
+    else:
+        lines += [
+            f"Peer: pycompadre {version} (Sandia Compadre, GMLS), QR fits, power weight "
+            "(exponent 2), k = 2 × the monomial count nearest particles per interior "
+            "particle (itself and boundary particles included), window "
+            f"{WINDOW_FACTOR} × the farthest neighbour's distance; the interior rows solved "
+            "by SuperLU with the Dirichlet values on the right. Ours: GMRES + BoomerAMG to "
+            "rtol 1e-12 on 2 ranks. The same particles for all (sphpetsc.generate, unit "
+            "square, same layout and seed). δ = max-norm error relative to max |u|.", ""]
     lines += [
-        f"Peer: pycompadre {version} (Sandia Compadre, GMLS), QR fits, power weight "
-        "(exponent 2), k = 2 × the monomial count nearest particles per interior particle "
-        f"(itself and boundary particles included), window {WINDOW_FACTOR} × the farthest "
-        "neighbour's distance; the interior rows solved by SuperLU with the Dirichlet "
-        "values on the right. Ours: GMRES + BoomerAMG to rtol 1e-12 on 2 ranks. The same "
-        "particles for all (sphpetsc.generate, unit square, same layout and seed). "
-        "δ = max-norm error relative to max |u|.", "",
         "| solution | N (interior) | " + " | ".join(f"`{m}` δ" for m in methods) + " |",
         "|---|---|" + "---|" * len(methods)]
     table: dict = {}
@@ -279,6 +291,16 @@ def peer_report(rows: list[dict], command: str, load: str, note: str = "") -> st
         lines.append(f"| {u} | {ni:,} | " + " | ".join(
             (f"{cells[m]['delta']:.2e}" + (" (quoted)" if cells[m].get("quoted") else ""))
             if m in cells else "" for m in methods) + " |")
+    pairs = [(a, b) for a, b in PAIRS if a in methods and b in methods]
+    if pairs:
+        lines += ["", "The peer's δ over ours, at the same N and order (> 1: ours is more "
+                  "accurate):", "", "| solution | N | " + " | ".join(
+                      f"`{b}` / `{a}`" for a, b in pairs) + " |",
+                  "|---|---|" + "---|" * len(pairs)]
+        for (u, n), cells in table.items():
+            lines.append(f"| {u} | {n:,} | " + " | ".join(
+                f"{cells[b]['delta'] / cells[a]['delta']:.1f}" if a in cells and b in cells
+                else "" for a, b in pairs) + " |")
     measured = [r for r in rows if r["method"].startswith("gmls") and not r.get("quoted")]
     if measured:
         lines += ["", "The peer's weights (`generateAlphas`, one thread) per interior "
