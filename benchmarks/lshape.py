@@ -152,7 +152,7 @@ def _page(res, counts, args, path: Path) -> None:
         "|---|" + "---|" * (2 * len(counts)),
     ]
     for label, rec in res.items():
-        lines.append(f"| {label} | " + " | ".join(f"{v:.3f}" for v in rec["r_worst"]) + " | "
+        lines.append(f"| {label} | " + " | ".join(f"{v:.1e}" for v in rec["r_worst"]) + " | "
                      + " | ".join(f"{v:.2e}" for v in rec["delta_away"]) + " |")
     lines += ["", "![δ and L2 error against N](lshape.png)", ""]
     path.write_text("\n".join(lines))
