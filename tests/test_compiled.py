@@ -438,8 +438,9 @@ if comm.rank == 0:
 def test_per_particle_rules_rank_invariant():
     """lsqp and lsqpa through the MPI pipeline: 1, 2 and 3 ranks agree to 1e-10 (the
     reach d_k + |q − x_i| sizes the halo; on a grid some centres widen). MUMPS, not the
-    default GMRES + BoomerAMG: with lsq4's kernel the per-particle matrices make AMG
-    stagnate (DIVERGED_BREAKDOWN at 700 particles, measured)."""
+    default GMRES + BoomerAMG: lsqpa's (GMLS) matrices with lsq4's settings make AMG
+    stagnate (DIVERGED_BREAKDOWN at 700 Halton particles, measured; lsqp converges in
+    22–28 iterations like lsq4)."""
     from conftest import run_mpi_code
 
     res = {}
