@@ -196,6 +196,12 @@ def p1fem_rows(
     present. Stiffness and load use the true positions; triangles of zero area (three
     collinear boundary particles) are dropped.
 
+    The triangulation covers the convex hull. On a non-convex D its triangles across a
+    re-entrant corner or a hole join boundary particles only, and touch no row, except
+    where a triangle there has an interior vertex. Dropping those (centroid outside D) is
+    not better without a boundary-conforming triangulation: it leaves part of D uncovered,
+    and on the L shape (smooth u, 24,000 Halton particles) it raised δ from 8.1e-5 to 1.3e-3.
+
     Parameters
     ----------
     points, boundary, ids, rows, problem, spacing
