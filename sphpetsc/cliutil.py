@@ -163,7 +163,7 @@ def add_problem_args(p: argparse.ArgumentParser, particles_default: int | None =
                      baselines: bool = False) -> None:
     """The flags shared by every command that solves (``baselines``: ``--scheme`` also
     accepts fd5 and p1fem)."""
-    from . import interpolation, kernel
+    from . import interpolation, kernel, smoothing
     from .api import METHODS
     from .particles import LAYOUTS
     from .problems import PAPER_SOLUTIONS
@@ -197,6 +197,12 @@ def add_problem_args(p: argparse.ArgumentParser, particles_default: int | None =
                    help="lsq polynomial degree (overrides the preset)")
     g.add_argument("--neighbours", type=positive_int, default=None,
                    help="lsq neighbours per fit (overrides the preset)")
+    g.add_argument("--smoothing", choices=smoothing.SMOOTHING, default=None,
+                   help="h_i = kappa × the mean spacing (global, the default) or × each "
+                        "particle's own spacing, smoothed (local: for graded particles)")
+    g.add_argument("--boundary", choices=smoothing.NEAR_BOUNDARY, default=None,
+                   help="near-boundary rule: shrink h_i to stay in D (shrink, the paper's) "
+                        "or keep h_i ≥ h/2 with the fit valuing nodes outside D (floor)")
 
 
 def make_method(args: argparse.Namespace) -> Any:
@@ -206,7 +212,7 @@ def make_method(args: argparse.Namespace) -> Any:
 
     overrides = {k: getattr(args, k, None)
                  for k in ("quadrature", "interpolation", "kernel", "kappa", "degree",
-                           "neighbours")}
+                           "neighbours", "smoothing", "boundary")}
     return get_method(args.scheme, **overrides)
 
 

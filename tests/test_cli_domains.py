@@ -39,6 +39,16 @@ def test_mesh_with_holes(tmp_path):
     assert lin["delta"] < 1e-10
 
 
+def test_smoothing_and_boundary_flags_reach_the_scheme(tmp_path):
+    """--smoothing local --boundary floor on the L shape: the scheme the summary records,
+    and an answer as good as the defaults' (1.0e-5 measured against 9.6e-6 at 4,000)."""
+    _, info = _solve(tmp_path, "--domain", "lshape", "--exact", "sin(2*x)*exp(y)",
+                     "--particles", "4000", "--smoothing", "local", "--boundary", "floor")
+    params = info["scheme_parameters"]
+    assert params["smoothing"] == "local" and params["boundary"] == "floor"
+    assert info["delta"] < 3e-5
+
+
 def test_particles_file_vtu(tmp_path):
     import meshio
     from scipy.stats import qmc
