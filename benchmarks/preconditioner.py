@@ -294,6 +294,8 @@ def main(argv: list[str] | None = None) -> int:
     command = (f"nice -n {nice} " if nice else "") + "python benchmarks/preconditioner.py " \
         + " ".join(argv)
     if not a.particles:
+        if a.add_json and command.strip() not in old["commands"]:
+            old["commands"].append(command.strip())  # the merge that made the page
         a.json.write_text(json.dumps({"commands": old["commands"],
                                       "runs": list(runs.values())}, indent=1))
         write_page(list(runs.values()), old["commands"], a.doc)
