@@ -847,6 +847,8 @@ class CompiledPerParticle(CompiledLeastSquares):
     """
 
     name = "lsqp"
+    #: every node of a row gets the same neighbour list (the stencil merges them)
+    shared_rows = True
 
     def __init__(self, points: np.ndarray, ids: np.ndarray, degree: int = 3, k: int = 20,
                  widen: bool | None = True, anchor: bool = False):

@@ -22,9 +22,9 @@ positive weights it reads u_i − Σ_j (w_ij/W_i) Σ_m c_ijm u_m = −f_i/W_i + 
 (before self-terms), the same solution. The shrink rule makes W_i ∝ 1/h_i² grow without
 bound near ∂D; unscaled rows then differ by (h/h_i)², and GMRES on the true residual needed
 108 instead of 14 iterations (25,600 Halton particles, rtol 1e-12). (|w|, not w: the
-weights of a moment-corrected kernel change sign, and their plain sum over the off-centre
-nodes is 0 for corrected4 on the 21-point rule.) ``row_scaling="none"`` assembles the
-plain −Δ_h; ``LocalRows.scale`` holds the factors either way.
+weights of a moment-corrected kernel change sign: on the 21-point rule the off-centre
+weights of corrected4 sum to 16, their absolute values to 22.9.) ``row_scaling="none"``
+assembles the plain −Δ_h; ``LocalRows.scale`` holds the factors either way.
 """
 
 from __future__ import annotations
@@ -178,6 +178,7 @@ def assemble_rows(
     reach = np.empty(m_all)
     csr = _CsrBuilder(m_all)
     around = getattr(interpolator, "around", None)
+    shared = around is not None and getattr(interpolator, "shared_rows", False)
     for lo in range(0, m_all, _ROW_CHUNK):
         hi = min(m_all, lo + _ROW_CHUNK)
         r = rows[lo:hi]
@@ -200,18 +201,28 @@ def assemble_rows(
         else:
             itp = interpolator(q[inner])
         mq = itp.indices.shape[1]
-        # entries of row i in one line: query j at j·mq … j·mq + mq − 1, the diagonal last
-        width = nq * mq + 1
-        cols = np.full((m, width), n, dtype=np.int64)
-        vals = np.zeros((m, width))
-        cq = cols[:, :-1].reshape(m, nq, mq)
-        vq = vals[:, :-1].reshape(m, nq, mq)
-        if inner.all():
-            cq[...] = itp.indices.reshape(m, nq, mq)
-            np.multiply(itp.coefficients.reshape(m, nq, mq), -w[:, :, None], out=vq)
+        merged = _shared_row(itp, inner, w) if shared else None
+        if merged is not None:
+            # one neighbour list per row (a per-particle fit): Σ_j w_ij c_ijm summed here,
+            # k + 1 entries per row instead of nq·k scattered and sorted
+            crow, vrow = merged
+            cols = np.full((m, mq + 1), n, dtype=np.int64)
+            vals = np.zeros((m, mq + 1))
+            cols[:, :-1] = crow
+            vals[:, :-1] = vrow
         else:
-            cq[inner] = itp.indices
-            vq[inner] = -w[inner][:, None] * itp.coefficients  # A_im = −w c
+            # entries of row i in one line: query j at j·mq … j·mq + mq − 1, the diagonal last
+            width = nq * mq + 1
+            cols = np.full((m, width), n, dtype=np.int64)
+            vals = np.zeros((m, width))
+            cq = cols[:, :-1].reshape(m, nq, mq)
+            vq = vals[:, :-1].reshape(m, nq, mq)
+            if inner.all():
+                cq[...] = itp.indices.reshape(m, nq, mq)
+                np.multiply(itp.coefficients.reshape(m, nq, mq), -w[:, :, None], out=vq)
+            else:
+                cq[inner] = itp.indices
+                vq[inner] = -w[inner][:, None] * itp.coefficients  # A_im = −w c
         # per-query reach, grown by the distance of the query from its particle
         rq = np.zeros((m, nq))
         dq = (q - xr[:, None, :])[inner]
@@ -231,6 +242,21 @@ def assemble_rows(
     indptr, indices, data = csr.finish()
     return LocalRows(rows=rows, indptr=indptr, indices=indices, data=data, rhs=rhs, h=h,
                      reach=reach, scale=scale)
+
+
+def _shared_row(itp, inner: np.ndarray, w: np.ndarray):
+    """(columns (m, M), values (m, M)) of rows whose valid nodes all share one neighbour
+    list (``itp`` from an interpolator with ``shared_rows``): values −Σ_j w_ij c_ijm. None
+    when a row has no valid node or the lists differ (then the general path runs)."""
+    cnt = inner.sum(axis=1)
+    if not len(cnt) or cnt.min() == 0:
+        return None
+    start = np.cumsum(cnt) - cnt
+    crow = itp.indices[start]
+    if not np.array_equal(itp.indices, np.repeat(crow, cnt, axis=0)):
+        return None
+    wc = itp.coefficients * -w[inner][:, None]  # A_im = −w c, node by node
+    return crow, np.add.reduceat(wc, start, axis=0)
 
 
 class _CsrBuilder:
