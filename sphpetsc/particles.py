@@ -211,7 +211,7 @@ def generate(
         a, b = _split(n_int, part)
         engine = _halton_engine(seed)
         if a:
-            engine.fast_forward(a)
+            _skip(engine, a)
         unit = engine.random(b - a)
         x0, y0, x1, y1 = domain.bounds
         pts = np.column_stack([x0 + (x1 - x0) * unit[:, 0], y0 + (y1 - y0) * unit[:, 1]])
@@ -228,6 +228,17 @@ def _assemble(domain, pts, a, b, n_int, bnd_all, part, spacing, layout) -> Parti
     boundary[len(pts):] = True
     ids = np.concatenate([np.arange(a, b), n_int + np.arange(ba, bb)]).astype(np.int64)
     return Particles(points, boundary, ids, spacing, n_int, nb, layout, domain)
+
+
+def _skip(engine, a: int) -> None:
+    """Start a Halton engine at point ``a``. scipy's ``fast_forward`` draws and drops the a
+    points before, O(N) time and memory on the last rank (1.7 µs per particle per rank
+    at 8 ranks, docs/weak_scaling.md); the van der Corput digits only need the start
+    index, which scipy's Halton keeps in ``num_generated`` (the same points, bit for bit)."""
+    if isinstance(getattr(engine, "num_generated", None), int):
+        engine.num_generated = a
+    else:  # pragma: no cover - another scipy's engine
+        engine.fast_forward(a)
 
 
 def _halton_engine(seed: int, d: int = 2):
