@@ -530,6 +530,8 @@ def assemble(particles: Particles, problem: Problem, scheme: Discretisation | No
         "mallocs": int(minfo["mallocs"]),
         "halo_radius_spacings": radius / particles.spacing,
         "halo_particles": comm.allreduce(len(lp) - local.n_own),
+        # per rank too: the sum hides the largest halo, which bounds a rank's work
+        "halo_particles_per_rank": comm.allgather(len(lp) - local.n_own),
     }
     if pmat is not None:
         meta["pmat"] = preconditioner.name

@@ -36,6 +36,7 @@ with sphpetsc.assemble(parts, u4) as system:
     out["size"] = system.A.getSize()
     out["b_norm"] = system.b.norm()
     out["own_rows"] = comm.allgather(system.own_range)
+    out["halo"] = [system.meta["halo_particles"], system.meta["halo_particles_per_rank"]]
     first = system.solve(petsc_options={"ksp_rtol": 1e-12, "ksp_monitor": None})
     again = system.solve()  # the same KSP, reused
     cg = system.solve(petsc_options={"ksp_type": "bcgs"})
@@ -83,6 +84,8 @@ def test_pipeline_on_two_ranks():
     (a0, a1), (b0, b1) = r["own_rows"]  # contiguous rows along the curve, all covered
     assert a0 == 0 and a1 == b0 and b1 == 3000 and abs(a1 - 1500) < 100
     assert r["b_norm"] > 0
+    total, per_rank = r["halo"]  # each rank's halo: a strip along the other's key range
+    assert len(per_rank) == 2 and sum(per_rank) == total and min(per_rank) > 50
     assert r["reused_same"]
     assert r["bcgs"][0] == "bcgs" and r["bcgs"][1] < 1e-6
     # our options are under the prefix during a solve's life only
