@@ -54,11 +54,11 @@ DOMAINS = {
 #: lattice ties are the hard case, halton for the least-squares presets).
 CASES = (
     [("paper", "grid", "rectangle")]
-    + [(s, lay, "rectangle") for s in ("robust", "lsq", "lsq4", "lsq6")
+    + [(s, lay, "rectangle") for s in ("robust", "lsq", "lsq4", "lsq6", "lsq4p", "lsq6p")
        for lay in ("grid", "halton")]
     + [(s, lay, dom) for dom in ("plate", "disk", "annulus")
        for s, lay in (("robust", "grid"), ("robust", "halton"), ("lsq", "halton"),
-                      ("lsq4", "halton"), ("lsq6", "halton"))]
+                      ("lsq4", "halton"), ("lsq6", "halton"), ("lsq4p", "halton"))]
 )
 
 #: What is known about cases that are not rank invariant (written under the table).

@@ -22,7 +22,9 @@ from sphpetsc.studies.bench.report import load_results, split_results
 from sphpetsc.studies.common import write_text
 
 #: Stencil cost per particle per rank (µs): at or below the compiled peer's per-node cost.
-STENCIL_US = {"lsq": 15.0, "lsq4": 65.0, "lsq6": 140.0}
+STENCIL_US = {"lsq": 15.0, "lsq4": 65.0, "lsq6": 140.0, "lsq4p": 65.0, "lsq6p": 140.0}
+#: The fourth-order presets the 10^6 targets are checked for (per node, per particle).
+FOURTH_ORDER = ("lsq4", "lsq4p")
 PRESOLVE_OVER_KSP = 0.5   # lsq at 10^6: pre-solve ≤ 0.5 × KSP
 KSP_OVER_FD5 = 3.0        # lsq at 10^6: KSP ≤ 3 × the 5-point baseline's KSP
 MEMORY_SUM_GB = 2.0       # lsq at 10^6: peak RSS summed over ranks
@@ -90,20 +92,27 @@ def lsq_rows(results: list[dict]) -> list[Row]:
 
 
 def fourth_order_rows(results: list[dict]) -> list[Row]:
-    e4, e2 = _get(results, RANKS, MILLION, "lsq4"), _get(results, RANKS, MILLION, "lsq")
     rows: list[Row] = []
-    name = "lsq4 at 10^6: completes"
+    for scheme in FOURTH_ORDER:
+        rows += _fourth_order_rows(results, scheme)
+    return rows
+
+
+def _fourth_order_rows(results: list[dict], scheme: str) -> list[Row]:
+    e4, e2 = _get(results, RANKS, MILLION, scheme), _get(results, RANKS, MILLION, "lsq")
+    rows: list[Row] = []
+    name = f"{scheme} at 10^6: completes"
     rows.append((name, "not measured", "–") if e4 is None else
                 (name, f"{e4['converged_reason']}, {e4['iterations']} its",
                  _verdict(e4["converged_reason"].startswith("CONVERGED"))))
-    name = f"lsq4 at 10^6: total ≤ {FOURTH_OVER_LSQ:g}× lsq's total"
+    name = f"{scheme} at 10^6: total ≤ {FOURTH_OVER_LSQ:g}× lsq's total"
     rows.append((name, "not measured", "–") if e4 is None or e2 is None else
                 (name, f"{e4['total_s']:.1f} s / {e2['total_s']:.1f} s = "
                  f"{e4['total_s'] / e2['total_s']:.2f}×",
                  _verdict(e4["total_s"] <= FOURTH_OVER_LSQ * e2["total_s"])))
-    es = [e for e in _series(results, RANKS, "lsq4") if 10_000 <= e["interior_particles"]
+    es = [e for e in _series(results, RANKS, scheme) if 10_000 <= e["interior_particles"]
           <= MILLION]
-    name = f"lsq4: iterations flat within ±{100 * ITERATIONS_SPREAD:.0f} %, 10^4 – 10^6"
+    name = f"{scheme}: iterations flat within ±{100 * ITERATIONS_SPREAD:.0f} %, 10^4 – 10^6"
     if len(es) < 2:
         rows.append((name, "not measured", "–"))
     else:

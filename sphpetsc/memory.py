@@ -73,7 +73,10 @@ BYTES_PER_NONZERO = 29.1
 #: N = 20,000 halton particles in the unit square; the baselines by their stencils (``fd5``:
 #: the 5-point star, ``p1fem``: a vertex and its 6 neighbours of a regular P1 mesh).
 NNZ_PER_ROW: dict[str, float] = {"lsq": 51.0, "robust": 23.1, "paper": 20.6, "lsq4": 72.3,
-                                 "lsq6": 104.5, "fd5": 5.0, "p1fem": 7.0}
+                                 "lsq6": 104.5, "fd5": 5.0, "p1fem": 7.0,
+                                 # one fit per particle: its k neighbours (+ the widened
+                                 # ones); measured at 4,000 (lsq4p) and 1,000 (lsq6p) halton
+                                 "lsq4p": 29.0, "lsq6p": 47.0}
 
 
 def estimate_peak_mb(n_interior: int, ranks: int = 1, nnz_per_row: float | None = None,

@@ -8,6 +8,8 @@ robust    21          delaunay       –                   brookshaw   shrink   
 lsq       7           lsq            3, 20               brookshaw   shrink      2
 lsq4      21          lsq            5, 30               corrected4  shrink      4
 lsq6      43          lsq            7, 50               corrected6  shrink      6
+lsq4p     21          lsqp           5, 30               corrected4  shrink      4
+lsq6p     43          lsqp           7, 50               corrected6  shrink      6
 ========  ==========  =============  ==================  ==========  ==========  =====
 
 Every preset uses h = κ·dx with κ = 2 (dx the mean particle spacing; ``smoothing="local"``
@@ -19,8 +21,18 @@ and a rule exact for the row's integrand (degree 9, 13). Neighbour counts, measu
 (docs/highorder.md): for ``lsq4`` k = 30 is best on jitter and grid particles and second on
 Halton (where 25 is 3x better, but 25 is 2.4x worse on grid); for ``lsq6`` only Halton was
 measured (1,600 particles: k = 40 / 50 / 60 give δ3 = 8.1e-7 / 2.9e-6 / 7.0e-6), and 50 is
-kept until jitter and grid are measured: with 40 (36 monomials) the fits next to a grid
-boundary widen more often.
+kept: on 2,500 particles k = 40 is 3.9x better on Halton but 3.4x worse on grid and
+breaks the solve on jitter (docs/amg_tuning.md).
+
+``lsq4p`` and ``lsq6p`` fit once per particle (``lsqp``: one polynomial around x_i, valued
+at all of its quadrature nodes) instead of once per node: a fraction of the stencil's cost
+and of its nonzeros, and more accurate at equal N (docs/kernels.md says why the row is
+then the fit's Laplacian plus a multiple of its residual at x_i;
+docs/fit_per_particle.md measures it). ``lsq4``/``lsq6`` keep the paper's reading, a fit
+per node. The corrected kernels' matrices have negative outer weights; BoomerAMG's strong
+threshold 0.5 (``solver_options``) cut lsq6's iterations from 128 to 46 at 20,000
+particles, and lsq4's from 35 to 29 at 40,000 (docs/amg_tuning.md); it would cost ``lsq``
+two iterations, so it is the presets' own option, not the solver's default.
 """
 
 from __future__ import annotations
@@ -149,14 +161,21 @@ def _is_int(v) -> bool:
     return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
 
 
+#: BoomerAMG for the moment-corrected kernels' matrices (module doc).
+_CORRECTED_AMG = (("pc_hypre_boomeramg_strong_threshold", "0.5"),)
+
 PRESETS: dict[str, Scheme] = {
     "paper": Scheme("paper", quadrature=21, interpolation="nearest3"),
     "robust": Scheme("robust", quadrature=21, interpolation="delaunay"),
     "lsq": Scheme("lsq", quadrature=7, interpolation="lsq", degree=3, neighbours=20),
     "lsq4": Scheme("lsq4", quadrature=21, interpolation="lsq", degree=5, neighbours=30,
-                   kernel="corrected4"),
+                   kernel="corrected4", solver_options=_CORRECTED_AMG),
     "lsq6": Scheme("lsq6", quadrature=43, interpolation="lsq", degree=7, neighbours=50,
-                   kernel="corrected6"),
+                   kernel="corrected6", solver_options=_CORRECTED_AMG),
+    "lsq4p": Scheme("lsq4p", quadrature=21, interpolation="lsqp", degree=5, neighbours=30,
+                    kernel="corrected4", solver_options=_CORRECTED_AMG),
+    "lsq6p": Scheme("lsq6p", quadrature=43, interpolation="lsqp", degree=7, neighbours=50,
+                    kernel="corrected6", solver_options=_CORRECTED_AMG),
 }
 
 

@@ -3,9 +3,10 @@
 A quick subset of ``benchmarks/rank_invariance.py`` (read back from the written files):
 every preset on the rectangle (``paper`` on the grid layout only), and the least-squares
 presets and ``robust`` on scattered particles in the geometry domains (the plate with two
-holes, a disk, an annulus; ``robust`` refuses curved boundaries, see the page). ``robust``
-on a lattice is a known defect (Qhull's tie-break
-of cocircular cells depends on the local point set): see the strict xfail. The full table
+holes, a disk, an annulus). ``robust`` on a lattice was a defect (Qhull re-split grid cells
+whose per-id offsets nearly cancel by the local point order, 1e-3 between rank counts): the
+tests below hold it fixed (faces cocircular to round-off re-triangulated by global id), as
+well as ``robust`` on curved boundaries, which it once refused. The full table
 with 7 ranks is ``benchmarks/rank_invariance.py`` → ``docs/rank_invariance.md``.
 """
 
@@ -29,7 +30,8 @@ QUICK = [("paper", "grid", "rectangle"), ("robust", "grid", "rectangle"),
          ("robust", "halton", "rectangle"), ("lsq", "grid", "rectangle"),
          ("lsq", "halton", "rectangle"), ("lsq4", "halton", "rectangle"),
          ("lsq6", "grid", "rectangle"), ("robust", "halton", "plate"),
-         ("lsq", "halton", "annulus"), ("lsq4", "halton", "disk")]
+         ("lsq", "halton", "annulus"), ("lsq4", "halton", "disk"),
+         ("lsq4p", "grid", "rectangle"), ("lsq6p", "halton", "rectangle")]
 
 
 @pytest.fixture(scope="module")
@@ -69,7 +71,8 @@ def test_same_matrix_and_accuracy_on_every_rank_count(rows):
             assert np.ptp(nnz) == 0, mine  # the same rows on every rank count
         deltas = np.array([r["delta"] for r in mine])
         assert np.all(np.isfinite(deltas)) and 0 < deltas.min()
-        assert np.ptp(deltas) <= 1e-9 * deltas.max() + 1e-12, mine
+        # the values agree to 1e-10 (above), so δ = max|error| / max|u| does too
+        assert np.ptp(deltas) <= 1e-9 * deltas.max() + 1e-10, mine
 
 
 def test_rank_counts_really_differ(rows):
@@ -79,11 +82,8 @@ def test_rank_counts_really_differ(rows):
         assert r["points"] > N
 
 
-@pytest.mark.xfail(strict=True, reason="defect: the Delaunay rule's tie-break on a lattice "
-                   "depends on the local point set (fix: /tmp/patches/delaunay.patch, see "
-                   "docs/rank_invariance.md)")
 def test_robust_on_a_lattice_is_rank_invariant_at_4000(tmp_path):
-    """Found by benchmarks/rank_invariance.py: 1 and 2 ranks differ by about 1e-3 here."""
+    """Found by benchmarks/rank_invariance.py: 1 and 2 ranks differed by about 1e-3 here."""
     rows = rank_invariance.compare([("robust", "grid", "rectangle")], [1, 2], 4000, tmp_path)
     assert rows[1]["same_ids"]
     assert rows[1]["max_diff"] <= 1e-10, rows[1]
@@ -122,8 +122,6 @@ def _local_sets_disagree(domain, n: int) -> int:
     return bad
 
 
-@pytest.mark.xfail(strict=True, reason="defect: Qhull re-splits cells whose per-id offsets "
-                   "nearly cancel by the local point order (fix: /tmp/patches/delaunay.patch)")
 @pytest.mark.parametrize("spec", ["rectangle", "disk"])
 def test_delaunay_triangles_do_not_depend_on_the_local_share(spec):
     from sphpetsc.domain import domain_from_spec
@@ -131,9 +129,6 @@ def test_delaunay_triangles_do_not_depend_on_the_local_share(spec):
     assert _local_sets_disagree(domain_from_spec(rank_invariance.DOMAINS[spec]), 4000) == 0
 
 
-@pytest.mark.xfail(strict=True, reason="defect: quadrature points between a curved ∂D and "
-                   "its boundary particles' polygon are refused (fix: "
-                   "/tmp/patches/delaunay.patch)")
 def test_robust_runs_on_a_disk_and_is_exact_for_linear_u():
     from mpi4py import MPI
 

@@ -8,7 +8,7 @@ solver, from about 10^2 to 10^6 interior particles.
   is not in the sequence), interior particles; ``grid``/``jitter`` round a count to a full
   lattice and the CSV records the count made. The linear rules (``paper``, ``robust``) only
   run up to ``--max-linear-particles``: they do not converge (the plateau shows early); the
-  high-order presets (``lsq4``, ``lsq6``) up to ``--max-highorder-particles``.
+  high-order presets (``lsq4``, ``lsq6``, ``lsq4p``, ``lsq6p``) up to ``--max-highorder-particles``.
 * Round-off floor: with rtol 1e-12 a δ at or below :data:`FLOOR` (1e-11) is round-off, not
   discretisation error. A (scheme, layout, solution) whose δ reaches it runs no larger
   count, and fits leave such runs out: u2 is a quartic, which ``lsq4`` and ``lsq6`` reproduce
@@ -46,7 +46,8 @@ from .table1 import attempt_case
 __all__ = ["COLUMNS", "FLOOR", "HIGH_ORDER", "LINEAR", "counts_for", "fit_orders", "main"]
 
 LINEAR = ("paper", "robust")  # linear interpolation: no convergence when h ∝ dx
-HIGH_ORDER = ("lsq4", "lsq6")  # their error reaches the floor early; their stencils cost more
+#: their error reaches the floor early; the per-node ones' stencils cost more
+HIGH_ORDER = ("lsq4", "lsq6", "lsq4p", "lsq6p")
 #: δ at or below this is round-off (rtol 1e-12), not discretisation error (module doc).
 FLOOR = 1e-11
 DEFAULT_SOLUTIONS = ("u2", "u3", "u4")
@@ -62,6 +63,7 @@ FEM_RHS_TEXT = "consistent mass right-hand side"
 
 _STYLE = {"paper": ("tab:red", "v"), "robust": ("tab:orange", "D"), "lsq": ("tab:blue", "o"),
           "lsq4": ("tab:purple", "P"), "lsq6": ("tab:brown", "X"),
+          "lsq4p": ("tab:pink", "p"), "lsq6p": ("tab:olive", "*"),
           "fd5": ("black", "s"), "p1fem": ("tab:green", "^")}
 _LAYOUT_STYLE = {"grid": ("-", "o"), "jitter": (":", "s"), "halton": ("--", "^")}
 
@@ -94,8 +96,8 @@ def _parser() -> Parser:
     p.add_argument("--max-linear-particles", type=positive_int, default=25_600, metavar="N",
                    help="largest count for the linear rules paper, robust (25600)")
     p.add_argument("--max-highorder-particles", type=positive_int, default=102_400,
-                   metavar="N", help="largest count for lsq4, lsq6 (102400); they also stop "
-                                     "at the round-off floor δ ≤ 1e-11")
+                   metavar="N", help="largest count for the high-order presets (102400); "
+                                     "they also stop at the round-off floor δ ≤ 1e-11")
     p.add_argument("--counts", type=_count_list, default=None, metavar="LIST",
                    help="explicit comma-separated counts instead of min·4^k (still bounded "
                         "by the maxima)")
