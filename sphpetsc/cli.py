@@ -126,14 +126,15 @@ def run_solve(comm, args, stages, petsc_options: dict | None = None) -> dict:
     """The default command: one solve, its files and its summary."""
     from . import api
     from .memory import peak_rss_mb
-    from .output import resolve_output, write_json
+    from .output import check_writable, write_json
 
     say = rank0_printer(comm, args.quiet, prefix="sphpetsc: ")
     scheme = make_method(args)
     problem = _problem(args)
     out_path = None
     if not args.no_output:
-        out_path = resolve_output(args.output, comm.Get_size())
+        # before the solve: a read-only or full folder is found now, not after it
+        out_path = check_writable(args.output, comm)
     if args.plot and not str(args.plot).lower().endswith(".png"):
         raise UsageError(f"--plot needs a .png file name, got {args.plot!r}")
     parts = _particles(comm, args, stages)
