@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import os
 import tempfile
-import time
 from typing import NamedTuple
 
 import numba
@@ -788,11 +787,12 @@ class CompiledLeastSquares:
         if len(points) < k:
             raise ValueError(f"{self.name} interpolation needs at least {k} particles, "
                              f"got {len(points)}")
-        t0 = time.perf_counter()
         self.degree, self.k = int(degree), int(k)
         self.widen = degree >= _QR_DEGREE if widen is None else bool(widen)
+        # the cell index is built here, inside the caller's "neighbour search" stage; the
+        # queries are fused with the fits, so they count as stencil: ``search_seconds`` (the
+        # search time spent *inside* the stencil stage) stays 0
         self.cells = build_cells(points, ids, self.k)
-        self.search_seconds = time.perf_counter() - t0  # the search is fused with the fits
 
     def __call__(self, q: np.ndarray) -> Interpolation:
         q = np.asarray(q, dtype=float).reshape(-1, 2)
