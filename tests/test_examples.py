@@ -19,6 +19,9 @@ CHECKS = {
                                    and v["options_left"] == "[]"),
     "several_sources.py": lambda v: all(v[f"k{k}_delta"] < 2e-5 for k in range(3)),
     "own_particles.py": lambda v: v["particles"] > 20_000 and v["delta"] < 1e-5,
+    # 3.79e-6 measured (the CLI on the same files)
+    "plate_mesh.py": lambda v: v["loops"] == 3 and v["particles"] == 20_000
+    and v["delta"] < 1e-5,
 }
 
 
@@ -35,7 +38,7 @@ def _values(stdout: str) -> dict:
         if m:
             out[f"{m[1]}_iterations"], out[f"{m[1]}_delta"] = int(m[2]), float(m[3])
             continue
-        m = re.fullmatch(r"(options left|delta|l2_error|iterations|output|particles) (.+)",
+        m = re.fullmatch(r"(options left|delta|l2_error|iterations|output|particles|loops) (.+)",
                          line.strip())
         if m:
             key, val = m[1].replace(" ", "_"), m[2]
