@@ -36,7 +36,7 @@ from .particles import Particles, find_duplicates, generate
 from .problems import Problem
 from .quadrature import circle_rule
 from .schemes import PRESETS, Scheme, get_scheme
-from .stencil import LocalRows, assemble_rows, check_singular_rows
+from .stencil import SMALL_SYSTEM, LocalRows, assemble_rows, check_singular_rows, check_small_system
 
 __all__ = [
     "METHODS",
@@ -510,6 +510,8 @@ def assemble(particles: Particles, problem: Problem, scheme: Discretisation | No
             pmat = build_matrix(comm, own_range, n_global_int, rows_p.indptr, pcols,
                                 rows_p.data)
             del pcols, rows_p
+    if n_global_int <= SMALL_SYSTEM:  # a few particles: rows may depend on each other
+        _check_small(comm, mat, disc)
     minfo = mat.getInfo()  # collective: every rank calls it
     # the interpolator's search, timed inside the stencil stage (collective on every rank:
     # a rank without rows has no search time but must reduce all the same)
@@ -576,6 +578,21 @@ def _local_rows(disc: Discretisation, stages, lp: Particles, rows, domain, probl
                             lp.spacing, interpolator=itp)
     out.search_seconds = itp.search_seconds
     return out
+
+
+def _check_small(comm, mat, disc) -> None:
+    """The dense rank check of a small system (collective): rank 0 gathers the rows."""
+    ai, aj, av = mat.getValuesCSR()
+    lo, hi = mat.getOwnershipRange()
+    n = mat.getSize()[0]
+    parts = comm.gather((lo, hi, ai, aj, av), root=0)
+    with collective_errors(comm):
+        if comm.Get_rank() == 0:
+            dense = np.zeros((n, n))
+            for lo_, hi_, ai_, aj_, av_ in parts:
+                r = np.repeat(np.arange(lo_, hi_), np.diff(ai_))
+                dense[r, aj_] = av_
+            check_small_system(dense, disc)
 
 
 def _unit_diagonal(rows: LocalRows) -> None:

@@ -17,7 +17,7 @@ from .errors import delta, l2_error
 from .particles import Particles
 from .problems import Problem
 from .schemes import Scheme, get_scheme
-from .stencil import LocalRows, assemble_rows, check_singular_rows
+from .stencil import SMALL_SYSTEM, LocalRows, assemble_rows, check_singular_rows, check_small_system
 
 __all__ = ["SerialSolution", "assemble_serial", "solve_serial"]
 
@@ -79,7 +79,10 @@ def solve_serial(particles: Particles, problem: Problem, scheme: Any = None,
         If the solve produced non-finite values (a singular matrix).
     """
     mat, b, lr = assemble_serial(particles, problem, scheme, workers=workers)
-    check_singular_rows(lr, get_scheme() if scheme is None else scheme)
+    disc = get_scheme() if scheme is None else scheme
+    check_singular_rows(lr, disc)
+    if mat.shape[0] <= SMALL_SYSTEM:
+        check_small_system(mat.toarray(), disc)
     u = spla.spsolve(mat.tocsc(), b)
     if not np.all(np.isfinite(u)):
         raise FloatingPointError("serial solve produced non-finite values (singular matrix?)")

@@ -48,6 +48,7 @@ __all__ = [
     "LocalRows",
     "assemble_rows",
     "check_singular_rows",
+    "check_small_system",
     "smoothing_lengths",
 ]
 
@@ -369,4 +370,38 @@ def check_singular_rows(rows: LocalRows, disc: Any, comm: Any = None) -> None:
             hint = ("; the three-nearest rule (scheme 'paper') does this near ∂D on "
                     "scattered particles: use scheme 'robust' or 'lsq', or layout 'grid'")
         raise SolverError(f"singular matrix: {nzero} row(s) of −Δ_h vanish{hint}",
+                          reason="SINGULAR_MATRIX")
+
+
+#: Systems up to this many unknowns get a dense rank check (a few ms): with very few
+#: particles a rule can give rows that do not vanish but depend on each other.
+SMALL_SYSTEM = 1000
+_SINGULAR_COND = 1e13  # unit-scaled rows: a larger condition number is a singular matrix
+
+
+def check_small_system(dense: np.ndarray, disc: Any) -> None:
+    """Refuse a small matrix that is singular although no row vanishes.
+
+    With a handful of particles the three-nearest rule can make two rows multiples of
+    each other (found by the property tests: 3 particles, δ = 2.2 for a linear u, the
+    consistent but non-unique system solved anyway). Called on systems of at most
+    :data:`SMALL_SYSTEM` unknowns, as a dense array (the whole matrix, on one rank).
+
+    Raises
+    ------
+    sphpetsc.solver.SolverError
+        ``reason='SINGULAR_MATRIX'`` when the condition number exceeds 1e13.
+    """
+    from .solver import SolverError
+
+    if dense.size == 0:
+        return
+    sv = np.linalg.svd(dense, compute_uv=False)
+    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
+    if not cond <= _SINGULAR_COND:
+        hint = ""
+        if isinstance(disc, Scheme) and disc.interpolation == "nearest3":
+            hint = ": the three-nearest rule (scheme 'paper') does not determine u here"
+        raise SolverError(f"singular matrix: {dense.shape[0]} unknowns, condition number "
+                          f"{cond:.1e}{hint}; use more particles, or scheme 'lsq'",
                           reason="SINGULAR_MATRIX")

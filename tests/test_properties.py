@@ -437,6 +437,28 @@ def test_one_particle_in_a_strip_is_exact_or_an_error():
     assert judge(case, res) is None, res
 
 
+#: Found by the long profile (seed 2): 3 particles, two of whose paper rows are multiples of
+#: each other (condition number 4.8e16); the consistent, non-unique system gave δ = 2.2.
+DEPENDENT_ROWS = Case(
+    (1.95907874, 0.07394327, 11.95884848, 19.55492807),
+    np.array([[10.34128453, 7.71344505], [10.95196576, 9.52169015],
+              [6.35402273, 11.25373802]]),
+    "paper", 3, np.array([0, 0, 1]), "few", "one_rank_empty")
+
+
+def test_dependent_rows_are_refused_serially_and_on_3_ranks(workers):
+    from mpi4py import MPI
+
+    case = DEPENDENT_ROWS
+    for res in ([solve_one(case.bounds, case.interior, "paper")],
+                [solve_one(case.bounds, case.interior, "paper", MPI.COMM_WORLD)],
+                workers[3].solve(case, timeout=30)):
+        assert not isinstance(res, str), res
+        assert all(r["outcome"] == "error" and "condition number" in r["message"]
+                   for r in res), res
+        assert judge(case, res) is None
+
+
 def test_judge_catches_wrong_answers_and_disagreement():
     """The oracle itself: it must reject what the issue forbids."""
     case = Case((0, 0, 1, 1), np.zeros((1, 2)), "lsq")
