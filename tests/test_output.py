@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -540,7 +541,10 @@ def test_check_writable_is_collective(tmp_path):
             """)
     finally:
         _umount(ro)
-    lines = sorted(ln for ln in proc.stdout.splitlines() if ln.startswith("rank "))
+    # the two ranks' lines may reach mpiexec's stdout run together (split at "rank k: " not
+    # inside a message)
+    lines = sorted(p.strip() for p in re.split(r"(?<! )(?=rank [01]: )", proc.stdout)
+                   if p.startswith("rank "))
     assert len(lines) == 2, proc.stdout
     assert lines[0].startswith("rank 0: RankError: output failed on rank 1: "
                                "OutputNotWritableError: cannot write output"), lines

@@ -66,7 +66,7 @@ def test_unknown_quadrature(q):
 
 
 def test_unknown_interpolation():
-    msg = r"interpolation must be one of \['nearest3', 'delaunay', 'lsq'\]"
+    msg = r"interpolation must be one of \['nearest3', 'delaunay', 'lsq', 'lsqp', 'lsqpa'\]"
     with pytest.raises(ValueError, match=msg):
         get_scheme("lsq", interpolation="rbf")
     pts = np.random.default_rng(0).random((30, 2))
@@ -81,7 +81,7 @@ def test_unknown_solution(name):
 
 
 def test_unknown_boundary_rule():
-    with pytest.raises(ValueError, match=r"boundary must be one of \['shrink'\]"):
+    with pytest.raises(ValueError, match=r"boundary must be one of \['shrink', 'floor'\]"):
         get_scheme("robust", boundary="ghost")
 
 
