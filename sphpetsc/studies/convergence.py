@@ -284,7 +284,12 @@ def orders_markdown(orders: list[dict], solutions, fit_points: int, ranks: int) 
                          f"{_fe(o['delta_at_max'])} ({_fe(o['l2_at_max'])})")
         its = "/".join(str(d[s]["iterations_at_max"]) for s in solutions if s in d)
         secs = "/".join(f"{_f(d[s]['seconds_at_max']):.3g}" for s in solutions if s in d)
-        lines.append(f"| {scheme} | {layout} | {int(any_o['particles_max']):,} | "
+        # per solution: a series that reached the round-off floor stopped early
+        ns = {int(d[s]["particles_max"]) for s in solutions if s in d and d[s]["particles_max"]}
+        n_cell = (f"{ns.pop():,}" if len(ns) == 1 else
+                  "/".join(f"{int(d[s]['particles_max']):,}" if s in d and d[s]["particles_max"]
+                           else "–" for s in solutions))
+        lines.append(f"| {scheme} | {layout} | {n_cell} | "
                      + " | ".join(cells) + f" | {its} | {secs} |")
     return "\n".join(lines) + "\n"
 
