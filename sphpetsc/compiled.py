@@ -48,6 +48,7 @@ from .interpolation import (
     _not_determined,
     _per_particle,
     _widen_rows,
+    grouped_queries,
     n_monomials,
 )
 
@@ -737,10 +738,7 @@ def particle_around(cells: CellList, degree: int, k: int, centres: np.ndarray, q
     if not n_monomials(degree) <= k <= len(cells.x):
         raise ValueError(f"particle_around: k = {k} must lie between the number of monomials "
                          f"({n_monomials(degree)}) and the number of particles ({len(cells.x)})")
-    centres = np.ascontiguousarray(centres, dtype=np.float64).reshape(-1, 2)
-    q = np.ascontiguousarray(q, dtype=np.float64).reshape(len(centres), -1, 2)
-    valid = (np.ones(q.shape[:2], dtype=np.bool_) if valid is None
-             else np.ascontiguousarray(valid, dtype=np.bool_).reshape(q.shape[:2]))
+    centres, q, valid = grouped_queries(centres, q, valid)
     nq = int(valid.sum())
     indices = np.empty((nq, k), dtype=np.int64)
     coefs = np.zeros((nq, k))
@@ -860,10 +858,7 @@ class CompiledPerParticle(CompiledLeastSquares):
     def around(self, centres: np.ndarray, q: np.ndarray, valid: np.ndarray | None = None
                ) -> Interpolation:
         """The interpolation of ``q[valid]`` (row-major), one fit per row of ``centres``."""
-        centres = np.asarray(centres, dtype=float).reshape(-1, 2)
-        q = np.asarray(q, dtype=float).reshape(len(centres), -1, 2)
-        valid = (np.ones(q.shape[:2], dtype=bool) if valid is None
-                 else np.asarray(valid, dtype=bool).reshape(q.shape[:2]))
+        centres, q, valid = grouped_queries(centres, q, valid)
 
         def fit(k, c, qc, vc):
             return particle_around(self.cells, self.degree, k, c, qc, vc)

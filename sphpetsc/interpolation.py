@@ -58,6 +58,7 @@ __all__ = [
     "Nearest3Interpolator",
     "PerParticleLeastSquares",
     "barycentric",
+    "grouped_queries",
     "make_interpolator",
     "n_monomials",
 ]
@@ -106,6 +107,16 @@ def barycentric(tri: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]
         lb = (vq[:, 0] * v1[:, 1] - vq[:, 1] * v1[:, 0]) / det
         lc = (v0[:, 0] * vq[:, 1] - v0[:, 1] * vq[:, 0]) / det
     return np.column_stack([1.0 - lb - lc, lb, lc]), det
+
+
+def grouped_queries(centres: np.ndarray, q: np.ndarray, valid: np.ndarray | None):
+    """The arguments of an ``around(centres, q, valid)`` call in one form: centres (M, 2),
+    q (M, P, 2) and valid (M, P) (all True if omitted), C-contiguous float64 / bool."""
+    centres = np.ascontiguousarray(centres, dtype=np.float64).reshape(-1, 2)
+    q = np.ascontiguousarray(q, dtype=np.float64).reshape(len(centres), -1, 2)
+    valid = (np.ones(q.shape[:2], dtype=bool) if valid is None
+             else np.ascontiguousarray(valid, dtype=bool).reshape(q.shape[:2]))
+    return centres, q, valid
 
 
 def _sorted_neighbours(tree: cKDTree, ids: np.ndarray, q: np.ndarray, k: int, workers: int,
@@ -617,11 +628,7 @@ class LeastSquaresInterpolator:
         disk); ``valid`` (M, P) selects the queries wanted (all if omitted). Returns the
         interpolation of ``q[valid]``, in that (row-major) order.
         """
-        centres = np.asarray(centres, dtype=float).reshape(-1, 2)
-        q = np.asarray(q, dtype=float).reshape(len(centres), -1, 2)
-        if valid is None:
-            valid = np.ones(q.shape[:2], dtype=bool)
-        valid = np.asarray(valid, dtype=bool).reshape(q.shape[:2])
+        centres, q, valid = grouped_queries(centres, q, valid)
         counts = valid.sum(axis=1)
         nq = int(counts.sum())
         k = self.k
@@ -1055,10 +1062,7 @@ class PerParticleLeastSquares(LeastSquaresInterpolator):
     def around(self, centres: np.ndarray, q: np.ndarray, valid: np.ndarray | None = None
                ) -> Interpolation:
         """The interpolation of ``q[valid]`` (row-major), one fit per row of ``centres``."""
-        centres = np.asarray(centres, dtype=float).reshape(-1, 2)
-        q = np.asarray(q, dtype=float).reshape(len(centres), -1, 2)
-        valid = (np.ones(q.shape[:2], dtype=bool) if valid is None
-                 else np.asarray(valid, dtype=bool).reshape(q.shape[:2]))
+        centres, q, valid = grouped_queries(centres, q, valid)
         return _per_particle(self._fit_centres, self.points, centres, q, valid, self.k,
                              self.widen, self.name, self.degree, self.anchor)
 
