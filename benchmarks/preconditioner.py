@@ -33,6 +33,8 @@ sys.path.insert(0, str(ROOT / "tests"))
 from conftest import MPI_ENV  # noqa: E402  (the one copy of the MPI environment)
 from weak_scaling import YIELD_ENV, cpu_stages  # noqa: E402
 
+from sphpetsc.studies.bench.measure import format_seconds as _seconds  # noqa: E402
+
 DOC = ROOT / "docs" / "preconditioner.md"
 JSON = ROOT / "docs" / "preconditioner.json"
 
@@ -162,18 +164,6 @@ def run_job(n: int, scheme: str, pmats: list[str], ranks: int = 2, repeat: int =
     return recs
 
 
-def _f(t: float | None) -> str:
-    if t is None:
-        return "–"
-    if t >= 100:
-        return f"{t:.0f}"
-    if t >= 10:
-        return f"{t:.1f}"
-    if t >= 1:
-        return f"{t:.2f}"
-    return f"{t:.3f}"
-
-
 def choose(recs: list[dict]) -> dict[str, dict]:
     """Per scheme: the P with the least total CPU time at the largest N measured with more
     than one P, and its totals against P = A's there."""
@@ -236,11 +226,12 @@ def write_page(recs: list[dict], commands: list[str], path: Path = DOC) -> None:
             lines.append(
                 f"| {r['interior_particles']:,} | {r['pmat']} | "
                 f"{nnz / r['interior_particles']:.1f} | {r['iterations']} | "
-                f"{_f(c['build_p_s'])} | {_f(c['pc_setup_s'])} | {_f(c['solve_s'])} | "
-                f"{_f(c['ksp_s'])} | {_f(c['presolve_s'])} | {_f(c['total_s'])} | "
+                + " | ".join(_seconds(c[k]) for k in ("build_p_s", "pc_setup_s", "solve_s",
+                                                        "ksp_s", "presolve_s", "total_s"))
+                + " | "
                 + (f"{c['total_s'] / a['cpu']['total_s']:.2f} | "
                    f"{c['ksp_s'] / a['cpu']['ksp_s']:.2f}" if a else "– | –")
-                + f" | {_f(r['total_s'])} | {r['amg'].get('levels', '–')} | "
+                + f" | {_seconds(r['total_s'])} | {r['amg'].get('levels', '–')} | "
                 f"{r['amg'].get('operator', '–')} | {r['delta']:.2e} | "
                 f"{r['load_before'][0]} |")
         lines.append("")
@@ -251,11 +242,11 @@ def write_page(recs: list[dict], commands: list[str], path: Path = DOC) -> None:
         vs = (f": total {c['vs_A']:.2f}× and KSP {c['ksp_vs_A']:.2f}× P = A's (wall total "
               f"{c['wall_vs_A']:.2f}×)" if c["vs_A"] else "")
         lines.append(f"- **{scheme}** at N = {c['n']:,}: P = **{c['pmat']}** "
-                     f"({_f(c['cpu_total_s'])} s{vs}).")
+                     f"({_seconds(c['cpu_total_s'])} s{vs}).")
         if c["fastest_ksp"] != c["pmat"] and c["ksp_saving_s"] is not None:
             lines.append(f"  The fastest KSP is P = {c['fastest_ksp']}'s, "
-                         f"{_f(c['ksp_saving_s'])} s less than P = A's, but building that P"
-                         f" takes {_f(c['fastest_ksp_build_s'])} s.")
+                         f"{_seconds(c['ksp_saving_s'])} s less than P = A's, but building that P"
+                         f" takes {_seconds(c['fastest_ksp_build_s'])} s.")
     path.write_text("\n".join(lines) + "\n")
 
 

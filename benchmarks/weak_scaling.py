@@ -35,6 +35,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 from conftest import MPI_ENV  # noqa: E402  (the one copy of the MPI environment)
 
+from sphpetsc.studies.bench.measure import format_seconds as _seconds  # noqa: E402
+
 DOC = ROOT / "docs" / "weak_scaling.md"
 JSON = ROOT / "docs" / "weak_scaling.json"
 
@@ -362,16 +364,6 @@ def project(recs: list[dict], box_us: float) -> dict:
             "bound": max(compute, key=compute.get)}
 
 
-def _f(t: float) -> str:
-    if t >= 100:
-        return f"{t:.0f}"
-    if t >= 10:
-        return f"{t:.1f}"
-    if t >= 1:
-        return f"{t:.2f}"
-    return f"{t:.3f}"
-
-
 def write_page(recs: list[dict], proj: dict, commands: list[str], path: Path = DOC) -> None:
     """The Markdown page (tables, projection, the cross-node draft)."""
     head = ["particles", "partition", "halo", "neighbour search", "stencil", "assembly",
@@ -408,8 +400,8 @@ def write_page(recs: list[dict], proj: dict, commands: list[str], path: Path = D
         s = r["summary"]
         lines.append(
             f"| {r['scheme']} | {r['ranks']} | {r['per_rank']:,} | {r['interior_particles']:,}"
-            f" | " + " | ".join(_f(s["cpu_max"][h]) for h in head)
-            + f" | {_f(sum(s['cpu_max'][h] for h in head))} | {_f(r['total_wall'])} | "
+            f" | " + " | ".join(_seconds(s["cpu_max"][h]) for h in head)
+            + f" | {_seconds(sum(s['cpu_max'][h] for h in head))} | {_seconds(r['total_wall'])} | "
             f"{r['iterations']} | {r['delta']:.2e} | {r['load_before'][0]} / "
             f"{r['load_after'][0]} |")
     lines += [
@@ -507,15 +499,15 @@ def write_page(recs: list[dict], proj: dict, commands: list[str], path: Path = D
              "partition": "µs/particle × 10^6 (local sort)",
              "halo": f"({p['halo_2rank_us']:.2f} + {p['box_test_us']:.3f}·(P − 2)) "
                      "µs/particle × 10^6 at P = 100 (item 8; upper bound from the fit "
-                     f"{ha:.2f} + {hb:.2f}·(P − 1): {_f(p['halo_upper_s'])} s)",
+                     f"{ha:.2f} + {hb:.2f}·(P − 1): {_seconds(p['halo_upper_s'])} s)",
              "neighbour search": "µs/particle × 10^6", "stencil": "µs/particle × 10^6",
              "assembly": "µs/particle × 10^6", "pc setup": "µs/particle × 10^6",
              "solve": f"{p['iterations']:.1f} its × {p['solve_per_iteration_s']:.2f} s"}
     for st in STAGES:
-        lines.append(f"| {st} | {_f(c[st])} | {basis[st]} |")
-    lines.append(f"| **total** | **{_f(p['compute_total_s'])}** | |")
-    lines.append(f"| total with the generation fixed (item 7) | {_f(p['fixed_total_s'])} | "
-                 f"particles {_f(p['fixed_particles_s'])} s |")
+        lines.append(f"| {st} | {_seconds(c[st])} | {basis[st]} |")
+    lines.append(f"| **total** | **{_seconds(p['compute_total_s'])}** | |")
+    lines.append(f"| total with the generation fixed (item 7) | {_seconds(p['fixed_total_s'])} | "
+                 f"particles {_seconds(p['fixed_particles_s'])} s |")
     lines += ["", "| network (*assumed*) | allreduce µs | comm / iteration µs | comm in KSP s |"
               " halo comm s | partition comm s | comm share of total |",
               "|---|---|---|---|---|---|---|"]
@@ -529,11 +521,11 @@ def write_page(recs: list[dict], proj: dict, commands: list[str], path: Path = D
     order = sorted(c, key=c.get, reverse=True)
     lines += [
         "",
-        f"**What bounds it**: per-rank compute, {_f(p['compute_total_s'])} s, led by "
-        + ", ".join(f"{st} {_f(c[st])} s ({100 * c[st] / p['compute_total_s']:.0f} %)"
+        f"**What bounds it**: per-rank compute, {_seconds(p['compute_total_s'])} s, led by "
+        + ", ".join(f"{st} {_seconds(c[st])} s ({100 * c[st] / p['compute_total_s']:.0f} %)"
                     for st in order[:3])
-        + f". With the generation fixed (item 7): {_f(p['fixed_total_s'])} s, led by "
-        + ", ".join(f"{st} {_f(c[st])} s" for st in
+        + f". With the generation fixed (item 7): {_seconds(p['fixed_total_s'])} s, led by "
+        + ", ".join(f"{st} {_seconds(c[st])} s" for st in
                     sorted((k for k in c if k != "particles"), key=c.get, reverse=True)[:3])
         + ". Communication on either assumed network is a small fraction (table above): "
         "at 10^6 particles per rank the fine-level work per iteration (seconds) dwarfs the "
@@ -543,7 +535,7 @@ def write_page(recs: list[dict], proj: dict, commands: list[str], path: Path = D
         "at larger P beyond the per-level count in item 4, and contention on a real "
         "network. The halo step's O(P) loop is in the model (item 8: "
         f"{100 * c['halo'] / p['compute_total_s']:.0f} % of the total at P = 100); at "
-        f"10^4 ranks it would be {_f(p['box_test_us'] * 1e4 * n_rank * 1e-6)} s per rank "
+        f"10^4 ranks it would be {_seconds(p['box_test_us'] * 1e4 * n_rank * 1e-6)} s per rank "
         "and need a spatial index of the ranges, or the Morton neighbours only.",
         "",
         "## Running across nodes (draft for the README)",
