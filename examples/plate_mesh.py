@@ -30,12 +30,13 @@ from scipy.spatial import Delaunay
 HOLES = ((0.3, 0.35, 0.12), (0.68, 0.62, 0.15))
 
 
-def plate_mesh(n: int = 40) -> meshio.Mesh:
-    """The plate as a triangle mesh with about n cells along a side."""
+def plate_mesh(n: int = 40, holes=HOLES) -> meshio.Mesh:
+    """The plate (unit square minus the disks ``holes``, (cx, cy, r) each) as a triangle
+    mesh with about n cells along a side."""
     t = np.linspace(0.0, 1.0, n + 1)
     x, y = np.meshgrid(t, t)
     pts = np.column_stack([x.ravel(), y.ravel()])
-    for cx, cy, r in HOLES:
+    for cx, cy, r in holes:  # drop lattice points in and near the hole, ring it
         pts = pts[np.hypot(pts[:, 0] - cx, pts[:, 1] - cy) > r + 0.5 / n]
         m = max(12, int(2 * np.pi * r * n * 1.2))
         a = 2 * np.pi * np.arange(m) / m
@@ -43,7 +44,7 @@ def plate_mesh(n: int = 40) -> meshio.Mesh:
     tri = Delaunay(pts).simplices
     c = pts[tri].mean(axis=1)
     keep = np.ones(len(tri), dtype=bool)
-    for cx, cy, r in HOLES:
+    for cx, cy, r in holes:
         keep &= np.hypot(c[:, 0] - cx, c[:, 1] - cy) > r
     return meshio.Mesh(np.column_stack([pts, np.zeros(len(pts))]), [("triangle", tri[keep])])
 

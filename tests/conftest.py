@@ -51,27 +51,19 @@ def run_mpi_code(n: int, code: str, timeout: float = 120, cwd=None,
 
 def write_plate_mesh(path, n: int = 24, holes=((0.3, 0.35, 0.12), (0.68, 0.62, 0.15))) -> Path:
     """A triangle mesh of the unit square with circular holes (cx, cy, r), written with
-    meshio (``.msh`` as gmsh 2.2, or any extension meshio knows): a plate full of holes."""
-    import meshio
-    import numpy as np
-    from scipy.spatial import Delaunay
+    meshio (``.msh`` as gmsh 2.2, or any extension meshio knows): a plate full of holes,
+    the mesh of ``examples/plate_mesh.py``."""
+    import importlib.util
 
-    t = np.linspace(0.0, 1.0, n + 1)
-    x, y = np.meshgrid(t, t)
-    pts = np.column_stack([x.ravel(), y.ravel()])
-    for cx, cy, r in holes:  # drop lattice points in and near the hole, ring it
-        pts = pts[np.hypot(pts[:, 0] - cx, pts[:, 1] - cy) > r + 0.5 / n]
-        m = max(12, int(2 * np.pi * r * n * 1.2))
-        a = 2 * np.pi * np.arange(m) / m
-        pts = np.vstack([pts, np.column_stack([cx + r * np.cos(a), cy + r * np.sin(a)])])
-    tri = Delaunay(pts).simplices
-    c = pts[tri].mean(axis=1)
-    keep = np.ones(len(tri), dtype=bool)
-    for cx, cy, r in holes:
-        keep &= np.hypot(c[:, 0] - cx, c[:, 1] - cy) > r
+    import meshio
+
+    spec = importlib.util.spec_from_file_location("plate_mesh",
+                                                  ROOT / "examples" / "plate_mesh.py")
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
     path = Path(path)
     fmt = "gmsh22" if path.suffix == ".msh" else None
-    meshio.write(path, meshio.Mesh(pts, [("triangle", tri[keep])]), file_format=fmt,
+    meshio.write(path, example.plate_mesh(n, holes), file_format=fmt,
                  **({"binary": False} if fmt else {}))
     return path
 
