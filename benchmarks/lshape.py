@@ -27,6 +27,7 @@ import numpy as np
 
 import sphpetsc
 from sphpetsc.domain import LShape
+from sphpetsc.output import save_figure
 from sphpetsc.particles import generate
 from sphpetsc.problems import Problem
 from sphpetsc.serial import solve_serial
@@ -111,7 +112,7 @@ def _plot(res, path: Path) -> None:
         ax.grid(True, which="both", alpha=0.3)
     axes[0].legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path)
 
 
 def _page(res, counts, args, path: Path) -> None:

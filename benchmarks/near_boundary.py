@@ -24,6 +24,7 @@ import scipy.sparse.linalg as spla
 
 import sphpetsc
 from sphpetsc.domain import Disk, UnitSquare
+from sphpetsc.output import save_figure
 from sphpetsc.particles import from_arrays, generate
 from sphpetsc.problems import Problem
 
@@ -113,7 +114,7 @@ def _layer_page(rows, curves, counts, root: Path) -> None:
         ax.set_ylabel("|u − u_exact| / max|u|")
         ax.legend(markerscale=6, fontsize=8)
     fig.tight_layout()
-    fig.savefig(root / "docs" / "boundary.png", dpi=100)
+    save_figure(fig, root / "docs" / "boundary.png", dpi=100)
     bins = [f"[{a:g}, {b:g})" for a, b in zip(BINS[:-1], BINS[1:])]
     cmd = "python benchmarks/near_boundary.py " + " ".join(sys.argv[1:])
     out = [
