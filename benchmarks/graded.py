@@ -45,12 +45,19 @@ def orders(ns, errs) -> list[float]:
             for i in range(len(ns) - 1)]
 
 
+def scheme_of(spec: str, smoothing: str):
+    """``name`` or ``name@κ`` (a preset with its κ replaced)."""
+    name, _, kappa = spec.partition("@")
+    return get_scheme(name, smoothing=smoothing, kappa=float(kappa) if kappa else None)
+
+
 def measure(problem: str, scheme: str, beta: float, smoothing: str, n: int) -> dict:
-    """One solve: δ, L2 and where the worst particle sits."""
+    """One solve: δ, L2 and where the worst particle sits (``scheme`` as for
+    :func:`scheme_of`)."""
     dom = UnitSquare()
     p = generate(dom, n, "halton", seed=0, density=density(beta))
     t = time.perf_counter()
-    sol = sphpetsc.solve(p, get_problem(problem), get_scheme(scheme, smoothing=smoothing))
+    sol = sphpetsc.solve(p, get_problem(problem), scheme_of(scheme, smoothing))
     seconds = time.perf_counter() - t
     inner = ~sol.particles.boundary
     pts = sol.particles.points[inner]
@@ -68,8 +75,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--counts", default="4000,16000,64000")
     ap.add_argument("--betas", default="1,2", help="grading exponents β")
-    ap.add_argument("--schemes", default="lsq,lsq4p")
-    ap.add_argument("--problems", default="u3,u4")
+    ap.add_argument("--schemes", default="lsq,lsq4p,lsq4p@1.5",
+                    help="presets, name@κ for another κ")
+    ap.add_argument("--problems", default="u3")
     ap.add_argument("--out", default=str(ROOT / "docs" / "graded"))
     ap.add_argument("--from", dest="src", help="re-render from this json, no solves")
     args = ap.parse_args()

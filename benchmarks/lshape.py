@@ -13,6 +13,10 @@ axis; the NIST/hp-FEM benchmark), f = 0, g = u. Serial solves (SuperLU) of
 
 δ (max relative error over interior particles) and the discrete L2 error against N; the
 observed order is in dx ∝ N^(-1/2): order = −2 Δlog(err)/Δlog(N) between the last two N.
+Solved with ``sphpetsc.solve`` on one rank (GMRES + BoomerAMG, rtol 1e-12; the same δ as
+SuperLU to 1e-13, several times faster at 64,000). The error away from the corner is the
+corner's pollution and depends on the few particles next to it: ``--seeds`` repeats the
+graded local-h case on other Halton seeds at ``--seed-counts``.
 """
 
 from __future__ import annotations
@@ -30,7 +34,6 @@ from sphpetsc.domain import LShape
 from sphpetsc.output import save_figure
 from sphpetsc.particles import generate
 from sphpetsc.problems import Problem
-from sphpetsc.serial import solve_serial
 
 ROOT = Path(__file__).resolve().parents[1]
 R0 = 0.05
@@ -48,6 +51,21 @@ def graded(beta: float):
     return density
 
 
+def _solve(dom, prob, n: int, beta, method, seed: int = 0) -> dict:
+    """One solve: δ, L2, seconds, r of the worst particle and δ over r > 0.1."""
+    p = generate(dom, n, "halton", seed=seed, density=None if beta is None else graded(beta))
+    t = time.perf_counter()
+    sol = sphpetsc.solve(p, prob, method)
+    seconds = time.perf_counter() - t
+    inner = ~sol.particles.boundary
+    err = np.abs(sol.u[inner] - sol.exact[inner])
+    r = np.hypot(*sol.particles.points[inner].T)
+    return {"delta": sol.delta, "l2": sol.l2_error, "seconds": seconds,
+            "r_worst": float(r[np.argmax(err)]),
+            # the max error away from the corner (r > 0.1), where u is smooth
+            "delta_away": float(err[r > 0.1].max() / np.abs(sol.exact[inner]).max())}
+
+
 def order(ns, errs):
     return -2.0 * np.log(errs[-1] / errs[-2]) / np.log(ns[-1] / ns[-2])
 
@@ -56,6 +74,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--counts", default="1000,4000,16000,64000")
     ap.add_argument("--betas", default="1,2", help="grading exponents β")
+    ap.add_argument("--seeds", default="0,1,2,3",
+                    help="Halton seeds of the pollution table (empty: none)")
+    ap.add_argument("--seed-counts", default="4000,16000")
     ap.add_argument("--out", default=str(ROOT / "docs" / "lshape"))
     args = ap.parse_args()
     counts = [int(c) for c in args.counts.split(",")]
@@ -71,28 +92,28 @@ def main() -> None:
                   (f"P1 FEM, graded β={beta:g}", beta, fem)]
     res: dict[str, dict] = {}
     for label, beta, method in cases:
-        rec = res.setdefault(label, {"N": [], "delta": [], "l2": [], "seconds": [],
-                                     "r_worst": [], "delta_away": []})
+        rec = res.setdefault(label, {"N": []})
         for n in counts:
-            dens = None if beta is None else graded(beta)
-            p = generate(dom, n, "halton", seed=0, density=dens)
-            t = time.perf_counter()
-            s = solve_serial(p, prob, method, workers=1)
+            m = _solve(dom, prob, n, beta, method)
             rec["N"].append(n)
-            rec["delta"].append(s.delta)
-            rec["l2"].append(s.l2_error)
-            rec["seconds"].append(time.perf_counter() - t)
-            err = np.abs(s.u - s.exact)
-            r = np.hypot(s.points[:, 0], s.points[:, 1])
-            rec["r_worst"].append(float(r[np.argmax(err)]))
-            # the max error away from the corner (r > 0.1), where u is smooth
-            rec["delta_away"].append(float(err[r > 0.1].max() / np.abs(s.exact).max()))
-            print(f"{label:32s} N={n:7d} delta={s.delta:.3e} L2={s.l2_error:.3e} "
-                  f"({rec['seconds'][-1]:.1f} s)", flush=True)
+            for k, v in m.items():
+                rec.setdefault(k, []).append(v)
+            print(f"{label:32s} N={n:7d} delta={m['delta']:.3e} L2={m['l2']:.3e} "
+                  f"({m['seconds']:.1f} s)", flush=True)
+    seeds = {}
+    beta0 = float(args.betas.split(",")[0])
+    for seed in (int(v) for v in args.seeds.split(",") if v):
+        for n in (int(c) for c in args.seed_counts.split(",")):
+            m = _solve(dom, prob, n, beta0, local, seed)
+            seeds.setdefault(str(seed), []).append(m["delta_away"])
+            print(f"seed {seed} N={n:7d} delta(r>0.1)={m['delta_away']:.3e}", flush=True)
+    pollution = {"beta": beta0, "N": [int(c) for c in args.seed_counts.split(",")],
+                 "delta_away": seeds}
     out = Path(args.out)
-    out.with_suffix(".json").write_text(json.dumps(res, indent=1))
+    out.with_suffix(".json").write_text(json.dumps({"cases": res, "seeds": pollution},
+                                                   indent=1))
     _plot(res, out.with_suffix(".png"))
-    _page(res, counts, args, out.with_suffix(".md"))
+    _page(res, pollution, counts, out.with_suffix(".md"))
 
 
 def _plot(res, path: Path) -> None:
@@ -115,12 +136,12 @@ def _plot(res, path: Path) -> None:
     save_figure(fig, path)
 
 
-def _page(res, counts, args, path: Path) -> None:
+def _page(res, pollution, counts, path: Path) -> None:
     cmd = "python benchmarks/lshape.py " + " ".join(sys.argv[1:])
     lines = [
         "# The L shape: corner singularity, uniform and graded particles",
         "",
-        f"Written by `{cmd.strip()}` (serial, SuperLU, Halton seed 0).",
+        f"Written by `{cmd.strip()}` (one rank, GMRES + BoomerAMG, Halton seed 0).",
         "",
         "u = r^{2/3} sin(2θ/3) on (−1, 1)² minus [0, 1) × (−1, 0], f = 0, g = u. "
         f"Graded particles: `generate(LShape(), N, 'halton', density=ρ)` with "
@@ -155,6 +176,19 @@ def _page(res, counts, args, path: Path) -> None:
     for label, rec in res.items():
         lines.append(f"| {label} | " + " | ".join(f"{v:.1e}" for v in rec["r_worst"]) + " | "
                      + " | ".join(f"{v:.2e}" for v in rec["delta_away"]) + " |")
+    if pollution["delta_away"]:
+        lines += [
+            "",
+            f"The same δ(r>0.1) of `lsq local h, graded β={pollution['beta']:g}` on other "
+            "Halton seeds: it is the corner's pollution and depends on the few particles "
+            "next to the corner, so one seed's series is noisy; the spread over seeds is "
+            "the measure of that noise:",
+            "",
+            "| seed | " + " | ".join(f"δ(r>0.1), N={n:,}" for n in pollution["N"]) + " |",
+            "|---|" + "---|" * len(pollution["N"]),
+        ]
+        for seed, vals in pollution["delta_away"].items():
+            lines.append(f"| {seed} | " + " | ".join(f"{v:.2e}" for v in vals) + " |")
     lines += ["", "![δ and L2 error against N](lshape.png)", ""]
     path.write_text("\n".join(lines))
 
