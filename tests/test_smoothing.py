@@ -51,19 +51,43 @@ def test_local_h_on_uniform_particles_is_nearly_the_global_one():
     assert 0.7 < dl / dg < 1.4, (dl, dg)
 
 
-def test_graded_particles_local_beats_global_and_keeps_the_order():
+def _graded_deltas(scheme: str, beta: float, counts, kappa: float = 2.0) -> dict:
+    """δ of u3 with the global and the local h on the same graded particles, per N."""
     prob = get_problem("u3")
-    dens = corner_density(1.0)
-    res = {}
-    for n in (1000, 4000):
-        p = generate(DOM, n, "halton", seed=0, density=dens)
-        res[n] = [solve_serial(p, prob, get_scheme("lsq", smoothing=sm)).delta
+    out = {}
+    for n in counts:
+        p = generate(DOM, n, "halton", seed=0, density=corner_density(beta))
+        out[n] = [solve_serial(p, prob, get_scheme(scheme, smoothing=sm, kappa=kappa)).delta
                   for sm in ("global", "local")]
-    # measured: global 1.35e-2 / 3.94e-3, local 5.66e-3 / 1.69e-3
+    return out
+
+
+def _order(res: dict, col: int) -> float:
+    (n0, a), (n1, b) = sorted(res.items())
+    return 2 * np.log(a[col] / b[col]) / np.log(n1 / n0)
+
+
+def test_graded_particles_local_beats_global_and_keeps_the_order():
+    """lsq, strong grading (β = 2): order 2 kept, and 8x below the global h (measured
+    global 5.19e-2 / 1.35e-2, local 6.36e-3 / 1.70e-3, local order 1.91; docs/graded.md
+    has 4,000 … 64,000)."""
+    res = _graded_deltas("lsq", 2.0, (2000, 8000))
+    for n, (dg, dl) in res.items():
+        assert dl < dg / 4, (n, dg, dl)
+    assert _order(res, 1) > 1.8, res
+    # milder grading (β = 1): measured global 7.80e-3, local 3.73e-3
+    (dg, dl), = _graded_deltas("lsq", 1.0, (2000,)).values()
+    assert dl < dg / 1.6, (dg, dl)
+
+
+def test_graded_particles_fourth_order_local_h():
+    """lsq4p with κ = 1.5, β = 1: order ≥ 3.6 and below the global h (measured global
+    4.76e-4 / 3.33e-5, local 2.03e-4 / 7.81e-6). At the preset's κ = 2 the global rule
+    is the better one on these particles (docs/graded.md says why)."""
+    res = _graded_deltas("lsq4p", 1.0, (1000, 4000), kappa=1.5)
     for n, (dg, dl) in res.items():
         assert dl < dg / 2, (n, dg, dl)
-    order = 2 * np.log(res[1000][1] / res[4000][1]) / np.log(4)
-    assert order > 1.6, order
+    assert _order(res, 1) > 3.6, res
 
 
 def test_local_rows_from_a_subset_within_reach_equal_full():
