@@ -8,13 +8,16 @@ Writes ``docs/compiled_kernel.md`` (``--out``) with:
   index / fits / the stencil's own numpy (``benchmarks/profile_stencil.py``), wall and CPU
   time, the compiled kernel against the numpy path (``SPHPETSC_KERNEL=numpy``), against
   the targets of issue 11 (≤ 15, ≤ 65, ≤ 140 µs);
+* with ``--before DIR`` (a directory holding an older copy of the package renamed
+  ``sphpetsc_before``, e.g. ``git archive <commit> sphpetsc``), that copy's compiled kernel
+  beside it, measured in the same process, and the ratio;
 * the compile: import + first calls in a child process with a fresh ``NUMBA_CACHE_DIR``
   (cold cache), then again with that cache warm — kept out of the numbers above;
 * the default run (``scripts/run --quiet``, 2 ranks) wall time with a cold and a warm
   cache.
 
     .venv/bin/python benchmarks/compiled_kernel.py [--particles 40000] [--numpy-particles
-        10000] [--repeats 3] [--skip-compile] [--skip-run] [--skip-stencil]
+        10000] [--repeats 3] [--before DIR] [--skip-compile] [--skip-run] [--skip-stencil]
 """
 
 from __future__ import annotations
@@ -50,6 +53,11 @@ for name in ("lsq", "lsqp"):
     for degree, k in ((3, 20), (5, 30)):  # one specialisation serves every degree
         itp = make_interpolator(name, pts, np.arange(400), 0.05, degree, k, backend="numba")
         itp.around(pts[:4], pts[:4, None, :] + 1e-3)
+        if getattr(itp, "assemble_chunk", None) is not None:  # the whole-row pass
+            w = np.ones((4, 1))
+            itp.assemble_chunk(np.arange(4), pts[:4], pts[:4, None, :] + 1e-3,
+                               w > 0, w, w[:, 0], None, np.zeros(401, dtype=bool),
+                               np.zeros(401))
 print(time.perf_counter() - t0)
 """
 
@@ -71,10 +79,11 @@ def default_run_seconds(cache_dir: str) -> float:
     return time.perf_counter() - t0
 
 
-def best(n: int, preset: str, interpolation: str | None, backend: str, repeats: int) -> dict:
+def best(n: int, preset: str, interpolation: str | None, backend: str, repeats: int,
+         package: str = "sphpetsc") -> dict:
     """The run (profile_stencil.run) with the least CPU time of ``repeats``."""
     runs = [profile_stencil.run(n, "halton", scheme_name=preset, interpolation=interpolation,
-                                backend=backend) for _ in range(repeats)]
+                                backend=backend, package=package) for _ in range(repeats)]
     return min(runs, key=lambda r: r["cpu"])
 
 
@@ -84,6 +93,9 @@ def main(argv=None) -> None:
     ap.add_argument("--numpy-particles", type=int, default=10_000,
                     help="particles of the (slow) numpy reference runs")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--before", default=None,
+                    help="directory with an older copy of the package named sphpetsc_before")
+    ap.add_argument("--presets", default="lsq,lsq4,lsq6")
     ap.add_argument("--skip-compile", action="store_true")
     ap.add_argument("--skip-run", action="store_true", help="no scripts/run timing")
     ap.add_argument("--skip-stencil", action="store_true",
@@ -119,28 +131,42 @@ def stencil_table(args) -> list[str]:
     profile_stencil.run(500, "halton", scheme_name="lsq", backend="numba")
     profile_stencil.run(500, "halton", scheme_name="lsq", interpolation="lsqp",
                         backend="numba")
+    kernels = [("numba", "sphpetsc")]
+    if args.before:
+        sys.path.insert(0, args.before)
+        kernels.append(("numba before", "sphpetsc_before"))
+        for rule in (None, "lsqp"):
+            profile_stencil.run(500, "halton", scheme_name="lsq", interpolation=rule,
+                                backend="numba", package="sphpetsc_before")
     lines = ["## Stencil cost per particle per rank", "",
               "`assemble_rows` on one core; µs per interior particle; `search` = the search "
               "index (the compiled kernel fuses the k-nearest search with the fits, so its "
               "queries count as `fit`), `fit` = the interpolator's calls, `stencil numpy` = "
               "the rest of `assemble_rows` (quadrature points, boundary terms, CSR). Best "
-              f"CPU time of {args.repeats}.", "",
+              f"CPU time of {args.repeats}. With the whole-row pass of the per-node rule "
+              "(`CompiledLeastSquares.assemble_chunk`) `fit` holds the merge into rows too. "
+              "`numba before` is the older copy given by `--before`, run in the same "
+              "process; `CPU vs before` compares the numba rows.", "",
               "| preset | rule | kernel | N | search | fit | stencil numpy | wall | CPU | "
-              "target | CPU vs numpy |",
-              "|---|---|---|---|---|---|---|---|---|---|---|"]
-    for preset in ("lsq", "lsq4", "lsq6"):
+              "target | CPU vs numpy | CPU vs before |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for preset in args.presets.split(","):
         for interpolation in (None, "lsqp"):
             ref = best(args.numpy_particles, preset, interpolation, "numpy",
                        max(1, args.repeats - 2))
-            fast = best(args.particles, preset, interpolation, "numba", args.repeats)
+            rows = [("numpy", ref, args.numpy_particles)]
+            for name, package in kernels:
+                rows.append((name, best(args.particles, preset, interpolation, "numba",
+                                        args.repeats, package), args.particles))
             rule = interpolation or "lsq"
-            for name, r, n in (("numpy", ref, args.numpy_particles),
-                               ("numba", fast, args.particles)):
+            old = rows[2][1] if len(rows) > 2 else None
+            for name, r, n in rows:
                 ratio = f"{r['cpu'] / ref['cpu']:.3f}"
+                vs = f"{r['cpu'] / old['cpu']:.3f}" if old and name != "numpy" else ""
                 tgt = f"≤ {TARGETS[preset]:.0f}"
                 lines.append(f"| {preset} | {rule} | {name} | {n:,} | {r['search']:.2f} | "
                              f"{r['fit']:.2f} | {r['assembly']:.2f} | {r['total']:.2f} | "
-                             f"{r['cpu']:.2f} | {tgt} | {ratio} |")
+                             f"{r['cpu']:.2f} | {tgt} | {ratio} | {vs} |")
                 print(lines[-1], flush=True)
     lines.append("")
     return lines

@@ -7,7 +7,8 @@ N Halton particles of the unit square and prints microseconds per interior parti
 * search   — building the interpolator (its search index) plus the neighbour queries and
              their tie-breaking (what the solver reports as the "neighbour search" stage;
              the compiled kernel fuses search and fit, so there it is the index alone),
-* fit      — the least-squares fits (the rest of the interpolator's time),
+* fit      — the least-squares fits (the rest of the interpolator's time; with the
+             compiled per-node rule, whose one pass builds whole rows, the merge too),
 * assembly — everything else in ``assemble_rows`` (quadrature points, boundary terms,
              CSR rows, row scaling),
 
@@ -46,6 +47,9 @@ class _Timed:
         self.seconds = 0.0
         if hasattr(itp, "around"):  # the grouped entry point, when the rule has one
             self.around = self._around
+        if getattr(itp, "assemble_chunk", None) is not None:  # whole rows, compiled
+            self.assemble_chunk = self._assemble_chunk
+        self.shared_rows = getattr(itp, "shared_rows", False)
 
     def _timed(self, fun, *args):
         t0 = time.perf_counter()
@@ -58,6 +62,9 @@ class _Timed:
 
     def _around(self, centres, q, valid=None):
         return self._timed(self.itp.around, centres, q, valid)
+
+    def _assemble_chunk(self, *args):
+        return self._timed(self.itp.assemble_chunk, *args)
 
 
 def run(n: int, layout: str = "halton", seed: int = 0, scheme_name: str = "lsq",

@@ -382,21 +382,23 @@ def _fit_qr(zx, zy, k, nm, src, by_y, vand, tau, cnorm, c):
 
 
 @njit(cache=True, fastmath=_FIT_MATH, error_model="numpy")
-def _exactness_error(zx, zy, k, nm, src, by_y, mon, c):
-    """max over the monomials α of the degree of |Σ_m c_m z_m^α − δ_α0| (``mon`` scratch)."""
+def _exactness_error(zx, zy, k, nm, src, by_y, mon, c, fill):
+    """max over the monomials α of the degree of |Σ_m c_m z_m^α − δ_α0| (``mon`` scratch,
+    filled here when ``fill``; the normal-equation fit has filled it already)."""
     err = 0.0
     t = -1.0
     for m in range(k):
         t += c[m]
     err = max(err, abs(t))
-    for m in range(k):
-        mon[1, m] = zx[m]
-        mon[2, m] = zy[m]
-    for a in range(3, nm):
-        ma, ms = mon[a], mon[src[a]]
-        z = zy if by_y[a] else zx
+    if fill:
         for m in range(k):
-            ma[m] = ms[m] * z[m]
+            mon[1, m] = zx[m]
+            mon[2, m] = zy[m]
+        for a in range(3, nm):
+            ma, ms = mon[a], mon[src[a]]
+            z = zy if by_y[a] else zx
+            for m in range(k):
+                ma[m] = ms[m] * z[m]
     for a in range(1, nm):
         ma = mon[a]
         t = 0.0
@@ -407,54 +409,162 @@ def _exactness_error(zx, zy, k, nm, src, by_y, mon, c):
 
 
 @njit(cache=True, error_model="numpy")
+def _fit_one(qx, qy, degree, k, lox, loy, cell, ncx, ncy, start, sx, sy, sid, sat, block,
+             slack, beta, fallback, src, by_y, gidx, bd2, bslot, zx, zy, c, mon, mom, chol,
+             y, vand, tau, cnorm):
+    """The k nearest of (qx, qy) (sorted slots in ``bslot``) and the coefficients ``c`` of
+    their fit; returns (d_k, exactness error, bad)."""
+    nm = (degree + 1) * (degree + 2) // 2
+    n2 = (2 * degree + 1) * (2 * degree + 2) // 2
+    r0 = _first_radius(qx, qy, lox, loy, cell, ncx, ncy, sat, block, k, beta, fallback)
+    dk = _knn(qx, qy, r0, lox, loy, cell, ncx, ncy, start, sx, sy, sid, k, slack, bd2, bslot)
+    for m in range(k):
+        j = bslot[m]
+        zx[m] = (sx[j] - qx) / dk  # p − q as in the search: the same bits
+        zy[m] = (sy[j] - qy) / dk
+    rank = np.inf
+    if degree < _QR_DEGREE:
+        _fit_normal(zx, zy, k, nm, n2, src, by_y, gidx, mon, mom, chol, y, c)
+    else:
+        rank = _fit_qr(zx, zy, k, nm, src, by_y, vand, tau, cnorm, c)
+    exact = _exactness_error(zx, zy, k, nm, src, by_y, mon, c, degree >= _QR_DEGREE)
+    total = 0.0
+    for m in range(k):
+        total += abs(c[m])
+    bad = not (total <= _LIMIT and exact <= _EXACTNESS and rank > _RANK)  # NaN too
+    return dk, exact, bad
+
+
+@njit(cache=True, error_model="numpy")
+def _scratch(degree, k):
+    nm = (degree + 1) * (degree + 2) // 2
+    n2 = (2 * degree + 1) * (2 * degree + 2) // 2
+    return (np.empty(k), np.empty(k, dtype=np.int64), np.empty(k), np.empty(k), np.empty(k),
+            np.empty((n2, k)), np.empty(n2), np.empty((nm, nm)), np.empty(nm),
+            np.empty((nm, k)), np.empty(nm), np.empty(nm))
+
+
+@njit(cache=True, error_model="numpy")
 def _around(qs, valid, degree, k, lox, loy, cell, ncx, ncy, start, sx, sy, sid, order, sat,
             block, slack, beta, fallback, src, by_y, gidx, out_idx, out_coef, out_reach,
             out_bad, out_err):
     """All queries of ``qs`` (M, P, 2) with ``valid``; flags near-singular fits in out_bad."""
-    nm = (degree + 1) * (degree + 2) // 2
-    n2 = (2 * degree + 1) * (2 * degree + 2) // 2
-    bd2 = np.empty(k)
-    bslot = np.empty(k, dtype=np.int64)
-    zx = np.empty(k)
-    zy = np.empty(k)
-    c = np.empty(k)
-    mon = np.empty((n2, k))
-    mom = np.empty(n2)
-    chol = np.empty((nm, nm))
-    y = np.empty(nm)
-    vand = np.empty((nm, k))
-    tau = np.empty(nm)
-    cnorm = np.empty(nm)
+    bd2, bslot, zx, zy, c, mon, mom, chol, y, vand, tau, cnorm = _scratch(degree, k)
     row = 0
     for i in range(qs.shape[0]):
         for j in range(qs.shape[1]):
             if not valid[i, j]:
                 continue
-            qx, qy = qs[i, j, 0], qs[i, j, 1]
-            r0 = _first_radius(qx, qy, lox, loy, cell, ncx, ncy, sat, block, k, beta,
-                               fallback)
-            dk = _knn(qx, qy, r0, lox, loy, cell, ncx, ncy, start, sx, sy, sid, k, slack,
-                      bd2, bslot)
+            dk, exact, bad = _fit_one(qs[i, j, 0], qs[i, j, 1], degree, k, lox, loy, cell,
+                                      ncx, ncy, start, sx, sy, sid, sat, block, slack, beta,
+                                      fallback, src, by_y, gidx, bd2, bslot, zx, zy, c, mon,
+                                      mom, chol, y, vand, tau, cnorm)
             out_reach[row] = dk
             for m in range(k):
-                j = bslot[m]
-                out_idx[row, m] = order[j]
-                zx[m] = (sx[j] - qx) / dk  # p − q as in the search: the same bits
-                zy[m] = (sy[j] - qy) / dk
-            rank = np.inf
-            if degree < _QR_DEGREE:
-                _fit_normal(zx, zy, k, nm, n2, src, by_y, gidx, mon, mom, chol, y, c)
-            else:
-                rank = _fit_qr(zx, zy, k, nm, src, by_y, vand, tau, cnorm, c)
-            exact = _exactness_error(zx, zy, k, nm, src, by_y, mon, c)
-            total = 0.0
-            for m in range(k):
+                out_idx[row, m] = order[bslot[m]]
                 out_coef[row, m] = c[m]
-                total += abs(c[m])
-            out_bad[row] = not (total <= _LIMIT and exact <= _EXACTNESS
-                                and rank > _RANK)  # NaN too
+            out_bad[row] = bad
             out_err[row] = exact
             row += 1
+
+
+@njit(cache=True, error_model="numpy")
+def _rows_per_node(rows, xr, qs, valid, w, diag, scale, drop, widen, is_bnd, gvals, degree,
+                   k, lox, loy, cell, ncx, ncy, start, sx, sy, sid, order, sat, block, slack, beta,
+                   fallback, src, by_y, gidx, slot, out_cnt, out_col, out_val, out_rhs,
+                   out_reach):
+    """Rows of −Δ_h from one fit per valid node, merged in place (see
+    :meth:`CompiledLeastSquares.assemble_chunk`). ``slot`` (n + 1,) is −1 on entry and on
+    return. A node whose k nearest do not determine the fit is refitted to its ⌈1.5 k'⌉
+    nearest until they do (``widen``, as :meth:`CompiledLeastSquares._widened`). Returns
+    (rows done, entries written): it stops before a row with a node no fit determines (or
+    any such node without ``widen``); the caller's general path then raises."""
+    bd2, bslot, zx, zy, c, mon, mom, chol, y, vand, tau, cnorm = _scratch(degree, k)
+    nq = qs.shape[1]
+    n = sx.shape[0]
+    ucol = np.empty(nq * k + 1, dtype=np.int64)
+    usum = np.empty(nq * k + 1)
+    nnz = 0
+    for i in range(qs.shape[0]):
+        u = 0
+        bsum = 0.0
+        rmax = 0.0
+        for j in range(nq):
+            if not valid[i, j]:
+                continue
+            qx, qy = qs[i, j, 0], qs[i, j, 1]
+            dk, _, bad = _fit_one(qx, qy, degree, k, lox, loy, cell, ncx, ncy, start, sx,
+                                      sy, sid, sat, block, slack, beta, fallback, src, by_y,
+                                      gidx, bd2, bslot, zx, zy, c, mon, mom, chol, y, vand,
+                                      tau, cnorm)
+            kk, cc, bs = k, c, bslot
+            while bad and widen and kk < n:  # refit to the ⌈1.5 k'⌉ nearest, as _widened
+                kk = min(n, -(-3 * kk // 2))
+                wd2, bs, wzx, wzy, cc, wmon, wmom, wchol, wy, wvand, wtau, wcnorm = \
+                    _scratch(degree, kk)
+                dk, _, bad = _fit_one(qx, qy, degree, kk, lox, loy, cell, ncx, ncy, start,
+                                      sx, sy, sid, sat, block, slack, beta, fallback, src,
+                                      by_y, gidx, wd2, bs, wzx, wzy, cc, wmon, wmom, wchol,
+                                      wy, wvand, wtau, wcnorm)
+            if bad:  # not determined even by all: the general path raises
+                for a in range(u):
+                    slot[ucol[a]] = -1
+                return i, nnz
+            rmax = max(rmax, dk + np.hypot(qx - xr[i, 0], qy - xr[i, 1]))
+            wij = -w[i, j]
+            if kk > k:  # the entries of this node may outnumber the buffers
+                need = u + (nq - j) * kk + 1
+                if need > len(ucol):
+                    ucol2 = np.empty(need, dtype=np.int64)
+                    usum2 = np.empty(need)
+                    ucol2[:u] = ucol[:u]
+                    usum2[:u] = usum[:u]
+                    ucol, usum = ucol2, usum2
+            for m in range(kk):  # node by node, neighbour by neighbour: the numpy order
+                col = order[bs[m]]
+                v = cc[m] * wij
+                if is_bnd[col]:
+                    bsum += v * gvals[col]
+                elif slot[col] < 0:
+                    slot[col] = u
+                    ucol[u] = col
+                    usum[u] = v
+                    u += 1
+                else:
+                    usum[slot[col]] += v
+        col = rows[i]  # the diagonal, last
+        if slot[col] < 0:
+            slot[col] = u
+            ucol[u] = col
+            usum[u] = diag[i]
+            u += 1
+        else:
+            usum[slot[col]] += diag[i]
+        for a in range(u):
+            slot[ucol[a]] = -1
+        if nnz + u > out_col.shape[0]:  # (widened rows) out of room: the rest to the caller
+            return i, nnz
+        for a in range(1, u):  # insertion sort by column (u ~ 50 unique columns)
+            cc, vv = ucol[a], usum[a]
+            b = a
+            while b > 0 and ucol[b - 1] > cc:
+                ucol[b] = ucol[b - 1]
+                usum[b] = usum[b - 1]
+                b -= 1
+            ucol[b] = cc
+            usum[b] = vv
+        cnt = 0
+        for a in range(u):
+            v = usum[a] * scale[i]
+            if v != 0.0 or not drop:  # exact zeros of scaled rows dropped, as in numpy
+                out_col[nnz] = ucol[a]
+                out_val[nnz] = v
+                nnz += 1
+                cnt += 1
+        out_cnt[i] = cnt
+        out_rhs[i] = bsum
+        out_reach[i] = rmax
+    return qs.shape[0], nnz
 
 
 def _recurrence(degree: int):
@@ -791,6 +901,7 @@ class CompiledLeastSquares:
         # queries are fused with the fits, so they count as stencil: ``search_seconds`` (the
         # search time spent *inside* the stencil stage) stays 0
         self.cells = build_cells(points, ids, self.k)
+        self._gidx = _gram_index(self.degree)
 
     def __call__(self, q: np.ndarray) -> Interpolation:
         q = np.asarray(q, dtype=float).reshape(-1, 2)
@@ -812,6 +923,71 @@ class CompiledLeastSquares:
             pos = np.flatnonzero(bad)
             idx, coef, reach = _widen_rows(idx, coef, reach, pos, *self._widened(qv[pos]))
         return Interpolation(idx, coef, reach)
+
+    def assemble_chunk(self, rows: np.ndarray, xr: np.ndarray, q: np.ndarray,
+                       valid: np.ndarray, w: np.ndarray, diag: np.ndarray,
+                       scale: np.ndarray | None, is_bnd: np.ndarray, gvals: np.ndarray):
+        """Rows of −Δ_h for one chunk in one compiled pass: per valid node the k nearest
+        and their fit, times −w_ij, merged into sorted unique columns with the diagonal
+        Σ_j w_ij; boundary columns go to the right-hand side.
+
+        It gives what :func:`sphpetsc.stencil.assemble_rows`'s general path builds from
+        :meth:`around` (same sums in the same order), without its temporaries.
+
+        Parameters
+        ----------
+        rows : ndarray of int, shape (m,)
+            Particle index of each row (its diagonal column).
+        xr : ndarray, shape (m, 2)
+            The rows' particles.
+        q : ndarray, shape (m, P, 2)
+            Quadrature nodes of each row.
+        valid : ndarray of bool, shape (m, P)
+            Nodes that take the fit (the others lie on ∂D).
+        w : ndarray, shape (m, P)
+            Node weights w_ij.
+        diag : ndarray, shape (m,)
+            Σ_j w_ij (the diagonal before the self-coefficients).
+        scale : ndarray, shape (m,), or None
+            Row factors (exact zeros are then dropped), or None for unscaled rows.
+        is_bnd, gvals : ndarray, shape (n + 1,)
+            Known-value columns and their values.
+
+        Returns
+        -------
+        done : int
+            Rows assembled: all m, or the rows before the first one with a node that no
+            fit determines (widened as :meth:`around` does, up to all particles; without
+            ``widen`` the first undetermined one), for the caller's general path to
+            report.
+        counts (done,), columns int32 (nnz,), values (nnz,), rhs (done,), reach (done,)
+            The rows' CSR entries; ``rhs`` is Σ over boundary columns of −w c g (to
+            subtract from b), ``reach`` the largest d_k + |x_ij − x_i|.
+        """
+        m = valid.shape[0]
+        if getattr(self, "_slot", None) is None or len(self._slot) != len(gvals):
+            self._slot = np.full(len(gvals), -1, dtype=np.int64)
+        nmax = int(np.count_nonzero(valid)) * self.k + m
+        counts = np.empty(m, dtype=np.int64)
+        cols = np.empty(nmax, dtype=np.int32)
+        vals = np.empty(nmax)
+        rhs = np.empty(m)
+        reach = np.empty(m)
+        drop = scale is not None
+        scale = np.ones(m) if scale is None else np.ascontiguousarray(scale, dtype=float)
+        args = _kernel_args(self.cells, self.degree, self.k, _BETA)
+        done, nnz = _rows_per_node(np.ascontiguousarray(rows, dtype=np.int64),
+                             np.ascontiguousarray(xr, dtype=float),
+                             np.ascontiguousarray(q, dtype=float),
+                             np.ascontiguousarray(valid, dtype=np.bool_),
+                             np.ascontiguousarray(w, dtype=float),
+                             np.ascontiguousarray(diag, dtype=float), scale, drop,
+                             self.widen,
+                             np.ascontiguousarray(is_bnd, dtype=np.bool_),
+                             np.ascontiguousarray(gvals, dtype=float), self.degree, self.k,
+                             *args, self._gidx, self._slot,
+                             counts, cols, vals, rhs, reach)
+        return done, counts[:done], cols[:nnz], vals[:nnz], rhs[:done], reach[:done]
 
     def _widened(self, q: np.ndarray):
         """Fits of ``q`` to ever more neighbours (⌈1.5 k'⌉) until each is determined."""
@@ -847,6 +1023,7 @@ class CompiledPerParticle(CompiledLeastSquares):
     name = "lsqp"
     #: every node of a row gets the same neighbour list (the stencil merges them)
     shared_rows = True
+    assemble_chunk = None  # the per-node kernel does not apply
 
     def __init__(self, points: np.ndarray, ids: np.ndarray, degree: int = 3, k: int = 20,
                  widen: bool | None = True, anchor: bool = False):

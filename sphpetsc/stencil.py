@@ -180,8 +180,13 @@ def assemble_rows(
     csr = _CsrBuilder(m_all)
     around = getattr(interpolator, "around", None)
     shared = around is not None and getattr(interpolator, "shared_rows", False)
-    for lo in range(0, m_all, _ROW_CHUNK):
-        hi = min(m_all, lo + _ROW_CHUNK)
+    # an interpolator that assembles whole rows itself (the compiled per-node rule); it
+    # stops before a row with a fit to widen, which then takes the general path below
+    fused = getattr(interpolator, "assemble_chunk", None)
+    lo = 0
+    general_to = 0  # rows below this take the general path (the fused pass stopped there)
+    while lo < m_all:
+        hi = general_to if lo < general_to else min(m_all, lo + _ROW_CHUNK)
         r = rows[lo:hi]
         m = hi - lo
         hr = h[lo:hi]
@@ -193,10 +198,28 @@ def assemble_rows(
             dq_bnd = np.abs(dq_bnd)
         on_bnd = (dq_bnd <= _ON_BOUNDARY * np.repeat(hr, nq)).reshape(m, nq)
         inner = ~on_bnd
+        gsum = None
         if np.any(on_bnd):  # a node on ∂D takes g there
             gq = np.zeros((m, nq))
             gq[on_bnd] = w[on_bnd] * problem.boundary_values(domain.project(q[on_bnd]))
-            rhs[lo:hi] += gq.sum(axis=1)
+            gsum = gq.sum(axis=1)
+        if fused is not None and lo >= general_to:
+            # the compiled per-node rule: whole rows in one pass, up to a fit to widen
+            done, counts, ccols, cvals, drhs, rq_max = fused(
+                r, xr, q, inner, w, w.sum(axis=1),
+                scale[lo:hi] if row_scaling == "unit" else None, is_bnd, gvals)
+            b = lo + done
+            if gsum is not None:
+                rhs[lo:b] += gsum[:done]
+            rhs[lo:b] -= drhs
+            reach[lo:b] = np.maximum(np.maximum(rq_max, hr[:done] * rule.rho_max),
+                                     h_reach[lo:b])
+            csr.append(counts, ccols, cvals)
+            general_to = b + 1 if done < m else 0  # row b: the general path, alone
+            lo = b
+            continue
+        if gsum is not None:
+            rhs[lo:hi] += gsum
         if around is not None:
             itp = around(xr, q, inner)
         else:
@@ -239,6 +262,7 @@ def assemble_rows(
         cols[:, -1] = r
         vals[:, -1] = w.sum(axis=1)  # Σ_j w_ij (all nodes, incl. ∂D)
         csr.add(cols, vals, n, scale[lo:hi] if row_scaling == "unit" else None)
+        lo = hi
     rhs *= scale
     indptr, indices, data = csr.finish()
     return LocalRows(rows=rows, indptr=indptr, indices=indices, data=data, rhs=rhs, h=h,
@@ -325,6 +349,20 @@ class _CsrBuilder:
         self._reserve(b, len(sums) / m)
         self.indices[a:b] = cols_u
         self.data[a:b] = sums
+        np.cumsum(counts, out=self.indptr[self.row + 1:self.row + m + 1])
+        self.indptr[self.row + 1:self.row + m + 1] += a
+        self.row += m
+        self.nnz = b
+
+    def append(self, counts: np.ndarray, cols: np.ndarray, vals: np.ndarray) -> None:
+        """Append rows already merged: ``counts`` (m,) entries per row, their sorted
+        unique columns ``cols`` and final values ``vals`` (nnz,), row after row."""
+        m = len(counts)
+        a = self.nnz
+        b = a + len(vals)
+        self._reserve(b, len(vals) / max(m, 1))
+        self.indices[a:b] = cols
+        self.data[a:b] = vals
         np.cumsum(counts, out=self.indptr[self.row + 1:self.row + m + 1])
         self.indptr[self.row + 1:self.row + m + 1] += a
         self.row += m

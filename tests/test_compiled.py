@@ -296,6 +296,95 @@ def test_assembled_rows_match_numpy_path(preset, interpolation, layout, n):
     np.testing.assert_allclose(b.reach, a.reach, rtol=1e-14, atol=0)
 
 
+class _GeneralPath:
+    """The compiled interpolator without its whole-row kernel: assemble_rows then takes its
+    general path (``around`` + the numpy merge and CSR builder)."""
+
+    def __init__(self, itp):
+        self.itp = itp
+        self.around = itp.around
+
+    def __call__(self, q):
+        return self.itp(q)
+
+
+@pytest.mark.parametrize("preset,domain,layout,n,option", [
+    ("lsq", "square", "halton", 600, {}),
+    ("lsq", "disk", "jitter", 600, {"smoothing": "local"}),
+    ("lsq", "polygon", "halton", 600, {"boundary": "floor"}),
+    ("lsq", "square", "grid", 400, {"row_scaling": "none"}),
+    ("lsq4", "disk", "halton", 500, {}),
+    ("lsq4", "square", "grid", 500, {}),  # nodes next to ∂D widen: those rows fall back
+    ("lsq6", "polygon", "jitter", 400, {"smoothing": "local"})])
+def test_whole_row_kernel_matches_general_path(preset, domain, layout, n, option):
+    """The per-node rule's one-pass rows (CompiledLeastSquares.assemble_chunk) against the
+    same fits merged by numpy (the general path) and against the numpy reference: the same
+    matrix, right-hand side and reach to 1e-12 of each row's size, near ∂D, with local h,
+    the floor boundary rule, unscaled rows, curved and polygonal boundaries."""
+    from sphpetsc import Disk, Polygon
+    from sphpetsc.interpolation import make_interpolator
+    from sphpetsc.stencil import assemble_rows
+
+    dom = {"square": DOM, "disk": Disk(0.5, 0.5, 0.5),
+           "polygon": Polygon([(0, 0), (1, 0), (1, 0.4), (0.5, 0.4), (0.5, 1), (0, 1)])}[domain]
+    option = dict(option)
+    scaling = option.pop("row_scaling", "unit")
+    scheme = get_scheme(preset, **option)
+    p = generate(dom, n, layout, seed=5)
+    rows = np.flatnonzero(~p.boundary)
+    out = []
+    for backend, wrap in (("numba", False), ("numba", True), ("numpy", False)):
+        itp = make_interpolator(scheme.interpolation, p.points, p.ids, p.spacing,
+                                scheme.degree, scheme.neighbours, bounds=dom.bounds,
+                                backend=backend)
+        assert (backend == "numba") == (getattr(itp, "assemble_chunk", None) is not None)
+        out.append(assemble_rows(p.points, p.boundary, p.ids, rows, dom, get_problem("u3"),
+                                 scheme, p.spacing, row_scaling=scaling,
+                                 interpolator=_GeneralPath(itp) if wrap else itp))
+    fused, general, ref = out
+    mf = fused.to_scipy(len(p.points))
+    size = abs(mf).max(axis=1).toarray()[:, 0]
+    assert np.all(size > 0)
+    # against numpy: two normal-equation solvers of the same fit (1e-12); degree 7, two
+    # QRs (2e-11); the floor rule's nodes outside D extrapolate, cond(VᵀV) larger (1e-11)
+    tol_ref = 1e-12 if scheme.degree <= 5 else 2e-11
+    if scheme.boundary == "floor":
+        tol_ref = 1e-11
+    for other, tol in ((general, 1e-13), (ref, tol_ref)):
+        dev = abs(mf - other.to_scipy(len(p.points))).max(axis=1).toarray()[:, 0]
+        assert np.all(dev <= tol * size), np.max(dev / size)
+        np.testing.assert_allclose(fused.rhs, other.rhs, rtol=tol,
+                                   atol=tol * np.abs(other.rhs).max())
+        np.testing.assert_allclose(fused.reach, other.reach, rtol=1e-14, atol=0)
+    # the same sparsity: sorted unique columns, exact zeros dropped alike
+    assert np.array_equal(fused.indptr, general.indptr)
+    assert np.array_equal(fused.indices, general.indices)
+
+
+def test_whole_row_kernel_stops_before_an_undetermined_row():
+    """Without widening, the one-pass rows stop before the first row with a node whose k
+    nearest lie on a line (the general path then raises the one-line error); the rows
+    before it are complete."""
+    rng = np.random.default_rng(0)
+    far = rng.uniform(0.0, 1.0, (200, 2))
+    far[:, 1] += 2.0
+    pts = np.r_[np.c_[np.linspace(0.0, 1.0, 40), np.zeros(40)], far]
+    itp = CompiledLeastSquares(pts, np.arange(len(pts)), 3, 20)
+    assert not itp.widen
+    rows = np.array([100, 150, 5])  # the third row's nodes sit on the line
+    xr = np.r_[pts[100:101], pts[150:151], [[0.5, 0.0]]]
+    q = xr[:, None, :] + np.array([[0.01, 0.0], [-0.01, 0.0]])[None]
+    valid = np.ones((3, 2), dtype=bool)
+    w = np.ones((3, 2))
+    is_bnd = np.zeros(len(pts) + 1, dtype=bool)
+    is_bnd[-1] = True
+    done, counts, cols, vals, _, _ = itp.assemble_chunk(
+        rows, xr, q, valid, w, w.sum(axis=1), None, is_bnd, np.zeros(len(pts) + 1))
+    assert done == 2 and len(counts) == 2 and counts.sum() == len(cols) == len(vals)
+    with pytest.raises(ValueError, match="do not determine"):
+        itp.around(xr[2:], q[2:])
+
+
 def test_backend_choice(monkeypatch):
     from sphpetsc.compiled import CompiledPerParticle
     from sphpetsc.interpolation import PerParticleLeastSquares, make_interpolator
