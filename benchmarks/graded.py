@@ -33,7 +33,10 @@ R0 = 0.1
 
 
 def density(beta: float):
-    """ρ = (R0/(r + R0))^β, r the distance to the corner (0, 0)."""
+    """ρ = (R0/(r + R0))^β, r the distance to the corner (0, 0); None (uniform) for β = 0."""
+    if beta == 0:
+        return None
+
     def rho(p: np.ndarray) -> np.ndarray:
         return (R0 / (np.hypot(p[:, 0], p[:, 1]) + R0)) ** beta
     return rho
@@ -80,6 +83,10 @@ def main() -> None:
     ap.add_argument("--problems", default="u3")
     ap.add_argument("--out", default=str(ROOT / "docs" / "graded"))
     ap.add_argument("--from", dest="src", help="re-render from this json, no solves")
+    ap.add_argument("--kappa-scan", default="",
+                    help="κ values: δ of lsq4p at N = 4,000 against κ, uniform (β = 0) and "
+                         "β = 1, global and local h, added to the page (with --from: to "
+                         "the json's page)")
     args = ap.parse_args()
     out = Path(args.out)
     if args.src:
@@ -102,8 +109,25 @@ def main() -> None:
                                   f"L2={m['l2']:.3e} ({m['seconds']:.1f} s)", flush=True)
                             # after every solve, so a stopped run keeps what it measured
                             jpath.write_text(json.dumps(data, indent=1))
+    if args.kappa_scan:
+        data["kappa_scan"] = _kappa_scan([float(k) for k in args.kappa_scan.split(",")])
+        data["argv_scan"] = sys.argv[1:]
+        out.with_suffix(".json").write_text(json.dumps(data, indent=1))
     _plot(data["cases"], out.with_suffix(".png"))
     _page(data, out.with_suffix(".md"))
+
+
+def _kappa_scan(kappas: list[float], n: int = 4000) -> dict:
+    """δ of lsq4p against κ: problem → "β=… rule" → one δ per κ."""
+    scan: dict = {"N": n, "kappa": kappas, "delta": {}}
+    for prob in ("u3", "u4"):
+        for beta in (0.0, 1.0):
+            for sm in ("global", "local"):
+                row = [measure(prob, f"lsq4p@{k}", beta, sm, n)["delta"] for k in kappas]
+                scan["delta"][f"{prob} β={beta:g} {sm}"] = row
+                print(f"κ scan {prob} β={beta:g} {sm}: "
+                      + " ".join(f"{v:.2e}" for v in row), flush=True)
+    return scan
 
 
 def _plot(cases: dict, path: Path) -> None:
@@ -173,6 +197,22 @@ def _page(data: dict, path: Path) -> None:
         lines.append(f"| {key} | {rec['r_worst'][-1]:.3f} | {rec['dist_worst'][-1]:.2e} | "
                      f"{rec['hs_worst'][-1]:.2f} | "
                      + ", ".join(f"{t:.1f}" for t in rec["seconds"]) + " |")
+    scan = data.get("kappa_scan")
+    if scan:
+        cmd2 = "python benchmarks/graded.py " + " ".join(data["argv_scan"])
+        lines += [
+            "",
+            f"δ of lsq4p against κ at N = {scan['N']:,} (uniform: β = 0), written by "
+            f"`{cmd2.strip()}`. On these particles lsq4p's error is smallest near one κ, "
+            "where the kernel's and the fit's error terms cancel; the global h has h/s "
+            "well below κ where the particles are coarse (the h/s column above), so at the "
+            "preset's κ = 2 the two rules compare at different h/s there:",
+            "",
+            "| case | " + " | ".join(f"κ = {k:g}" for k in scan["kappa"]) + " |",
+            "|---|" + "---|" * len(scan["kappa"]),
+        ]
+        for key, row in scan["delta"].items():
+            lines.append(f"| {key} | " + " | ".join(f"{v:.2e}" for v in row) + " |")
     lines += ["", "![δ against N, global (dashed) and local (solid) h](graded.png)", ""]
     path.write_text("\n".join(lines))
 
