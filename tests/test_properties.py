@@ -1,8 +1,10 @@
 """Property-based tests (hypothesis): inputs nobody planned, on 1 to 4 ranks.
 
-Random rectangles of any aspect ratio, random particle sets (uniform, clustered, graded,
-lattices, particles within a few 1e-9·dx of ∂D, near-duplicates, very few particles, a
-rank holding everything or nothing), random schemes and rank counts. The oracle: every
+Random domains (rectangles of any aspect ratio, disks, thin and thick annuli, star-shaped
+non-convex polygons with 0-2 holes, the L shape), random particle sets (uniform, clustered,
+graded through ``generate(..., density=)``, the library's grid, particles within a few
+1e-9·dx of ∂D, near-duplicates, very few particles, a rank holding everything or nothing),
+every preset and rank counts 1-4. The oracle: every
 scheme reproduces the linear u = x + y exactly, so each case must end in one of two ways:
 
 * a solution with δ ≤ 1e-8 on every rank;
@@ -40,7 +42,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 DELTA_MAX = 1e-8
-SCHEMES = ("paper", "robust", "lsq")
+SCHEMES = ("paper", "robust", "lsq", "lsq4", "lsq6", "lsq4p", "lsq6p")
 KINDS = ("uniform", "clustered", "graded", "lattice", "near_boundary", "near_duplicates",
          "few")
 #: How the interior particles are shared between ranks.
@@ -55,7 +57,11 @@ CASE_TIMEOUT = 90.0
 
 @dataclass
 class Case:
-    """One random input: a rectangle, interior particles, a scheme and how ranks share them."""
+    """One random input: a domain, interior particles, a scheme and how ranks share them.
+
+    ``bounds`` is the domain's bounding box (the rectangle itself for rectangles);
+    ``domain`` its spec for :func:`make_domain` (``None``: the rectangle ``bounds``).
+    """
 
     bounds: tuple[float, float, float, float]
     interior: np.ndarray
@@ -64,74 +70,189 @@ class Case:
     owner: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     kind: str = "uniform"
     share: str = "random"
+    domain: dict | None = None
+
+    @property
+    def family(self) -> str:
+        """The domain family: one of :data:`FAMILIES`."""
+        return "rectangle" if self.domain is None else self.domain["kind"]
 
     def describe(self) -> str:
         x0, y0, x1, y1 = self.bounds
+        d = self.domain or {"kind": "rectangle"}
+        if d["kind"] == "disk":
+            where = f"disk c=({d['cx']:.6g},{d['cy']:.6g}) r={d['r']:.6g}"
+        elif d["kind"] == "annulus":
+            where = (f"annulus c=({d['cx']:.6g},{d['cy']:.6g}) r0={d['r0']:.6g} "
+                     f"r1={d['r1']:.6g}")
+        elif d["kind"] == "polygon":
+            where = (f"polygon {len(d['outer'])} vertices, {len(d['holes'])} hole(s), box "
+                     f"[{x0:.6g},{x1:.6g}]x[{y0:.6g},{y1:.6g}]")
+        elif d["kind"] == "lshape":
+            where = f"lshape size={d['size']:.6g}"
+        else:
+            where = f"rect=[{x0:.6g},{x1:.6g}]x[{y0:.6g},{y1:.6g}]"
         return (f"{self.kind} n={len(self.interior)} scheme={self.scheme} ranks={self.ranks} "
-                f"share={self.share} rect=[{x0:.6g},{x1:.6g}]x[{y0:.6g},{y1:.6g}]")
+                f"share={self.share} {where}")
 
     def save(self, path: Path) -> None:
         """The case as ``.npz`` (what a worker or a reproducer loads)."""
         tmp = path.with_name(f".{path.stem}.tmp.npz")
         np.savez(tmp, bounds=np.array(self.bounds), interior=self.interior,
                  owner=self.owner, scheme=self.scheme, ranks=self.ranks, kind=self.kind,
-                 share=self.share)
+                 share=self.share, domain=json.dumps(self.domain))
         os.replace(tmp, path)
 
+    @classmethod
+    def load(cls, path: Path) -> Case:
+        """A case saved by :meth:`save` (also those saved before ``domain`` existed)."""
+        z = np.load(path)
+        spec = json.loads(str(z["domain"])) if "domain" in z.files else None
+        return cls(tuple(float(v) for v in z["bounds"]), z["interior"], str(z["scheme"]),
+                   int(z["ranks"]), z["owner"].astype(np.int64), str(z["kind"]),
+                   str(z["share"]), spec)
 
-def _unit_points(kind: str, n: int, rng: np.random.Generator, aspect: float) -> np.ndarray:
-    """Points in the open unit square (mapped onto the rectangle afterwards)."""
+
+#: Domain families the strategy draws.
+FAMILIES = ("rectangle", "disk", "annulus", "polygon", "lshape")
+
+
+def _star(rng: np.random.Generator, cx: float, cy: float, r: float, k: int,
+          low: float) -> np.ndarray:
+    """A star-shaped loop of ``k`` vertices round (cx, cy): increasing jittered angles and
+    radii in [low·r, r] (simple by construction, non-convex when the radii differ)."""
+    ang = 2 * np.pi * (np.arange(k) + rng.uniform(-0.35, 0.35, k)) / k + rng.uniform(0, 2 * np.pi)
+    rad = r * rng.uniform(low, 1.0, k)
+    return np.column_stack([cx + rad * np.cos(ang), cy + rad * np.sin(ang)])
+
+
+def _random_polygon(rng: np.random.Generator, cx: float, cy: float, r: float, k: int,
+                    n_holes: int) -> dict:
+    """A non-convex star-shaped outer loop with up to ``n_holes`` small polygonal holes,
+    each at least 1.5 of its size from the outer loop and from the other holes."""
+    import shapely
+
+    outer = _star(rng, cx, cy, r, k, 0.35)
+    shell = shapely.Polygon(outer)
+    holes: list[np.ndarray] = []
+    placed: list[tuple[np.ndarray, float]] = []
+    x0, y0, x1, y1 = shell.bounds
+    for _ in range(n_holes):
+        hr = r * rng.uniform(0.04, 0.12)
+        for _try in range(60):
+            c = rng.uniform((x0, y0), (x1, y1))
+            pt = shapely.Point(c)
+            if not shell.contains(pt) or shell.exterior.distance(pt) < 2.5 * hr:
+                continue
+            if any(np.hypot(*(c - c2)) < 2.5 * (hr + r2) for c2, r2 in placed):
+                continue
+            placed.append((c, hr))
+            holes.append(_star(rng, c[0], c[1], hr, int(rng.integers(3, 7)), 0.6))
+            break
+    return {"kind": "polygon", "outer": outer.tolist(), "holes": [h.tolist() for h in holes]}
+
+
+def _inside(dom, pts: np.ndarray, gap: float) -> np.ndarray:
+    return pts[dom.distance(pts) > gap] if len(pts) else pts
+
+
+def _uniform_in(dom, n: int, rng: np.random.Generator, gap: float) -> np.ndarray:
+    """``n`` uniform random points of D (rejection from the bounding box)."""
+    x0, y0, x1, y1 = dom.bounds
+    got: list[np.ndarray] = []
+    m = 0
+    for _ in range(200):
+        p = _inside(dom, rng.uniform((x0, y0), (x1, y1), (max(4 * n, 64), 2)), gap)
+        got.append(p)
+        m += len(p)
+        if m >= n:
+            break
+    return np.vstack(got)[:n]
+
+
+def _points(kind: str, dom, n: int, rng: np.random.Generator, seed: int) -> np.ndarray:
+    """Interior points of a particle set ``kind`` (before near-boundary / near-duplicate
+    edits), all farther than 1e-6·dx from ∂D (inputs nearer than that are drawn on purpose
+    by ``near_boundary``)."""
+    from sphpetsc.particles import generate
+
+    x0, y0, x1, y1 = dom.bounds
+    diam = float(np.hypot(x1 - x0, y1 - y0))
+    gap = 1e-6 * np.sqrt(dom.area / n)
     if kind == "clustered":
         k = int(rng.integers(1, 5))
-        centres = rng.uniform(0.1, 0.9, size=(k, 2))
-        pts = centres[rng.integers(0, k, n)] + rng.normal(0, rng.uniform(0.01, 0.2), (n, 2))
-    elif kind == "graded":
-        p = rng.uniform(1.5, 4.0)
-        pts = rng.uniform(0, 1, (n, 2))
-        pts[:, int(rng.integers(0, 2))] **= p
-    elif kind == "lattice":
-        nx = max(1, round(np.sqrt(n * aspect)))
-        ny = max(1, n // nx)
-        gx, gy = np.meshgrid(np.arange(1, nx + 1) / (nx + 1), np.arange(1, ny + 1) / (ny + 1))
-        pts = np.column_stack([gx.ravel(), gy.ravel()])
+        centres = _uniform_in(dom, k, rng, gap)
+        pts = centres[rng.integers(0, len(centres), n)] + rng.normal(
+            0, rng.uniform(0.01, 0.2) * diam, (n, 2))
+        pts = _inside(dom, pts, gap)
+    elif kind == "graded":  # the library's graded layout: density ∝ t^g along a direction
+        e = rng.normal(size=2)
+        e /= np.linalg.norm(e)
+        g = rng.uniform(0.5, 3.0)
+        corners = np.array([[x0, y0], [x1, y0], [x0, y1], [x1, y1]]) @ e
+        lo, span = corners.min(), np.ptp(corners) or 1.0
+
+        def density(p):
+            return np.clip((p @ e - lo) / span, 0.0, 1.0) ** g * 0.99 + 0.01
+
+        pts = generate(dom, n, "halton", seed % 2**31, density=density)
+        pts = _inside(dom, pts.points[~pts.boundary], gap)
+    elif kind == "lattice":  # the library's grid layout
+        pts = generate(dom, n, "grid")
+        pts = _inside(dom, pts.points[~pts.boundary], gap)
     else:
-        pts = rng.uniform(0, 1, (n, 2))
-    # keep strictly inside (clusters spill over; u**p can round to 0)
-    pts = pts[np.all((pts > 1e-6) & (pts < 1 - 1e-6), axis=1)]
-    return pts if len(pts) else rng.uniform(0.25, 0.75, (1, 2))
+        pts = _uniform_in(dom, n, rng, gap)
+    return pts if len(pts) else _uniform_in(dom, 1, rng, gap)
 
 
 @st.composite
-def cases(draw, ranks=None, max_n: int = 300) -> Case:
+def domains(draw, families=None) -> dict:
+    """A random domain spec (see :func:`make_domain`)."""
+    family = draw(st.sampled_from(FAMILIES if families is None else families))
+    cx = draw(st.floats(-3, 3, allow_nan=False))
+    cy = draw(st.floats(-3, 3, allow_nan=False))
+    size = 10 ** draw(st.floats(-1.5, 1.5))
+    if family == "rectangle":  # any aspect ratio
+        aspect = 10 ** draw(st.floats(-1.3, 1.3))
+        return {"kind": "rectangle", "bounds": [cx, cy, cx + size, cy + size / aspect]}
+    if family == "disk":
+        return {"kind": "disk", "cx": cx, "cy": cy, "r": size}
+    if family == "annulus":  # thin (r0/r1 → 0.95) and thick (→ 0.02) rings
+        ratio = draw(st.floats(0.02, 0.95))
+        return {"kind": "annulus", "cx": cx, "cy": cy, "r0": size * ratio, "r1": size}
+    if family == "polygon":
+        k = draw(st.integers(5, 14))
+        n_holes = draw(st.integers(0, 2))
+        rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+        return _random_polygon(rng, cx, cy, size, k, n_holes)
+    return {"kind": "lshape", "size": 10 ** draw(st.floats(-1.0, 1.0))}
+
+
+@st.composite
+def cases(draw, ranks=None, max_n: int = 300, families=None) -> Case:
     """A random :class:`Case` (the strategy of the quick and the long profile).
 
-    ``ranks`` is a strategy for the rank count (default 1 to 4).
+    ``ranks`` is a strategy for the rank count (default 1 to 4); ``families`` the domain
+    families to draw from (default all of :data:`FAMILIES`).
     """
     ranks = st.integers(1, 4) if ranks is None else ranks
-    x0 = draw(st.floats(-3, 3, allow_nan=False))
-    y0 = draw(st.floats(-3, 3, allow_nan=False))
-    w = 10 ** draw(st.floats(-1.5, 1.5))
-    aspect = 10 ** draw(st.floats(-1.3, 1.3))
-    h = w / aspect
+    spec = draw(domains(families))
+    dom = make_domain(spec)
     kind = draw(st.sampled_from(KINDS))
     scheme = draw(st.sampled_from(SCHEMES))
     nranks = draw(ranks)
     seed = draw(st.integers(0, 2**32 - 1))
     rng = np.random.default_rng(seed)
     n = draw(st.integers(1, 8)) if kind == "few" else draw(st.integers(20, max_n))
-    unit = _unit_points(kind, n, rng, aspect)
-    pts = np.column_stack([x0 + w * unit[:, 0], y0 + h * unit[:, 1]])
-    dx = np.sqrt(w * h / len(pts))
-    if kind == "near_boundary":  # a few particles this close to a side (1e-9·dx is ∂D)
+    pts = _points(kind, dom, n, rng, seed)
+    dx = np.sqrt(dom.area / len(pts))
+    if kind == "near_boundary":  # a few particles this close to ∂D (1e-9·dx is ∂D)
         eps = draw(st.sampled_from([0.5e-9, 2e-9, 1e-7, 1e-4, 1e-2]))
         k = min(len(pts), draw(st.integers(1, 5)))
-        side = rng.integers(0, 4, k)
-        q = pts[:k].copy()
-        q[side == 0, 0] = x0 + eps * dx
-        q[side == 1, 0] = x0 + w - eps * dx
-        q[side == 2, 1] = y0 + eps * dx
-        q[side == 3, 1] = y0 + h - eps * dx
-        pts[:k] = q
+        q = dom.project(pts[:k])
+        inward = pts[:k] - q  # from the nearest point of ∂D into D
+        inward /= np.linalg.norm(inward, axis=1, keepdims=True)
+        pts[:k] = q + eps * dx * inward
     elif kind == "near_duplicates":  # copies a tiny step away (1e-9·dx counts as the same)
         eps = draw(st.sampled_from([1e-12, 1e-10, 1e-8, 1e-6, 1e-3]))
         k = min(len(pts), draw(st.integers(1, 5)))
@@ -149,8 +270,9 @@ def cases(draw, ranks=None, max_n: int = 300) -> Case:
             owner = rng.integers(0, hi, len(pts))
     else:
         share, owner = "whole", np.zeros(len(pts), dtype=np.int64)
-    return Case((x0, y0, x0 + w, y0 + h), pts, scheme, nranks, owner.astype(np.int64), kind,
-                share)
+    bounds = tuple(float(v) for v in dom.bounds)
+    return Case(bounds, pts, scheme, nranks, owner.astype(np.int64), kind, share,
+                None if spec["kind"] == "rectangle" else spec)
 
 
 # --------------------------------------------------------------------------------------------
@@ -158,7 +280,34 @@ def cases(draw, ranks=None, max_n: int = 300) -> Case:
 
 #: Solve one case on this rank; a dict that says how it ended (shared by both sides).
 SOLVE_ONE = '''
-def solve_one(bounds, interior, scheme, comm=None):
+def make_domain(spec: dict | None, bounds=None):
+    """The :mod:`sphpetsc.domain` object a case's JSON-able ``spec`` describes.
+
+    ``spec`` is ``{"kind": "rectangle", "bounds": [x0, y0, x1, y1]}``, ``{"kind": "disk",
+    "cx", "cy", "r"}``, ``{"kind": "annulus", "cx", "cy", "r0", "r1"}``, ``{"kind":
+    "polygon", "outer": [[x, y], ...], "holes": [loop, ...]}`` or ``{"kind": "lshape",
+    "size"}``; ``None`` is the rectangle ``bounds`` (cases saved before domains existed).
+    """
+    import numpy as np
+    from sphpetsc import domain as dm
+
+    if spec is None:
+        return dm.Rectangle(*bounds)
+    kind = spec["kind"]
+    if kind == "rectangle":
+        return dm.Rectangle(*spec["bounds"])
+    if kind == "disk":
+        return dm.Disk(spec["cx"], spec["cy"], spec["r"])
+    if kind == "annulus":
+        return dm.Annulus(spec["cx"], spec["cy"], spec["r0"], spec["r1"])
+    if kind == "polygon":
+        return dm.Polygon(np.asarray(spec["outer"]), [np.asarray(h) for h in spec["holes"]])
+    if kind == "lshape":
+        return dm.LShape(spec["size"])
+    raise ValueError(f"unknown domain kind {kind!r}")
+
+
+def solve_one(bounds, interior, scheme, comm=None, domain=None):
     import traceback
     import numpy as np
     import sphpetsc
@@ -172,7 +321,7 @@ def solve_one(bounds, interior, scheme, comm=None):
 
     problem = Problem(f=zero, g=lin, exact=lin, name="x+y")
     try:
-        domain = sphpetsc.Rectangle(*bounds)
+        domain = make_domain(domain, bounds)
         if comm is None:
             from sphpetsc.serial import solve_serial
 
@@ -195,6 +344,7 @@ def solve_one(bounds, interior, scheme, comm=None):
 _ns: dict = {}
 exec(SOLVE_ONE, _ns)  # our own code: one definition for both sides
 solve_one = _ns["solve_one"]
+make_domain = _ns["make_domain"]
 
 #: Error types that count as "one clear error" (their message must also be one line).
 CLEAR = ("ValueError", "RuntimeError", "FloatingPointError")
@@ -248,8 +398,9 @@ while True:
     z = np.load(case)
     bounds, interior, scheme, owner = (tuple(z["bounds"]), z["interior"], str(z["scheme"]),
                                        z["owner"])
+    spec = json.loads(str(z["domain"])) if "domain" in z.files else None
     mine = interior[owner == comm.Get_rank()]
-    res = comm.gather(solve_one(bounds, mine, scheme, comm), root=0)
+    res = comm.gather(solve_one(bounds, mine, scheme, comm, spec), root=0)
     if comm.Get_rank() == 0:
         out = folder / f"result-{k}.json"
         tmp = folder / f".result-{k}.tmp"
@@ -278,8 +429,10 @@ class Worker:
                str(self.ranks), "-x", "OMP_NUM_THREADS", sys.executable, "-c",
                textwrap.dedent(WORKER), str(self.folder)]
         self.log = open(self.folder.parent / f"worker-{self.ranks}.log", "a")
-        self.job = subprocess.Popen(cmd, env={**os.environ, **MPI_ENV}, stdout=self.log,
-                                    stderr=subprocess.STDOUT)
+        # ranks waiting in MPI yield the core (Open MPI does so by itself only when it
+        # sees more ranks than slots; the machine is shared, so it is oversubscribed anyway)
+        env = {**os.environ, **MPI_ENV, "OMPI_MCA_mpi_yield_when_idle": "1"}
+        self.job = subprocess.Popen(cmd, env=env, stdout=self.log, stderr=subprocess.STDOUT)
 
     def solve(self, case: Case, timeout: float | None = None) -> list[dict] | str:
         """The per-rank outcomes, or ``"hang"`` / ``"died: ..."`` (the worker restarts).
@@ -334,16 +487,20 @@ class Worker:
         self.log.close()
 
 
-def run_case(case: Case, workers: dict[int, Worker]) -> tuple[str | None, list[dict] | str]:
-    """Solve a case (in-process on 1 rank, else by its worker); returns (defect, outcome)."""
+def run_case(case: Case, workers: dict[int, Worker], timeout: float | None = None
+             ) -> tuple[str | None, list[dict] | str]:
+    """Solve a case (in-process on 1 rank, else by its worker, within ``timeout`` seconds,
+    default :data:`CASE_TIMEOUT`); returns (defect, outcome)."""
     if case.ranks == 1:  # in-process: the library on one rank, as a user's script runs it
         from mpi4py import MPI
 
-        res = [solve_one(case.bounds, case.interior, case.scheme, MPI.COMM_WORLD)]
+        res = [solve_one(case.bounds, case.interior, case.scheme, MPI.COMM_WORLD,
+                         case.domain)]
     else:
-        res = workers[case.ranks].solve(case)
+        timeout = CASE_TIMEOUT if timeout is None else timeout
+        res = workers[case.ranks].solve(case, timeout)
         if isinstance(res, str):
-            return f"{res} (no answer within {CASE_TIMEOUT:g} s)" if res == "hang" else res, res
+            return f"{res} (no answer within {timeout:g} s)" if res == "hang" else res, res
     return judge(case, res), res
 
 
@@ -360,7 +517,7 @@ def workers(tmp_path_factory):
         w.close()
 
 
-QUICK = settings(max_examples=30, derandomize=True, deadline=None, database=None,
+QUICK = settings(max_examples=45, derandomize=True, deadline=None, database=None,
                  suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 
 
@@ -371,7 +528,7 @@ def test_serial_linear_exact_or_one_clear_error(case):
     assert defect is None, f"{case.describe()}: {defect}"
 
 
-@settings(QUICK, max_examples=12)
+@settings(QUICK, max_examples=20)
 @given(case=cases(ranks=st.integers(2, 4), max_n=200))
 def test_mpi_linear_exact_or_one_clear_error(case, workers):
     defect, _ = run_case(case, workers)
@@ -472,3 +629,58 @@ def test_judge_catches_wrong_answers_and_disagreement():
     clear = dict(err, type="ValueError", bases=["ValueError"], message="too few particles")
     assert judge(case, [clear, clear]) is None
     assert "disagree" in judge(case, [ok, clear])
+
+
+# --------------------------------------------------------------------------------------------
+# the strategies themselves
+
+
+@settings(QUICK, max_examples=25)
+@given(spec=domains(families=("polygon",)))
+def test_random_polygons_are_valid_with_holes_well_inside(spec):
+    """Star-shaped outer loops, holes inside and apart: the library accepts every one."""
+    import shapely
+
+    dom = make_domain(spec)
+    assert len(dom.holes) == len(spec["holes"]) <= 2
+    shell = shapely.Polygon(spec["outer"])
+    assert shell.is_valid
+    size = np.ptp(np.asarray(spec["outer"]), axis=0).max()
+    for i, h in enumerate(spec["holes"]):
+        hp = shapely.Polygon(h)
+        assert shell.exterior.distance(hp) > 0.02 * size
+        for h2 in spec["holes"][i + 1:]:
+            assert hp.distance(shapely.Polygon(h2)) > 0
+    assert dom.area == pytest.approx(shell.area - sum(shapely.Polygon(h).area
+                                                      for h in spec["holes"]), rel=1e-12)
+
+
+@settings(QUICK, max_examples=40)
+@given(case=cases(ranks=st.just(1), max_n=60))
+def test_drawn_particles_lie_in_the_domain_as_their_kind_says(case):
+    """Every family's points are inside D; near-boundary ones within 1e-2·dx of ∂D, the
+    others farther than 1e-6·dx of the requested count (1e-7·dx of the count drawn)."""
+    dom = make_domain(case.domain, case.bounds)
+    d = dom.distance(case.interior)
+    dx = np.sqrt(dom.area / len(case.interior))
+    assert np.all(d > 0), case.describe()
+    if case.kind == "near_boundary":
+        assert np.min(d) <= 1.01e-2 * dx
+    elif case.kind != "near_duplicates":
+        assert np.min(d) > 1e-7 * dx
+
+
+def test_case_save_load_round_trip(tmp_path):
+    spec = {"kind": "annulus", "cx": 0.5, "cy": -1.0, "r0": 0.2, "r1": 0.9}
+    pts = np.array([[0.5, -0.5], [0.5, -0.7]])
+    case = Case((-0.4, -1.9, 1.4, -0.1), pts, "lsq4p", 2, np.array([0, 1]), "few", "blocks",
+                spec)
+    case.save(tmp_path / "c.npz")
+    back = Case.load(tmp_path / "c.npz")
+    assert back.domain == spec and back.family == "annulus" and back.scheme == "lsq4p"
+    assert np.array_equal(back.interior, pts) and list(back.owner) == [0, 1]
+    assert make_domain(back.domain).distance(pts) == pytest.approx([0.3, 0.1])
+    # cases saved before domains existed are rectangles
+    old = Case.load(Path(__file__).resolve().parents[1] / "docs" / "properties_repro_seed1"
+                    / "defect-2.npz")
+    assert old.domain is None and old.family == "rectangle"
