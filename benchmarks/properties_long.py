@@ -179,8 +179,28 @@ def run(n_cases: int, seed: int, folder: Path, max_n: int = 300,
             "diverged": grouped(diverged), "seconds": seconds,
             "fixed": fixed, "load": [load0[0], load1[0]],
             "schemes": list(props.SCHEMES), "families": list(families or props.FAMILIES),
-            "case_timeout": props.CASE_TIMEOUT,
+            "case_timeout": props.CASE_TIMEOUT, "library": library_version(),
             "restarts": sum(w.restarts for w in workers.values())}
+
+
+def library_version() -> str:
+    """Which sphpetsc ran: ``$SPHPETSC_COMMIT`` (a snapshot's commit), else this checkout's
+    HEAD, marked when the package has uncommitted changes."""
+    import subprocess
+
+    import sphpetsc
+
+    where = Path(sphpetsc.__file__).resolve().parent
+    if os.environ.get("SPHPETSC_COMMIT"):
+        return f"commit {os.environ['SPHPETSC_COMMIT'][:10]} (a snapshot at {where})"
+    try:
+        head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short=10", "HEAD"],
+                              capture_output=True, text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "sphpetsc"],
+                               capture_output=True, text=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return str(where)
+    return f"commit {head}" + (" with uncommitted changes" if dirty else "") + f" ({where})"
 
 
 def repro_folder(page: Path) -> Path:
@@ -226,7 +246,8 @@ def write_page(result: dict, path: Path, command: str) -> None:
     lines = [
         "# Property-based profile (long)",
         "",
-        f"Written by `{command}`. Strategies and oracle: `tests/test_properties.py`.",
+        f"Written by `{command}`. Strategies and oracle: `tests/test_properties.py`."
+        + (f" Library: sphpetsc {result['library']}." if result.get("library") else ""),
         "",
         f"**{stats.get('cases', 0)} random cases** in {result['seconds']:.0f} s "
         + (f"(load average {load[0]:.1f} at the start, {load[1]:.1f} at the end; 2 cores) "
