@@ -49,6 +49,8 @@ KINDS = ("uniform", "clustered", "graded", "lattice", "near_boundary", "near_dup
 SHARES = ("random", "blocks", "all_on_rank0", "one_rank_empty")
 #: Seconds a worker may take for one case before the case counts as a hang.
 CASE_TIMEOUT = 90.0
+#: Seconds a worker job may live (its ``timeout -k`` bound: longer than any long profile).
+WORKER_LIFETIME = 4 * 3600
 
 
 # --------------------------------------------------------------------------------------------
@@ -425,8 +427,8 @@ class Worker:
         for p in self.folder.iterdir():
             p.unlink()
         self.k = 0
-        cmd = ["timeout", "-k", "5", "3600", shutil.which("mpiexec") or "mpiexec", "-n",
-               str(self.ranks), "-x", "OMP_NUM_THREADS", sys.executable, "-c",
+        cmd = ["timeout", "-k", "5", str(WORKER_LIFETIME), shutil.which("mpiexec") or "mpiexec",
+               "-n", str(self.ranks), "-x", "OMP_NUM_THREADS", sys.executable, "-c",
                textwrap.dedent(WORKER), str(self.folder)]
         self.log = open(self.folder.parent / f"worker-{self.ranks}.log", "a")
         # ranks waiting in MPI yield the core (Open MPI does so by itself only when it
