@@ -10,6 +10,18 @@
     raw s_i are then averaged :data:`LOCAL_PASSES` times over the same neighbours with
     the weight (1 − d²/r_k²)², so neighbouring h differ little.
 
+Measured (docs/graded.md: unit square, Halton particles graded by ρ = (0.1/(r + 0.1))^β,
+u3, 4,000 / 16,000 / 64,000 particles): with ``lsq`` the local h keeps order 2 (2.07, 1.76
+for β = 1; 2.09, 1.95 for β = 2) at 0.43–0.53× (β = 1) and 0.13–0.14× (β = 2) the global
+h's δ. ``lsq4p`` keeps order 4 with either rule, but at the preset's κ = 2 its local h is
+2.3–2.4× *above* the global one for β = 1 (0.46–0.50× below for β = 2): lsq4p's error has
+a sharp minimum near κ = 1.5 (the kernel's and the fit's error terms cancel; uniform
+Halton, 4,000: δ3 1.6e-6 at κ = 1.5 against 1.1e-5 at κ = 2), and the global h, whose
+h/s falls to about 1.5 where the particles are coarse and u3's error peaks, sits near it
+there. At κ = 1.5 the local h is the better one at every N. The local spacing itself
+scales as it should (s·√N at a fixed point is constant to 1 % over 4,000 … 64,000); 0–6
+averaging passes or 32 neighbours change δ by at most 10 %.
+
 On top of either, the near-boundary rule of the scheme (:data:`NEAR_BOUNDARY`), today the
 paper's shrink h_i = min(h_i, dist(x_i, ∂D)/ρ_max).
 
