@@ -413,7 +413,8 @@ def _fit_one(qx, qy, degree, k, lox, loy, cell, ncx, ncy, start, sx, sy, sid, sa
              slack, beta, fallback, src, by_y, gidx, bd2, bslot, zx, zy, c, mon, mom, chol,
              y, vand, tau, cnorm):
     """The k nearest of (qx, qy) (sorted slots in ``bslot``) and the coefficients ``c`` of
-    their fit; returns (d_k, exactness error, bad)."""
+    their fit; returns (d_k, exactness error, bad). Widening's refits call it; the hot
+    loops of :func:`_around` and :func:`_rows_per_node` have its body written out."""
     nm = (degree + 1) * (degree + 2) // 2
     n2 = (2 * degree + 1) * (2 * degree + 2) // 2
     r0 = _first_radius(qx, qy, lox, loy, cell, ncx, ncy, sat, block, k, beta, fallback)
@@ -449,21 +450,39 @@ def _around(qs, valid, degree, k, lox, loy, cell, ncx, ncy, start, sx, sy, sid, 
             block, slack, beta, fallback, src, by_y, gidx, out_idx, out_coef, out_reach,
             out_bad, out_err):
     """All queries of ``qs`` (M, P, 2) with ``valid``; flags near-singular fits in out_bad."""
+    nm = (degree + 1) * (degree + 2) // 2
+    n2 = (2 * degree + 1) * (2 * degree + 2) // 2
     bd2, bslot, zx, zy, c, mon, mom, chol, y, vand, tau, cnorm = _scratch(degree, k)
     row = 0
     for i in range(qs.shape[0]):
         for j in range(qs.shape[1]):
             if not valid[i, j]:
                 continue
-            dk, exact, bad = _fit_one(qs[i, j, 0], qs[i, j, 1], degree, k, lox, loy, cell,
-                                      ncx, ncy, start, sx, sy, sid, sat, block, slack, beta,
-                                      fallback, src, by_y, gidx, bd2, bslot, zx, zy, c, mon,
-                                      mom, chol, y, vand, tau, cnorm)
+            # _fit_one's body, written out: calling it (its many array arguments) cost
+            # ~15 % of the whole loop
+            qx, qy = qs[i, j, 0], qs[i, j, 1]
+            r0 = _first_radius(qx, qy, lox, loy, cell, ncx, ncy, sat, block, k, beta,
+                               fallback)
+            dk = _knn(qx, qy, r0, lox, loy, cell, ncx, ncy, start, sx, sy, sid, k, slack,
+                      bd2, bslot)
             out_reach[row] = dk
             for m in range(k):
-                out_idx[row, m] = order[bslot[m]]
+                jj = bslot[m]
+                out_idx[row, m] = order[jj]
+                zx[m] = (sx[jj] - qx) / dk  # p − q as in the search: the same bits
+                zy[m] = (sy[jj] - qy) / dk
+            rank = np.inf
+            if degree < _QR_DEGREE:
+                _fit_normal(zx, zy, k, nm, n2, src, by_y, gidx, mon, mom, chol, y, c)
+            else:
+                rank = _fit_qr(zx, zy, k, nm, src, by_y, vand, tau, cnorm, c)
+            exact = _exactness_error(zx, zy, k, nm, src, by_y, mon, c, degree >= _QR_DEGREE)
+            total = 0.0
+            for m in range(k):
                 out_coef[row, m] = c[m]
-            out_bad[row] = bad
+                total += abs(c[m])
+            out_bad[row] = not (total <= _LIMIT and exact <= _EXACTNESS
+                                and rank > _RANK)  # NaN too
             out_err[row] = exact
             row += 1
 
@@ -479,6 +498,8 @@ def _rows_per_node(rows, xr, qs, valid, w, diag, scale, drop, widen, is_bnd, gva
     nearest until they do (``widen``, as :meth:`CompiledLeastSquares._widened`). Returns
     (rows done, entries written): it stops before a row with a node no fit determines (or
     any such node without ``widen``); the caller's general path then raises."""
+    nm = (degree + 1) * (degree + 2) // 2
+    n2 = (2 * degree + 1) * (2 * degree + 2) // 2
     bd2, bslot, zx, zy, c, mon, mom, chol, y, vand, tau, cnorm = _scratch(degree, k)
     nq = qs.shape[1]
     n = sx.shape[0]
@@ -493,10 +514,25 @@ def _rows_per_node(rows, xr, qs, valid, w, diag, scale, drop, widen, is_bnd, gva
             if not valid[i, j]:
                 continue
             qx, qy = qs[i, j, 0], qs[i, j, 1]
-            dk, _, bad = _fit_one(qx, qy, degree, k, lox, loy, cell, ncx, ncy, start, sx,
-                                      sy, sid, sat, block, slack, beta, fallback, src, by_y,
-                                      gidx, bd2, bslot, zx, zy, c, mon, mom, chol, y, vand,
-                                      tau, cnorm)
+            # _fit_one's body, written out (as in _around)
+            r0 = _first_radius(qx, qy, lox, loy, cell, ncx, ncy, sat, block, k, beta,
+                               fallback)
+            dk = _knn(qx, qy, r0, lox, loy, cell, ncx, ncy, start, sx, sy, sid, k, slack,
+                      bd2, bslot)
+            for m in range(k):
+                jj = bslot[m]
+                zx[m] = (sx[jj] - qx) / dk
+                zy[m] = (sy[jj] - qy) / dk
+            rank = np.inf
+            if degree < _QR_DEGREE:
+                _fit_normal(zx, zy, k, nm, n2, src, by_y, gidx, mon, mom, chol, y, c)
+            else:
+                rank = _fit_qr(zx, zy, k, nm, src, by_y, vand, tau, cnorm, c)
+            exact = _exactness_error(zx, zy, k, nm, src, by_y, mon, c, degree >= _QR_DEGREE)
+            total = 0.0
+            for m in range(k):
+                total += abs(c[m])
+            bad = not (total <= _LIMIT and exact <= _EXACTNESS and rank > _RANK)
             kk, cc, bs = k, c, bslot
             while bad and widen and kk < n:  # refit to the ⌈1.5 k'⌉ nearest, as _widened
                 kk = min(n, -(-3 * kk // 2))
