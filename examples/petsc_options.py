@@ -21,8 +21,9 @@ comm = MPI.COMM_WORLD
 parts = sphpetsc.make_particles(comm, sphpetsc.UnitSquare(), 20_000)
 with sphpetsc.assemble(parts, sphpetsc.get_problem("u4")) as system:
     gmres = system.solve()  # GMRES + BoomerAMG, rtol 1e-12 (solver.DEFAULT_OPTIONS)
-    # BiCGStab with a looser tolerance: the discretisation error is far above 1e-8
-    bcgs = system.solve(petsc_options={"ksp_type": "bcgs", "ksp_rtol": 1e-8})
+    # BiCGStab, same tolerance: the default scheme's error here is 7e-10, and an rtol
+    # looser than 1e-12 would show in it (docs/rtol.md measures δ against rtol)
+    bcgs = system.solve(petsc_options={"ksp_type": "bcgs", "ksp_rtol": 1e-12})
 left = PETSc.Options().getAll()  # what remains in the global database: only -log_view
 if comm.rank == 0:
     print(f"gmres iterations {gmres.iterations} delta {gmres.delta:.3e}")

@@ -159,7 +159,14 @@ def add_list_arg(p: Any, flag: str, allowed, what: str, default=None, note: str 
                    help=f"comma-separated {what}s ({','.join(allowed)}){note}")
 
 
-def add_problem_args(p: argparse.ArgumentParser, particles_default: int | None = 40_000,
+#: Interior particles of a run that names no count: with the default scheme (lsq4p) δ3 is
+#: 4.4e-7 on 20,000 Halton particles, 200x below the 8.7e-5 that the first round's default
+#: (lsq on 40,000) reached, in less time (README, "The default run").
+DEFAULT_PARTICLES = 20_000
+
+
+def add_problem_args(p: argparse.ArgumentParser,
+                     particles_default: int | None = DEFAULT_PARTICLES,
                      baselines: bool = False) -> None:
     """The flags shared by every command that solves (``baselines``: ``--scheme`` also
     accepts fd5 and p1fem)."""

@@ -14,8 +14,12 @@ lsq6p     43          lsqp           7, 50               corrected6  shrink     
 
 Every preset uses h = κ·dx with κ = 2 (dx the mean particle spacing; ``smoothing="local"``
 takes κ times each particle's own spacing instead, for graded particles); every field can
-be overridden. ``lsq`` is the default: the linear rules do not converge when h shrinks with
-dx (METHOD.md, "What we measured"). ``lsq4`` and ``lsq6`` are the moment-corrected kernels
+be overridden. :data:`DEFAULT_SCHEME` (``lsq4p``) is the default: of every preset it
+reaches the default run's accuracy (δ3 ≈ 1e-4) and δ3 ≤ 1e-6 in the least time
+(docs/bench.md, time to accuracy: 0.31× and 0.016× the 5-point Laplacian's). ``lsq`` is
+the second-order scheme of the first round (a cubic fit per quadrature node); the linear
+rules (``paper``, ``robust``) do not converge when h shrinks with dx (METHOD.md, "What we
+measured"). ``lsq4`` and ``lsq6`` are the moment-corrected kernels
 of docs/kernels.md: a kernel whose radial moments M₄ (and M₆) vanish, a fit of degree 5 (7)
 and a rule exact for the row's integrand (degree 9, 13). Neighbour counts, measured
 (docs/highorder.md): for ``lsq4`` k = 30 is best on jitter and grid particles and second on
@@ -47,7 +51,7 @@ from .kernel import KERNELS
 from .quadrature import RULES
 from .smoothing import NEAR_BOUNDARY, OUTSIDE_NODES, SMOOTHING
 
-__all__ = ["BOUNDARY_RULES", "PRESETS", "Scheme", "get_scheme"]
+__all__ = ["BOUNDARY_RULES", "DEFAULT_SCHEME", "PRESETS", "Scheme", "get_scheme"]
 
 BOUNDARY_RULES = tuple(NEAR_BOUNDARY)
 
@@ -179,13 +183,20 @@ PRESETS: dict[str, Scheme] = {
 }
 
 
-def get_scheme(name: str = "lsq", **overrides) -> Scheme:
-    """The preset ``name`` with fields replaced by the non-None ``overrides``.
+#: The preset of the CLI and of every library call that is given no scheme (module doc).
+DEFAULT_SCHEME = "lsq4p"
+
+
+def get_scheme(name: str = DEFAULT_SCHEME, **overrides) -> Scheme:
+    """The preset ``name`` (default :data:`DEFAULT_SCHEME`) with fields replaced by the
+    non-None ``overrides``.
 
     Examples
     --------
     >>> get_scheme("paper", kappa=3.0).kappa
     3.0
+    >>> get_scheme().name
+    'lsq4p'
     """
     if name not in PRESETS:
         raise ValueError(f"scheme must be one of {list(PRESETS)}, got {name!r}")

@@ -42,7 +42,8 @@ with sphpetsc.assemble(parts, u4) as system:
     cg = system.solve(petsc_options={"ksp_type": "bcgs"})
     out["during"] = sorted(PETSc.Options().getAll())
     out["reused_same"] = bool(np.array_equal(first.u, again.u))
-    out["bcgs"] = [cg.meta["ksp_type"], abs(cg.delta / first.delta - 1)]
+    out["bcgs"] = [cg.meta["ksp_type"], comm.allreduce(float(np.abs(cg.u - first.u).max()),
+                                                       op=MPI.MAX)]
     # a new source with the same g: only b changes
     u2 = sphpetsc.get_problem("u2")
     g_same = sphpetsc.Problem(f=u2.f, g=u4.g, exact=None, name="same g")
@@ -87,7 +88,7 @@ def test_pipeline_on_two_ranks():
     total, per_rank = r["halo"]  # each rank's halo: a strip along the other's key range
     assert len(per_rank) == 2 and sum(per_rank) == total and min(per_rank) > 50
     assert r["reused_same"]
-    assert r["bcgs"][0] == "bcgs" and r["bcgs"][1] < 1e-6
+    assert r["bcgs"][0] == "bcgs" and r["bcgs"][1] < 1e-9  # the same u, another Krylov
     # our options are under the prefix during a solve's life only
     assert r["before"] == r["after"] == []
     assert r["during"] == []  # removed right after setFromOptions/solve

@@ -12,9 +12,10 @@ EXAMPLES = ROOT / "examples"
 
 #: per example: a check of its printed numbers (a dict of name → value)
 CHECKS = {
-    "unit_square.py": lambda v: v["delta"] < 2e-4 and v["iterations"] <= 30,
+    # the default scheme (lsq4p): 1.07e-7 and 32 iterations measured on 40,000 particles
+    "unit_square.py": lambda v: v["delta"] < 2e-7 and v["iterations"] <= 40,
     "rectangle_problem.py": lambda v: v["delta"] < 1e-6 and v["l2_error"] < 5e-6,
-    "petsc_options.py": lambda v: (v["gmres_delta"] < 1e-5
+    "petsc_options.py": lambda v: (v["gmres_delta"] < 2e-9
                                    and abs(v["bcgs_delta"] / v["gmres_delta"] - 1) < 0.05
                                    and v["options_left"] == "[]"),
     "several_sources.py": lambda v: all(v[f"k{k}_delta"] < 2e-5 for k in range(3)),
@@ -60,7 +61,7 @@ def test_example(name, tmp_path):
         runs[n] = _values(proc.stdout)
         assert CHECKS[name](runs[n]), (n, proc.stdout)
     for key, v1 in runs[1].items():  # the same numbers on 1 and 2 ranks, as printed
-        if ("delta" in key or "error" in key) and "bcgs" not in key:  # bcgs: rtol 1e-8
+        if ("delta" in key or "error" in key) and "bcgs" not in key:  # bcgs: its own path
             assert runs[2][key] == pytest.approx(v1, rel=2e-3), key
     if "output" in runs[2]:
         from sphpetsc.output import read_solution

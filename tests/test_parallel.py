@@ -121,7 +121,7 @@ def test_lsq_delta3_matches_serial_core(tmp_path):
     import sphpetsc as s
 
     _, info, _ = _solve(tmp_path, 2, "--particles", "25600", "--layout", "halton",
-                        "--solution", "u3", "--no-output")
+                        "--solution", "u3", "--scheme", "lsq", "--no-output")
     dom = s.UnitSquare()
     ref = s.solve_serial(s.generate(dom, 25600, "halton", 0), s.get_problem("u3"),
                          s.get_scheme("lsq"))
