@@ -41,6 +41,19 @@ class Domain(Protocol):
     def boundary_points(self, spacing: float) -> np.ndarray:
         """Points along ∂D about ``spacing`` apart (corners included), in a fixed order."""
 
+    # Optional, and every built-in domain has them: ``boundary_count(spacing)`` (how many
+    # points boundary_points makes) and ``boundary_block(spacing, start, stop)`` (just the
+    # points [start, stop) of that order), so that each rank builds only its own share
+    # (particles.boundary_share). A domain without them is sliced from the whole set.
+
+
+def _block(total: int, start: int, stop: int | None) -> np.ndarray:
+    """The point indices [start, stop) of a boundary of ``total`` points."""
+    stop = total if stop is None else stop
+    if not 0 <= start <= stop <= total:
+        raise ValueError(f"boundary block [{start}, {stop}) is not within [0, {total})")
+    return np.arange(start, stop)
+
 
 @dataclass(frozen=True)
 class Rectangle:
@@ -103,22 +116,31 @@ class Rectangle:
         return max(1, round(self.width / spacing)), max(1, round(self.height / spacing))
 
     def boundary_points(self, spacing: float) -> np.ndarray:
-        if not (spacing > 0 and np.isfinite(spacing)):
-            raise ValueError(f"boundary spacing must be positive, got {spacing!r}")
-        nx, ny = self.side_counts(spacing)
-        return self.boundary_points_counts(nx, ny)
+        return self.boundary_block(spacing)
 
-    def boundary_points_counts(self, nx: int, ny: int) -> np.ndarray:
+    def boundary_count(self, spacing: float) -> int:
+        nx, ny = self.side_counts(_spacing(spacing))
+        return 2 * (nx + ny)
+
+    def boundary_block(self, spacing: float, start: int = 0, stop: int | None = None
+                       ) -> np.ndarray:
+        nx, ny = self.side_counts(_spacing(spacing))
+        return self.boundary_points_counts(nx, ny, start, stop)
+
+    def boundary_points_counts(self, nx: int, ny: int, start: int = 0,
+                               stop: int | None = None) -> np.ndarray:
         """Boundary particles with ``nx`` segments along x and ``ny`` along y, counter-clockwise
-        from (x0, y0); 2 (nx + ny) points."""
-        tx = np.arange(nx) / nx
-        ty = np.arange(ny) / ny
+        from (x0, y0); 2 (nx + ny) points, or just the points [start, stop) of them."""
+        k = _block(2 * (nx + ny), start, stop)
+        ends = np.cumsum([nx, ny, nx, ny])
+        side = np.searchsorted(ends, k, side="right")
+        t = (k - (ends - [nx, ny, nx, ny])[side]) / np.array([nx, ny, nx, ny])[side]
         w, hgt = self.width, self.height
-        bottom = np.column_stack([self.x0 + w * tx, np.full(nx, self.y0)])
-        right = np.column_stack([np.full(ny, self.x1), self.y0 + hgt * ty])
-        top = np.column_stack([self.x1 - w * tx, np.full(nx, self.y1)])
-        left = np.column_stack([np.full(ny, self.x0), self.y1 - hgt * ty])
-        return np.vstack([bottom, right, top, left])
+        x = np.select([side == 0, side == 1, side == 2],
+                      [self.x0 + w * t, self.x1, self.x1 - w * t], self.x0)
+        y = np.select([side == 0, side == 1, side == 2],
+                      [self.y0, self.y0 + hgt * t, self.y1], self.y1 - hgt * t)
+        return np.column_stack([x, y])
 
 
 def UnitSquare() -> Rectangle:
@@ -134,13 +156,22 @@ def _points(points: np.ndarray) -> np.ndarray:
     return p.reshape(-1, 2)
 
 
-def _circle_points(cx: float, cy: float, r: float, spacing: float, clockwise: bool = False
-                   ) -> np.ndarray:
-    """Points on a circle at equal arc length about ``spacing`` apart (at least 8)."""
+def _spacing(spacing: float) -> float:
     if not (spacing > 0 and np.isfinite(spacing)):
         raise ValueError(f"boundary spacing must be positive, got {spacing!r}")
-    n = max(8, round(2.0 * np.pi * r / spacing))
-    t = 2.0 * np.pi * np.arange(n) / n
+    return spacing
+
+
+def _circle_count(r: float, spacing: float) -> int:
+    return max(8, round(2.0 * np.pi * r / _spacing(spacing)))
+
+
+def _circle_points(cx: float, cy: float, r: float, spacing: float, clockwise: bool = False,
+                   start: int = 0, stop: int | None = None) -> np.ndarray:
+    """Points on a circle at equal arc length about ``spacing`` apart (at least 8), or the
+    points [start, stop) of them."""
+    n = _circle_count(r, spacing)
+    t = 2.0 * np.pi * _block(n, start, stop) / n
     if clockwise:
         t = -t
     return np.column_stack([cx + r * np.cos(t), cy + r * np.sin(t)])
@@ -197,6 +228,13 @@ class Disk:
     def boundary_points(self, spacing: float) -> np.ndarray:
         return _circle_points(self.cx, self.cy, self.r, spacing)
 
+    def boundary_count(self, spacing: float) -> int:
+        return _circle_count(self.r, spacing)
+
+    def boundary_block(self, spacing: float, start: int = 0, stop: int | None = None
+                       ) -> np.ndarray:
+        return _circle_points(self.cx, self.cy, self.r, spacing, start=start, stop=stop)
+
 
 @dataclass(frozen=True)
 class Annulus:
@@ -238,8 +276,22 @@ class Annulus:
         return out
 
     def boundary_points(self, spacing: float) -> np.ndarray:
-        return np.vstack([_circle_points(self.cx, self.cy, self.r1, spacing),
-                          _circle_points(self.cx, self.cy, self.r0, spacing, clockwise=True)])
+        return self.boundary_block(spacing)
+
+    def boundary_count(self, spacing: float) -> int:
+        return _circle_count(self.r1, spacing) + _circle_count(self.r0, spacing)
+
+    def boundary_block(self, spacing: float, start: int = 0, stop: int | None = None
+                       ) -> np.ndarray:
+        """The outer circle's points, then the inner one's (clockwise)."""
+        n1 = _circle_count(self.r1, spacing)
+        k = _block(self.boundary_count(spacing), start, stop)
+        lo, hi = (int(k[0]), int(k[-1]) + 1) if len(k) else (start, start)
+        return np.vstack([
+            _circle_points(self.cx, self.cy, self.r1, spacing, start=min(lo, n1),
+                           stop=min(hi, n1)),
+            _circle_points(self.cx, self.cy, self.r0, spacing, clockwise=True,
+                           start=max(lo - n1, 0), stop=max(hi - n1, 0))])
 
     def to_polygon(self, n: int = 256) -> Polygon:
         """The annulus as a polygon of ``n`` vertices per circle (for composition)."""
@@ -641,13 +693,27 @@ class Polygon:
         return self._nearest(points)[1]
 
     def boundary_points(self, spacing: float) -> np.ndarray:
-        if not (spacing > 0 and np.isfinite(spacing)):
-            raise ValueError(f"boundary spacing must be positive, got {spacing!r}")
-        return np.vstack([_loop_points(v, spacing) for v in self.loops])
+        return self.boundary_block(spacing)
+
+    def boundary_count(self, spacing: float) -> int:
+        return sum(int(_loop_runs(v, _spacing(spacing))[2].sum()) for v in self.loops)
+
+    def boundary_block(self, spacing: float, start: int = 0, stop: int | None = None
+                       ) -> np.ndarray:
+        """The loops' points in loop order (outer first), or the points [start, stop)."""
+        _spacing(spacing)
+        runs = [_loop_runs(v, spacing) for v in self.loops]
+        counts = [int(r[2].sum()) for r in runs]
+        k = _block(sum(counts), start, stop)
+        first = np.concatenate([[0], np.cumsum(counts)])
+        out = [_loop_points(v, run, k[(k >= a) & (k < b)] - a)
+               for v, run, a, b in zip(self.loops, runs, first[:-1], first[1:])]
+        return np.vstack(out) if out else np.empty((0, 2))
 
 
-def _loop_points(v: np.ndarray, spacing: float) -> np.ndarray:
-    """Points along a closed loop at equal arc length between its corners, corners kept."""
+def _loop_runs(v: np.ndarray, spacing: float):
+    """A closed loop split at its corners into runs of equal arc-length steps: the arc
+    length at each vertex, each run's start and length, and its number of points."""
     e_in = v - np.roll(v, 1, axis=0)
     e_out = np.roll(v, -1, axis=0) - v
     turn = np.arctan2(e_in[:, 0] * e_out[:, 1] - e_in[:, 1] * e_out[:, 0],
@@ -656,16 +722,25 @@ def _loop_points(v: np.ndarray, spacing: float) -> np.ndarray:
     seg = np.hypot(e_out[:, 0], e_out[:, 1])
     s = np.concatenate([[0.0], np.cumsum(seg)])  # arc length at vertex k; s[-1] = perimeter
     total = s[-1]
-    closed = np.vstack([v, v[:1]])
-    if len(corners) == 0:
-        n = max(3, round(total / spacing))
-        pos = total * np.arange(n) / n
+    if len(corners) == 0:  # one run round the loop, at least a triangle
+        starts, lengths = np.zeros(1), np.array([total])
+        counts = np.array([max(3, round(total / spacing))])
     else:
         starts = s[corners]
         lengths = np.diff(np.append(starts, starts[0] + total))
-        pos = np.concatenate([a + L * np.arange(max(1, round(L / spacing))) / max(1, round(
-            L / spacing)) for a, L in zip(starts, lengths)])
-        pos = np.mod(pos, total)
+        counts = np.array([max(1, round(L / spacing)) for L in lengths])
+    return s, (starts, lengths), counts
+
+
+def _loop_points(v: np.ndarray, runs, k: np.ndarray) -> np.ndarray:
+    """The points ``k`` (indices along the loop) of :func:`_loop_runs`' equal steps."""
+    s, (starts, lengths), counts = runs
+    total = s[-1]
+    ends = np.cumsum(counts)
+    run = np.searchsorted(ends, k, side="right")
+    i = k - (ends - counts)[run]
+    pos = np.mod(starts[run] + lengths[run] * i / counts[run], total)
+    closed = np.vstack([v, v[:1]])
     return np.column_stack([np.interp(pos, s, closed[:, 0]), np.interp(pos, s, closed[:, 1])])
 
 

@@ -173,7 +173,7 @@ def generate(
     lattice index), s tuned until at least ``n`` lattice points lie inside; the surplus
     nearest to ∂D is dropped. Every rank evaluates the whole lattice (time O(n)) and
     keeps its block. Boundary particles: :meth:`Domain.boundary_points` at spacing
-    dx (O(√n), cheap on every rank), each rank keeping its block.
+    dx, each rank making only its block (:func:`boundary_share`).
     """
     n = _check_count(n)
     if layout not in LAYOUTS:
@@ -204,7 +204,9 @@ def generate(
         )
         if layout == "jitter":
             pts += _jitter(seed, a, b) * np.array([dx, dy])
-        bnd_all = domain.boundary_points_counts(nx + 1, ny + 1)
+        nb = 2 * (nx + ny + 2)
+        ba, bb = _split(nb, part)
+        bnd = (domain.boundary_points_counts(nx + 1, ny + 1, ba, bb), nb, ba)
         spacing = float(np.sqrt(dx * dy))
     else:
         n_int = n
@@ -216,14 +218,32 @@ def generate(
         x0, y0, x1, y1 = domain.bounds
         pts = np.column_stack([x0 + (x1 - x0) * unit[:, 0], y0 + (y1 - y0) * unit[:, 1]])
         spacing = float(np.sqrt(domain.area / n_int))
-        bnd_all = domain.boundary_points(spacing)
-    return _assemble(domain, pts, a, b, n_int, bnd_all, part, spacing, layout)
+        bnd = boundary_share(domain, spacing, part)
+    return _assemble(domain, pts, a, b, n_int, bnd, part, spacing, layout)
 
 
-def _assemble(domain, pts, a, b, n_int, bnd_all, part, spacing, layout) -> Particles:
-    nb = len(bnd_all)
-    ba, bb = _split(nb, part)
-    points = np.vstack([pts, bnd_all[ba:bb]])
+def boundary_share(domain: Domain, spacing: float, part: tuple[int, int] = (0, 1)
+                   ) -> tuple[np.ndarray, int, int]:
+    """The ``part = (rank, size)``-th contiguous block of ``domain.boundary_points(spacing)``.
+
+    Returns ``(points, total, first)``: the block, the number of boundary points in all and
+    the global index of the block's first. Built-in domains make only the block
+    (``boundary_count`` / ``boundary_block``); another :class:`Domain` is sliced from the
+    whole set.
+    """
+    if hasattr(domain, "boundary_block") and hasattr(domain, "boundary_count"):
+        nb = int(domain.boundary_count(spacing))
+        ba, bb = _split(nb, part)
+        return np.asarray(domain.boundary_block(spacing, ba, bb), dtype=float), nb, ba
+    bnd_all = np.asarray(domain.boundary_points(spacing), dtype=float).reshape(-1, 2)
+    ba, bb = _split(len(bnd_all), part)
+    return bnd_all[ba:bb], len(bnd_all), ba
+
+
+def _assemble(domain, pts, a, b, n_int, bnd, part, spacing, layout) -> Particles:
+    block, nb, ba = bnd
+    bb = ba + len(block)
+    points = np.vstack([pts, block])
     boundary = np.zeros(len(points), dtype=bool)
     boundary[len(pts):] = True
     ids = np.concatenate([np.arange(a, b), n_int + np.arange(ba, bb)]).astype(np.int64)
@@ -284,8 +304,8 @@ def _generate_general(domain: Domain, n: int, layout: str, seed: int,
     else:
         pts_all, spacing = _lattice_in(domain, n, layout, seed, gap)
         pts = pts_all[a:b]
-    bnd_all = domain.boundary_points(spacing)
-    return _assemble(domain, pts, a, b, n, bnd_all, part, spacing, layout)
+    return _assemble(domain, pts, a, b, n, boundary_share(domain, spacing, part), part,
+                     spacing, layout)
 
 
 def _density_values(density, pts: np.ndarray) -> np.ndarray:
@@ -333,8 +353,12 @@ def _generate_graded(domain: Domain, n: int, seed: int, part: tuple[int, int],
         seen += len(cand)
         chunk = max(1024, int(1.1 * (b - seen) / rate) + 256)
     pts = np.vstack(mine) if mine else np.empty((0, 2))
+    # the graded boundary is thinned in one sequential pass along ∂D (O(√n · grading)
+    # points), so every rank makes it whole and keeps its block
     bnd_all = _graded_boundary(domain, spacing, density, mean_acc)
-    return _assemble(domain, pts, a, b, n, bnd_all, part, spacing, "halton")
+    ba, bb = _split(len(bnd_all), part)
+    return _assemble(domain, pts, a, b, n, (bnd_all[ba:bb], len(bnd_all), ba), part, spacing,
+                     "halton")
 
 
 def _graded_boundary(domain: Domain, spacing: float, density, mean_acc: float) -> np.ndarray:
@@ -488,11 +512,10 @@ def from_arrays(
                 and np.isfinite(spacing)):
             raise ValueError(f"spacing must be a positive number, got {spacing!r}")
         if comm is not None and totals[1] is None:  # placed along ∂D, each rank its block
-            bnd_all = domain.boundary_points(spacing)
-            ba, bb = _split(len(bnd_all), (comm.Get_rank(), comm.Get_size()))
-            boundary = bnd_all[ba:bb]
+            boundary, nb, ba = boundary_share(domain, spacing,
+                                              (comm.Get_rank(), comm.Get_size()))
             id_offset = (id_offset[0], ba)
-            totals = (n_tot, len(bnd_all))
+            totals = (n_tot, nb)
         elif boundary is None:
             boundary = domain.boundary_points(spacing)
         boundary = boundary.reshape(-1, 2)

@@ -7,6 +7,10 @@ import pytest
 from scipy.spatial import cKDTree
 
 from sphpetsc import (
+    Annulus,
+    Disk,
+    LShape,
+    Polygon,
     Rectangle,
     UnitSquare,
     from_arrays,
@@ -15,6 +19,7 @@ from sphpetsc import (
     get_scheme,
     solve_serial,
 )
+from sphpetsc.particles import boundary_share, grid_shape
 
 DOM = UnitSquare()
 
@@ -176,3 +181,51 @@ def test_from_arrays_user_points():
     assert sol.delta < 1e-10
 
 
+
+
+
+@pytest.mark.parametrize("dom", [Rectangle(0.0, 0.0, 2.0, 0.5), Disk(0.1, 0.2, 0.7),
+                                 Annulus(0.0, 0.0, 0.3, 1.0), LShape(),
+                                 Polygon([(0, 0), (3, 0), (3, 2), (0, 2)],
+                                         [[(0.5, 0.5), (1, 0.5), (1, 1)]])])
+@pytest.mark.parametrize("layout", ["grid", "halton"])
+def test_each_rank_makes_only_its_share_of_the_boundary(dom, layout, monkeypatch):
+    whole = generate(dom, 800, layout, seed=2)
+    bnd = whole.points[whole.boundary]
+    if isinstance(dom, Rectangle) and layout == "grid":  # its boundary follows the lattice
+        nx, ny = grid_shape(dom, 800)
+        blocks = [(dom.boundary_points_counts(nx + 1, ny + 1, *_split_of(2 * (nx + ny + 2), r)),
+                   2 * (nx + ny + 2), _split_of(2 * (nx + ny + 2), r)[0]) for r in range(3)]
+    else:
+        blocks = [boundary_share(dom, whole.spacing, (r, 3)) for r in range(3)]
+    assert [b[1] for b in blocks] == [len(bnd)] * 3
+    assert [b[2] for b in blocks] == [r * len(bnd) // 3 for r in range(3)]
+    assert np.array_equal(np.vstack([b[0] for b in blocks]), bnd)
+    # a rank's generate never builds the whole boundary (only its block)
+    def whole_boundary(self, spacing):
+        raise AssertionError("a rank built every boundary particle, not just its share")
+    monkeypatch.setattr(type(dom), "boundary_points", whole_boundary)
+    q = generate(dom, 800, layout, seed=2, part=(1, 3))
+    assert np.array_equal(q.points[q.boundary], blocks[1][0])
+
+
+def _split_of(n: int, r: int, size: int = 3) -> tuple[int, int]:
+    return n * r // size, n * (r + 1) // size
+
+
+def test_boundary_share_of_a_domain_without_blocks_slices_the_whole():
+    class Plain:  # a user's Domain with only the protocol's methods
+        def __init__(self):
+            self._d = Disk(0.0, 0.0, 1.0)
+        bounds = property(lambda self: self._d.bounds)
+        area = property(lambda self: self._d.area)
+        perimeter = property(lambda self: self._d.perimeter)
+        def distance(self, p):
+            return self._d.distance(p)
+        def project(self, p):
+            return self._d.project(p)
+        def boundary_points(self, spacing):
+            return self._d.boundary_points(spacing)
+    blk, total, first = boundary_share(Plain(), 0.05, (2, 3))
+    whole = Disk(0.0, 0.0, 1.0).boundary_points(0.05)
+    assert total == len(whole) and np.array_equal(blk, whole[first:])
