@@ -190,9 +190,89 @@ def targets(results: list[dict], ttas: list[dict]) -> list[Row]:
     return rows + tta_rows(ttas)
 
 
-def markdown(rows: list[Row]) -> str:
+#: What stands in the way of each target that can be missed, from the measurements of the
+#: pages named (the run's own profile is printed above each).
+OBSTACLES = {
+    "stencil": (
+        "Each `lsq` particle makes 6 least-squares fits (one per quadrature node off the "
+        "centre, the paper's reading), each a 20 × 10 Householder QR plus the row's "
+        "evaluation: the compiled kernel's fits are most of the stencil "
+        "([compiled_kernel.md](compiled_kernel.md)). The peer's 14–19 µs is *one* fit per "
+        "node. One fit per particle (`lsqp`) would cost a sixth, but at degree 3 it is about "
+        "5× less accurate at equal N ([fit_per_particle.md](fit_per_particle.md)), so `lsq` "
+        "keeps its fits; the fourth-order per-particle preset `lsq4p`, now the default, "
+        "meets its own stencil target."),
+    "presolve": (
+        "The stencil is most of the pre-solve (see the profile); generation, partition, "
+        "halo, search and assembly together are a few per cent. The pre-solve/KSP target "
+        "falls with the stencil target above."),
+    "ksp": (
+        "The `lsq` matrix has about 51 nonzeros per row against the 5-point Laplacian's 5, "
+        "and is nonsymmetric: each BoomerAMG level costs several times more to build and to "
+        "apply, and GMRES needs more iterations (see the profile). A sparser preconditioning "
+        "matrix (P = robust, 23 nonzeros per row) cuts the KSP by a third but costs more to "
+        "build than it saves ([preconditioner.md](preconditioner.md)); the AMG settings are "
+        "already tuned ([amg_tuning.md](amg_tuning.md)). Most of the iterations buy "
+        "nothing at this N: at rtol 1e-4 δ is the same to 0.1 % "
+        "([rtol.md](rtol.md)), but the comparison here keeps both at rtol 1e-12."),
+    "memory": (
+        "Each rank's resident set is its interpreter, MPI and PETSc (the *above start* "
+        "column of bench.md separates them), the matrix (51 nonzeros per row: 12 bytes each "
+        "in AIJ) and BoomerAMG's hierarchy, which is of the same size again. The model of "
+        "[memory.md](memory.md) fits these peaks within 30 %; the fourth-order default "
+        "`lsq4p` has 29 nonzeros per row."),
+}
+
+
+def _obstacle_key(target: str) -> str | None:
+    if "stencil" in target:
+        return "stencil"
+    for key, word in (("presolve", "pre-solve"), ("ksp", "5-point"), ("memory", "RSS")):
+        if word in target:
+            return key
+    return None
+
+
+def _profile(e: dict) -> str:
+    """One line of an entry's stages: seconds and µs per particle per rank."""
+    per = e["ranks"] / e["interior_particles"] * 1e6
+    stages = ", ".join(f"{k} {v:.2f} s ({v * per:.1f} µs)" for k, v in e["times"].items()
+                       if v >= 0.01 * e["total_s"])
+    base = e.get("baseline") or {}
+    extra = (f"; {e['iterations']} its, {e.get('nonzeros_per_row', 0):.1f} nonzeros per row"
+             f", peak RSS {' + '.join(f'{m:.0f}' for m in e['peak_rss_mb'])} MB")
+    if base:
+        extra += (f"; FD5 baseline: {base['iterations']} its, PC setup "
+                  f"{base['pc_setup_s']:.2f} s + solve {base['solve_s']:.2f} s")
+    return (f"{e.get('scheme')} at N = {e['interior_particles']:,} on {e['ranks']} ranks: "
+            f"{stages}{extra}")
+
+
+def missed_notes(rows: list[Row], results: list[dict]) -> list[str]:
+    """For every missed target: the profile of the run it was measured in and what stands
+    in the way (:data:`OBSTACLES`)."""
+    out = []
+    for name, _, verdict in rows:
+        if verdict != "**missed**":
+            continue
+        scheme = name.split(":")[0].split(" ")[0]
+        es = _series(results, RANKS, scheme)
+        e = _get(results, RANKS, MILLION, scheme) or (es[-1] if es else None)
+        key = _obstacle_key(name)
+        out.append(f"- **{name}.** " + (f"Profile: {_profile(e)}. " if e else "")
+                   + (OBSTACLES[key] if key else ""))
+    return out
+
+
+def markdown(rows: list[Row], results: list[dict] | None = None) -> str:
     out = ["### Targets (issue 11)", "", "| target | measured | |", "|---|---|---|"]
-    return "\n".join(out + [f"| {a} | {b} | {c} |" for a, b, c in rows]) + "\n"
+    out += [f"| {a} | {b} | {c} |" for a, b, c in rows]
+    notes = missed_notes(rows, results or [])
+    if notes:
+        out += ["", "### The missed targets: profile and what stands in the way", "",
+                "Stage seconds are the maximum over ranks; µs are per particle per rank.", "",
+                *notes]
+    return "\n".join(out) + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -205,7 +285,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"targets: error: {exc}", file=sys.stderr)
         return 2
-    text = markdown(targets(results, ttas))
+    text = markdown(targets(results, ttas), results)
     print(text, end="")
     if args.output:
         write_text(args.output, text)
