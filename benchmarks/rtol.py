@@ -19,7 +19,6 @@ import json
 import platform
 import sys
 from datetime import datetime, timezone
-from pathlib import Path
 
 from mpi4py import MPI
 
