@@ -139,13 +139,18 @@ def _plot(cases: dict, path: Path) -> None:
     betas = sorted({k.split()[2] for k in cases})
     fig, axes = plt.subplots(1, len(betas), figsize=(5.2 * len(betas), 4.4), squeeze=False)
     for ax, beta in zip(axes[0], betas):
+        colours: dict[str, str] = {}  # one colour per scheme, dashed global, solid local
         for key, rec in cases.items():
             prob, sch, b, sm = key.split()
             if b != beta:
                 continue
+            colour = colours.setdefault(f"{prob} {sch}", f"C{len(colours)}")
             ax.loglog(rec["N"], rec["delta"], "-" if sm == "local" else "--", marker="o",
-                      label=f"{prob} {sch} {sm}")
+                      color=colour, label=f"{prob} {sch} {sm}")
         ax.set_xlabel("interior particles N")
+        ax.set_xticks(sorted({n for rec in cases.values() for n in rec["N"]}))
+        ax.set_xticklabels([f"{n:,}" for n in ax.get_xticks()])
+        ax.minorticks_off()
         ax.set_ylabel("δ")
         ax.set_title(f"unit square, ρ = (0.1/(r+0.1))^β, {beta}")
         ax.grid(True, which="both", alpha=0.3)
@@ -188,7 +193,9 @@ def _page(data: dict, path: Path) -> None:
     lines += [
         "",
         "Where the max error sits (largest N): r of the worst particle, its distance to ∂D, "
-        "h_i/s_i there (2 = κ: unshrunk local h), and the seconds of the solves:",
+        "h_i/s_i there (= κ: unshrunk local h), and the seconds of the solves (wall "
+        "clock on a shared 2-core machine under load, a process's first solve includes "
+        "the compiled kernel's compilation: not a timing study):",
         "",
         "| case | r worst | dist to ∂D | h/s | seconds per N |",
         "|---|---|---|---|---|",
