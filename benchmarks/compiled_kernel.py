@@ -62,10 +62,15 @@ print(time.perf_counter() - t0)
 """
 
 
-def compile_seconds(cache_dir: str) -> float:
-    """Import + first calls in a child process whose numba cache is ``cache_dir``."""
+def compile_seconds(cache_dir: str, before: str | None = None) -> float:
+    """Import + first calls in a child process whose numba cache is ``cache_dir`` (of the
+    older copy ``sphpetsc_before`` under ``before``, if given)."""
     env = {**os.environ, "NUMBA_CACHE_DIR": cache_dir}
-    out = subprocess.run([sys.executable, "-c", _COMPILE], env=env, capture_output=True,
+    code = _COMPILE
+    if before:
+        env["PYTHONPATH"] = os.pathsep.join([before, env.get("PYTHONPATH", "")])
+        code = code.replace("from sphpetsc.", "from sphpetsc_before.")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
                          text=True, check=True, timeout=900, cwd=ROOT)
     return float(out.stdout.split()[-1])
 
@@ -179,9 +184,15 @@ def timings(args, lines: list[str]) -> None:
             cold = compile_seconds(tmp)
             warm = compile_seconds(tmp)
         lines += ["## Compile", "",
-                  f"Import + first calls of `lsq` and `lsqp` (degrees 3 and 5) in a child "
-                  f"process with a fresh `NUMBA_CACHE_DIR`: **{cold:.1f} s** cold, "
-                  f"**{warm:.1f} s** with that cache warm.", ""]
+                  f"Import + first calls of `lsq` (with its whole-row pass) and `lsqp` "
+                  f"(degrees 3 and 5) in a child process with a fresh `NUMBA_CACHE_DIR`: "
+                  f"**{cold:.1f} s** cold, **{warm:.1f} s** with that cache warm.", ""]
+        if args.before:
+            with tempfile.TemporaryDirectory() as tmp:
+                bcold = compile_seconds(tmp, args.before)
+                bwarm = compile_seconds(tmp, args.before)
+            lines[-2] += (f" The older copy (`--before`), measured right after: "
+                          f"**{bcold:.1f} s** cold, **{bwarm:.1f} s** warm.")
         print(lines[-2], flush=True)
     if not args.skip_run:
         with tempfile.TemporaryDirectory() as tmp:
