@@ -686,3 +686,53 @@ def test_case_save_load_round_trip(tmp_path):
     old = Case.load(Path(__file__).resolve().parents[1] / "docs" / "properties_repro_seed1"
                     / "defect-2.npz")
     assert old.domain is None and old.family == "rectangle"
+
+
+# --------------------------------------------------------------------------------------------
+# found with the domains: the moment-corrected presets on a lattice cut by ∂D
+
+
+def _lattice_case(domain, n: int, scheme: str):
+    """The library's own grid layout of ``domain``, u = x + y, assembled on one rank."""
+    from mpi4py import MPI
+
+    import sphpetsc
+    from sphpetsc.problems import Problem
+
+    def lin(x, y):
+        return x + y
+
+    def zero(x, y):
+        return np.zeros_like(x)
+
+    parts = sphpetsc.make_particles(MPI.COMM_SELF, domain, n, layout="grid", seed=3)
+    return sphpetsc.assemble(parts, Problem(f=zero, g=lin, exact=lin, name="x+y"),
+                             sphpetsc.get_scheme(scheme))
+
+
+@pytest.mark.xfail(strict=True, reason="GMRES + BoomerAMG breaks down on this small "
+                   "indefinite system; /tmp/patches/P-small-direct.patch solves systems of "
+                   "<= SMALL_SYSTEM unknowns by LU when the Krylov solve fails")
+def test_small_indefinite_lsq6_system_on_a_disk_lattice_is_solved_exactly():
+    """lsq6 on the disk's grid of 600 particles: LU solves x + y to round-off, but the
+    default solve ends in DIVERGED_BREAKDOWN (as lsq4 did on the L shape's 150 at 99b391c)."""
+    from sphpetsc.domain import Disk
+
+    system = _lattice_case(Disk(0.0, 0.0, 1.0), 600, "lsq6")
+    assert system.solve().delta <= DELTA_MAX
+
+
+@pytest.mark.xfail(strict=True, reason="rows of particles whose h is shrunk near ∂D get a "
+                   "negative diagonal with the moment-corrected kernel (the cause; not fixed)")
+def test_lsq4_rows_on_a_disk_lattice_keep_a_positive_diagonal():
+    """On the disk's grid of 2,400 particles, 4 rows of lsq4's −Δ_h have a negative
+    diagonal and 6 eigenvalues a negative real part (down to −3.3): BoomerAMG-preconditioned
+    GMRES breaks down, ILU and LU solve it exactly (δ 4e-11, 7e-13)."""
+    import scipy.sparse as sp
+
+    from sphpetsc.domain import Disk
+
+    system = _lattice_case(Disk(0.0, 0.0, 1.0), 2400, "lsq4")
+    ai, aj, av = system.A.getValuesCSR()
+    diag = sp.csr_matrix((av, aj, ai)).diagonal()
+    assert diag.min() > 0, f"{np.count_nonzero(diag <= 0)} rows with diagonal <= 0"
