@@ -322,6 +322,18 @@ def _density_values(density, pts: np.ndarray) -> np.ndarray:
     return vals
 
 
+#: Graded interior particles keep more than this fraction of their own spacing
+#: (spacing·sqrt(mean density/density)) from ∂D. Why: on the L shape (u = r^{2/3}
+#: sin(2θ/3), ρ = (0.05/(r+0.05))^β, lsq with the local h) Halton points fall at 0.015
+#: local spacings from the re-entrant corner, and the sequence is nested, so such a point
+#: stays in every larger set; the shrink rule gives it h ≈ 0.02 s, its value is the fit's
+#: extrapolation at the singular point, and it held δ still: β = 2, N = 4,000 / 16,000 /
+#: 64,000, δ 3.05e-3 / 1.57e-3 / 7.56e-4 without the gap, 1.51e-3 / 8.12e-4 / 4.79e-4
+#: with it (β = 1, 64,000: 1.96e-3 → 9.04e-4). The uniform MIN_GAP = 0 was measured on a
+#: smooth problem, where such points are harmless.
+GRADED_GAP = 0.25
+
+
 def _generate_graded(domain: Domain, n: int, seed: int, part: tuple[int, int],
                      density) -> Particles:
     """Halton points in the box (3 dimensions: x, y and the acceptance draw t), kept when
@@ -343,9 +355,13 @@ def _generate_graded(domain: Domain, n: int, seed: int, part: tuple[int, int],
     while seen < b:
         unit = engine.random(chunk)
         cand = np.column_stack([x0 + (x1 - x0) * unit[:, 0], y0 + (y1 - y0) * unit[:, 1]])
-        inside = domain.distance(cand) > 0
+        dist = domain.distance(cand)
+        inside = dist > 0
         keep = np.zeros(len(cand), dtype=bool)
-        keep[inside] = unit[inside, 2] < _density_values(density, cand[inside])
+        rho = _density_values(density, cand[inside])
+        # not nearer to ∂D than GRADED_GAP × the point's own spacing (GRADED_GAP's note)
+        keep[inside] = (unit[inside, 2] < rho) & (
+            dist[inside] > GRADED_GAP * spacing * np.sqrt(mean_acc / rho))
         cand = cand[keep]
         lo, hi = max(a - seen, 0), min(b - seen, len(cand))
         if hi > lo:
