@@ -192,7 +192,7 @@ def library_version() -> str:
 
     where = Path(sphpetsc.__file__).resolve().parent
     if os.environ.get("SPHPETSC_COMMIT"):
-        return f"commit {os.environ['SPHPETSC_COMMIT'][:10]} (a snapshot at {where})"
+        return f"commit {os.environ['SPHPETSC_COMMIT']} (a snapshot at {where})"
     try:
         head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short=10", "HEAD"],
                               capture_output=True, text=True, check=True).stdout.strip()
@@ -227,14 +227,47 @@ def save_reproducers(result: dict, page: Path) -> None:
 
 
 #: What is known about a defect group of the page (a substring of the group → the cause and
-#: the fix), written under the group.
-KNOWN_CAUSES: dict[str, str] = {}
+#: the fix), written under the group. Measured on the seed-4 page's reproducers (re-solved
+#: on one rank, the matrix read back dense: condition number, diagonal, eigenvalues).
+KNOWN_CAUSES: dict[str, str] = {
+    "wrong answer": (
+        "Cause: the solver's tolerance on an ill-conditioned small system, not the rule: the "
+        "smallest case's discrete system is exact (LU: δ 2.2e-12 on one rank; GMRES at "
+        "ksp_rtol 1e-14: 4.5e-11), but its condition number is 7.2e5 (3 rows with a "
+        "non-positive diagonal, 2 eigenvalues with a negative real part), so GMRES's stop at "
+        "a true relative residual of 1e-12 bounds the error only by cond · rtol ≈ 7e-7. Six "
+        "of the nine are lsq4 on the L shape's grid (the library's own layout, ≤ 120 "
+        "particles). Wrong file/function: sphpetsc/api.py, LinearSystem.solve (a small "
+        "system's measured condition number is not used). Fix: "
+        "`/tmp/patches/P-small-direct.patch` (a system of ≤ 1,000 unknowns whose condition "
+        "number, measured by the existing dense check, exceeds 1e4 is solved by LU: δ "
+        "2.2e-12); the same seed with the patch: `docs/properties_seed4_patched.md`."),
+}
+
+#: Written under the list of diverged solves.
+DIVERGED_NOTE = (
+    "Cause (the 14 smallest cases above, re-solved on one rank with the matrix read back): "
+    "every one is a small system (≤ 125 unknowns here) that LU solves, 13 of them to δ ≤ "
+    "4e-9 for x + y. Clustered or near-boundary particles give rows with a non-positive "
+    "diagonal (1-19 per case, with every rule: 16 of 79 rows for paper's three nearest, 16 "
+    "of 94 for lsq, 1-14 for the moment-corrected presets) and −Δ_h eigenvalues with a "
+    "negative real part (up to 17), on which BoomerAMG-preconditioned GMRES breaks down; "
+    "the condition numbers are 1e3-7e9. Fix for small systems: "
+    "`/tmp/patches/P-small-direct.patch` (sphpetsc/api.py, LinearSystem.solve: LU when the "
+    "Krylov solve of ≤ 1,000 unknowns fails, or straight away above condition number "
+    "1e4). It leaves the lsq6p disk case (condition number 6.8e9, LU δ 1.8e-7, above the "
+    "oracle's 1e-8) and larger systems: the library's own grid layout of a disk, annulus, "
+    "L shape or polygon gives lsq4/lsq6/lsq6p the same indefinite rows at 600-2,400 "
+    "particles (diverged at 2,400 on the disk for all three; "
+    "`tests/test_properties.py::test_lsq4_rows_on_a_disk_lattice_keep_a_positive_diagonal`), "
+    "which is not fixed.")
 
 OUTCOMES = ("solved", "error", "diverged", "defect")
 
 
-def write_page(result: dict, path: Path, command: str) -> None:
-    """The Markdown page and its ``.json`` (re-rendered with ``--from``)."""
+def write_page(result: dict, path: Path, command: str, rendered: str | None = None) -> None:
+    """The Markdown page and its ``.json`` (re-rendered with ``--from``: ``rendered`` is
+    that command line)."""
     stats, defects = result["stats"], result["defects"]
     schemes, fams = result["schemes"], result["families"]
 
@@ -246,7 +279,9 @@ def write_page(result: dict, path: Path, command: str) -> None:
     lines = [
         "# Property-based profile (long)",
         "",
-        f"Written by `{command}`. Strategies and oracle: `tests/test_properties.py`."
+        f"Written by `{command}`"
+        + (f" (the page re-rendered from its saved rows by `{rendered}`)" if rendered else "")
+        + ". Strategies and oracle: `tests/test_properties.py`."
         + (f" Library: sphpetsc {result['library']}." if result.get("library") else ""),
         "",
         f"**{stats.get('cases', 0)} random cases** in {result['seconds']:.0f} s "
@@ -319,9 +354,8 @@ def write_page(result: dict, path: Path, command: str) -> None:
     for g in result.get("diverged", []):
         lines += [f"- **{g['count']} × {g['group']}**; smallest: {g['describe']} "
                   f"(`{g['file']}`): `{g['defect'][:200]}`"]
-        cause = next((t for k, t in KNOWN_CAUSES.items() if k in g["group"]), None)
-        if cause:
-            lines += ["", "  " + cause]
+    if result.get("diverged"):
+        lines += ["", DIVERGED_NOTE]
     lines += ["", "## What was fixed: the earlier runs' reproducers, re-run now", ""]
     if not result["fixed"]:
         lines.append("Not re-run (no reproducers found).")
@@ -384,7 +418,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.source:
         saved = json.loads(a.source.read_text())
         command = saved.pop("command")
-        write_page(saved, a.output, command)
+        write_page(saved, a.output, command,
+                   "python benchmarks/properties_long.py " + " ".join(argv))
         print(f"re-rendered {a.output}")
         return 0
     # the strategy reads the module's SCHEMES when it draws, and the page lists them
