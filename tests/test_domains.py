@@ -352,6 +352,20 @@ def test_order_polygon_with_two_holes():
     assert d[-1] < 1e-4
 
 
+@pytest.mark.parametrize("name, dom, exact, order_min, last_max", [
+    # measured (Halton 2,000 / 5,000 / 12,000, seed 0): orders 5.72, 5.21 and 3.80;
+    # δ at 12,000 6.8e-11, 2.7e-6 and 2.0e-8
+    ("disk", Disk(0, 0, 1), "exp(x)*sin(y)", 3.5, 1e-9),
+    ("annulus", Annulus(0, 0, 0.3, 1), "log(sqrt(x**2 + y**2)) + x*y**2", 3.5, 1e-5),
+    ("plate", PLATE, "sin(3*x)*cos(2*y) + x**2", 3.5, 1e-7),
+])
+def test_order_of_the_default_scheme(name, dom, exact, order_min, last_max):
+    """The default scheme (lsq4p, fourth order) on the curved and holed domains."""
+    order, d = _order(dom, problem_from_strings(exact=exact), sphpetsc.get_scheme())
+    assert order >= order_min, (name, order, d)
+    assert d[-1] < last_max, (name, d)
+
+
 def test_mpi_agrees_on_polygon_with_holes():
     """1, 2 and 3 ranks give the same solution to 1e-10 on the plate with two holes."""
     code = """
