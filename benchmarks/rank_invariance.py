@@ -3,10 +3,11 @@
 For every scheme preset on a 3 × 1 rectangle (``paper`` on the grid layout only: its
 three-nearest rule is singular near ∂D on scattered particles; ``robust``, ``lsq``,
 ``lsq4`` and ``lsq6`` on grid and halton), and on the geometry domains — a plate with two
-holes (a polygon file), a disk and an annulus — for every preset but ``paper`` (singular
-near a curved or holed ∂D on either layout), solve on each rank count, read the written
-``.pvtu``/``.vtu`` back with :func:`sphpetsc.output.read_solution`, and compare u by
-global id with the 1-rank result. Writes ``docs/rank_invariance.md``.
+holes (a polygon file), a disk, an annulus and the L shape — for every preset but
+``paper`` (singular near a curved or holed ∂D on either layout), solve on each rank
+count, read the written ``.pvtu``/``.vtu`` back with
+:func:`sphpetsc.output.read_solution`, and compare u by global id with the 1-rank result.
+Writes ``docs/rank_invariance.md``.
 
     python benchmarks/rank_invariance.py                     # the full table (7 oversubscribed)
     python benchmarks/rank_invariance.py --ranks 1 2 --particles 2000
@@ -47,6 +48,7 @@ DOMAINS = {
     "plate": f"polygon:{ROOT / 'examples' / 'plate.txt'}",
     "disk": "disk:0.3,-0.2,1.1",
     "annulus": "annulus:0,0,0.4,1",
+    "lshape": "lshape",
 }
 
 #: (scheme, layout, domain) cases: every preset on the rectangle (paper on the grid only),
@@ -56,7 +58,7 @@ CASES = (
     [("paper", "grid", "rectangle")]
     + [(s, lay, "rectangle") for s in ("robust", "lsq", "lsq4", "lsq6", "lsq4p", "lsq6p")
        for lay in ("grid", "halton")]
-    + [(s, lay, dom) for dom in ("plate", "disk", "annulus")
+    + [(s, lay, dom) for dom in ("plate", "disk", "annulus", "lshape")
        for s, lay in (("robust", "grid"), ("robust", "halton"), ("lsq", "halton"),
                       ("lsq4", "halton"), ("lsq6", "halton"), ("lsq4p", "halton"))]
 )
@@ -226,8 +228,13 @@ def _ok(r: dict) -> bool:
     return "error" not in r and bool(r["same_ids"] and r["max_diff"] <= 1e-10)
 
 
-def write_page(rows: list[dict], n: int, command: str, path: Path = DOC) -> None:
-    """The Markdown page: a summary per case, then one row per case and rank count."""
+def write_page(rows: list[dict], n: int, command: str, path: Path = DOC,
+               measured: list[str] | None = None) -> None:
+    """The Markdown page: a summary per case, then one row per case and rank count.
+
+    ``measured``: the command lines that measured the rows, when the page is re-rendered
+    from saved rows (``command`` is then the ``--from`` line).
+    """
     for r in rows:  # rows saved before the geometry domains were added
         r.setdefault("domain", "rectangle")
     ran = [r for r in rows if "error" not in r]
@@ -239,12 +246,15 @@ def write_page(rows: list[dict], n: int, command: str, path: Path = DOC) -> None
     lines = [
         "# Rank invariance",
         "",
-        f"Written by `{command}`.",
+        f"Written by `{command}`."
+        + (" Rows measured by " + "; ".join(f"`{m}`" for m in measured) + "."
+           if measured else ""),
         "",
         f"The same {n} requested interior particles (seed 3), problem u3, solved on "
         f"{', '.join(map(str, ranks))} ranks (more than 2 oversubscribe the 2 cores). "
         "Domains: `rectangle` [{0}, {2}] × [{1}, {3}] (aspect 3); `plate` the plate with two "
-        "holes of `examples/plate.txt` (a polygon); `disk` `{4}`; `annulus` `{5}`. The "
+        "holes of `examples/plate.txt` (a polygon); `disk` `{4}`; `annulus` `{5}`; `lshape` "
+        "(−1, 1)² minus [0, 1) × (−1, 0] (a re-entrant corner). The "
         "written `.pvtu` is read back and u is compared by global id with the 1-rank run. "
         "The KSP stops at a relative residual of 1e-12, so differences of about 1e-12 are "
         "the solver's tolerance. `paper` runs on the rectangle's grid only: its "
@@ -305,7 +315,8 @@ def write_page(rows: list[dict], n: int, command: str, path: Path = DOC) -> None
     tmp.write_text("\n".join(lines), encoding="utf-8")
     os.replace(tmp, path)
     raw = path.with_suffix(".json")
-    tmp.write_text(json.dumps({"particles": n, "rows": rows}, indent=2) + "\n")
+    tmp.write_text(json.dumps({"particles": n, "measured": measured or [command],
+                               "rows": rows}, indent=2) + "\n")
     os.replace(tmp, raw)
 
 
@@ -317,7 +328,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--ranks", type=int, nargs="+", default=[1, 2, 3, 4, 7])
     p.add_argument("--particles", type=int, default=6000)
     p.add_argument("--output", type=Path, default=DOC)
-    p.add_argument("--from", dest="source", type=Path, help="saved rows (the page's .json)")
+    p.add_argument("--from", dest="source", type=Path, nargs="+",
+                   help="saved rows (the page's .json); several are merged, a later file's "
+                        "rows replacing an earlier one's for the same case")
     p.add_argument("--cases", nargs="+", metavar="SCHEME:LAYOUT:DOMAIN",
                    help="a subset of the cases (default all)")
     a = p.parse_args(argv)
@@ -327,8 +340,18 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"cases must be scheme:layout:domain with a domain of {list(DOMAINS)}, got "
                 f"{[':'.join(c) for c in unknown]}")
     if a.source:
-        saved = json.loads(a.source.read_text())
-        rows, a.particles = saved["rows"], saved["particles"]
+        merged: dict = {}
+        measured: list[str] = []
+        for src in a.source:
+            saved = json.loads(src.read_text())
+            measured += [m for m in saved.get("measured", []) if m not in measured]
+            if merged and saved["particles"] != a.particles:
+                p.error(f"{src} has {saved['particles']} particles, not {a.particles}")
+            a.particles = saved["particles"]
+            for r in saved["rows"]:
+                r.setdefault("domain", "rectangle")
+                merged.setdefault((r["scheme"], r["layout"], r["domain"]), {})[r["ranks"]] = r
+        rows = [r for case in merged.values() for r in case.values()]
     else:
         with tempfile.TemporaryDirectory(prefix="rank_invariance-") as tmp:
             rows = compare(cases, a.ranks, a.particles, Path(tmp))
@@ -341,7 +364,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{r['ranks']} ranks: max diff "
               f"{r['max_diff']:.1e}, {r['iterations']} its", flush=True)
     cmd = "python benchmarks/rank_invariance.py " + " ".join(argv)
-    write_page(rows, a.particles, cmd.strip(), a.output)
+    write_page(rows, a.particles, cmd.strip(), a.output, measured if a.source else None)
     print(f"wrote {a.output}")
     return 0 if all(_ok(r) for r in rows) else 1
 

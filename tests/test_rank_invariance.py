@@ -3,7 +3,7 @@
 A quick subset of ``benchmarks/rank_invariance.py`` (read back from the written files):
 every preset on the rectangle (``paper`` on the grid layout only), and the least-squares
 presets and ``robust`` on scattered particles in the geometry domains (the plate with two
-holes, a disk, an annulus). ``robust`` on a lattice was a defect (Qhull re-split grid cells
+holes, a disk, an annulus, the L shape). ``robust`` on a lattice was a defect (Qhull re-split grid cells
 whose per-id offsets nearly cancel by the local point order, 1e-3 between rank counts): the
 tests below hold it fixed (faces cocircular to round-off re-triangulated by global id), as
 well as ``robust`` on curved boundaries, which it once refused. The full table
@@ -31,7 +31,8 @@ QUICK = [("paper", "grid", "rectangle"), ("robust", "grid", "rectangle"),
          ("lsq", "halton", "rectangle"), ("lsq4", "halton", "rectangle"),
          ("lsq6", "grid", "rectangle"), ("robust", "halton", "plate"),
          ("lsq", "halton", "annulus"), ("lsq4", "halton", "disk"),
-         ("lsq4p", "grid", "rectangle"), ("lsq6p", "halton", "rectangle")]
+         ("lsq4p", "grid", "rectangle"), ("lsq6p", "halton", "rectangle"),
+         ("lsq6", "halton", "lshape")]
 
 
 @pytest.fixture(scope="module")
