@@ -226,10 +226,11 @@ def save_reproducers(result: dict, page: Path) -> None:
             case.save(page.parent / g["file"])
 
 
-#: What is known about a defect group of the page (a substring of the group → the cause and
-#: the fix), written under the group. Measured on the seed-4 page's reproducers (re-solved
-#: on one rank, the matrix read back dense: condition number, diagonal, eigenvalues).
-KNOWN_CAUSES: dict[str, str] = {
+#: What is known about the defect groups of a page (page stem → a substring of the group →
+#: the cause and the fix), written under the group. Measured on the pages' reproducers
+#: (re-solved on one rank, the matrix read back dense: condition number, diagonal,
+#: eigenvalues).
+KNOWN_CAUSES: dict[str, dict[str, str]] = {"properties": {
     "wrong answer": (
         "Cause: the solver's tolerance on an ill-conditioned small system, not the rule: the "
         "smallest case's discrete system is exact (LU: δ 2.2e-12 on one rank; GMRES at "
@@ -242,9 +243,21 @@ KNOWN_CAUSES: dict[str, str] = {
         "`/tmp/patches/P-small-direct.patch` (a system of ≤ 1,000 unknowns whose condition "
         "number, measured by the existing dense check, exceeds 1e4 is solved by LU: δ "
         "2.2e-12); the same seed with the patch: `docs/properties_seed4_patched.md`."),
-}
+}, "properties_seed4_patched": {
+    "wrong answer": (
+        "Cause: small systems too ill-conditioned for any solver to give x + y to 1e-8, "
+        "yet below the singular threshold 1e13 of stencil.check_small_system: the smallest "
+        "case's condition number is 4.5e11 and LU (which the patch now uses) misses x + y by "
+        "7.8e-7. All nine are clustered sets (disk: lsq4 1, lsq6 2, lsq6p 4; L shape: lsq6p "
+        "2) that were clear errors without the patch (the smallest: DIVERGED_BREAKDOWN at "
+        "99b391c); the unpatched page's nine wrong answers are all gone (lsq4 on the L "
+        "shape's grid: 26/0/6 → 32/0/0). Fix: "
+        "`/tmp/patches/P-ill-conditioned.patch` (sphpetsc/stencil.py, `_SINGULAR_COND` 1e13 "
+        "→ 1e8: one SINGULAR_MATRIX line naming the condition number); the same seed with "
+        "both patches: `docs/properties_seed4_patched2.md`."),
+}}
 
-#: Written under the list of diverged solves.
+#: Written under the list of diverged solves of docs/properties.md (seed 4, unpatched).
 DIVERGED_NOTE = (
     "Cause (the 14 smallest cases above, re-solved on one rank with the matrix read back): "
     "every one is a small system (≤ 125 unknowns here) that LU solves, 13 of them to δ ≤ "
@@ -342,7 +355,8 @@ def write_page(result: dict, path: Path, command: str, rendered: str | None = No
                   f"Smallest: {g['describe']} (`{g['file']}`; replay with `python "
                   f"benchmarks/properties_long.py --replay docs/{g['file']}`)", "",
                   f"    {g['defect']}", ""]
-        cause = next((t for k, t in KNOWN_CAUSES.items() if k in g["group"]), None)
+        known = KNOWN_CAUSES.get(path.stem, {})
+        cause = next((t for k, t in known.items() if k in g["group"]), None)
         if cause:
             lines += [cause, ""]
     lines += ["## Clear errors that are the solver's: the Krylov solve diverged", "",
@@ -354,11 +368,12 @@ def write_page(result: dict, path: Path, command: str, rendered: str | None = No
     for g in result.get("diverged", []):
         lines += [f"- **{g['count']} × {g['group']}**; smallest: {g['describe']} "
                   f"(`{g['file']}`): `{g['defect'][:200]}`"]
-    if result.get("diverged"):
+    if result.get("diverged") and path.stem == "properties":
         lines += ["", DIVERGED_NOTE]
     lines += ["", "## What was fixed: the earlier runs' reproducers, re-run now", ""]
     if not result["fixed"]:
-        lines.append("Not re-run (no reproducers found).")
+        lines.append("Not re-run (`--no-recheck`)." if "--no-recheck" in command
+                     else "Not re-run (no reproducers found).")
     else:
         lines += ["| reproducer | found as | fixed by | outcome now |", "|---|---|---|---|"]
         for r in result["fixed"]:
