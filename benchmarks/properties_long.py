@@ -242,7 +242,12 @@ KNOWN_CAUSES: dict[str, dict[str, str]] = {"properties": {
         "system's measured condition number is not used). Fix: "
         "`/tmp/patches/P-small-direct.patch` (a system of ≤ 1,000 unknowns whose condition "
         "number, measured by the existing dense check, exceeds 1e4 is solved by LU: δ "
-        "2.2e-12); the same seed with the patch: `docs/properties_seed4_patched.md`."),
+        "2.2e-12); the same seed with the patch: `docs/properties_seed4_patched.md` (0 "
+        "diverged, 9 other wrong answers: condition numbers up to 4.5e11), with it and "
+        "`/tmp/patches/P-ill-conditioned.patch` (refuse condition numbers above 1e8): "
+        "`docs/properties_seed4_patched2.md`, **0 defects, 0 diverged in the same 2,800 "
+        "cases** (1,735 solved exactly instead of 1,689; 20 refused as ill-conditioned "
+        "instead of 9)."),
 }, "properties_seed4_patched": {
     "wrong answer": (
         "Cause: small systems too ill-conditioned for any solver to give x + y to 1e-8, "
