@@ -3,11 +3,11 @@
 A quick subset of ``benchmarks/rank_invariance.py`` (read back from the written files):
 every preset on the rectangle (``paper`` on the grid layout only), and the least-squares
 presets and ``robust`` on scattered particles in the geometry domains (the plate with two
-holes, a disk, an annulus, the L shape). ``robust`` on a lattice was a defect (Qhull re-split grid cells
-whose per-id offsets nearly cancel by the local point order, 1e-3 between rank counts): the
-tests below hold it fixed (faces cocircular to round-off re-triangulated by global id), as
-well as ``robust`` on curved boundaries, which it once refused. The full table
-with 7 ranks is ``benchmarks/rank_invariance.py`` → ``docs/rank_invariance.md``.
+holes, a disk, an annulus, the L shape). ``robust`` on a lattice was a defect (Qhull re-
+split grid cells whose per-id offsets nearly cancel by the local point order, 1e-3 between
+rank counts): the tests below hold it fixed (faces cocircular to round-off re-triangulated
+by global id), as well as ``robust`` on curved boundaries, which it once refused. The full
+table with 7 ranks is ``benchmarks/rank_invariance.py`` → ``docs/rank_invariance.md``.
 """
 
 from __future__ import annotations
