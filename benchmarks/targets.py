@@ -193,19 +193,34 @@ def targets(results: list[dict], ttas: list[dict]) -> list[Row]:
 #: What stands in the way of each target that can be missed, from the measurements of the
 #: pages named (the run's own profile is printed above each).
 OBSTACLES = {
-    "stencil": (
+    "stencil-lsq": (
         "Each `lsq` particle makes 6 least-squares fits (one per quadrature node off the "
-        "centre, the paper's reading), each a 20 × 10 Householder QR plus the row's "
-        "evaluation: the compiled kernel's fits are most of the stencil "
-        "([compiled_kernel.md](compiled_kernel.md)). The peer's 14–19 µs is *one* fit per "
-        "node. One fit per particle (`lsqp`) would cost a sixth, but at degree 3 it is about "
-        "5× less accurate at equal N ([fit_per_particle.md](fit_per_particle.md)), so `lsq` "
-        "keeps its fits; the fourth-order per-particle preset `lsq4p`, now the default, "
-        "meets its own stencil target."),
+        "centre, the paper's reading), each a k-nearest search and a 20 × 10 fit. The "
+        "compiled kernel's profile ([compiled_kernel.md](compiled_kernel.md)): about 2.7 µs "
+        "of search and 1.9 µs of fit per node, 4.4 µs to merge the row; the fits are "
+        "latency-bound (k = 20 is too short to vectorise). A floor of about 12 µs would need "
+        "one candidate gather per particle shared by its 6 nodes, which is not built. One "
+        "fit per particle (`lsqp`) costs a sixth, but at degree 3 it is about 5× less "
+        "accurate at equal N ([fit_per_particle.md](fit_per_particle.md)), so `lsq` keeps "
+        "its fits; the per-particle fourth-order preset `lsq4p` is the default."),
+    "stencil-lsq4": (
+        "`lsq4` fits per node: 20 quintic fits to 30 neighbours per particle (Householder "
+        "QR of 30 × 21 each). The peer's 65 µs is one fit per node; `lsq4p`, one fit per "
+        "particle valued at the 20 nodes, is the fourth-order preset that is fast (the "
+        "default)."),
+    "stencil-lsq4p": (
+        "At 10^6 it is 65 µs; per particle the search and fit cost rises with N (57 → 65 → "
+        "80 µs from 10^5 to 4·10^6) as each rank's particle arrays outgrow the caches: they "
+        "are stored in generation order, so a particle's candidates are scattered in memory. "
+        "Storing each rank's particles in cell order is the next step (it cut the merge "
+        "from 4.4 to 3.0 µs in a test of the compiled kernel)."),
+    "total-lsq4": (
+        "`lsq4`'s pre-solve is its per-node stencil (above); `lsq4p`, the per-particle "
+        "fourth-order default, meets this target."),
     "presolve": (
         "The stencil is most of the pre-solve (see the profile); generation, partition, "
-        "halo, search and assembly together are a few per cent. The pre-solve/KSP target "
-        "falls with the stencil target above."),
+        "halo, search and assembly together are about a tenth of it. The pre-solve/KSP "
+        "target falls with the stencil target above."),
     "ksp": (
         "The `lsq` matrix has about 51 nonzeros per row against the 5-point Laplacian's 5, "
         "and is nonsymmetric: each BoomerAMG level costs several times more to build and to "
@@ -213,8 +228,9 @@ OBSTACLES = {
         "matrix (P = robust, 23 nonzeros per row) cuts the KSP by a third but costs more to "
         "build than it saves ([preconditioner.md](preconditioner.md)); the AMG settings are "
         "already tuned ([amg_tuning.md](amg_tuning.md)). Most of the iterations buy "
-        "nothing at this N: at rtol 1e-4 δ is the same to 0.1 % "
-        "([rtol.md](rtol.md)), but the comparison here keeps both at rtol 1e-12."),
+        "nothing at this N: at rtol 1e-6 δ is the same to 0.03 % with 10 iterations "
+        "instead of 17 ([rtol.md](rtol.md)), but the comparison here keeps both at rtol "
+        "1e-12."),
     "memory": (
         "Each rank's resident set is its interpreter, MPI and PETSc (the *above start* "
         "column of bench.md separates them), the matrix (51 nonzeros per row: 12 bytes each "
@@ -225,8 +241,11 @@ OBSTACLES = {
 
 
 def _obstacle_key(target: str) -> str | None:
+    scheme = target.split(":")[0].split(" ")[0]
     if "stencil" in target:
-        return "stencil"
+        return f"stencil-{scheme}" if f"stencil-{scheme}" in OBSTACLES else None
+    if "total" in target:
+        return f"total-{scheme}" if f"total-{scheme}" in OBSTACLES else None
     for key, word in (("presolve", "pre-solve"), ("ksp", "5-point"), ("memory", "RSS")):
         if word in target:
             return key
@@ -236,11 +255,15 @@ def _obstacle_key(target: str) -> str | None:
 def _profile(e: dict) -> str:
     """One line of an entry's stages: seconds and µs per particle per rank."""
     per = e["ranks"] / e["interior_particles"] * 1e6
-    stages = ", ".join(f"{k} {v:.2f} s ({v * per:.1f} µs)" for k, v in e["times"].items()
-                       if v >= 0.01 * e["total_s"])
+    total = e.get("total_s") or sum(e.get("times", {}).values()) or 1.0
+    stages = ", ".join(f"{k} {v:.2f} s ({v * per:.1f} µs)" for k, v in e.get("times", {}).items()
+                       if v >= 0.01 * total)
+    extra = f"; {e.get('iterations', '?')} its"
+    if e.get("nonzeros_per_row"):
+        extra += f", {e['nonzeros_per_row']:.1f} nonzeros per row"
+    if e.get("peak_rss_mb"):
+        extra += f", peak RSS {' + '.join(f'{m:.0f}' for m in e['peak_rss_mb'])} MB"
     base = e.get("baseline") or {}
-    extra = (f"; {e['iterations']} its, {e.get('nonzeros_per_row', 0):.1f} nonzeros per row"
-             f", peak RSS {' + '.join(f'{m:.0f}' for m in e['peak_rss_mb'])} MB")
     if base:
         extra += (f"; FD5 baseline: {base['iterations']} its, PC setup "
                   f"{base['pc_setup_s']:.2f} s + solve {base['solve_s']:.2f} s")
@@ -249,9 +272,9 @@ def _profile(e: dict) -> str:
 
 
 def missed_notes(rows: list[Row], results: list[dict]) -> list[str]:
-    """For every missed target: the profile of the run it was measured in and what stands
-    in the way (:data:`OBSTACLES`)."""
-    out = []
+    """For every missed target: the profile of the run it was measured in (once per run)
+    and what stands in the way (:data:`OBSTACLES`)."""
+    out, shown = [], set()
     for name, _, verdict in rows:
         if verdict != "**missed**":
             continue
@@ -259,8 +282,12 @@ def missed_notes(rows: list[Row], results: list[dict]) -> list[str]:
         es = _series(results, RANKS, scheme)
         e = _get(results, RANKS, MILLION, scheme) or (es[-1] if es else None)
         key = _obstacle_key(name)
-        out.append(f"- **{name}.** " + (f"Profile: {_profile(e)}. " if e else "")
-                   + (OBSTACLES[key] if key else ""))
+        profile = ""
+        if e is not None:
+            run = (e["ranks"], e["interior_particles"], e.get("scheme"))
+            profile = ("Profile: as above. " if run in shown else f"Profile: {_profile(e)}. ")
+            shown.add(run)
+        out.append(f"- **{name}.** {profile}" + (OBSTACLES[key] if key else ""))
     return out
 
 

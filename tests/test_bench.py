@@ -45,7 +45,7 @@ def test_every_stage_is_timed(small_bench):
     assert e["ksp_s"] == pytest.approx(e["times"]["pc setup"] + e["times"]["solve"])
     assert e["total_s"] >= e["presolve_s"] + e["ksp_s"]
     assert e["iterations"] > 0 and e["converged_reason"].startswith("CONVERGED")
-    assert 1e-4 < e["delta"] < 1e-2  # lsq at N = 2000 (δ3 ≈ 1.3e-3 at 3000)
+    assert 1e-5 < e["delta"] < 2e-4  # the default lsq4p at N = 2000 (4.4e-5 measured)
     assert len(e["peak_rss_mb"]) == 2 and all(v > 0 for v in e["peak_rss_mb"])
 
 
