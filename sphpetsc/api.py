@@ -219,6 +219,12 @@ class Solution:
 # --------------------------------------------------------------------------- LinearSystem
 
 
+#: A small system (≤ SMALL_SYSTEM unknowns, whose condition number the dense check
+#: measures) above this condition number is solved by LU instead of GMRES: at ksp_rtol 1e-12
+#: the Krylov error bound cond · rtol would pass 1e-8.
+DIRECT_CONDITION = 1e4
+
+
 @dataclass
 class LinearSystem:
     """The assembled system A u = b of one problem on distributed particles.
@@ -308,7 +314,7 @@ class LinearSystem:
             On every rank, if the KSP diverged (the message names the reason and options
             to try).
         """
-        from .solver import KrylovSolver
+        from .solver import KrylovSolver, SolverError
 
         comm = self.comm
         if ksp is not None or petsc_options is not None or self.solver is None:
@@ -323,8 +329,27 @@ class LinearSystem:
         x = self.A.createVecRight()
         x.set(0.0)
         before = dict(self.stages.times)
+        fallback = None
+        ours = ksp is None and petsc_options is None
         try:
-            sinfo = self.solver.solve(b, x, self.stages)
+            try:
+                if ours and self.meta.get("small_system_condition", 0.0) > DIRECT_CONDITION:
+                    # the Krylov answer is only good to cond · rtol (found by the property
+                    # tests: 59 particles, cond 7.2e5, δ 9.8e-8 for x + y): solve directly
+                    fallback = "direct (LU): condition number {:.1e}".format(
+                        self.meta["small_system_condition"])
+                    raise SolverError(fallback, reason="ILL_CONDITIONED")
+                sinfo = self.solver.solve(b, x, self.stages)
+            except SolverError as exc:
+                # a small system our default Krylov solve could not do: solve it directly
+                # (found by the property tests: lsq4 on the L shape's grid of 150 particles
+                # has rows with a negative diagonal, an indefinite matrix of condition 1.2e4
+                # on which GMRES + BoomerAMG breaks down; LU gives δ 2e-13 for x + y)
+                if not (ours and exc.reason != "SINGULAR_MATRIX"
+                        and self.A.getSize()[0] <= SMALL_SYSTEM):
+                    raise
+                sinfo = self._direct_solve(b, x, exc)
+                fallback = fallback or f"direct (LU) after {exc.reason}"
             u_int = x.getArray().copy()
         finally:
             x.destroy()
@@ -356,6 +381,8 @@ class LinearSystem:
                                   if sinfo.rhs_norm else 0.0),
             "wall_time": comm.allreduce(time.perf_counter() - self.t_start, op=MPI.MAX),
         }
+        if fallback:
+            meta["solver_fallback"] = fallback
         return Solution(
             ownp, u, exact, f, h, self.petsc_index, delta=delta, l2_error=l2,
             iterations=sinfo.iterations, converged_reason=sinfo.converged_reason,
@@ -363,6 +390,23 @@ class LinearSystem:
             times={**self.stages.reduced(), **self.stages.increments(before)},
             peak_rss_mb=comm.allgather(round(peak_rss_mb(), 1)), meta=meta,
         )
+
+    def _direct_solve(self, b, x, failed) -> Any:
+        """Solve a small system by LU on every rank (PCREDUNDANT, PETSc's own, no external
+        package); ``failed`` (the Krylov solve's error) is raised if LU fails too."""
+        from petsc4py import PETSc
+
+        from .solver import KrylovSolver, SolverError
+
+        direct = KrylovSolver(self.A, self.A, {"ksp_type": "preonly", "pc_type": "redundant",
+                                               "redundant_pc_type": "lu"})
+        try:
+            x.set(0.0)
+            return direct.solve(b, x, self.stages)
+        except (PETSc.Error, SolverError):
+            raise failed from None
+        finally:
+            direct.destroy()
 
     def update_source(self, problem: Problem) -> None:
         """Make :attr:`b` that of ``problem``, whose boundary values g are the same: only the
@@ -510,8 +554,9 @@ def assemble(particles: Particles, problem: Problem, scheme: Discretisation | No
             pmat = build_matrix(comm, own_range, n_global_int, rows_p.indptr, pcols,
                                 rows_p.data)
             del pcols, rows_p
+    small_cond = None
     if n_global_int <= SMALL_SYSTEM:  # a few particles: rows may depend on each other
-        _check_small(comm, mat, disc)
+        small_cond = _check_small(comm, mat, disc)
     minfo = mat.getInfo()  # collective: every rank calls it
     # the interpolator's search, timed inside the stencil stage (collective on every rank:
     # a rank without rows has no search time but must reduce all the same)
@@ -535,6 +580,8 @@ def assemble(particles: Particles, problem: Problem, scheme: Discretisation | No
         # per rank too: the sum hides the largest halo, which bounds a rank's work
         "halo_particles_per_rank": comm.allgather(len(lp) - local.n_own),
     }
+    if small_cond is not None:
+        meta["small_system_condition"] = small_cond
     if pmat is not None:
         meta["pmat"] = preconditioner.name
         meta["pmat_nonzeros"] = int(pmat.getInfo()["nz_used"])
@@ -580,8 +627,9 @@ def _local_rows(disc: Discretisation, stages, lp: Particles, rows, domain, probl
     return out
 
 
-def _check_small(comm, mat, disc) -> None:
-    """The dense rank check of a small system (collective): rank 0 gathers the rows."""
+def _check_small(comm, mat, disc) -> float:
+    """The dense rank check of a small system (collective): rank 0 gathers the rows;
+    returns the condition number (on every rank)."""
     ai, aj, av = mat.getValuesCSR()
     lo, hi = mat.getOwnershipRange()
     n = mat.getSize()[0]
@@ -592,7 +640,8 @@ def _check_small(comm, mat, disc) -> None:
             for lo_, hi_, ai_, aj_, av_ in parts:
                 r = np.repeat(np.arange(lo_, hi_), np.diff(ai_))
                 dense[r, aj_] = av_
-            check_small_system(dense, disc)
+            cond = check_small_system(dense, disc)
+    return float(comm.bcast(cond if comm.Get_rank() == 0 else None, root=0))
 
 
 def _unit_diagonal(rows: LocalRows) -> None:

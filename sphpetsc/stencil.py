@@ -414,10 +414,13 @@ def check_singular_rows(rows: LocalRows, disc: Any, comm: Any = None) -> None:
 #: Systems up to this many unknowns get a dense rank check (a few ms): with very few
 #: particles a rule can give rows that do not vanish but depend on each other.
 SMALL_SYSTEM = 1000
-_SINGULAR_COND = 1e13  # unit-scaled rows: a larger condition number is a singular matrix
+#: unit-scaled rows: a larger condition number is refused as singular. 1e8, not 1e13: the
+#: property tests' clustered particles gave small systems of condition 6.8e9 and 4.5e11 whose
+#: LU solution missed x + y by up to 7.8e-7 (cond · 1e-16 is the error an answer carries)
+_SINGULAR_COND = 1e8
 
 
-def check_small_system(dense: np.ndarray, disc: Any) -> None:
+def check_small_system(dense: np.ndarray, disc: Any) -> float:
     """Refuse a small matrix that is singular although no row vanishes.
 
     With a handful of particles the three-nearest rule can make two rows multiples of
@@ -425,15 +428,20 @@ def check_small_system(dense: np.ndarray, disc: Any) -> None:
     consistent but non-unique system solved anyway). Called on systems of at most
     :data:`SMALL_SYSTEM` unknowns, as a dense array (the whole matrix, on one rank).
 
+    Returns
+    -------
+    float
+        The condition number (2-norm; 1.0 for an empty matrix).
+
     Raises
     ------
     sphpetsc.solver.SolverError
-        ``reason='SINGULAR_MATRIX'`` when the condition number exceeds 1e13.
+        ``reason='SINGULAR_MATRIX'`` when the condition number exceeds 1e8.
     """
     from .solver import SolverError
 
     if dense.size == 0:
-        return
+        return 1.0
     sv = np.linalg.svd(dense, compute_uv=False)
     cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
     if not cond <= _SINGULAR_COND:
@@ -443,3 +451,4 @@ def check_small_system(dense: np.ndarray, disc: Any) -> None:
         raise SolverError(f"singular matrix: {dense.shape[0]} unknowns, condition number "
                           f"{cond:.1e}{hint}; use more particles, or scheme 'lsq'",
                           reason="SINGULAR_MATRIX")
+    return cond

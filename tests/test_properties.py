@@ -710,12 +710,10 @@ def _lattice_case(domain, n: int, scheme: str):
                              sphpetsc.get_scheme(scheme))
 
 
-@pytest.mark.xfail(strict=True, reason="GMRES + BoomerAMG breaks down on this small "
-                   "indefinite system; /tmp/patches/P-small-direct.patch solves systems of "
-                   "<= SMALL_SYSTEM unknowns by LU when the Krylov solve fails")
 def test_small_indefinite_lsq6_system_on_a_disk_lattice_is_solved_exactly():
-    """lsq6 on the disk's grid of 600 particles: LU solves x + y to round-off, but the
-    default solve ends in DIVERGED_BREAKDOWN (as lsq4 did on the L shape's 150 at 99b391c)."""
+    """lsq6 on the disk's grid of 600 particles: GMRES + BoomerAMG broke down on this
+    indefinite system (DIVERGED_BREAKDOWN); a failed Krylov solve of a small system is now
+    redone by LU, which gives x + y to round-off."""
     from sphpetsc.domain import Disk
 
     system = _lattice_case(Disk(0.0, 0.0, 1.0), 600, "lsq6")
