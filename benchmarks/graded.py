@@ -27,6 +27,7 @@ import sphpetsc
 from sphpetsc import UnitSquare, generate, get_problem, get_scheme
 from sphpetsc.output import save_figure
 from sphpetsc.smoothing import local_spacing
+from sphpetsc.studies.common import write_text
 
 ROOT = Path(__file__).resolve().parents[1]
 R0 = 0.1
@@ -108,11 +109,11 @@ def main() -> None:
                             print(f"{key:28s} N={n:6d} δ={m['delta']:.3e} "
                                   f"L2={m['l2']:.3e} ({m['seconds']:.1f} s)", flush=True)
                             # after every solve, so a stopped run keeps what it measured
-                            jpath.write_text(json.dumps(data, indent=1))
+                            write_text(jpath, json.dumps(data, indent=1))
     if args.kappa_scan:
         data["kappa_scan"] = _kappa_scan([float(k) for k in args.kappa_scan.split(",")])
         data["argv_scan"] = sys.argv[1:]
-        out.with_suffix(".json").write_text(json.dumps(data, indent=1))
+        write_text(out.with_suffix(".json"), json.dumps(data, indent=1))
     _plot(data["cases"], out.with_suffix(".png"))
     _page(data, out.with_suffix(".md"))
 
@@ -221,7 +222,7 @@ def _page(data: dict, path: Path) -> None:
         for key, row in scan["delta"].items():
             lines.append(f"| {key} | " + " | ".join(f"{v:.2e}" for v in row) + " |")
     lines += ["", "![δ against N, global (dashed) and local (solid) h](graded.png)", ""]
-    path.write_text("\n".join(lines))
+    write_text(path, "\n".join(lines))
 
 
 if __name__ == "__main__":

@@ -34,6 +34,7 @@ from sphpetsc.domain import LShape
 from sphpetsc.output import save_figure
 from sphpetsc.particles import generate
 from sphpetsc.problems import Problem
+from sphpetsc.studies.common import write_text
 
 ROOT = Path(__file__).resolve().parents[1]
 R0 = 0.05
@@ -110,7 +111,7 @@ def main() -> None:
     pollution = {"beta": beta0, "N": [int(c) for c in args.seed_counts.split(",")],
                  "delta_away": seeds}
     out = Path(args.out)
-    out.with_suffix(".json").write_text(json.dumps({"cases": res, "seeds": pollution},
+    write_text(out.with_suffix(".json"), json.dumps({"cases": res, "seeds": pollution},
                                                    indent=1))
     _plot(res, out.with_suffix(".png"))
     _page(res, pollution, counts, out.with_suffix(".md"))
@@ -190,7 +191,7 @@ def _page(res, pollution, counts, path: Path) -> None:
         for seed, vals in pollution["delta_away"].items():
             lines.append(f"| {seed} | " + " | ".join(f"{v:.2e}" for v in vals) + " |")
     lines += ["", "![δ and L2 error against N](lshape.png)", ""]
-    path.write_text("\n".join(lines))
+    write_text(path, "\n".join(lines))
 
 
 if __name__ == "__main__":
