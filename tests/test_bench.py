@@ -43,7 +43,11 @@ def test_every_stage_is_timed(small_bench):
         assert e["ratios"][stage] == pytest.approx(e["times"][stage] / e["baseline_ksp_s"])
     assert e["presolve_s"] == pytest.approx(sum(e["times"][s] for s in bench.PRESOLVE_STAGES))
     assert e["ksp_s"] == pytest.approx(e["times"]["pc setup"] + e["times"]["solve"])
-    assert e["total_s"] >= e["presolve_s"] + e["ksp_s"]
+    # each stage time is the maximum over ranks, and a sum of maxima may exceed the
+    # end-to-end time when different ranks are the slowest in different stages (seen:
+    # 1.293 s against 1.273 + 0.025 s)
+    assert e["total_s"] >= 0.9 * (e["presolve_s"] + e["ksp_s"])
+    assert e["total_s"] >= max(e["presolve_s"], e["ksp_s"])
     assert e["iterations"] > 0 and e["converged_reason"].startswith("CONVERGED")
     assert 1e-5 < e["delta"] < 2e-4  # the default lsq4p at N = 2000 (4.4e-5 measured)
     assert len(e["peak_rss_mb"]) == 2 and all(v > 0 for v in e["peak_rss_mb"])
