@@ -331,25 +331,28 @@ class LinearSystem:
         before = dict(self.stages.times)
         fallback = None
         ours = ksp is None and petsc_options is None
+        cond = self.meta.get("small_system_condition", 0.0)  # only systems ≤ SMALL_SYSTEM
         try:
-            try:
-                if ours and self.meta.get("small_system_condition", 0.0) > DIRECT_CONDITION:
-                    # the Krylov answer is only good to cond · rtol (found by the property
-                    # tests: 59 particles, cond 7.2e5, δ 9.8e-8 for x + y): solve directly
-                    fallback = "direct (LU): condition number {:.1e}".format(
-                        self.meta["small_system_condition"])
-                    raise SolverError(fallback, reason="ILL_CONDITIONED")
-                sinfo = self.solver.solve(b, x, self.stages)
-            except SolverError as exc:
-                # a small system our default Krylov solve could not do: solve it directly
-                # (found by the property tests: lsq4 on the L shape's grid of 150 particles
-                # has rows with a negative diagonal, an indefinite matrix of condition 1.2e4
-                # on which GMRES + BoomerAMG breaks down; LU gives δ 2e-13 for x + y)
-                if not (ours and exc.reason != "SINGULAR_MATRIX"
-                        and self.A.getSize()[0] <= SMALL_SYSTEM):
-                    raise
-                sinfo = self._direct_solve(b, x, exc)
-                fallback = fallback or f"direct (LU) after {exc.reason}"
+            if ours and cond > DIRECT_CONDITION:
+                # the Krylov answer is only good to cond · rtol (found by the property
+                # tests: 59 particles, cond 7.2e5, δ 9.8e-8 for x + y): solve directly
+                fallback = f"direct (LU): condition number {cond:.1e}"
+                sinfo = self._direct_solve(b, x, SolverError(fallback,
+                                                             reason="ILL_CONDITIONED"))
+            else:
+                try:
+                    sinfo = self.solver.solve(b, x, self.stages)
+                except SolverError as exc:
+                    # a small system our default Krylov solve could not do: solve it
+                    # directly (found by the property tests: lsq4 on the L shape's grid of
+                    # 150 particles has rows with a negative diagonal, an indefinite matrix
+                    # of condition 1.2e4 on which GMRES + BoomerAMG breaks down; LU gives
+                    # δ 2e-13 for x + y)
+                    if not (ours and exc.reason != "SINGULAR_MATRIX"
+                            and self.A.getSize()[0] <= SMALL_SYSTEM):
+                        raise
+                    sinfo = self._direct_solve(b, x, exc)
+                    fallback = f"direct (LU) after {exc.reason}"
             u_int = x.getArray().copy()
         finally:
             x.destroy()

@@ -285,8 +285,8 @@ class Annulus:
                        ) -> np.ndarray:
         """The outer circle's points, then the inner one's (clockwise)."""
         n1 = _circle_count(self.r1, spacing)
-        k = _block(self.boundary_count(spacing), start, stop)
-        lo, hi = (int(k[0]), int(k[-1]) + 1) if len(k) else (start, start)
+        lo = start
+        hi = start + len(_block(self.boundary_count(spacing), start, stop))
         return np.vstack([
             _circle_points(self.cx, self.cy, self.r1, spacing, start=min(lo, n1),
                            stop=min(hi, n1)),

@@ -19,7 +19,7 @@ from sphpetsc import (
     get_scheme,
     solve_serial,
 )
-from sphpetsc.particles import boundary_share, grid_shape
+from sphpetsc.particles import _split, boundary_share, grid_shape
 
 DOM = UnitSquare()
 
@@ -194,8 +194,9 @@ def test_each_rank_makes_only_its_share_of_the_boundary(dom, layout, monkeypatch
     bnd = whole.points[whole.boundary]
     if isinstance(dom, Rectangle) and layout == "grid":  # its boundary follows the lattice
         nx, ny = grid_shape(dom, 800)
-        blocks = [(dom.boundary_points_counts(nx + 1, ny + 1, *_split_of(2 * (nx + ny + 2), r)),
-                   2 * (nx + ny + 2), _split_of(2 * (nx + ny + 2), r)[0]) for r in range(3)]
+        nb = 2 * (nx + ny + 2)
+        blocks = [(dom.boundary_points_counts(nx + 1, ny + 1, *_split(nb, (r, 3))), nb,
+                   _split(nb, (r, 3))[0]) for r in range(3)]
     else:
         blocks = [boundary_share(dom, whole.spacing, (r, 3)) for r in range(3)]
     assert [b[1] for b in blocks] == [len(bnd)] * 3
@@ -207,10 +208,6 @@ def test_each_rank_makes_only_its_share_of_the_boundary(dom, layout, monkeypatch
     monkeypatch.setattr(type(dom), "boundary_points", whole_boundary)
     q = generate(dom, 800, layout, seed=2, part=(1, 3))
     assert np.array_equal(q.points[q.boundary], blocks[1][0])
-
-
-def _split_of(n: int, r: int, size: int = 3) -> tuple[int, int]:
-    return n * r // size, n * (r + 1) // size
 
 
 def test_boundary_share_of_a_domain_without_blocks_slices_the_whole():
