@@ -1,4 +1,11 @@
-"""Shared test helpers: running code under mpiexec in a subprocess, bounded in time."""
+"""Shared test helpers: running code under mpiexec in a subprocess, bounded in time.
+
+The ``mpi`` marker is exact, both ways, and enforced here: every ``mpiexec`` started while a
+test (or one of its fixtures) runs goes through a logging shim put first on the PATH, and a
+test that starts mpiexec without ``@pytest.mark.mpi``, or carries the marker but never
+starts (or uses, see :func:`note_mpiexec`) an mpiexec job, fails. So ``-m "not mpi"`` runs
+exactly the in-process tests, and runs them with no mpiexec on the PATH at all.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +13,7 @@ import os
 import shutil
 import subprocess
 import sys
+import tempfile
 import textwrap
 from pathlib import Path
 
@@ -22,12 +30,105 @@ MPI_ENV = {
 }
 
 
+# --------------------------------------------------------------------------------------------
+# the mpi marker, enforced
+
+#: The real mpiexec (None: not on the PATH; then no shim, and an MPI test fails clearly).
+_REAL_MPIEXEC = shutil.which("mpiexec")
+_LOG_VAR, _TAG_VAR = "SPHPETSC_TEST_MPI_LOG", "SPHPETSC_TEST_MPI_TAG"
+_state: dict = {"log": None, "item": None, "tags": []}
+
+
+def pytest_configure(config):
+    """Put a shim ``mpiexec`` first on the PATH: it logs who started it, then runs the real
+    one (every helper and benchmark finds mpiexec through the PATH)."""
+    if _REAL_MPIEXEC is None or _state["log"] is not None:
+        return
+    shim = Path(tempfile.mkdtemp(prefix="sphpetsc-mpi-shim-"))
+    (shim / "mpiexec").write_text(
+        "#!/bin/sh\n"
+        f'[ -n "${_LOG_VAR}" ] && echo "${{{_TAG_VAR}:-?}}" >> "${_LOG_VAR}"\n'
+        f'exec "{_REAL_MPIEXEC}" "$@"\n')
+    (shim / "mpiexec").chmod(0o755)
+    _state["log"] = shim / "launches.log"
+    _state["log"].touch()
+    os.environ["PATH"] = f"{shim}{os.pathsep}{os.environ.get('PATH', '')}"
+    os.environ[_LOG_VAR] = str(_state["log"])
+
+
+def _set_tag(tag: str) -> None:
+    os.environ[_TAG_VAR] = tag
+
+
+def note_mpiexec(what: str = "job") -> None:
+    """Record that the running test uses an mpiexec job started earlier (a long-lived
+    worker), so that it counts as an MPI test."""
+    if _state["log"] is not None:
+        with open(_state["log"], "a") as f:
+            f.write(os.environ.get(_TAG_VAR, "?") + "\n")
+
+
+def _launches() -> set[str]:
+    log = _state["log"]
+    return set(log.read_text().split("\n")) if log is not None and log.exists() else set()
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_setup(item):
+    _state["item"] = item
+    _set_tag(f"test:{item.nodeid}")
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_fixture_setup(fixturedef, request):
+    """Launches while a fixture is set up belong to the fixture (a module-scoped fixture
+    runs mpiexec once for every test that uses it)."""
+    before = os.environ.get(_TAG_VAR, "")
+    _set_tag(f"fixture:{fixturedef.baseid}::{fixturedef.argname}")
+    try:
+        return (yield)
+    finally:
+        _set_tag(before)
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_call(item):
+    result = yield  # a test that failed anyway is not judged
+    _check_mpi_marker(item)
+    return result
+
+
+def _fixture_tags(item) -> set[str]:
+    tags = set()
+    for name, defs in getattr(item, "_fixtureinfo", None).name2fixturedefs.items():
+        tags |= {f"fixture:{d.baseid}::{name}" for d in defs}
+    return tags
+
+
+def _check_mpi_marker(item) -> None:
+    if _state["log"] is None or not str(item.path).startswith(str(Path(__file__).parent)):
+        return
+    if not hasattr(item, "_fixtureinfo"):  # doctests
+        return
+    used = _launches() & ({f"test:{item.nodeid}"} | _fixture_tags(item))
+    marked = item.get_closest_marker("mpi") is not None
+    if used and not marked:
+        pytest.fail(f"{item.nodeid} starts mpiexec but is not marked mpi: add "
+                    "@pytest.mark.mpi (-m 'not mpi' must run without mpiexec)", pytrace=False)
+    if marked and not used:
+        pytest.fail(f"{item.nodeid} is marked mpi but starts no mpiexec: drop the marker "
+                    "(the marker means 'starts mpiexec')", pytrace=False)
+
+
 def run_mpi(n: int, args: list[str], timeout: float = 120, cwd=None,
             check: bool = True) -> subprocess.CompletedProcess:
     """Run ``python ARGS`` on ``n`` ranks under mpiexec, killed after ``timeout`` seconds.
 
     A hang becomes a test failure (``timeout -k``), never a stuck CI job.
     """
+    item = _state["item"]
+    if item is not None and item.get_closest_marker("mpi") is None:
+        pytest.fail(f"{item.nodeid} calls run_mpi but is not marked mpi", pytrace=False)
     mpiexec = shutil.which("mpiexec")
     if mpiexec is None:
         pytest.fail("mpiexec not found: run scripts/setup")

@@ -15,8 +15,6 @@ from conftest import ROOT, run_mpi
 from sphpetsc.studies import bench
 from sphpetsc.studies.bench import accuracy, amg, measure, report
 
-pytestmark = pytest.mark.mpi
-
 
 @pytest.fixture(scope="module")
 def small_bench(tmp_path_factory):
@@ -29,6 +27,7 @@ def small_bench(tmp_path_factory):
     return proc, json.loads(summ.read_text()), table, plot, tmp
 
 
+@pytest.mark.mpi
 def test_every_stage_is_timed(small_bench):
     _, results, _, _, _ = small_bench
     assert isinstance(results, list) and len(results) == 1
@@ -53,6 +52,7 @@ def test_every_stage_is_timed(small_bench):
     assert len(e["peak_rss_mb"]) == 2 and all(v > 0 for v in e["peak_rss_mb"])
 
 
+@pytest.mark.mpi
 def test_baseline_is_pinned_and_best_of_three(small_bench):
     e = small_bench[1][0]
     b = e["baseline"]
@@ -67,6 +67,7 @@ def test_baseline_is_pinned_and_best_of_three(small_bench):
     assert 1e-10 * 0.01 < e["relative_residual"] <= 1e-10
 
 
+@pytest.mark.mpi
 def test_stages_and_ratios_are_printed(small_bench):
     proc, _, _, _, tmp = small_bench
     out = proc.stdout
@@ -77,6 +78,7 @@ def test_stages_and_ratios_are_printed(small_bench):
     assert list((tmp / "vtu").rglob("*.pvtu"))
 
 
+@pytest.mark.mpi
 def test_markdown_and_plot(small_bench):
     _, results, table, plot, _ = small_bench
     text = table.read_text()
@@ -144,6 +146,7 @@ def test_targets_script(tmp_path):
     assert verdict("time to δ ≤ 1e-06") == "–"  # not measured
 
 
+@pytest.mark.mpi
 def test_time_to_accuracy(tmp_path):
     summ = tmp_path / "tta.json"
     target = 1e-2
@@ -167,6 +170,7 @@ def test_time_to_accuracy(tmp_path):
     assert "/ fd5" in proc.stdout
 
 
+@pytest.mark.mpi
 def test_amg_tuning_runs(tmp_path):
     summ = tmp_path / "amg.json"
     proc = run_mpi(2, ["-m", "sphpetsc", "bench", "--amg-tuning", "--particles", "1000",
@@ -217,6 +221,7 @@ def test_bad_bench_input(capsys, args, needle):
     assert len(err) == 1 and err[0].startswith("sphpetsc: error:") and needle in err[0], err
 
 
+@pytest.mark.mpi
 def test_bad_merge_input_fails_on_every_rank(tmp_path):
     # the files are read on rank 0 only: the other rank must fail with it, not hang
     proc = run_mpi(2, ["-m", "sphpetsc", "bench", "--merge", "missing.json"], timeout=60,
@@ -286,6 +291,7 @@ def test_bench_leaves_no_options_behind(capsys, tmp_path):
 # the AMG sweep's section writer, the preconditioning matrix, the peer
 
 
+@pytest.mark.mpi
 def test_amg_sweep_with_pmat_writes_its_section(tmp_path):
     doc = tmp_path / "amg.md"
     doc.write_text("# AMG\n\nkept text\n")

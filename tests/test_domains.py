@@ -275,6 +275,7 @@ def test_from_arrays_empty_share_with_totals():
     assert len(p) == 0 and p.n_interior == 10 and p.n_boundary == 6
 
 
+@pytest.mark.mpi
 def test_from_arrays_comm_two_ranks():
     """Rank 0 passes every array, rank 1 empty ones: ids and totals agree with a whole set;
     bad data on one rank makes every rank raise (no hang)."""
@@ -366,6 +367,7 @@ def test_order_of_the_default_scheme(name, dom, exact, order_min, last_max):
     assert d[-1] < last_max, (name, d)
 
 
+@pytest.mark.mpi
 def test_mpi_agrees_on_polygon_with_holes():
     """1, 2 and 3 ranks give the same solution to 1e-10 on the plate with two holes."""
     code = """

@@ -78,6 +78,7 @@ def _rank_pid(job_pid: int, rank: int) -> int | None:
     return None
 
 
+@pytest.mark.mpi
 def test_rank_killed_mid_solve_ends_the_job_and_keeps_the_old_output(tmp_path):
     out = tmp_path / "out"
     before = good_output(out)
@@ -120,6 +121,7 @@ def test_rank_killed_mid_solve_ends_the_job_and_keeps_the_old_output(tmp_path):
 # output folder not writable (we run as root: permission bits do not stop us)
 
 
+@pytest.mark.mpi
 def test_output_under_a_file_is_one_clear_error(tmp_path):
     blocker = tmp_path / "results"
     blocker.write_text("a file where the output folder should be\n")
@@ -129,6 +131,7 @@ def test_output_under_a_file_is_one_clear_error(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["results"]
 
 
+@pytest.mark.mpi
 def test_output_folder_replaced_by_a_file_keeps_the_old_output(tmp_path):
     """The output folder is a file: nothing is written, nothing the user had is changed."""
     out = tmp_path / "out"
@@ -150,6 +153,7 @@ def _umount(path: Path) -> None:
     subprocess.run(["umount", "-l", str(path)], capture_output=True, timeout=20)
 
 
+@pytest.mark.mpi
 def test_read_only_folder_is_one_clear_error_and_no_partial_pvtu(tmp_path):
     out = tmp_path / "out"
     before = good_output(out)
@@ -183,6 +187,7 @@ runpy.run_module("sphpetsc", run_name="__main__")
 """
 
 
+@pytest.mark.mpi
 @pytest.mark.parametrize("ranks", [1, 2])
 def test_file_size_limit_is_one_clear_error_and_old_file_untouched(tmp_path, ranks):
     """RLIMIT_FSIZE: a write past 64 KiB fails with EFBIG, as on a full disk."""
@@ -197,6 +202,7 @@ def test_file_size_limit_is_one_clear_error_and_old_file_untouched(tmp_path, ran
     assert snapshot(out) == before
 
 
+@pytest.mark.mpi
 def test_full_tmpfs_is_one_clear_error_and_old_file_untouched(tmp_path):
     out = tmp_path / "small"
     out.mkdir()
@@ -215,6 +221,7 @@ def test_full_tmpfs_is_one_clear_error_and_old_file_untouched(tmp_path):
 # a diverging KSP
 
 
+@pytest.mark.mpi
 @pytest.mark.parametrize("ranks", [1, 2])
 def test_diverging_ksp_names_reason_iterations_residual_and_a_hint(tmp_path, ranks):
     out = tmp_path / "out"

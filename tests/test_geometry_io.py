@@ -203,6 +203,7 @@ def test_particle_file_errors_other(tmp_path):
         read_particles(path, domain=Rectangle())
 
 
+@pytest.mark.mpi
 def test_read_particles_shares_on_two_ranks(tmp_path):
     dom = Disk()
     ref = generate(dom, 400, "halton", seed=5)

@@ -522,6 +522,7 @@ def test_read_only_folder_fails_up_front_and_in_write_solution(tmp_path):
         _umount(ro)
 
 
+@pytest.mark.mpi
 def test_check_writable_is_collective(tmp_path):
     """Rank 1's folder is read-only: both ranks raise (rank 0 names rank 1), none waits."""
     ro = tmp_path / "ro"

@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import MPI_ENV, descendants
+from conftest import MPI_ENV, descendants, note_mpiexec
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -442,6 +442,7 @@ class Worker:
         ``timeout`` defaults to the module's :data:`CASE_TIMEOUT` (read at call time).
         """
         timeout = CASE_TIMEOUT if timeout is None else timeout
+        note_mpiexec()  # the running test uses an mpiexec job (the mpi marker's check)
         if self.job is None or self.job.poll() is not None:
             self._start()
         k = self.k
@@ -530,6 +531,7 @@ def test_serial_linear_exact_or_one_clear_error(case):
     assert defect is None, f"{case.describe()}: {defect}"
 
 
+@pytest.mark.mpi
 @settings(QUICK, max_examples=20)
 @given(case=cases(ranks=st.integers(2, 4), max_n=200))
 def test_mpi_linear_exact_or_one_clear_error(case, workers):
@@ -537,6 +539,7 @@ def test_mpi_linear_exact_or_one_clear_error(case, workers):
     assert defect is None, f"{case.describe()}: {defect}"
 
 
+@pytest.mark.mpi
 def test_all_particles_on_rank0_solves_exactly(workers):
     """The README's allowed layout: rank 0 passes everything, rank 1 an empty array."""
     rng = np.random.default_rng(7)
@@ -548,6 +551,7 @@ def test_all_particles_on_rank0_solves_exactly(workers):
     assert res[0]["delta"] <= DELTA_MAX
 
 
+@pytest.mark.mpi
 def test_bad_share_on_one_rank_fails_on_every_rank(workers):
     """One rank's particle outside the domain: every rank raises, none waits for ever."""
     pts = np.random.default_rng(8).uniform(0.1, 0.9, (200, 2))
@@ -581,6 +585,7 @@ FEW_IN_A_STRIP = Case(
     "paper", 3, np.array([1, 0, 1, 1, 1]), "few", "random")
 
 
+@pytest.mark.mpi
 def test_few_particles_in_a_strip_on_3_ranks_does_not_hang(workers):
     # was a hang: an allreduce that a rank without rows skipped
     res = workers[3].solve(FEW_IN_A_STRIP, timeout=20)
@@ -605,6 +610,7 @@ DEPENDENT_ROWS = Case(
     "paper", 3, np.array([0, 0, 1]), "few", "one_rank_empty")
 
 
+@pytest.mark.mpi
 def test_dependent_rows_are_refused_serially_and_on_3_ranks(workers):
     from mpi4py import MPI
 
