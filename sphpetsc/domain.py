@@ -8,12 +8,12 @@ not a change to the stencil code.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["Annulus", "Disk", "Domain", "LShape", "Polygon", "Rectangle", "UnitSquare",
-           "domain_from_spec"]
+__all__ = ["ALL", "Annulus", "BoundaryInfo", "Disk", "Domain", "LShape", "Polygon",
+           "Rectangle", "UnitSquare", "boundary_info", "boundary_tags", "domain_from_spec"]
 
 
 @runtime_checkable
@@ -41,10 +41,104 @@ class Domain(Protocol):
     def boundary_points(self, spacing: float) -> np.ndarray:
         """Points along ∂D about ``spacing`` apart (corners included), in a fixed order."""
 
-    # Optional, and every built-in domain has them: ``boundary_count(spacing)`` (how many
+    # Optional, and every built-in domain has them: ``boundary_tags()`` (the names of the
+    # parts of ∂D) and ``boundary_info(points)`` (their tags and outward normals, see
+    # :func:`boundary_info`); ``boundary_count(spacing)`` (how many
     # points boundary_points makes) and ``boundary_block(spacing, start, stop)`` (just the
     # points [start, stop) of that order), so that each rank builds only its own share
     # (particles.boundary_share). A domain without them is sliced from the whole set.
+
+
+#: The tag that selects every part of ∂D, on every domain (no edge carries it itself).
+ALL = "all"
+
+
+class BoundaryInfo(NamedTuple):
+    """What a domain says about points on its boundary (see :func:`boundary_info`).
+
+    Attributes
+    ----------
+    tags : ndarray of int16, shape (m,)
+        Index of each point's tag in the domain's :func:`boundary_tags`.
+    corner_tags : ndarray of int16, shape (m,)
+        At a corner between two differently tagged sides: the tag of the other side (the
+        side that arrives at the vertex); −1 everywhere else.
+    normals : ndarray, shape (m, d)
+        Outward unit normals; at a vertex the normalised sum of its two sides' normals.
+    """
+
+    tags: np.ndarray
+    corner_tags: np.ndarray
+    normals: np.ndarray
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    """Rows of ``v`` scaled to unit length (a zero row stays zero)."""
+    n = np.linalg.norm(v, axis=1, keepdims=True)
+    return v / np.where(n > 0, n, 1.0)
+
+
+def _tolerance(domain) -> float:
+    """Points closer than this to a vertex are at the vertex (a relative 1e-9)."""
+    x0, y0, x1, y1 = domain.bounds
+    return 1e-9 * max(x1 - x0, y1 - y0)
+
+
+def boundary_tags(domain) -> tuple[str, ...]:
+    """The names of the parts of ∂D, in tag-id order (``all`` is implicit, not listed).
+
+    Built-in domains: rectangle ``left right bottom top``; disk ``boundary``; annulus
+    ``inner outer``; polygon ``outer hole1 hole2 …`` by loop, or the names it was given
+    (the L shape's six edges, a polygon file's ``# name`` lines, a mesh's physical groups).
+    Another :class:`Domain` has the single tag ``boundary``.
+    """
+    fun = getattr(domain, "boundary_tags", None)
+    return tuple(fun()) if callable(fun) else ("boundary",)
+
+
+def boundary_info(domain, points: np.ndarray) -> BoundaryInfo:
+    """Tags and outward unit normals of points on ∂D.
+
+    Parameters
+    ----------
+    domain : Domain
+    points : array_like, shape (m, d)
+        Points on ∂D (as :meth:`Domain.boundary_points` makes them, or a user's boundary
+        particles, within a relative 1e-9 of ∂D).
+
+    Returns
+    -------
+    BoundaryInfo
+
+    Notes
+    -----
+    The corner rule, on every domain with corners: a point at a vertex (within a relative
+    1e-9 of the domain's size) takes the tag of the side that *leaves* the vertex, walking
+    ∂D with the domain on the left (outer loop counter-clockwise, holes clockwise); so the
+    unit square's (0, 0) is ``bottom``, (1, 0) ``right``, (1, 1) ``top``, (0, 1) ``left``.
+    If the arriving side has another tag, that tag is its ``corner_tags`` entry, so that a
+    later rule (Dirichlet wins where a Dirichlet and a Neumann side meet) can see both.
+    The normal at a vertex is the bisector: the normalised sum of the two sides' outward
+    normals (it points out of D at convex and at re-entrant corners alike). Normals are
+    analytic on rectangles, disks, annuli and polygon edges. A domain without its own
+    ``boundary_info`` gets tag 0 and the normal −∇(distance) by central differences.
+    """
+    fun = getattr(domain, "boundary_info", None)
+    if callable(fun):
+        return fun(points)
+    p = np.asarray(points, dtype=float)
+    d = p.shape[1] if p.ndim == 2 else 2
+    p = p.reshape(-1, d)
+    m = len(p)
+    lo, hi = np.asarray(domain.bounds[:d]), np.asarray(domain.bounds[d:])
+    eps = 1e-6 * float(np.max(hi - lo))
+    grad = np.empty((m, d))
+    for j in range(d):
+        e = np.zeros(d)
+        e[j] = eps
+        grad[:, j] = (domain.distance(p + e) - domain.distance(p - e)) / (2 * eps)
+    return BoundaryInfo(np.zeros(m, dtype=np.int16), np.full(m, -1, dtype=np.int16),
+                        _unit(-grad))
 
 
 def _block(total: int, start: int, stop: int | None) -> np.ndarray:
@@ -110,6 +204,37 @@ class Rectangle:
         x = np.select([side == 0, side == 1], [self.x0, self.x1], x)
         y = np.select([side == 2, side == 3], [self.y0, self.y1], y)
         return np.column_stack([x, y])
+
+    #: Tag names; the sides in boundary order (bottom, right, top, left) have ids 2, 1, 3, 0.
+    TAGS = ("left", "right", "bottom", "top")
+    _NORMALS = np.array([[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]])
+
+    def boundary_tags(self) -> tuple[str, ...]:
+        return self.TAGS
+
+    def boundary_info(self, points: np.ndarray) -> BoundaryInfo:
+        """Tags and normals of points on the sides (corner rule: :func:`boundary_info`)."""
+        p = _points(points)
+        x, y = p[:, 0], p[:, 1]
+        tol = _tolerance(self)
+        sx = np.where(np.abs(x - self.x0) <= np.abs(self.x1 - x), 0, 1)  # left / right
+        dx = np.minimum(np.abs(x - self.x0), np.abs(self.x1 - x))
+        sy = np.where(np.abs(y - self.y0) <= np.abs(self.y1 - y), 2, 3)  # bottom / top
+        dy = np.minimum(np.abs(y - self.y0), np.abs(self.y1 - y))
+        side = np.where(dx <= dy, sx, sy)
+        normals = self._NORMALS[side]
+        corner = np.full(len(p), -1, dtype=np.int16)
+        at = (dx <= tol) & (dy <= tol)
+        if at.any():
+            # counter-clockwise, the side leaving each corner: (x0, y0) bottom, (x1, y0)
+            # right, (x1, y1) top, (x0, y1) left; the arriving one is the corner tag
+            leave = np.where(sx == 0, np.where(sy == 2, 2, 0), np.where(sy == 2, 1, 3))
+            arrive = np.where(sx == 0, np.where(sy == 2, 0, 3), np.where(sy == 2, 2, 1))
+            side = np.where(at, leave, side)
+            corner[at] = arrive[at]
+            normals = np.where(at[:, None], _unit(self._NORMALS[sx] + self._NORMALS[sy]),
+                               normals)
+        return BoundaryInfo(side.astype(np.int16), corner, normals)
 
     def side_counts(self, spacing: float) -> tuple[int, int]:
         """Segments along x and along y for boundary particles about ``spacing`` apart."""
@@ -228,6 +353,16 @@ class Disk:
     def boundary_points(self, spacing: float) -> np.ndarray:
         return _circle_points(self.cx, self.cy, self.r, spacing)
 
+    def boundary_tags(self) -> tuple[str, ...]:
+        return ("boundary",)
+
+    def boundary_info(self, points: np.ndarray) -> BoundaryInfo:
+        """Tag 0 (``boundary``) and the radial normal (x − c)/|x − c|."""
+        p = _points(points)
+        return BoundaryInfo(np.zeros(len(p), dtype=np.int16),
+                            np.full(len(p), -1, dtype=np.int16),
+                            _unit(p - (self.cx, self.cy)))
+
     def boundary_count(self, spacing: float) -> int:
         return _circle_count(self.r, spacing)
 
@@ -278,6 +413,20 @@ class Annulus:
     def boundary_points(self, spacing: float) -> np.ndarray:
         return self.boundary_block(spacing)
 
+    def boundary_tags(self) -> tuple[str, ...]:
+        return ("inner", "outer")
+
+    def boundary_info(self, points: np.ndarray) -> BoundaryInfo:
+        """``inner`` (0) or ``outer`` (1) by the nearer circle (as :meth:`project`); the
+        normal is radial, pointing towards the centre on the inner circle."""
+        p = _points(points)
+        rr = np.hypot(p[:, 0] - self.cx, p[:, 1] - self.cy)
+        inner = np.abs(rr - self.r0) < np.abs(self.r1 - rr)
+        radial = _unit(p - (self.cx, self.cy))
+        return BoundaryInfo(np.where(inner, 0, 1).astype(np.int16),
+                            np.full(len(p), -1, dtype=np.int16),
+                            np.where(inner[:, None], -radial, radial))
+
     def boundary_count(self, spacing: float) -> int:
         return _circle_count(self.r1, spacing) + _circle_count(self.r0, spacing)
 
@@ -320,8 +469,9 @@ _CORNER_ANGLE = np.deg2rad(10.0)  # a vertex turning more than this keeps a boun
 _LEAF = 4  # segments per leaf of the bounding-volume tree
 
 
-def _loop_array(loop, name: str) -> np.ndarray:
-    """A loop as a (k, 2) float array without repeated (closing) vertices."""
+def _loop_array(loop, name: str, kept: bool = False):
+    """A loop as a (k, 2) float array without repeated (closing) vertices (and, with
+    ``kept``, the indices of the vertices kept and the number given)."""
     try:
         v = np.asarray(loop, dtype=float)
     except (TypeError, ValueError):
@@ -331,15 +481,48 @@ def _loop_array(loop, name: str) -> np.ndarray:
                          f"{v.shape}")
     if not np.all(np.isfinite(v)):
         raise ValueError(f"polygon {name} has NaN or infinite coordinates")
+    given = len(v)
+    idx = np.arange(given)
     if len(v):
         keep = np.any(v != np.roll(v, 1, axis=0), axis=1)  # drop repeats, incl. closing one
         if not keep.any():
             keep[0] = True
         v = v[keep]
+        idx = idx[keep]
     if len(v) < 3:
         raise ValueError(f"polygon {name} has {len(v)} distinct vertices; a loop needs at "
                          "least 3")
-    return v
+    return (v, (idx, given)) if kept else v
+
+
+def _check_tag_name(name) -> str:
+    """A boundary tag name: a non-empty string without ':' (the CLI's separator)."""
+    if not isinstance(name, str) or not name.strip() or ":" in name:
+        raise ValueError(f"a boundary tag name must be a non-empty string without ':', got "
+                         f"{name!r}")
+    name = name.strip()
+    if name == ALL:
+        raise ValueError(f"the boundary tag name {ALL!r} is reserved (it selects every tag)")
+    return name
+
+
+def _edge_names(names, kept, default: str, loop: int) -> list[str]:
+    """One tag name per edge of a loop after its repeated vertices were dropped.
+
+    ``names`` is None (``default`` for every edge), one name, or one name per given edge.
+    A kept vertex's edge runs to the next kept vertex; of the given edges between them
+    only the last has a length (the others join repeats), so it gives the name.
+    """
+    idx, given = kept
+    if names is None or isinstance(names, str):
+        return [_check_tag_name(default if names is None else names)] * len(idx)
+    names = list(names)
+    if len(names) != given:
+        raise ValueError(f"polygon names of loop {loop} give {len(names)} edge name(s) for "
+                         f"{given} vertices; give one name per edge, or one for the loop")
+    names = [_check_tag_name(n) for n in names]
+    nxt = np.append(idx[1:], idx[0] + given)
+    return [names[(j - 1) % given] for j in nxt]
 
 
 def _signed_area(v: np.ndarray) -> float:
@@ -409,7 +592,7 @@ def _nearest_kernel():
 
         @numba.njit(cache=True, nogil=True)
         def nearest(px, py, order, ax, ay, bx, by, prv, nxt, lo, hi, left, right, start, end,
-                    dist, qx, qy, sign):
+                    dist, qx, qy, sign, seg):
             stack = np.empty(128, dtype=np.int64)
             prev = 0
             for ii in range(order.size):
@@ -484,6 +667,7 @@ def _nearest_kernel():
                     ny = -ex / l1 - fx / l2
                     side = -((x - bqx) * nx + (y - bqy) * ny)
                 sign[i] = 1.0 if side > 0.0 else -1.0
+                seg[i] = bseg
 
         _NEAREST = nearest
     return _NEAREST
@@ -516,6 +700,12 @@ class Polygon:
     holes : sequence of array_like, optional
         Vertex loops of the holes, each strictly inside the outer loop (touching at a point
         is allowed) and not overlapping another hole.
+    names : sequence, optional
+        Boundary tags, one entry per loop (outer first): ``None`` (the default name,
+        ``outer``, ``hole1``, ``hole2``, … by loop), a name for the whole loop, or a
+        sequence of names, one per edge (edge i runs from vertex i to vertex i + 1 of the
+        loop as given). A name is a non-empty string without ``:``; ``all`` is reserved
+        (it selects every tag).
 
     Notes
     -----
@@ -533,13 +723,23 @@ class Polygon:
         intersects itself, a hole outside or crossing the outer loop, overlapping holes.
     """
 
-    def __init__(self, outer, holes=()):
+    def __init__(self, outer, holes=(), names=None):
         import shapely
 
         if isinstance(holes, np.ndarray) and holes.ndim == 2:
             holes = [holes]
-        loops = [_loop_array(outer, "outer loop")]
-        loops += [_loop_array(h, f"hole {i}") for i, h in enumerate(holes)]
+        holes = list(holes)
+        if names is not None and (isinstance(names, str) or len(names) != 1 + len(holes)):
+            raise ValueError(f"polygon names must have one entry per loop ({1 + len(holes)}: "
+                             f"the outer loop, then the holes), got {names!r}")
+        given = [None] * (1 + len(holes)) if names is None else list(names)
+        raw = [outer, *holes]
+        loops, edge_names = [], []
+        for i, (loop, nm) in enumerate(zip(raw, given)):
+            v, kept = _loop_array(loop, "outer loop" if i == 0 else f"hole {i - 1}",
+                                  kept=True)
+            loops.append(v)
+            edge_names.append(_edge_names(nm, kept, "outer" if i == 0 else f"hole{i}", i))
         names = ["outer loop"] + [f"hole {i}" for i in range(len(loops) - 1)]
         for v, name in zip(loops, names):
             span = float(np.max(v.max(axis=0) - v.min(axis=0)))
@@ -570,8 +770,15 @@ class Polygon:
                         hole_polys[j]):
                     raise ValueError(f"polygon holes {i} and {j} overlap; merge them into one")
         # the domain on the left of every edge: outer counter-clockwise, holes clockwise
-        loops = [v if (_signed_area(v) > 0) == (k == 0) else v[::-1]
-                 for k, v in enumerate(loops)]
+        flip = [(_signed_area(v) > 0) != (k == 0) for k, v in enumerate(loops)]
+        loops = [v[::-1] if f else v for v, f in zip(loops, flip)]
+        # reversed loop: new edge j runs from old vertex m-1-j to m-2-j, i.e. old edge m-2-j
+        edge_names = [[e[(len(e) - 2 - j) % len(e)] for j in range(len(e))] if f else e
+                      for e, f in zip(edge_names, flip)]
+        tag_names = tuple(dict.fromkeys(n for e in edge_names for n in e))
+        self._tag_names: tuple[str, ...] = tag_names
+        self._edge_tag = np.array([tag_names.index(n) for e in edge_names for n in e],
+                                  dtype=np.int16)
         geom = shapely.Polygon(loops[0], loops[1:])
         if not geom.is_valid:
             reason = shapely.is_valid_reason(geom)
@@ -651,8 +858,12 @@ class Polygon:
         a, b = self._edges
         return float(np.hypot(*(b - a).T).sum())
 
-    def _nearest(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _nearest(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Unsigned distance to ∂D, the nearest point of ∂D, and ±1 for inside/outside."""
+        return self._nearest_edges(points)[:3]
+
+    def _nearest_edges(self, points: np.ndarray):
+        """:meth:`_nearest` and the nearest edge (an index into ``self._edges``)."""
         p = _points(points)
         if self._tree is None:
             a, b = self._edges
@@ -666,6 +877,7 @@ class Polygon:
             nxt_e = first + (k - first + 1) % size
             where = np.empty_like(perm)
             where[perm] = np.arange(len(perm))
+            self._perm = perm
             a, b = a[perm], b[perm]
             self._tree = (np.ascontiguousarray(a[:, 0]), np.ascontiguousarray(a[:, 1]),
                           np.ascontiguousarray(b[:, 0]), np.ascontiguousarray(b[:, 1]),
@@ -673,10 +885,12 @@ class Polygon:
                           lo, hi, left, right, start, end)
         n = len(p)
         dist, qx, qy, sign = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+        seg = np.zeros(n, dtype=np.int64)
         if n:
             _nearest_kernel()(np.ascontiguousarray(p[:, 0]), np.ascontiguousarray(p[:, 1]),
-                              _spatial_order(p, self.bounds), *self._tree, dist, qx, qy, sign)
-        return dist, np.column_stack([qx, qy]), sign
+                              _spatial_order(p, self.bounds), *self._tree, dist, qx, qy, sign,
+                              seg)
+        return dist, np.column_stack([qx, qy]), sign, self._perm[seg]
 
     def contains(self, points: np.ndarray) -> np.ndarray:
         """True for points strictly inside D."""
@@ -694,6 +908,45 @@ class Polygon:
 
     def boundary_points(self, spacing: float) -> np.ndarray:
         return self.boundary_block(spacing)
+
+    def boundary_tags(self) -> tuple[str, ...]:
+        return self._tag_names
+
+    @property
+    def edge_tags(self) -> tuple[np.ndarray, ...]:
+        """The tag id of every edge, per loop (edge i from vertex i to vertex i + 1)."""
+        sizes = np.cumsum([0] + [len(v) for v in self.loops])
+        return tuple(self._edge_tag[a:b] for a, b in zip(sizes[:-1], sizes[1:]))
+
+    def boundary_info(self, points: np.ndarray) -> BoundaryInfo:
+        """Tag and normal of the nearest edge; at a vertex the corner rule of
+        :func:`boundary_info` (the leaving edge's tag, the bisector normal)."""
+        p = _points(points)
+        m = len(p)
+        if m == 0:
+            return BoundaryInfo(np.zeros(0, dtype=np.int16), np.zeros(0, dtype=np.int16),
+                                np.zeros((0, 2)))
+        _, _, _, edge = self._nearest_edges(p)
+        a, b = self._edges
+        sizes = [len(v) for v in self.loops]
+        first = np.repeat(np.cumsum([0, *sizes[:-1]]), sizes)
+        size = np.repeat(sizes, sizes)
+        k = np.arange(len(a))
+        nxt = first + (k - first + 1) % size
+        prv = first + (k - first - 1) % size
+        e = b - a
+        out = _unit(np.column_stack([e[:, 1], -e[:, 0]]))  # the domain is left of a→b
+        tol = _tolerance(self)
+        at_start = np.linalg.norm(p - a[edge], axis=1) <= tol
+        at_end = ~at_start & (np.linalg.norm(p - b[edge], axis=1) <= tol)
+        leave = np.where(at_end, nxt[edge], edge)  # the edge that leaves the vertex
+        vertex = at_start | at_end
+        arrive = prv[leave]
+        tags = self._edge_tag[leave]
+        other = self._edge_tag[arrive]
+        corner = np.where(vertex & (other != tags), other, -1).astype(np.int16)
+        normals = np.where(vertex[:, None], _unit(out[leave] + out[arrive]), out[edge])
+        return BoundaryInfo(tags.astype(np.int16), corner, normals)
 
     def boundary_count(self, spacing: float) -> int:
         return sum(int(_loop_runs(v, _spacing(spacing))[2].sum()) for v in self.loops)
@@ -744,13 +997,20 @@ def _loop_points(v: np.ndarray, runs, k: np.ndarray) -> np.ndarray:
     return np.column_stack([np.interp(pos, s, closed[:, 0]), np.interp(pos, s, closed[:, 1])])
 
 
+#: The L shape's edges, counter-clockwise from (−s, −s): y = −s, the re-entrant corner's
+#: vertical edge x = 0 (y < 0) and horizontal edge y = 0 (x > 0), x = s, y = s, x = −s.
+LSHAPE_TAGS = ("bottom", "inner_vertical", "inner_horizontal", "right", "top", "left")
+
+
 def LShape(size: float = 1.0) -> Polygon:
     """The L-shaped domain (−s, s)² minus [0, s) × (−s, 0]: the re-entrant corner at the
-    origin (the NIST/hp-FEM corner-singularity benchmark with s = 1)."""
+    origin (the NIST/hp-FEM corner-singularity benchmark with s = 1). Its six edges are
+    tagged :data:`LSHAPE_TAGS`."""
     s = float(size)
     if not (np.isfinite(s) and s > 0):
         raise ValueError(f"L-shape size must be a positive number, got {size!r}")
-    return Polygon([(-s, -s), (0.0, -s), (0.0, 0.0), (s, 0.0), (s, s), (-s, s)])
+    return Polygon([(-s, -s), (0.0, -s), (0.0, 0.0), (s, 0.0), (s, s), (-s, s)],
+                   names=[LSHAPE_TAGS])
 
 
 # ---------------------------------------------------------------------------- specs

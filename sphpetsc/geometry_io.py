@@ -18,12 +18,13 @@ Every problem with a file is one ``ValueError`` line that starts with the file n
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .domain import Domain, Polygon, _signed_area
+from .domain import ALL, Domain, Polygon, _signed_area
 
 __all__ = ["read_mesh_geometry", "read_particles", "read_polygon_file"]
 
@@ -31,6 +32,7 @@ __all__ = ["read_mesh_geometry", "read_particles", "read_polygon_file"]
 _CELL_CORNERS = {"triangle": 3, "triangle6": 3, "triangle7": 3, "quad": 4, "quad8": 4,
                  "quad9": 4}
 _LINE_CELLS = ("line", "line3")
+_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_.\-]*")  # a loop's tag in a polygon file
 
 
 def _fail(path, why: str) -> ValueError:
@@ -93,7 +95,7 @@ def _boundary_edges(path, mesh) -> np.ndarray:
 
 
 def _chain(path, pts: np.ndarray, edges: np.ndarray) -> list[np.ndarray]:
-    """Chain boundary edges into closed loops of vertex coordinates."""
+    """Chain boundary edges into closed loops of node indices (into ``pts``)."""
     if len(edges) < 3:
         raise _fail(path, f"its boundary has {len(edges)} edge(s); at least 3 are needed")
     nodes, inv = np.unique(edges, return_inverse=True)
@@ -125,17 +127,44 @@ def _chain(path, pts: np.ndarray, edges: np.ndarray) -> list[np.ndarray]:
             seen[cur] = True
             nxt = nbr[cur, 0] if nbr[cur, 0] != prev else nbr[cur, 1]
             prev, cur = cur, nxt
-        loops.append(pts[nodes[np.array(loop)]])
+        loops.append(nodes[np.array(loop)])
     return loops
 
 
-def _polygon_from_loops(path, loops: list[np.ndarray]) -> Polygon:
+def _polygon_from_loops(path, loops: list[np.ndarray], names=None) -> Polygon:
+    """The loop of largest area as the outer loop, the others as holes; ``names`` (one
+    entry per loop, see :class:`~sphpetsc.domain.Polygon`) follow their loops."""
     areas = [abs(_signed_area(v)) if len(v) >= 3 else 0.0 for v in loops]
     k = int(np.argmax(areas))
+    order = [k] + [i for i in range(len(loops)) if i != k]
+    if names is not None:
+        names = [names[i] for i in order]
     try:
-        return Polygon(loops[k], [v for i, v in enumerate(loops) if i != k])
+        return Polygon(loops[k], [loops[i] for i in order[1:]], names=names)
     except ValueError as exc:
         raise _fail(path, str(exc)) from None
+
+
+def _physical_names(mesh) -> dict[tuple[int, int], str]:
+    """Sorted node pair → gmsh physical name of every line cell in a physical group.
+
+    meshio keeps gmsh's physical group of each cell in ``cell_data['gmsh:physical']`` and
+    the names in ``field_data`` (name → [id, dimension]); a group without a name is called
+    by its number.
+    """
+    phys = mesh.cell_data.get("gmsh:physical")
+    if not phys:
+        return {}
+    named = {int(v[0]): str(k) for k, v in mesh.field_data.items()
+             if len(np.atleast_1d(v)) >= 2 and int(np.atleast_1d(v)[1]) == 1}
+    out: dict[tuple[int, int], str] = {}
+    for block, ids in zip(mesh.cells, phys):
+        if block.type not in _LINE_CELLS:
+            continue
+        ends = np.sort(np.asarray(block.data)[:, [0, -1]], axis=1)
+        for (a, b), pid in zip(ends.tolist(), np.asarray(ids).ravel().tolist()):
+            out[(a, b)] = named.get(int(pid), str(int(pid)))
+    return out
 
 
 def read_mesh_geometry(path) -> Polygon:
@@ -162,14 +191,32 @@ def read_mesh_geometry(path) -> Polygon:
     edges = _boundary_edges(path, mesh)
     if len(edges) and edges.max() >= len(pts):
         raise _fail(path, "cells refer to points that do not exist")
-    return _polygon_from_loops(path, _chain(path, pts, edges))
+    loops = _chain(path, pts, edges)
+    phys = _physical_names(mesh)
+    names = None
+    if phys:
+        # an edge outside every named line group keeps its loop's name (None → default)
+        names = [[phys.get(tuple(sorted((int(a), int(b)))), None)
+                  for a, b in zip(v, np.roll(v, -1))] for v in loops]
+    polygon = _polygon_from_loops(path, [pts[v] for v in loops], None)
+    if names is None:
+        return polygon
+    # the loop names by position (outer, hole1, …) are known once the outer loop is chosen
+    areas = [abs(_signed_area(pts[v])) for v in loops]
+    k = int(np.argmax(areas))
+    order = [k] + [i for i in range(len(loops)) if i != k]
+    default = {i: "outer" if j == 0 else f"hole{j}" for j, i in enumerate(order)}
+    names = [[n if n is not None else default[i] for n in e] for i, e in enumerate(names)]
+    return _polygon_from_loops(path, [pts[v] for v in loops], names)
 
 
 def read_polygon_file(path) -> Polygon:
     """A polygon from a text file: ``x y`` or ``x,y`` per line, a blank line between loops.
 
     Lines starting with ``#`` are comments, a first line of names (``x,y``) is a header.
-    The loop of largest area is the outer loop; the others are holes.
+    The loop of largest area is the outer loop; the others are holes. A comment of one
+    word (``# inlet``; letters, digits, ``_ - .``) before a loop's first vertex names that
+    loop's boundary tag; unnamed loops are ``outer``, ``hole1``, ``hole2``, … .
 
     Raises
     ------
@@ -183,12 +230,18 @@ def read_polygon_file(path) -> Polygon:
         text = p.read_text()
     except (OSError, UnicodeDecodeError) as exc:
         raise _fail(path, f"cannot be read as text ({type(exc).__name__})") from None
-    loops, cur = [], []
+    loops, cur, names, pending, name = [], [], [], None, None
     for num, line in enumerate(text.splitlines(), start=1):
+        if line.strip().startswith("#"):
+            word = line.strip()[1:].strip()
+            if not cur and _NAME.fullmatch(word):
+                pending = word  # a "# name" line: the tag of the loop that follows
+            continue
         s = line.split("#", 1)[0].strip()
         if not s:
-            if cur and not line.strip().startswith("#"):
+            if cur:
                 loops.append(np.array(cur))
+                names.append(name)
                 cur = []
             continue
         fields = s.replace(",", " ").replace(";", " ").split()
@@ -200,12 +253,17 @@ def read_polygon_file(path) -> Polygon:
             continue  # a header line such as "x,y"
         if len(vals) != 2 or not np.all(np.isfinite(vals)):
             raise _fail(path, f"line {num}: expected two numbers 'x y', got {line.strip()!r}")
+        if not cur:
+            name, pending = pending, None
         cur.append(vals)
     if cur:
         loops.append(np.array(cur))
+        names.append(name)
     if not loops:
         raise _fail(path, "contains no vertices (x y per line, a blank line between loops)")
-    return _polygon_from_loops(path, loops)
+    if name == ALL or pending == ALL or ALL in names:
+        raise _fail(path, f"the loop name {ALL!r} is reserved (it selects every tag)")
+    return _polygon_from_loops(path, loops, names if any(names) else None)
 
 
 # ---------------------------------------------------------------------------- particles
