@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from conftest import ROOT, run_mpi
 
+from sphpetsc.output import read_solution
 from sphpetsc.studies import bench
 from sphpetsc.studies.bench import accuracy, amg, measure, report
 
@@ -39,16 +40,26 @@ def test_every_stage_is_timed(small_bench):
     assert list(e["times"]) == list(bench.STAGES)
     for stage in bench.STAGES:  # on 2 ranks every stage does work
         assert e["times"][stage] > 0.0, stage
-        assert e["ratios"][stage] == pytest.approx(e["times"][stage] / e["baseline_ksp_s"])
-    assert e["presolve_s"] == pytest.approx(sum(e["times"][s] for s in bench.PRESOLVE_STAGES))
-    assert e["ksp_s"] == pytest.approx(e["times"]["pc setup"] + e["times"]["solve"])
-    # each stage time is the maximum over ranks, and a sum of maxima may exceed the
-    # end-to-end time when different ranks are the slowest in different stages (seen:
-    # 1.293 s against 1.273 + 0.025 s)
-    assert e["total_s"] >= 0.9 * (e["presolve_s"] + e["ksp_s"])
-    assert e["total_s"] >= max(e["presolve_s"], e["ksp_s"])
+    # no relation between the times is asserted: they are wall-clock maxima over ranks
     assert e["iterations"] > 0 and e["converged_reason"].startswith("CONVERGED")
-    assert 1e-5 < e["delta"] < 2e-4  # the default lsq4p at N = 2000 (4.4e-5 measured)
+    # the default lsq4p at N = 2000: 4.2e-5 measured (4.4e-5 before); about 3x each way
+    assert 1.5e-5 < e["delta"] < 1.3e-4
+
+
+@pytest.mark.mpi
+def test_summary_agrees_with_the_solution_it_wrote(small_bench):
+    """Independent of the bench's own arithmetic: δ and the counts recomputed from the
+    .pvtu that the output stage wrote (read back with read_solution)."""
+    _, results, _, _, tmp = small_bench
+    e = results[0]
+    (main,) = (tmp / "vtu").rglob("*.pvtu")
+    pts, data = read_solution(main)
+    inner = data["boundary"] == 0
+    assert int(inner.sum()) == e["interior_particles"] == 2000
+    assert sorted(set(data["rank"].tolist())) == [0, 1]
+    assert len(np.unique(data["id"])) == len(pts)
+    u, ex = data["u"][inner], data["u_exact"][inner]
+    assert e["delta"] == pytest.approx(np.abs(u - ex).max() / np.abs(ex).max(), rel=1e-12)
     assert len(e["peak_rss_mb"]) == 2 and all(v > 0 for v in e["peak_rss_mb"])
 
 

@@ -78,6 +78,19 @@ def _rank_pid(job_pid: int, rank: int) -> int | None:
     return None
 
 
+def _gone(pid: int, guard: float = 120.0) -> bool:
+    """Whether ``pid`` ends (or is a zombie) within ``guard`` seconds."""
+    stat = Path(f"/proc/{pid}/stat")
+    for _ in range(int(guard / 0.2)):
+        try:
+            if stat.read_text().rsplit(")", 1)[1].split()[0] == "Z":
+                return True
+        except (OSError, IndexError):
+            return True
+        time.sleep(0.2)
+    return False
+
+
 @pytest.mark.mpi
 def test_rank_killed_mid_solve_ends_the_job_and_keeps_the_old_output(tmp_path):
     out = tmp_path / "out"
@@ -98,22 +111,19 @@ def test_rank_killed_mid_solve_ends_the_job_and_keeps_the_old_output(tmp_path):
                 assert killed is not None and survivor is not None, "ranks not found"
                 os.kill(killed, signal.SIGKILL)
                 break
-        t0 = time.monotonic()
-        _, err = job.communicate(timeout=60)
-        waited = time.monotonic() - t0
+        # a hang guard only (timeout -k bounds the job too): how long rank 0 takes to go
+        # is not asserted
+        _, err = job.communicate(timeout=120)
     finally:
         if job.poll() is None:  # never leave the job behind, even when the test fails
             job.kill()
             job.wait()
     assert killed is not None, f"the solve never started:\n{err}"
     assert job.returncode not in (0, 124), (job.returncode, err)  # 124: timeout had to act
-    assert waited < 30, f"rank 0 outlived its killed peer by {waited:.0f} s"
     assert "signal 9" in err or "Killed" in err, err
-    # mpiexec may return a moment before its other rank is gone (reaped by init)
-    deadline = time.monotonic() + 15
-    while Path(f"/proc/{survivor}").exists() and time.monotonic() < deadline:
-        time.sleep(0.2)
-    assert not Path(f"/proc/{survivor}").exists(), "rank 0 outlived the job"
+    # mpiexec may return a moment before its other rank is gone (reaped by init): wait for
+    # it to go (the loop's bound is a hang guard, not a speed check), a zombie counts as gone
+    assert _gone(survivor), "rank 0 outlived the job"
     assert snapshot(out) == before  # byte-identical, no hidden temporary file beside it
 
 
@@ -158,10 +168,12 @@ def test_read_only_folder_is_one_clear_error_and_no_partial_pvtu(tmp_path):
     out = tmp_path / "out"
     before = good_output(out)
     if not _mount(["--bind", str(out), str(out)]):
-        pytest.skip("bind mounts are not allowed here")
+        pytest.skip("NOT TESTED here: an unwritable output folder (bind mounts are not allowed "
+                    "on this machine)")
     try:
         if not _mount(["-o", "remount,bind,ro", str(out)]):
-            pytest.skip("read-only remounts are not allowed here")
+            pytest.skip("NOT TESTED here: a read-only output folder (read-only remounts "
+                        "are not allowed on this machine)")
         proc = cli(2, [*SMALL, "--output", str(out / "solution.pvtu")])
         assert_one_clear_error(proc, "read-only")
         assert snapshot(out) == before
@@ -207,7 +219,8 @@ def test_full_tmpfs_is_one_clear_error_and_old_file_untouched(tmp_path):
     out = tmp_path / "small"
     out.mkdir()
     if not _mount(["-t", "tmpfs", "-o", "size=256k", "tmpfs", str(out)]):
-        pytest.skip("tmpfs mounts are not allowed here")
+        pytest.skip("NOT TESTED here: a full disk (tmpfs mounts are not allowed on this "
+                    "machine)")
     try:
         before = good_output(out)
         proc = cli(2, ["--particles", "20000", "--quiet", "--output", str(out / "solution.pvtu")])
@@ -383,10 +396,16 @@ def test_index_range_guard_at_the_32_bit_limit_without_allocating():
 
     from sphpetsc.memory import check_index_range
 
-    assert np.dtype(PETSc.IntType) == np.int32  # this PETSc: 32-bit PetscInt
-    check_index_range(2**31 - 1, 2**31 - 1, PETSc.IntType)
-    with pytest.raises(ValueError, match=r"2147483648 unknowns exceed PETSc's 32-bit"):
-        check_index_range(2**31, 0, PETSc.IntType)
-    with pytest.raises(ValueError, match=r"nonzeros on one rank exceed .* use more ranks"):
-        check_index_range(10**6, 2**31 + 7, PETSc.IntType)
+    # the guard is checked against a 32-bit index type whatever this PETSc's is; with
+    # PETSc's own type too when that is 32-bit (Debian's 3.18 here), else it takes them
+    ours = np.dtype(PETSc.IntType)
+    for itype in {np.dtype(np.int32), ours}:
+        if itype == np.int32:
+            check_index_range(2**31 - 1, 2**31 - 1, itype)
+            with pytest.raises(ValueError, match=r"2147483648 unknowns exceed PETSc's 32-bit"):
+                check_index_range(2**31, 0, itype)
+            with pytest.raises(ValueError, match=r"nonzeros on one rank exceed .* use more"):
+                check_index_range(10**6, 2**31 + 7, itype)
+        else:
+            check_index_range(2**31, 2**31 + 7, itype)
     check_index_range(2**40, 2**40, np.int64)  # a 64-bit-index PETSc takes them

@@ -506,7 +506,8 @@ def test_read_only_folder_fails_up_front_and_in_write_solution(tmp_path):
     write_solution(ro / "old.vtu", pts, data)
     before = (ro / "old.vtu").read_bytes()
     if not _read_only_bind(ro):
-        pytest.skip("read-only bind mounts are not allowed here")
+        pytest.skip("NOT TESTED here: a read-only output folder (read-only bind mounts are "
+                    "not allowed on this machine)")
     try:
         want = (rf"^cannot write output '{ro}/(new/)?run.vtu': folder '{ro}' is not writable "
                 r"\(read-only file system\); choose another output folder or make this one "
@@ -528,7 +529,8 @@ def test_check_writable_is_collective(tmp_path):
     ro = tmp_path / "ro"
     ro.mkdir()
     if not _read_only_bind(ro):
-        pytest.skip("read-only bind mounts are not allowed here")
+        pytest.skip("NOT TESTED here: a read-only output folder (read-only bind mounts are "
+                    "not allowed on this machine)")
     try:
         proc = run_mpi_code(2, f"""
             from mpi4py import MPI

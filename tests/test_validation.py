@@ -139,13 +139,16 @@ def test_lsq_bad_degree(degree):
         LeastSquaresInterpolator(pts, np.arange(40), degree=degree, k=30)
 
 
-def test_lsq_float_degree_rejected_or_works():
-    p = generate(DOM, 100, "halton")
-    try:
-        sch = get_scheme("lsq", degree=2.0, neighbours=12)
-    except ValueError:
-        return
-    assert solve_serial(p, get_problem("u1"), sch).delta < 1e-10
+@pytest.mark.parametrize("degree", [2.0, "2", True])
+def test_lsq_non_integer_degree_rejected(degree):
+    # a float 2.0 is refused, not rounded: the fit's degree is a count of monomials
+    with pytest.raises(ValueError, match=r"degree must be one of \[1, 2, 3,[^]]*\], got "):
+        get_scheme("lsq", degree=degree, neighbours=12)
+
+
+def test_lsq_integer_degree_two_solves_linear_exactly():
+    sch = get_scheme("lsq", degree=2, neighbours=12)
+    assert solve_serial(generate(DOM, 100, "halton"), get_problem("u1"), sch).delta < 1e-10
 
 
 def test_lsq_too_few_particles():
