@@ -33,7 +33,6 @@ __all__ = [
 ]
 
 _BITS = 21  # per axis: keys fit in 42 bits (exact in float64 too)
-_COLS = 5  # packed rows: x, y, id, boundary, key (or PETSc index)
 
 
 def _spread_bits(v: np.ndarray) -> np.ndarray:
@@ -120,9 +119,66 @@ def _alltoallv(comm, rows: np.ndarray, dest: np.ndarray, size: int) -> np.ndarra
     return recv
 
 
-def _pack(p: Particles, extra: np.ndarray) -> np.ndarray:
-    return np.column_stack([p.points, p.ids.astype(float), p.boundary.astype(float),
-                            extra.astype(float)])
+def _pack(p: Particles, extra: np.ndarray, tagged: bool, flagged: bool) -> np.ndarray:
+    """Rows of float64: the d coordinates, id, boundary, ``extra`` (a key or a PETSc index),
+    then, if ``tagged``, tag, corner tag and the d normal components, and if ``flagged``,
+    the Dirichlet flag and value. (All exact in float64: ids and keys are below 2^53.)"""
+    cols = [p.points, p.ids.astype(float), p.boundary.astype(float), extra.astype(float)]
+    if tagged:
+        cols += [p.tags.astype(float), p.corner_tags.astype(float), p.normals]
+    if flagged:
+        cols += [p.dirichlet.astype(float), p.dirichlet_values]
+    return np.column_stack(cols) if len(p) else np.zeros((0, _ncols(p.dim, tagged, flagged)))
+
+
+def _ncols(d: int, tagged: bool, flagged: bool) -> int:
+    return d + 3 + (d + 2 if tagged else 0) + (2 if flagged else 0)
+
+
+def _unpack(data: np.ndarray, like: Particles, d: int, tagged: bool, flagged: bool,
+            comm) -> Particles:
+    """The :class:`Particles` of rows packed by :func:`_pack` (metadata from ``like``)."""
+    opt = {}
+    if tagged:
+        opt.update(tags=data[:, d + 3].astype(np.int16),
+                   corner_tags=data[:, d + 4].astype(np.int16),
+                   normals=np.ascontiguousarray(data[:, d + 5:2 * d + 5]))
+    if flagged:
+        c = 2 * d + 5 if tagged else d + 3
+        opt.update(dirichlet=data[:, c] > 0.5, dirichlet_values=data[:, c + 1].copy())
+    return Particles(
+        points=np.ascontiguousarray(data[:, :d]),
+        boundary=data[:, d + 1] > 0.5,
+        ids=data[:, d].astype(np.int64),
+        spacing=like.spacing,
+        n_interior=like.n_interior,
+        n_boundary=like.n_boundary,
+        layout=like.layout,
+        domain=like.domain,
+        comm=comm,
+        tag_names=like.tag_names,
+        **opt,
+    )
+
+
+def _agree_optional(comm, particles: Particles) -> tuple[Particles, bool, bool]:
+    """Make the optional arrays the same on every rank (a rank holding a set built by hand
+    gets tags from the domain, a rank without Dirichlet flags gets none flagged), so that
+    every rank packs the same columns."""
+    have = (particles.tags is not None,
+            particles.tags is not None or particles.domain is not None,
+            particles.dirichlet is not None)
+    got = comm.allgather(have) if comm.Get_size() > 1 else [have]
+    tagged = any(g[0] for g in got) and all(g[1] for g in got)
+    flagged = any(g[2] for g in got)
+    if tagged and particles.tags is None:
+        particles = particles.with_tags()
+    if flagged and particles.dirichlet is None:
+        from dataclasses import replace
+
+        particles = replace(particles, dirichlet=np.zeros(len(particles), dtype=bool),
+                            dirichlet_values=np.full(len(particles), np.nan))
+    return particles, tagged, flagged
 
 
 def partition(comm, particles: Particles, bounds) -> tuple[Particles, np.ndarray]:
@@ -132,8 +188,10 @@ def partition(comm, particles: Particles, bounds) -> tuple[Particles, np.ndarray
     Returns this rank's particles and their keys.
     """
     size = comm.Get_size()
+    d = particles.dim
+    particles, tagged, flagged = _agree_optional(comm, particles)
     keys = morton_keys(particles.points, bounds)
-    data = _pack(particles, keys)
+    data = _pack(particles, keys, tagged, flagged)
     if size > 1:
         # sample sort: regular samples of the locally sorted keys choose the splitters
         local = np.sort(keys)
@@ -146,7 +204,7 @@ def partition(comm, particles: Particles, bounds) -> tuple[Particles, np.ndarray
             split = np.zeros(size - 1, dtype=np.uint64)
         dest = np.searchsorted(split, keys, side="right")
         data = _alltoallv(comm, data, dest, size)
-    order = np.lexsort((data[:, 2], data[:, 4]))
+    order = np.lexsort((data[:, d], data[:, d + 2]))  # by (key, id)
     data = data[order]
     if size > 1:
         # exact balance: rank r keeps global positions [T r / p, T (r + 1) / p)
@@ -156,18 +214,8 @@ def partition(comm, particles: Particles, bounds) -> tuple[Particles, np.ndarray
         cuts = (np.arange(1, size) * total) // size
         dest = np.searchsorted(cuts, start + np.arange(n), side="right")
         data = _alltoallv(comm, data, dest, size)  # arrives in source order = global order
-    out = Particles(
-        points=np.ascontiguousarray(data[:, :2]),
-        boundary=data[:, 3] > 0.5,
-        ids=data[:, 2].astype(np.int64),
-        spacing=particles.spacing,
-        n_interior=particles.n_interior,
-        n_boundary=particles.n_boundary,
-        layout=particles.layout,
-        domain=particles.domain,
-        comm=comm,
-    )
-    return out, data[:, 4].astype(np.uint64)
+    out = _unpack(data, particles, d, tagged, flagged, comm)
+    return out, data[:, d + 2].astype(np.uint64)
 
 
 @dataclass
@@ -247,16 +295,13 @@ def exchange_halo(comm, own: Particles, keys: np.ndarray, petsc_index: np.ndarra
     else:
         sel = np.zeros(0, dtype=np.int64)
         dest = np.zeros(0, dtype=np.int64)
+    # own comes from partition, so every rank has the same optional arrays
+    d, tagged, flagged = own.dim, own.tags is not None, own.dirichlet is not None
     sub = own.take(sel)
-    halo = _alltoallv(comm, _pack(sub, petsc_index[sel]), dest, size)
-    hp = Particles(
-        points=np.vstack([own.points, halo[:, :2]]),
-        boundary=np.concatenate([own.boundary, halo[:, 3] > 0.5]),
-        ids=np.concatenate([own.ids, halo[:, 2].astype(np.int64)]),
-        spacing=own.spacing, n_interior=own.n_interior, n_boundary=own.n_boundary,
-        layout=own.layout, domain=own.domain, comm=own.comm,
-    )
-    pidx = np.concatenate([petsc_index, halo[:, 4].astype(np.int64)])
+    halo = _alltoallv(comm, _pack(sub, petsc_index[sel], tagged, flagged), dest, size)
+    both = np.vstack([_pack(own, petsc_index, tagged, flagged), halo])
+    hp = _unpack(both, own, d, tagged, flagged, own.comm)
+    pidx = np.concatenate([petsc_index, halo[:, d + 2].astype(np.int64)])
     return LocalParticles(hp, len(own), pidx, own_range, float(radius))
 
 

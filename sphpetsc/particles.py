@@ -16,6 +16,10 @@ The count given is the number of *interior* particles. Global particle ids: inte
 particles 0 … N−1 in generation order, boundary particles N … N+N_b−1. Generation is
 deterministic for a seed and independent of how it is split, so any part ``(rank, size)``
 can be generated on its own (see :func:`generate`).
+
+Every boundary particle carries the tag of its part of ∂D and its outward unit normal
+(:func:`sphpetsc.domain.boundary_info`, which states the corner rule); a user's set may
+also flag any of its particles Dirichlet with given values (a free surface).
 """
 
 from __future__ import annotations
@@ -64,6 +68,21 @@ class Particles:
     comm : mpi4py communicator or None
         The ranks that share the set (``None``: held whole by one process). Like the mesh
         of DOLFINx, the particles carry it, so no later call takes it again.
+    tags : ndarray of int16, shape (n,), or None
+        The boundary tag of each boundary particle, an index into ``tag_names``; −1 at
+        interior particles. ``None`` only for a set built by hand (see :meth:`with_tags`).
+    corner_tags : ndarray of int16, shape (n,), or None
+        At a corner between two differently tagged sides, the other side's tag; else −1
+        (the corner rule: :func:`sphpetsc.domain.boundary_info`).
+    normals : ndarray, shape (n, d), or None
+        Outward unit normals of boundary particles; zero rows at interior particles.
+    tag_names : tuple of str
+        The domain's tag names (:func:`sphpetsc.domain.boundary_tags`).
+    dirichlet : ndarray of bool, shape (n,), or None
+        Particles a user flagged Dirichlet (a free surface), interior or boundary ones;
+        ``None``: none flagged.
+    dirichlet_values : ndarray, shape (n,), or None
+        Their values; NaN where not flagged, or where the problem's g is to be used.
     """
 
     points: np.ndarray
@@ -75,20 +94,96 @@ class Particles:
     layout: str = "user"
     domain: Any = field(default=None, repr=False, compare=False)
     comm: Any = field(default=None, repr=False, compare=False)
+    tags: np.ndarray | None = field(default=None, repr=False, compare=False)
+    corner_tags: np.ndarray | None = field(default=None, repr=False, compare=False)
+    normals: np.ndarray | None = field(default=None, repr=False, compare=False)
+    tag_names: tuple[str, ...] = field(default=(), compare=False)
+    dirichlet: np.ndarray | None = field(default=None, repr=False, compare=False)
+    dirichlet_values: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     def __len__(self) -> int:
         return len(self.ids)
+
+    @property
+    def dim(self) -> int:
+        """The dimension d of the points."""
+        return int(self.points.shape[1]) if self.points.ndim == 2 else 2
 
     @property
     def interior(self) -> np.ndarray:
         """Points of the interior particles held here."""
         return self.points[~self.boundary]
 
+    @property
+    def boundary_tag_ids(self) -> np.ndarray:
+        """Tag ids of the boundary particles held here, in their order (int16, (m,))."""
+        return self._tagged().tags[self.boundary]
+
+    @property
+    def boundary_normals(self) -> np.ndarray:
+        """Outward unit normals of the boundary particles held here ((m, d))."""
+        return self._tagged().normals[self.boundary]
+
+    def _tagged(self) -> Particles:
+        if self.tags is None:
+            raise ValueError("these particles carry no boundary tags (built by hand); call "
+                             "with_tags() first")
+        return self
+
+    def tag_id(self, name: str) -> int:
+        """The id of tag ``name`` (one line naming the domain's tags if it has none)."""
+        if name in self.tag_names:
+            return self.tag_names.index(name)
+        raise ValueError(f"unknown boundary tag {name!r}; this domain's tags are "
+                         f"{', '.join(('all', *self.tag_names))}")
+
+    def tag_mask(self, name: str) -> np.ndarray:
+        """True at the boundary particles held here whose tag is ``name`` (``all``: every
+        boundary particle)."""
+        from .domain import ALL
+
+        if name == ALL:
+            return self.boundary.copy()
+        return self.boundary & (self._tagged().tags == self.tag_id(name))
+
+    def with_tags(self) -> Particles:
+        """These particles with tags and normals from their domain (itself if they have
+        them)."""
+        if self.tags is not None:
+            return self
+        if self.domain is None:
+            raise ValueError("particles without a domain cannot be tagged")
+        tags, corner, normals, names = _tag_arrays(self.domain, self.points, self.boundary)
+        return replace(self, tags=tags, corner_tags=corner, normals=normals, tag_names=names)
+
     def take(self, index: np.ndarray) -> Particles:
         """The subset ``index`` (a mask or indices), with the same global metadata."""
+        opt = {name: None if getattr(self, name) is None else getattr(self, name)[index]
+               for name in _PER_PARTICLE}
         return replace(
-            self, points=self.points[index], boundary=self.boundary[index], ids=self.ids[index]
-        )
+            self, points=self.points[index], boundary=self.boundary[index], ids=self.ids[index],
+            **opt)
+
+
+#: The optional per-particle arrays of :class:`Particles` (carried by take and partition).
+_PER_PARTICLE = ("tags", "corner_tags", "normals", "dirichlet", "dirichlet_values")
+
+
+def _tag_arrays(domain, points: np.ndarray, boundary: np.ndarray):
+    """Per-particle tags, corner tags and normals (−1 / −1 / 0 at interior particles) and
+    the tag names, from the domain's :func:`~sphpetsc.domain.boundary_info`."""
+    from .domain import boundary_info, boundary_tags
+
+    n, d = points.shape
+    tags = np.full(n, -1, dtype=np.int16)
+    corner = np.full(n, -1, dtype=np.int16)
+    normals = np.zeros((n, d))
+    if boundary.any():
+        info = boundary_info(domain, points[boundary])
+        tags[boundary] = info.tags
+        corner[boundary] = info.corner_tags
+        normals[boundary] = info.normals
+    return tags, corner, normals, boundary_tags(domain)
 
 
 def grid_shape(domain: Rectangle, n: int) -> tuple[int, int]:
@@ -247,7 +342,9 @@ def _assemble(domain, pts, a, b, n_int, bnd, part, spacing, layout) -> Particles
     boundary = np.zeros(len(points), dtype=bool)
     boundary[len(pts):] = True
     ids = np.concatenate([np.arange(a, b), n_int + np.arange(ba, bb)]).astype(np.int64)
-    return Particles(points, boundary, ids, spacing, n_int, nb, layout, domain)
+    tags, corner, normals, names = _tag_arrays(domain, points, boundary)
+    return Particles(points, boundary, ids, spacing, n_int, nb, layout, domain, tags=tags,
+                     corner_tags=corner, normals=normals, tag_names=names)
 
 
 def _skip(engine, a: int) -> None:
@@ -447,16 +544,16 @@ def _jitter(seed: int, a: int, b: int) -> np.ndarray:
     return out
 
 
-def _as_points(arr, name: str) -> np.ndarray:
+def _as_points(arr, name: str, d: int = 2) -> np.ndarray:
     try:
         pts = np.asarray(arr, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} particles must be an array of shape (n, 2) of numbers"
+        raise ValueError(f"{name} particles must be an array of shape (n, {d}) of numbers"
                          ) from None
-    if pts.ndim != 2 or pts.shape[1] != 2:
+    if pts.ndim != 2 or pts.shape[1] != d:
         if pts.size == 0:
-            return np.empty((0, 2))
-        raise ValueError(f"{name} particles must be an array of shape (n, 2), got shape "
+            return np.empty((0, d))
+        raise ValueError(f"{name} particles must be an array of shape (n, {d}), got shape "
                          f"{pts.shape}")
     return pts
 
@@ -469,6 +566,11 @@ def from_arrays(
     id_offset: tuple[int, int] = (0, 0),
     totals: tuple[int, int] | None = None,
     comm: Any = None,
+    *,
+    tags: np.ndarray | None = None,
+    normals: np.ndarray | None = None,
+    dirichlet: np.ndarray | None = None,
+    values: Any = None,
 ) -> Particles:
     """Particles from a user's own arrays (the whole set, or this rank's share).
 
@@ -490,20 +592,40 @@ def from_arrays(
     comm : mpi4py communicator, optional
         The ranks sharing the set. Collective: every rank must call; if one rank's data is
         bad, every rank raises (the others a :class:`~sphpetsc.collective.RankError`).
+    tags : array_like, shape (m,), optional
+        The boundary particles' tags, as names or as ids into the domain's
+        :func:`~sphpetsc.domain.boundary_tags` (needs ``boundary``). Default: from the
+        domain (:func:`~sphpetsc.domain.boundary_info`, with its corner rule); given tags
+        have no corner tags.
+    normals : array_like, shape (m, d), optional
+        The boundary particles' outward unit normals (needs ``boundary``). Default: the
+        domain's.
+    dirichlet : array_like of bool, optional
+        Particles flagged Dirichlet whatever the boundary conditions say (the free surface
+        of ISPH, p = 0, which no geometry describes): a mask over ``interior`` (length n),
+        or over ``interior`` then ``boundary`` (length n + m).
+    values : float or array_like, optional
+        Their values: one number, an array like ``dirichlet`` or one value per flagged
+        particle. Default (None): the problem's g at those particles.
 
     Raises
     ------
     ValueError
         For non-finite coordinates, interior particles outside or on ∂D, boundary particles
-        off ∂D, duplicate particles (within a rank's share), or no interior particle.
+        off ∂D, duplicate particles (within a rank's share), no interior particle, or bad
+        tags, normals, dirichlet flags or values.
     """
     from .collective import collective_errors
 
     with collective_errors(comm, "from_arrays"):
         _check_domain(domain)
-        interior = _as_points(interior, "interior")
+        d = int(getattr(domain, "dim", 2))  # the domain's dimension
+        interior = _as_points(interior, "interior", d)
         if boundary is not None:
-            boundary = _as_points(boundary, "boundary")
+            boundary = _as_points(boundary, "boundary", d)
+        elif tags is not None or normals is not None:
+            raise ValueError("tags= and normals= describe given boundary particles; pass "
+                             "boundary= too")
         if comm is None and totals is None and len(interior) == 0:
             raise ValueError(
                 f"interior particles must be a non-empty array of shape (n, 2), got shape "
@@ -534,16 +656,101 @@ def from_arrays(
             totals = (n_tot, nb)
         elif boundary is None:
             boundary = domain.boundary_points(spacing)
-        boundary = boundary.reshape(-1, 2)
+        boundary = boundary.reshape(-1, interior.shape[1])
         validate(domain, interior, boundary, spacing)
         nb_tot = totals[1] if totals else len(boundary)
-    points = np.vstack([interior, boundary])
-    mask = np.zeros(len(points), dtype=bool)
-    mask[len(interior):] = True
+        points = np.vstack([interior, boundary])
+        mask = np.zeros(len(points), dtype=bool)
+        mask[len(interior):] = True
+        tag_arr, corner, normal_arr, names = _tag_arrays(domain, points, mask)
+        if tags is not None:
+            tag_arr[mask] = _user_tags(tags, names, len(boundary))
+            corner[mask] = -1
+        if normals is not None:
+            normal_arr[mask] = _user_normals(normals, len(boundary), points.shape[1])
+        flags, vals = _user_dirichlet(dirichlet, values, len(interior), len(boundary))
     ids = np.concatenate(
         [id_offset[0] + np.arange(len(interior)), n_tot + id_offset[1] + np.arange(len(boundary))]
     ).astype(np.int64)
-    return Particles(points, mask, ids, float(spacing), n_tot, nb_tot, "user", domain, comm)
+    return Particles(points, mask, ids, float(spacing), n_tot, nb_tot, "user", domain, comm,
+                     tags=tag_arr, corner_tags=corner, normals=normal_arr, tag_names=names,
+                     dirichlet=flags, dirichlet_values=vals)
+
+
+def _user_tags(tags, names: tuple[str, ...], m: int) -> np.ndarray:
+    """Tag ids (int16, (m,)) from names or ids, each checked against ``names``."""
+    arr = np.asarray(tags)
+    if arr.shape != (m,):
+        raise ValueError(f"tags must have one entry per boundary particle, shape ({m},), got "
+                         f"shape {arr.shape}")
+    known = ", ".join(("all", *names))
+    if arr.dtype.kind in "US" or arr.dtype == object:
+        lookup = {n: i for i, n in enumerate(names)}
+        bad = [t for t in arr.tolist() if t not in lookup]
+        if bad:
+            raise ValueError(f"unknown boundary tag {bad[0]!r} in tags; this domain's tags are "
+                             f"{known}")
+        return np.array([lookup[t] for t in arr.tolist()], dtype=np.int16)
+    if arr.dtype.kind not in "iu" and not (arr.dtype.kind == "f" and np.all(arr == np.round(arr))):
+        raise ValueError(f"tags must be tag names or integer ids, got dtype {arr.dtype}")
+    bad = (arr < 0) | (arr >= len(names))
+    if np.any(bad):
+        raise ValueError(f"tag id {arr[bad][0]!r} is out of range: this domain has "
+                         f"{len(names)} tag(s) ({known})")
+    return arr.astype(np.int16)
+
+
+def _user_normals(normals, m: int, d: int) -> np.ndarray:
+    """Given outward normals, checked to be (m, d), finite and of unit length."""
+    try:
+        arr = np.asarray(normals, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"normals must be an array of shape ({m}, {d}) of numbers") from None
+    if arr.shape != (m, d):
+        raise ValueError(f"normals must have shape ({m}, {d}) (one per boundary particle), "
+                         f"got shape {arr.shape}")
+    length = np.linalg.norm(arr, axis=1) if m else np.ones(0)
+    bad = ~np.isfinite(length) | (np.abs(length - 1.0) > 1e-6)
+    if np.any(bad):
+        k = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"normals must be unit vectors: normal {k} has length {length[k]:.6g}")
+    return arr
+
+
+def _user_dirichlet(dirichlet, values, n: int, m: int):
+    """The Dirichlet flags (bool, (n + m,)) and values (NaN where not given), or Nones."""
+    if dirichlet is None:
+        if values is not None:
+            raise ValueError("values= are the values of particles flagged dirichlet=; pass "
+                             "the mask too")
+        return None, None
+    flags = np.asarray(dirichlet)
+    if flags.ndim != 1 or len(flags) not in (n, n + m):
+        lengths = f"{n} (interior)" + (f" or {n + m} (interior, then boundary)" if m else "")
+        raise ValueError(f"dirichlet must be a mask of length {lengths}, got shape "
+                         f"{flags.shape}")
+    if flags.dtype != bool:
+        if not np.all((flags == 0) | (flags == 1)):
+            raise ValueError("dirichlet must be a mask of booleans (or 0/1)")
+        flags = flags.astype(bool)
+    full = np.zeros(n + m, dtype=bool)
+    full[:len(flags)] = flags
+    vals = np.full(n + m, np.nan)
+    if values is not None:
+        v = np.asarray(values, dtype=float)
+        if v.ndim == 0:
+            vals[full] = float(v)
+        elif v.shape == (len(flags),):
+            vals[:len(flags)] = np.where(flags, v, np.nan)
+        elif v.shape == (int(flags.sum()),):
+            vals[full] = v
+        else:
+            raise ValueError(f"values must be one number, {len(flags)} values (like "
+                             f"dirichlet) or {int(flags.sum())} (one per flagged particle), "
+                             f"got shape {v.shape}")
+        if not np.all(np.isfinite(vals[full])):
+            raise ValueError("values of the particles flagged dirichlet must be finite")
+    return full, vals
 
 
 def validate(domain: Domain, interior: np.ndarray, boundary: np.ndarray, spacing: float) -> None:
