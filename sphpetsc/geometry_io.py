@@ -10,7 +10,13 @@ Geometry:
   line between loops, ``#`` comments; the loop of largest area is the outer one.
 
 Particles: :func:`read_particles` reads points from ``.npy``, ``.csv``/``.txt`` (columns
-x, y[, boundary]) or any meshio format (an optional ``boundary`` point field).
+x, y[, boundary], or those a header names: x, y, z, boundary, dirichlet, value) or any
+meshio format (optional ``boundary``, ``dirichlet`` and ``value`` point fields).
+
+Boundary tags: a polygon file names a loop's tag with a ``# name`` line before it; a mesh's
+boundary edges take the gmsh physical names of its line elements (meshio's
+``cell_data['gmsh:physical']`` and ``field_data``), other edges their loop's name (``outer``,
+``hole1``, …).
 
 Every problem with a file is one ``ValueError`` line that starts with the file name.
 """
@@ -26,7 +32,7 @@ import numpy as np
 
 from .domain import ALL, Domain, Polygon, _signed_area
 
-__all__ = ["read_mesh_geometry", "read_particles", "read_polygon_file"]
+__all__ = ["COLUMNS", "read_mesh_geometry", "read_particles", "read_polygon_file"]
 
 #: 2D cell types and how many of their first nodes are the corners (in cyclic order).
 _CELL_CORNERS = {"triangle": 3, "triangle6": 3, "triangle7": 3, "quad": 4, "quad8": 4,
@@ -269,9 +275,35 @@ def read_polygon_file(path) -> Polygon:
 # ---------------------------------------------------------------------------- particles
 
 
-def _read_table(path) -> np.ndarray:
-    """Rows of x, y[, boundary] from .npy or .csv/.txt."""
+#: Columns a particle table may name in its header (or a structured .npy in its fields).
+COLUMNS = ("x", "y", "z", "boundary", "dirichlet", "value")
+
+
+def _header_columns(path, names: list[str]) -> tuple[str, ...]:
+    """The column names of a header (or structured array), checked."""
+    names = [n.strip().lower() for n in names]
+    bad = [n for n in names if n not in COLUMNS]
+    if bad:
+        raise _fail(path, f"unknown column {bad[0]!r} in the header; the columns are "
+                          f"{', '.join(COLUMNS)} (x and y needed)")
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise _fail(path, f"the header names column {dup[0]!r} twice")
+    if "x" not in names or "y" not in names:
+        raise _fail(path, f"the header {', '.join(names)} lacks x or y; the columns are "
+                          f"{', '.join(COLUMNS)}")
+    return tuple(names)
+
+
+def _read_table(path) -> tuple[np.ndarray, tuple[str, ...]]:
+    """The rows of a .npy or .csv/.txt particle table and the name of each column.
+
+    A header (a first line with letters) or a structured array's field names decide what
+    the columns are (:data:`COLUMNS`); without one, 2 columns are x, y and 3 are x, y,
+    boundary.
+    """
     p = Path(path)
+    columns = None
     if p.suffix.lower() == ".npy":
         try:
             arr = np.load(p, mmap_mode="r", allow_pickle=False)
@@ -280,12 +312,16 @@ def _read_table(path) -> np.ndarray:
                               f"{exc})") from None
         arr = np.asarray(arr)
         if arr.dtype.names:  # a structured array with named fields
+            columns = _header_columns(path, list(arr.dtype.names))
             arr = np.column_stack([arr[n] for n in arr.dtype.names])
     else:
         with open(p) as fh:
             first = fh.readline()
         header = any(c.isalpha() and c not in "eE" for c in first) or "nan" in first.lower()
         delim = "," if "," in first else None
+        if header:
+            text = first.split("#", 1)[-1] if first.lstrip().startswith("#") else first
+            columns = _header_columns(path, [f for f in text.replace(",", " ").split() if f])
         try:
             arr = np.loadtxt(p, delimiter=delim, skiprows=1 if header else 0, ndmin=2,
                              comments="#")
@@ -296,10 +332,24 @@ def _read_table(path) -> np.ndarray:
     except (TypeError, ValueError):
         raise _fail(path, f"holds {arr.dtype} data; numbers x, y[, boundary] are needed"
                     ) from None
-    if arr.ndim != 2 or arr.shape[1] not in (2, 3):
-        raise _fail(path, f"holds an array of shape {arr.shape}; columns x, y[, boundary] "
-                          "are needed")
-    return arr
+    if columns is None:
+        if arr.ndim != 2 or arr.shape[1] not in (2, 3):
+            raise _fail(path, f"holds an array of shape {arr.shape}; columns x, y[, boundary] "
+                              "are needed (or a header naming the columns "
+                              f"{', '.join(COLUMNS)})")
+        columns = COLUMNS[:2] + (("boundary",) if arr.shape[1] == 3 else ())
+    elif arr.ndim != 2 or arr.shape[1] != len(columns):
+        raise _fail(path, f"holds an array of shape {arr.shape}; the header names "
+                          f"{len(columns)} columns ({', '.join(columns)})")
+    return arr, columns
+
+
+def _flag_column(path, fl: np.ndarray | None, what: str) -> np.ndarray | None:
+    """A 0/1 column (boundary or dirichlet), checked."""
+    if fl is not None and not np.all((fl == 0) | (fl == 1)):
+        bad = fl[(fl != 0) & (fl != 1)][0]
+        raise _fail(path, f"the {what} flag must be 0 or 1, found {bad:g}")
+    return fl
 
 
 def read_particles(path, domain: Domain | None = None, comm: Any = None,
@@ -309,9 +359,11 @@ def read_particles(path, domain: Domain | None = None, comm: Any = None,
     Parameters
     ----------
     path : str or os.PathLike
-        ``.npy`` or ``.csv``/``.txt`` with columns x, y[, boundary] (a header line is
-        skipped), or any mesh meshio reads (points, and an optional ``boundary`` point
-        field).
+        ``.npy`` or ``.csv``/``.txt``: without a header, columns x, y[, boundary]; with a
+        header line (or a structured ``.npy``), the columns it names, any of
+        :data:`COLUMNS` (x, y, z, boundary, dirichlet, value; x and y needed; z only
+        with a 3D domain). Or any mesh meshio reads: points, and optional ``boundary``,
+        ``dirichlet`` and ``value`` point fields.
     domain : Domain, optional
         The domain the particles fill. Default: a mesh file's own boundary
         (:func:`read_mesh_geometry`); a table needs it.
@@ -328,6 +380,9 @@ def read_particles(path, domain: Domain | None = None, comm: Any = None,
 
     Notes
     -----
+    A ``dirichlet`` column (0/1) flags particles whose value is given whatever the boundary
+    conditions say (a free surface), the ``value`` column their values (NaN or no column:
+    the problem's g); see :func:`~sphpetsc.particles.from_arrays`.
     With a ``boundary`` column or field (0 = interior, nonzero = boundary), the file says
     which particles are boundary particles. Without one, points that lie on ∂D (within
     1e-9·dx) are the boundary particles; if no point lies on ∂D, boundary particles are
@@ -348,31 +403,43 @@ def read_particles(path, domain: Domain | None = None, comm: Any = None,
         if not p.is_file():
             raise _fail(path, "no such file")
         if p.suffix.lower() in (".npy", ".csv", ".txt", ".dat", ".xy"):
-            table = _read_table(path)
+            table, columns = _read_table(path)
+            dim = int(getattr(domain, "dim", 2))
+            if "z" in columns and dim != 3:
+                raise _fail(path, "has a z column: 3D particle files need a 3D domain")
             if domain is None:
                 raise _fail(path, "a table of points needs a domain (pass domain=, or "
                                   "--domain on the command line)")
-            flag = table[:, 2] if table.shape[1] == 3 else None
-            pts_all = table[:, :2]
+            col = {name: table[:, i] for i, name in enumerate(columns)}
+            pts_all = np.column_stack([col[c] for c in ("x", "y", "z")[:dim]])
+            flag, dflag, dval = col.get("boundary"), col.get("dirichlet"), col.get("value")
         else:
             mesh = _read_mesh(path)
             pts_all = _planar(path, mesh.points)
-            flag = mesh.point_data.get("boundary")
-            if flag is not None:
-                flag = np.asarray(flag, dtype=float).reshape(len(pts_all), -1)[:, 0]
+
+            def field(name):
+                v = mesh.point_data.get(name)
+                return (None if v is None else
+                        np.asarray(v, dtype=float).reshape(len(pts_all), -1)[:, 0])
+
+            flag, dflag, dval = field("boundary"), field("dirichlet"), field("value")
             if domain is None:
                 domain = read_mesh_geometry(path)
+        if dval is not None and dflag is None:
+            raise _fail(path, "has values but no dirichlet flags; the value column gives "
+                              "the values of the particles flagged dirichlet")
         n = len(pts_all)
         if n == 0:
             raise _fail(path, "contains no particles")
         a, b = _split(n, (rank, size))
         pts = np.array(pts_all[a:b], dtype=float)
         fl = None if flag is None else np.array(flag[a:b], dtype=float)
+        dfl = None if dflag is None else np.array(dflag[a:b], dtype=float)
+        dvl = None if dval is None else np.array(dval[a:b], dtype=float)
         if not np.all(np.isfinite(pts)):
             raise _fail(path, "particles contain NaN or infinite coordinates")
-        if fl is not None and not np.all((fl == 0) | (fl == 1)):
-            bad = fl[(fl != 0) & (fl != 1)][0]
-            raise _fail(path, f"the boundary flag must be 0 or 1, found {bad:g}")
+        _flag_column(path, fl, "boundary")
+        _flag_column(path, dfl, "dirichlet")
         dx = spacing if spacing is not None else float(np.sqrt(domain.area / n))
         tol = 1e-9 * dx
         d = domain.distance(pts)
@@ -403,8 +470,17 @@ def read_particles(path, domain: Domain | None = None, comm: Any = None,
         raise _fail(path, f"{n_off:,} particles flagged as boundary are not on ∂D (first: "
                           f"({f[0]:.6g}, {f[1]:.6g}))")
     boundary = pts[isb] if (fl is not None or n_bnd) else None
+    flags = values = None
+    if dfl is not None:
+        # from_arrays takes the interior rows' flags, then the boundary rows' (if given)
+        order = [~isb] + ([isb] if boundary is not None else [])
+        flags = np.concatenate([dfl[m] for m in order]) != 0
+        if dvl is not None:
+            values = np.concatenate([dvl[m] for m in order])
+            values = np.where(flags, values, np.nan)
     try:
-        parts = from_arrays(domain, pts[~isb], boundary, spacing=spacing, comm=comm)
+        parts = from_arrays(domain, pts[~isb], boundary, spacing=spacing, comm=comm,
+                            dirichlet=flags, values=values)
     except ValueError as exc:
         raise _fail(path, str(exc)) from None
     return parts

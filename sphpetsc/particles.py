@@ -606,7 +606,7 @@ def from_arrays(
         or over ``interior`` then ``boundary`` (length n + m).
     values : float or array_like, optional
         Their values: one number, an array like ``dirichlet`` or one value per flagged
-        particle. Default (None): the problem's g at those particles.
+        particle; NaN, or the default None, means the problem's g at that particle.
 
     Raises
     ------
@@ -748,8 +748,9 @@ def _user_dirichlet(dirichlet, values, n: int, m: int):
             raise ValueError(f"values must be one number, {len(flags)} values (like "
                              f"dirichlet) or {int(flags.sum())} (one per flagged particle), "
                              f"got shape {v.shape}")
-        if not np.all(np.isfinite(vals[full])):
-            raise ValueError("values of the particles flagged dirichlet must be finite")
+        if np.any(np.isinf(vals)):
+            raise ValueError("values of the particles flagged dirichlet must be finite (NaN: "
+                             "the problem's g there)")
     return full, vals
 
 
