@@ -489,6 +489,7 @@ def assemble(particles: Particles, problem: Problem, scheme: Discretisation | No
     """
     from .solver import Stages, build_matrix
 
+    _check_arguments(particles, problem, scheme, preconditioner)
     t_start = time.perf_counter()
     comm = _comm_of(particles)
     if particles.domain is None:
@@ -608,9 +609,26 @@ def solve(particles: Particles, problem: Problem, scheme: Discretisation | None 
     -------
     Solution
     """
+    _check_arguments(particles, problem, scheme, preconditioner)
     with assemble(particles, problem, scheme, preconditioner=preconditioner, stages=stages,
                   log=log) as system:
         return system.solve(petsc_options=petsc_options)
+
+
+def _check_arguments(particles, problem, scheme, preconditioner) -> None:
+    """One ValueError naming the argument for a wrong type (a name string, say), instead of
+    an AttributeError from deep inside."""
+    if not isinstance(particles, Particles):
+        raise ValueError("particles must be Particles (from make_particles or from_arrays), "
+                         f"got {type(particles).__name__} {particles!r:.60}")
+    if not isinstance(problem, Problem):
+        raise ValueError("problem must be a Problem (e.g. get_problem('u1')), got "
+                         f"{type(problem).__name__} {problem!r:.60}")
+    for what, disc in (("scheme", scheme), ("preconditioner", preconditioner)):
+        if disc is not None and not (isinstance(disc, Scheme)
+                                     or callable(getattr(disc, "local_rows", None))):
+            raise ValueError(f"{what} must be a Discretisation from get_method(...) or None, "
+                             f"got {type(disc).__name__} {disc!r:.60}")
 
 
 def _local_rows(disc: Discretisation, stages, lp: Particles, rows, domain, problem,
