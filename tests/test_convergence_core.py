@@ -60,8 +60,11 @@ def test_lsq_second_order_on_halton(lsq_halton, name):
 @pytest.mark.parametrize("n", [1600, 6400])
 def test_robust_does_not_blow_up(layout, n):
     d = _deltas("robust", layout, n)
+    # measured on jitter / Halton at 1600 and 6400: u2 0.10-0.13, u3 0.16-0.21, u4 0.018-0.023;
+    # each bound is about 3x the largest
+    bound = {"u2": 0.4, "u3": 0.6, "u4": 0.07}
     for name, val in d.items():
         assert np.isfinite(val)
-        assert val < 0.5, (name, val)
+        assert val < bound[name], (name, val)
     # the linear rules plateau (METHOD.md): errors of order 1e-2..1e-1, not round-off
     assert d["u3"] > 1e-2

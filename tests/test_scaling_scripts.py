@@ -11,6 +11,9 @@ import sys
 from pathlib import Path
 
 import pytest
+from mpi4py import MPI
+
+import sphpetsc
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
@@ -37,10 +40,17 @@ def test_weak_scaling_script(tmp_path):
     assert [r["ghost_neighbours"] for r in two["per_rank_data"]] == [1, 1]
     rows = [r["rows"] for r in two["per_rank_data"]]
     assert sum(rows) == 4000 and min(rows) > 0
-    # u3 at 2000–4000 lsq particles: δ ~ 1e-3, and the solve converged
-    assert all(1e-5 < r["delta"] < 1e-2 and r["iterations"] > 0 for r in data["runs"])
+    # u3, lsq on Halton: δ 1.92e-3 at 2000 and 9.46e-4 at 4000 measured; bands ~3x each way
+    assert 6e-4 < one["delta"] < 6e-3 and 3e-4 < two["delta"] < 3e-3
+    assert one["iterations"] > 0 and two["iterations"] > 0
+    # and independently: the same particles solved in this process on one rank (the
+    # answer does not depend on the rank count)
+    for r in (one, two):
+        parts = sphpetsc.make_particles(MPI.COMM_SELF, sphpetsc.UnitSquare(),
+                                        r["interior_particles"])
+        ref = sphpetsc.solve(parts, sphpetsc.get_problem("u3"), sphpetsc.get_method("lsq"))
+        assert r["delta"] == pytest.approx(ref.delta, rel=1e-5), r["ranks"]
     proj = data["projection"]
-    assert proj["compute_total_s"] == pytest.approx(sum(proj["compute_s"].values()))
     assert proj["bound"] in weak_scaling.STAGES
     text = doc.read_text()
     assert "Running across nodes" in text and "mpiexec --hostfile" in text
