@@ -2,10 +2,16 @@
 
 sympy's ``sympify``/``parse_expr`` call Python's ``eval``, so no user string reaches them.
 A string is parsed with :mod:`ast` (which executes nothing), every node is checked against
-a whitelist (numbers, the names ``x``, ``y``, ``pi``, ``e``, the operators ``+ - * / **``,
-unary ``-``/``+``, and calls of the functions in :data:`FUNCTIONS`), and the sympy
-expression is built from the tree here. f = Δu is then computed symbolically and every
-expression is turned into a numpy function with ``lambdify``.
+a whitelist (numbers, the names ``x``, ``y``, ``pi``, ``e`` (and ``nx``, ``ny``, the outward
+normal, in Neumann and Robin data), the operators ``+ - * / **``, unary ``-``/``+``, and
+calls of the functions in :data:`FUNCTIONS`), and the sympy expression is built from the
+tree here. The derived data are computed symbolically, from the exact solution u and the
+coefficients k and c:
+
+* f = ∇·(k ∇u) − c u (Δu when k = 1 and c = 0), with ∇k symbolic;
+* g = u; g_N = k ∇u·n; g_R = k ∇u·n + α u;
+
+and every expression is turned into a numpy function with ``lambdify``.
 """
 
 from __future__ import annotations
@@ -15,9 +21,9 @@ from typing import Callable
 
 import numpy as np
 
-from .problems import Problem
+from .problems import Dirichlet, Neumann, Problem, Robin, _constant_data, _is_number
 
-__all__ = ["FUNCTIONS", "parse_expression", "problem_from_strings"]
+__all__ = ["FUNCTIONS", "complete_problem", "parse_expression", "problem_from_strings"]
 
 #: Allowed functions: name → (sympy attribute, number of arguments).
 FUNCTIONS: dict[str, tuple[str, int]] = {
@@ -43,7 +49,7 @@ def _error(text: str, what: str, why: str) -> ValueError:
     return ValueError(f"{what} expression {shown!r}: {why}")
 
 
-def parse_expression(text: str, what: str = "the"):
+def parse_expression(text: str, what: str = "the", normal: bool = False):
     """The sympy expression of ``text``, after checking it against the whitelist.
 
     Parameters
@@ -52,6 +58,8 @@ def parse_expression(text: str, what: str = "the"):
         An expression in ``x`` and ``y``, e.g. ``"exp(x)*sin(y)"``.
     what : str
         Which option it came from (``exact``, ``f``, ``g``), for the error message.
+    normal : bool
+        Allow ``nx`` and ``ny``, the components of the outward normal (boundary data).
 
     Returns
     -------
@@ -80,6 +88,9 @@ def parse_expression(text: str, what: str = "the"):
         raise _error(text, what, f"more than {_MAX_NODES} terms")
     x, y = sympy.symbols("x y", real=True)
     names = {"x": x, "y": y, "pi": sympy.pi, "e": sympy.E}
+    if normal:
+        names.update(zip(("nx", "ny"), sympy.symbols("nx ny", real=True)))
+    shown_names = "x, y, nx, ny, pi, e" if normal else "x, y, pi, e"
     binops = {ast.Add: lambda a, b: a + b, ast.Sub: lambda a, b: a - b,
               ast.Mult: lambda a, b: a * b, ast.Div: lambda a, b: a / b, ast.Pow: _power}
     allowed_funcs = ", ".join(sorted(FUNCTIONS))
@@ -96,8 +107,8 @@ def parse_expression(text: str, what: str = "the"):
             return sympy.Float(float(v))
         if isinstance(node, ast.Name):
             if node.id not in names:
-                raise _error(text, what, f"the name {node.id!r} is not allowed (use x, y, pi, "
-                                         f"e and the functions {allowed_funcs})")
+                raise _error(text, what, f"the name {node.id!r} is not allowed (use "
+                                         f"{shown_names} and the functions {allowed_funcs})")
             return names[node.id]
         if isinstance(node, ast.BinOp) and type(node.op) in binops:
             return binops[type(node.op)](build(node.left), build(node.right))
@@ -178,17 +189,182 @@ def _numeric(expr, text: str, what: str) -> Field:
     return fun
 
 
+def _numeric_boundary(expr, text: str, what: str):
+    """Boundary data ``data(points (m, d), normals (m, d)) → (m,)`` for an expression in
+    x, y, nx, ny."""
+    import sympy
+
+    x, y = sympy.symbols("x y", real=True)
+    nx, ny = sympy.symbols("nx ny", real=True)
+    try:
+        raw = sympy.lambdify((x, y, nx, ny), expr, modules="numpy")
+    except Exception as exc:  # sympy's printers raise assorted types
+        raise _error(text, what, f"cannot be turned into a numpy function ({exc})") from None
+
+    def data(points, normals):
+        p, n = np.asarray(points, dtype=float), np.asarray(normals, dtype=float)
+        with np.errstate(all="ignore"):
+            val = np.asarray(raw(p[:, 0], p[:, 1], n[:, 0], n[:, 1]), dtype=float)
+        return np.array(np.broadcast_to(val, (len(p),)))
+
+    try:
+        data(np.array([[0.31, 0.53]]), np.array([[0.6, 0.8]]))
+    except Exception as exc:
+        raise _error(text, what, f"cannot be evaluated with numpy ({type(exc).__name__}: "
+                                 f"{exc})") from None
+    data.__doc__ = f"{what}(x, y, nx, ny) = {expr}"
+    data.expression = expr
+    return data
+
+
+def _numeric_gradient(expr, text: str, what: str):
+    """∇ of an expression in x, y as a function of points (m, 2) → (m, 2)."""
+    import sympy
+
+    x, y = sympy.symbols("x y", real=True)
+    parts = [_numeric(sympy.diff(expr, v), text, f"∂{what}/∂{v}") for v in (x, y)]
+
+    def grad(points):
+        p = np.asarray(points, dtype=float)
+        return np.column_stack([f(p[:, 0], p[:, 1]) for f in parts])
+
+    grad.__doc__ = f"∇{what} = ({', '.join(str(f.expression) for f in parts)})"
+    grad.expressions = tuple(f.expression for f in parts)
+    return grad
+
+
+def _constant_field(value: float):
+    v = float(value)
+
+    def fun(x, y):
+        return np.full(np.broadcast_shapes(np.shape(x), np.shape(y)), v)
+
+    fun.__doc__ = f"constant {v:g}"
+    return fun
+
+
+def complete_problem(problem: Problem) -> dict:
+    """The fields of a :class:`~sphpetsc.problems.Problem` that come from expressions:
+    strings turned into numpy functions, and the missing f, g, g_N, g_R derived
+    symbolically (see the module's notes), with ∇k and ∇u.
+
+    Returns
+    -------
+    dict
+        Field name → new value (only the fields that change).
+
+    Raises
+    ------
+    ValueError
+        One line for a bad expression, or data that cannot be derived.
+    """
+    import sympy
+
+    x, y = sympy.symbols("x y", real=True)
+    nx, ny = sympy.symbols("nx ny", real=True)
+    out: dict = {}
+
+    def symbolic(v, what):
+        """The expression of a string, a number or a function made from one; else None."""
+        if isinstance(v, str):
+            return parse_expression(v, what)
+        if _is_number(v):
+            return sympy.Integer(int(v)) if float(v).is_integer() else sympy.Float(float(v))
+        return getattr(v, "expression", None)
+
+    p = problem
+    u = symbolic(p.exact, "exact")
+    kx = sympy.Integer(1) if p.k is None else symbolic(p.k, "k")
+    cx = sympy.Integer(0) if p.c is None else symbolic(p.c, "c")
+    if isinstance(p.exact, str):
+        out["exact"] = _numeric(u, p.exact, "exact")
+    for key, val, ex in (("k", p.k, kx), ("c", p.c, cx)):
+        if isinstance(val, str):
+            out[key] = _numeric(ex, val, key)
+    if p.k_gradient is None and kx is not None:
+        out["k_gradient"] = _numeric_gradient(kx, str(kx), "k")
+    if p.exact_gradient is None and u is not None:
+        out["exact_gradient"] = _numeric_gradient(u, str(u), "u")
+    text = p.exact if isinstance(p.exact, str) else str(u)
+    if isinstance(p.f, str):
+        out["f"] = _numeric(parse_expression(p.f, "f"), p.f, "f")
+    elif p.f is None:
+        if u is None:
+            raise ValueError("a problem needs f, or an exact solution given as an expression "
+                             "to derive f = ∇·(k∇u) − c u from")
+        for name, ex in (("k", kx), ("c", cx)):
+            if ex is None:
+                raise ValueError(f"f cannot be derived: the coefficient {name} is not an "
+                                 "expression; pass f, or give it as an expression")
+        if p.k is None and p.c is None:
+            # Δu exactly as before (the same expression, so the same numbers)
+            f_expr = sympy.diff(u, x, 2) + sympy.diff(u, y, 2)
+            out["f"] = _numeric(f_expr, text, "Δ(exact)")
+        else:
+            f_expr = (sympy.diff(kx * sympy.diff(u, x), x)
+                      + sympy.diff(kx * sympy.diff(u, y), y) - cx * u)
+            out["f"] = _numeric(f_expr, text, "∇·(k∇u) − c u")
+    if isinstance(p.g, str):
+        out["g"] = _numeric(parse_expression(p.g, "g"), p.g, "g")
+    elif p.g is None and u is not None:
+        out["g"] = _numeric(u, text, "exact")
+    bc = {}
+    for tag, cond in p.bc.items():
+        if isinstance(cond, Dirichlet):
+            if isinstance(cond.g, str):
+                cond = Dirichlet(_numeric(parse_expression(cond.g, f"g on {tag!r}"), cond.g,
+                                          f"g on {tag!r}"))
+            elif _is_number(cond.g):
+                cond = Dirichlet(_constant_field(cond.g))
+            elif cond.g is not None and not callable(cond.g):
+                raise ValueError(f"Dirichlet data on {tag!r} must be a function of (x, y), an "
+                                 f"expression or a number, got {type(cond.g).__name__}")
+            bc[tag] = cond
+            continue
+        neumann = isinstance(cond, Neumann)
+        data = cond.gn if neumann else cond.gr
+        what = f"{'g_N' if neumann else 'g_R'} on {tag!r}"
+        if isinstance(data, str):
+            data = _numeric_boundary(parse_expression(data, what, normal=True), data, what)
+        elif _is_number(data):
+            data = _constant_data(data)
+        elif data is None:
+            if u is None or kx is None:
+                raise ValueError(f"the {cond.kind} condition on {tag!r} needs its data "
+                                 f"{what.split()[0]} (or an exact solution and k given as "
+                                 "expressions to derive it from)")
+            flux = kx * (sympy.diff(u, x) * nx + sympy.diff(u, y) * ny)
+            expr = flux if neumann else flux + sympy.Float(float(cond.alpha)) * u
+            data = _numeric_boundary(expr, text, what)
+        elif not callable(data):
+            raise ValueError(f"{what} must be a function of (points, normals), an expression "
+                             f"in x, y, nx, ny or a number, got {type(data).__name__}")
+        bc[tag] = Neumann(data) if neumann else Robin(cond.alpha, data)
+    out["bc"] = bc
+    return out
+
+
 def problem_from_strings(exact: str | None = None, f: str | None = None,
-                         g: str | None = None) -> Problem:
-    """A Poisson problem Δu = f, u = g on ∂D from expression strings.
+                         g: str | None = None, k: str | None = None, c: str | None = None,
+                         bc=None, gn: str | None = None) -> Problem:
+    """A problem ∇·(k∇u) − c u = f with conditions on ∂D from expression strings.
 
     Parameters
     ----------
     exact : str, optional
-        The solution u(x, y). Alone it defines the problem: f = Δu (symbolically), g = u.
+        The solution u(x, y). Alone it defines the problem: f = ∇·(k∇u) − c u (Δu by
+        default), g = u, g_N and g_R from u, all symbolically.
     f, g : str, optional
         The right-hand side and the boundary values, given directly (``exact`` is then
         optional and used for the error norms). A missing one is taken from ``exact``.
+    k, c : str, optional
+        The coefficients (default 1 and 0).
+    bc : mapping or sequence, optional
+        Tag → condition (see :class:`~sphpetsc.problems.Problem`), or ``--bc`` specs
+        ``TAG:KIND`` (:func:`~sphpetsc.problems.parse_bc`).
+    gn : str, optional
+        An expression in x, y, nx, ny: the data g_N or g_R of every Neumann or Robin
+        condition that has none (the ``--gn`` of the command line).
 
     Returns
     -------
@@ -205,21 +381,20 @@ def problem_from_strings(exact: str | None = None, f: str | None = None,
     >>> float(p.rhs(np.array([[0.3, 0.4]]))[0])
     4.0
     """
+    from .problems import parse_bc, parse_condition
+
     if exact is None and (f is None or g is None):
         raise ValueError("a problem needs --exact EXPR, or both --f EXPR and --g EXPR "
                          f"(got exact={exact!r}, f={f!r}, g={g!r})")
-    import sympy
-
-    u_expr = parse_expression(exact, "exact") if exact is not None else None
-    if f is not None:
-        f_expr = parse_expression(f, "f")
-    else:
-        x, y = sympy.symbols("x y", real=True)
-        f_expr = sympy.diff(u_expr, x, 2) + sympy.diff(u_expr, y, 2)
-    g_expr = parse_expression(g, "g") if g is not None else u_expr
-    f_fun = _numeric(f_expr, exact if f is None else f, "f" if f is not None else "Δ(exact)")
-    g_fun = _numeric(g_expr, g if g is not None else exact, "g" if g is not None else "exact")
-    u_fun = _numeric(u_expr, exact, "exact") if u_expr is not None else None
+    if bc is None:
+        bc = {}
+    elif not isinstance(bc, dict):
+        bc = dict(parse_bc(s) for s in bc)
+    bc = {t: parse_condition(v) for t, v in bc.items()}
+    if gn is not None:  # --gn: the data of every flux condition given without its own
+        bc = {t: (Neumann(gn) if isinstance(cc, Neumann) and cc.gn is None else
+                  Robin(cc.alpha, gn) if isinstance(cc, Robin) and cc.gr is None else cc)
+              for t, cc in bc.items()}
     name = exact if exact is not None and f is None and g is None else ", ".join(
-        f"{k}={v}" for k, v in (("exact", exact), ("f", f), ("g", g)) if v is not None)
-    return Problem(f=f_fun, g=g_fun, exact=u_fun, name=name)
+        f"{kk}={v}" for kk, v in (("exact", exact), ("f", f), ("g", g)) if v is not None)
+    return Problem(f=f, g=g, exact=exact, name=name, k=k, c=c, bc=bc)

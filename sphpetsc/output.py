@@ -38,6 +38,7 @@ __all__ = [
     "OutputNotWritableError",
     "atomic_write",
     "check_writable",
+    "particle_point_data",
     "read_solution",
     "resolve_output",
     "save_figure",
@@ -362,12 +363,39 @@ def _piece_name(main: Path, rank: int) -> str:
 
 
 # --------------------------------------------------------------------------------------------
+# particle fields
+
+
+def particle_point_data(particles: Any) -> dict[str, np.ndarray]:
+    """The boundary description of particles as VTU point fields.
+
+    ``tag`` (Int16): the boundary tag id of each boundary particle (an index into
+    ``particles.tag_names``), −1 at interior particles; ``corner_tag`` likewise (−1 away
+    from corners between two tags); ``normal``: the outward unit normal as a 3-component
+    vector (zero at interior particles), for ParaView's glyphs; ``dirichlet`` (UInt8), if
+    the user flagged particles Dirichlet. Nothing for particles without tags.
+    """
+    data: dict[str, np.ndarray] = {}
+    if getattr(particles, "tags", None) is not None:
+        data["tag"] = np.asarray(particles.tags, dtype=np.int16)
+        data["corner_tag"] = np.asarray(particles.corner_tags, dtype=np.int16)
+        nrm = np.asarray(particles.normals, dtype=np.float64)
+        out = np.zeros((len(nrm), 3))
+        out[:, :nrm.shape[1]] = nrm
+        data["normal"] = out
+    if getattr(particles, "dirichlet", None) is not None:
+        data["dirichlet"] = np.asarray(particles.dirichlet, dtype=np.uint8)
+    return data
+
+
+# --------------------------------------------------------------------------------------------
 # writing
 
 
 def _prepare(points: Any, point_data: Mapping[str, Any]
              ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """Check and convert one rank's data: points → (n, 3) float64, fields → 1-D VTK types."""
+    """Check and convert one rank's data: points → (n, 3) float64, fields → VTK types,
+    1-D or 3-component vectors (n, 3) (what ParaView's glyphs need)."""
     pts = np.asarray(points, dtype=np.float64)
     if pts.size == 0:
         pts = np.zeros((0, 3))
@@ -386,10 +414,10 @@ def _prepare(points: Any, point_data: Mapping[str, Any]
         if not isinstance(name, str) or not name:
             raise TypeError(f"point_data names must be non-empty strings, got {name!r}")
         arr = np.asarray(values)
-        if arr.ndim != 1 or arr.shape[0] != n:
+        if not (arr.ndim == 1 or (arr.ndim == 2 and arr.shape[1] == 3)) or arr.shape[0] != n:
             raise ValueError(
                 f"point_data[{name!r}] must be 1-D of length {n} (the number of points), "
-                f"got shape {arr.shape}"
+                f"or a vector field of shape ({n}, 3), got shape {arr.shape}"
             )
         if arr.dtype == np.bool_:
             arr = arr.astype(np.uint8)
@@ -404,8 +432,10 @@ def _prepare(points: Any, point_data: Mapping[str, Any]
     return pts, data
 
 
-def _signature(data: Mapping[str, np.ndarray]) -> list[tuple[str, str]]:
-    return [(name, _VTK_TYPES[arr.dtype]) for name, arr in data.items()]
+def _signature(data: Mapping[str, np.ndarray]) -> list[tuple[str, str, int]]:
+    """(name, VTK type, number of components) of each field."""
+    return [(name, _VTK_TYPES[arr.dtype], 1 if arr.ndim == 1 else int(arr.shape[1]))
+            for name, arr in data.items()]
 
 
 def _write_vtu(path: Path, points: np.ndarray, data: Mapping[str, np.ndarray]) -> None:
@@ -422,14 +452,16 @@ def _write_vtu(path: Path, points: np.ndarray, data: Mapping[str, np.ndarray]) -
     _fsync_file(path)
 
 
-def _write_pvtu(path: Path, signature: list[tuple[str, str]], sources: list[str]) -> None:
+def _write_pvtu(path: Path, signature: list[tuple[str, str, int]], sources: list[str]
+                ) -> None:
     """Write the PUnstructuredGrid XML index: field names/types and one Piece per rank."""
     root = ET.Element("VTKFile", type="PUnstructuredGrid", version="0.1",
                       byte_order=_BYTE_ORDER, header_type="UInt64")
     grid = ET.SubElement(root, "PUnstructuredGrid", GhostLevel="0")
     ppd = ET.SubElement(grid, "PPointData")
-    for name, vtk_type in signature:
-        ET.SubElement(ppd, "PDataArray", type=vtk_type, Name=name, NumberOfComponents="1")
+    for name, vtk_type, ncomp in signature:
+        ET.SubElement(ppd, "PDataArray", type=vtk_type, Name=name,
+                      NumberOfComponents=str(ncomp))
     ppts = ET.SubElement(grid, "PPoints")
     ET.SubElement(ppts, "PDataArray", type="Float64", NumberOfComponents="3")
     for source in sources:
@@ -452,9 +484,11 @@ def write_solution(path: PathLike, points: Any, point_data: Mapping[str, Any],
     points : array_like, shape (n, 2) or (n, 3)
         This rank's points (``n`` may be 0 on some ranks). 2-D points get z = 0.
     point_data : dict of str to array_like
-        Field name → 1-D array of length ``n``. Float32/64 and integer arrays keep their
-        type (e.g. int32 stays Int32, int64 stays Int64); bool becomes uint8. Every rank must
-        give the same names; a rank with 0 points adopts the types of the others.
+        Field name → 1-D array of length ``n``, or a vector field (n, 3) (3 components, so
+        that ParaView's glyphs work; pad a 2-D vector with z = 0). Float32/64 and
+        integer arrays keep their type (e.g. int32 stays Int32, int64 stays Int64); bool
+        becomes uint8. Every rank must give the same names; a rank with 0 points adopts
+        the types of the others.
     comm : mpi4py.MPI.Comm or None
         The communicator of the writing ranks; ``None`` for a serial write.
 
@@ -500,9 +534,10 @@ def write_solution(path: PathLike, points: Any, point_data: Mapping[str, Any],
         raise ValueError(f"write_solution: ranks gave different paths: {[i[1] for i in info]}")
     signature = _common_signature(info)
     if pts.shape[0] == 0:  # an empty rank takes the field types of the others
-        data = {name: np.zeros(0, dtype=_NUMPY_TYPES[t]) for name, t in signature}
+        data = {name: np.zeros((0, c) if c > 1 else 0, dtype=_NUMPY_TYPES[t])
+                for name, t, c in signature}
     else:
-        data = {name: data[name] for name, _ in signature}
+        data = {name: data[name] for name, _, _ in signature}
 
     if main.suffix.lower() == ".vtu":  # one rank, plain VTU
         with atomic_write(main) as tmp:
@@ -545,22 +580,26 @@ def write_solution(path: PathLike, points: Any, point_data: Mapping[str, Any],
     return main
 
 
-def _common_signature(info: list[tuple[Any, str, int, list[tuple[str, str]]]]
-                      ) -> list[tuple[str, str]]:
+def _common_signature(info: list[tuple[Any, str, int, list[tuple[str, str, int]]]]
+                      ) -> list[tuple[str, str, int]]:
     """The field names/types all ranks agree on (ranks with 0 points only need the names)."""
     ref_rank = next((r for r, i in enumerate(info) if i[2] > 0), 0)
     ref = info[ref_rank][3]
-    ref_names = sorted(name for name, _ in ref)
+    ref_names = sorted(name for name, _, _ in ref)
+
+    def types(sig):
+        return {name: t if c == 1 else f"{t}×{c}" for name, t, c in sig}
+
     for r, (_, _, n, sig) in enumerate(info):
-        if sorted(name for name, _ in sig) != ref_names:
+        if sorted(name for name, _, _ in sig) != ref_names:
             raise ValueError(
-                f"write_solution: rank {r} gave point_data {sorted(dict(sig))}, "
+                f"write_solution: rank {r} gave point_data {sorted(types(sig))}, "
                 f"rank {ref_rank} gave {ref_names}"
             )
-        if n > 0 and dict(sig) != dict(ref):
+        if n > 0 and types(sig) != types(ref):
             raise ValueError(
-                f"write_solution: point_data types differ between ranks: rank {r} {dict(sig)}, "
-                f"rank {ref_rank} {dict(ref)}"
+                f"write_solution: point_data types differ between ranks: rank {r} "
+                f"{types(sig)}, rank {ref_rank} {types(ref)}"
             )
     return ref
 
@@ -589,7 +628,8 @@ def _read_empty_vtu(path: Path) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     if pd is not None:
         for da in pd.findall("DataArray"):
             dtype = _NUMPY_TYPES.get(da.get("type", "Float64"), np.dtype(np.float64))
-            data[da.get("Name", "")] = np.zeros(0, dtype=dtype)
+            ncomp = int(da.get("NumberOfComponents", "1"))
+            data[da.get("Name", "")] = np.zeros((0, ncomp) if ncomp > 1 else 0, dtype=dtype)
     return np.zeros((0, 3)), data
 
 
@@ -620,7 +660,8 @@ def read_solution(path: PathLike) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     points : numpy.ndarray, shape (n, 3)
         All points (float64).
     point_data : dict of str to numpy.ndarray
-        Field name → 1-D array of length n, with the type it was written with.
+        Field name → array of length n (1-D, or (n, 3) for a vector field), with the type
+        it was written with.
 
     Raises
     ------
