@@ -9,12 +9,29 @@ import math
 import re
 
 import pytest
-from conftest import ROOT, run_mpi
+from conftest import run_mpi
 
+from sphpetsc.schemes import get_scheme
 from sphpetsc.studies.convergence import counts_for, fit_orders
 from sphpetsc.studies.table1 import PAPER_TABLE1, SOLUTIONS, U1_TOL
 
-METHOD_MD = ROOT.parent / "shared" / "METHOD.md"
+#: The package's default preset (table1 runs it too).
+DEFAULT = get_scheme().name
+SCHEMES = ("paper", "robust", "lsq", "lsq6", DEFAULT)
+
+#: Our δ2–δ4 at the paper's largest count (228), bounded at about 3x the largest over the
+#: seeds measured (table1 --seeds 2, 2 ranks): lsq at 228 measured u2 5.9e-3/4.2e-3/3.1e-3,
+#: u3 1.2e-2/1.6e-2/2.5e-2, u4 6.4e-5/6.9e-5/1.2e-4 (grid/jitter/halton); lsq4p u3
+#: 6.4e-3/7.3e-3/3.2e-3, u4 1.1e-5/4.4e-6/3.6e-6, and u2 at round-off (≤ 1.2e-12: the
+#: quadratic is reproduced, so its bound is a round-off bound, 1e-10).
+OUR_228 = {
+    ("lsq", "grid"): (1.8e-2, 3.7e-2, 1.9e-4),
+    ("lsq", "jitter"): (1.3e-2, 4.7e-2, 2.1e-4),
+    ("lsq", "halton"): (9.3e-3, 7.5e-2, 3.6e-4),
+    ("lsq4p", "grid"): (1e-10, 1.9e-2, 3.3e-5),
+    ("lsq4p", "jitter"): (1e-10, 2.2e-2, 1.3e-5),
+    ("lsq4p", "halton"): (1e-10, 9.5e-3, 1.1e-5),
+}
 
 
 def _read_csv(path):
@@ -22,27 +39,17 @@ def _read_csv(path):
         return list(csv.DictReader(fh))
 
 
-def _method_table() -> dict[int, tuple[str, ...]]:
-    """Table 1 of the paper as METHOD.md prints it: particles → (δ1, δ2, δ3, δ4)."""
-    if not METHOD_MD.exists():
-        pytest.skip(f"{METHOD_MD} is absent: cannot compare with the paper's table")
-    rows = {}
-    for line in METHOD_MD.read_text().splitlines():
-        m = re.match(r"^\|\s*(\d+)\s*\|(.*)\|\s*$", line)
-        if m:
-            rows[int(m.group(1))] = tuple(c.strip() for c in m.group(2).split("|"))
-    assert rows, "no Table 1 rows found in METHOD.md"
-    return rows
-
-
 # ---------------------------------------------------------------------------- no MPI
 
 
-def test_paper_constant_is_method_md():
-    table = _method_table()
-    assert list(table) == list(PAPER_TABLE1)
-    for n, vals in table.items():
-        assert vals == PAPER_TABLE1[n], n
+def test_paper_table_constant_is_well_formed():
+    """The package's copy of the paper's Table 1 (the tests compare against it, not against
+    a file outside the repository): its five counts, four δ each, δ1 at round-off."""
+    assert list(PAPER_TABLE1) == [19, 30, 67, 108, 228]
+    for n, vals in PAPER_TABLE1.items():
+        assert len(vals) == 4 and all(float(v) > 0 for v in vals), n
+        assert float(vals[0]) < 1e-12, n  # u1 is linear: the paper's δ1 is round-off
+    assert PAPER_TABLE1[228] == ("1.79E-14", "2.49E-03", "1.29E-02", "0.41E-02")
 
 
 def _args(**kw):
@@ -78,7 +85,7 @@ def test_fit_orders_on_exact_data():
 def table1(tmp_path_factory):
     out = tmp_path_factory.mktemp("table1")
     proc = run_mpi(2, ["-m", "sphpetsc", "table1", "--seeds", "2", "--output", str(out),
-                       "--schemes", "paper,robust,lsq,lsq6"], timeout=600)
+                       "--schemes", ",".join(SCHEMES)], timeout=900)
     return proc.stdout, out
 
 
@@ -99,13 +106,13 @@ def _printed_tables(stdout: str):
     return tables
 
 
+@pytest.mark.slow
 @pytest.mark.mpi
-def test_table1_paper_column_is_method_md(table1):
+def test_table1_paper_column_is_the_papers(table1):
     stdout, _ = table1
-    paper = _method_table()
+    paper = PAPER_TABLE1
     tables = _printed_tables(stdout)
-    assert set(tables) == {(s, lay) for s in ("paper", "robust", "lsq", "lsq6")
-                           for lay in ("grid", "jitter", "halton")}
+    assert set(tables) == {(s, lay) for s in SCHEMES for lay in ("grid", "jitter", "halton")}
     assert tables[("lsq6", "halton")][19][2] == "—"  # too few particles for 50 neighbours
     for key, rows in tables.items():
         assert list(rows) == list(paper), key
@@ -116,12 +123,14 @@ def test_table1_paper_column_is_method_md(table1):
     assert "FRACTIONS" in stdout and "interior particles" in stdout
 
 
+@pytest.mark.slow
 @pytest.mark.mpi
 def test_table1_u1_exact(table1):
     _, out = table1
     runs = _read_csv(out / "table1_runs.csv")
     u1 = [r for r in runs if r["solution"] == "u1"]
-    assert len(u1) == 5 * (4 * (1 + 2 + 2) + 1)  # 4 schemes × (grid + 2 seeds × 2) + fd5
+    # 5 counts × (5 schemes × (grid + 2 seeds × 2 scattered layouts) + fd5)
+    assert len(u1) == 5 * (len(SCHEMES) * (1 + 2 + 2) + 1)
     singular, too_few = [], []
     for r in u1:
         if r["status"] == "too few":  # a degree-7 fit to 50 neighbours needs 50 particles
@@ -140,6 +149,21 @@ def test_table1_u1_exact(table1):
     assert all(int(r["paper_particles"]) <= 30 for r in too_few), too_few
 
 
+@pytest.mark.slow
+@pytest.mark.mpi
+def test_table1_our_deltas_at_228_are_bounded(table1):
+    _, out = table1
+    summary = _read_csv(out / "table1.csv")
+    got = {(r["scheme"], r["layout"], r["solution"]): r for r in summary
+           if r["paper_particles"] == "228"}
+    for (scheme, layout), bounds in OUR_228.items():
+        for sol, bound in zip(("u2", "u3", "u4"), bounds):
+            r = got[(scheme, layout, sol)]
+            assert r["failed"] == "0", r
+            assert float(r["delta_max"]) < bound, (scheme, layout, sol, r["delta_max"], bound)
+
+
+@pytest.mark.slow
 @pytest.mark.mpi
 def test_table1_fractions_check_and_files(table1):
     stdout, out = table1
@@ -167,6 +191,7 @@ def test_table1_fractions_check_and_files(table1):
 # ---------------------------------------------------------------------------- convergence
 
 
+@pytest.mark.slow
 @pytest.mark.mpi
 def test_convergence_orders(tmp_path):
     out = tmp_path / "conv"
