@@ -51,6 +51,7 @@ def test_every_example_is_checked():
     assert sorted(p.name for p in EXAMPLES.glob("*.py")) == sorted(CHECKS)
 
 
+@pytest.mark.slow
 @pytest.mark.mpi
 @pytest.mark.parametrize("name", sorted(CHECKS))
 def test_example(name, tmp_path):

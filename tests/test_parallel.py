@@ -49,6 +49,7 @@ def _by_id(data):
     return {k: v[order] for k, v in data.items()}
 
 
+@pytest.mark.slow
 def test_same_solution_on_1_2_3_ranks(solves):
     ref = _by_id(solves[1][2])
     for n in RANKS[1:]:
@@ -61,6 +62,7 @@ def test_same_solution_on_1_2_3_ranks(solves):
         assert info["ranks"] == n
 
 
+@pytest.mark.slow
 def test_summary_matches_files_and_is_complete(solves):
     for n in RANKS:
         info, pts, data = solves[n]
@@ -79,11 +81,14 @@ def test_summary_matches_files_and_is_complete(solves):
                     "peak_rss_mb", "output"):
             assert key in info
         assert len(info["peak_rss_mb"]) == n
+        # every stage does work on every rank count, so each one's time is positive (a
+        # stage that is not timed reads 0); their values are not asserted
         for stage in ("particles", "partition", "halo", "stencil", "assembly", "pc setup",
                       "solve", "output"):
-            assert info["times"][stage] >= 0.0
+            assert info["times"][stage] > 0.0, stage
 
 
+@pytest.mark.slow
 def test_pvtu_read_by_vtk(solves):
     vtk = pytest.importorskip("vtk")
     from vtk.util.numpy_support import vtk_to_numpy
@@ -101,8 +106,11 @@ def test_pvtu_read_by_vtk(solves):
     order = np.argsort(ids)
     ref = _by_id(data)
     assert np.array_equal(u[order], ref["u"])
+    # VTK's reader and meshio's (read_solution) agree on every field, by particle id
     for name in ("u_exact", "error", "f", "h", "rank", "boundary"):
-        assert pd.GetArray(name) is not None, name
+        arr = pd.GetArray(name)
+        assert arr is not None, name
+        assert np.array_equal(vtk_to_numpy(arr)[order], ref[name]), name
 
 
 # The paper's rule extrapolates on scattered nodes (nearly singular, GMRES breaks down on

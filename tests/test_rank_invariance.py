@@ -49,17 +49,23 @@ def test_quick_subset_covers_every_preset_and_domain():
     assert {c[0] for c in rank_invariance.CASES} == set(PRESETS)
 
 
+@pytest.mark.slow
+@pytest.mark.mpi
 def test_every_case_and_rank_count_ran(rows):
     got = {(r["scheme"], r["layout"], r["domain"], r["ranks"]) for r in rows}
     assert got == {(*c, n) for c in QUICK for n in RANKS}
 
 
+@pytest.mark.slow
+@pytest.mark.mpi
 def test_same_ids_and_values_on_every_rank_count(rows):
     for r in rows:
         assert r["same_ids"], r
         assert r["max_diff"] <= 1e-10, r
 
 
+@pytest.mark.slow
+@pytest.mark.mpi
 def test_same_matrix_and_accuracy_on_every_rank_count(rows):
     for case in QUICK:
         mine = [r for r in rows if (r["scheme"], r["layout"], r["domain"]) == case]
@@ -76,6 +82,8 @@ def test_same_matrix_and_accuracy_on_every_rank_count(rows):
         assert np.ptp(deltas) <= 1e-9 * deltas.max() + 1e-10, mine
 
 
+@pytest.mark.slow
+@pytest.mark.mpi
 def test_rank_counts_really_differ(rows):
     """Guard against comparing a run with itself: every rank owned points in the file."""
     for r in rows:
@@ -83,6 +91,8 @@ def test_rank_counts_really_differ(rows):
         assert r["points"] > N
 
 
+@pytest.mark.slow
+@pytest.mark.mpi
 def test_robust_on_a_lattice_is_rank_invariant_at_4000(tmp_path):
     """Found by benchmarks/rank_invariance.py: 1 and 2 ranks differed by about 1e-3 here."""
     rows = rank_invariance.compare([("robust", "grid", "rectangle")], [1, 2], 4000, tmp_path)
