@@ -22,8 +22,9 @@ from typing import Any, Callable, Mapping, Union
 
 import numpy as np
 
-__all__ = ["KINDS", "PAPER_SOLUTIONS", "Condition", "Dirichlet", "Neumann", "Problem", "Robin",
-           "get_problem", "parse_bc", "parse_condition"]
+__all__ = ["DIRICHLET", "INTERIOR", "KINDS", "NEUMANN", "PAPER_SOLUTIONS", "ROBIN", "Condition",
+           "Dirichlet", "Neumann", "ParticleConditions", "Problem", "Robin", "get_problem",
+           "parse_bc", "parse_condition"]
 
 Field = Callable[[np.ndarray, np.ndarray], np.ndarray]
 #: Boundary data of a Neumann or Robin condition: values at points (m, d) with normals (m, d).
@@ -356,6 +357,65 @@ class Problem:
         default = self.bc.get(ALL, Dirichlet())
         return tuple(self.bc.get(t, default) for t in names)
 
+    def particle_conditions(self, particles) -> ParticleConditions:
+        """The condition of every particle of ``particles`` (all, or a rank's own and
+        halo particles), with its data.
+
+        The corner rule: a boundary particle takes its tag's condition, except at a corner
+        between two tags (``corner_tags``) where the other side is Dirichlet and its own is
+        not: then the Dirichlet side's condition wins (a known value is the safe choice
+        where the data meet). Between two flux conditions the particle keeps its own
+        side's, evaluated with its (bisector) normal; for data derived from an exact
+        solution that is k ∇u·n there, exactly. A particle the user flagged Dirichlet
+        (``particles.dirichlet``) is Dirichlet with its value, or the problem's g where
+        the value is NaN.
+
+        Raises
+        ------
+        ValueError
+            An unknown tag (naming the domain's tags), particles without tags, or data
+            that is not finite.
+        """
+        conds = self.conditions(particles.tag_names)
+        n = len(particles)
+        b = np.asarray(particles.boundary)
+        kind = np.full(n, INTERIOR, dtype=np.int8)
+        tag = np.full(n, -1, dtype=np.int16)
+        data = np.full(n, np.nan)
+        alpha = np.zeros(n)
+        if b.any():
+            if particles.tags is None:
+                raise ValueError("these particles carry no boundary tags (built by hand); "
+                                 "call with_tags() first")
+            code = np.array([_code(c) for c in conds], dtype=np.int8)
+            tag[b] = particles.tags[b]
+            ct = particles.corner_tags
+            wins = b & (ct >= 0)
+            wins[wins] = (code[ct[wins]] == DIRICHLET) & (code[tag[wins]] != DIRICHLET)
+            tag[wins] = ct[wins]
+            kind[b] = code[tag[b]]
+        pts = np.asarray(particles.points, dtype=float)
+        flagged = (np.zeros(n, dtype=bool) if particles.dirichlet is None
+                   else np.asarray(particles.dirichlet, dtype=bool))
+        kind[flagged] = DIRICHLET
+        tag[flagged] = -1
+        for t, cond in enumerate(conds):
+            sel = np.flatnonzero((tag == t) & ~flagged)
+            if len(sel) == 0:
+                continue
+            nrm = None if particles.normals is None else particles.normals[sel]
+            data[sel] = self.condition_values(cond, pts[sel], nrm)
+            if isinstance(cond, Robin):
+                alpha[sel] = float(cond.alpha)
+        if flagged.any():
+            given = np.asarray(particles.dirichlet_values, dtype=float)[flagged]
+            vals = given.copy()
+            use_g = np.isnan(given)
+            if use_g.any():
+                vals[use_g] = self.boundary_values(pts[flagged][use_g])
+            data[flagged] = vals
+        return ParticleConditions(kind, tag, data, alpha)
+
     def condition_values(self, cond: Condition, points: np.ndarray,
                          normals: np.ndarray | None = None) -> np.ndarray:
         """The data of ``cond`` at boundary ``points``: g for Dirichlet (the problem's g
@@ -377,6 +437,45 @@ class Problem:
             raise ValueError(f"the {cond.kind} data {what} is not finite at "
                              f"({', '.join(f'{v:g}' for v in bad)})")
         return np.array(val)
+
+
+#: Condition codes of :class:`ParticleConditions`.
+INTERIOR, DIRICHLET, NEUMANN, ROBIN = -1, 0, 1, 2
+
+
+@dataclass(frozen=True)
+class ParticleConditions:
+    """What each particle's row is, from a problem's conditions and the particles' tags.
+
+    Attributes
+    ----------
+    kind : ndarray of int8, shape (n,)
+        ``INTERIOR`` (−1: an unknown with the PDE's row), ``DIRICHLET`` (0: a known value),
+        ``NEUMANN`` (1) or ``ROBIN`` (2): an unknown whose row is the condition.
+    tag : ndarray of int16, shape (n,)
+        The tag whose condition applies (−1 at interior particles and at particles the
+        user flagged Dirichlet).
+    data : ndarray, shape (n,)
+        g at Dirichlet particles, g_N or g_R (at the particle's normal) at Neumann and
+        Robin ones; NaN at interior particles.
+    alpha : ndarray, shape (n,)
+        α at Robin particles, 0 elsewhere.
+    """
+
+    kind: np.ndarray
+    tag: np.ndarray
+    data: np.ndarray
+    alpha: np.ndarray
+
+    @property
+    def unknown(self) -> np.ndarray:
+        """True where the value is an unknown (interior, Neumann and Robin particles)."""
+        return self.kind != DIRICHLET
+
+
+def _code(cond: Condition) -> int:
+    return DIRICHLET if isinstance(cond, Dirichlet) else NEUMANN if isinstance(
+        cond, Neumann) else ROBIN
 
 
 def _needs_data(cond: Condition) -> bool:

@@ -193,3 +193,49 @@ def test_bad_problem_input_is_one_line(kind, msg):
         with np.errstate(all="ignore"):
             _bad(kind)()
     assert "\n" not in str(exc.value)
+
+
+def test_particle_conditions_and_the_corner_rule():
+    """Neumann on left and top of the square: the corner (1, 1) between top (Neumann) and
+    right (Dirichlet) is Dirichlet; (0, 1) between two Neumann sides keeps left's with the
+    bisector normal, whose data is k∇u·n there exactly."""
+    from sphpetsc.particles import from_arrays, generate
+    from sphpetsc.problems import DIRICHLET, INTERIOR, NEUMANN, ROBIN
+
+    sq = UnitSquare()
+    p = generate(sq, 400, "grid")
+    prob = Problem(exact="exp(x)*sin(y) + x*y", k="2 + x",
+                   bc={"left": "neumann", "top": "neumann", "bottom": "robin:3"})
+    pc = prob.particle_conditions(p)
+    assert np.all(pc.kind[~p.boundary] == INTERIOR) and np.all(np.isnan(pc.data[~p.boundary]))
+    names = p.tag_names
+    x, y = p.points.T
+
+    def at(px, py):
+        return int(np.flatnonzero((x == px) & (y == py))[0])
+
+    assert pc.kind[at(1, 1)] == DIRICHLET and names[pc.tag[at(1, 1)]] == "right"
+    assert pc.kind[at(0, 1)] == NEUMANN and names[pc.tag[at(0, 1)]] == "left"
+    assert pc.kind[at(0, 0)] == ROBIN and pc.alpha[at(0, 0)] == 3  # bottom leaves (0, 0)
+    assert pc.kind[at(1, 0)] == DIRICHLET  # right
+    s = np.sqrt(0.5)
+    k, ux, uy = 2.0, np.sin(1.0) + 1.0, np.cos(1.0)  # k and ∇u at (0, 1)
+    assert pc.data[at(0, 1)] == pytest.approx(k * (-s * ux + s * uy), rel=1e-13)
+    side = p.boundary & (x == 0) & (y > 0) & (y < 1)
+    assert np.all(pc.kind[side] == NEUMANN)
+    assert np.allclose(pc.data[side], -(2 + x[side]) * (np.sin(y[side]) + y[side]))
+    dir_ = pc.kind == DIRICHLET
+    assert np.allclose(pc.data[dir_], np.exp(x[dir_]) * np.sin(y[dir_]) + x[dir_] * y[dir_])
+    assert np.array_equal(pc.unknown, pc.kind != DIRICHLET)
+    # a free surface: flagged interior particles are Dirichlet with their value, or g
+    inner = p.interior
+    mask = inner[:, 1] > 0.9
+    vals = np.where(inner[:, 0] > 0.5, 0.0, np.nan)
+    q = from_arrays(sq, inner, p.points[p.boundary], dirichlet=mask, values=vals)
+    qc = prob.particle_conditions(q)
+    flag = q.dirichlet
+    assert np.all(qc.kind[flag] == DIRICHLET) and np.all(qc.tag[flag] == -1)
+    given = flag & ~np.isnan(q.dirichlet_values)
+    assert given.any() and np.all(qc.data[given] == 0)
+    qx, qy = q.points[flag & ~given].T
+    assert np.allclose(qc.data[flag & ~given], np.exp(qx) * np.sin(qy) + qx * qy)
