@@ -32,7 +32,14 @@ __all__ = [
     "partition",
 ]
 
-_BITS = 21  # per axis: keys fit in 42 bits (exact in float64 too)
+_BITS = 21  # per axis in 2D: keys of 42 bits
+_BITS3 = 17  # per axis in 3D: keys of 51 bits, still exact in the float64 rows we pack
+
+
+def _bits(d: int) -> int:
+    if d not in (2, 3):
+        raise ValueError(f"Morton keys need points in 2 or 3 dimensions, got {d}")
+    return _BITS if d == 2 else _BITS3
 
 
 def _spread_bits(v: np.ndarray) -> np.ndarray:
@@ -55,48 +62,88 @@ def _compact_bits(v: np.ndarray) -> np.ndarray:
     return v
 
 
-def morton_keys(points: np.ndarray, bounds: tuple[float, float, float, float]) -> np.ndarray:
-    """Z-order keys (uint64, 42 bits) of points in the box ``bounds``."""
-    x0, y0, x1, y1 = bounds
-    side = max(x1 - x0, y1 - y0)  # square cells keep the curve's boxes square
-    scale = (1 << _BITS) / side
-    ix = np.clip(((points[:, 0] - x0) * scale).astype(np.int64), 0, (1 << _BITS) - 1)
-    iy = np.clip(((points[:, 1] - y0) * scale).astype(np.int64), 0, (1 << _BITS) - 1)
-    return _spread_bits(ix) | (_spread_bits(iy) << np.uint64(1))
+_SPREAD3 = ((32, 0x001F00000000FFFF), (16, 0x001F0000FF0000FF), (8, 0x100F00F00F00F00F),
+            (4, 0x10C30C30C30C30C3), (2, 0x1249249249249249))
 
 
-def key_range_boxes(kmin: int, kmax: int, bounds) -> np.ndarray:
-    """Aligned quadtree boxes (k, 4: xmin, ymin, xmax, ymax) whose union covers the cells of
-    keys kmin … kmax (inclusive)."""
-    x0, y0, x1, y1 = bounds
-    side = max(x1 - x0, y1 - y0)
-    cell = side / (1 << _BITS)
+def _spread_bits3(v: np.ndarray) -> np.ndarray:
+    """Insert two zero bits between the low 21 bits of v (uint64)."""
+    v = v.astype(np.uint64) & np.uint64(0x1FFFFF)
+    for shift, mask in _SPREAD3:
+        v = (v | (v << np.uint64(shift))) & np.uint64(mask)
+    return v
+
+
+def _compact_bits3(v: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`_spread_bits3`: every third bit of v."""
+    v = v.astype(np.uint64) & np.uint64(0x1249249249249249)
+    for shift, mask in ((2, 0x10C30C30C30C30C3), (4, 0x100F00F00F00F00F),
+                        (8, 0x001F0000FF0000FF), (16, 0x001F00000000FFFF), (32, 0x1FFFFF)):
+        v = (v | (v >> np.uint64(shift))) & np.uint64(mask)
+    return v
+
+
+def _box(bounds, d: int) -> tuple[np.ndarray, float]:
+    """The lower corner and the side of the cube of the box ``bounds`` (lo…, hi…)."""
+    b = np.asarray(bounds, dtype=float)
+    if b.shape != (2 * d,):
+        raise ValueError(f"bounds of {d}-dimensional points must be {2 * d} numbers (lower "
+                         f"corner, then upper), got {tuple(bounds)}")
+    return b[:d], float(np.max(b[d:] - b[:d]))
+
+
+def morton_keys(points: np.ndarray, bounds: tuple[float, ...]) -> np.ndarray:
+    """Z-order keys (uint64) of points (n, d), d = 2 or 3, in the box ``bounds``
+    ((xmin, ymin, xmax, ymax), or the 6 numbers of a 3D box): 21 bits per axis in 2D,
+    17 in 3D."""
+    pts = np.asarray(points, dtype=float)
+    d = pts.shape[1]
+    bits = _bits(d)
+    lo, side = _box(bounds, d)  # square cells keep the curve's boxes square
+    scale = (1 << bits) / side
+    spread = _spread_bits if d == 2 else _spread_bits3
+    key = np.zeros(len(pts), dtype=np.uint64)
+    for j in range(d):
+        ij = np.clip(((pts[:, j] - lo[j]) * scale).astype(np.int64), 0, (1 << bits) - 1)
+        key |= spread(ij) << np.uint64(j)
+    return key
+
+
+def key_range_boxes(kmin: int, kmax: int, bounds, d: int = 2) -> np.ndarray:
+    """Aligned quadtree (octree in 3D) boxes (k, 2d: lower corner, upper corner) whose
+    union covers the cells of keys kmin … kmax (inclusive)."""
+    bits = _bits(d)
+    lo0, side = _box(bounds, d)
+    cell = side / (1 << bits)
+    compact = _compact_bits if d == 2 else _compact_bits3
     boxes = []
     lo, hi = int(kmin), int(kmax) + 1
     while lo < hi:
-        # largest aligned block of 4^l keys starting at lo that fits in [lo, hi)
+        # largest aligned block of (2^d)^l keys starting at lo that fits in [lo, hi)
         level = 0
-        while level < _BITS:
-            size = 1 << (2 * (level + 1))
+        while level < bits:
+            size = 1 << (d * (level + 1))
             if lo % size or lo + size > hi:
                 break
             level += 1
-        size = 1 << (2 * level)
-        ix = int(_compact_bits(np.array([lo], dtype=np.uint64))[0])
-        iy = int(_compact_bits(np.array([lo >> 1], dtype=np.uint64))[0])
+        size = 1 << (d * level)
+        corner = [lo0[j] + int(compact(np.array([lo >> j], dtype=np.uint64))[0]) * cell
+                  for j in range(d)]
         w = cell * (1 << level)
-        boxes.append((x0 + ix * cell, y0 + iy * cell, x0 + ix * cell + w, y0 + iy * cell + w))
+        boxes.append((*corner, *(c + w for c in corner)))
         lo += size
-    return np.array(boxes, dtype=float).reshape(-1, 4)
+    return np.array(boxes, dtype=float).reshape(-1, 2 * d)
 
 
 def _box_distance(points: np.ndarray, boxes: np.ndarray) -> np.ndarray:
-    """Distance from each point to the union of boxes."""
+    """Distance from each point (n, d) to the union of boxes (k, 2d)."""
+    d = points.shape[1]
     best = np.full(len(points), np.inf)
+    zero = np.zeros(len(points))
     for bx in boxes:
-        dx = np.maximum.reduce([bx[0] - points[:, 0], np.zeros(len(points)), points[:, 0] - bx[2]])
-        dy = np.maximum.reduce([bx[1] - points[:, 1], np.zeros(len(points)), points[:, 1] - bx[3]])
-        np.minimum(best, np.hypot(dx, dy), out=best)
+        gap = [np.maximum.reduce([bx[j] - points[:, j], zero, points[:, j] - bx[d + j]])
+               for j in range(d)]
+        np.minimum(best, np.sqrt(sum(g * g for g in gap)), out=best)
     return best
 
 
@@ -280,9 +327,9 @@ def exchange_halo(comm, own: Particles, keys: np.ndarray, petsc_index: np.ndarra
         if s == rank or info is None or not len(own):
             continue
         kmin, kmax, rs = info
-        boxes = key_range_boxes(kmin, kmax, bounds)
-        lo = boxes[:, :2].min(axis=0) - rs
-        hi = boxes[:, 2:].max(axis=0) + rs
+        boxes = key_range_boxes(kmin, kmax, bounds, own.dim)
+        lo = boxes[:, :own.dim].min(axis=0) - rs
+        hi = boxes[:, own.dim:].max(axis=0) + rs
         cand = np.flatnonzero(np.all((own.points >= lo) & (own.points <= hi), axis=1))
         if len(cand) == 0:
             continue
