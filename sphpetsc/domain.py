@@ -3,6 +3,16 @@
 The assembly uses only the :class:`Domain` protocol (inside test, distance to ∂D,
 projection onto ∂D, boundary sampling), so a new shape (polygons, later) is a new class,
 not a change to the stencil code.
+
+Boundary tags name the parts of ∂D that carry a condition (:func:`boundary_tags`):
+rectangle ``left right bottom top``, disk ``boundary``, annulus ``inner outer``, the L
+shape's six edges (:data:`LSHAPE_TAGS`), a polygon's loops (``outer``, ``hole1``, …) or
+the names it was given per loop or per edge; ``all`` selects every tag on every domain.
+:func:`boundary_info` gives the tag and the outward unit normal of points on ∂D, with the
+corner rule: a point at a vertex takes the tag of the side leaving it (walking with D on
+the left), the arriving side's tag as its corner tag when the two differ, and the
+bisector of the two normals. Set operations on polygons (``-``, ``|``) give the result
+the default loop names.
 """
 
 from __future__ import annotations

@@ -203,9 +203,10 @@ class Problem:
     g: Field | str | None = None
     exact: Field | str | None = None
     name: str = "user"
-    k: Field | str | float | np.ndarray | None = None
+    # k may be an array and bc is a dict: neither takes part in the hash
+    k: Field | str | float | np.ndarray | None = field(default=None, hash=False)
     c: Field | str | float | None = None
-    bc: Mapping[str, Any] = field(default_factory=dict)
+    bc: Mapping[str, Any] = field(default_factory=dict, hash=False)
     #: ∇k as a function of points (m, d) → (m, d), when k is an expression or a number
     #: (set from k; None if k is a plain callable or a per-particle array).
     k_gradient: Callable[[np.ndarray], np.ndarray] | None = field(default=None, repr=False)
