@@ -184,7 +184,10 @@ def read_mesh_geometry(path) -> Polygon:
     Returns
     -------
     Polygon
-        Outer loop (the loop of largest area) and holes (the other loops).
+        Outer loop (the loop of largest area) and holes (the other loops); each boundary
+        edge tagged with the gmsh physical name of its line element, if it has one
+        (``cell_data['gmsh:physical']``, names from ``field_data``, a number for a group
+        without a name), else with its loop's name (``outer``, ``hole1``, …).
 
     Raises
     ------
@@ -201,18 +204,13 @@ def read_mesh_geometry(path) -> Polygon:
     phys = _physical_names(mesh)
     names = None
     if phys:
-        # an edge outside every named line group keeps its loop's name (None → default)
-        names = [[phys.get(tuple(sorted((int(a), int(b)))), None)
-                  for a, b in zip(v, np.roll(v, -1))] for v in loops]
-    polygon = _polygon_from_loops(path, [pts[v] for v in loops], None)
-    if names is None:
-        return polygon
-    # the loop names by position (outer, hole1, …) are known once the outer loop is chosen
-    areas = [abs(_signed_area(pts[v])) for v in loops]
-    k = int(np.argmax(areas))
-    order = [k] + [i for i in range(len(loops)) if i != k]
-    default = {i: "outer" if j == 0 else f"hole{j}" for j, i in enumerate(order)}
-    names = [[n if n is not None else default[i] for n in e] for i, e in enumerate(names)]
+        # an edge in no line group takes its loop's default name (outer, hole1, … by
+        # position, as _polygon_from_loops orders the loops: the largest first)
+        areas = [abs(_signed_area(pts[v])) for v in loops]
+        order = sorted(range(len(loops)), key=lambda i: i != int(np.argmax(areas)))
+        default = {i: "outer" if j == 0 else f"hole{j}" for j, i in enumerate(order)}
+        names = [[phys.get(tuple(sorted((int(a), int(b)))), default[i])
+                  for a, b in zip(v, np.roll(v, -1))] for i, v in enumerate(loops)]
     return _polygon_from_loops(path, [pts[v] for v in loops], names)
 
 
