@@ -315,11 +315,18 @@ def _read_table(path) -> tuple[np.ndarray, tuple[str, ...]]:
     else:
         with open(p) as fh:
             first = fh.readline()
+            data = first  # the first line that is not a comment decides the delimiter
+            while data.lstrip().startswith("#"):
+                data = fh.readline()
         header = any(c.isalpha() and c not in "eE" for c in first) or "nan" in first.lower()
-        delim = "," if "," in first else None
-        if header:
-            text = first.split("#", 1)[-1] if first.lstrip().startswith("#") else first
-            columns = _header_columns(path, [f for f in text.replace(",", " ").split() if f])
+        delim = "," if "," in data else None
+        if header and first.lstrip().startswith("#"):
+            # a commented header (numpy's savetxt writes "# x,y"), or just a comment
+            words = first.lstrip()[1:].replace(",", " ").lower().split()
+            if words and all(w in COLUMNS for w in words):
+                columns = _header_columns(path, words)
+        elif header:
+            columns = _header_columns(path, [f for f in first.replace(",", " ").split() if f])
         try:
             arr = np.loadtxt(p, delimiter=delim, skiprows=1 if header else 0, ndmin=2,
                              comments="#")

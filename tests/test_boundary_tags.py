@@ -487,3 +487,16 @@ def test_tags_survive_partition_and_halo(tmp_path, ranks):
     assert np.array_equal(data["id"][order], ref.ids)
     assert np.array_equal(data["tag"][order], ref.tags)
     assert np.array_equal(data["normal"][order][:, :2], ref.normals)
+
+
+def test_commented_headers_and_comments(tmp_path):
+    dom = UnitSquare()
+    ref = generate(dom, 100, seed=2)
+    tab = np.column_stack([ref.points, ref.boundary])
+    path = tmp_path / "c.csv"
+    np.savetxt(path, tab[:, [1, 0, 2]], delimiter=",", header="y,x,boundary")  # "# y,x,…"
+    p = read_particles(path, domain=dom)
+    assert np.array_equal(p.interior, ref.interior)
+    path.write_text("# my own particles\n" + "\n".join(f"{a!r},{b!r},{int(c)}"
+                                                      for a, b, c in tab) + "\n")
+    assert read_particles(path, domain=dom).n_boundary == ref.n_boundary
