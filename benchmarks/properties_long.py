@@ -11,8 +11,9 @@ with 0-2 holes, the L shape; seven particle sets; every preset; 1-4 ranks), the 
 those of ``tests/test_properties.py``. Unlike the test, a defect does not stop the run:
 every case is recorded, defects are grouped by their message (numbers stripped), and the
 smallest case of each group is saved as a reproducer
-(``<output folder>/properties_repro<page suffix>/defect-<k>.npz``; ``Case.load`` it and
-pass it to ``run_case``, or run ``python benchmarks/properties_long.py --replay FILE``).
+(``tests/data/properties_repro<page suffix>/defect-<k>.npz`` for a page in docs/, else
+beside the page; ``Case.load`` it and pass it to ``run_case``, or run
+``python benchmarks/properties_long.py --replay FILE``).
 
 The page also re-runs the reproducers of earlier runs (:data:`FIXED`: what each one was and
 what fixed it) and gives each one's outcome now.
@@ -50,7 +51,7 @@ def _group(defect: str) -> str:
 
 
 #: Reproducers of defects that earlier long runs found, what they were and what fixed them
-#: (path under docs/, found as, fix). The page re-runs each one and gives its outcome now.
+#: (path under tests/data/, found as, fix). The page re-runs each one and gives its outcome now.
 FIXED = (
     ("properties_repro_seed0/defect-0.npz", "hang (seed 0, 23 cases): paper, 1 particle "
      "on 2 ranks", "14d1aad: no collective under a rank-local condition (a rank without "
@@ -207,8 +208,12 @@ def repro_folder(page: Path) -> Path:
     """The reproducer folder of a page: properties_seed2.md → properties_repro_seed2/ (so a
     second seed's run does not overwrite the first one's reproducers)."""
     stem = page.stem
-    return page.parent / ("properties_repro" + stem[len("properties"):]
-                          if stem.startswith("properties") else f"{stem}_repro")
+    name = ("properties_repro" + stem[len("properties"):]
+            if stem.startswith("properties") else f"{stem}_repro")
+    # the repository's pages keep their reproducers with the tests that replay them
+    if page.resolve().parent == (ROOT / "docs").resolve():
+        return ROOT / "tests" / "data" / name
+    return page.parent / name
 
 
 def save_reproducers(result: dict, page: Path) -> None:
@@ -221,9 +226,9 @@ def save_reproducers(result: dict, page: Path) -> None:
     for what in ("defect", "diverged"):
         for i, g in enumerate(result[what + "s" if what == "defect" else what]):
             case = g.pop("smallest")
-            g["file"] = f"{repro.name}/{what}-{i}.npz"
+            g["file"] = os.path.relpath(repro / f"{what}-{i}.npz", page.parent)
             g["describe"] = case.describe()
-            case.save(page.parent / g["file"])
+            case.save(repro / f"{what}-{i}.npz")
 
 
 #: What is known about the defect groups of a page (page stem → a substring of the group →
@@ -358,7 +363,8 @@ def write_page(result: dict, path: Path, command: str, rendered: str | None = No
     for i, g in enumerate(defects):
         lines += [f"### {i}. {g['count']} case(s): `{g['group']}`", "",
                   f"Smallest: {g['describe']} (`{g['file']}`; replay with `python "
-                  f"benchmarks/properties_long.py --replay docs/{g['file']}`)", "",
+                  f"benchmarks/properties_long.py --replay "
+                  f"{os.path.relpath(path.parent / g['file'], ROOT)}`)", "",
                   f"    {g['defect']}", ""]
         known = KNOWN_CAUSES.get(path.stem, {})
         cause = next((t for k, t in known.items() if k in g["group"]), None)
@@ -450,7 +456,7 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--families must be among {','.join(props.FAMILIES)}, got {unknown}")
     with tempfile.TemporaryDirectory(prefix="properties-") as tmp:
         result = run(a.cases, a.seed, Path(tmp), a.max_n, a.time_limit, families,
-                     None if a.no_recheck else ROOT / "docs")
+                     None if a.no_recheck else ROOT / "tests" / "data")
     save_reproducers(result, a.output)
     write_page(result, a.output, "python benchmarks/properties_long.py " + " ".join(argv))
     print(f"{result['stats'].get('cases', 0)} cases, "

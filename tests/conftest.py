@@ -120,6 +120,38 @@ def _check_mpi_marker(item) -> None:
                     "(the marker means 'starts mpiexec')", pytrace=False)
 
 
+# --------------------------------------------------------------------------------------------
+# the property tests' seed
+
+#: ``SPHPETSC_HYPOTHESIS_SEED``: unset, the property tests replay their derandomized quick
+#: profile; an integer, or ``date`` (today, YYYYMMDD: a seed that rotates daily), makes them
+#: draw new cases from that seed.
+SEED_VAR = "SPHPETSC_HYPOTHESIS_SEED"
+
+
+def hypothesis_seed() -> int | None:
+    """The property tests' seed from ``$SPHPETSC_HYPOTHESIS_SEED`` (None: derandomized)."""
+    import time
+
+    v = os.environ.get(SEED_VAR, "").strip()
+    if not v:
+        return None
+    if v == "date":
+        return int(time.strftime("%Y%m%d", time.gmtime()))
+    try:
+        return int(v)
+    except ValueError:
+        raise pytest.UsageError(f"{SEED_VAR} must be an integer or 'date', got {v!r}") from None
+
+
+def pytest_report_header(config):
+    seed = hypothesis_seed()
+    if seed is None:
+        return f"property tests: the derandomized quick profile (set {SEED_VAR} to explore)"
+    return (f"property tests: exploring from seed {seed} ({SEED_VAR}="
+            f"{os.environ[SEED_VAR]}); repeat with {SEED_VAR}={seed}")
+
+
 def run_mpi(n: int, args: list[str], timeout: float = 120, cwd=None,
             check: bool = True) -> subprocess.CompletedProcess:
     """Run ``python ARGS`` on ``n`` ranks under mpiexec, killed after ``timeout`` seconds.

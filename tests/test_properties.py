@@ -1,15 +1,19 @@
 """Property-based tests (hypothesis): inputs nobody planned, on 1 to 4 ranks.
 
 Random domains (rectangles of any aspect ratio, disks, thin and thick annuli, star-shaped
-non-convex polygons with 0-2 holes, the L shape), random particle sets (uniform, clustered,
-graded through ``generate(..., density=)``, the library's grid, particles within a few
-1e-9·dx of ∂D, near-duplicates, very few particles, a rank holding everything or nothing),
-every preset and rank counts 1-4. The oracle: every
-scheme reproduces the linear u = x + y exactly, so each case must end in one of two ways:
+non-convex polygons with 0-2 holes, the L shape), random particle sets (uniform, clustered
+as a mixture of Gaussians, SPH-like: a lattice with displacements up to 0.45 dx, graded
+random, graded through ``generate(..., density=)``, the library's grid, particles within a
+few 1e-9·dx of ∂D, near-duplicates, very few particles, a rank holding everything or
+nothing; the generators are ``tests/particle_sets.py``), every preset and rank counts 1-4.
+The oracle: every scheme reproduces the linear u = x + y exactly, so each case must end in
+one of two ways:
 
 * a solution with δ ≤ 1e-8 on every rank;
 * one clear error on every rank (a ``ValueError`` or ``RuntimeError`` whose message is one
-  line, e.g. too few particles, duplicates, outside the domain, singular matrix).
+  line, e.g. too few particles, duplicates, outside the domain, singular matrix). A failed
+  solve (a ``SolverError`` other than ``SINGULAR_MATRIX``: a Krylov divergence, a direct
+  solve that failed) is *not* one: the matrix was accepted and then not solved.
 
 Never a hang, a NaN, a traceback from deep inside a library, one rank failing while the
 others carry on, or a wrong answer. Serial cases run in-process
@@ -17,8 +21,14 @@ others carry on, or a wrong answer. Serial cases run in-process
 rank count (a *worker* that solves case after case, so that a case costs a solve, not an
 MPI start-up) and a case that does not answer within its time limit is a hang.
 
-The quick profile here is derandomized (repeatable in CI). ``benchmarks/properties_long.py``
-runs the long profile with the same strategies and oracle.
+The quick profile here is derandomized (repeatable in CI) and draws at most a few hundred
+particles. ``SPHPETSC_HYPOTHESIS_SEED=<int>`` (or ``=date``, today's date as YYYYMMDD)
+makes it explore instead: the same number of cases from that seed, printed in pytest's
+header, so a failure is repeatable. ``benchmarks/properties_long.py`` runs the long profile
+with the same strategies and oracle, and there 1 case in 5 of the uniform, clustered,
+SPH-like and graded random sets has 2,000-50,000 particles. A fixed matrix of issue 17's
+sets (every preset × set × built-in domain at 2,000 particles, a few at 8,000) runs here too,
+with a minimum share per preset that must solve.
 """
 
 from __future__ import annotations
@@ -36,15 +46,24 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import particle_sets
 import pytest
-from conftest import MPI_ENV, descendants, note_mpiexec
+from conftest import MPI_ENV, ROOT, descendants, hypothesis_seed, note_mpiexec
 from hypothesis import HealthCheck, given, settings
+from hypothesis import seed as hseed
 from hypothesis import strategies as st
 
 DELTA_MAX = 1e-8
 SCHEMES = ("paper", "robust", "lsq", "lsq4", "lsq6", "lsq4p", "lsq6p")
-KINDS = ("uniform", "clustered", "graded", "lattice", "near_boundary", "near_duplicates",
-         "few")
+KINDS = ("uniform", "clustered", "sph_like", "graded_random", "graded", "lattice",
+         "near_boundary", "near_duplicates", "few")
+#: The kinds that the long profile also draws at 2,000-50,000 particles (issue 17's sets).
+LARGE_KINDS = ("uniform", "clustered", "sph_like", "graded_random")
+#: The range of those large sets, and the share of the cases of those kinds drawn large.
+LARGE_N = (2_000, 50_000)
+LARGE_SHARE = 0.2
+#: Where the saved reproducers and regression inputs live.
+DATA = ROOT / "tests" / "data"
 #: How the interior particles are shared between ranks.
 SHARES = ("random", "blocks", "all_on_rank0", "one_rank_empty")
 #: Seconds a worker may take for one case before the case counts as a hang.
@@ -154,22 +173,8 @@ def _random_polygon(rng: np.random.Generator, cx: float, cy: float, r: float, k:
     return {"kind": "polygon", "outer": outer.tolist(), "holes": [h.tolist() for h in holes]}
 
 
-def _inside(dom, pts: np.ndarray, gap: float) -> np.ndarray:
-    return pts[dom.distance(pts) > gap] if len(pts) else pts
-
-
-def _uniform_in(dom, n: int, rng: np.random.Generator, gap: float) -> np.ndarray:
-    """``n`` uniform random points of D (rejection from the bounding box)."""
-    x0, y0, x1, y1 = dom.bounds
-    got: list[np.ndarray] = []
-    m = 0
-    for _ in range(200):
-        p = _inside(dom, rng.uniform((x0, y0), (x1, y1), (max(4 * n, 64), 2)), gap)
-        got.append(p)
-        m += len(p)
-        if m >= n:
-            break
-    return np.vstack(got)[:n]
+_inside = particle_sets._inside
+_uniform_in = particle_sets.uniform
 
 
 def _points(kind: str, dom, n: int, rng: np.random.Generator, seed: int) -> np.ndarray:
@@ -179,14 +184,13 @@ def _points(kind: str, dom, n: int, rng: np.random.Generator, seed: int) -> np.n
     from sphpetsc.particles import generate
 
     x0, y0, x1, y1 = dom.bounds
-    diam = float(np.hypot(x1 - x0, y1 - y0))
     gap = 1e-6 * np.sqrt(dom.area / n)
-    if kind == "clustered":
-        k = int(rng.integers(1, 5))
-        centres = _uniform_in(dom, k, rng, gap)
-        pts = centres[rng.integers(0, len(centres), n)] + rng.normal(
-            0, rng.uniform(0.01, 0.2) * diam, (n, 2))
-        pts = _inside(dom, pts, gap)
+    if kind == "clustered":  # a mixture of 1-12 Gaussians, with or without a background
+        pts = particle_sets.clustered(dom, n, rng, gap=gap)
+    elif kind == "sph_like":  # the grid, moved by up to 0.45 dx
+        pts = particle_sets.sph_like(dom, n, rng, gap=gap)
+    elif kind == "graded_random":  # random points of density floor + t^g
+        pts = particle_sets.graded_random(dom, n, rng, gap=gap)
     elif kind == "graded":  # the library's graded layout: density ∝ t^g along a direction
         e = rng.normal(size=2)
         e /= np.linalg.norm(e)
@@ -231,11 +235,13 @@ def domains(draw, families=None) -> dict:
 
 
 @st.composite
-def cases(draw, ranks=None, max_n: int = 300, families=None) -> Case:
+def cases(draw, ranks=None, max_n: int = 300, families=None, large: bool = True) -> Case:
     """A random :class:`Case` (the strategy of the quick and the long profile).
 
     ``ranks`` is a strategy for the rank count (default 1 to 4); ``families`` the domain
-    families to draw from (default all of :data:`FAMILIES`).
+    families to draw from (default all of :data:`FAMILIES`); with ``large`` (the long
+    profile's default; the quick tests pass False) a share :data:`LARGE_SHARE` of the
+    :data:`LARGE_KINDS` cases has :data:`LARGE_N` particles (log-uniform).
     """
     ranks = st.integers(1, 4) if ranks is None else ranks
     spec = draw(domains(families))
@@ -245,7 +251,12 @@ def cases(draw, ranks=None, max_n: int = 300, families=None) -> Case:
     nranks = draw(ranks)
     seed = draw(st.integers(0, 2**32 - 1))
     rng = np.random.default_rng(seed)
-    n = draw(st.integers(1, 8)) if kind == "few" else draw(st.integers(20, max_n))
+    if kind == "few":
+        n = draw(st.integers(1, 8))
+    elif large and kind in LARGE_KINDS and draw(st.floats(0, 1)) < LARGE_SHARE:
+        n = round(float(10 ** draw(st.floats(np.log10(LARGE_N[0]), np.log10(LARGE_N[1])))))
+    else:
+        n = draw(st.integers(20, max_n))
     pts = _points(kind, dom, n, rng, seed)
     dx = np.sqrt(dom.area / len(pts))
     if kind == "near_boundary":  # a few particles this close to ∂D (1e-9·dx is ∂D)
@@ -340,6 +351,7 @@ def solve_one(bounds, interior, scheme, comm=None, domain=None):
     except Exception as exc:
         return {"outcome": "error", "type": type(exc).__name__,
                 "bases": [c.__name__ for c in type(exc).__mro__],
+                "reason": getattr(exc, "reason", None),
                 "message": str(exc), "where": traceback.format_exc(limit=-1)}
 '''
 
@@ -350,6 +362,8 @@ make_domain = _ns["make_domain"]
 
 #: Error types that count as "one clear error" (their message must also be one line).
 CLEAR = ("ValueError", "RuntimeError", "FloatingPointError")
+#: The one SolverError reason that is a clear error: the matrix refused before any solve.
+REFUSED = "SINGULAR_MATRIX"
 
 
 def judge(case: Case, results: list[dict]) -> str | None:
@@ -366,6 +380,11 @@ def judge(case: Case, results: list[dict]) -> str | None:
         return None
     if kinds == {"error"}:
         for rank, r in enumerate(results):
+            if "SolverError" in r["bases"] and r.get("reason", REFUSED) != REFUSED:
+                # a SolverError is a RuntimeError, but a matrix accepted and then not
+                # solved (a Krylov divergence, a failed direct solve) is a defect
+                return (f"rank {rank}: the solve failed ({r.get('reason')}): "
+                        f"{r['message'][:300]}")
             if not any(b in CLEAR for b in r["bases"]):
                 return (f"rank {rank}: uncaught {r['type']}: {r['message']} "
                         f"(at {r['where'].strip().splitlines()[-2].strip()})")
@@ -520,20 +539,30 @@ def workers(tmp_path_factory):
         w.close()
 
 
-QUICK = settings(max_examples=45, derandomize=True, deadline=None, database=None,
+#: The quick profile's seed: None replays the derandomized cases (CI); an integer (from
+#: ``$SPHPETSC_HYPOTHESIS_SEED``, see conftest.hypothesis_seed) draws new ones.
+SEED = hypothesis_seed()
+QUICK = settings(max_examples=45, derandomize=SEED is None, deadline=None, database=None,
                  suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 
 
+def explore(test):
+    """The quick profile's seed on a property test (nothing when derandomized)."""
+    return test if SEED is None else hseed(SEED)(test)
+
+
+@explore
 @QUICK
-@given(case=cases(ranks=st.just(1)))
+@given(case=cases(ranks=st.just(1), large=False))
 def test_serial_linear_exact_or_one_clear_error(case):
     defect, _ = run_case(case, {})
     assert defect is None, f"{case.describe()}: {defect}"
 
 
 @pytest.mark.mpi
+@explore
 @settings(QUICK, max_examples=20)
-@given(case=cases(ranks=st.integers(2, 4), max_n=200))
+@given(case=cases(ranks=st.integers(2, 4), max_n=200, large=False))
 def test_mpi_linear_exact_or_one_clear_error(case, workers):
     defect, _ = run_case(case, workers)
     assert defect is None, f"{case.describe()}: {defect}"
@@ -577,51 +606,102 @@ def test_serial_reference_refuses_the_singular_paper_matrix():
     assert res["outcome"] == "error" and "singular" in res["message"], res
 
 
-#: Found by the long profile (benchmarks/properties_long.py): 5 particles in a thin strip.
-FEW_IN_A_STRIP = Case(
-    (0.0, 0.7761803380989827, 1.0, 0.9085873702351667),
-    np.array([[0.60159186, 0.80675929], [0.37687713, 0.86263975], [0.54813134, 0.78459947],
-              [0.5930433, 0.82499527], [0.36726142, 0.8994224]]),
-    "paper", 3, np.array([1, 0, 1, 1, 1]), "few", "random")
+# --------------------------------------------------------------------------------------------
+# regression inputs: each with the failure it reproduced (on the code before its fix, run
+# again here on that commit's sphpetsc) and a check that today's outcome differs from it
+
+#: Found by the long profile: 5 particles in a thin strip, paper, 3 ranks. At 14d1aad~1 it
+#: hung (an allreduce that a rank without rows skipped: killed after 60 s), and its one
+#: particle alone gave δ 0.99 for x + y (a vanishing row solved). The input is the 8-digit
+#: copy kept by the earlier test, which still reproduces both on that code.
+FEW_IN_A_STRIP = Case.load(DATA / "regressions" / "few_in_a_strip.npz")
+#: Found by the long profile (seed 2): 3 particles whose paper rows are multiples of each
+#: other (condition number 4.8e16): at bddeb6c~1 it was solved, δ 3.3 serially (2.2 on 3
+#: ranks); the saved reproducer itself.
+DEPENDENT_ROWS = Case.load(DATA / "properties_repro_seed2" / "defect-1.npz")
 
 
 @pytest.mark.mpi
-def test_few_particles_in_a_strip_on_3_ranks_does_not_hang(workers):
-    # was a hang: an allreduce that a rank without rows skipped
-    res = workers[3].solve(FEW_IN_A_STRIP, timeout=20)
-    assert res != "hang"
+def test_few_particles_in_a_strip_on_3_ranks_is_refused_on_every_rank(workers):
+    # was a hang; now one clear refusal on every rank (the default case bound is a hang
+    # guard, not a speed check)
+    res = workers[3].solve(FEW_IN_A_STRIP)
+    assert isinstance(res, list), res
+    assert [r["outcome"] for r in res] == ["error"] * 3, res
+    assert all(r["reason"] == REFUSED and r["message"].startswith("singular matrix: 1 row")
+               for r in res), res
+    assert judge(FEW_IN_A_STRIP, res) is None
 
 
-def test_one_particle_in_a_strip_is_exact_or_an_error():
+def test_one_particle_in_a_strip_is_refused_not_solved():
     # was δ 0.99 for x + y: the vanishing row of a rank's only row is now refused
     from mpi4py import MPI
 
     case = FEW_IN_A_STRIP
     res = [solve_one(case.bounds, case.interior[1:2], "paper", MPI.COMM_WORLD)]
+    assert res[0]["outcome"] == "error" and res[0]["reason"] == REFUSED, res
     assert judge(case, res) is None, res
-
-
-#: Found by the long profile (seed 2): 3 particles, two of whose paper rows are multiples of
-#: each other (condition number 4.8e16); the consistent, non-unique system gave δ = 2.2.
-DEPENDENT_ROWS = Case(
-    (1.95907874, 0.07394327, 11.95884848, 19.55492807),
-    np.array([[10.34128453, 7.71344505], [10.95196576, 9.52169015],
-              [6.35402273, 11.25373802]]),
-    "paper", 3, np.array([0, 0, 1]), "few", "one_rank_empty")
 
 
 @pytest.mark.mpi
 def test_dependent_rows_are_refused_serially_and_on_3_ranks(workers):
+    # was δ 3.3 (serial) / 2.2 (3 ranks): now refused by the condition number, everywhere
     from mpi4py import MPI
 
     case = DEPENDENT_ROWS
     for res in ([solve_one(case.bounds, case.interior, "paper")],
                 [solve_one(case.bounds, case.interior, "paper", MPI.COMM_WORLD)],
-                workers[3].solve(case, timeout=30)):
+                workers[3].solve(case)):
         assert not isinstance(res, str), res
+        # the rank that measured it raises SINGULAR_MATRIX, the others a RankError quoting it
         assert all(r["outcome"] == "error" and "condition number" in r["message"]
                    for r in res), res
+        assert any(r["reason"] == REFUSED for r in res), res
         assert judge(case, res) is None
+
+
+#: Every saved reproducer of the long profile (tests/data/properties_repro*), with what it
+#: was when found. Each must now end acceptably under today's oracle (a Krylov divergence is
+#: a defect now), and not the way it failed.
+REPRODUCERS = {
+    "properties_repro_seed0/defect-0.npz": "hang",
+    "properties_repro_seed0/defect-1.npz": "wrong answer",  # δ 1.6
+    "properties_repro_seed0/defect-2.npz": "uncaught IndexError",
+    "properties_repro_seed1/defect-0.npz": "wrong answer",  # δ 0.97
+    "properties_repro_seed1/defect-1.npz": "hang",
+    "properties_repro_seed1/defect-2.npz": "uncaught IndexError",
+    "properties_repro_seed2/defect-0.npz": "hang",  # a slow case, not a hang (17 s)
+    "properties_repro_seed2/defect-1.npz": "wrong answer",  # δ 2.2
+    "properties_repro/defect-0.npz": "wrong answer",  # δ 9.8e-8, cond 7.2e5
+    **{f"properties_repro/diverged-{k}.npz": "diverged" for k in range(14)},
+    "properties_repro_seed4_patched/defect-0.npz": "wrong answer",  # LU δ 7.8e-7, cond 4.5e11
+}
+
+
+def _reproducer_params():
+    out = []
+    for rel, was in REPRODUCERS.items():
+        case = Case.load(DATA / rel)
+        marks = [pytest.mark.mpi] if case.ranks > 1 else []
+        out.append(pytest.param(rel, was, marks=marks, id=rel.replace("properties_repro", "r")))
+    return out
+
+
+@pytest.mark.parametrize("rel,was", _reproducer_params())
+def test_saved_reproducer_no_longer_fails_as_it_did(rel, was, workers):
+    case = Case.load(DATA / rel)
+    defect, res = run_case(case, workers)
+    assert res != "hang" and not (isinstance(res, str) and res.startswith("died")), res
+    assert defect is None, f"{rel} ({case.describe()}), was {was}: {defect}"
+    if was == "diverged":  # it is solved now, or refused before any solve
+        assert res[0]["outcome"] == "solved" or res[0]["reason"] == REFUSED, res
+    if was == "uncaught IndexError":
+        assert all("IndexError" not in r.get("bases", ()) for r in res), res
+
+
+def test_reproducer_table_lists_every_saved_file():
+    saved = {str(f.relative_to(DATA)) for f in DATA.glob("properties_repro*/*.npz")}
+    assert saved == set(REPRODUCERS)
 
 
 def test_judge_catches_wrong_answers_and_disagreement():
@@ -643,6 +723,7 @@ def test_judge_catches_wrong_answers_and_disagreement():
 # the strategies themselves
 
 
+@explore
 @settings(QUICK, max_examples=25)
 @given(spec=domains(families=("polygon",)))
 def test_random_polygons_are_valid_with_holes_well_inside(spec):
@@ -663,8 +744,9 @@ def test_random_polygons_are_valid_with_holes_well_inside(spec):
                                                       for h in spec["holes"]), rel=1e-12)
 
 
+@explore
 @settings(QUICK, max_examples=40)
-@given(case=cases(ranks=st.just(1), max_n=60))
+@given(case=cases(ranks=st.just(1), max_n=60, large=False))
 def test_drawn_particles_lie_in_the_domain_as_their_kind_says(case):
     """Every family's points are inside D; near-boundary ones within 1e-2·dx of ∂D, the
     others farther than 1e-6·dx of the requested count (1e-7·dx of the count drawn)."""
@@ -689,8 +771,7 @@ def test_case_save_load_round_trip(tmp_path):
     assert np.array_equal(back.interior, pts) and list(back.owner) == [0, 1]
     assert make_domain(back.domain).distance(pts) == pytest.approx([0.3, 0.1])
     # cases saved before domains existed are rectangles
-    old = Case.load(Path(__file__).resolve().parents[1] / "docs" / "properties_repro_seed1"
-                    / "defect-2.npz")
+    old = Case.load(DATA / "properties_repro_seed1" / "defect-2.npz")
     assert old.domain is None and old.family == "rectangle"
 
 
@@ -726,12 +807,10 @@ def test_small_indefinite_lsq6_system_on_a_disk_lattice_is_solved_exactly():
     assert system.solve().delta <= DELTA_MAX
 
 
-@pytest.mark.xfail(strict=True, reason="rows of particles whose h is shrunk near ∂D get a "
-                   "negative diagonal with the moment-corrected kernel (the cause; not fixed)")
 def test_lsq4_rows_on_a_disk_lattice_keep_a_positive_diagonal():
-    """On the disk's grid of 2,400 particles, 4 rows of lsq4's −Δ_h have a negative
+    """On the disk's grid of 2,400 particles, 4 rows of lsq4's −Δ_h had a negative
     diagonal and 6 eigenvalues a negative real part (down to −3.3): BoomerAMG-preconditioned
-    GMRES breaks down, ILU and LU solve it exactly (δ 4e-11, 7e-13)."""
+    GMRES broke down (issue 17; a strict xfail until the issue-17 work made it pass)."""
     import scipy.sparse as sp
 
     from sphpetsc.domain import Disk
@@ -740,3 +819,115 @@ def test_lsq4_rows_on_a_disk_lattice_keep_a_positive_diagonal():
     ai, aj, av = system.A.getValuesCSR()
     diag = sp.csr_matrix((av, aj, ai)).diagonal()
     assert diag.min() > 0, f"{np.count_nonzero(diag <= 0)} rows with diagonal <= 0"
+
+
+# --------------------------------------------------------------------------------------------
+# issue 17's particle sets, fixed: every preset on every set in every built-in domain
+
+#: The built-in domains of the matrix.
+SET_DOMAINS = {
+    "square": {"kind": "rectangle", "bounds": [0.0, 0.0, 1.0, 1.0]},
+    "disk": {"kind": "disk", "cx": 0.0, "cy": 0.0, "r": 1.0},
+    "annulus": {"kind": "annulus", "cx": 0.0, "cy": 0.0, "r0": 0.3, "r1": 1.0},
+    "lshape": {"kind": "lshape", "size": 1.0},
+}
+#: Issue 17's shapes of the sets: 12 clumps and a background, the largest SPH displacement,
+#: a quadratic grading.
+SET_OPTIONS = {"clustered": {"k": 12, "background": 0.15, "width": 0.05},
+               "sph_like": {"amp": 0.45}, "graded_random": {"g": 2.0}}
+SET_N, SET_SEED = 2000, 17
+#: The least share of the matrix's 20 sets (5 kinds × 4 domains) each preset must solve to
+#: δ ≤ 1e-8 (the rest may only be refused as singular). Issue 17: every preset converges on
+#: every set but paper, which is refused on scattered sets by design (measured: paper solves
+#: 2 of 20, the SPH-like and grid sets of the square; the others 20 of 20).
+MIN_SOLVED = {"paper": 0.1, **{s: 1.0 for s in SCHEMES if s != "paper"}}
+_MATRIX: dict = {}
+
+
+def set_case(scheme: str, kind: str, dname: str, n: int = SET_N, seed: int = SET_SEED,
+             points: np.ndarray | None = None) -> Case:
+    """One set of :data:`SET_DOMAINS` ``dname`` as a one-rank :class:`Case`."""
+    spec = SET_DOMAINS[dname]
+    dom = make_domain(spec)
+    if points is None:
+        points = particle_sets.make(kind, dom, n, seed, **SET_OPTIONS.get(kind, {}))
+    return Case(tuple(float(v) for v in dom.bounds), points, scheme, 1,
+                np.zeros(len(points), dtype=np.int64), kind, "whole",
+                None if spec["kind"] == "rectangle" else spec)
+
+
+def matrix_outcome(scheme: str, kind: str, dname: str) -> tuple[Case, str | None, list]:
+    """(case, defect, outcome) of one matrix entry, solved once per session."""
+    key = (scheme, kind, dname)
+    if key not in _MATRIX:
+        case = set_case(scheme, kind, dname)
+        _MATRIX[key] = (case, *run_case(case, {}))
+    return _MATRIX[key]
+
+
+MATRIX = [(s, k, d) for d in SET_DOMAINS for k in particle_sets.KINDS for s in SCHEMES]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scheme,kind,dname", MATRIX, ids=["-".join(c) for c in MATRIX])
+def test_issue17_set_is_solved_or_refused(scheme, kind, dname):
+    case, defect, res = matrix_outcome(scheme, kind, dname)
+    assert defect is None, f"{case.describe()}: {defect}"
+    if scheme != "paper":  # issue 17: every preset but paper converges on every set
+        assert res[0]["outcome"] == "solved", f"{case.describe()}: {res[0]}"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scheme", SCHEMES)
+def test_share_of_issue17_sets_each_preset_solves(scheme):
+    outs = [matrix_outcome(scheme, k, d) for d in SET_DOMAINS for k in particle_sets.KINDS]
+    solved = sum(res[0]["outcome"] == "solved" and defect is None for _, defect, res in outs)
+    assert solved >= MIN_SOLVED[scheme] * len(outs), (scheme, solved, len(outs))
+
+
+def _issue17_points(name: str) -> Case:
+    """The sets issue 17 names, as it made them."""
+    if name == "uniform-8000-rng3":  # numpy default_rng(3), 0.001 + 0.998·random
+        pts = 0.001 + 0.998 * np.random.default_rng(3).random((8000, 2))
+        return set_case("lsq4p", "uniform", "square", points=pts)
+    if name == "uniform-20000-rng1":
+        pts = 0.001 + 0.998 * np.random.default_rng(1).random((20000, 2))
+        return set_case("lsq4p", "uniform", "square", points=pts)
+    if name == "graded-30000":  # x = 0.2 s + 0.8 s², y uniform
+        s, y = np.random.default_rng(4).random((2, 30000)) * 0.998 + 0.001
+        return set_case("lsq4p", "graded_random", "square",
+                        points=np.column_stack([0.2 * s + 0.8 * s**2, y]))
+    if name == "clustered-20000":
+        return set_case("lsq4p", "clustered", "square", n=20000, seed=5)
+    if name == "sph_like-20000":
+        return set_case("lsq4p", "sph_like", "square", n=20000, seed=5)
+    raise ValueError(name)
+
+
+#: Sets from issue 17's table: on fb10e71 (before its fix) the default lsq4p diverged on
+#: each (DIVERGED_BREAKDOWN after 100 iterations), except the SPH-like set, which it solved.
+ISSUE17_SETS = ("uniform-8000-rng3", "uniform-20000-rng1", "graded-30000",
+                "clustered-20000", "sph_like-20000")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ISSUE17_SETS)
+@pytest.mark.parametrize("scheme", ["lsq4p", "lsq"])
+def test_issue17_named_sets_solve(name, scheme):
+    case = _issue17_points(name)
+    case.scheme = scheme
+    defect, res = run_case(case, {})
+    assert defect is None, f"{name} {scheme}: {defect}"
+    assert res[0]["outcome"] == "solved", res[0]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("dname", ["disk", "annulus"])
+@pytest.mark.parametrize("scheme", ["lsq4", "lsq6", "lsq6p"])
+def test_issue17_library_grid_in_curved_domains_solves(scheme, dname):
+    """Issue 17: lsq4, lsq6 and lsq6p diverged on the library's own grid inside a disk or an
+    annulus at 600-2,400 particles (negative diagonals)."""
+    case = set_case(scheme, "lattice", dname, n=2400)
+    defect, res = run_case(case, {})
+    assert defect is None, f"{case.describe()}: {defect}"
+    assert res[0]["outcome"] == "solved", res[0]
