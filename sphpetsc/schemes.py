@@ -8,7 +8,7 @@ robust    21          delaunay       –                   brookshaw   shrink   
 lsq       7           lsq            3, 20               brookshaw   shrink      2
 lsq4      21          lsq            5, 30               corrected4  shrink      4
 lsq6      43          lsq            7, 50               corrected6  shrink      6
-lsq4p     21          lsqp           5, 30               corrected4  shrink      4
+lsq4p     21          lsqp           5, 45               corrected4  shrink      4
 lsq6p     43          lsqp           7, 50               corrected6  shrink      6
 ========  ==========  =============  ==================  ==========  ==========  =====
 
@@ -37,6 +37,14 @@ per node. The corrected kernels' matrices have negative outer weights; BoomerAMG
 threshold 0.5 (``solver_options``) cut lsq6's iterations from 128 to 46 at 20,000
 particles, and lsq4's from 35 to 29 at 40,000 (docs/amg_tuning.md); it would cost ``lsq``
 two iterations, so it is the presets' own option, not the solver's default.
+
+Any particle set (docs/particle_sets.md): ``lsq4p`` fits each particle to its 45 nearest
+(2.1× the 21 monomials of degree 5) with the local h (``smoothing="local"``). With 30
+and the global h, its matrices on uniform random, clustered and graded particles have
+spurious modes of negative eigenvalue that GMRES + BoomerAMG cannot get past, although
+LU solves them; 45 and the local h remove them, at no cost in order on Halton, grid and
+jitter. Every least-squares preset also refits its poor rows
+(:data:`~sphpetsc.stencil.POOR_ROW_RATIO`) to more neighbours.
 """
 
 from __future__ import annotations
@@ -176,8 +184,10 @@ PRESETS: dict[str, Scheme] = {
                    kernel="corrected4", solver_options=_CORRECTED_AMG),
     "lsq6": Scheme("lsq6", quadrature=43, interpolation="lsq", degree=7, neighbours=50,
                    kernel="corrected6", solver_options=_CORRECTED_AMG),
-    "lsq4p": Scheme("lsq4p", quadrature=21, interpolation="lsqp", degree=5, neighbours=30,
-                    kernel="corrected4", solver_options=_CORRECTED_AMG),
+    # 45 neighbours and the local h: what keeps its rows and its solve good on any
+    # particle set (module doc, docs/particle_sets.md)
+    "lsq4p": Scheme("lsq4p", quadrature=21, interpolation="lsqp", degree=5, neighbours=45,
+                    kernel="corrected4", smoothing="local", solver_options=_CORRECTED_AMG),
     "lsq6p": Scheme("lsq6p", quadrature=43, interpolation="lsqp", degree=7, neighbours=50,
                     kernel="corrected6", solver_options=_CORRECTED_AMG),
 }

@@ -25,6 +25,13 @@ bound near ∂D; unscaled rows then differ by (h/h_i)², and GMRES on the true r
 weights of a moment-corrected kernel change sign: on the 21-point rule the off-centre
 weights of corrected4 sum to 16, their absolute values to 22.9.) ``row_scaling="none"``
 assembles the plain −Δ_h; ``LocalRows.scale`` holds the factors either way.
+
+Poor rows (ours): a least-squares row whose diagonal is not positive, or whose
+off-diagonal weight Σ_{m≠i} |a_im| exceeds :data:`POOR_ROW_RATIO` times it, is made again
+from fits to ⌈1.5 k⌉ neighbours, up to :data:`WIDEN_ROUNDS` times, and the better row is
+kept. The test reads the row alone, so the result is the same on any number of ranks (its
+reach grows with the fit). Clumps and voids of uniform random particles give such rows;
+Halton, grid and jitter particles none (docs/particle_sets.md).
 """
 
 from __future__ import annotations
@@ -36,7 +43,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .domain import Domain
-from .interpolation import make_interpolator
+from .interpolation import LEAST_SQUARES, make_interpolator
 from .kernel import node_weights
 from .problems import Problem
 from .quadrature import circle_rule
@@ -45,10 +52,12 @@ from .smoothing import NEAR_BOUNDARY, OUTSIDE_NODES, row_smoothing_lengths, smoo
 
 __all__ = [
     "NEAR_BOUNDARY",
+    "POOR_ROW_RATIO",
     "LocalRows",
     "assemble_rows",
     "check_singular_rows",
     "check_small_system",
+    "row_quality",
     "smoothing_lengths",
 ]
 
@@ -149,14 +158,9 @@ def assemble_rows(
     if np.any(boundary[rows]):
         raise ValueError("assemble_rows: rows must be interior particles")
     rule = circle_rule(scheme.quadrature)
-    off = rule.radii > 0.0  # the centre adds nothing: u(x_i) − u_i = 0
-    xi = rule.points[off]
-    wq = node_weights(scheme.kernel, rule.weights[off], rule.radii[off])
-    nq = len(xi)
     h, h_reach = row_smoothing_lengths(points, ids, rows, domain, scheme.smoothing,
                                        scheme.boundary, scheme.kappa * spacing, scheme.kappa,
                                        rule.rho_max, workers)
-    outside_ok = scheme.boundary in OUTSIDE_NODES
     if np.any(h <= 0):
         raise ValueError("assemble_rows: an interior particle lies on or outside ∂D")
     if interpolator is None:
@@ -164,6 +168,81 @@ def assemble_rows(
             scheme.interpolation, points, ids, spacing, scheme.degree, scheme.neighbours, workers,
             bounds=domain.bounds,
         )
+    args = (points, boundary, ids, domain, problem, scheme, row_scaling)
+    out = _assemble(*args, rows, h, h_reach, interpolator)
+    if scheme.interpolation not in LEAST_SQUARES:
+        return out
+    # rows that came out poor are made again from wider fits (module docstring)
+    k = scheme.neighbours
+    todo = np.arange(len(rows))
+    for _ in range(WIDEN_ROUNDS):
+        _, ratio = row_quality(out)
+        todo = todo[~(ratio[todo] <= POOR_ROW_RATIO)]
+        k = min(len(points) - 1, -(-3 * k // 2))
+        if not len(todo) or k < scheme.neighbours:
+            break
+        wide = make_interpolator(scheme.interpolation, points, ids, spacing, scheme.degree,
+                                 k, workers, bounds=domain.bounds)
+        sub = _assemble(*args, rows[todo], h[todo], h_reach[todo], wide)
+        _, sub_ratio = row_quality(sub)
+        better = sub_ratio < ratio[todo]  # a widened row replaces a poor one if it is better
+        out = _replace_rows(out, todo[better], sub, np.flatnonzero(better))
+    return out
+
+
+#: Rounds of widening for poor rows: k → ⌈1.5 k⌉ each (30 → 45 → 68 → 102 neighbours).
+WIDEN_ROUNDS = 3
+
+
+def _replace_rows(base: LocalRows, pos: np.ndarray, sub: LocalRows, which: np.ndarray
+                  ) -> LocalRows:
+    """``base`` with its rows ``pos`` replaced by the rows ``which`` of ``sub`` (the same
+    particles' rows, made otherwise)."""
+    if not len(pos):
+        return base
+    m = len(base.rows)
+    counts = np.diff(base.indptr)
+    sub_counts = np.diff(sub.indptr)[which]
+    new_counts = counts.copy()
+    new_counts[pos] = sub_counts
+    indptr = np.concatenate([[0], np.cumsum(new_counts)]).astype(base.indptr.dtype)
+    nnz = int(indptr[-1])
+    indices = np.empty(nnz, dtype=base.indices.dtype)
+    data = np.empty(nnz)
+    replaced = np.zeros(m, dtype=bool)
+    replaced[pos] = True
+    owner = np.repeat(np.arange(m), counts)
+    keep = ~replaced[owner]
+    src = np.flatnonzero(keep)
+    dst = src - base.indptr[owner[keep]] + indptr[owner[keep]]
+    indices[dst] = base.indices[src]
+    data[dst] = base.data[src]
+    # the replacing rows' entries, row by row in sub's storage
+    starts = sub.indptr[which]
+    s_owner = np.repeat(np.arange(len(which)), sub_counts)
+    within = np.arange(len(s_owner)) - np.repeat(np.cumsum(sub_counts) - sub_counts,
+                                                 sub_counts)
+    s_src = starts[s_owner] + within
+    s_dst = indptr[pos][s_owner] + within
+    indices[s_dst] = sub.indices[s_src]
+    data[s_dst] = sub.data[s_src]
+    rhs, reach = base.rhs.copy(), base.reach.copy()
+    rhs[pos] = sub.rhs[which]
+    reach[pos] = sub.reach[which]
+    return LocalRows(rows=base.rows, indptr=indptr, indices=indices, data=data, rhs=rhs,
+                     h=base.h, reach=reach, scale=base.scale)
+
+
+def _assemble(points, boundary, ids, domain, problem, scheme, row_scaling, rows, h, h_reach,
+              interpolator) -> LocalRows:
+    """The rows ``rows`` (smoothing lengths ``h``, their reach ``h_reach``) from the fits of
+    ``interpolator`` (see :func:`assemble_rows`)."""
+    rule = circle_rule(scheme.quadrature)
+    off = rule.radii > 0.0  # the centre adds nothing: u(x_i) − u_i = 0
+    xi = rule.points[off]
+    wq = node_weights(scheme.kernel, rule.weights[off], rule.radii[off])
+    nq = len(xi)
+    outside_ok = scheme.boundary in OUTSIDE_NODES
     n = len(points)
     if n >= 2**31 - 1:
         raise ValueError("assemble_rows: more than 2^31 particles on one rank; use more ranks")
@@ -409,6 +488,39 @@ def check_singular_rows(rows: LocalRows, disc: Any, comm: Any = None) -> None:
                     "scattered particles: use scheme 'robust' or 'lsq', or layout 'grid'")
         raise SolverError(f"singular matrix: {nzero} row(s) of −Δ_h vanish{hint}",
                           reason="SINGULAR_MATRIX")
+
+
+#: A row is *poor* when its diagonal is not positive or its off-diagonal weight
+#: Σ_{m≠i} |a_im| exceeds this multiple of a_ii: on Halton, grid, jitter and SPH-like
+#: particles every row of every preset stays below 9 (docs/particle_sets.md), while the
+#: rows of a fit with too few neighbours on uniform random particles reach 10³–10⁴.
+POOR_ROW_RATIO = 10.0
+
+
+def row_quality(rows: LocalRows) -> tuple[np.ndarray, np.ndarray]:
+    """The diagonal a_ii of each row and its off-diagonal ratio Σ_{m≠i} |a_im| / a_ii
+    (``inf`` where a_ii ≤ 0): what a failed solve reports about the rows it was given.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> r = LocalRows(np.array([0, 1]), np.array([0, 2, 4]), np.array([0, 1, 0, 1]),
+    ...               np.array([1.0, -0.5, 2.0, -0.1]), np.zeros(2), np.ones(2),
+    ...               np.zeros(2), np.ones(2))
+    >>> diag, ratio = row_quality(r)
+    >>> diag.tolist(), ratio.tolist()
+    ([1.0, -0.1], [0.5, inf])
+    """
+    counts = np.diff(rows.indptr)
+    nnz = int(rows.indptr[-1]) if len(rows.indptr) else 0
+    owner = np.repeat(np.arange(len(counts)), counts)
+    data = rows.data[:nnz]
+    absrow = np.bincount(owner, weights=np.abs(data), minlength=len(counts))
+    on_diag = rows.indices[:nnz] == rows.rows[owner]
+    diag = np.bincount(owner[on_diag], weights=data[on_diag], minlength=len(counts))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(diag > 0, (absrow - np.abs(diag)) / diag, np.inf)
+    return diag, ratio
 
 
 #: Systems up to this many unknowns get a dense rank check (a few ms): with very few
