@@ -36,7 +36,15 @@ from .particles import Particles, find_duplicates, generate
 from .problems import Problem
 from .quadrature import circle_rule
 from .schemes import PRESETS, Scheme, get_scheme
-from .stencil import SMALL_SYSTEM, LocalRows, assemble_rows, check_singular_rows, check_small_system
+from .stencil import (
+    POOR_ROW_RATIO,
+    SMALL_SYSTEM,
+    LocalRows,
+    assemble_rows,
+    check_singular_rows,
+    check_small_system,
+    row_quality,
+)
 
 __all__ = [
     "METHODS",
@@ -343,16 +351,9 @@ class LinearSystem:
                 try:
                     sinfo = self.solver.solve(b, x, self.stages)
                 except SolverError as exc:
-                    # a small system our default Krylov solve could not do: solve it
-                    # directly (found by the property tests: lsq4 on the L shape's grid of
-                    # 150 particles has rows with a negative diagonal, an indefinite matrix
-                    # of condition 1.2e4 on which GMRES + BoomerAMG breaks down; LU gives
-                    # δ 2e-13 for x + y)
-                    if not (ours and exc.reason != "SINGULAR_MATRIX"
-                            and self.A.getSize()[0] <= SMALL_SYSTEM):
+                    if not ours or exc.reason == "SINGULAR_MATRIX":
                         raise
-                    sinfo = self._direct_solve(b, x, exc)
-                    fallback = f"direct (LU) after {exc.reason}"
+                    sinfo, fallback = self._safety_net(b, x, exc)
             u_int = x.getArray().copy()
         finally:
             x.destroy()
@@ -394,15 +395,61 @@ class LinearSystem:
             peak_rss_mb=comm.allgather(round(peak_rss_mb(), 1)), meta=meta,
         )
 
-    def _direct_solve(self, b, x, failed) -> Any:
-        """Solve a small system by LU on every rank (PCREDUNDANT, PETSc's own, no external
-        package); ``failed`` (the Krylov solve's error) is raised if LU fails too."""
+    def _safety_net(self, b, x, exc) -> tuple[Any, str]:
+        """After our Krylov solve failed with ``exc``: a direct solve where it fits, said in
+        the summary (``solver_fallback``), else ``exc`` again with the poor rows named.
+
+        A small system (≤ SMALL_SYSTEM unknowns) is solved by PETSc's own LU on every rank
+        (the property tests found lsq4 on the L shape's grid of 150 particles with rows of
+        negative diagonal, on which GMRES + BoomerAMG breaks down; LU gives δ 2e-13 for
+        x + y). A larger one by MUMPS where its estimated memory
+        (:func:`~sphpetsc.memory.direct_solve_mb`) fits in what this machine has free.
+        The net is not the fix: the summary keeps the poor-row count either way.
+        """
+        from mpi4py import MPI
+        from petsc4py import PETSc
+
+        from .memory import available_mb, current_rss_mb, direct_solve_mb
+        from .solver import SolverError
+
+        comm = self.comm
+        n = self.A.getSize()[0]
+        poor = _describe_poor(self.meta, n)
+        if n <= SMALL_SYSTEM:
+            return self._direct_solve(b, x, exc), f"direct (LU) after {exc.reason}{poor}"
+        if not PETSc.Sys.hasExternalPackage("mumps"):
+            why = "no direct solver to fall back on (this PETSc has no MUMPS)"
+        else:
+            nnz_row = self.meta.get("nonzeros", 0) / max(n, 1)
+            need = direct_solve_mb(n, nnz_row, comm.Get_size())
+            free = available_mb()
+            # the same decision on every rank (the solve is collective)
+            short = comm.allreduce(free is not None
+                                   and need * comm.Get_size() > 0.9 * free, op=MPI.LOR)
+            if not short:
+                fallback = f"direct (MUMPS LU) after {exc.reason}{poor}"
+                return self._direct_solve(b, x, exc, "mumps"), fallback
+            why = (f"a direct solve (MUMPS) would need about {need / 1024:.2g} GiB per rank "
+                   f"beside the run's {current_rss_mb() / 1024:.2g} GiB, more than is free")
+        raise SolverError(f"{exc}{poor}; {why}", reason=exc.reason,
+                          iterations=exc.iterations, residuals=exc.residuals,
+                          trend=exc.trend, hint=exc.hint) from None
+
+    def _direct_solve(self, b, x, failed, package: str = "petsc") -> Any:
+        """Solve by LU: PETSc's own on every rank (PCREDUNDANT, for a small system) or
+        MUMPS (distributed); ``failed`` (the Krylov solve's error) is raised if LU fails
+        too."""
         from petsc4py import PETSc
 
         from .solver import KrylovSolver, SolverError
 
-        direct = KrylovSolver(self.A, self.A, {"ksp_type": "preonly", "pc_type": "redundant",
-                                               "redundant_pc_type": "lu"})
+        if package == "mumps":
+            options = {"ksp_type": "preonly", "pc_type": "lu",
+                       "pc_factor_mat_solver_type": "mumps"}
+        else:
+            options = {"ksp_type": "preonly", "pc_type": "redundant",
+                       "redundant_pc_type": "lu"}
+        direct = KrylovSolver(self.A, self.A, options)
         try:
             x.set(0.0)
             return direct.solve(b, x, self.stages)
@@ -538,6 +585,7 @@ def assemble(particles: Particles, problem: Problem, scheme: Discretisation | No
         raise RuntimeError("halo radius did not settle after 6 attempts")
     search_t = getattr(rows_local, "search_seconds", 0.0)
     check_singular_rows(rows_local, disc, comm)
+    poor = _poor_rows(comm, rows_local, lp)
     with stages("assembly"):
         from petsc4py import PETSc
 
@@ -583,6 +631,7 @@ def assemble(particles: Particles, problem: Problem, scheme: Discretisation | No
         "halo_particles": comm.allreduce(len(lp) - local.n_own),
         # per rank too: the sum hides the largest halo, which bounds a rank's work
         "halo_particles_per_rank": comm.allgather(len(lp) - local.n_own),
+        **poor,
     }
     if small_cond is not None:
         meta["small_system_condition"] = small_cond
@@ -646,6 +695,43 @@ def _local_rows(disc: Discretisation, stages, lp: Particles, rows, domain, probl
                             lp.spacing, interpolator=itp)
     out.search_seconds = itp.search_seconds
     return out
+
+
+#: How many of the worst rows the summary (and a failed solve's message) names.
+WORST_ROWS = 3
+
+
+def _poor_rows(comm, rows: LocalRows, lp: Particles) -> dict:
+    """How many rows are poor (:data:`~sphpetsc.stencil.POOR_ROW_RATIO`) over all ranks,
+    and the worst few: where they are, their diagonal and off-diagonal ratio (collective).
+    """
+    diag, ratio = row_quality(rows)
+    bad = np.flatnonzero(~(ratio <= POOR_ROW_RATIO))
+    worst = bad[np.argsort(-ratio[bad], kind="stable")[:WORST_ROWS]]
+    mine = [(float(ratio[i]), [float(v) for v in lp.points[rows.rows[i]]], float(diag[i]))
+            for i in worst]
+    count = comm.allreduce(len(bad))
+    every = [w for part in comm.allgather(mine) for w in part]
+    every.sort(key=lambda w: (-w[0], w[1]))
+    return {"poor_rows": int(count),
+            "worst_rows": [{"point": p, "diagonal": d, "ratio": r}
+                           for r, p, d in every[:WORST_ROWS]]}
+
+
+def _describe_poor(meta: dict, n_rows: int) -> str:
+    """The poor rows of a system in a few words (for a failed solve's message)."""
+    count = meta.get("poor_rows")
+    if count is None:
+        return ""
+    if not count:
+        return f"; no poor rows (every diagonal positive, Σ|a_im|/a_ii ≤ {POOR_ROW_RATIO:g})"
+    where = ", ".join(
+        "(" + ", ".join(f"{c:.4g}" for c in w["point"]) + ") "
+        + (f"diagonal {w['diagonal']:.3g}" if not w["diagonal"] > 0
+           else f"Σ|a_im|/a_ii {w['ratio']:.3g}")
+        for w in meta.get("worst_rows", []))
+    return (f"; {count:,} of {n_rows:,} rows are poor (diagonal ≤ 0 or Σ|a_im|/a_ii > "
+            f"{POOR_ROW_RATIO:g}), the worst at {where}")
 
 
 def _check_small(comm, mat, disc) -> float:

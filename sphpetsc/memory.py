@@ -13,6 +13,7 @@ __all__ = [
     "check_fits",
     "check_index_range",
     "current_rss_mb",
+    "direct_solve_mb",
     "estimate_peak_mb",
     "peak_rss_mb",
     "reset_peak_rss",
@@ -75,8 +76,9 @@ BYTES_PER_NONZERO = 29.1
 NNZ_PER_ROW: dict[str, float] = {"lsq": 51.0, "robust": 23.1, "paper": 20.6, "lsq4": 72.3,
                                  "lsq6": 104.5, "fd5": 5.0, "p1fem": 7.0,
                                  # one fit per particle: its k neighbours (+ the widened
-                                 # ones); measured at 4,000 (lsq4p) and 1,000 (lsq6p) halton
-                                 "lsq4p": 29.0, "lsq6p": 47.0}
+                                 # ones); measured at 20,000 (lsq4p, k = 45) and 1,000
+                                 # (lsq6p) halton
+                                 "lsq4p": 44.3, "lsq6p": 47.0}
 
 
 def estimate_peak_mb(n_interior: int, ranks: int = 1, nnz_per_row: float | None = None,
@@ -126,6 +128,28 @@ def estimate_peak_mb(n_interior: int, ranks: int = 1, nnz_per_row: float | None 
     rows_local = n / r
     per_rank = BYTES_PER_PARTICLE * n_local + BYTES_PER_NONZERO * nnz_per_row * rows_local
     return BASE_MB + per_rank / 2.0**20
+
+
+#: MUMPS LU of −Δ_h, measured (INFOG(17), the total over ranks, one rank, lsq4p's rows of
+#: uniform random particles, 29.6 nonzeros per row): 57 MB at 20,000 and 287 MB at 80,000
+#: unknowns, so ∝ N^1.17 (nested dissection in 2D); the model doubles it for safety.
+DIRECT_MB_COEFFICIENT = 2 * 5.3e-4
+DIRECT_MB_EXPONENT = 1.17
+
+
+def direct_solve_mb(n_unknowns: int, nnz_per_row: float, ranks: int = 1) -> float:
+    """Estimated MiB per rank that a direct solve (MUMPS LU) of the system needs on top of
+    what the run already holds.
+
+    Examples
+    --------
+    >>> round(direct_solve_mb(20000, 29.6))
+    114
+    """
+    n = _positive_int(n_unknowns, "n_unknowns")
+    r = _positive_int(ranks, "ranks")
+    total = DIRECT_MB_COEFFICIENT * n**DIRECT_MB_EXPONENT * max(float(nnz_per_row), 1.0) / 29.6
+    return total / r
 
 
 def available_mb(meminfo: str = "/proc/meminfo") -> float | None:
