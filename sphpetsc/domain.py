@@ -103,7 +103,12 @@ def boundary_tags(domain) -> tuple[str, ...]:
     Another :class:`Domain` has the single tag ``boundary``.
     """
     fun = getattr(domain, "boundary_tags", None)
-    return tuple(fun()) if callable(fun) else ("boundary",)
+    if callable(fun):
+        return tuple(fun())
+    fun = getattr(domain, "tags", None)  # the solids' name (geometry.solids), with "all"
+    if callable(fun):
+        return tuple(t for t in fun() if t != ALL)
+    return ("boundary",)
 
 
 def boundary_info(domain, points: np.ndarray) -> BoundaryInfo:
@@ -131,11 +136,17 @@ def boundary_info(domain, points: np.ndarray) -> BoundaryInfo:
     The normal at a vertex is the bisector: the normalised sum of the two sides' outward
     normals (it points out of D at convex and at re-entrant corners alike). Normals are
     analytic on rectangles, disks, annuli and polygon edges. A domain without its own
-    ``boundary_info`` gets tag 0 and the normal −∇(distance) by central differences.
+    ``boundary_info`` and with one tag gets tag 0 and the normal −∇(distance) by central
+    differences; with several tags it raises ``ValueError``.
     """
     fun = getattr(domain, "boundary_info", None)
     if callable(fun):
         return fun(points)
+    if len(boundary_tags(domain)) > 1:
+        raise ValueError(f"{type(domain).__name__} has the boundary tags "
+                         f"{', '.join(boundary_tags(domain))} but cannot tell them at given "
+                         "points (it has no boundary_info); tag its own boundary sample "
+                         "instead")
     p = np.asarray(points, dtype=float)
     d = p.shape[1] if p.ndim == 2 else 2
     p = p.reshape(-1, d)

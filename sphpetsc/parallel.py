@@ -212,8 +212,11 @@ def _agree_optional(comm, particles: Particles) -> tuple[Particles, bool, bool]:
     """Make the optional arrays the same on every rank (a rank holding a set built by hand
     gets tags from the domain, a rank without Dirichlet flags gets none flagged), so that
     every rank packs the same columns."""
+    from .particles import can_tag
+
     have = (particles.tags is not None,
-            particles.tags is not None or particles.domain is not None,
+            particles.tags is not None or (particles.domain is not None
+                                           and can_tag(particles.domain)),
             particles.dirichlet is not None)
     got = comm.allgather(have) if comm.Get_size() > 1 else [have]
     tagged = any(g[0] for g in got) and all(g[1] for g in got)

@@ -153,7 +153,8 @@ class Particles:
             return self
         if self.domain is None:
             raise ValueError("particles without a domain cannot be tagged")
-        tags, corner, normals, names = _tag_arrays(self.domain, self.points, self.boundary)
+        tags, corner, normals, names = _tag_arrays(self.domain, self.points, self.boundary,
+                                                   self.spacing)
         return replace(self, tags=tags, corner_tags=corner, normals=normals, tag_names=names)
 
     def take(self, index: np.ndarray) -> Particles:
@@ -169,9 +170,46 @@ class Particles:
 _PER_PARTICLE = ("tags", "corner_tags", "normals", "dirichlet", "dirichlet_values")
 
 
-def _tag_arrays(domain, points: np.ndarray, boundary: np.ndarray):
+def can_tag(domain) -> bool:
+    """Whether boundary particles in ``domain`` can be given tags and normals: it has
+    ``boundary_info``, or a ``boundary_sample`` to look them up in, or one tag only."""
+    from .domain import boundary_tags
+
+    return (callable(getattr(domain, "boundary_info", None))
+            or callable(getattr(domain, "boundary_sample", None))
+            or len(boundary_tags(domain)) == 1)
+
+
+def _sample_info(domain, points: np.ndarray, spacing: float | None):
+    """Tags and normals of boundary particles looked up in the domain's own
+    ``boundary_sample(spacing)`` (the 3D solids' form: points, normals, tag → indices)."""
+    from .domain import BoundaryInfo, boundary_tags
+
+    if spacing is None:
+        raise ValueError(f"tagging boundary particles of a {type(domain).__name__} needs "
+                         "their spacing")
+    sample = domain.boundary_sample(spacing)
+    sp = np.asarray(sample.points, dtype=float)
+    ids = np.full(len(sp), -1, dtype=np.int16)
+    for k, name in enumerate(boundary_tags(domain)):
+        ids[np.asarray(sample.tags.get(name, []), dtype=np.int64)] = k
+    dist, near = cKDTree(sp).query(points) if len(sp) else (np.full(len(points), np.inf),
+                                                             np.zeros(len(points), int))
+    bad = dist > 1e-9 * spacing
+    if np.any(bad):
+        p = points[np.flatnonzero(bad)[0]]
+        raise ValueError(f"{int(bad.sum())} boundary particle(s) are not points of the "
+                         f"domain's boundary sample (first: ({', '.join(f'{v:.6g}' for v in p)}"
+                         f")), so they cannot be tagged")
+    return BoundaryInfo(ids[near], np.full(len(points), -1, dtype=np.int16),
+                        np.asarray(sample.normals, dtype=float)[near])
+
+
+def _tag_arrays(domain, points: np.ndarray, boundary: np.ndarray,
+                spacing: float | None = None):
     """Per-particle tags, corner tags and normals (−1 / −1 / 0 at interior particles) and
-    the tag names, from the domain's :func:`~sphpetsc.domain.boundary_info`."""
+    the tag names, from the domain's :func:`~sphpetsc.domain.boundary_info` (or, for a
+    domain that only has ``boundary_sample``, from that sample at ``spacing``)."""
     from .domain import boundary_info, boundary_tags
 
     n, d = points.shape
@@ -179,7 +217,12 @@ def _tag_arrays(domain, points: np.ndarray, boundary: np.ndarray):
     corner = np.full(n, -1, dtype=np.int16)
     normals = np.zeros((n, d))
     if boundary.any():
-        info = boundary_info(domain, points[boundary])
+        if (not callable(getattr(domain, "boundary_info", None))
+                and callable(getattr(domain, "boundary_sample", None))
+                and spacing is not None):
+            info = _sample_info(domain, points[boundary], spacing)
+        else:
+            info = boundary_info(domain, points[boundary])
         tags[boundary] = info.tags
         corner[boundary] = info.corner_tags
         normals[boundary] = info.normals
@@ -620,6 +663,7 @@ def from_arrays(
     with collective_errors(comm, "from_arrays"):
         _check_domain(domain)
         d = int(getattr(domain, "dim", 2))  # the domain's dimension
+        placed = boundary is None  # boundary particles placed here, along ∂D
         interior = _as_points(interior, "interior", d)
         if boundary is not None:
             boundary = _as_points(boundary, "boundary", d)
@@ -662,7 +706,25 @@ def from_arrays(
         points = np.vstack([interior, boundary])
         mask = np.zeros(len(points), dtype=bool)
         mask[len(interior):] = True
-        tag_arr, corner, normal_arr, names = _tag_arrays(domain, points, mask)
+        from .domain import boundary_tags
+
+        names = boundary_tags(domain)
+        if placed and tags is None and normals is None:
+            # the domain's own boundary points: its sample can tag them, if it has one
+            tag_arr, corner, normal_arr, names = _tag_arrays(domain, points, mask, spacing)
+        elif callable(getattr(domain, "boundary_info", None)) or len(names) == 1:
+            tag_arr, corner, normal_arr, names = _tag_arrays(domain, points, mask)
+        elif tags is not None and normals is not None:
+            n_all = len(points)
+            tag_arr = np.full(n_all, -1, dtype=np.int16)
+            corner = np.full(n_all, -1, dtype=np.int16)
+            normal_arr = np.zeros(points.shape)
+        elif tags is not None or normals is not None:
+            raise ValueError(f"a {type(domain).__name__} cannot tag given boundary points "
+                             "(it has no boundary_info): pass both tags= and normals=")
+        else:  # its own sample can tag only its own points: these carry no tags
+            tag_arr = corner = normal_arr = None
+            names = ()
         if tags is not None:
             tag_arr[mask] = _user_tags(tags, names, len(boundary))
             corner[mask] = -1

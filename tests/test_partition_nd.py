@@ -77,3 +77,21 @@ _CODE3 = """
 def test_partition_and_halo_in_3d():
     out = run_mpi_code(2, _CODE3, timeout=180)
     assert out.stdout.count("ok") == 2
+
+
+def test_3d_particles_are_tagged_from_their_solid():
+    """A solid that only has its own boundary sample (geometry.solids) tags its own
+    boundary particles by looking them up in it; given points it cannot tag."""
+    from sphpetsc.domain import boundary_info, boundary_tags
+    from sphpetsc.geometry.layouts3d import generate as generate3
+    from sphpetsc.geometry.solids import Box
+
+    box = Box()
+    p = generate3(box, 500, "grid").with_tags()
+    assert p.tag_names == boundary_tags(box) == ("x0", "x1", "y0", "y1", "z0", "z1")
+    b = p.points[p.boundary]
+    on_x0 = p.boundary_tag_ids == 0
+    assert on_x0.any() and np.all(b[on_x0, 0] == 0)
+    assert np.all(p.boundary_normals[on_x0] == [-1, 0, 0])
+    with pytest.raises(ValueError, match="cannot tell them at given points"):
+        boundary_info(box, b[:3])
