@@ -1,0 +1,316 @@
+"""Sphinx configuration of the HTML site; ``scripts/docs`` builds it.
+
+The site reads the numpydoc docstrings (API reference), the literate ``examples/*.py``
+(a gallery that shows them, without running them: they need MPI), the method pages and
+every results page under ``docs/`` as they are (MyST Markdown).
+
+``scripts/docs`` copies ``docs/`` to ``build/docs/src`` and builds from that copy with this
+file as the configuration (``sphinx-build -c docs``): the pages this file generates (the
+API pages, the gallery, the results index) are written into the copy, never into ``docs/``.
+"""
+
+from __future__ import annotations
+
+import ast
+import importlib
+import pkgutil
+import re
+import shutil
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+import sphpetsc  # noqa: E402
+
+project = "sphpetsc"
+author = "the sphpetsc authors"
+copyright = "the sphpetsc authors, MIT licence"
+release = version = sphpetsc.__version__
+
+extensions = [
+    "sphinx.ext.autodoc",
+    "sphinx.ext.autosummary",
+    "sphinx.ext.viewcode",
+    "numpydoc",
+    "myst_parser",
+]
+
+source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
+root_doc = "index"
+exclude_patterns = ["_build", "**/.ipynb_checkpoints"]
+html_theme = "alabaster"
+html_title = f"sphpetsc {release}"
+html_theme_options = {"description": "MPI-parallel meshfree Poisson solver", "fixed_sidebar": True}
+html_sidebars = {"**": ["about.html", "navigation.html", "relations.html", "searchbox.html"]}
+html_copy_source = False
+html_show_sourcelink = False
+
+# --- API reference -------------------------------------------------------------------
+autosummary_generate = True
+autosummary_imported_members = True
+autodoc_member_order = "bysource"
+autodoc_typehints = "none"  # numpydoc's Parameters sections say the types
+autodoc_default_options = {"members": True, "show-inheritance": True}
+# numpydoc: the docstrings are read, not validated (issue 18's refactor will tidy them);
+# its class-member tables would ask autosummary for a stub page per method
+numpydoc_validation_checks: set[str] = set()
+numpydoc_show_class_members = False
+numpydoc_class_members_toctree = False
+numpydoc_xref_param_type = False
+# unresolved references (types in signatures, names in prose) are not errors
+nitpicky = False
+
+# --- Markdown pages (results, method) ------------------------------------------------
+myst_heading_anchors = 4
+myst_enable_extensions = ["colon_fence"]
+suppress_warnings = [
+    # pages link to scripts, benchmarks and data files of the repository (../benchmarks/x.py,
+    # convergence.csv) that are not pages of the site
+    "myst.xref_missing",
+    # several results pages start at ## or ### (they are also read on their own)
+    "myst.header",
+]
+
+# The public modules of the API reference, in reading order; the subpackages are walked,
+# so their modules appear as they land.
+MODULES = [
+    "sphpetsc.api",
+    "sphpetsc.schemes",
+    "sphpetsc.domain",
+    "sphpetsc.particles",
+    "sphpetsc.problems",
+    "sphpetsc.expressions",
+    "sphpetsc.geometry_io",
+    "sphpetsc.stencil",
+    "sphpetsc.solver",
+    "sphpetsc.output",
+    "sphpetsc.memory",
+    "sphpetsc.errors",
+]
+SUBPACKAGES = ["sphpetsc.geometry", "sphpetsc.fit", "sphpetsc.discretisation"]
+# pages of the site itself (not results); kernels*.md are the method's derivations
+SITE_PAGES = {"index", "method", "results", "kernels", "kernels3d"}
+
+
+def _write(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` only if it changed (Sphinx re-reads what is newer)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if not path.exists() or path.read_text(encoding="utf-8") != text:
+        path.write_text(text, encoding="utf-8")
+
+
+def _heading(title: str, char: str = "=") -> str:
+    return f"{title}\n{char * max(len(title), 3)}\n"
+
+
+def _modules() -> list[str]:
+    names = list(MODULES)
+    for pkg in SUBPACKAGES:
+        try:
+            mod = importlib.import_module(pkg)
+        except ImportError:
+            continue
+        names.append(pkg)
+        for info in pkgutil.walk_packages(mod.__path__, prefix=pkg + "."):
+            if not info.name.rsplit(".", 1)[-1].startswith("_"):
+                names.append(info.name)
+    return names
+
+
+def _api_pages(src: Path) -> None:
+    mods = _modules()
+    surface = "\n".join(f"   {name}" for name in sphpetsc.__all__)
+    index = (
+        _heading("API reference")
+        + "\nThe pipeline: particles → :func:`sphpetsc.assemble` → :class:`sphpetsc.LinearSystem`"
+        " → ``.solve()`` → :class:`sphpetsc.Solution` → :func:`sphpetsc.write`, or"
+        " :func:`sphpetsc.solve` in one call.\n\n"
+        + _heading("The public surface: ``sphpetsc``", "-")
+        + "\nEvery name of ``sphpetsc.__all__``, one page each.\n\n"
+        ".. currentmodule:: sphpetsc\n\n"
+        ".. autosummary::\n   :toctree: generated\n   :nosignatures:\n\n"
+        f"{surface}\n\n"
+        + _heading("Modules", "-")
+        + "\n.. toctree::\n   :maxdepth: 1\n\n"
+        + "\n".join(f"   {m}" for m in mods)
+        + "\n"
+    )
+    _write(src / "api" / "index.rst", index)
+    for m in mods:
+        _write(
+            src / "api" / f"{m}.rst",
+            _heading(f"``{m}``") + f"\n.. automodule:: {m}\n   :members:\n   :show-inheritance:\n",
+        )
+
+
+def _gallery(src: Path) -> None:
+    entries = []
+    for py in sorted((ROOT / "examples").glob("*.py")):
+        code = py.read_text(encoding="utf-8")
+        tree = ast.parse(code)
+        doc = ast.get_docstring(tree) or ""
+        # the code starts after the module docstring and the blank lines after it
+        lines = code.splitlines()
+        start = tree.body[0].end_lineno + 1 if doc else 1
+        while start <= len(lines) and not lines[start - 1].strip():
+            start += 1
+        summary = doc.split("\n", 1)[0] if doc else py.stem
+        shutil.copy2(py, src / "examples" / py.name)
+        body = "\n".join(_escape_bars(doc.split("\n")[1:])).strip()
+        page = (
+            _heading(f"``{py.name}``")
+            + f"\n*{summary}*\n\n{body}\n\n"
+            + f"The script (:download:`{py.name} <{py.name}>`):\n\n"
+            + f".. literalinclude:: {py.name}\n   :language: python\n"
+            + f"   :lines: {start}-\n   :lineno-start: {start}\n"
+        )
+        _write(src / "examples" / f"{py.stem}.rst", page)
+        entries.append((py.stem, summary))
+    index = (
+        _heading("Examples")
+        + "\nLiterate scripts of ``examples/``: each says what it shows, then its code. They"
+        " run under MPI, e.g. ``mpiexec -n 2 python -m mpi4py examples/unit_square.py``"
+        " (``tests/test_examples.py`` runs them); the site shows them without running them.\n\n"
+        + "\n".join(f"* :doc:`{stem}`: {summary}" for stem, summary in entries)
+        + "\n\n.. toctree::\n   :hidden:\n\n"
+        + "\n".join(f"   {stem}" for stem, _ in entries)
+        + "\n"
+    )
+    _write(src / "examples" / "index.rst", index)
+
+
+def _title(md: Path) -> str:
+    for line in md.read_text(encoding="utf-8").splitlines():
+        m = re.match(r"#{1,6}\s+(.*\S)", line)
+        if m:
+            return re.sub(r"[`*]", "", m.group(1))
+    return md.stem.replace("_", " ")
+
+
+def _results(src: Path) -> None:
+    pages = sorted(
+        p.relative_to(src).with_suffix("").as_posix()
+        for p in src.rglob("*.md")
+        if p.relative_to(src).with_suffix("").as_posix() not in SITE_PAGES
+        and not p.relative_to(src).parts[0].startswith(("_", "."))
+    )
+    lines = [
+        _heading("Results"),
+        "Every page under ``docs/`` that a study or benchmark wrote, as it wrote it; each page"
+        " names the command that makes it. The README's table says which study is which.\n",
+        ".. toctree::\n   :maxdepth: 1\n",
+    ]
+    lines += [f"   {_title(src / (p + '.md'))} ({p}.md) <{p}>" for p in pages]
+    _write(src / "results.rst", "\n".join(lines) + "\n")
+
+
+def _generate(app, config=None) -> None:
+    src = Path(app.srcdir)
+    if src.resolve() == (ROOT / "docs").resolve():
+        from sphinx.errors import ConfigError
+
+        raise ConfigError("build the site with scripts/docs: it builds from a copy of docs/")
+    (src / "examples").mkdir(exist_ok=True)
+    _api_pages(src)
+    _gallery(src)
+    _results(src)
+
+
+# --- docstrings written for the terminal, read as reStructuredText ---------------------
+# |x − c|, |D|, |a_im| are absolute values and measures, not substitutions: escape the bars
+# outside literals, tables and code blocks.
+_SPAN = re.compile(r"(``.*?``|`[^`]*`)")
+_BAR = re.compile(r"(?<!\\)\|")
+
+
+def _escape_bars(lines: list[str]) -> list[str]:
+    out, literal, doctest, grid = [], None, False, False
+    for line in lines:
+        stripped = line.strip()
+        indent = len(line) - len(line.lstrip())
+        if literal is not None and stripped and indent <= literal:
+            literal = None
+        if not stripped:
+            doctest = False
+        elif stripped.startswith(">>>"):
+            doctest = True
+        # a grid table: from a +---+ border while its lines start with | or +
+        grid = bool(re.fullmatch(r"\+[-=+]+", stripped)) or (grid and stripped[:1] in ("|", "+"))
+        if literal is not None or doctest or grid or not stripped:
+            out.append(line)
+        else:
+            parts = _SPAN.split(line)
+            out.append("".join(p if i % 2 else _BAR.sub(r"\\|", p) for i, p in enumerate(parts)))
+        if literal is None and stripped.endswith("::"):
+            literal = indent
+    return out
+
+
+# A simple table whose text runs into a column gap is an error; shown as a literal block
+# instead (the docstring still reads as written).
+_BORDER = re.compile(r"^(\s*)=+( +=+)+\s*$")
+
+
+def _gaps(border: str) -> list[tuple[int, int]]:
+    return [
+        (m.start(), m.end())
+        for m in re.finditer(r" +", border.rstrip())
+        if m.start() > 0 and border[: m.start()].strip()
+    ]
+
+
+def _literal_bad_tables(lines: list[str]) -> list[str]:
+    out, i = [], 0
+    while i < len(lines):
+        m = _BORDER.match(lines[i])
+        if not m:
+            out.append(lines[i])
+            i += 1
+            continue
+        j, borders = i + 1, [i]
+        while j < len(lines) and lines[j].strip() and len(borders) < 3:
+            if _BORDER.match(lines[j]):
+                borders.append(j)
+            j += 1
+        end = borders[-1] if len(borders) >= 2 else i
+        gaps = _gaps(lines[i])
+        bad = any(
+            line[a:b].strip()
+            for line in lines[i + 1 : end]
+            if not _BORDER.match(line)
+            for a, b in gaps
+        )
+        if not bad or end == i:
+            out.append(lines[i])
+            i += 1
+            continue
+        pad = m.group(1)
+        out += [pad + "::", ""] + [pad + "    " + line[len(pad) :] for line in lines[i : end + 1]]
+        if end + 1 < len(lines) and lines[end + 1].strip():
+            out.append("")
+        i = end + 1
+    return out
+
+
+def _docstring(app, what, name, obj, options, lines) -> None:
+    lines[:] = _escape_bars(_literal_bad_tables(lines))
+
+
+def _titled(app, docname, source) -> None:
+    """A results page without a heading of its own gets its file name as the title."""
+    if docname in SITE_PAGES or docname.startswith(("api/", "examples/")):
+        return
+    path = Path(app.srcdir) / f"{docname}.md"
+    if path.exists() and not any(re.match(r"#{1,6}\s", line) for line in source[0].splitlines()):
+        source[0] = f"# {docname}.md\n\n" + source[0]
+
+
+def setup(app):
+    # the generated pages exist before Sphinx looks for its sources
+    app.connect("config-inited", _generate)
+    # before numpydoc turns the sections into reStructuredText
+    app.connect("autodoc-process-docstring", _docstring, priority=100)
+    app.connect("source-read", _titled)
+    return {"parallel_read_safe": True}
