@@ -257,7 +257,7 @@ def _gaps(border: str) -> list[tuple[int, int]]:
     return [
         (m.start(), m.end())
         for m in re.finditer(r" +", border.rstrip())
-        if m.start() > 0 and border[: m.start()].strip()
+        if border[: m.start()].strip()
     ]
 
 

@@ -1,0 +1,57 @@
+"""``scripts/docs`` builds the HTML site (Sphinx, warnings as errors) into build/docs/html/.
+
+Installs the ``docs`` extra first if it is missing; skipped, saying why, where it cannot be
+installed (no package registry reachable).
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+from conftest import ROOT
+
+HTML = ROOT / "build" / "docs" / "html"
+
+
+def _docs_tools() -> str | None:
+    """None if Sphinx, numpydoc and MyST import (after installing the extra if needed), else
+    why not."""
+    probe = [sys.executable, "-c", "import sphinx, numpydoc, myst_parser"]
+    if subprocess.run(probe, capture_output=True).returncode == 0:
+        return None
+    constraints = ROOT / ".venv" / "constraints.txt"  # numpy<2 (Debian's petsc4py)
+    pip = subprocess.run(
+        [sys.executable, "-m", "pip", "install", "-q", "-c", str(constraints),
+         "-e", f"{ROOT}[docs]"],
+        capture_output=True, text=True, timeout=600)
+    if pip.returncode != 0 or subprocess.run(probe, capture_output=True).returncode != 0:
+        lines = (pip.stderr or pip.stdout).strip().splitlines()
+        return "sphinx cannot be installed: " + (lines[-1] if lines else f"pip {pip.returncode}")
+    return None
+
+
+@pytest.mark.slow
+def test_scripts_docs_builds_the_site():
+    why = _docs_tools()
+    if why:
+        print(why)
+        pytest.skip(why)
+    run = subprocess.run([str(ROOT / "scripts" / "docs")], cwd=ROOT, capture_output=True,
+                         text=True, timeout=900)
+    assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
+    last = run.stdout.strip().splitlines()[-1]
+    index = HTML / "index.html"
+    assert last == str(index) and index.is_file(), last
+    # the public surface has a page per name; the modules and the results pages are linked
+    solve = HTML / "api" / "generated" / "sphpetsc.solve.html"
+    assert solve.is_file()
+    assert 'id="sphpetsc.solve"' in solve.read_text(encoding="utf-8")
+    home = index.read_text(encoding="utf-8")
+    for page in ("api/index.html", "examples/index.html", "method.html", "results.html"):
+        assert f'href="{page}' in home, page
+    results = (HTML / "results.html").read_text(encoding="utf-8")
+    assert 'href="table1.html"' in results and 'href="bench.html"' in results
+    assert (HTML / "examples" / "unit_square.html").is_file()
+    assert (HTML / "api" / "sphpetsc.api.html").is_file()
