@@ -281,6 +281,10 @@ class LinearSystem:
     solver: Any = None
     t_start: float = 0.0
     scale: np.ndarray | None = None
+    preconditioner: Any = None
+    #: After :meth:`update_positions`: how the AMG set-up is treated (see there).
+    reuse_preconditioner: bool | None = None
+    _state: dict = field(default_factory=dict, repr=False)
 
     @property
     def comm(self):
@@ -336,6 +340,15 @@ class LinearSystem:
             b.setArray(np.asarray(rhs, dtype=float))
         x = self.A.createVecRight()
         x.set(0.0)
+        st = self._state
+        guess = st.pop("guess", None)  # after update_positions: the previous solution
+        if self.solver.own:
+            self.solver.ksp.setInitialGuessNonzero(guess is not None)
+            if guess is not None:
+                x.setArray(guess)
+        reused = bool(st.get("reusing")) and self.solver.own
+        if not reused and self.solver.own:
+            self.solver.ksp.getPC().setReusePreconditioner(False)
         before = dict(self.stages.times)
         fallback = None
         ours = ksp is None and petsc_options is None
@@ -349,12 +362,31 @@ class LinearSystem:
                                                              reason="ILL_CONDITIONED"))
             else:
                 try:
-                    sinfo = self.solver.solve(b, x, self.stages)
+                    try:
+                        sinfo = self.solver.solve(b, x, self.stages)
+                    except SolverError:
+                        if not reused:
+                            raise
+                        # the AMG of earlier positions failed here: set it up afresh
+                        reused = False
+                        self.solver.ksp.getPC().setReusePreconditioner(False)
+                        if guess is None:
+                            x.set(0.0)
+                        else:
+                            x.setArray(guess)
+                        sinfo = self.solver.solve(b, x, self.stages)
                 except SolverError as exc:
                     if not ours or exc.reason == "SINGULAR_MATRIX":
                         raise
                     sinfo, fallback = self._safety_net(b, x, exc)
             u_int = x.getArray().copy()
+            st["last_x"] = u_int
+            st["reusing"] = False
+            if reused:
+                st["reused_iterations"] = sinfo.iterations
+            else:  # a fresh AMG set-up: the count a reused one is judged against
+                st["fresh_iterations"] = sinfo.iterations
+                st.pop("reused_iterations", None)
         finally:
             x.destroy()
             if b is not self.b:
@@ -387,6 +419,10 @@ class LinearSystem:
         }
         if fallback:
             meta["solver_fallback"] = fallback
+        if "updates" in st:
+            meta["updates"] = st["updates"]
+            meta["preconditioner_reused"] = reused
+            meta["initial_guess"] = guess is not None
         return Solution(
             ownp, u, exact, f, h, self.petsc_index, delta=delta, l2_error=l2,
             iterations=sinfo.iterations, converged_reason=sinfo.converged_reason,
@@ -487,6 +523,148 @@ class LinearSystem:
         self.b.setArray(self.b.getArray() + delta_b)
         self.problem = problem
 
+    def update_positions(self, points, *, reuse_preconditioner: bool | None = None,
+                         initial_guess: bool = True,
+                         log: Callable[[str], None] | None = None) -> None:
+        """Re-assemble A and b for new positions of the same particles (an ISPH step);
+        collective. The next :meth:`solve` reuses this system's KSP.
+
+        Parameters
+        ----------
+        points : array_like (n_own, d)
+            The new positions of this rank's own particles, in the order of
+            :attr:`particles` (which is that of every :class:`Solution` of this system:
+            ``sol.particles.ids`` says which particle is which), so an ISPH code that
+            advects ``sol.particles.points`` with ``sol.u`` passes its result straight
+            back. Interior particles must stay strictly inside the domain; boundary
+            particles may move along ∂D (their tags and normals are looked up again).
+            Ids, count and boundary flags are those of the system.
+        reuse_preconditioner : bool, optional
+            True: keep the AMG hierarchy of earlier positions (PETSc's
+            ``KSPSetReusePreconditioner``); False: set it up for the new matrix. None
+            (default, :attr:`reuse_preconditioner`): reuse it while a reused solve takes at
+            most :data:`REUSE_GROWTH` times the iterations of the solve that built it. A
+            reused one that fails is set up afresh; a repartition always sets it up afresh.
+        initial_guess : bool
+            Start the next solve from the previous solution (``KSPSetInitialGuessNonzero``;
+            the tolerance stays relative to ‖b‖, so the answer is as accurate).
+        log : callable, optional
+            Progress messages.
+
+        Notes
+        -----
+        The partition is kept while it holds: a particle that moved out of its rank's key
+        range along the Morton curve stays on its rank (and in its PETSc row), covered in
+        the halo exchange by small boxes around it. When more than :data:`STRAY_LIMIT` of
+        some rank's particles are out of their range, the particles are partitioned again
+        (rows renumbered, no initial guess). The halo starts from the last radius and is
+        grown by the reach check as in :func:`assemble`; the rows are rebuilt (k nearest
+        neighbours change as particles move) and so is the PETSc matrix. The compiled
+        kernels are not compiled again (the points stay C-contiguous float64).
+
+        Raises
+        ------
+        ValueError
+            On every rank, if some rank passes another number of particles or dimension,
+            NaN or infinite positions, interior particles outside D or on ∂D, boundary
+            particles off ∂D, or particles that coincide.
+        """
+        from mpi4py import MPI
+
+        comm = self.comm
+        own, disc, stages = self.particles, self.discretisation, self.stages
+        bounds = own.domain.bounds
+        say = log or (lambda msg: None)
+        t0 = time.perf_counter()
+        before = dict(stages.times)
+        pts, why = None, None
+        try:
+            pts = _moved_points(own, points)
+        except ValueError as exc:
+            why = str(exc)
+        whys = comm.allgather(why)
+        bad = [(r, w) for r, w in enumerate(whys) if w is not None]
+        if bad:
+            r, w = bad[0]
+            where = f" (rank {r})" if comm.Get_size() > 1 else ""
+            raise ValueError(f"update_positions{where}: {w}")
+        moved = replace(own, points=pts)
+        with collective_errors(comm):
+            moved = _retag_moved_boundary(own, moved)
+        st = self._state
+        size = comm.Get_size()
+        renumber = False
+        cover = None
+        with stages("partition"):
+            keys = parallel.morton_keys(pts, bounds)
+            if size > 1:
+                kr = st["key_range"]
+                stray = ((keys < kr[0]) | (keys > kr[1])) if kr else np.ones(len(keys), bool)
+                frac = comm.allreduce(np.count_nonzero(stray) / max(len(keys), 1), op=MPI.MAX)
+                renumber = frac > STRAY_LIMIT
+                if renumber:
+                    moved, keys = parallel.partition(comm, moved, bounds)
+                    pidx, own_range = parallel.number_unknowns(comm, moved)
+                else:
+                    cover = np.vstack([st["range_boxes"],
+                                       _cover_boxes(pts[stray], 2.0 * own.spacing)])
+            if not renumber:
+                pidx, own_range = self.petsc_index, self.own_range
+        say(f"update_positions: {'repartitioned' if renumber else 'partition kept'}")
+        local, rows_local, rows_p, radius = _halo_and_rows(
+            comm, moved, keys, pidx, own_range, st["radius"], disc, self.preconditioner,
+            stages, self.problem, check_duplicates=True, say=say, cover=cover)
+        n_int = self.A.getSize()[0]
+        mat, b, pmat, meta = _petsc_system(comm, stages, local, rows_local, rows_p,
+                                           own_range, n_int, disc, self.preconditioner,
+                                           radius)
+        old = (self.A, self.b, self.P)
+        self.A, self.b, self.P = mat, b, pmat
+        self.particles, self.petsc_index, self.own_range = local.own, pidx, own_range
+        self.h, self.scale = rows_local.h, rows_local.scale
+        self.meta = {**self.meta, **meta}
+        st["radius"] = radius
+        if renumber:
+            self._set_partition(keys, radius)
+        # the KSP keeps its type and options; its operators are the new matrices
+        reuse = self.reuse_preconditioner if reuse_preconditioner is None \
+            else reuse_preconditioner
+        if reuse is None:
+            fresh, last = st.get("fresh_iterations"), st.get("reused_iterations")
+            reuse = fresh is not None and (last is None or last <= REUSE_GROWTH * fresh)
+        reuse = bool(reuse) and not renumber and self.solver is not None \
+            and self.solver.own
+        if self.solver is not None:
+            self.solver.ksp.setOperators(mat, mat if pmat is None else pmat)
+            if self.solver.own:
+                self.solver.ksp.getPC().setReusePreconditioner(reuse)
+        st["reusing"] = reuse
+        if initial_guess and not renumber and "last_x" in st:
+            st["guess"] = st["last_x"]
+        else:
+            st.pop("guess", None)
+        for obj in old:
+            if obj is not None:
+                obj.destroy()
+        st["updates"] = st.get("updates", 0) + 1
+        st["repartitions"] = st.get("repartitions", 0) + int(renumber)
+        self.meta["repartitions"] = st["repartitions"]
+        self.meta["update_seconds"] = comm.allreduce(time.perf_counter() - t0, op=MPI.MAX)
+        self.meta["update_times"] = stages.increments(
+            before, tuple(n for n in stages.times if n not in ("pc setup", "solve")))
+
+    def _set_partition(self, keys: np.ndarray, radius: float) -> None:
+        """Remember the partition (this rank's key range and its boxes) and the halo
+        radius, for :meth:`update_positions`."""
+        st = self._state
+        st["radius"] = radius
+        d = self.particles.dim
+        if self.comm.Get_size() > 1:
+            kr = (int(keys.min()), int(keys.max())) if len(keys) else None
+            st["key_range"] = kr
+            st["range_boxes"] = (parallel.key_range_boxes(*kr, self.particles.domain.bounds, d)
+                                 if kr else np.zeros((0, 2 * d)))
+
     def destroy(self) -> None:
         """Free the PETSc objects (collective)."""
         if self.solver is not None:
@@ -534,7 +712,7 @@ def assemble(particles: Particles, problem: Problem, scheme: Discretisation | No
     -------
     LinearSystem
     """
-    from .solver import Stages, build_matrix
+    from .solver import Stages
 
     _check_arguments(particles, problem, scheme, preconditioner)
     t_start = time.perf_counter()
@@ -559,15 +737,47 @@ def assemble(particles: Particles, problem: Problem, scheme: Discretisation | No
         pidx, own_range = parallel.number_unknowns(comm, own)
 
     radius = _initial_radius(disc, particles.spacing)
-    rows_local: LocalRows | None = None
+    local, rows_local, rows_p, radius = _halo_and_rows(
+        comm, own, keys, pidx, own_range, radius, disc, preconditioner, stages, problem,
+        check_duplicates=particles.layout == "user", say=say)
+    mat, b, pmat, meta = _petsc_system(comm, stages, local, rows_local, rows_p, own_range,
+                                       n_global_int, disc, preconditioner, radius)
+    meta = {
+        "interior_particles": int(particles.n_interior),
+        "boundary_particles": int(particles.n_boundary),
+        "ranks": size,
+        "layout": particles.layout,
+        "spacing": particles.spacing,
+        "solution": problem.name,
+        "scheme": disc.name,
+        "scheme_parameters": disc.as_dict() if isinstance(disc, Scheme) else {},
+        **meta,
+    }
+    system = LinearSystem(mat, b, local.own, pidx, own_range, rows_local.h, problem, disc,
+                          stages, meta, P=pmat, t_start=t_start, scale=rows_local.scale,
+                          preconditioner=preconditioner)
+    system._set_partition(keys, radius)
+    return system
+
+
+def _halo_and_rows(comm, own: Particles, keys, pidx, own_range, radius: float,
+                   disc: Discretisation, preconditioner, stages, problem, *,
+                   check_duplicates: bool, say, cover=None):
+    """The halo of radius ``radius`` around this rank's particles and their rows (and those
+    of ``preconditioner``), the radius grown until every row's reach is inside it
+    (collective). Returns (local particles, rows, preconditioner rows or None, radius)."""
+    domain = own.domain
+    size = comm.Get_size()
+    rows_p = None
     for attempt in range(6):
         with stages("halo"):
-            local = parallel.exchange_halo(comm, own, keys, pidx, own_range, radius, bounds)
+            local = parallel.exchange_halo(comm, own, keys, pidx, own_range, radius,
+                                           domain.bounds, cover=cover)
         lp = local.particles
-        if particles.layout == "user":
+        if check_duplicates:
             _check_duplicates(comm, lp, local.n_own)
         rows = local.own_rows
-        say(f"stencil: {len(rows)} rows on rank 0, halo radius {radius / particles.spacing:.2f}"
+        say(f"stencil: {len(rows)} rows on rank 0, halo radius {radius / own.spacing:.2f}"
             f" dx (attempt {attempt + 1})")
         with collective_errors(comm):
             rows_local = _local_rows(disc, stages, lp, rows, domain, problem)
@@ -583,6 +793,16 @@ def assemble(particles: Particles, problem: Problem, scheme: Discretisation | No
         radius = max(1.25 * need, 1.5 * radius)
     else:  # pragma: no cover - the reach is bounded by a few spacings
         raise RuntimeError("halo radius did not settle after 6 attempts")
+    return local, rows_local, rows_p, radius
+
+
+def _petsc_system(comm, stages, local, rows_local: LocalRows, rows_p, own_range,
+                  n_global_int: int, disc: Discretisation, preconditioner, radius: float):
+    """The checks of the rows, then A, b (and P) in PETSc (collective). Returns
+    (A, b, P or None, the matrix and halo numbers of the summary)."""
+    from .solver import build_matrix
+
+    lp = local.particles
     search_t = getattr(rows_local, "search_seconds", 0.0)
     check_singular_rows(rows_local, disc, comm)
     poor = _poor_rows(comm, rows_local, lp)
@@ -605,7 +825,7 @@ def assemble(particles: Particles, problem: Problem, scheme: Discretisation | No
             pcols = local.petsc_index.astype(PETSc.IntType)[rows_p.indices]
             pmat = build_matrix(comm, own_range, n_global_int, rows_p.indptr, pcols,
                                 rows_p.data)
-            del pcols, rows_p
+            del pcols
     small_cond = None
     if n_global_int <= SMALL_SYSTEM:  # a few particles: rows may depend on each other
         small_cond = _check_small(comm, mat, disc)
@@ -617,17 +837,9 @@ def assemble(particles: Particles, problem: Problem, scheme: Discretisation | No
         stages.times["neighbour search"] = stages.times.get("neighbour search", 0.0) + st
         stages.times["stencil"] = max(0.0, stages.times.get("stencil", 0.0) - st)
     meta = {
-        "interior_particles": int(particles.n_interior),
-        "boundary_particles": int(particles.n_boundary),
-        "ranks": size,
-        "layout": particles.layout,
-        "spacing": particles.spacing,
-        "solution": problem.name,
-        "scheme": disc.name,
-        "scheme_parameters": disc.as_dict() if isinstance(disc, Scheme) else {},
         "nonzeros": int(minfo["nz_used"]),
         "mallocs": int(minfo["mallocs"]),
-        "halo_radius_spacings": radius / particles.spacing,
+        "halo_radius_spacings": radius / lp.spacing,
         "halo_particles": comm.allreduce(len(lp) - local.n_own),
         # per rank too: the sum hides the largest halo, which bounds a rank's work
         "halo_particles_per_rank": comm.allgather(len(lp) - local.n_own),
@@ -638,8 +850,7 @@ def assemble(particles: Particles, problem: Problem, scheme: Discretisation | No
     if pmat is not None:
         meta["pmat"] = preconditioner.name
         meta["pmat_nonzeros"] = int(pmat.getInfo()["nz_used"])
-    return LinearSystem(mat, b, local.own, pidx, own_range, rows_local.h, problem, disc,
-                        stages, meta, P=pmat, t_start=t_start, scale=rows_local.scale)
+    return mat, b, pmat, meta
 
 
 def solve(particles: Particles, problem: Problem, scheme: Discretisation | None = None, *,
@@ -695,6 +906,84 @@ def _local_rows(disc: Discretisation, stages, lp: Particles, rows, domain, probl
                             lp.spacing, interpolator=itp)
     out.search_seconds = itp.search_seconds
     return out
+
+
+#: :meth:`LinearSystem.update_positions` partitions again when more than this fraction of
+#: some rank's particles have left its key range along the curve.
+STRAY_LIMIT = 0.05
+#: A reused AMG set-up is kept while its solves take at most this many times the
+#: iterations of the solve that built it.
+REUSE_GROWTH = 1.5
+
+
+def _moved_points(own: Particles, points) -> np.ndarray:
+    """``points`` as new positions of ``own`` (C-contiguous float64, as the compiled
+    kernels were compiled for), or a ValueError saying what is wrong with them."""
+    try:
+        pts = np.ascontiguousarray(points, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"points must be an array of shape {own.points.shape}, got "
+                         f"{type(points).__name__}") from None
+    if pts.shape != own.points.shape:
+        raise ValueError(
+            f"this rank holds {len(own)} particles in {own.dim}D but got points of shape "
+            f"{pts.shape}; pass the new positions of system.particles in its order (the "
+            "same particles: count, ids and boundary flags are the system's)")
+    finite = np.isfinite(pts).all(axis=1)
+    if not finite.all():
+        i = int(np.flatnonzero(~finite)[0])
+        raise ValueError(f"{np.count_nonzero(~finite)} position(s) are NaN or infinite, "
+                         f"e.g. particle id {int(own.ids[i])}")
+    domain, tol = own.domain, 1e-9 * own.spacing
+    inner = ~own.boundary
+    dist = domain.distance(pts[inner]) if inner.any() else np.zeros(0)
+    out = np.flatnonzero(~(dist > tol))
+    if len(out):
+        i = int(np.flatnonzero(inner)[out[0]])
+        where = "outside the domain" if dist[out[0]] < -tol else "on ∂D"
+        raise ValueError(
+            f"{len(out)} interior particle(s) moved {where}, e.g. id {int(own.ids[i])} to "
+            f"({', '.join(f'{c:.6g}' for c in pts[i])}); interior particles must stay "
+            f"strictly inside {domain!r}")
+    moved_b = own.boundary & np.any(pts != own.points, axis=1)
+    if moved_b.any():
+        off = np.flatnonzero(moved_b)[np.abs(domain.distance(pts[moved_b])) > tol]
+        if len(off):
+            i = int(off[0])
+            raise ValueError(f"{len(off)} boundary particle(s) moved off ∂D, e.g. id "
+                             f"{int(own.ids[i])} to "
+                             f"({', '.join(f'{c:.6g}' for c in pts[i])})")
+    return pts
+
+
+def _retag_moved_boundary(own: Particles, moved: Particles) -> Particles:
+    """``moved`` with the tags and normals of boundary particles that moved looked up again
+    in the domain (those that stayed keep theirs, given or not)."""
+    if moved.tags is None:
+        return moved
+    m = own.boundary & np.any(moved.points != own.points, axis=1)
+    if not m.any():
+        return moved
+    sub = replace(moved.take(m), tags=None, corner_tags=None, normals=None).with_tags()
+    tags, corner, normals = moved.tags.copy(), moved.corner_tags.copy(), moved.normals.copy()
+    tags[m], corner[m], normals[m] = sub.tags, sub.corner_tags, sub.normals
+    return replace(moved, tags=tags, corner_tags=corner, normals=normals)
+
+
+def _cover_boxes(points: np.ndarray, cell: float) -> np.ndarray:
+    """A few boxes (k, 2d) whose union holds ``points``: the bounding box of the points in
+    each grid cell of side ``cell``."""
+    d = points.shape[1] if points.ndim == 2 else 2
+    if len(points) == 0:
+        return np.zeros((0, 2 * d))
+    _, inv = np.unique(np.floor(points / cell).astype(np.int64), axis=0,
+                       return_inverse=True)
+    inv = inv.ravel()
+    order = np.argsort(inv, kind="stable")
+    starts = np.flatnonzero(np.r_[True, np.diff(inv[order]) != 0])
+    p = points[order]
+    return np.hstack([np.minimum.reduceat(p, starts, axis=0),
+                      np.maximum.reduceat(p, starts, axis=0)])
 
 
 #: How many of the worst rows the summary (and a failed solve's message) names.

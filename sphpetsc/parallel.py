@@ -312,15 +312,22 @@ def number_unknowns(comm, own: Particles) -> tuple[np.ndarray, tuple[int, int]]:
 
 
 def exchange_halo(comm, own: Particles, keys: np.ndarray, petsc_index: np.ndarray,
-                  own_range: tuple[int, int], radius: float, bounds) -> LocalParticles:
+                  own_range: tuple[int, int], radius: float, bounds,
+                  cover: np.ndarray | None = None) -> LocalParticles:
     """Gather from the other ranks every particle within ``radius`` of this rank's piece.
 
     ``radius`` may differ between ranks; each rank is sent what its own radius asks for.
+    ``cover`` (boxes (k, 2d) whose union holds every own particle; every rank passes it or
+    none does) replaces the boxes of the key range [min(keys), max(keys)]: particles that
+    moved out of their rank's key range (LinearSystem.update_positions) are covered by a
+    few small boxes instead of a key range that would span the curve.
     """
     size, rank = comm.Get_size(), comm.Get_rank()
     if size == 1:
         return LocalParticles(own, len(own), petsc_index, own_range, float(radius))
-    if len(keys):
+    if cover is not None:
+        kr = (np.asarray(cover, dtype=float), float(radius)) if len(own) else None
+    elif len(keys):
         kr = (int(keys.min()), int(keys.max()), float(radius))
     else:
         kr = None
@@ -329,8 +336,11 @@ def exchange_halo(comm, own: Particles, keys: np.ndarray, petsc_index: np.ndarra
     for s, info in enumerate(ranges):
         if s == rank or info is None or not len(own):
             continue
-        kmin, kmax, rs = info
-        boxes = key_range_boxes(kmin, kmax, bounds, own.dim)
+        if cover is not None:
+            boxes, rs = info
+        else:
+            kmin, kmax, rs = info
+            boxes = key_range_boxes(kmin, kmax, bounds, own.dim)
         lo = boxes[:, :own.dim].min(axis=0) - rs
         hi = boxes[:, own.dim:].max(axis=0) + rs
         cand = np.flatnonzero(np.all((own.points >= lo) & (own.points <= hi), axis=1))

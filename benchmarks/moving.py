@@ -1,0 +1,249 @@
+"""Sequences of solves on moving particles (an ISPH step): a step against a fresh solve.
+
+    timeout -k 10 1800 mpiexec -n 2 .venv/bin/python benchmarks/moving.py
+
+10^5 Halton particles in the unit square, the default scheme, u3. Each step moves every
+interior particle by 0.1·dx in a random direction (reflected at the walls, so it stays
+inside; the direction is drawn by particle id, so every mode sees the same positions),
+then ``LinearSystem.update_positions`` + ``solve``. The *fresh* solve is ``assemble`` +
+``solve`` from scratch on the same positions, in the same run, after every step of the
+first mode; its u is compared with the step's by id. The step cost is the mean over steps
+2..n (the first one fills the KSP), wall time, the maximum over ranks; the stages are
+the maximum over ranks of each stage's time. Modes: the AMG hierarchy reused while it
+holds (the default, ``reuse_preconditioner=None``) or set up at every step, with the
+previous solution as initial guess or not.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from dataclasses import replace
+from datetime import datetime, timezone
+
+import numpy as np
+from mpi4py import MPI
+
+import sphpetsc
+from sphpetsc.studies.common import write_text
+
+COMMAND = "timeout -k 10 1800 mpiexec -n 2 .venv/bin/python benchmarks/moving.py"
+#: (label, reuse_preconditioner, initial_guess)
+MODES = (("reuse AMG while it holds + initial guess", None, True),
+         ("new AMG every step + initial guess", False, True),
+         ("new AMG every step, zero initial guess", False, False))
+STAGES = ("partition", "halo", "neighbour search", "stencil", "assembly", "pc setup",
+          "solve")
+
+
+def move(comm, particles, step: int, seed: int, frac: float = 0.1) -> np.ndarray:
+    """New positions of this rank's particles: interior ones moved by ``frac``·dx in a
+    direction drawn by id (the same whatever the distribution), reflected into (0, 1)²."""
+    pts = particles.points.copy()
+    inner = ~particles.boundary
+    n_ids = comm.allreduce(int(particles.ids.max()) + 1 if len(particles) else 0,
+                           op=MPI.MAX)
+    theta = np.random.default_rng([seed, step]).uniform(0.0, 2.0 * np.pi, n_ids)
+    th = theta[particles.ids[inner]]
+    new = pts[inner] + frac * particles.spacing * np.column_stack([np.cos(th), np.sin(th)])
+    new = 1.0 - np.abs(1.0 - np.abs(new))  # reflect at 0 and 1
+    pts[inner] = new
+    return pts
+
+
+def _compiled_signatures() -> int:
+    """How many machine-code specialisations the numba kernels hold (a new one = a
+    compilation)."""
+    from sphpetsc import compiled
+
+    return sum(len(getattr(f, "signatures", ())) for f in vars(compiled).values()
+               if hasattr(f, "signatures"))
+
+
+def _wall(comm, t0: float) -> float:
+    return comm.allreduce(time.perf_counter() - t0, op=MPI.MAX)
+
+
+def run_mode(comm, n: int, steps: int, seed: int, reuse, guess: bool, fresh: bool,
+             say) -> dict:
+    from sphpetsc.solver import Stages
+
+    problem = sphpetsc.get_problem("u3")
+    parts = sphpetsc.make_particles(comm, sphpetsc.UnitSquare(), n, layout="halton",
+                                    seed=seed)
+    stages = Stages(comm)
+    comm.Barrier()
+    t0 = time.perf_counter()
+    system = sphpetsc.assemble(parts, problem, stages=stages)
+    system.reuse_preconditioner = reuse
+    sol = system.solve()
+    first = {"wall": _wall(comm, t0), "iterations": sol.iterations, "delta": sol.delta}
+    sigs = _compiled_signatures()
+    rows = []
+    for step in range(1, steps + 1):
+        pts = move(comm, system.particles, step, seed)
+        before = dict(stages.times)
+        comm.Barrier()
+        t0 = time.perf_counter()
+        system.update_positions(pts, initial_guess=guess)
+        sol = system.solve()
+        row = {"step": step, "wall": _wall(comm, t0), "iterations": sol.iterations,
+               "delta": sol.delta, "reused": bool(sol.meta.get("preconditioner_reused")),
+               "guess": bool(sol.meta.get("initial_guess")),
+               "repartitions": sol.meta.get("repartitions", 0),
+               "stages": stages.increments(before, STAGES)}
+        if fresh:
+            fp = replace(system.particles, points=system.particles.points.copy())
+            fstages = Stages(comm)
+            comm.Barrier()
+            t0 = time.perf_counter()
+            fsol = sphpetsc.solve(fp, problem, stages=fstages)
+            row["fresh_wall"] = _wall(comm, t0)
+            row["fresh_iterations"] = fsol.iterations
+            row["fresh_delta"] = fsol.delta
+            row["fresh_stages"] = {k: fstages.reduced().get(k, 0.0) for k in STAGES}
+            mine = dict(zip(sol.particles.ids.tolist(), sol.u))
+            other = dict(zip(fsol.particles.ids.tolist(), fsol.u))
+            # both are distributed, perhaps differently: compare on rank 0 (10^5 values)
+            a = comm.gather(mine, root=0)
+            b = comm.gather(other, root=0)
+            diff = None
+            if comm.Get_rank() == 0:
+                ua, ub = {}, {}
+                for d in a:
+                    ua.update(d)
+                for d in b:
+                    ub.update(d)
+                diff = max(abs(ua[i] - ub[i]) for i in ua)
+            row["u_difference"] = comm.bcast(diff, root=0)
+        rows.append(row)
+        say(f"  step {step}: {row['wall']:.2f} s, {row['iterations']} its"
+            f"{' (AMG reused)' if row['reused'] else ''}, δ {row['delta']:.3e}"
+            + (f"; fresh {row['fresh_wall']:.2f} s, {row['fresh_iterations']} its, "
+               f"|u - u_fresh| {row['u_difference']:.1e}" if fresh else ""))
+    recompiled = comm.allreduce(_compiled_signatures() - sigs, op=MPI.MAX)
+    system.destroy()
+    return {"first": first, "steps": rows, "compilations_during_steps": recompiled}
+
+
+def _mean(rows, key, sub=None):
+    vals = [r[key] if sub is None else r[key].get(sub, 0.0) for r in rows]
+    return float(np.mean(vals)) if vals else float("nan")
+
+
+def page(result: dict) -> str:
+    modes = result["modes"]
+    main = modes[0]
+    later = main["steps"][1:]
+    step = _mean(later, "wall")
+    fresh = _mean(later, "fresh_wall")
+    lines = [
+        "# Moving particles: a step of `update_positions` + `solve` against a fresh solve",
+        "",
+        f"    {COMMAND}",
+        "",
+        f"{result['particles']:,} Halton particles in the unit square, scheme "
+        f"`{result['scheme']}`, u3, {result['ranks']} ranks, {result['steps']} steps; each "
+        "step moves every interior particle by 0.1·dx in a random direction (reflected at "
+        "the walls). *Fresh* = `assemble` + `solve` from scratch on the same positions, "
+        "measured after every step of the first mode in the same run. Times: wall, "
+        "maximum over ranks; means over steps 2.." f"{result['steps']}. "
+        f"Load average at the start {result['load'][0]:.1f}, at the end "
+        f"{result['load_end'][0]:.1f} (2 cores, shared).",
+        "",
+        f"**A step costs {step / fresh:.2f}× a fresh solve** ({step:.2f} s against "
+        f"{fresh:.2f} s; target ≤ 0.6×) with the default (AMG reused while it holds, "
+        "previous solution as initial guess).",
+        "",
+        "| mode | step (s) | step / fresh | iterations (mean) | AMG reused in | pc setup (s) "
+        "| solve (s) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for m in modes:
+        rows = m["steps"][1:]
+        lines.append(
+            f"| {m['label']} | {_mean(rows, 'wall'):.3f} | {_mean(rows, 'wall') / fresh:.2f} "
+            f"| {_mean(rows, 'iterations'):.1f} | {sum(r['reused'] for r in rows)} of "
+            f"{len(rows)} | {_mean(rows, 'stages', 'pc setup'):.3f} | "
+            f"{_mean(rows, 'stages', 'solve'):.3f} |")
+    lines.append(f"| fresh solve | {fresh:.3f} | 1 | {_mean(later, 'fresh_iterations'):.1f} | – "
+                 f"| {_mean(later, 'fresh_stages', 'pc setup'):.3f} | "
+                 f"{_mean(later, 'fresh_stages', 'solve'):.3f} |")
+    lines += ["", "## Per stage (mean seconds per step, the default mode against fresh)", "",
+              "| stage | step | fresh | step / fresh |", "|---|---|---|---|"]
+    for s in STAGES:
+        a, b = _mean(later, "stages", s), _mean(later, "fresh_stages", s)
+        lines.append(f"| {s} | {a:.3f} | {b:.3f} | {a / b if b else float('nan'):.2f} |")
+    a = sum(_mean(later, "stages", s) for s in STAGES)
+    b = sum(_mean(later, "fresh_stages", s) for s in STAGES)
+    lines.append(f"| sum of stages | {a:.3f} | {b:.3f} | {a / b:.2f} |")
+    lines += ["", "## Per step (the default mode)", "",
+              "| step | wall (s) | iterations | AMG reused | δ | fresh wall (s) | fresh its "
+              "| fresh δ | max \\|u − u_fresh\\| |",
+              "|---|---|---|---|---|---|---|---|---|"]
+    for r in main["steps"]:
+        lines.append(f"| {r['step']} | {r['wall']:.3f} | {r['iterations']} | "
+                     f"{'yes' if r['reused'] else 'no'} | {r['delta']:.3e} | "
+                     f"{r['fresh_wall']:.3f} | {r['fresh_iterations']} | "
+                     f"{r['fresh_delta']:.3e} | {r['u_difference']:.1e} |")
+    lines += ["", f"First assembly + solve: {main['first']['wall']:.2f} s, "
+              f"{main['first']['iterations']} iterations. Repartitions over the run: "
+              f"{main['steps'][-1]['repartitions']}. New numba compilations during the steps:"
+              f" {main['compilations_during_steps']} (the kernels stay warm)."]
+    lines += ["", result.get("note", ""), ""]
+    return "\n".join(lines)
+
+
+NOTE = """## What stands in the way
+
+A step rebuilds what depends on the positions: the k-nearest-neighbour search and every
+least-squares fit (the rows), and the matrix. Only the partition, the numbering, the AMG
+set-up (while reused) and part of the iterations (initial guess) are saved. The neighbour
+search and the stencil are the same work as in a fresh assembly, so the ratio is bounded
+below by (search + stencil) / fresh. Reusing the neighbour lists of earlier positions would
+change the rows (a different, not a stale-but-equal discretisation) and break the
+"same u as a fresh assembly" property, so it is not done."""
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--particles", type=int, default=100_000)
+    ap.add_argument("--steps", type=int, default=20)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--modes", type=int, default=len(MODES),
+                    help="how many of the modes to run (the first has the fresh solves)")
+    ap.add_argument("--doc", default="docs/moving.md")
+    ap.add_argument("--json", default="docs/moving.json")
+    args = ap.parse_args(argv)
+    comm = MPI.COMM_WORLD
+    rank = comm.Get_rank()
+
+    def say(msg):
+        if rank == 0:
+            print(msg, flush=True)
+
+    result = {"command": COMMAND, "particles": args.particles, "steps": args.steps,
+              "ranks": comm.Get_size(), "scheme": sphpetsc.get_scheme().name,
+              "load": os.getloadavg(), "python": platform.python_version(),
+              "date": datetime.now(timezone.utc).isoformat(timespec="seconds"), "modes": []}
+    for label, reuse, guess in MODES[:args.modes]:
+        say(f"mode: {label}")
+        m = run_mode(comm, args.particles, args.steps, args.seed, reuse, guess,
+                     fresh=not result["modes"], say=say)
+        m["label"] = label
+        result["modes"].append(m)
+    result["load_end"] = os.getloadavg()
+    result["note"] = NOTE
+    if rank == 0:
+        write_text(args.json, json.dumps(result, indent=1) + "\n")
+        write_text(args.doc, page(result))
+        print(f"wrote {args.doc}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
