@@ -108,14 +108,23 @@ class LocalFits:
         shape = phi.shape
         nq, m = shape[0], shape[-1]
         f = phi.reshape(nq, -1, m)  # (Q, T, M)
-        rt = np.transpose(self.r, (0, 2, 1))
-        # an undetermined fit gets a placeholder R (identity) so the batch solve runs; its
+        r = self.r
+        # an undetermined fit gets a placeholder R (identity) so the solve runs; its
         # coefficients are garbage and the caller sees ``determined`` False
         bad = ~self.determined
         if bad.any():
-            rt = rt.copy()
-            rt[bad] = np.eye(m)
-        y = np.linalg.solve(rt, np.transpose(f, (0, 2, 1)))  # (Q, M, T)
+            r = r.copy()
+            r[bad] = np.eye(m)
+        # Rᵀ y = φ by forward substitution, vectorised over the centres: M small steps
+        # instead of a batched LAPACK solve, whose threads thrash on a loaded machine
+        # (measured: 5.9 s against 0.04 s for 1,024 systems of 56 under load 6 on 2 cores)
+        y = np.empty((nq, m, f.shape[1]))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            for j in range(m):
+                acc = f[:, :, j]
+                if j:
+                    acc = acc - np.einsum("ql,qlt->qt", r[:, :j, j], y[:, :j, :])
+                y[:, j, :] = acc / r[:, j, j, None]
         c = np.transpose(self.q @ y, (0, 2, 1))  # (Q, T, K)
         return c.reshape(*shape[:-1], self.q.shape[1])
 
