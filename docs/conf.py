@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import ast
 import importlib
+import importlib.util
+import inspect
 import pkgutil
 import re
 import shutil
@@ -90,6 +92,20 @@ MODULES = [
     "sphpetsc.errors",
 ]
 SUBPACKAGES = ["sphpetsc.geometry", "sphpetsc.fit", "sphpetsc.discretisation"]
+# documented too, after the public modules (not the command line and the studies: their
+# manual is --help)
+INTERNALS = [
+    "sphpetsc.kernel",
+    "sphpetsc.quadrature",
+    "sphpetsc.smoothing",
+    "sphpetsc.interpolation",
+    "sphpetsc.compiled",
+    "sphpetsc.baselines",
+    "sphpetsc.serial",
+    "sphpetsc.parallel",
+    "sphpetsc.collective",
+    "sphpetsc.plotting",
+]
 # pages of the site itself (not results); kernels*.md are the method's derivations
 SITE_PAGES = {"index", "method", "results", "kernels", "kernels3d"}
 
@@ -103,6 +119,11 @@ def _write(path: Path, text: str) -> None:
 
 def _heading(title: str, char: str = "=") -> str:
     return f"{title}\n{char * max(len(title), 3)}\n"
+
+
+def _importable(name: str) -> bool:
+    """Whether module ``name`` exists (the refactor may move it); an import error is raised."""
+    return importlib.util.find_spec(name) is not None
 
 
 def _modules() -> list[str]:
@@ -119,8 +140,18 @@ def _modules() -> list[str]:
     return names
 
 
+def _module_table(names: list[str]) -> str:
+    """A table of modules with their first docstring line, and their pages in the toctree."""
+    rows = "\n".join(f"   {m}" for m in names)
+    pages = "\n".join(f"   {m}" for m in names)
+    return (
+        f".. autosummary::\n   :nosignatures:\n\n{rows}\n\n"
+        f".. toctree::\n   :hidden:\n\n{pages}\n\n"
+    )
+
+
 def _api_pages(src: Path) -> None:
-    mods = _modules()
+    mods, inner = _modules(), [m for m in INTERNALS if _importable(m)]
     surface = "\n".join(f"   {name}" for name in sphpetsc.__all__)
     index = (
         _heading("API reference")
@@ -132,13 +163,17 @@ def _api_pages(src: Path) -> None:
         ".. currentmodule:: sphpetsc\n\n"
         ".. autosummary::\n   :toctree: generated\n   :nosignatures:\n\n"
         f"{surface}\n\n"
+        ".. currentmodule:: None\n\n"
         + _heading("Modules", "-")
-        + "\n.. toctree::\n   :maxdepth: 1\n\n"
-        + "\n".join(f"   {m}" for m in mods)
         + "\n"
+        + _module_table(mods)
+        + _heading("Inside the library", "-")
+        + "\nThe numerical core's building blocks and the parallel layer, which the modules"
+        " above use.\n\n"
+        + _module_table(inner)
     )
     _write(src / "api" / "index.rst", index)
-    for m in mods:
+    for m in mods + inner:
         _write(
             src / "api" / f"{m}.rst",
             _heading(f"``{m}``") + f"\n.. automodule:: {m}\n   :members:\n   :show-inheritance:\n",
@@ -295,6 +330,12 @@ def _literal_bad_tables(lines: list[str]) -> list[str]:
 
 
 def _docstring(app, what, name, obj, options, lines) -> None:
+    if what in ("data", "attribute") and not callable(obj):
+        # a constant without a doc comment: not its type's docstring ("Built-in immutable ...")
+        own = inspect.getdoc(type(obj)) or ""
+        if "\n".join(lines).strip() == own.strip():
+            lines[:] = []
+            return
     lines[:] = _escape_bars(_literal_bad_tables(lines))
 
 
