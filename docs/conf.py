@@ -68,10 +68,10 @@ nitpicky = False
 myst_heading_anchors = 4
 myst_enable_extensions = ["colon_fence"]
 suppress_warnings = [
-    # pages link to scripts, benchmarks and data files of the repository (../benchmarks/x.py,
-    # convergence.csv) that are not pages of the site
+    # a page may link to a results page that its study has not written yet
+    # (kernels3d.md -> three_d_orders.md)
     "myst.xref_missing",
-    # several results pages start at ## or ### (they are also read on their own)
+    # 7 results pages start at ## or ### or skip a level (they are read on their own too)
     "myst.header",
 ]
 
