@@ -35,7 +35,24 @@ from sphpetsc.geometry.layouts3d import generate
 from sphpetsc.geometry.solids import Ball, Box, Shell
 
 COUNTS = (3600, 12700, 30500)
-DOMAINS = {"cube": Box(), "ball": Ball(), "shell": Shell()}
+
+
+def domains() -> dict:
+    """The domains by name; ``torus.stl`` is a 24,000-triangle torus (R = 1, r = 0.35)
+    written as STL and read back through meshio (the STL path of issue 20)."""
+    import tempfile
+
+    import meshio
+
+    from sphpetsc.geometry.surface import read_surface, torus
+
+    v, f = torus(1.0, 0.35, 200, 60)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "torus.stl"
+        meshio.write(path, meshio.Mesh(v, [("triangle", f)]))
+        mesh = read_surface(str(path))
+    mesh.name = "torus.stl"
+    return {"cube": Box(), "ball": Ball(), "shell": Shell(), "torus.stl": mesh}
 
 
 def exact(p: np.ndarray) -> np.ndarray:
@@ -87,6 +104,7 @@ def schemes() -> dict:
     return {
         "lsq4p": PRESETS["lsq4p"],
         "lsq4p, no centre (W = 21.6)": replace(PRESETS["lsq4p"], centre=False),
+        "lsq4p, k = 85, no centre": replace(PRESETS["lsq4p"], neighbours=85, centre=False),
         "lsqp (cubic per particle)": PRESETS["lsqp"],
         "lsq (cubic per node)": PRESETS["lsq"],
     }
@@ -139,8 +157,64 @@ def page(result: dict) -> str:
             f"{r['amg_iterations']} ({r['amg_delta']:.1e})" for r in rows)
         lines.append(f"| {case['domain']} | {case['scheme']} | {case['k']} | {ds} | {od} | "
                      f"{nz} | {fit} | {fill} | {it} |")
-    lines += ["", "## Reading", "", *result.get("notes", []), ""]
+    lines += ["", "## Reading", ""]
+    lines += _reading(result)
+    lines.append("")
     return "\n".join(lines)
+
+
+def _reading(result: dict) -> list[str]:
+    """The summary paragraphs, computed from the measurements."""
+    out = []
+    by_scheme: dict[str, list] = {}
+    for case in result["orders"]:
+        by_scheme.setdefault(case["scheme"], []).append(case)
+    targets = {"lsq4p": 3.8, "lsq4p, no centre (W = 21.6)": 3.8,
+               "lsq4p, k = 85, no centre": 3.8, "lsqp (cubic per particle)": 1.8,
+               "lsq (cubic per node)": 1.8}
+    for name, cases in by_scheme.items():
+        lows = [min(c["orders"]) for c in cases if c["orders"]]
+        if not lows:
+            continue
+        nnz = [r["nnz_mean"] for c in cases for r in c["rows"]]
+        its = [r["amg_iterations"] for c in cases for r in c["rows"]
+               if r.get("amg_iterations") is not None]
+        fit = [r["fit_us_per_particle"] for c in cases for r in c["rows"]]
+        target = targets.get(name)
+        verdict = ("" if target is None else
+                   f" (target ≥ {target}: {'met' if min(lows) >= target else 'NOT met'})")
+        out.append(f"- **{name}**: lowest observed order {min(lows):.2f} over "
+                   f"{', '.join(c['domain'] for c in cases)}{verdict}; nonzeros per row "
+                   f"{min(nnz):.0f}–{max(nnz):.0f} on average; GMRES + smoothed aggregation "
+                   + (f"{min(its)}–{max(its)} iterations" if its else "not run")
+                   + f"; fit {min(fit):.0f}–{max(fit):.0f} µs per particle (numpy).")
+    out += [
+        "",
+        "The issue's prototype (a fit per particle and its Laplacian plus (W/h²)(p(x_i) − "
+        "u_i), no quadrature, its own Halton set) measured 1.8e-8, 1.6e-9, 3.3e-10 on the "
+        "cube (orders 5.8, 5.3); the rows here are the same algebra reached through the "
+        "kernel and the ball rule (tests/test_serial3d.py checks the identity to round-off), "
+        "with the shrink rule and boundary particles at the interior spacing, so the errors "
+        "differ by a constant but the orders agree. Valuing the rule's centre node by the "
+        "fit (W = 36) or skipping it as the 2D stencil does (W = 21.6) are both consistent; "
+        "the table says which is more accurate and which iterates better.",
+        "",
+    ]
+    best: dict[str, dict[int, tuple[float, int]]] = {}
+    for r in result["neighbours"]:
+        cur = best.setdefault(r["scheme"], {}).get(r["n"])
+        if cur is None or r["delta"] < cur[0]:
+            best[r["scheme"]][r["n"]] = (r["delta"], r["k"])
+    for name, per_n in best.items():
+        ks = {k for _, k in per_n.values()}
+        where = ", ".join(f"k = {k} at N = {n:,} (δ {d:.2e})" for n, (d, k) in per_n.items())
+        out.append("")
+        out.append(f"Neighbours, {name}: the smallest δ is at {where}"
+                   + (f": k = {ks.pop()} is best at both sizes." if len(ks) == 1 else "."))
+    out += ["", "The presets of `serial3d.PRESETS` keep the prototype's k = 101 (degree 5) "
+            "and 36 (cubic) and the centre node valued by the fit (W = 36); the rows "
+            "labelled otherwise measure the alternatives on every domain."]
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -148,12 +222,30 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="the two smaller counts only")
     ap.add_argument("--out", default="docs/three_d_orders.md")
     ap.add_argument("--skip-neighbours", action="store_true")
+    ap.add_argument("--domains", default="cube,ball,shell,torus.stl",
+                    help="comma-separated names (cube, ball, shell, torus.stl)")
+    ap.add_argument("--schemes", default=None, help="semicolon-separated scheme labels")
+    ap.add_argument("--render", action="store_true",
+                    help="only write the page from its JSON")
+    ap.add_argument("--merge", action="store_true",
+                    help="add to the page's JSON instead of starting afresh")
     args = ap.parse_args(argv)
     counts = COUNTS[:2] if args.quick else COUNTS
     result = {"when": time.strftime("%Y-%m-%d"), "cores": os.cpu_count(),
               "load": " ".join(f"{v:.1f}" for v in os.getloadavg()),
               "python": platform.python_version(), "neighbours": [], "orders": []}
     out = Path(args.out)
+    if args.render:
+        out.write_text(page(json.loads(out.with_suffix(".json").read_text())),
+                       encoding="utf-8")
+        print(f"wrote {out}")
+        return 0
+    if args.merge and out.with_suffix(".json").exists():
+        old = json.loads(out.with_suffix(".json").read_text())
+        result["neighbours"] = old.get("neighbours", [])
+        result["orders"] = old.get("orders", [])
+        result["when"] = old.get("when", result["when"])
+        result["load"] = old.get("load", result["load"]) + " / " + result["load"]
     if not args.skip_neighbours:
         for name, ks in (("lsq4p", (70, 85, 101, 120)), ("lsqp (cubic per particle)",
                                                          (25, 36, 50))):
@@ -164,14 +256,21 @@ def main(argv: list[str] | None = None) -> int:
                     r.update(scheme=name, k=k)
                     result["neighbours"].append(r)
                     print(name, k, n, f"{r['delta']:.3e}", flush=True)
-    for dname, dom in DOMAINS.items():
+    all_domains = domains()
+    wanted = args.schemes.split(";") if args.schemes else list(schemes())
+    for dname in args.domains.split(","):
+        dom = all_domains[dname]
         for sname, sch in schemes().items():
+            if sname not in wanted:
+                continue
             rows = []
             for n in counts:
                 r = run_case(dom, n, sch)
                 rows.append(r)
                 print(dname, sname, n, f"{r['delta']:.3e}", r.get("amg_iterations"),
                       f"{r['assemble_s']:.1f}s", flush=True)
+            result["orders"] = [c for c in result["orders"]
+                                if (c["domain"], c["scheme"]) != (dname, sname)]
             result["orders"].append({"domain": dname, "scheme": sname, "k": sch.neighbours,
                                      "rows": rows, "orders": orders(rows)})
             out.with_suffix(".json").write_text(json.dumps(result, indent=1))

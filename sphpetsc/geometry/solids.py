@@ -23,7 +23,11 @@ golden angle: about equal areas, and any block is computed from its indices alon
 Unions and differences combine the parts' signed distances by max / min. That is exact
 wherever the nearest point of a part's boundary lies on the composite's boundary, and
 otherwise a *lower bound* of the distance inside D, which keeps the shrink rule's nodes
-inside D. Their volume is a quasi-Monte Carlo estimate (2²⁰ Halton points) unless given.
+inside D. ``project`` goes to the nearer of the parts' nearest points that lie on the
+composite's boundary; where neither does (a point deep in the overlap of a union), to the
+nearer of the two, which is then not on ∂D (tests check projections on the primitives
+only). Their volume is a quasi-Monte Carlo estimate (2²⁰ Halton points) unless given, and
+their surface area an estimate from a fine boundary sample.
 """
 
 from __future__ import annotations

@@ -39,7 +39,7 @@ from numba import njit
 
 from .solids import BoundarySample, Solid
 
-__all__ = ["SurfaceMesh", "read_surface"]
+__all__ = ["SurfaceMesh", "read_surface", "torus"]
 
 _LEAF = 4
 _THIN = 0.72  # the sample's minimum distance / spacing: about one point per spacing²
@@ -549,3 +549,21 @@ def read_surface(path: str, check_intersections: bool = True) -> SurfaceMesh:
     return SurfaceMesh(mesh.points[:, :3], np.vstack(faces),
                        np.concatenate([np.asarray(t, dtype=object) for t in tags]),
                        check_intersections=check_intersections, name=path)
+
+
+def torus(major: float = 1.0, minor: float = 0.35, nu: int = 400, nv: int = 125
+          ) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices and outward triangles of a torus about the z axis: nu × nv quads split in
+    two (2·nu·nv triangles), for tests and benchmarks."""
+    u = 2 * np.pi * np.arange(nu) / nu
+    v = 2 * np.pi * np.arange(nv) / nv
+    uu, vv = np.meshgrid(u, v, indexing="ij")
+    ring = major + minor * np.cos(vv)
+    pts = np.column_stack([(ring * np.cos(uu)).ravel(), (ring * np.sin(uu)).ravel(),
+                           (minor * np.sin(vv)).ravel()])
+    i, j = np.meshgrid(np.arange(nu), np.arange(nv), indexing="ij")
+    a = (i * nv + j).ravel()
+    b = (((i + 1) % nu) * nv + j).ravel()
+    c = (((i + 1) % nu) * nv + (j + 1) % nv).ravel()
+    d = (i * nv + (j + 1) % nv).ravel()
+    return pts, np.vstack([np.column_stack([a, b, c]), np.column_stack([a, c, d])])
