@@ -51,7 +51,6 @@ html_show_sourcelink = False
 
 # --- API reference -------------------------------------------------------------------
 autosummary_generate = True
-autosummary_imported_members = True
 autodoc_member_order = "bysource"
 autodoc_typehints = "none"  # numpydoc's Parameters sections say the types
 autodoc_default_options = {"members": True, "show-inheritance": True}
@@ -59,7 +58,6 @@ autodoc_default_options = {"members": True, "show-inheritance": True}
 # its class-member tables would ask autosummary for a stub page per method
 numpydoc_validation_checks: set[str] = set()
 numpydoc_show_class_members = False
-numpydoc_class_members_toctree = False
 numpydoc_xref_param_type = False
 # unresolved references (types in signatures, names in prose) are not errors
 nitpicky = False
@@ -71,7 +69,8 @@ suppress_warnings = [
     # a page may link to a results page that its study has not written yet
     # (kernels3d.md -> three_d_orders.md)
     "myst.xref_missing",
-    # 7 results pages start at ## or ### or skip a level (they are read on their own too)
+    # results pages whose headings skip a level (targets.md starts at ###, under the # that
+    # the site adds); they are read on their own too
     "myst.header",
 ]
 
@@ -216,12 +215,21 @@ def _gallery(src: Path) -> None:
     _write(src / "examples" / "index.rst", index)
 
 
-def _title(md: Path) -> str:
-    for line in md.read_text(encoding="utf-8").splitlines():
-        m = re.match(r"#{1,6}\s+(.*\S)", line)
+def _headings(text: str):
+    """(level, title) of the Markdown headings of ``text``, outside fenced code."""
+    fence = None
+    for line in text.splitlines():
+        m = re.match(r"\s*(```+|~~~+)", line)
         if m:
-            return re.sub(r"[`*]", "", m.group(1))
-    return md.stem.replace("_", " ")
+            fence = None if fence and m.group(1).startswith(fence) else fence or m.group(1)
+            continue
+        m = re.match(r"(#{1,6})\s+(.*\S)", line) if fence is None else None
+        if m:
+            yield len(m.group(1)), re.sub(r"[`*]", "", m.group(2))
+
+
+def _title(md: Path) -> str:
+    return next((t for _, t in _headings(md.read_text(encoding="utf-8"))), md.stem)
 
 
 def _results(src: Path) -> None:
@@ -233,11 +241,13 @@ def _results(src: Path) -> None:
     )
     lines = [
         _heading("Results"),
-        "Every page under ``docs/`` that a study or benchmark wrote, as it wrote it; each page"
-        " names the command that makes it. The README's table says which study is which.\n",
+        "Every page under ``docs/`` that a study or benchmark wrote, as it wrote it; the pages"
+        " say which command makes them. The README's table says which study is which.\n",
         ".. toctree::\n   :maxdepth: 1\n",
     ]
-    lines += [f"   {_title(src / (p + '.md'))} ({p}.md) <{p}>" for p in pages]
+    for p in pages:
+        title = _title(src / f"{p}.md")
+        lines.append(f"   {p}.md <{p}>" if title == Path(p).name else f"   {title} ({p}.md) <{p}>")
     _write(src / "results.rst", "\n".join(lines) + "\n")
 
 
@@ -340,11 +350,12 @@ def _docstring(app, what, name, obj, options, lines) -> None:
 
 
 def _titled(app, docname, source) -> None:
-    """A results page without a heading of its own gets its file name as the title."""
+    """A results page without a # heading gets its file name as one: the site's title of the
+    page, above the page's own headings."""
     if docname in SITE_PAGES or docname.startswith(("api/", "examples/")):
         return
     path = Path(app.srcdir) / f"{docname}.md"
-    if path.exists() and not any(re.match(r"#{1,6}\s", line) for line in source[0].splitlines()):
+    if path.exists() and not any(level == 1 for level, _ in _headings(source[0])):
         source[0] = f"# {docname}.md\n\n" + source[0]
 
 
