@@ -74,8 +74,9 @@ suppress_warnings = [
     "myst.header",
 ]
 
-# The public modules of the API reference, in reading order; the subpackages are walked,
-# so their modules appear as they land.
+# The public modules of the API reference, in reading order; then every subpackage of
+# sphpetsc (geometry, fit, discretisation, ...) with its modules, walked, so that they appear
+# as they land, but the command line's and the studies' (their manual is --help).
 MODULES = [
     "sphpetsc.api",
     "sphpetsc.schemes",
@@ -90,9 +91,8 @@ MODULES = [
     "sphpetsc.memory",
     "sphpetsc.errors",
 ]
-SUBPACKAGES = ["sphpetsc.geometry", "sphpetsc.fit", "sphpetsc.discretisation"]
-# documented too, after the public modules (not the command line and the studies: their
-# manual is --help)
+NOT_DOCUMENTED = {"sphpetsc.studies", "sphpetsc.cli"}
+# documented too, after them, while they are modules of their own
 INTERNALS = [
     "sphpetsc.kernel",
     "sphpetsc.quadrature",
@@ -121,21 +121,28 @@ def _heading(title: str, char: str = "=") -> str:
 
 
 def _importable(name: str) -> bool:
-    """Whether module ``name`` exists (the refactor may move it); an import error is raised."""
-    return importlib.util.find_spec(name) is not None
+    """Whether module ``name`` exists (the refactor may move it into a subpackage)."""
+    try:
+        return importlib.util.find_spec(name) is not None
+    except ModuleNotFoundError:
+        return False
+
+
+def _public(name: str) -> bool:
+    return not any(part.startswith("_") for part in name.split("."))
 
 
 def _modules() -> list[str]:
     names = list(MODULES)
-    for pkg in SUBPACKAGES:
-        try:
-            mod = importlib.import_module(pkg)
-        except ImportError:
-            continue
+    packages = [
+        info.name
+        for info in pkgutil.iter_modules(sphpetsc.__path__, prefix="sphpetsc.")
+        if info.ispkg and _public(info.name) and info.name not in NOT_DOCUMENTED
+    ]
+    for pkg in sorted(packages):
         names.append(pkg)
-        for info in pkgutil.walk_packages(mod.__path__, prefix=pkg + "."):
-            if not info.name.rsplit(".", 1)[-1].startswith("_"):
-                names.append(info.name)
+        path = importlib.import_module(pkg).__path__
+        names += [i.name for i in pkgutil.walk_packages(path, prefix=pkg + ".") if _public(i.name)]
     return names
 
 
