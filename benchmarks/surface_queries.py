@@ -58,7 +58,13 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--queries", type=int, default=1_000_000)
     ap.add_argument("--out", default="docs/surface_queries.md")
+    ap.add_argument("--render", action="store_true", help="only rewrite the page from its JSON")
     args = ap.parse_args(argv)
+    if args.render:
+        out = Path(args.out)
+        out.write_text(page(json.loads(out.with_suffix(".json").read_text())),
+                       encoding="utf-8")
+        return 0
     v, f = torus()
     rng = np.random.default_rng(0)
     lo, hi = v.min(axis=0) - 0.1, v.max(axis=0) + 0.1
@@ -170,29 +176,50 @@ def main(argv: list[str] | None = None) -> int:
         add("trimesh", "not installed", 1, float("nan"), float("nan"))
 
     load1 = os.getloadavg()
+    data = {"rows": rows, "load": [load0, load1], "triangles": len(f), "queries": len(q),
+            "when": time.strftime("%Y-%m-%d")}
+    out = Path(args.out)
+    out.with_suffix(".json").write_text(json.dumps(data, indent=1))
+    out.write_text(page(data), encoding="utf-8")
+    print(f"wrote {out}")
+    return 0
+
+
+def _cell(text: str) -> str:
+    return str(text).replace("|", "\\|")  # a bar inside a table cell ends the cell
+
+
+def page(data: dict) -> str:
+    """The page from the measurements (``--render`` rewrites it from the JSON)."""
+    rows = data["rows"]
+    load0, load1 = data["load"]
     ours = next(r for r in rows if r["answers"].startswith("signed distance + closest"))
     lines = [
         "# Surface-mesh queries: which library",
         "",
         "Written by `.venv/bin/python benchmarks/surface_queries.py` "
-        f"({time.strftime('%Y-%m-%d')}). Surface: a torus (R = 1, r = 0.35) of "
-        f"{len(f):,} triangles; queries: {len(q):,} uniform random points in its bounding "
-        "box padded by 0.1. CPU seconds of this process (one thread asked of every "
-        "library) and wall seconds, scaled linearly to 10⁶ queries where a candidate ran "
-        "on a subset (column *points*). The machine has 2 cores shared with other work: "
-        f"load average {load0[0]:.1f} at the start, {load1[0]:.1f} at the end, so wall "
-        "times are inflated and the CPU seconds and ratios are the numbers to read. "
-        "Target (issue 20): 10⁶ queries against 10⁵ triangles in ≤ 10 s on one core.",
+        f"({data['when']}). Surface: a torus (R = 1, r = 0.35) of "
+        f"{data['triangles']:,} triangles; queries: {data['queries']:,} uniform random "
+        "points in its bounding box padded by 0.1. CPU seconds of this process (one thread "
+        "asked of every library) and wall seconds, scaled linearly to 10⁶ queries where a "
+        "candidate ran on a subset (column *points*). The machine has 2 cores shared with "
+        f"other work: load average {load0[0]:.1f} at the start, {load1[0]:.1f} at the end, "
+        "so wall times are inflated several times and the CPU seconds and ratios are the "
+        "numbers to read. Target (issue 20): 10⁶ queries against 10⁵ triangles in ≤ 10 s "
+        "on one core.",
         "",
         "| candidate | answers | points | CPU s | wall s | CPU s per 10⁶ | ratio to ours | "
-        "agreement | note |",
+        "agreement with ours | note |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
-        ratio = r["cpu_per_1e6"] / ours["cpu_per_1e6"]
-        lines.append(f"| {r['candidate']} | {r['answers']} | {r['points']:,} | "
-                     f"{r['cpu_s']:.2f} | {r['wall_s']:.2f} | {r['cpu_per_1e6']:.1f} | "
-                     f"{ratio:.2f} | {r['agreement']} | {r['note']} |")
+        build = r["answers"].startswith("build")  # once per surface, not per query
+        ratio = "–" if build else f"{r['cpu_per_1e6'] / ours['cpu_per_1e6']:.2f}"
+        pts = "–" if build else f"{r['points']:,}"
+        per = "–" if build else f"{r['cpu_per_1e6']:.1f}"
+        lines.append(f"| {_cell(r['candidate'])} | {_cell(r['answers'])} | {pts} | "
+                     f"{r['cpu_s']:.2f} | {r['wall_s']:.2f} | {per} | {ratio} | "
+                     f"{_cell(r['agreement'])} | {_cell(r['note'])} |")
     lines += [
         "",
         "## Choice",
@@ -210,12 +237,7 @@ def main(argv: list[str] | None = None) -> int:
         "slower per query from Python. None of them is a dependency.",
         "",
     ]
-    out = Path(args.out)
-    out.write_text("\n".join(lines), encoding="utf-8")
-    out.with_suffix(".json").write_text(json.dumps({"rows": rows, "load": [load0, load1]},
-                                                   indent=1))
-    print(f"wrote {out}")
-    return 0
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":
