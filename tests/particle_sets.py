@@ -65,7 +65,7 @@ def clustered(dom, n: int, rng: np.random.Generator, k: int | None = None,
     k = int(rng.integers(1, 13)) if k is None else k
     background = float(rng.uniform(0.0, 0.3)) if background is None else background
     width = float(rng.uniform(0.01, 0.2)) if width is None else width
-    n_bg = int(round(background * n))
+    n_bg = round(float(background) * n)
     centres = uniform(dom, k, rng, gap)
     pts = centres[rng.integers(0, len(centres), n - n_bg)] + rng.normal(
         0, width * diam, (n - n_bg, 2))

@@ -95,9 +95,9 @@ def test_pipeline_on_two_ranks():
     assert r["update_matches"] < 1e-10
     assert "boundary values g differ" in r["g_differs"]
     assert r["delta"] == pytest.approx(r["serial_delta"], rel=1e-6)
-    # the default lsq4p on 3000 Halton particles, u4: 2.8e-8 measured (second order would
-    # give ~1e-4); about 3x
-    assert r["delta"] < 9e-8
+    # the default lsq4p on 3000 Halton particles, u4: 7.7e-9 measured at 936e03d (2.8e-8 at
+    # fb10e71, 30 neighbours; second order would give ~1e-4); about 3x
+    assert r["delta"] < 2.5e-8
     assert r["summary"] == SUMMARY_KEYS
     assert r["fd5"][0] == pytest.approx(r["fd5"][1], rel=1e-6)
 

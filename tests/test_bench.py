@@ -42,8 +42,9 @@ def test_every_stage_is_timed(small_bench):
         assert e["times"][stage] > 0.0, stage
     # no relation between the times is asserted: they are wall-clock maxima over ranks
     assert e["iterations"] > 0 and e["converged_reason"].startswith("CONVERGED")
-    # the default lsq4p at N = 2000: 4.2e-5 measured (4.4e-5 before); about 3x each way
-    assert 1.5e-5 < e["delta"] < 1.3e-4
+    # the default lsq4p at N = 2000: 1.9e-5 measured at 936e03d (4.2e-5 at fb10e71, with 30
+    # neighbours); about 3x each way
+    assert 6e-6 < e["delta"] < 6e-5
 
 
 @pytest.mark.mpi

@@ -543,7 +543,7 @@ def test_per_particle_rules_rank_invariant():
             assert np.abs(np.array(u) - np.array(u1)).max() < 1e-10, (case, n)
             assert d == pytest.approx(d1, rel=1e-8)
         # a real solve at 700 particles, about 3x the measured δ: lsqp 3.7e-4 (Halton) and
-        # 2.9e-4 (grid), lsqpa (GMLS weights) 4.0e-3 and 2.5e-3
-        bound = {"halton:lsqp": 1.1e-3, "grid:lsqp": 9e-4, "halton:lsqpa": 1.2e-2,
+        # 2.9e-4 (grid), lsqpa (GMLS weights) 2.5e-3 and 2.5e-3 (Halton: 4.0e-3 at fb10e71)
+        bound = {"halton:lsqp": 1.1e-3, "grid:lsqp": 9e-4, "halton:lsqpa": 7.5e-3,
                  "grid:lsqpa": 7.5e-3}[case]
         assert d1 < bound, (case, d1)

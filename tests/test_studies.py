@@ -20,17 +20,18 @@ DEFAULT = get_scheme().name
 SCHEMES = ("paper", "robust", "lsq", "lsq6", DEFAULT)
 
 #: Our δ2–δ4 at the paper's largest count (228), bounded at about 3x the largest over the
-#: seeds measured (table1 --seeds 2, 2 ranks): lsq at 228 measured u2 5.9e-3/4.2e-3/3.1e-3,
-#: u3 1.2e-2/1.6e-2/2.5e-2, u4 6.4e-5/6.9e-5/1.2e-4 (grid/jitter/halton); lsq4p u3
-#: 6.4e-3/7.3e-3/3.2e-3, u4 1.1e-5/4.4e-6/3.6e-6, and u2 at round-off (≤ 1.2e-12: the
-#: quadratic is reproduced, so its bound is a round-off bound, 1e-10).
+#: seeds measured (table1 --seeds 2, 2 ranks, at 936e03d): lsq u2 5.9e-3/4.2e-3/2.6e-3
+#: (grid/jitter/halton; 3.1e-3 on Halton at fb10e71), u3 1.2e-2/1.6e-2/2.4e-2, u4
+#: 6.4e-5/6.9e-5/1.4e-4; lsq4p u3 1.05e-2/1.07e-2/9.0e-3, u4 1.5e-5/1.4e-5/1.3e-5 (at fb10e71,
+#: 30 neighbours: u3 6.4e-3/7.3e-3/3.2e-3, u4 1.1e-5/4.4e-6/3.6e-6), and u2 at round-off
+#: (≤ 1.2e-12: the quadratic is reproduced, so its bound is a round-off bound, 1e-10).
 OUR_228 = {
     ("lsq", "grid"): (1.8e-2, 3.7e-2, 1.9e-4),
     ("lsq", "jitter"): (1.3e-2, 4.7e-2, 2.1e-4),
-    ("lsq", "halton"): (9.3e-3, 7.5e-2, 3.6e-4),
-    ("lsq4p", "grid"): (1e-10, 1.9e-2, 3.3e-5),
-    ("lsq4p", "jitter"): (1e-10, 2.2e-2, 1.3e-5),
-    ("lsq4p", "halton"): (1e-10, 9.5e-3, 1.1e-5),
+    ("lsq", "halton"): (9.3e-3, 7.5e-2, 4.2e-4),
+    ("lsq4p", "grid"): (1e-10, 3.2e-2, 4.5e-5),
+    ("lsq4p", "jitter"): (1e-10, 3.2e-2, 4.2e-5),
+    ("lsq4p", "halton"): (1e-10, 2.7e-2, 4.0e-5),
 }
 
 
@@ -145,7 +146,9 @@ def test_table1_u1_exact(table1):
     # the singular case is never passed off as exact: the solver refuses it
     assert singular and all(r["status"] != "ok" for r in singular)
     assert all(r["converged_reason"] == "SINGULAR_MATRIX" for r in singular), singular
-    assert too_few and {r["scheme"] for r in too_few} == {"lsq6"}
+    # too few for the fits' neighbours: lsq6's 50, and the default's (45 since 936e03d)
+    assert too_few and "lsq6" in {r["scheme"] for r in too_few}
+    assert {r["scheme"] for r in too_few} <= {"lsq6", DEFAULT}
     assert all(int(r["paper_particles"]) <= 30 for r in too_few), too_few
 
 
