@@ -143,7 +143,7 @@ def _modules() -> list[str]:
         names.append(pkg)
         path = importlib.import_module(pkg).__path__
         names += [i.name for i in pkgutil.walk_packages(path, prefix=pkg + ".") if _public(i.name)]
-    return names
+    return list(dict.fromkeys(names))  # a module of MODULES may become a subpackage
 
 
 def _module_table(names: list[str]) -> str:
@@ -157,7 +157,8 @@ def _module_table(names: list[str]) -> str:
 
 
 def _api_pages(src: Path) -> None:
-    mods, inner = _modules(), [m for m in INTERNALS if _importable(m)]
+    mods = _modules()
+    inner = [m for m in INTERNALS if m not in mods and _importable(m)]
     surface = "\n".join(f"   {name}" for name in sphpetsc.__all__)
     index = (
         _heading("API reference")
