@@ -8,27 +8,79 @@ schemes, baselines) is plain numpy/scipy and needs no MPI. The parallel layer
 and petsc4py only when used.
 """
 
-from .api import (
-    METHODS,
-    LinearSystem,
-    Solution,
-    assemble,
-    get_method,
-    make_particles,
-    solve,
-    write,
-)
-from .baselines import Baseline
-from .domain import Annulus, Disk, Domain, LShape, Polygon, Rectangle, UnitSquare, domain_from_spec
-from .errors import delta, l2_error
-from .expressions import problem_from_strings
-from .geometry_io import read_mesh_geometry, read_particles, read_polygon_file
-from .particles import LAYOUTS, Particles, from_arrays, generate
-from .problems import PAPER_SOLUTIONS, Problem, get_problem
-from .quadrature import CircleRule, circle_rule
-from .schemes import PRESETS, Scheme, get_scheme
-from .serial import solve_serial
-from .stencil import LocalRows, assemble_rows
+from typing import TYPE_CHECKING
+
+#: Where each public name lives: it is imported from there on first use (PEP 562), so
+#: ``import sphpetsc`` (and the command line, which starts with it) loads only what a run
+#: touches; sympy, meshio, scipy's Delaunay and the geometry readers stay unloaded until
+#: asked for.
+_WHERE = {
+    "METHODS": "api", "LinearSystem": "api", "Solution": "api", "assemble": "api",
+    "get_method": "api", "make_particles": "api", "solve": "api", "write": "api",
+    "Baseline": "baselines",
+    "Annulus": "domain", "Disk": "domain", "Domain": "domain", "LShape": "domain",
+    "Polygon": "domain", "Rectangle": "domain", "UnitSquare": "domain",
+    "domain_from_spec": "domain",
+    "delta": "errors", "l2_error": "errors",
+    "problem_from_strings": "expressions",
+    "read_mesh_geometry": "geometry_io", "read_particles": "geometry_io",
+    "read_polygon_file": "geometry_io",
+    "LAYOUTS": "particles", "Particles": "particles", "from_arrays": "particles",
+    "generate": "particles",
+    "PAPER_SOLUTIONS": "problems", "Problem": "problems", "get_problem": "problems",
+    "CircleRule": "quadrature", "circle_rule": "quadrature",
+    "PRESETS": "schemes", "Scheme": "schemes", "get_scheme": "schemes",
+    "solve_serial": "serial",
+    "LocalRows": "stencil", "assemble_rows": "stencil",
+}
+
+
+def __getattr__(name: str):
+    where = _WHERE.get(name)
+    if where is None:
+        raise AttributeError(f"module 'sphpetsc' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(f".{where}", __name__), name)
+    globals()[name] = value  # later look-ups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_WHERE))
+
+
+if TYPE_CHECKING:  # for type checkers and IDEs: the names as plain imports
+    from .api import (
+        METHODS,
+        LinearSystem,
+        Solution,
+        assemble,
+        get_method,
+        make_particles,
+        solve,
+        write,
+    )
+    from .baselines import Baseline
+    from .domain import (
+        Annulus,
+        Disk,
+        Domain,
+        LShape,
+        Polygon,
+        Rectangle,
+        UnitSquare,
+        domain_from_spec,
+    )
+    from .errors import delta, l2_error
+    from .expressions import problem_from_strings
+    from .geometry_io import read_mesh_geometry, read_particles, read_polygon_file
+    from .particles import LAYOUTS, Particles, from_arrays, generate
+    from .problems import PAPER_SOLUTIONS, Problem, get_problem
+    from .quadrature import CircleRule, circle_rule
+    from .schemes import PRESETS, Scheme, get_scheme
+    from .serial import solve_serial
+    from .stencil import LocalRows, assemble_rows
 
 __version__ = "0.1.0"
 

@@ -91,11 +91,12 @@ def _particles(comm, args, stages):
     """This rank's particles: from --particles-file, or generated in --domain."""
     from . import api
     from .domain import UnitSquare, domain_from_spec
-    from .geometry_io import read_particles
 
     domain = domain_from_spec(args.domain) if args.domain else None
     with stages("particles"):
         if args.particles_file:
+            from .geometry_io import read_particles  # (meshio only for files)
+
             return read_particles(args.particles_file, domain=domain, comm=comm)
         return api.make_particles(comm, domain or UnitSquare(), args.particles, args.layout,
                                   args.seed)
@@ -126,13 +127,14 @@ def run_solve(comm, args, stages, petsc_options: dict | None = None) -> dict:
     """The default command: one solve, its files and its summary."""
     from . import api
     from .memory import peak_rss_mb
-    from .output import check_writable, write_json
 
     say = rank0_printer(comm, args.quiet, prefix="sphpetsc: ")
     scheme = make_method(args)
     problem = _problem(args)
     out_path = None
     if not args.no_output:
+        from .output import check_writable  # (meshio only when files are written)
+
         # before the solve: a read-only or full folder is found now, not after it
         out_path = check_writable(args.output, comm)
     if args.plot and not str(args.plot).lower().endswith(".png"):
@@ -157,6 +159,8 @@ def run_solve(comm, args, stages, petsc_options: dict | None = None) -> dict:
         info["plot"] = args.plot
     info["peak_rss_mb"] = comm.allgather(round(peak_rss_mb(), 1))
     if args.summary and comm.Get_rank() == 0:
+        from .output import write_json
+
         write_json(args.summary, info)
     if comm.Get_rank() == 0:
         print(json.dumps(info, indent=2), flush=True)

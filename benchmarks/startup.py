@@ -1,0 +1,265 @@
+"""Start-up of the default run: process wall time against the time inside the run.
+
+    .venv/bin/python benchmarks/startup.py
+
+The default run is ``scripts/run`` with no arguments (``mpiexec -n 2 python -m sphpetsc``,
+20,000 Halton particles, u3, the default scheme, VTU output), started in an empty folder.
+*Process wall* is the time from starting mpiexec to its exit; *in-process* is the sum of
+the run's stage times (particles, partition, halo, search, stencil, assembly, pc setup,
+solve, output: the maximum over ranks of each, from the printed summary). *Warm*: the
+numba cache and the .pyc files exist (best of, and median of, ``--rounds`` runs); *cold*:
+the first run after deleting the numba cache (``sphpetsc/__pycache__/*.nbi, *.nbc``).
+
+Both versions are exported from git (``git archive``) into a temporary folder, so the
+measurement never touches the checkout's numba cache; *before* is ``--rev`` with the
+start-up files (``--files``) taken from ``--before``. The runs alternate (before, after,
+before, …) so that the load of the shared machine falls on both alike; the load average
+is recorded with every run. The *profile* times the imports of a run one after another
+in one process (best of 3), the same for both versions except for sphpetsc's own.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from sphpetsc.studies.common import write_text  # noqa: E402
+
+COMMAND = ".venv/bin/python benchmarks/startup.py"
+FILES = ("sphpetsc/__init__.py", "sphpetsc/cli.py")
+PY = str(ROOT / ".venv" / "bin" / "python")
+
+#: The imports of the default run, in its order; each is timed after the ones before.
+PROFILE = r"""
+import sys, time, json
+t = time.perf_counter
+out = {}
+def step(name, fn):
+    t0 = t(); fn(); out[name] = t() - t0
+step("python -> numpy", lambda: __import__("numpy"))
+step("sphpetsc package + cli", lambda: __import__("sphpetsc.cli"))
+def petsc():
+    import petsc4py; petsc4py.init([sys.argv[0]])
+    from petsc4py import PETSc  # noqa
+    from mpi4py import MPI  # noqa
+step("petsc4py + mpi4py init", petsc)
+step("scipy.spatial (particles, neighbours)", lambda: __import__("scipy.spatial"))
+step("sphpetsc.api and the numerical core", lambda: __import__("sphpetsc.api"))
+step("scipy.stats (Halton, particles.py)", lambda: __import__("scipy.stats"))
+step("numba (compiled.py)", lambda: __import__("numba"))
+step("sphpetsc.compiled", lambda: __import__("sphpetsc.compiled"))
+step("meshio (output.py, VTU)", lambda: __import__("meshio"))
+def load():
+    import numpy as np
+    from sphpetsc import compiled
+    pts = np.random.default_rng(0).random((2000, 2)); ids = np.arange(2000)
+    c = compiled.build_cells(pts, ids, 20)
+    compiled.particle_around(c, 4, 45, pts[:50], pts[:50, None, :] + 0.001)
+step("numba: load the 2 cached kernels a run calls", load)
+print("PROFILE " + json.dumps(out))
+"""
+
+
+def export(rev: str, dest: Path, files_from: str | None = None) -> Path:
+    """The package at ``rev`` (with ``FILES`` from ``files_from``) in ``dest``, its .pyc
+    compiled."""
+    dest.mkdir(parents=True)
+    arch = subprocess.run(["git", "archive", rev, "sphpetsc"], cwd=ROOT, check=True,
+                          capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(dest)], input=arch, check=True)
+    if files_from:
+        for f in FILES:
+            text = subprocess.run(["git", "show", f"{files_from}:{f}"], cwd=ROOT, check=True,
+                                  capture_output=True).stdout
+            (dest / f).write_bytes(text)
+    subprocess.run([PY, "-m", "compileall", "-q", str(dest / "sphpetsc")], check=True)
+    return dest
+
+
+def drop_numba_cache(tree: Path) -> None:
+    for p in (tree / "sphpetsc").rglob("__pycache__/*"):
+        if p.suffix in (".nbi", ".nbc"):
+            p.unlink()
+
+
+def env_for(tree: Path) -> dict:
+    env = dict(os.environ)
+    env.update(PYTHONPATH=str(tree), OMPI_ALLOW_RUN_AS_ROOT="1",
+               OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1", OMPI_MCA_rmaps_base_oversubscribe="1",
+               OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
+    env.pop("NUMBA_CACHE_DIR", None)
+    return env
+
+
+def default_run(tree: Path, ranks: int = 2, timeout: float = 600) -> dict:
+    """One default run in an empty folder: process wall, stage times, load average."""
+    work = Path(tempfile.mkdtemp(prefix="sphpetsc-startup-run-"))
+    load = os.getloadavg()[0]
+    t0 = time.perf_counter()
+    proc = subprocess.run(["timeout", "-k", "5", str(int(timeout)), "mpiexec", "-n",
+                           str(ranks), "-x", "OMP_NUM_THREADS", "-x", "PYTHONPATH", PY,
+                           "-m", "sphpetsc"], cwd=work, env=env_for(tree),
+                          capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    shutil.rmtree(work, ignore_errors=True)
+    if proc.returncode:
+        raise RuntimeError(f"default run failed ({proc.returncode}): {proc.stderr[-2000:]}")
+    out = proc.stdout
+    info = json.loads(out[out.index("{\n"):out.rindex("\n}") + 2])
+    times = info["times"]
+    return {"wall": wall, "in_process": sum(times.values()), "times": times,
+            "solve_wall": info.get("wall_time"), "iterations": info["iterations"],
+            "delta": info["delta"], "load": load}
+
+
+def profile(tree: Path, repeats: int = 3) -> dict:
+    best: dict = {}
+    for _ in range(repeats):
+        proc = subprocess.run([PY, "-c", PROFILE], env=env_for(tree), capture_output=True,
+                              text=True, timeout=300, cwd=tempfile.gettempdir())
+        line = [ln for ln in proc.stdout.splitlines() if ln.startswith("PROFILE ")]
+        if not line:
+            raise RuntimeError(proc.stderr[-2000:])
+        for k, v in json.loads(line[0][8:]).items():
+            best[k] = min(best.get(k, v), v)
+    return best
+
+
+def import_time(tree: Path, repeats: int = 3) -> float:
+    """``python -X importtime -c "import sphpetsc"``: the package's cumulative µs (best)."""
+    vals = []
+    for _ in range(repeats):
+        proc = subprocess.run([PY, "-X", "importtime", "-c", "import sphpetsc"],
+                              env=env_for(tree), capture_output=True, text=True, timeout=120,
+                              cwd=tempfile.gettempdir())
+        last = [ln for ln in proc.stderr.splitlines() if ln.rstrip().endswith("| sphpetsc")]
+        vals.append(int(last[-1].split("|")[1]) / 1e6)
+    return min(vals)
+
+
+def summarise(runs: list[dict]) -> dict:
+    walls = [r["wall"] for r in runs]
+    inproc = [r["in_process"] for r in runs]
+    ratio = [r["wall"] / r["in_process"] for r in runs]
+    b = min(range(len(runs)), key=lambda i: walls[i])
+    return {"best_wall": walls[b], "best_in_process": inproc[b], "best_ratio": ratio[b],
+            "median_wall": statistics.median(walls),
+            "median_in_process": statistics.median(inproc),
+            "median_ratio": statistics.median(ratio),
+            "min_in_process": min(inproc), "runs": len(runs)}
+
+
+def page(res: dict) -> str:
+    va = res["variants"]
+    lines = [
+        "# Start-up of the default run", "",
+        f"    {COMMAND}", "",
+        "The default run (`scripts/run`: `mpiexec -n 2 python -m sphpetsc`, 20,000 Halton "
+        "particles, u3, the default scheme, VTU output) in an empty folder. *Process wall*: "
+        "mpiexec's start to exit. *In-process*: the sum of the run's stage times (the "
+        "summary's `times`, maximum over ranks of each). *Warm*: numba cache and .pyc present;"
+        " *cold*: the first run after deleting the numba cache (`*.nbi`, `*.nbc`). "
+        f"*before* = `{res['rev']}` with {', '.join(f'`{f}`' for f in FILES)} of "
+        f"`{res['before']}`; *after* = `{res['rev']}`. Runs alternate before/after; "
+        f"{res['rounds']} warm rounds. Load average (1 min) during the runs: "
+        f"{min(res['loads']):.1f}–{max(res['loads']):.1f} on 2 shared cores, so "
+        "single times are noisy; the ratio of each run is taken within that run.", "",
+        "| version | warm: best process wall (s) | its in-process (s) | ratio | median wall "
+        "| median in-process | median ratio | cold: wall (s) | cold in-process (s) | "
+        "`import sphpetsc` (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name in ("before", "after"):
+        v = va[name]
+        w, c = v["warm"], v["cold"]
+        lines.append(
+            f"| {name} | {w['best_wall']:.2f} | {w['best_in_process']:.2f} | "
+            f"{w['best_ratio']:.2f} | {w['median_wall']:.2f} | {w['median_in_process']:.2f} "
+            f"| {w['median_ratio']:.2f} | {c['wall']:.2f} | {c['in_process']:.2f} | "
+            f"{v['import_sphpetsc']:.3f} |")
+    aw = va["after"]["warm"]
+    lines += ["", f"**Target (process wall ≤ 1.5× in-process, warm): "
+              f"{'met' if aw['best_ratio'] <= 1.5 else 'not met'}** — "
+              f"{aw['best_ratio']:.2f}× at the best run, {aw['median_ratio']:.2f}× median.",
+              "", "## Where the time outside the stages goes (after; best of 3, one process, "
+              "each import after the ones above it)", "", "| step | seconds |", "|---|---|"]
+    prof = va["after"]["profile"]
+    for k, v in prof.items():
+        lines.append(f"| {k} | {v:.3f} |")
+    lines.append(f"| sum | {sum(prof.values()):.3f} |")
+    lines += ["", res.get("note", ""), ""]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rev", default="HEAD", help="the version measured (after)")
+    ap.add_argument("--before", default=None,
+                    help="the revision whose start-up files make 'before'")
+    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--doc", default="docs/startup.md")
+    ap.add_argument("--json", default="docs/startup.json")
+    ap.add_argument("--note", default="", help="a file whose text ends the page")
+    args = ap.parse_args(argv)
+    tmp = Path(tempfile.mkdtemp(prefix="sphpetsc-startup-"))
+    try:
+        trees = {"after": export(args.rev, tmp / "after")}
+        if args.before:
+            trees["before"] = export(args.rev, tmp / "before", files_from=args.before)
+        res = {"command": COMMAND, "rev": _short(args.rev),
+               "before": _short(args.before) if args.before else None,
+               "rounds": args.rounds, "loads": [],
+               "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+               "variants": {k: {"warm_runs": []} for k in trees}}
+        for name, tree in trees.items():  # cold first: the exported trees have no cache
+            r = default_run(tree)
+            res["variants"][name]["cold"] = r
+            res["loads"].append(r["load"])
+            print(f"{name} cold: wall {r['wall']:.2f} s, in-process {r['in_process']:.2f} s,"
+                  f" load {r['load']:.1f}", flush=True)
+        for i in range(args.rounds):
+            for name, tree in (trees.items() if i % 2 == 0 else reversed(trees.items())):
+                r = default_run(tree)
+                res["variants"][name]["warm_runs"].append(r)
+                res["loads"].append(r["load"])
+                print(f"{name} warm {i + 1}: wall {r['wall']:.2f} s, in-process "
+                      f"{r['in_process']:.2f} s, ratio {r['wall'] / r['in_process']:.2f}, "
+                      f"load {r['load']:.1f}", flush=True)
+        for name, tree in trees.items():
+            v = res["variants"][name]
+            v["warm"] = summarise(v["warm_runs"])
+            v["import_sphpetsc"] = import_time(tree)
+            v["profile"] = profile(tree)
+            drop_numba_cache(tree)
+            v["cold_after_drop"] = default_run(tree)  # cold again, warm .pyc
+        if args.note:
+            res["note"] = Path(args.note).read_text()
+        if "before" not in trees:
+            res["variants"]["before"] = res["variants"]["after"]
+        write_text(args.json, json.dumps(res, indent=1) + "\n")
+        write_text(args.doc, page(res))
+        print(f"wrote {args.doc}")
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return 0
+
+
+def _short(rev: str) -> str:
+    return subprocess.run(["git", "rev-parse", "--short", rev], cwd=ROOT, check=True,
+                          capture_output=True, text=True).stdout.strip()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
