@@ -36,6 +36,7 @@ from scipy.spatial import cKDTree
 
 from ..fit import monomials
 from ..fit.least_squares import fit as lsq_fit
+from ..fit.least_squares import nearest_neighbours
 from . import kernels3d
 from .ball_rules import ball_rule
 
@@ -135,15 +136,10 @@ class System3D:
 
 
 def _fit_rows(points, tree, centres, k, degree, ids):
-    """Fits around ``centres`` to their k nearest (ties by id), widened ×1.5 where V is
-    rank deficient. Returns (LocalFits list, row groups, widened count)."""
-    kk = min(k + 8, len(points))
-    _, idx = tree.query(centres, k=kk)
-    d2 = np.sum((points[idx] - centres[:, None, :]) ** 2, axis=2)
-    order = np.lexsort((ids[idx], d2), axis=-1)[:, :k]
-    idx = np.take_along_axis(idx, order, axis=1)
-    f = lsq_fit(points, centres, idx, degree)
-    return f
+    """QR fits of ``degree`` around ``centres`` to their k nearest particles (ties by id);
+    the caller widens the ones that are not ``determined``."""
+    idx, _ = nearest_neighbours(points, centres, k, ids, tree=tree)
+    return lsq_fit(points, centres, idx, degree)
 
 
 def assemble(points: np.ndarray, boundary: np.ndarray, domain, f: Callable, g: Callable,

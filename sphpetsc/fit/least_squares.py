@@ -40,13 +40,15 @@ _CHUNK = 4096  # centres per batch of the QR (bounds the (Q, K, M) temporaries)
 
 
 def nearest_neighbours(points: np.ndarray, centres: np.ndarray, k: int,
-                       ids: np.ndarray | None = None, extra: int = 8
-                       ) -> tuple[np.ndarray, np.ndarray]:
+                       ids: np.ndarray | None = None, extra: int = 8,
+                       tree: cKDTree | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The k nearest points of each centre, ties at equal distance broken by ``ids``.
 
     Why the tie rule: on a lattice many neighbours are equidistant, and which of them a
     KD-tree returns depends on the storage order; sorting by (squared distance, id) over
     ``k + extra`` candidates makes the choice a property of the particles.
+
+    ``tree`` is a prebuilt ``cKDTree(points)`` (callers that query in batches reuse one).
 
     Returns
     -------
@@ -57,7 +59,7 @@ def nearest_neighbours(points: np.ndarray, centres: np.ndarray, k: int,
     centres = np.asarray(centres, dtype=float)
     ids = np.arange(len(points)) if ids is None else np.asarray(ids)
     kk = min(k + extra, len(points))
-    _, idx = cKDTree(points).query(centres, k=kk)
+    _, idx = (cKDTree(points) if tree is None else tree).query(centres, k=kk)
     idx = idx.reshape(len(centres), kk)
     # recompute the distances here: the same bits whatever the tree did
     d2 = np.sum((points[idx] - centres[:, None, :]) ** 2, axis=2)
