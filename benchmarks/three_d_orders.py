@@ -2,9 +2,10 @@
 
     .venv/bin/python benchmarks/three_d_orders.py [--quick] [--out docs/three_d_orders.md]
 
-Unit cube, unit ball and the shell 0.5 < |x| < 1, scrambled Halton particles (seed 0) at
-about 3,600, 12,700 and 30,500 interior particles, Dirichlet u = eˣ sin y cos z + xyz
-(Δu = −eˣ sin y cos z), δ the relative max norm over the interior particles. Schemes
+Unit cube, unit ball, the shell 0.5 < |x| < 1 and an STL torus, scrambled Halton
+particles (seed 0) at about 3,600, 12,700 and 30,500 interior particles, Dirichlet
+u = eˣ sin y cos z + xyz (Δu = −eˣ sin y cos z), δ the relative max norm over the
+interior particles. Schemes
 (sphpetsc.discretisation.serial3d): ``lsq4p`` (degree-5 fit per particle, corrected4,
 77-node ball rule, its centre valued by the fit: W = 36), the same without the centre
 (W = 21.6), ``lsqp`` (cubic per particle, Brookshaw, 15 nodes, W = 14) and ``lsq`` (cubic
@@ -127,7 +128,11 @@ def page(result: dict) -> str:
         "0), boundary particles on ∂D at about the interior spacing dx = (|D|/N)^{1/3}; "
         "h = 2 dx with the shrink rule h_i = min(h, dist(x_i, ∂D)/ρ_max); rows unit-scaled; "
         "δ = max|u − u_exact| / max|u_exact| over the interior particles, from SuperLU. "
-        "Domains: the unit cube, the unit ball, the shell 0.5 < |x| < 1.",
+        "Domains: the unit cube, the unit ball, the shell 0.5 < |x| < 1, and `torus.stl`: a "
+        "torus (R = 1, r = 0.35) of 24,000 triangles written as STL and read back through "
+        "meshio (`sphpetsc.geometry.surface.read_surface`; its boundary particles are the "
+        "area-weighted, thinned sample). Several runs shared the machine (the load is "
+        "given per run, separated by /).",
         "",
         "## Neighbour counts (unit cube)",
         "",
