@@ -209,3 +209,22 @@ def test_read_stl_and_gmsh_physical_names(tmp_path):
     assert np.allclose(s.points[s.tags["bottom"], 2], 0.0)
     with pytest.raises(ValueError, match="cannot read surface"):
         read_surface(str(tmp_path / "missing.stl"))
+
+
+def test_inside_near_vertices_and_edges_matches_winding_numbers():
+    """Queries 1e-12 … 1e-3 from vertices, edge midpoints and face centres of a torus:
+    the pseudonormal sign agrees with the exact generalised winding number (libigl)."""
+    igl = pytest.importorskip("igl")
+    from sphpetsc.geometry.surface import torus
+
+    v, f = torus(1.0, 0.35, 40, 16)
+    mesh = SurfaceMesh(v, f)
+    base = np.vstack([mesh.vertices, mesh.vertices[mesh.faces[:, :2]].mean(axis=1),
+                      mesh.vertices[mesh.faces].mean(axis=1)])
+    rng = np.random.default_rng(0)
+    for eps in (1e-3, 1e-9, 1e-12):
+        d = rng.normal(size=base.shape)
+        q = base + eps * d / np.linalg.norm(d, axis=1, keepdims=True)
+        w = igl.winding_number(mesh.vertices, mesh.faces, q)
+        assert np.all(np.abs(w - 0.5) > 0.25)
+        assert np.array_equal(mesh.inside(q), w > 0.5)
