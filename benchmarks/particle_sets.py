@@ -1,0 +1,214 @@
+"""Iterations and δ by particle set × preset: does every scheme solve what users bring?
+
+Run (2 ranks; writes docs/particle_sets.json and docs/particle_sets.md)::
+
+    timeout -k 10 7200 mpiexec -n 2 .venv/bin/python benchmarks/particle_sets.py \\
+        --counts 2000,20000 --label after
+
+``--before DIR`` solves with an older copy of the library instead (a folder holding it as
+the package ``sphpetsc_before``: ``git archive REV sphpetsc | tar -x -C DIR`` and rename),
+with the same particles; ``--label`` names the column the results go to, and the page
+shows every label the JSON holds side by side. ``--from docs/particle_sets.json`` only
+re-renders the page.
+
+The sets (:mod:`sphpetsc.studies.particle_sets`): the library's Halton, grid and jitter
+layouts, and uniform random, clustered, SPH-like and graded random interior points given
+with ``from_arrays`` (the library adds the boundary particles), all in the unit square,
+u3 of the paper (``get_problem("u3")``); also the library's grid inside the unit disk
+(``disk-grid``), where the high-order presets' rows near ∂D were poor. Each system is
+solved by the default GMRES + BoomerAMG (rtol 1e-12) and, up to ``--lu-max`` unknowns, by
+MUMPS LU, whose δ is the yardstick: the targets are iterations ≤ 2× those on Halton at
+the same N (≤ 60 for the default) and δ within 3× of LU's.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+SETS = ("halton", "grid", "jitter", "random", "clustered", "sph", "graded", "disk-grid")
+SCHEMES = ("lsq", "robust", "lsq4", "lsq6", "lsq4p", "lsq6p")
+LU = {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"}
+
+
+def particles(lib, comm, kind: str, n: int, seed: int):
+    """This rank's share of the set ``kind`` (rank 0 holds a user's points)."""
+    from sphpetsc.studies.particle_sets import PARTICLE_SETS, particle_set
+
+    if kind == "disk-grid":
+        return lib.make_particles(comm, lib.Disk(0.0, 0.0, 1.0), n, layout="grid", seed=seed)
+    dom = lib.UnitSquare()
+    if kind not in PARTICLE_SETS:
+        return lib.make_particles(comm, dom, n, layout=kind, seed=seed)
+    pts = particle_set(kind, dom, n, seed) if comm.rank == 0 else np.empty((0, 2))
+    return lib.from_arrays(dom, pts, comm=comm)
+
+
+def measure(lib, comm, kind: str, scheme: str, n: int, seed: int, lu_max: int) -> dict:
+    """One system: the Krylov solve and (small enough) MUMPS LU on the same matrix."""
+    out: dict = {}
+    parts = particles(lib, comm, kind, n, seed)
+    t0 = time.perf_counter()
+    try:
+        system = lib.assemble(parts, lib.get_problem("u3"), lib.get_scheme(scheme))
+    except (ValueError, RuntimeError) as err:
+        return {"error": str(err).splitlines()[0][:200]}
+    out["assemble_seconds"] = time.perf_counter() - t0
+    out["unknowns"] = int(system.A.getSize()[0])
+    out["nonzeros_per_row"] = system.meta["nonzeros"] / max(out["unknowns"], 1)
+    out["poor_rows"] = system.meta.get("poor_rows")
+    with system:
+        try:
+            sol = system.solve()
+            out["iterations"] = int(sol.iterations)
+            out["delta"] = float(sol.delta)
+            fb = sol.meta.get("solver_fallback")
+            if fb:  # the safety net solved it: the Krylov solve failed
+                out["fallback"] = fb.split(" after ")[0]
+                out["krylov"] = fb.split(" after ")[1].split(";")[0] if " after " in fb else fb
+        except sys.modules["lib_errors"].SolverError as err:
+            out["krylov"] = err.reason
+            out["iterations"] = err.iterations
+        if out["unknowns"] <= lu_max:
+            try:
+                out["delta_lu"] = float(system.solve(petsc_options=LU).delta)
+            except sys.modules["lib_errors"].SolverError as err:
+                out["delta_lu_error"] = err.reason
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--counts", default="2000,20000")
+    ap.add_argument("--schemes", default=",".join(SCHEMES))
+    ap.add_argument("--sets", default=",".join(SETS))
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--lu-max", type=int, default=60000, help="LU up to this many unknowns")
+    ap.add_argument("--label", default="after", help="the column the results go to")
+    ap.add_argument("--before", default=None,
+                    help="folder holding an older library as the package sphpetsc_before")
+    ap.add_argument("--output", default=str(ROOT / "docs" / "particle_sets.json"))
+    ap.add_argument("--page", default=str(ROOT / "docs" / "particle_sets.md"))
+    ap.add_argument("--from", dest="from_json", default=None)
+    args = ap.parse_args()
+    if args.from_json:
+        render(json.loads(Path(args.from_json).read_text()), args.page)
+        return
+    from mpi4py import MPI
+
+    comm = MPI.COMM_WORLD
+    if args.before:
+        sys.path.insert(0, args.before)
+        lib = importlib.import_module("sphpetsc_before")
+    else:
+        lib = importlib.import_module("sphpetsc")
+    sys.modules["lib_errors"] = importlib.import_module(lib.__name__ + ".solver")
+    path = Path(args.output)
+    data = json.loads(path.read_text()) if path.exists() else {}
+    argv = list(sys.argv[1:])
+    for flag in ("--before", "--output", "--page"):  # no path of this machine on the page
+        if flag in argv and argv.index(flag) + 1 < len(argv):
+            argv[argv.index(flag) + 1] = flag.strip("-").upper()
+    data.setdefault("commands", {})[args.label] = " ".join(argv)
+    results = data.setdefault("results", {})
+    for n in [int(c) for c in args.counts.split(",")]:
+        for kind in args.sets.split(","):
+            for scheme in args.schemes.split(","):
+                t = time.perf_counter()
+                r = measure(lib, comm, kind, scheme, n, args.seed, args.lu_max)
+                r["seconds"] = time.perf_counter() - t
+                key = f"{kind}|{scheme}|{n}"
+                results.setdefault(key, {})[args.label] = r
+                if comm.rank == 0:
+                    print(key, args.label, json.dumps(r), flush=True)
+                    from sphpetsc.studies.common import write_text
+
+                    write_text(path, json.dumps(data, indent=1, sort_keys=True))
+    if comm.rank == 0:
+        render(data, args.page)
+
+
+def _cell(r: dict | None, halton: dict | None, default: bool) -> tuple[str, bool]:
+    """One table cell ('its / δ') and whether the case meets the targets."""
+    if r is None:
+        return "", True
+    if "error" in r:
+        return "refused", True
+    its = r.get("iterations")
+    if "krylov" in r:
+        text = f"**{r['krylov']}**"
+        text += f" ({r['fallback']}: δ {r['delta']:.1e})" if "fallback" in r else ""
+        return text, False
+    text = f"{its} / {r['delta']:.1e}"
+    ok = True
+    ref = (halton or {}).get("iterations")
+    if ref and its > 2 * ref:
+        ok = False
+    if default and its > 60:
+        ok = False
+    lu = r.get("delta_lu")
+    if lu is not None and r["delta"] > 3 * lu + 1e-14:
+        ok = False
+    return (text if ok else f"*{text}*"), ok
+
+
+def render(data: dict, page: str) -> None:
+    """The page: per N, a table set × scheme, one column per label."""
+    from sphpetsc.schemes import DEFAULT_SCHEME
+    from sphpetsc.studies.common import write_text
+
+    results = data.get("results", {})
+    keys = [k.split("|") for k in results]
+    counts = sorted({int(k[2]) for k in keys})
+    schemes = [s for s in SCHEMES if any(k[1] == s for k in keys)]
+    sets = [s for s in SETS if any(k[0] == s for k in keys)]
+    labels = sorted({lab for v in results.values() for lab in v},
+                    key=lambda s: (s != "before", s))
+    lines = ["# Any particle set: iterations and δ by set × preset", "",
+             "Written by `benchmarks/particle_sets.py` (its docstring says how the sets are "
+             "made). Commands, 2 ranks:", ""]
+    for lab, cmd in data.get("commands", {}).items():
+        lines.append(f"- {lab}: `mpiexec -n 2 python benchmarks/particle_sets.py {cmd}`")
+    lines += ["", "Each cell: GMRES + BoomerAMG iterations / δ (u3, max relative error). "
+              "*Italics*: a target missed (iterations above 2× Halton's at the same N, above "
+              f"60 for the default `{DEFAULT_SCHEME}`, or δ above 3× MUMPS LU's on the same "
+              "matrix); **bold**: the Krylov solve failed (and what the safety net did).", ""]
+    missed: dict[str, int] = {}
+    for n in counts:
+        for lab in labels:
+            lines += [f"## N = {n:,}, {lab}", "",
+                      "| set | " + " | ".join(schemes) + " |",
+                      "|---" * (len(schemes) + 1) + "|"]
+            for kind in sets:
+                cells = []
+                for s in schemes:
+                    r = results.get(f"{kind}|{s}|{n}", {}).get(lab)
+                    h = results.get(f"halton|{s}|{n}", {}).get(lab)
+                    text, ok = _cell(r, h, s == DEFAULT_SCHEME)
+                    if not ok:
+                        missed[lab] = missed.get(lab, 0) + 1
+                    cells.append(text)
+                lines.append(f"| {kind} | " + " | ".join(cells) + " |")
+            lines.append("")
+        lu_lines = []
+        for kind in sets:
+            for s in schemes:
+                r = results.get(f"{kind}|{s}|{n}", {}).get(labels[-1]) if labels else None
+                if r and "delta_lu" in r:
+                    lu_lines.append(f"{kind}/{s} {r['delta_lu']:.1e}")
+        if lu_lines:
+            lines += [f"MUMPS LU's δ at N = {n:,} ({labels[-1]}): " + ", ".join(lu_lines), ""]
+    lines += ["## Targets missed", ""]
+    lines += [f"- {lab}: {missed.get(lab, 0)} cases" for lab in labels]
+    write_text(page, "\n".join(lines) + "\n")
+
+
+if __name__ == "__main__":
+    main()
