@@ -30,7 +30,7 @@ import numpy as np
 from . import errors, parallel
 from .baselines import BASELINES, Baseline
 from .collective import collective_errors
-from .interpolation import LEAST_SQUARES, make_interpolator
+from .interpolation import LEAST_SQUARES
 from .memory import peak_rss_mb
 from .particles import Particles, find_duplicates, generate
 from .problems import Problem
@@ -44,6 +44,7 @@ from .stencil import (
     check_singular_rows,
     check_small_system,
     row_quality,
+    scheme_interpolator,
 )
 
 __all__ = [
@@ -899,8 +900,7 @@ def _local_rows(disc: Discretisation, stages, lp: Particles, rows, domain, probl
         with stages(f"{tag}stencil"):
             return disc.local_rows(lp.points, lp.boundary, lp.ids, rows, problem, lp.spacing)
     with stages(f"{tag}neighbour search"):
-        itp = make_interpolator(disc.interpolation, lp.points, lp.ids, lp.spacing,
-                                disc.degree, disc.neighbours, bounds=domain.bounds)
+        itp = scheme_interpolator(disc, lp.points, lp.ids, lp.spacing, bounds=domain.bounds)
     with stages(f"{tag}stencil"):
         out = assemble_rows(lp.points, lp.boundary, lp.ids, rows, domain, problem, disc,
                             lp.spacing, interpolator=itp)

@@ -775,13 +775,14 @@ def _qr_evaluate(ex, ey, k, nm, src, by_y, vt, tau, rdiag, phi, w, c):
 
 @njit(cache=True, error_model="numpy")
 def _around_particle(centres, qs, valid, degree, k, lox, loy, cell, ncx, ncy, start, sx, sy,
-                     sid, order, sat, block, slack, beta, fallback, src, by_y, out_idx,
-                     out_coef, out_reach, out_bad):
+                     sid, order, sat, block, slack, beta, fallback, src, by_y, lebesgue,
+                     out_idx, out_coef, out_reach, out_bad):
     """One fit per centre (its k nearest), evaluated at each of its valid queries.
 
     Row r of the outputs is the r-th valid query (row-major). ``out_bad[i]`` (per centre):
     1 = V rank deficient or a coefficient sum above the limit, 2 = the fit's disk
-    (radius d_k) does not cover the centre's queries; 0 = fine."""
+    (radius d_k) does not cover the centre's queries, 3 = a coefficient sum (the Lebesgue
+    constant) above ``lebesgue`` (coefficients still written); 0 = fine."""
     nm = (degree + 1) * (degree + 2) // 2
     bd2 = np.empty(k)
     bslot = np.empty(k, dtype=np.int64)
@@ -829,7 +830,7 @@ def _around_particle(centres, qs, valid, degree, k, lox, loy, cell, ncx, ncy, st
             for m in range(k):
                 out_idx[r, m] = order[bslot[m]]
             out_reach[r] = dk + np.sqrt(ox * ox + oy * oy)
-            if out_bad[i] == 0:
+            if out_bad[i] == 0 or out_bad[i] == 3:
                 _qr_evaluate(ox / dk, oy / dk, k, nm, src, by_y, vt, tau, rdiag, phi, w, c)
                 total = 0.0
                 for m in range(k):
@@ -837,6 +838,8 @@ def _around_particle(centres, qs, valid, degree, k, lox, loy, cell, ncx, ncy, st
                     total += abs(c[m])
                 if not total <= _LIMIT:
                     out_bad[i] = 1
+                elif total > lebesgue:
+                    out_bad[i] = 3
             r += 1
 
 
@@ -854,7 +857,8 @@ def _kernel_args(cells: CellList, degree: int, k: int, beta: float):
 
 
 def particle_around(cells: CellList, degree: int, k: int, centres: np.ndarray, q: np.ndarray,
-                    valid: np.ndarray | None = None, beta: float = _BETA):
+                    valid: np.ndarray | None = None, beta: float = _BETA,
+                    lebesgue: float = np.inf):
     """One least-squares fit per centre, evaluated at that centre's query points.
 
     Parameters
@@ -877,7 +881,8 @@ def particle_around(cells: CellList, degree: int, k: int, centres: np.ndarray, q
         d_k of the centre plus the query's distance from it.
     bad : ndarray of int8, shape (M,)
         Per centre: 1 not determined (V rank deficient, or Σ|c| > 1e6), 2 the fit's disk
-        does not cover the queries (d_k below the farthest query's distance), 0 fine.
+        does not cover the queries (d_k below the farthest query's distance), 3 Σ|c| above
+        ``lebesgue`` at a query, 0 fine.
     """
     if isinstance(degree, bool) or degree not in range(1, MAX_DEGREE + 1):
         raise ValueError(f"lsqp degree must be an integer 1 … {MAX_DEGREE}, got {degree!r}")
@@ -891,7 +896,8 @@ def particle_around(cells: CellList, degree: int, k: int, centres: np.ndarray, q
     reach = np.empty(nq)
     bad = np.empty(len(centres), dtype=np.int8)
     _around_particle(centres, q, valid, int(degree), int(k),
-                     *_kernel_args(cells, degree, k, beta), indices, coefs, reach, bad)
+                     *_kernel_args(cells, degree, k, beta), float(lebesgue), indices, coefs,
+                     reach, bad)
     return indices, coefs, reach, bad
 
 
@@ -1062,8 +1068,9 @@ class CompiledPerParticle(CompiledLeastSquares):
     assemble_chunk = None  # the per-node kernel does not apply
 
     def __init__(self, points: np.ndarray, ids: np.ndarray, degree: int = 3, k: int = 20,
-                 widen: bool | None = True, anchor: bool = False):
+                 widen: bool | None = True, anchor: bool = False, lebesgue: float = np.inf):
         super().__init__(points, ids, degree, k, True if widen is None else widen)
+        self.lebesgue = float(lebesgue)
         self.points = np.asarray(points, dtype=float)
         self.anchor = bool(anchor)
         self.name = "lsqpa" if anchor else "lsqp"
@@ -1074,7 +1081,8 @@ class CompiledPerParticle(CompiledLeastSquares):
         centres, q, valid = grouped_queries(centres, q, valid)
 
         def fit(k, c, qc, vc):
-            return particle_around(self.cells, self.degree, k, c, qc, vc)
+            return particle_around(self.cells, self.degree, k, c, qc, vc,
+                                   lebesgue=self.lebesgue)
 
         return _per_particle(fit, self.points, centres, q, valid, self.k, self.widen,
                              self.name, self.degree, self.anchor)

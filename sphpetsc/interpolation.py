@@ -76,6 +76,10 @@ DEGREES = (1, 2, 3, 4, 5, 6, 7)
 FITS = ("cholesky", "qr")
 _RANK = 1e-10  # lsqp: V is rank deficient when some |R_jj| < _RANK · ‖V_j‖ (QR of V)
 _LIMIT = 1e6  # Σ|c| above this: a near-singular stencil
+#: lsqp: a centre whose fit has a Lebesgue constant max_q Σ_m |c_m(q)| above the scheme's
+#: bound at its quadrature nodes is refitted to more neighbours, at most this many times,
+#: and the last fit kept (docs/particle_sets.md)
+LEBESGUE_ROUNDS = 3
 _EXACTNESS = 1e-4  # max_α |Σ_m c_m z_m^α − δ_α0| above this: V rank deficient
 _QR_FROM = 5  # the default fit is QR from this degree on, Cholesky below it
 _EXTRA = 8  # extra candidates so that a tie at the k-th distance is resolved by id
@@ -971,12 +975,20 @@ def _widen_rows(idx, coef, reach, pos, w_idx, w_coef, w_reach):
 
 def _per_particle_widened(fit, centres, q, valid, k, n, widen, name, degree) -> Interpolation:
     """One fit per centre (``fit(k, centres, q, valid)`` → indices, coefficients, reach,
-    bad per centre: 0 fine, 1 not determined, 2 not covering its queries), each bad centre
-    refitted to its ⌈1.5 k'⌉ nearest until it is fine (``widen``; else ``ValueError``)."""
+    bad per centre: 0 fine, 1 not determined, 2 not covering its queries, 3 a Lebesgue
+    constant above the bound), each bad centre refitted to its ⌈1.5 k'⌉ nearest until it
+    is fine (``widen``; else ``ValueError``); a fit bad only by its Lebesgue constant is
+    kept after :data:`LEBESGUE_ROUNDS` refits or when no wider fit is possible."""
     idx, coef, reach, bad = fit(k, centres, q, valid)
     counts = valid.sum(axis=1)
     first = np.concatenate([[0], np.cumsum(counts)])
+    rounds = 0
     while bad.any():
+        if rounds >= LEBESGUE_ROUNDS or k == n or not widen:
+            bad[bad == 3] = 0  # well determined, only not as stable as wished: kept
+            if not bad.any():
+                break
+        rounds += 1
         which = np.flatnonzero(bad)
         if not widen or k == n:
             b = centres[which[0]]
@@ -987,7 +999,7 @@ def _per_particle_widened(fit, centres, q, valid, k, n, widen, name, degree) -> 
                              "point; use more neighbours")
         k = min(n, -(-3 * k // 2))
         w_idx, w_coef, w_reach, w_bad = fit(k, centres[which], q[which], valid[which])
-        ok = w_bad == 0
+        ok = (w_bad == 0) | (w_bad == 3)  # a wider fit replaces a poorly conditioned one
         rows = (np.concatenate([np.arange(first[c], first[c + 1]) for c in which[ok]])
                 if ok.any() else np.empty(0, dtype=np.int64))
         sub = np.repeat(ok, counts[which])
@@ -1053,9 +1065,11 @@ class PerParticleLeastSquares(LeastSquaresInterpolator):
     shared_rows = True
 
     def __init__(self, points: np.ndarray, ids: np.ndarray, degree: int = 3, k: int = 20,
-                 workers: int = 1, widen: bool | None = True, anchor: bool = False):
+                 workers: int = 1, widen: bool | None = True, anchor: bool = False,
+                 lebesgue: float = np.inf):
         super().__init__(points, ids, degree, k, workers, fit="qr",
                          widen=True if widen is None else widen)
+        self.lebesgue = float(lebesgue)
         self.anchor = bool(anchor)
         self.name = "lsqpa" if anchor else "lsqp"
 
@@ -1107,9 +1121,13 @@ class PerParticleLeastSquares(LeastSquaresInterpolator):
             big = np.zeros(len(sel), dtype=bool)
             np.logical_or.at(big, np.repeat(np.arange(len(sel)), counts[sel]),
                              ~(np.abs(cv).sum(axis=1) <= _LIMIT))
+            leb = np.zeros(len(sel))
+            np.maximum.at(leb, np.repeat(np.arange(len(sel)), counts[sel]),
+                          np.abs(cv).sum(axis=1))
             cv[np.repeat(sing | big, counts[sel])] = 0.0
             out_coef[rows] = cv
-            bad[sel] = np.where(sing | big, 1, np.where(dk < rmax, 2, 0))
+            bad[sel] = np.where(sing | big, 1, np.where(dk < rmax, 2,
+                                                        np.where(leb > self.lebesgue, 3, 0)))
         return out_idx, out_coef, out_reach, bad
 
 
@@ -1137,7 +1155,8 @@ def _backend(backend: str | None) -> str:
 def make_interpolator(name: str, points: np.ndarray, ids: np.ndarray, spacing: float,
                       degree: int = 3, neighbours: int = 20, workers: int = 1,
                       bounds: tuple[float, float, float, float] | None = None,
-                      fit: str | None = None, backend: str | None = None):
+                      fit: str | None = None, backend: str | None = None,
+                      lebesgue: float = np.inf):
     """The interpolator called ``name`` over source particles ``points`` with global ``ids``.
 
     ``bounds``, a box containing every particle (the domain's), tightens the reported reach
@@ -1146,7 +1165,9 @@ def make_interpolator(name: str, points: np.ndarray, ids: np.ndarray, spacing: f
     default is served by the numpy path. ``backend`` (one of :data:`BACKENDS`; default the
     environment variable ``SPHPETSC_KERNEL``, else ``auto``) picks the implementation of
     the least-squares rules: the compiled kernel (numba, one thread; ``workers`` is then
-    unused) or the numpy reference. Both give the same rows to rounding.
+    unused) or the numpy reference. Both give the same rows to rounding. ``lebesgue``
+    (``lsqp``/``lsqpa``): the bound on a fit's Lebesgue constant above which a centre is
+    refitted to more neighbours (:data:`LEBESGUE_ROUNDS`; default none).
     """
     if name == "nearest3":
         return Nearest3Interpolator(points, ids, workers)
@@ -1160,6 +1181,8 @@ def make_interpolator(name: str, points: np.ndarray, ids: np.ndarray, spacing: f
         if name != "lsq" and fit not in (None, "qr"):
             raise ValueError(f"{name} fits by QR only, got fit={fit!r}")
         anchor = {"anchor": True} if name == "lsqpa" else {}
+        if name != "lsq":
+            anchor["lebesgue"] = lebesgue
         if use == "numba" and isinstance(degree, (int, np.integer)) and degree in DEGREES:
             from . import compiled
 

@@ -44,7 +44,11 @@ and the global h, its matrices on uniform random, clustered and graded particles
 spurious modes of negative eigenvalue that GMRES + BoomerAMG cannot get past, although
 LU solves them; 45 and the local h remove them, at no cost in order on Halton, grid and
 jitter. Every least-squares preset also refits its poor rows
-(:data:`~sphpetsc.stencil.POOR_ROW_RATIO`) to more neighbours.
+(:data:`~sphpetsc.stencil.POOR_ROW_RATIO`) to more neighbours, and the per-particle ones
+every fit whose Lebesgue constant at its nodes exceeds 20 (``lebesgue``): on 8,000
+particles that takes lsq6p from 113 to 31 iterations on jitter and 114 to 50 on uniform
+random particles, and lsq4p from 47 to 33 on clustered ones, with the rows of Halton and
+grid particles unchanged.
 """
 
 from __future__ import annotations
@@ -96,6 +100,10 @@ class Scheme:
         PETSc options of this scheme's own (name without the leading dash → value), applied
         as defaults over the solver's and under the user's: e.g. BoomerAMG settings that
         suit the matrix of a corrected kernel.
+    lebesgue : float
+        ``lsqp`` only: a particle's fit whose Lebesgue constant max_j Σ_m |c_m(x_ij)| at
+        its quadrature nodes exceeds this is refitted to ⌈1.5 k⌉ neighbours (up to
+        :data:`~sphpetsc.interpolation.LEBESGUE_ROUNDS` times); ``inf``: never.
     """
 
     name: str = "lsq"
@@ -108,6 +116,7 @@ class Scheme:
     kernel: str = "brookshaw"
     smoothing: str = "global"
     solver_options: tuple[tuple[str, str], ...] = ()
+    lebesgue: float = float("inf")
 
     def __post_init__(self):
         if self.quadrature not in RULES:
@@ -143,6 +152,10 @@ class Scheme:
         if self.smoothing not in SMOOTHING:
             raise ValueError(f"smoothing must be one of {list(SMOOTHING)}, got "
                              f"{self.smoothing!r}")
+        lb = self.lebesgue
+        if isinstance(lb, bool) or not isinstance(lb, numbers.Real) or not lb > 1:
+            raise ValueError(f"lebesgue must be a number > 1 (a bound on Σ|c|), got {lb!r}")
+        object.__setattr__(self, "lebesgue", float(lb))
         if self.kernel not in KERNELS:
             raise ValueError(f"kernel must be one of {list(KERNELS)}, got {self.kernel!r}")
         if self.interpolation in LEAST_SQUARES:
@@ -162,6 +175,8 @@ class Scheme:
             d.pop("neighbours")
         if self.smoothing == "global":  # the default: summaries read as before
             d.pop("smoothing")
+        if self.lebesgue == float("inf"):
+            d.pop("lebesgue")
         if self.solver_options:
             d["solver_options"] = dict(self.solver_options)
         else:
@@ -176,6 +191,12 @@ def _is_int(v) -> bool:
 #: BoomerAMG for the moment-corrected kernels' matrices (module doc).
 _CORRECTED_AMG = (("pc_hypre_boomeramg_strong_threshold", "0.5"),)
 
+#: The per-particle presets refit a particle whose fit has a Lebesgue constant above this
+#: at its nodes (module doc): no fit of Halton or grid particles reaches it (largest 17 for
+#: degree 7 at k = 50, 5.3 for degree 5 at k = 45, 8,000 particles), while the median fit
+#: of uniform random particles has 14 (degree 7) and clustered ones up to 10⁵.
+_LEBESGUE = 20.0
+
 PRESETS: dict[str, Scheme] = {
     "paper": Scheme("paper", quadrature=21, interpolation="nearest3"),
     "robust": Scheme("robust", quadrature=21, interpolation="delaunay"),
@@ -187,9 +208,10 @@ PRESETS: dict[str, Scheme] = {
     # 45 neighbours and the local h: what keeps its rows and its solve good on any
     # particle set (module doc, docs/particle_sets.md)
     "lsq4p": Scheme("lsq4p", quadrature=21, interpolation="lsqp", degree=5, neighbours=45,
-                    kernel="corrected4", smoothing="local", solver_options=_CORRECTED_AMG),
+                    kernel="corrected4", smoothing="local", solver_options=_CORRECTED_AMG,
+                    lebesgue=_LEBESGUE),
     "lsq6p": Scheme("lsq6p", quadrature=43, interpolation="lsqp", degree=7, neighbours=50,
-                    kernel="corrected6", solver_options=_CORRECTED_AMG),
+                    kernel="corrected6", solver_options=_CORRECTED_AMG, lebesgue=_LEBESGUE),
 }
 
 

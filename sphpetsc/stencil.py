@@ -58,6 +58,7 @@ __all__ = [
     "check_singular_rows",
     "check_small_system",
     "row_quality",
+    "scheme_interpolator",
     "smoothing_lengths",
 ]
 
@@ -164,10 +165,7 @@ def assemble_rows(
     if np.any(h <= 0):
         raise ValueError("assemble_rows: an interior particle lies on or outside ∂D")
     if interpolator is None:
-        interpolator = make_interpolator(
-            scheme.interpolation, points, ids, spacing, scheme.degree, scheme.neighbours, workers,
-            bounds=domain.bounds,
-        )
+        interpolator = scheme_interpolator(scheme, points, ids, spacing, workers, domain.bounds)
     args = (points, boundary, ids, domain, problem, scheme, row_scaling)
     out = _assemble(*args, rows, h, h_reach, interpolator)
     if scheme.interpolation not in LEAST_SQUARES:
@@ -181,13 +179,22 @@ def assemble_rows(
         k = min(len(points) - 1, -(-3 * k // 2))
         if not len(todo) or k < scheme.neighbours:
             break
-        wide = make_interpolator(scheme.interpolation, points, ids, spacing, scheme.degree,
-                                 k, workers, bounds=domain.bounds)
+        wide = scheme_interpolator(scheme, points, ids, spacing, workers, domain.bounds, k)
         sub = _assemble(*args, rows[todo], h[todo], h_reach[todo], wide)
         _, sub_ratio = row_quality(sub)
         better = sub_ratio < ratio[todo]  # a widened row replaces a poor one if it is better
         out = _replace_rows(out, todo[better], sub, np.flatnonzero(better))
     return out
+
+
+def scheme_interpolator(scheme: Scheme, points: np.ndarray, ids: np.ndarray, spacing: float,
+                        workers: int = 1, bounds=None, neighbours: int | None = None):
+    """The interpolator of ``scheme`` over ``points`` (its rule, degree, neighbours — or
+    ``neighbours`` — and Lebesgue bound)."""
+    extra = {"lebesgue": scheme.lebesgue} if scheme.interpolation in ("lsqp", "lsqpa") else {}
+    return make_interpolator(scheme.interpolation, points, ids, spacing, scheme.degree,
+                             scheme.neighbours if neighbours is None else neighbours, workers,
+                             bounds=bounds, **extra)
 
 
 #: Rounds of widening for poor rows: k → ⌈1.5 k⌉ each (30 → 45 → 68 → 102 neighbours).
