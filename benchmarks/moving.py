@@ -68,49 +68,55 @@ def _wall(comm, t0: float) -> float:
     return comm.allreduce(time.perf_counter() - t0, op=MPI.MAX)
 
 
-def run_mode(comm, n: int, steps: int, seed: int, reuse, guess: bool, fresh: bool,
-             say) -> dict:
-    from sphpetsc.solver import Stages
+class Run:
+    """One mode's system, stepped one step at a time."""
 
-    problem = sphpetsc.get_problem("u3")
-    parts = sphpetsc.make_particles(comm, sphpetsc.UnitSquare(), n, layout="halton",
-                                    seed=seed)
-    stages = Stages(comm)
-    comm.Barrier()
-    t0 = time.perf_counter()
-    system = sphpetsc.assemble(parts, problem, stages=stages)
-    system.reuse_preconditioner = reuse
-    sol = system.solve()
-    first = {"wall": _wall(comm, t0), "iterations": sol.iterations, "delta": sol.delta}
-    sigs = _compiled_signatures()
-    rows = []
-    for step in range(1, steps + 1):
-        pts = move(comm, system.particles, step, seed)
-        before = dict(stages.times)
+    def __init__(self, comm, n: int, seed: int, label: str, reuse, guess: bool,
+                 fresh: bool):
+        from sphpetsc.solver import Stages
+
+        self.comm, self.seed, self.guess, self.fresh = comm, seed, guess, fresh
+        self.problem = sphpetsc.get_problem("u3")
+        parts = sphpetsc.make_particles(comm, sphpetsc.UnitSquare(), n, layout="halton",
+                                        seed=seed)
+        self.stages = Stages(comm)
         comm.Barrier()
         t0 = time.perf_counter()
-        system.update_positions(pts, initial_guess=guess)
+        self.system = sphpetsc.assemble(parts, self.problem, stages=self.stages)
+        self.system.reuse_preconditioner = reuse
+        sol = self.system.solve()
+        self.result = {"label": label, "steps": [], "first": {
+            "wall": _wall(comm, t0), "iterations": sol.iterations, "delta": sol.delta}}
+        self.sigs = _compiled_signatures()
+
+    def step(self, step: int, say) -> None:
+        from sphpetsc.solver import Stages
+
+        comm, system = self.comm, self.system
+        pts = move(comm, system.particles, step, self.seed)
+        before = dict(self.stages.times)
+        comm.Barrier()
+        t0 = time.perf_counter()
+        system.update_positions(pts, initial_guess=self.guess)
         sol = system.solve()
         row = {"step": step, "wall": _wall(comm, t0), "iterations": sol.iterations,
                "delta": sol.delta, "reused": bool(sol.meta.get("preconditioner_reused")),
                "guess": bool(sol.meta.get("initial_guess")),
                "repartitions": sol.meta.get("repartitions", 0),
-               "stages": stages.increments(before, STAGES)}
-        if fresh:
+               "stages": self.stages.increments(before, STAGES)}
+        if self.fresh:
             fp = replace(system.particles, points=system.particles.points.copy())
             fstages = Stages(comm)
             comm.Barrier()
             t0 = time.perf_counter()
-            fsol = sphpetsc.solve(fp, problem, stages=fstages)
+            fsol = sphpetsc.solve(fp, self.problem, stages=fstages)
             row["fresh_wall"] = _wall(comm, t0)
             row["fresh_iterations"] = fsol.iterations
             row["fresh_delta"] = fsol.delta
             row["fresh_stages"] = {k: fstages.reduced().get(k, 0.0) for k in STAGES}
-            mine = dict(zip(sol.particles.ids.tolist(), sol.u))
-            other = dict(zip(fsol.particles.ids.tolist(), fsol.u))
-            # both are distributed, perhaps differently: compare on rank 0 (10^5 values)
-            a = comm.gather(mine, root=0)
-            b = comm.gather(other, root=0)
+            # both are distributed, perhaps differently: compare by id on rank 0
+            a = comm.gather(dict(zip(sol.particles.ids.tolist(), sol.u)), root=0)
+            b = comm.gather(dict(zip(fsol.particles.ids.tolist(), fsol.u)), root=0)
             diff = None
             if comm.Get_rank() == 0:
                 ua, ub = {}, {}
@@ -120,14 +126,14 @@ def run_mode(comm, n: int, steps: int, seed: int, reuse, guess: bool, fresh: boo
                     ub.update(d)
                 diff = max(abs(ua[i] - ub[i]) for i in ua)
             row["u_difference"] = comm.bcast(diff, root=0)
-        rows.append(row)
-        say(f"  step {step}: {row['wall']:.2f} s, {row['iterations']} its"
-            f"{' (AMG reused)' if row['reused'] else ''}, δ {row['delta']:.3e}"
+        self.result["steps"].append(row)
+        self.result["compilations_during_steps"] = comm.allreduce(
+            _compiled_signatures() - self.sigs, op=MPI.MAX)
+        say(f"  {self.result['label'][:24]}, step {step}: {row['wall']:.2f} s, "
+            f"{row['iterations']} its{' (AMG reused)' if row['reused'] else ''}, "
+            f"δ {row['delta']:.3e}"
             + (f"; fresh {row['fresh_wall']:.2f} s, {row['fresh_iterations']} its, "
-               f"|u - u_fresh| {row['u_difference']:.1e}" if fresh else ""))
-    recompiled = comm.allreduce(_compiled_signatures() - sigs, op=MPI.MAX)
-    system.destroy()
-    return {"first": first, "steps": rows, "compilations_during_steps": recompiled}
+               f"|u - u_fresh| {row['u_difference']:.1e}" if self.fresh else ""))
 
 
 def _mean(rows, key, sub=None):
@@ -147,11 +153,13 @@ def page(result: dict) -> str:
         f"    {COMMAND}",
         "",
         f"{result['particles']:,} Halton particles in the unit square, scheme "
-        f"`{result['scheme']}`, u3, {result['ranks']} ranks, {result['steps']} steps; each "
+        f"`{result['scheme']}`, u3, {result['ranks']} ranks, {result['steps_done']} of "
+        f"{result['steps']} steps done; each "
         "step moves every interior particle by 0.1·dx in a random direction (reflected at "
         "the walls). *Fresh* = `assemble` + `solve` from scratch on the same positions, "
         "measured after every step of the first mode in the same run. Times: wall, "
-        "maximum over ranks; means over steps 2.." f"{result['steps']}. "
+        "maximum over ranks; means over steps 2.." f"{result['steps_done']}. The modes "
+        "step in turn, so the machine's load falls on all of them alike. "
         f"Load average at the start {result['load'][0]:.1f}, at the end "
         f"{result['load_end'][0]:.1f} (2 cores, shared).",
         "",
@@ -165,8 +173,12 @@ def page(result: dict) -> str:
     ]
     for m in modes:
         rows = m["steps"][1:]
+        # against the fresh solves of the same steps (the load changes over the run)
+        same = [r for r in later if r["step"] <= len(m["steps"])]
+        f_same = _mean(same, "fresh_wall")
         lines.append(
-            f"| {m['label']} | {_mean(rows, 'wall'):.3f} | {_mean(rows, 'wall') / fresh:.2f} "
+            f"| {m['label']} ({len(m['steps'])} steps) | {_mean(rows, 'wall'):.3f} | "
+            f"{_mean(rows, 'wall') / f_same:.2f} "
             f"| {_mean(rows, 'iterations'):.1f} | {sum(r['reused'] for r in rows)} of "
             f"{len(rows)} | {_mean(rows, 'stages', 'pc setup'):.3f} | "
             f"{_mean(rows, 'stages', 'solve'):.3f} |")
@@ -216,6 +228,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--modes", type=int, default=len(MODES),
                     help="how many of the modes to run (the first has the fresh solves)")
+    ap.add_argument("--other-steps", type=int, default=6,
+                    help="steps of the modes after the first (the machine is shared)")
     ap.add_argument("--doc", default="docs/moving.md")
     ap.add_argument("--json", default="docs/moving.json")
     args = ap.parse_args(argv)
@@ -230,17 +244,24 @@ def main(argv=None) -> int:
               "ranks": comm.Get_size(), "scheme": sphpetsc.get_scheme().name,
               "load": os.getloadavg(), "python": platform.python_version(),
               "date": datetime.now(timezone.utc).isoformat(timespec="seconds"), "modes": []}
-    for label, reuse, guess in MODES[:args.modes]:
-        say(f"mode: {label}")
-        m = run_mode(comm, args.particles, args.steps, args.seed, reuse, guess,
-                     fresh=not result["modes"], say=say)
-        m["label"] = label
-        result["modes"].append(m)
-    result["load_end"] = os.getloadavg()
+    runs = [Run(comm, args.particles, args.seed, label, reuse, guess, fresh=(i == 0))
+            for i, (label, reuse, guess) in enumerate(MODES[:args.modes])]
+    result["modes"] = [r.result for r in runs]
     result["note"] = NOTE
+    # the modes step in turn (the machine is shared: the load falls on all alike), and
+    # the page is rewritten after every step, so a run cut short still reports
+    for step in range(1, args.steps + 1):
+        for i, run in enumerate(runs):
+            if i == 0 or step <= args.other_steps:
+                run.step(step, say)
+        result["load_end"] = os.getloadavg()
+        result["steps_done"] = step
+        if rank == 0 and step >= 2:
+            write_text(args.json, json.dumps(result, indent=1) + "\n")
+            write_text(args.doc, page(result))
+    for run in runs:
+        run.system.destroy()
     if rank == 0:
-        write_text(args.json, json.dumps(result, indent=1) + "\n")
-        write_text(args.doc, page(result))
         print(f"wrote {args.doc}", flush=True)
     return 0
 

@@ -149,6 +149,26 @@ def import_time(tree: Path, repeats: int = 3) -> float:
     return min(vals)
 
 
+def floor(repeats: int = 3) -> dict:
+    """What no change to sphpetsc can remove: mpiexec starting 2 Pythons that do nothing,
+    and that import numpy and initialise MPI + PETSc (best of ``repeats``)."""
+    out = {}
+    for name, code in (("mpiexec -n 2 python -c pass", "pass"),
+                       ("... + import numpy, petsc4py.init, mpi4py",
+                        "import numpy, petsc4py; petsc4py.init(); "
+                        "from petsc4py import PETSc; from mpi4py import MPI")):
+        best = None
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            subprocess.run(["timeout", "-k", "5", "120", "mpiexec", "-n", "2", PY, "-c", code],
+                           env=env_for(ROOT), check=True, capture_output=True,
+                           cwd=tempfile.gettempdir())
+            dt = time.perf_counter() - t0
+            best = dt if best is None else min(best, dt)
+        out[name] = best
+    return out
+
+
 def summarise(runs: list[dict]) -> dict:
     walls = [r["wall"] for r in runs]
     inproc = [r["in_process"] for r in runs]
@@ -199,6 +219,10 @@ def page(res: dict) -> str:
     for k, v in prof.items():
         lines.append(f"| {k} | {v:.3f} |")
     lines.append(f"| sum | {sum(prof.values()):.3f} |")
+    if res.get("floor"):
+        lines += ["", "The floor (process wall, best of 3):", "", "| process | seconds |",
+                  "|---|---|"]
+        lines += [f"| `{k}` | {v:.2f} |" for k, v in res["floor"].items()]
     lines += ["", res.get("note", ""), ""]
     return "\n".join(lines)
 
@@ -212,7 +236,20 @@ def main(argv=None) -> int:
     ap.add_argument("--doc", default="docs/startup.md")
     ap.add_argument("--json", default="docs/startup.json")
     ap.add_argument("--note", default="", help="a file whose text ends the page")
+    ap.add_argument("--page-only", action="store_true",
+                    help="rewrite the page from the JSON (with --note), measuring the floor "
+                         "if it is missing")
     args = ap.parse_args(argv)
+    if args.page_only:
+        res = json.loads(Path(args.json).read_text())
+        if args.note:
+            res["note"] = Path(args.note).read_text()
+        if not res.get("floor"):
+            res["floor"] = floor()
+            res["loads"].append(os.getloadavg()[0])
+        write_text(args.json, json.dumps(res, indent=1) + "\n")
+        write_text(args.doc, page(res))
+        return 0
     tmp = Path(tempfile.mkdtemp(prefix="sphpetsc-startup-"))
     try:
         trees = {"after": export(args.rev, tmp / "after")}
@@ -244,6 +281,7 @@ def main(argv=None) -> int:
             v["profile"] = profile(tree)
             drop_numba_cache(tree)
             v["cold_after_drop"] = default_run(tree)  # cold again, warm .pyc
+        res["floor"] = floor()
         if args.note:
             res["note"] = Path(args.note).read_text()
         if "before" not in trees:

@@ -10,7 +10,10 @@
     sphpetsc.write(sol, "out/solution.pvtu")
     print(sol.delta, sol.iterations)                                  # the same on every rank
 
-or in one call, ``sol = sphpetsc.solve(parts, problem, scheme)``. The particles carry their
+or in one call, ``sol = sphpetsc.solve(parts, problem, scheme)``. For a sequence of solves
+on moving particles (an ISPH step), move ``system.particles.points`` and call
+``system.update_positions(points)`` before the next ``system.solve()``: the partition, the
+KSP and, while it holds, the AMG set-up are kept (docs/moving.md). The particles carry their
 communicator and domain (like a DOLFINx mesh), so no later call takes them again.
 
 Data flow inside :func:`assemble`: partition along the Morton curve → halo → rows of −Δ_h
