@@ -208,11 +208,15 @@ def page(res: dict) -> str:
             f"| {name} | {w['best_wall']:.2f} | {w['best_in_process']:.2f} | "
             f"{w['best_ratio']:.2f} | {w['median_wall']:.2f} | {w['median_in_process']:.2f} "
             f"| {w['median_ratio']:.2f} | {c['wall']:.2f} | {c['in_process']:.2f} | "
-            f"{v['import_sphpetsc']:.3f} |")
+            f"{1e3 * v['import_sphpetsc']:.1f} ms |")
     aw = va["after"]["warm"]
-    lines += ["", f"**Target (process wall ≤ 1.5× in-process, warm): "
-              f"{'met' if aw['best_ratio'] <= 1.5 else 'not met'}** — "
-              f"{aw['best_ratio']:.2f}× at the best run, {aw['median_ratio']:.2f}× median.",
+    quiet = max(res["loads"]) < 3.0  # 2 cores: a load above ~3 inflates every time
+    verdict = ("met" if aw["best_ratio"] <= 1.5 else "not met") if quiet else \
+        "not shown: the machine was loaded (see below)"
+    lines += ["", f"**Target (process wall ≤ 1.5× in-process, warm): {verdict}** — "
+              f"{aw['best_ratio']:.2f}× at the best run, {aw['median_ratio']:.2f}× median; "
+              f"overhead (process wall − in-process) {aw['best_wall'] - aw['best_in_process']:.2f}"
+              " s at the best run.",
               "", "## Where the time outside the stages goes (after; best of 3, one process, "
               "each import after the ones above it)", "", "| step | seconds |", "|---|---|"]
     prof = va["after"]["profile"]
