@@ -10,8 +10,8 @@ then ``LinearSystem.update_positions`` + ``solve``. The *fresh* solve is ``assem
 first mode; its u is compared with the step's by id. The step cost is the mean over steps
 2..n (the first one fills the KSP), wall time, the maximum over ranks; the stages are
 the maximum over ranks of each stage's time. Modes: the AMG hierarchy reused while it
-holds (the default, ``reuse_preconditioner=None``) or set up at every step, with the
-previous solution as initial guess or not.
+pays (the default, ``reuse_preconditioner=None``), always, or set up at every step, with
+the previous solution as initial guess or not.
 """
 
 from __future__ import annotations
@@ -33,7 +33,8 @@ from sphpetsc.studies.common import write_text
 
 COMMAND = "timeout -k 10 1800 mpiexec -n 2 .venv/bin/python benchmarks/moving.py"
 #: (label, reuse_preconditioner, initial_guess)
-MODES = (("reuse AMG while it holds + initial guess", None, True),
+MODES = (("default: AMG reused while it pays + initial guess", None, True),
+         ("AMG always reused + initial guess", True, True),
          ("new AMG every step + initial guess", False, True),
          ("new AMG every step, zero initial guess", False, False))
 STAGES = ("partition", "halo", "neighbour search", "stencil", "assembly", "pc setup",
@@ -164,7 +165,7 @@ def page(result: dict) -> str:
         f"{result['load_end'][0]:.1f} (2 cores, shared).",
         "",
         f"**A step costs {step / fresh:.2f}× a fresh solve** ({step:.2f} s against "
-        f"{fresh:.2f} s; target ≤ 0.6×) with the default (AMG reused while it holds, "
+        f"{fresh:.2f} s; target ≤ 0.6×) with the default (AMG reused while it pays, "
         "previous solution as initial guess).",
         "",
         "| mode | step (s) | step / fresh | iterations (mean) | AMG reused in | pc setup (s) "

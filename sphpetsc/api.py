@@ -384,17 +384,13 @@ class LinearSystem:
                         raise
                     sinfo, fallback = self._safety_net(b, x, exc)
             u_int = x.getArray().copy()
-            st["last_x"] = u_int
-            st["reusing"] = False
-            if reused:
-                st["reused_iterations"] = sinfo.iterations
-            else:  # a fresh AMG set-up: the count a reused one is judged against
-                st["fresh_iterations"] = sinfo.iterations
-                st.pop("reused_iterations", None)
         finally:
             x.destroy()
             if b is not self.b:
                 b.destroy()
+        incr = self.stages.increments(before)  # max over ranks: the same on every rank
+        self._judge_reuse(reused, sinfo.iterations, incr)
+        st["last_x"] = u_int
 
         problem, ownp = self.problem, self.particles
         inner = ~ownp.boundary
@@ -431,9 +427,30 @@ class LinearSystem:
             ownp, u, exact, f, h, self.petsc_index, delta=delta, l2_error=l2,
             iterations=sinfo.iterations, converged_reason=sinfo.converged_reason,
             residual_norm=sinfo.residual_norm,
-            times={**self.stages.reduced(), **self.stages.increments(before)},
+            times={**self.stages.reduced(), **incr},
             peak_rss_mb=comm.allgather(round(peak_rss_mb(), 1)), meta=meta,
         )
+
+    def _judge_reuse(self, reused: bool, iterations: int, times: dict) -> None:
+        """Whether a reused AMG set-up paid: its extra iterations (over the solve that set
+        it up) cost less than that set-up. A fresh set-up becomes the new yardstick; a
+        reuse that did not pay makes the next update set up afresh, and if it was the
+        first reuse of its set-up, the next :data:`REUSE_RETRY` updates too."""
+        st = self._state
+        st["reusing"] = False
+        if not reused:
+            st["fresh"] = {"iterations": iterations, "setup": times.get("pc setup", 0.0),
+                           "per_iteration": times.get("solve", 0.0) / max(iterations, 1)}
+            st["reuse_count"] = 0
+            return
+        st["reuse_count"] = st.get("reuse_count", 0) + 1
+        f = st.get("fresh")
+        if f is None:
+            return
+        extra = (iterations - f["iterations"]) * f["per_iteration"]
+        if extra > f["setup"]:
+            st["rebuild"] = True
+            st["skip"] = REUSE_RETRY if st["reuse_count"] == 1 else 0
 
     def _safety_net(self, b, x, exc) -> tuple[Any, str]:
         """After our Krylov solve failed with ``exc``: a direct solve where it fits, said in
@@ -546,9 +563,12 @@ class LinearSystem:
         reuse_preconditioner : bool, optional
             True: keep the AMG hierarchy of earlier positions (PETSc's
             ``KSPSetReusePreconditioner``); False: set it up for the new matrix. None
-            (default, :attr:`reuse_preconditioner`): reuse it while a reused solve takes at
-            most :data:`REUSE_GROWTH` times the iterations of the solve that built it. A
-            reused one that fails is set up afresh; a repartition always sets it up afresh.
+            (default, :attr:`reuse_preconditioner`): reuse it while it pays, i.e. while
+            a reused solve's extra iterations (over those of the solve that set it up,
+            at that solve's time per iteration, maximum over ranks) cost less than the
+            set-up did; a first reuse that does not pay is retried only after
+            :data:`REUSE_RETRY` updates. A reused one that fails is set up afresh; a
+            repartition always sets it up afresh.
         initial_guess : bool
             Start the next solve from the previous solution (``KSPSetInitialGuessNonzero``;
             the tolerance stays relative to ‖b‖, so the answer is as accurate).
@@ -634,8 +654,13 @@ class LinearSystem:
         reuse = self.reuse_preconditioner if reuse_preconditioner is None \
             else reuse_preconditioner
         if reuse is None:
-            fresh, last = st.get("fresh_iterations"), st.get("reused_iterations")
-            reuse = fresh is not None and (last is None or last <= REUSE_GROWTH * fresh)
+            if st.pop("rebuild", False):
+                reuse = False
+            elif st.get("skip", 0) > 0:
+                st["skip"] -= 1
+                reuse = False
+            else:
+                reuse = "fresh" in st
         reuse = bool(reuse) and not renumber and self.solver is not None \
             and self.solver.own
         if self.solver is not None:
@@ -914,9 +939,9 @@ def _local_rows(disc: Discretisation, stages, lp: Particles, rows, domain, probl
 #: :meth:`LinearSystem.update_positions` partitions again when more than this fraction of
 #: some rank's particles have left its key range along the curve.
 STRAY_LIMIT = 0.05
-#: A reused AMG set-up is kept while its solves take at most this many times the
-#: iterations of the solve that built it.
-REUSE_GROWTH = 1.5
+#: After a first reuse of an AMG set-up that did not pay, this many updates set it up
+#: afresh before a reuse is tried again (the motion may slow down).
+REUSE_RETRY = 5
 
 
 def _moved_points(own: Particles, points) -> np.ndarray:

@@ -37,7 +37,7 @@ def _signatures() -> int:
                if hasattr(f, "signatures"))
 
 
-@pytest.mark.parametrize("reuse", [None, False])
+@pytest.mark.parametrize("reuse", [None, True, False])
 def test_moved_system_solves_like_a_fresh_one(reuse):
     from mpi4py import MPI
 
@@ -58,7 +58,9 @@ def test_moved_system_solves_like_a_fresh_one(reuse):
             sol = system.solve()
             assert np.array_equal(sol.particles.points, pts)
             assert sol.meta["updates"] == step
-            assert sol.meta["preconditioner_reused"] == (reuse is None)
+            # None: the first update reuses the set-up, later ones as it pays
+            if reuse is not None or step == 1:
+                assert sol.meta["preconditioner_reused"] == (reuse is not False)
             assert sol.meta["initial_guess"]
             fresh = sphpetsc.solve(replace(system.particles,
                                            points=system.particles.points.copy()), problem)
