@@ -6,11 +6,12 @@ Unit cube, unit ball, the shell 0.5 < |x| < 1 and an STL torus, scrambled Halton
 particles (seed 0) at about 3,600, 12,700 and 30,500 interior particles, Dirichlet
 u = eˣ sin y cos z + xyz (Δu = −eˣ sin y cos z), δ the relative max norm over the
 interior particles. Schemes
-(sphpetsc.discretisation.serial3d): ``lsq4p`` (degree-5 fit per particle, corrected4,
-77-node ball rule, its centre valued by the fit: W = 36), the same without the centre
-(W = 21.6), ``lsqp`` (cubic per particle, Brookshaw, 15 nodes, W = 14) and ``lsq`` (cubic
-per node). Solved by SuperLU (the δ of the discretisation) and by GMRES + pyamg smoothed
-aggregation (iterations). The neighbour counts are measured on the cube first.
+(sphpetsc.discretisation.serial3d): the preset ``lsq4p`` (degree-5 fit per particle to
+85 neighbours, corrected4, 77-node ball rule, its centre skipped: W = 21.6), the
+prototype's k = 101 with the centre valued by the fit (W = 36) and without it, ``lsqp``
+(cubic per particle, Brookshaw, 15 nodes, W = 14) and ``lsq`` (cubic per node). Solved
+by SuperLU (the δ of the discretisation) and by GMRES + pyamg smoothed aggregation
+(iterations). The neighbour counts are measured on the cube first.
 """
 
 from __future__ import annotations
@@ -101,13 +102,22 @@ def orders(rows: list[dict]) -> list[float]:
             for a, b in zip(rows, rows[1:])]
 
 
+#: Labels of the page's schemes (the first is the 3D preset ``lsq4p``).
+DEFAULT = "lsq4p (k = 85, no centre: W = 21.6)"
+PROTOTYPE = "k = 101, centre by the fit (W = 36)"
+NO_CENTRE = "k = 101, no centre (W = 21.6)"
+CUBIC_P = "lsqp (cubic per particle)"
+CUBIC_N = "lsq (cubic per node)"
+
+
 def schemes() -> dict:
+    lsq4p = PRESETS["lsq4p"]
     return {
-        "lsq4p": PRESETS["lsq4p"],
-        "lsq4p, no centre (W = 21.6)": replace(PRESETS["lsq4p"], centre=False),
-        "lsq4p, k = 85, no centre": replace(PRESETS["lsq4p"], neighbours=85, centre=False),
-        "lsqp (cubic per particle)": PRESETS["lsqp"],
-        "lsq (cubic per node)": PRESETS["lsq"],
+        DEFAULT: lsq4p,
+        PROTOTYPE: replace(lsq4p, neighbours=101, centre=True),
+        NO_CENTRE: replace(lsq4p, neighbours=101, centre=False),
+        CUBIC_P: PRESETS["lsqp"],
+        CUBIC_N: PRESETS["lsq"],
     }
 
 
@@ -174,9 +184,7 @@ def _reading(result: dict) -> list[str]:
     by_scheme: dict[str, list] = {}
     for case in result["orders"]:
         by_scheme.setdefault(case["scheme"], []).append(case)
-    targets = {"lsq4p": 3.8, "lsq4p, no centre (W = 21.6)": 3.8,
-               "lsq4p, k = 85, no centre": 3.8, "lsqp (cubic per particle)": 1.8,
-               "lsq (cubic per node)": 1.8}
+    targets = {DEFAULT: 3.8, PROTOTYPE: 3.8, NO_CENTRE: 3.8, CUBIC_P: 1.8, CUBIC_N: 1.8}
     for name, cases in by_scheme.items():
         lows = [min(c["orders"]) for c in cases if c["orders"]]
         if not lows:
@@ -216,9 +224,10 @@ def _reading(result: dict) -> list[str]:
         out.append("")
         out.append(f"Neighbours, {name}: the smallest δ is at {where}"
                    + (f": k = {ks.pop()} is best at both sizes." if len(ks) == 1 else "."))
-    out += ["", "The presets of `serial3d.PRESETS` keep the prototype's k = 101 (degree 5) "
-            "and 36 (cubic) and the centre node valued by the fit (W = 36); the rows "
-            "labelled otherwise measure the alternatives on every domain."]
+    out += ["", "So the preset `serial3d.PRESETS['lsq4p']` takes k = 85 and skips the "
+            "centre node (W = 21.6), the best of the neighbour table and of the centre "
+            "choice on the cube, measured on every domain in the rows above; `lsqp` keeps "
+            "k = 36 (k = 50 gains under 10 % for a third more nonzeros)."]
     return out
 
 
@@ -252,8 +261,7 @@ def main(argv: list[str] | None = None) -> int:
         result["when"] = old.get("when", result["when"])
         result["load"] = old.get("load", result["load"]) + " / " + result["load"]
     if not args.skip_neighbours:
-        for name, ks in (("lsq4p", (70, 85, 101, 120)), ("lsqp (cubic per particle)",
-                                                         (25, 36, 50))):
+        for name, ks in ((PROTOTYPE, (70, 85, 101, 120)), (CUBIC_P, (25, 36, 50))):
             for k in ks:
                 sch = replace(schemes()[name], neighbours=k)
                 for n in COUNTS[:2]:

@@ -19,9 +19,10 @@ A node on ∂D (distance ≤ 1e-9 h_i) takes g there. The assembled system is A 
 A = −Δ_h on the interior particles (boundary particles carry g: their coefficients move to
 b), each row divided by Σ_j |w_j| / h_i² (unit scale, as the 2D stencil does).
 
-Presets (:data:`PRESETS`): ``lsq4p`` (degree-5 fit per particle, corrected4, ball rule of
-degree 9, 77 nodes), ``lsqp`` (cubic per particle, Brookshaw, degree-5 rule, 15 nodes) and
-``lsq`` (cubic per node). Neighbour counts: docs/three_d_orders.md measures them.
+Presets (:data:`PRESETS`): ``lsq4p`` (degree-5 fit per particle to 85 neighbours,
+corrected4, ball rule of degree 9, 77 nodes, the centre skipped: W = 21.6), ``lsqp``
+(cubic per particle to 36, Brookshaw, degree-5 rule, 15 nodes, W = 14) and ``lsq`` (cubic
+per node). Neighbour counts and both centre choices: docs/three_d_orders.md.
 """
 
 from __future__ import annotations
@@ -69,11 +70,11 @@ class Scheme3D:
 
     name: str = "lsq4p"
     degree: int = 5
-    neighbours: int = 101
+    neighbours: int = 85
     kernel: str = "corrected4"
     rule: int = 9
     fit: str = "particle"
-    centre: bool = True
+    centre: bool = False
     kappa: float = 2.0
     boundary: str = "shrink"
 
@@ -97,9 +98,11 @@ class Scheme3D:
             raise ValueError(f"neighbours must be ≥ {nm} for a degree-{self.degree} fit in 3D")
 
 
-#: The 3D presets (neighbour counts: docs/three_d_orders.md).
+#: The 3D presets. ``lsq4p``: k = 85 and the centre node skipped (W = 21.6) measured 1.3–3×
+#: more accurate than the prototype's k = 101 with W = 36 on the cube, ball, shell and an
+#: STL torus, with fewer nonzeros per row and GMRES + AMG iterations (docs/three_d_orders.md).
 PRESETS = {
-    "lsq4p": Scheme3D("lsq4p", 5, 101, "corrected4", 9, "particle", True),
+    "lsq4p": Scheme3D("lsq4p", 5, 85, "corrected4", 9, "particle", False),
     "lsqp": Scheme3D("lsqp", 3, 36, "brookshaw", 5, "particle", True),
     "lsq": Scheme3D("lsq", 3, 36, "brookshaw", 5, "node", False),
 }
