@@ -106,19 +106,28 @@ def _comm_of(particles: Particles):
     return MPI.COMM_SELF
 
 
+#: The first halo radius of a least-squares scheme, over the estimate of
+#: :func:`_initial_radius`: lsq4p on 20,000 Halton particles reaches 9.4 dx at the median
+#: row, 10.9 dx at the 99.9th percentile and 11.7 dx at most, against the estimate's 9.0 dx
+#: (so every row was built twice on 2 ranks); a few rows beyond the radius are rebuilt alone.
+LSQ_RADIUS_MARGIN = 1.25
+
+
 def _initial_radius(disc: Discretisation, spacing: float) -> float:
     """A first halo radius: h·ρ_max plus the expected reach of the interpolation rule."""
     if not isinstance(disc, Scheme):
         return 3.0 * spacing
     rule = circle_rule(disc.quadrature)
     h = disc.kappa * spacing * rule.rho_max
+    margin = 1.0
     if disc.interpolation in LEAST_SQUARES:
         k = disc.neighbours + 8
+        margin = LSQ_RADIUS_MARGIN
     elif disc.interpolation == "nearest3":
         k = 8
     else:
         k = 12
-    return h + 1.5 * np.sqrt(k / np.pi) * spacing + spacing
+    return margin * (h + 1.5 * np.sqrt(k / np.pi) * spacing + spacing)
 
 
 # ------------------------------------------------------------------------------- Solution
@@ -794,10 +803,17 @@ def _halo_and_rows(comm, own: Particles, keys, pidx, own_range, radius: float,
                    check_duplicates: bool, say, cover=None):
     """The halo of radius ``radius`` around this rank's particles and their rows (and those
     of ``preconditioner``), the radius grown until every row's reach is inside it
-    (collective). Returns (local particles, rows, preconditioner rows or None, radius)."""
+    (collective). Returns (local particles, rows, preconditioner rows or None, radius).
+
+    When the radius grows, only the rows whose reach passed it are built again on the
+    larger halo: a row whose reach was inside the radius it was built with is the row a
+    holder of all particles builds (LocalRows.reach), so it is kept (its columns mapped to
+    the new halo). On 2 ranks the default run needed a second radius, and its stencil was
+    built twice."""
     domain = own.domain
     size = comm.Get_size()
     rows_p = None
+    prev = None  # (local, rows_local, rows_p, redo) of the attempt before
     for attempt in range(6):
         with stages("halo"):
             local = parallel.exchange_halo(comm, own, keys, pidx, own_range, radius,
@@ -806,23 +822,88 @@ def _halo_and_rows(comm, own: Particles, keys, pidx, own_range, radius: float,
         if check_duplicates:
             _check_duplicates(comm, lp, local.n_own)
         rows = local.own_rows
-        say(f"stencil: {len(rows)} rows on rank 0, halo radius {radius / own.spacing:.2f}"
+        todo = rows if prev is None else rows[prev[3]]
+        say(f"stencil: {len(todo)} rows on rank 0, halo radius {radius / own.spacing:.2f}"
             f" dx (attempt {attempt + 1})")
         with collective_errors(comm):
-            rows_local = _local_rows(disc, stages, lp, rows, domain, problem)
-            if preconditioner is not None:
-                rows_p = _local_rows(preconditioner, stages, lp, rows, domain, problem,
-                                     tag="pmat ")
-        need = float(rows_local.reach.max()) if len(rows) else 0.0
+            built = built_p = None
+            if prev is None or len(todo):
+                built = _local_rows(disc, stages, lp, todo, domain, problem)
+                if preconditioner is not None:
+                    built_p = _local_rows(preconditioner, stages, lp, todo, domain, problem,
+                                          tag="pmat ")
+            if prev is None:
+                rows_local, rows_p = built, built_p
+            else:
+                old_local, old_rows, old_p, redo = prev
+                rows_local = _merge_rows(old_rows, old_local.particles, built, lp, redo)
+                if preconditioner is not None:
+                    rows_p = _merge_rows(old_p, old_local.particles, built_p, lp, redo)
+        reach = rows_local.reach
         if preconditioner is not None and len(rows):
-            need = max(need, float(rows_p.reach.max()))
+            reach = np.maximum(reach, rows_p.reach)
+        need = float(reach.max()) if len(rows) else 0.0
         grow = comm.allreduce(need > radius, op=_lor())
         if not grow or size == 1:
             break
-        radius = max(1.25 * need, 1.5 * radius)
+        prev = (local, rows_local, rows_p, reach > radius)
+        radius = max(1.25 * need, 1.1 * radius)
     else:  # pragma: no cover - the reach is bounded by a few spacings
         raise RuntimeError("halo radius did not settle after 6 attempts")
     return local, rows_local, rows_p, radius
+
+
+def _merge_rows(old: LocalRows, old_lp: Particles, new: LocalRows | None, lp: Particles,
+                redo: np.ndarray) -> LocalRows:
+    """The rows of ``old`` (built on the halo ``old_lp``), with those where ``redo`` replaced
+    by ``new`` (built for them, in order, on the larger halo ``lp``); columns refer to
+    ``lp``. Per-row arrays follow the rows; CSR segments are copied as they are."""
+    from dataclasses import fields
+
+    keep = ~redo
+    m = len(old.rows)
+    # every particle of the smaller halo is in the larger one: find it by id
+    order = np.argsort(lp.ids, kind="stable")
+    where = order[np.searchsorted(lp.ids, old_lp.ids, sorter=order)]
+    c_old = np.diff(old.indptr)
+    counts = c_old.copy()
+    red = np.flatnonzero(redo)
+    if new is not None and len(red):
+        counts[red] = np.diff(new.indptr)
+    indptr = np.zeros(m + 1, dtype=old.indptr.dtype)
+    np.cumsum(counts, out=indptr[1:])
+    indices = np.empty(int(indptr[-1]), dtype=old.indices.dtype)
+    data = np.empty(int(indptr[-1]), dtype=old.data.dtype)
+    kept = np.flatnonzero(keep)
+    src, dst = _csr_positions(old.indptr, kept), _csr_positions(indptr, kept)
+    indices[dst] = where[old.indices[src]]
+    data[dst] = old.data[src]
+    out = {}
+    if new is not None and len(red):
+        src, dst = _csr_positions(new.indptr, np.arange(len(red))), _csr_positions(indptr, red)
+        indices[dst] = new.indices[src]
+        data[dst] = new.data[src]
+    for f in fields(old):
+        name, value = f.name, getattr(old, f.name)
+        if name in ("indptr", "indices", "data", "rows"):
+            continue
+        if isinstance(value, np.ndarray) and len(value) == m and new is not None and len(red):
+            value = value.copy()
+            value[red] = getattr(new, name)
+        out[name] = value
+    merged = replace(old, indptr=indptr, indices=indices, data=data, **out)
+    merged.search_seconds = (getattr(old, "search_seconds", 0.0)
+                             + (getattr(new, "search_seconds", 0.0) if new is not None else 0.0))
+    return merged
+
+
+def _csr_positions(indptr: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """The positions in a CSR's entry arrays of the entries of ``rows``, row after row."""
+    cnt = indptr[rows + 1] - indptr[rows]
+    if not len(cnt):
+        return np.zeros(0, dtype=np.int64)
+    first = np.repeat(indptr[rows] - np.concatenate([[0], np.cumsum(cnt)[:-1]]), cnt)
+    return first + np.arange(int(cnt.sum()))
 
 
 def _petsc_system(comm, stages, local, rows_local: LocalRows, rows_p, own_range,
