@@ -37,6 +37,8 @@ MODES = (("default: AMG reused while it pays + initial guess", None, True),
          ("AMG always reused + initial guess", True, True),
          ("new AMG every step + initial guess", False, True),
          ("new AMG every step, zero initial guess", False, False))
+#: The stages a step redoes for the new positions (the rows and the matrix).
+REBUILT = ("halo", "neighbour search", "stencil", "assembly")
 STAGES = ("partition", "halo", "neighbour search", "stencil", "assembly", "pc setup",
           "solve")
 
@@ -194,6 +196,10 @@ def page(result: dict) -> str:
     a = sum(_mean(later, "stages", s) for s in STAGES)
     b = sum(_mean(later, "fresh_stages", s) for s in STAGES)
     lines.append(f"| sum of stages | {a:.3f} | {b:.3f} | {a / b:.2f} |")
+    rebuilt = sum(_mean(later, "stages", s) for s in REBUILT)
+    lines += ["", f"What a step must rebuild (halo, neighbour search, stencil, assembly) is "
+              f"{rebuilt:.2f} s, **{rebuilt / fresh:.2f}× a fresh solve** on its own: the floor "
+              "of the ratio whatever the KSP saves."]
     lines += ["", "## Per step (the default mode)", "",
               "| step | wall (s) | iterations | AMG reused | δ | fresh wall (s) | fresh its "
               "| fresh δ | max \\|u − u_fresh\\| |",
@@ -211,15 +217,37 @@ def page(result: dict) -> str:
     return "\n".join(lines)
 
 
-NOTE = """## What stands in the way
+NOTE = """## What stands in the way, and what pays
 
-A step rebuilds what depends on the positions: the k-nearest-neighbour search and every
-least-squares fit (the rows), and the matrix. Only the partition, the numbering, the AMG
-set-up (while reused) and part of the iterations (initial guess) are saved. The neighbour
-search and the stencil are the same work as in a fresh assembly, so the ratio is bounded
-below by (search + stencil) / fresh. Reusing the neighbour lists of earlier positions would
-change the rows (a different, not a stale-but-equal discretisation) and break the
-"same u as a fresh assembly" property, so it is not done."""
+- **The rows.** A step rebuilds what depends on the positions: the k-nearest-neighbour
+  search, every per-particle least-squares fit (45 neighbours, degree 5, with the
+  refits of poor rows) and the matrix. That is the same work as in a fresh assembly, and
+  the largest part of it (the stencil row of the tables), so it bounds the ratio from
+  below (the "floor" line above). Reusing the neighbour lists or the fits of earlier
+  positions would give other rows (a different discretisation, not the same one cheaper)
+  and break the property that a step solves to the u of a fresh assembly (here to
+  ~1e-13, the last column), so it is not done.
+- **What a step saves**: the partition (kept: the particles that left their rank's key
+  range are covered by small boxes in the halo exchange; none of the 20 steps needed a
+  new partition), the halo radius settled by the first assembly (one halo, one build of
+  the rows), the KSP object, part of the iterations (the previous solution as the
+  initial guess: about 2 of 21), and the AMG set-up while reusing it pays.
+- **AMG reuse** (PETSc's reuse-preconditioner flag on the KSP's PC): at 0.1·dx per step
+  a reused hierarchy costs 5–19 more iterations than a new one (25, 30, 36, 38 against
+  19–20 in the "always reused" mode, growing with its age), against a set-up that takes
+  about 6 iterations' time, so always reusing does not pay (pc setup + solve 6.2 s a step
+  against 4.4 s). The default reuses it only while the extra iterations cost less than
+  the set-up did (judged in-process from the stage times, the same on every rank; a
+  first reuse that does not pay is retried after 5 updates): here that costs the same as
+  a new set-up every step (4.4 s), and with slower particles (smaller steps) the reuse
+  pays for longer.
+- **Before this round** the fresh solve on 2 ranks built every row twice (its first halo
+  radius was below the rows' reach); assemble now starts from a radius that covers them
+  and rebuilds only the rows that reach further, so the fresh solve itself is faster,
+  and the ratio is against that faster fresh solve.
+- The machine is shared (the load average above): single step times vary by ±30 %; the
+  ratios are of means over the same steps.
+"""
 
 
 def main(argv=None) -> int:
@@ -233,7 +261,15 @@ def main(argv=None) -> int:
                     help="steps of the modes after the first (the machine is shared)")
     ap.add_argument("--doc", default="docs/moving.md")
     ap.add_argument("--json", default="docs/moving.json")
+    ap.add_argument("--page-only", action="store_true",
+                    help="rewrite the page from the JSON (no runs)")
     args = ap.parse_args(argv)
+    if args.page_only:
+        result = json.loads(open(args.json).read())
+        result["note"] = NOTE
+        write_text(args.json, json.dumps(result, indent=1) + "\n")
+        write_text(args.doc, page(result))
+        return 0
     comm = MPI.COMM_WORLD
     rank = comm.Get_rank()
 
