@@ -257,7 +257,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--modes", type=int, default=len(MODES),
                     help="how many of the modes to run (the first has the fresh solves)")
-    ap.add_argument("--other-steps", type=int, default=6,
+    ap.add_argument("--other-steps", type=int, default=4,
                     help="steps of the modes after the first (the machine is shared)")
     ap.add_argument("--doc", default="docs/moving.md")
     ap.add_argument("--json", default="docs/moving.json")
