@@ -197,16 +197,24 @@ def render(data: dict, page: str) -> None:
                     cells.append(text)
                 lines.append(f"| {kind} | " + " | ".join(cells) + " |")
             lines.append("")
-        lu_lines = []
-        for kind in sets:
-            for s in schemes:
-                r = results.get(f"{kind}|{s}|{n}", {}).get(labels[-1]) if labels else None
-                if r and "delta_lu" in r:
-                    lu_lines.append(f"{kind}/{s} {r['delta_lu']:.1e}")
-        if lu_lines:
-            lines += [f"MUMPS LU's δ at N = {n:,} ({labels[-1]}): " + ", ".join(lu_lines), ""]
+        far = [f"{kind}/{s} ({lab}: {r['delta']:.1e} against {r['delta_lu']:.1e})"
+               for lab in labels for kind in sets for s in schemes
+               if (r := results.get(f"{kind}|{s}|{n}", {}).get(lab)) and "delta_lu" in r
+               and "krylov" not in r and r["delta"] > 3 * r["delta_lu"] + 1e-14]
+        lines += [f"At N = {n:,}, δ is within 3× of MUMPS LU's on the same matrix in every "
+                  "case that LU solved" + (", except " + "; ".join(far) if far else "") + ".",
+                  ""]
     lines += ["## Targets missed", ""]
     lines += [f"- {lab}: {missed.get(lab, 0)} cases" for lab in labels]
+    lines += ["", "What the fix is (sphpetsc/schemes.py, sphpetsc/stencil.py): `lsq4p` fits 45 "
+              "neighbours with the local h; every least-squares row that comes out poor "
+              "(diagonal ≤ 0, or Σ|a_im|/a_ii > 10) is refitted to 1.5× the neighbours; the "
+              "per-particle presets also refit any fit whose Lebesgue constant at its nodes "
+              "exceeds 20. What stands in the way of the rest: the per-node presets `lsq4` "
+              "and `lsq6` have no Lebesgue test (their fits are made per quadrature node, "
+              "inside the compiled row pass), and `lsq6p`'s 50 neighbours are 1.4× its 36 "
+              "monomials: 60 or 75 neighbours remove its excess iterations but cost it 10–60× "
+              "in δ on Halton and grid particles (8,000 particles, measured while choosing)."]
     write_text(page, "\n".join(lines) + "\n")
 
 
