@@ -203,6 +203,11 @@ def _reading(result: dict) -> list[str]:
                    + f"; fit {min(fit):.0f}–{max(fit):.0f} µs per particle (numpy).")
     out += [
         "",
+        "The fit times are wall seconds of the fit stage under the loads in the header "
+        "(up to 18 on 2 cores), so the same fit measured 410–5,441 µs per particle in "
+        "different runs; the lowest of each row is the closest to a quiet core. The "
+        "issue's prototype took 2,400–2,700 µs for its degree-5 rows.",
+        "",
         "The issue's prototype (a fit per particle and its Laplacian plus (W/h²)(p(x_i) − "
         "u_i), no quadrature, its own Halton set) measured 1.8e-8, 1.6e-9, 3.3e-10 on the "
         "cube (orders 5.8, 5.3); the rows here are the same algebra reached through the "
