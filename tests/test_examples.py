@@ -15,7 +15,8 @@ CHECKS = {
     # the default scheme (lsq4p): 1.07e-7 and 32 iterations measured on 40,000 particles
     "unit_square.py": lambda v: v["delta"] < 2e-7 and v["iterations"] <= 40,
     "rectangle_problem.py": lambda v: v["delta"] < 1e-6 and v["l2_error"] < 5e-6,
-    "petsc_options.py": lambda v: (v["gmres_delta"] < 2e-9
+    # 1.4e-10 measured (lsq4p with 45 neighbours and the local h, 20,000 particles)
+    "petsc_options.py": lambda v: (v["gmres_delta"] < 5e-10
                                    and abs(v["bcgs_delta"] / v["gmres_delta"] - 1) < 0.05
                                    and v["options_left"] == "[]"),
     "several_sources.py": lambda v: all(v[f"k{k}_delta"] < 2e-5 for k in range(3)),
@@ -63,7 +64,9 @@ def test_example(name, tmp_path):
         assert CHECKS[name](runs[n]), (n, proc.stdout)
     for key, v1 in runs[1].items():  # the same numbers on 1 and 2 ranks, as printed
         if ("delta" in key or "error" in key) and "bcgs" not in key:  # bcgs: its own path
-            assert runs[2][key] == pytest.approx(v1, rel=2e-3), key
+            # abs: δ of u4 is 1.4e-10 here, and 1 and 2 ranks' AMG (hence GMRES at rtol
+            # 1e-12) differ by ~1e-12 in it (1.404e-10 against 1.415e-10 seen)
+            assert runs[2][key] == pytest.approx(v1, rel=2e-3, abs=5e-12), key
     if "output" in runs[2]:
         from sphpetsc.output import read_solution
 

@@ -135,6 +135,8 @@ def test_inconsistent_shares_are_one_clear_error(parts):
 
 
 HALO = r"""
+import sys
+
 from mpi4py import MPI
 import sphpetsc
 
@@ -156,7 +158,9 @@ parts = sphpetsc.make_particles(comm, sphpetsc.UnitSquare(), 200, layout="grid")
 try:
     sphpetsc.assemble(parts, sphpetsc.get_problem("u1"), Greedy())
 except RuntimeError as exc:
-    print("ERROR", comm.rank, type(exc).__name__, exc, flush=True)
+    # one write per line: print's separate pieces of two ranks interleave on mpiexec's stdout
+    sys.stdout.write(f"ERROR {comm.rank} {type(exc).__name__} {exc}\n")
+    sys.stdout.flush()
 """
 
 
