@@ -90,7 +90,8 @@ def run(n: int, layout: str = "halton", seed: int = 0, scheme_name: str = "lsq",
     c0 = time.process_time()
     t0 = time.perf_counter()
     itp = make_interpolator(scheme.interpolation, p.points, p.ids, p.spacing, scheme.degree,
-                            scheme.neighbours, workers=1, bounds=dom.bounds, **extra)
+                            scheme.neighbours, workers=1, bounds=dom.bounds,
+                            lebesgue=scheme.lebesgue, **extra)
     t_build = time.perf_counter() - t0
     s_build = getattr(itp, "search_seconds", 0.0)  # the build, already in t_build
     timed = _Timed(itp)

@@ -1103,7 +1103,7 @@ def _poor_rows(comm, rows: LocalRows, lp: Particles) -> dict:
     """How many rows are poor (:data:`~sphpetsc.stencil.POOR_ROW_RATIO`) over all ranks,
     and the worst few: where they are, their diagonal and off-diagonal ratio (collective).
     """
-    diag, ratio = row_quality(rows)
+    diag, ratio = rows.quality if rows.quality is not None else row_quality(rows)
     bad = np.flatnonzero(~(ratio <= POOR_ROW_RATIO))
     worst = bad[np.argsort(-ratio[bad], kind="stable")[:WORST_ROWS]]
     mine = [(float(ratio[i]), [float(v) for v in lp.points[rows.rows[i]]], float(diag[i]))

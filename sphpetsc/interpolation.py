@@ -1118,12 +1118,11 @@ class PerParticleLeastSquares(LeastSquaresInterpolator):
             out_idx[rows] = np.repeat(idx, counts[sel], axis=0)
             out_reach[rows] = (dk[:, None] + dist)[v]
             cv = coef[v]
-            big = np.zeros(len(sel), dtype=bool)
-            np.logical_or.at(big, np.repeat(np.arange(len(sel)), counts[sel]),
-                             ~(np.abs(cv).sum(axis=1) <= _LIMIT))
+            # the fit's Lebesgue constant at its queries (NaN stays NaN: not determined)
             leb = np.zeros(len(sel))
             np.maximum.at(leb, np.repeat(np.arange(len(sel)), counts[sel]),
                           np.abs(cv).sum(axis=1))
+            big = ~(leb <= _LIMIT)
             cv[np.repeat(sing | big, counts[sel])] = 0.0
             out_coef[rows] = cv
             bad[sel] = np.where(sing | big, 1, np.where(dk < rmax, 2,

@@ -86,6 +86,9 @@ class LocalRows:
         particle within ``reach`` of x_i computes the same row as a holder of all particles.
     scale : ndarray (m,)
         The factor each row of −Δ_h (and its rhs) was multiplied by (1 without scaling).
+    quality : (ndarray, ndarray) or None
+        :func:`row_quality` of these rows where the assembly already computed it (the
+        least-squares schemes' poor-row test), else None.
     """
 
     rows: np.ndarray
@@ -96,6 +99,7 @@ class LocalRows:
     h: np.ndarray
     reach: np.ndarray
     scale: np.ndarray | None = None
+    quality: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
     def nnz(self) -> int:
@@ -171,19 +175,21 @@ def assemble_rows(
     if scheme.interpolation not in LEAST_SQUARES:
         return out
     # rows that came out poor are made again from wider fits (module docstring)
+    diag, ratio = row_quality(out)
     k = scheme.neighbours
-    todo = np.arange(len(rows))
     for _ in range(WIDEN_ROUNDS):
-        _, ratio = row_quality(out)
-        todo = todo[~(ratio[todo] <= POOR_ROW_RATIO)]
+        todo = np.flatnonzero(~(ratio <= POOR_ROW_RATIO))
         k = min(len(points) - 1, -(-3 * k // 2))
         if not len(todo) or k < scheme.neighbours:
             break
         wide = scheme_interpolator(scheme, points, ids, spacing, workers, domain.bounds, k)
         sub = _assemble(*args, rows[todo], h[todo], h_reach[todo], wide)
-        _, sub_ratio = row_quality(sub)
+        sub_diag, sub_ratio = row_quality(sub)
         better = sub_ratio < ratio[todo]  # a widened row replaces a poor one if it is better
         out = _replace_rows(out, todo[better], sub, np.flatnonzero(better))
+        diag[todo[better]] = sub_diag[better]
+        ratio[todo[better]] = sub_ratio[better]
+    out.quality = (diag, ratio)
     return out
 
 
@@ -191,10 +197,9 @@ def scheme_interpolator(scheme: Scheme, points: np.ndarray, ids: np.ndarray, spa
                         workers: int = 1, bounds=None, neighbours: int | None = None):
     """The interpolator of ``scheme`` over ``points`` (its rule, degree, neighbours — or
     ``neighbours`` — and Lebesgue bound)."""
-    extra = {"lebesgue": scheme.lebesgue} if scheme.interpolation in ("lsqp", "lsqpa") else {}
     return make_interpolator(scheme.interpolation, points, ids, spacing, scheme.degree,
                              scheme.neighbours if neighbours is None else neighbours, workers,
-                             bounds=bounds, **extra)
+                             bounds=bounds, lebesgue=scheme.lebesgue)
 
 
 #: Rounds of widening for poor rows: k → ⌈1.5 k⌉ each (30 → 45 → 68 → 102 neighbours).
