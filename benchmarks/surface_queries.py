@@ -27,25 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sphpetsc.geometry.surface import SurfaceMesh
-
-
-def torus(major: float = 1.0, minor: float = 0.35, nu: int = 400, nv: int = 125):
-    """A closed, outward-oriented torus of 2·nu·nv triangles."""
-    u = 2 * np.pi * np.arange(nu) / nu
-    v = 2 * np.pi * np.arange(nv) / nv
-    uu, vv = np.meshgrid(u, v, indexing="ij")
-    ring = major + minor * np.cos(vv)
-    pts = np.column_stack([(ring * np.cos(uu)).ravel(), (ring * np.sin(uu)).ravel(),
-                           (minor * np.sin(vv)).ravel()])
-    i, j = np.meshgrid(np.arange(nu), np.arange(nv), indexing="ij")
-    a = i * nv + j
-    b = ((i + 1) % nu) * nv + j
-    c = ((i + 1) % nu) * nv + (j + 1) % nv
-    d = i * nv + (j + 1) % nv
-    faces = np.vstack([np.column_stack([a.ravel(), b.ravel(), c.ravel()]),
-                       np.column_stack([a.ravel(), c.ravel(), d.ravel()])])
-    return pts, faces
+from sphpetsc.geometry.surface import SurfaceMesh, torus
 
 
 def _timed(fn):
