@@ -69,6 +69,7 @@ def test_solution_l2_error_is_the_formula_on_its_own_values(parts):
 
 L2_RANKS = r"""
 import json
+import sys
 import numpy as np
 from mpi4py import MPI
 from sphpetsc import errors
@@ -80,7 +81,9 @@ mine = {0: [1.0, 2.0], 1: [3.0]}.get(r, [])
 u = np.array(mine) + np.array([0.5, -1.0][: len(mine)] if r == 0 else [2.0] * len(mine))
 out = [errors.l2_error(u, np.array(mine), area=3.0, comm=comm),
        errors.delta(u, np.array(mine), comm=comm)]
-print("RESULT", r, json.dumps(out), flush=True)
+# one write per line: print's separate pieces of three ranks interleave on mpiexec's stdout
+sys.stdout.write(f"RESULT {r} {json.dumps(out)}\n")
+sys.stdout.flush()
 """
 
 
