@@ -46,6 +46,7 @@ from .stencil import (
     assemble_rows,
     check_singular_rows,
     check_small_system,
+    replace_rows,
     row_quality,
     scheme_interpolator,
 )
@@ -857,53 +858,14 @@ def _merge_rows(old: LocalRows, old_lp: Particles, new: LocalRows | None, lp: Pa
                 redo: np.ndarray) -> LocalRows:
     """The rows of ``old`` (built on the halo ``old_lp``), with those where ``redo`` replaced
     by ``new`` (built for them, in order, on the larger halo ``lp``); columns refer to
-    ``lp``. Per-row arrays follow the rows; CSR segments are copied as they are."""
-    from dataclasses import fields
-
-    keep = ~redo
-    m = len(old.rows)
+    ``lp``."""
     # every particle of the smaller halo is in the larger one: find it by id
     order = np.argsort(lp.ids, kind="stable")
     where = order[np.searchsorted(lp.ids, old_lp.ids, sorter=order)]
-    c_old = np.diff(old.indptr)
-    counts = c_old.copy()
-    red = np.flatnonzero(redo)
-    if new is not None and len(red):
-        counts[red] = np.diff(new.indptr)
-    indptr = np.zeros(m + 1, dtype=old.indptr.dtype)
-    np.cumsum(counts, out=indptr[1:])
-    indices = np.empty(int(indptr[-1]), dtype=old.indices.dtype)
-    data = np.empty(int(indptr[-1]), dtype=old.data.dtype)
-    kept = np.flatnonzero(keep)
-    src, dst = _csr_positions(old.indptr, kept), _csr_positions(indptr, kept)
-    indices[dst] = where[old.indices[src]]
-    data[dst] = old.data[src]
-    out = {}
-    if new is not None and len(red):
-        src, dst = _csr_positions(new.indptr, np.arange(len(red))), _csr_positions(indptr, red)
-        indices[dst] = new.indices[src]
-        data[dst] = new.data[src]
-    for f in fields(old):
-        name, value = f.name, getattr(old, f.name)
-        if name in ("indptr", "indices", "data", "rows"):
-            continue
-        if isinstance(value, np.ndarray) and len(value) == m and new is not None and len(red):
-            value = value.copy()
-            value[red] = getattr(new, name)
-        out[name] = value
-    merged = replace(old, indptr=indptr, indices=indices, data=data, **out)
+    merged = replace_rows(old, np.flatnonzero(redo), new, columns=where)
     merged.search_seconds = (getattr(old, "search_seconds", 0.0)
                              + (getattr(new, "search_seconds", 0.0) if new is not None else 0.0))
     return merged
-
-
-def _csr_positions(indptr: np.ndarray, rows: np.ndarray) -> np.ndarray:
-    """The positions in a CSR's entry arrays of the entries of ``rows``, row after row."""
-    cnt = indptr[rows + 1] - indptr[rows]
-    if not len(cnt):
-        return np.zeros(0, dtype=np.int64)
-    first = np.repeat(indptr[rows] - np.concatenate([[0], np.cumsum(cnt)[:-1]]), cnt)
-    return first + np.arange(int(cnt.sum()))
 
 
 def _petsc_system(comm, stages, local, rows_local: LocalRows, rows_p, own_range,

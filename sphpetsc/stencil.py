@@ -36,7 +36,7 @@ Halton, grid and jitter particles none (docs/particle_sets.md).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -57,6 +57,8 @@ __all__ = [
     "assemble_rows",
     "check_singular_rows",
     "check_small_system",
+    "csr_positions",
+    "replace_rows",
     "row_quality",
     "scheme_interpolator",
     "smoothing_lengths",
@@ -175,21 +177,19 @@ def assemble_rows(
     if scheme.interpolation not in LEAST_SQUARES:
         return out
     # rows that came out poor are made again from wider fits (module docstring)
-    diag, ratio = row_quality(out)
+    out.quality = row_quality(out)
     k = scheme.neighbours
     for _ in range(WIDEN_ROUNDS):
+        ratio = out.quality[1]
         todo = np.flatnonzero(~(ratio <= POOR_ROW_RATIO))
         k = min(len(points) - 1, -(-3 * k // 2))
         if not len(todo) or k < scheme.neighbours:
             break
         wide = scheme_interpolator(scheme, points, ids, spacing, workers, domain.bounds, k)
         sub = _assemble(*args, rows[todo], h[todo], h_reach[todo], wide)
-        sub_diag, sub_ratio = row_quality(sub)
-        better = sub_ratio < ratio[todo]  # a widened row replaces a poor one if it is better
-        out = _replace_rows(out, todo[better], sub, np.flatnonzero(better))
-        diag[todo[better]] = sub_diag[better]
-        ratio[todo[better]] = sub_ratio[better]
-    out.quality = (diag, ratio)
+        sub.quality = row_quality(sub)
+        better = sub.quality[1] < ratio[todo]  # a widened row replaces a poor one if better
+        out = replace_rows(out, todo[better], sub, np.flatnonzero(better))
     return out
 
 
@@ -206,43 +206,68 @@ def scheme_interpolator(scheme: Scheme, points: np.ndarray, ids: np.ndarray, spa
 WIDEN_ROUNDS = 3
 
 
-def _replace_rows(base: LocalRows, pos: np.ndarray, sub: LocalRows, which: np.ndarray
-                  ) -> LocalRows:
+def csr_positions(indptr: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """The positions in a CSR's entry arrays of the entries of ``rows``, row after row.
+
+    Examples
+    --------
+    >>> csr_positions(np.array([0, 2, 3, 6]), np.array([2, 0])).tolist()
+    [3, 4, 5, 0, 1]
+    """
+    cnt = indptr[rows + 1] - indptr[rows]
+    if not len(cnt):
+        return np.zeros(0, dtype=np.int64)
+    first = np.repeat(indptr[rows] - np.concatenate([[0], np.cumsum(cnt)[:-1]]), cnt)
+    return first + np.arange(int(cnt.sum()))
+
+
+def replace_rows(base: LocalRows, pos: np.ndarray, sub: LocalRows | None = None,
+                 which: np.ndarray | None = None, columns: np.ndarray | None = None
+                 ) -> LocalRows:
     """``base`` with its rows ``pos`` replaced by the rows ``which`` of ``sub`` (the same
-    particles' rows, made otherwise)."""
-    if not len(pos):
+    particles' rows, made otherwise: from wider fits, or on a larger halo).
+
+    Every per-row array (rhs, h, reach, scale, quality) follows the rows. ``columns``, if
+    given, maps ``base``'s column indices to ``sub``'s particle numbering (``base`` was
+    built on a smaller set of particles); ``sub``'s columns are taken as they are.
+    """
+    pos = np.asarray(pos, dtype=np.int64)
+    if which is None:
+        which = np.arange(len(pos))
+    if sub is None or not len(pos):
+        pos, sub = np.zeros(0, dtype=np.int64), None
+    if not len(pos) and columns is None:
         return base
     m = len(base.rows)
     counts = np.diff(base.indptr)
-    sub_counts = np.diff(sub.indptr)[which]
-    new_counts = counts.copy()
-    new_counts[pos] = sub_counts
-    indptr = np.concatenate([[0], np.cumsum(new_counts)]).astype(base.indptr.dtype)
-    nnz = int(indptr[-1])
-    indices = np.empty(nnz, dtype=base.indices.dtype)
-    data = np.empty(nnz)
-    replaced = np.zeros(m, dtype=bool)
-    replaced[pos] = True
-    owner = np.repeat(np.arange(m), counts)
-    keep = ~replaced[owner]
-    src = np.flatnonzero(keep)
-    dst = src - base.indptr[owner[keep]] + indptr[owner[keep]]
-    indices[dst] = base.indices[src]
+    if sub is not None:
+        counts[pos] = np.diff(sub.indptr)[which]
+    indptr = np.zeros(m + 1, dtype=base.indptr.dtype)
+    np.cumsum(counts, out=indptr[1:])
+    indices = np.empty(int(indptr[-1]), dtype=base.indices.dtype)
+    data = np.empty(int(indptr[-1]), dtype=base.data.dtype)
+    kept = np.setdiff1d(np.arange(m), pos, assume_unique=True)
+    src, dst = csr_positions(base.indptr, kept), csr_positions(indptr, kept)
+    indices[dst] = base.indices[src] if columns is None else columns[base.indices[src]]
     data[dst] = base.data[src]
-    # the replacing rows' entries, row by row in sub's storage
-    starts = sub.indptr[which]
-    s_owner = np.repeat(np.arange(len(which)), sub_counts)
-    within = np.arange(len(s_owner)) - np.repeat(np.cumsum(sub_counts) - sub_counts,
-                                                 sub_counts)
-    s_src = starts[s_owner] + within
-    s_dst = indptr[pos][s_owner] + within
-    indices[s_dst] = sub.indices[s_src]
-    data[s_dst] = sub.data[s_src]
-    rhs, reach = base.rhs.copy(), base.reach.copy()
-    rhs[pos] = sub.rhs[which]
-    reach[pos] = sub.reach[which]
-    return LocalRows(rows=base.rows, indptr=indptr, indices=indices, data=data, rhs=rhs,
-                     h=base.h, reach=reach, scale=base.scale)
+    fields: dict = {}
+    if sub is not None:
+        src, dst = csr_positions(sub.indptr, which), csr_positions(indptr, pos)
+        indices[dst] = sub.indices[src]
+        data[dst] = sub.data[src]
+        for name in ("rhs", "h", "reach", "scale"):
+            value = getattr(base, name)
+            if value is not None:
+                value = value.copy()
+                value[pos] = getattr(sub, name)[which]
+            fields[name] = value
+        quality = None
+        if base.quality is not None and sub.quality is not None:
+            quality = tuple(a.copy() for a in base.quality)
+            for a, b in zip(quality, sub.quality):
+                a[pos] = b[which]
+        fields["quality"] = quality
+    return replace(base, indptr=indptr, indices=indices, data=data, **fields)
 
 
 def _assemble(points, boundary, ids, domain, problem, scheme, row_scaling, rows, h, h_reach,
