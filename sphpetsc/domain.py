@@ -516,7 +516,7 @@ def _loop_array(loop, name: str, kept: bool = False):
     return (v, (idx, given)) if kept else v
 
 
-def _check_tag_name(name) -> str:
+def check_tag_name(name) -> str:
     """A boundary tag name: a non-empty string without ':' (the CLI's separator)."""
     if not isinstance(name, str) or not name.strip() or ":" in name:
         raise ValueError(f"a boundary tag name must be a non-empty string without ':', got "
@@ -536,12 +536,12 @@ def _edge_names(names, kept, default: str, loop: int) -> list[str]:
     """
     idx, given = kept
     if names is None or isinstance(names, str):
-        return [_check_tag_name(default if names is None else names)] * len(idx)
+        return [check_tag_name(default if names is None else names)] * len(idx)
     names = list(names)
     if len(names) != given:
         raise ValueError(f"polygon names of loop {loop} give {len(names)} edge name(s) for "
                          f"{given} vertices; give one name per edge, or one for the loop")
-    names = [_check_tag_name(n) for n in names]
+    names = [check_tag_name(n) for n in names]
     nxt = np.append(idx[1:], idx[0] + given)
     return [names[(j - 1) % given] for j in nxt]
 

@@ -21,7 +21,7 @@ from typing import Callable
 
 import numpy as np
 
-from .problems import Dirichlet, Neumann, Problem, Robin, _constant_data, _is_number
+from .problems import Dirichlet, Neumann, Problem, Robin, constant_data, is_number
 
 __all__ = ["FUNCTIONS", "complete_problem", "parse_expression", "problem_from_strings"]
 
@@ -179,12 +179,19 @@ def _numeric(expr, text: str, what: str) -> Field:
             val = np.asarray(raw(xv, yv), dtype=float)
         return np.array(np.broadcast_to(val, np.broadcast_shapes(xv.shape, yv.shape)))
 
+    return _probed(fun, (np.array([0.31, 0.72]), np.array([0.53, 0.27])), expr, text, what,
+                   "x, y")
+
+
+def _probed(fun, probe: tuple, expr, text: str, what: str, variables: str):
+    """``fun`` once evaluated at ``probe`` (one clear error if numpy cannot), with its
+    docstring and ``expression`` set."""
     try:
-        fun(np.array([0.31, 0.72]), np.array([0.53, 0.27]))
+        fun(*probe)
     except Exception as exc:
         raise _error(text, what, f"cannot be evaluated with numpy ({type(exc).__name__}: "
                                  f"{exc})") from None
-    fun.__doc__ = f"{what}(x, y) = {expr}"
+    fun.__doc__ = f"{what}({variables}) = {expr}"
     fun.expression = expr
     return fun
 
@@ -207,14 +214,8 @@ def _numeric_boundary(expr, text: str, what: str):
             val = np.asarray(raw(p[:, 0], p[:, 1], n[:, 0], n[:, 1]), dtype=float)
         return np.array(np.broadcast_to(val, (len(p),)))
 
-    try:
-        data(np.array([[0.31, 0.53]]), np.array([[0.6, 0.8]]))
-    except Exception as exc:
-        raise _error(text, what, f"cannot be evaluated with numpy ({type(exc).__name__}: "
-                                 f"{exc})") from None
-    data.__doc__ = f"{what}(x, y, nx, ny) = {expr}"
-    data.expression = expr
-    return data
+    return _probed(data, (np.array([[0.31, 0.53]]), np.array([[0.6, 0.8]])), expr, text,
+                   what, "x, y, nx, ny")
 
 
 def _numeric_gradient(expr, text: str, what: str):
@@ -268,7 +269,7 @@ def complete_problem(problem: Problem) -> dict:
         """The expression of a string, a number or a function made from one; else None."""
         if isinstance(v, str):
             return parse_expression(v, what)
-        if _is_number(v):
+        if is_number(v):
             return sympy.Integer(int(v)) if float(v).is_integer() else sympy.Float(float(v))
         return getattr(v, "expression", None)
 
@@ -314,7 +315,7 @@ def complete_problem(problem: Problem) -> dict:
             if isinstance(cond.g, str):
                 cond = Dirichlet(_numeric(parse_expression(cond.g, f"g on {tag!r}"), cond.g,
                                           f"g on {tag!r}"))
-            elif _is_number(cond.g):
+            elif is_number(cond.g):
                 cond = Dirichlet(_constant_field(cond.g))
             elif cond.g is not None and not callable(cond.g):
                 raise ValueError(f"Dirichlet data on {tag!r} must be a function of (x, y), an "
@@ -326,8 +327,8 @@ def complete_problem(problem: Problem) -> dict:
         what = f"{'g_N' if neumann else 'g_R'} on {tag!r}"
         if isinstance(data, str):
             data = _numeric_boundary(parse_expression(data, what, normal=True), data, what)
-        elif _is_number(data):
-            data = _constant_data(data)
+        elif is_number(data):
+            data = constant_data(data)
         elif data is None:
             if u is None or kx is None:
                 raise ValueError(f"the {cond.kind} condition on {tag!r} needs its data "

@@ -152,7 +152,8 @@ def parse_bc(spec: str) -> tuple[str, Condition]:
 # ---------------------------------------------------------------------------- problems
 
 
-def _is_number(v) -> bool:
+def is_number(v) -> bool:
+    """True for a real number given as data (not a bool, a string or an array)."""
     return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
 
 
@@ -217,18 +218,18 @@ class Problem:
     def __post_init__(self):
         if not isinstance(self.bc, Mapping):
             raise ValueError(f"bc must be a mapping tag → condition, got {type(self.bc).__name__}")
-        from .domain import ALL, _check_tag_name
+        from .domain import ALL, check_tag_name
 
         bc = {}
         for tag, cond in self.bc.items():
-            name = tag if tag == ALL else _check_tag_name(tag)
+            name = tag if tag == ALL else check_tag_name(tag)
             bc[name] = parse_condition(cond)
         object.__setattr__(self, "bc", bc)
         self._check_coefficient("k", self.k)
         self._check_coefficient("c", self.c)
-        if _is_number(self.c) and self.c < 0:
+        if is_number(self.c) and self.c < 0:
             raise ValueError(f"the coefficient c must be ≥ 0, got c={self.c!r}")
-        if _is_number(self.k) and not self.k > 0:
+        if is_number(self.k) and not self.k > 0:
             raise ValueError(f"the coefficient k must be > 0, got k={self.k!r}")
         needs = (any(_symbolic(v) for v in (self.f, self.g, self.exact, self.k, self.c))
                  or self.f is None
@@ -238,7 +239,7 @@ class Problem:
 
             for key, val in complete_problem(self).items():
                 object.__setattr__(self, key, val)
-        elif self.k_gradient is None and (self.k is None or _is_number(self.k)):
+        elif self.k_gradient is None and (self.k is None or is_number(self.k)):
             object.__setattr__(self, "k_gradient", _zero_gradient)
         for key in ("f", "g", "exact"):
             val = getattr(self, key)
@@ -248,7 +249,7 @@ class Problem:
 
     @staticmethod
     def _check_coefficient(what: str, v) -> None:
-        if v is None or callable(v) or isinstance(v, str) or _is_number(v):
+        if v is None or callable(v) or isinstance(v, str) or is_number(v):
             return
         if what == "k" and isinstance(v, np.ndarray):
             if v.ndim != 1 or not np.issubdtype(v.dtype, np.number):
@@ -294,7 +295,7 @@ class Problem:
         pts = np.asarray(points, dtype=float)
         if self.k is None:
             return np.ones(len(pts))
-        if _is_number(self.k):
+        if is_number(self.k):
             return np.full(len(pts), float(self.k))
         if isinstance(self.k, np.ndarray):
             if ids is None:
@@ -319,7 +320,7 @@ class Problem:
         pts = np.asarray(points, dtype=float)
         if self.c is None:
             return np.zeros(len(pts))
-        if _is_number(self.c):
+        if is_number(self.c):
             return np.full(len(pts), float(self.c))
         val = _evaluate(self.c, pts, "c")
         bad = ~(val >= 0)
@@ -491,7 +492,7 @@ def _zero_gradient(points: np.ndarray) -> np.ndarray:
     return np.zeros(np.shape(points))
 
 
-def _constant_data(value: float) -> BoundaryField:
+def constant_data(value: float) -> BoundaryField:
     """Boundary data that is one number."""
     v = float(value)
 
