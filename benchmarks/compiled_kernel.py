@@ -47,7 +47,7 @@ _COMPILE = """
 import time
 t0 = time.perf_counter()
 import numpy as np
-from sphpetsc.interpolation import make_interpolator
+from sphpetsc.fit.interpolation import make_interpolator
 pts = np.random.default_rng(0).random((400, 2))
 for name in ("lsq", "lsqp"):
     for degree, k in ((3, 20), (5, 30)):  # one specialisation serves every degree
@@ -208,7 +208,7 @@ def timings(args, lines: list[str]) -> None:
               "(`sphpetsc/__pycache__/*.nbi, *.nbc`), so a fresh clone compiles once and "
               "reuses it. `NUMBA_CACHE_DIR` overrides the place. When the package directory "
               "is not writable, numba uses its user-wide cache (`~/.cache/numba`); where "
-              "neither is, `sphpetsc.compiled` points numba at a directory under the "
+              "neither is, `sphpetsc.fit.compiled` points numba at a directory under the "
               "system's temp dir before it compiles anything (the compile is then paid once "
               "per boot), and if numba still cannot cache or does not import, the "
               "least-squares rules use the numpy path (same rows to rounding). "

@@ -8,7 +8,7 @@ import numpy as np
 import scipy.sparse.linalg as spla
 
 import sphpetsc as s
-from sphpetsc.serial import assemble_serial
+from sphpetsc.discretisation.serial import assemble_serial
 
 N = int(sys.argv[1]) if len(sys.argv) > 1 else 25600
 P = s.generate(s.UnitSquare(), N, "halton", 0)

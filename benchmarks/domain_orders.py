@@ -3,7 +3,7 @@
 Run: ``.venv/bin/python benchmarks/domain_orders.py [--counts 2000,8000]``. Serial solves
 (SuperLU) on Halton particles (seed 0) of the issue-10 test problems: a disk
 (u = exp(x) sin y), an annulus (u = log r + x y²), the polygon with two holes of
-tests/test_domains.py and the gmsh plate of examples/plate_holes.msh
+tests/geometry/test_domains.py and the gmsh plate of examples/plate_holes.msh
 (u = sin 3x cos 2y + x²), and the L shape with the same smooth u. The order is in
 dx ∝ N^(−1/2), from δ at the smallest and the largest count.
 """
@@ -17,11 +17,11 @@ from pathlib import Path
 import numpy as np
 
 import sphpetsc
-from sphpetsc.domain import Annulus, Disk, LShape, Polygon
-from sphpetsc.expressions import problem_from_strings
-from sphpetsc.geometry_io import read_mesh_geometry
-from sphpetsc.particles import generate
-from sphpetsc.serial import solve_serial
+from sphpetsc.discretisation.serial import solve_serial
+from sphpetsc.geometry.domain import Annulus, Disk, LShape, Polygon
+from sphpetsc.geometry.readers import read_mesh_geometry
+from sphpetsc.particles.core import generate
+from sphpetsc.problems.expressions import problem_from_strings
 
 ROOT = Path(__file__).resolve().parents[1]
 PLATE = Polygon([(0, 0), (2, 0), (2, 0.8), (1, 0.8), (1, 1.6), (0, 1.6)],

@@ -3,7 +3,8 @@
 For the presets ``lsq``, ``lsq4``, ``lsq6`` and the same schemes with ``interpolation =
 "lsqp"`` (one least-squares fit around each particle, evaluated at all its quadrature
 nodes) and ``"lsqpa"`` (the same, anchored at the particle: the row is the fit's
-Laplacian at x_i), serially (``sphpetsc.serial``: the stencil on one core, SuperLU): δ3 and δ4 (max
+Laplacian at x_i), serially (``sphpetsc.discretisation.serial``: the stencil on one core, SuperLU):
+δ3 and δ4 (max
 error over max |u|, u3 and u4), observed orders between successive N, the stencil's cost
 in µs per particle (compiled kernel, best of ``--repeats``, compile excluded), and an
 estimate of the serial time to δ3 ≤ ``--target`` (log-log interpolation in N of δ3 and of
@@ -33,8 +34,8 @@ import numpy as np  # noqa: E402
 import scipy.sparse.linalg as spla  # noqa: E402
 
 from sphpetsc import UnitSquare, generate, get_problem, get_scheme  # noqa: E402
-from sphpetsc.errors import delta  # noqa: E402
-from sphpetsc.serial import assemble_serial  # noqa: E402
+from sphpetsc.discretisation.serial import assemble_serial  # noqa: E402
+from sphpetsc.problems.errors import delta  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 PRESETS = ("lsq", "lsq4", "lsq6")

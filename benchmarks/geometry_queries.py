@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from sphpetsc.domain import Disk, Polygon, UnitSquare
+from sphpetsc.geometry.domain import Disk, Polygon, UnitSquare
 
 
 def star_polygon(m: int, holes: int = 2) -> Polygon:

@@ -25,8 +25,8 @@ import numpy as np
 
 import sphpetsc
 from sphpetsc import UnitSquare, generate, get_problem, get_scheme
-from sphpetsc.output import save_figure
-from sphpetsc.smoothing import local_spacing
+from sphpetsc.discretisation.smoothing import local_spacing
+from sphpetsc.io.output import save_figure
 from sphpetsc.studies.common import write_text
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -10,8 +10,8 @@ Sections (``--sections``, default all): ``orders:lsq4``, ``orders:lsq6``, ``floo
 section are kept in docs/highorder.json (merged under a lock, so several processes can run
 sections at once) and the page is rewritten from all of them after each section.
 
-Serial (scipy SuperLU, ``sphpetsc.serial.solve_serial``), unit square, particles from
-``sphpetsc.particles.generate(domain, n, layout, seed)``. For every scheme, layout and count:
+Serial (scipy SuperLU, ``sphpetsc.discretisation.serial.solve_serial``), unit square, particles from
+``sphpetsc.particles.core.generate(domain, n, layout, seed)``. For every scheme, layout and count:
 δ3 and δ4, and the observed order between consecutive counts,
 log(δ(N₁)/δ(N₂)) / log(√(N₂/N₁)) (the spacing is ∝ 1/√N). Then the two targets at large N
 (lsq4 δ3 at 10⁵ Halton particles, lsq6 δ3 at 20,000), the neighbour-count study (δ3 and δ4
@@ -41,11 +41,11 @@ import numpy as np
 import scipy.sparse.linalg as spla
 
 from sphpetsc import UnitSquare, generate, get_problem, get_scheme
-from sphpetsc.errors import delta
-from sphpetsc.interpolation import make_interpolator
-from sphpetsc.output import atomic_write
-from sphpetsc.serial import solve_serial
-from sphpetsc.stencil import assemble_rows
+from sphpetsc.discretisation.serial import solve_serial
+from sphpetsc.discretisation.stencil import assemble_rows
+from sphpetsc.fit.interpolation import make_interpolator
+from sphpetsc.io.output import atomic_write
+from sphpetsc.problems.errors import delta
 
 ROOT = Path(__file__).resolve().parents[1]
 DOM = UnitSquare()

@@ -30,10 +30,10 @@ from pathlib import Path
 import numpy as np
 
 import sphpetsc
-from sphpetsc.domain import LShape
-from sphpetsc.output import save_figure
-from sphpetsc.particles import generate
-from sphpetsc.problems import Problem
+from sphpetsc.geometry.domain import LShape
+from sphpetsc.io.output import save_figure
+from sphpetsc.particles.core import generate
+from sphpetsc.problems.problem import Problem
 from sphpetsc.studies.common import write_text
 
 ROOT = Path(__file__).resolve().parents[1]

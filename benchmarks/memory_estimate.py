@@ -1,4 +1,5 @@
-"""Peak memory per rank: measured with the CLI, against :func:`sphpetsc.memory.estimate_peak_mb`.
+"""Peak memory per rank: measured with the CLI, against
+:func:`sphpetsc.pipeline.memory.estimate_peak_mb`.
 
     python benchmarks/memory_estimate.py                 # measure (10^5, 10^6, 4·10^6 lsq and
                                                          # 10^6 robust on 2 ranks), fit, write
@@ -24,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sphpetsc import memory
+from sphpetsc.pipeline import memory
 
 ROOT = Path(__file__).resolve().parents[1]
 RUNS = [(100_000, "lsq"), (1_000_000, "lsq"), (4_000_000, "lsq"), (1_000_000, "robust")]
@@ -102,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
         "",
         "Measured: `mpiexec -n 2 python -m sphpetsc --particles N --scheme S --no-output "
         "--quiet`, the summary's `peak_rss_mb` (per rank; the larger of the two). "
-        "Estimate: `sphpetsc.memory.estimate_peak_mb(N, ranks, scheme=S)`, the model",
+        "Estimate: `sphpetsc.pipeline.memory.estimate_peak_mb(N, ranks, scheme=S)`, the model",
         "",
         "    peak MiB = BASE_MB + (BYTES_PER_PARTICLE · own particles "
         "+ BYTES_PER_NONZERO · own nonzeros) / 2^20",
@@ -121,11 +122,11 @@ def main(argv: list[str] | None = None) -> int:
         "30 %). Wall times are noisy: the machine was shared (load 8-12 during the 4·10^6 "
         "run).",
         "",
-        "The guard: `sphpetsc.memory.check_fits(estimate, ranks)` refuses a run whose "
+        "The guard: `sphpetsc.pipeline.memory.check_fits(estimate, ranks)` refuses a run whose "
         "estimate times the ranks on this machine exceeds 90 % of `MemAvailable` "
         "(`/proc/meminfo`), with one line: *needs about X GiB per rank, the machine has "
         "Y GiB available: use fewer particles or more ranks*. "
-        "`sphpetsc.memory.check_index_range(n_global, nnz_local, PETSc.IntType)` refuses "
+        "`sphpetsc.pipeline.memory.check_index_range(n_global, nnz_local, PETSc.IntType)` refuses "
         "global ids or a rank's nonzeros beyond 2^31 − 1 (32-bit PetscInt).",
         "",
     ]

@@ -61,7 +61,7 @@ def move(comm, particles, step: int, seed: int, frac: float = 0.1) -> np.ndarray
 def _compiled_signatures() -> int:
     """How many machine-code specialisations the numba kernels hold (a new one = a
     compilation)."""
-    from sphpetsc import compiled
+    from sphpetsc.fit import compiled
 
     return sum(len(getattr(f, "signatures", ())) for f in vars(compiled).values()
                if hasattr(f, "signatures"))
@@ -76,7 +76,7 @@ class Run:
 
     def __init__(self, comm, n: int, seed: int, label: str, reuse, guess: bool,
                  fresh: bool):
-        from sphpetsc.solver import Stages
+        from sphpetsc.petsc.solver import Stages
 
         self.comm, self.seed, self.guess, self.fresh = comm, seed, guess, fresh
         self.problem = sphpetsc.get_problem("u3")
@@ -93,7 +93,7 @@ class Run:
         self.sigs = _compiled_signatures()
 
     def step(self, step: int, say) -> None:
-        from sphpetsc.solver import Stages
+        from sphpetsc.petsc.solver import Stages
 
         comm, system = self.comm, self.system
         pts = move(comm, system.particles, step, self.seed)

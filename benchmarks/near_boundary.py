@@ -10,7 +10,7 @@ The ε study: on a disk (Halton, N interior
 particles, scheme lsq, u = exp(x) sin(y)) a ring of extra interior particles is put at
 distance ε·dx from ∂D, for ε from 0.3 down to 1e-8; printed are δ, the GMRES+BoomerAMG
 iterations and the smallest smoothing length h_min / h. This decides
-``sphpetsc.particles.MIN_GAP``.
+``sphpetsc.particles.core.MIN_GAP``.
 """
 
 from __future__ import annotations
@@ -23,10 +23,10 @@ import numpy as np
 import scipy.sparse.linalg as spla
 
 import sphpetsc
-from sphpetsc.domain import Disk, UnitSquare
-from sphpetsc.output import save_figure
-from sphpetsc.particles import from_arrays, generate
-from sphpetsc.problems import Problem
+from sphpetsc.geometry.domain import Disk, UnitSquare
+from sphpetsc.io.output import save_figure
+from sphpetsc.particles.core import from_arrays, generate
+from sphpetsc.problems.problem import Problem
 
 
 def main() -> None:
@@ -55,7 +55,7 @@ def main() -> None:
             pts = np.vstack([pts, ring])
         p = from_arrays(dom, pts, spacing=dx)
         sol = sphpetsc.solve(p, prob, scheme)
-        a, _, lr = sphpetsc.serial.assemble_serial(p, prob, scheme)
+        a, _, lr = sphpetsc.discretisation.serial.assemble_serial(p, prob, scheme)
         lu = spla.splu(a.tocsc())
         inv = spla.LinearOperator(a.shape, matvec=lu.solve, rmatvec=lambda v, f=lu: f.solve(v, "T"))
         cond = spla.onenormest(a) * spla.onenormest(inv)
@@ -68,7 +68,7 @@ BINS = (0.0, 0.5, 1.0, 2.0, 3.0, 5.0, np.inf)  # distance to ∂D in units of dx
 
 
 def layer_study(counts: list[int]) -> None:
-    from sphpetsc.serial import solve_serial
+    from sphpetsc.discretisation.serial import solve_serial
 
     root = Path(__file__).resolve().parents[1]
     prob = Problem.from_solution(lambda x, y: np.exp(x) * np.sin(y),

@@ -109,7 +109,11 @@ def main() -> None:
         lib = importlib.import_module("sphpetsc_before")
     else:
         lib = importlib.import_module("sphpetsc")
-    sys.modules["lib_errors"] = importlib.import_module(lib.__name__ + ".solver")
+    try:  # an older copy (--before) has the flat layout
+        solver = importlib.import_module(lib.__name__ + ".petsc.solver")
+    except ModuleNotFoundError:
+        solver = importlib.import_module(lib.__name__ + ".solver")
+    sys.modules["lib_errors"] = solver
     path = Path(args.output)
     data = json.loads(path.read_text()) if path.exists() else {}
     argv = list(sys.argv[1:])
@@ -161,7 +165,7 @@ def _cell(r: dict | None, halton: dict | None, default: bool) -> tuple[str, bool
 
 def render(data: dict, page: str) -> None:
     """The page: per N, a table set × scheme, one column per label."""
-    from sphpetsc.schemes import DEFAULT_SCHEME
+    from sphpetsc.discretisation.schemes import DEFAULT_SCHEME
     from sphpetsc.studies.common import write_text
 
     results = data.get("results", {})

@@ -1,7 +1,8 @@
 #!/usr/bin/env python
 """Profile the pre-solve of the ``lsq`` preset: neighbour search, fits, row assembly.
 
-Runs :func:`sphpetsc.stencil.assemble_rows` serially (one core, as one MPI rank would) on
+Runs :func:`sphpetsc.discretisation.stencil.assemble_rows` serially (one core, as one MPI rank
+would) on
 N Halton particles of the unit square and prints microseconds per interior particle for
 
 * search   — building the interpolator (its search index) plus the neighbour queries and
@@ -36,7 +37,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
-from sphpetsc.memory import peak_rss_mb  # noqa: E402
+from sphpetsc.pipeline.memory import peak_rss_mb  # noqa: E402
 
 
 class _Timed:
@@ -67,6 +68,16 @@ class _Timed:
         return self._timed(self.itp.assemble_chunk, *args)
 
 
+def _module(package: str, *names: str):
+    """The first of ``names`` that ``package`` has (an older copy has the flat layout)."""
+    for name in names:
+        try:
+            return importlib.import_module(f"{package}.{name}")
+        except ModuleNotFoundError:
+            continue
+    raise ModuleNotFoundError(f"{package} has none of {names}")
+
+
 def run(n: int, layout: str = "halton", seed: int = 0, scheme_name: str = "lsq",
         package: str = "sphpetsc", interpolation: str | None = None,
         backend: str | None = None):
@@ -75,10 +86,10 @@ def run(n: int, layout: str = "halton", seed: int = 0, scheme_name: str = "lsq",
     kernel (``make_interpolator``; default: ``SPHPETSC_KERNEL``, else numba)."""
     pkg = importlib.import_module(package)
     UnitSquare = pkg.UnitSquare
-    make_interpolator = importlib.import_module(f"{package}.interpolation").make_interpolator
-    generate = importlib.import_module(f"{package}.particles").generate
+    make_interpolator = _module(package, "fit.interpolation", "interpolation").make_interpolator
+    generate = pkg.generate
     get_problem, get_scheme = pkg.get_problem, pkg.get_scheme
-    assemble_rows = importlib.import_module(f"{package}.stencil").assemble_rows
+    assemble_rows = pkg.assemble_rows
 
     dom = UnitSquare()
     p = generate(dom, n, layout, seed=seed)
@@ -129,11 +140,10 @@ def main(argv=None) -> int:
                     help="import this package instead (e.g. a renamed copy of older code)")
     ap.add_argument("--json", action="store_true", help="print one JSON line instead")
     args = ap.parse_args(argv)
-    for mod in ("", ".interpolation", ".particles", ".stencil"):  # imports before RSS
-        importlib.import_module(args.package + mod)
-    pkg = importlib.import_module(args.package)
-    importlib.import_module(args.package + ".particles").generate(pkg.UnitSquare(), 10,
-                                                                  args.layout)  # its imports
+    pkg = importlib.import_module(args.package)  # imports before RSS
+    _module(args.package, "fit.interpolation", "interpolation")
+    _ = pkg.assemble_rows
+    pkg.generate(pkg.UnitSquare(), 10, args.layout)  # its imports
     kw = {}
     if args.interpolation:
         kw["interpolation"] = args.interpolation

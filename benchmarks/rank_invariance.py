@@ -6,7 +6,7 @@ three-nearest rule is singular near ∂D on scattered particles; ``robust``, ``l
 holes (a polygon file), a disk, an annulus and the L shape — for every preset but
 ``paper`` (singular near a curved or holed ∂D on either layout), solve on each rank
 count, read the written ``.pvtu``/``.vtu`` back with
-:func:`sphpetsc.output.read_solution`, and compare u by global id with the 1-rank result.
+:func:`sphpetsc.io.output.read_solution`, and compare u by global id with the 1-rank result.
 Writes ``docs/rank_invariance.md``.
 
     python benchmarks/rank_invariance.py                     # the full table (7 oversubscribed)
@@ -15,7 +15,7 @@ Writes ``docs/rank_invariance.md``.
 
 Each rank count is one ``python benchmarks/rank_invariance.py --worker ...`` job under
 ``mpiexec`` solving every case in turn (the worker holds the only MPI code here).
-``tests/test_rank_invariance.py`` runs a cheap subset.
+``tests/parallel/test_rank_invariance.py`` runs a cheap subset.
 """
 
 from __future__ import annotations
@@ -105,7 +105,7 @@ def solve_and_write(comm, scheme: str, layout: str, n: int, solution: str, path:
     ``solve(particles, problem, scheme)`` with particles that carry comm and domain.
     """
     import sphpetsc
-    from sphpetsc.domain import domain_from_spec
+    from sphpetsc.geometry.domain import domain_from_spec
 
     domain = domain_from_spec(DOMAINS[domain])
     problem = sphpetsc.get_problem(solution)
@@ -163,7 +163,7 @@ def run_job(ranks: int, cases: list[tuple[str, str, str]], n: int, folder: Path,
     RuntimeError
         If the job fails or times out (its output is in the message).
     """
-    from sphpetsc.output import read_solution
+    from sphpetsc.io.output import read_solution
 
     job = folder / f"ranks-{ranks}"
     cmd = ["timeout", "-k", "5", str(int(timeout)), shutil.which("mpiexec") or "mpiexec",

@@ -49,7 +49,7 @@ out = {}
 def step(name, fn):
     t0 = t(); fn(); out[name] = t() - t0
 step("python -> numpy", lambda: __import__("numpy"))
-step("sphpetsc package + cli", lambda: __import__("sphpetsc.cli"))
+step("sphpetsc package + cli", lambda: __import__("sphpetsc.cli.main"))
 def petsc():
     import petsc4py; petsc4py.init([sys.argv[0]])
     from petsc4py import PETSc  # noqa
@@ -59,11 +59,11 @@ step("scipy.spatial (particles, neighbours)", lambda: __import__("scipy.spatial"
 step("sphpetsc.api and the numerical core", lambda: __import__("sphpetsc.api"))
 step("scipy.stats (Halton, particles.py)", lambda: __import__("scipy.stats"))
 step("numba (compiled.py)", lambda: __import__("numba"))
-step("sphpetsc.compiled", lambda: __import__("sphpetsc.compiled"))
+step("sphpetsc.fit.compiled", lambda: __import__("sphpetsc.fit.compiled"))
 step("meshio (output.py, VTU)", lambda: __import__("meshio"))
 def load():
     import numpy as np
-    from sphpetsc import compiled
+    from sphpetsc.fit import compiled
     pts = np.random.default_rng(0).random((2000, 2)); ids = np.arange(2000)
     c = compiled.build_cells(pts, ids, 20)
     compiled.particle_around(c, 4, 45, pts[:50], pts[:50, None, :] + 0.001)

@@ -33,8 +33,8 @@ from pathlib import Path
 import numpy as np
 
 from sphpetsc.discretisation.serial3d import PRESETS, assemble, relative_error, solve
-from sphpetsc.geometry.layouts3d import generate
 from sphpetsc.geometry.solids import Ball, Box, Shell
+from sphpetsc.particles.layouts3d import generate
 
 COUNTS = (3600, 12700, 30500)
 
@@ -211,7 +211,8 @@ def _reading(result: dict) -> list[str]:
         "The issue's prototype (a fit per particle and its Laplacian plus (W/h²)(p(x_i) − "
         "u_i), no quadrature, its own Halton set) measured 1.8e-8, 1.6e-9, 3.3e-10 on the "
         "cube (orders 5.8, 5.3); the rows here are the same algebra reached through the "
-        "kernel and the ball rule (tests/test_serial3d.py checks the identity to round-off), "
+        "kernel and the ball rule (tests/discretisation/test_serial3d.py checks the identity to "
+        "round-off), "
         "with the shrink rule and boundary particles at the interior spacing, so the errors "
         "differ by a constant but the orders agree. Valuing the rule's centre node by the "
         "fit (W = 36) or skipping it as the 2D stencil does (W = 21.6) are both consistent; "

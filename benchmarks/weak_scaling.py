@@ -47,7 +47,7 @@ STAGES = ("particles", "partition", "halo", "neighbour search", "stencil", "asse
 #: ranks oversubscribe the cores.
 LOCAL_STAGES = ("particles", "neighbour search", "stencil")
 #: Bytes per halo particle sent: x, y, id, boundary flag and PETSc index as float64
-#: (``sphpetsc.parallel``'s packing of a halo row).
+#: (``sphpetsc.parallel.partition``'s packing of a halo row).
 HALO_BYTES_PER_PARTICLE = 40
 #: Bytes per ghost vector entry received in one MatMult (a float64).
 GHOST_BYTES = 8
@@ -79,11 +79,11 @@ YIELD_ENV = {"OMPI_MCA_mpi_yield_when_idle": "1"}
 
 def _stages_class():
     """The class of :func:`cpu_stages` (made on first use: it needs petsc4py)."""
-    from sphpetsc.solver import Stages
+    from sphpetsc.petsc.solver import Stages
 
     @dataclass
     class CpuStages(Stages):
-        """:class:`sphpetsc.solver.Stages` that also keep this rank's own CPU and wall time
+        """:class:`sphpetsc.petsc.solver.Stages` that also keep this rank's own CPU and wall time
         of every stage (unreduced)."""
 
         cpu: dict = field(default_factory=dict)
@@ -101,7 +101,7 @@ def _stages_class():
 
 
 def cpu_stages(comm):
-    """A :class:`sphpetsc.solver.Stages` that also keeps this rank's own CPU time
+    """A :class:`sphpetsc.petsc.solver.Stages` that also keeps this rank's own CPU time
     (``.cpu``) and wall time (``.wall``) of every stage, unreduced."""
     return _stages_class()(comm)
 

@@ -79,31 +79,31 @@ suppress_warnings = [
 # as they land, but the command line's and the studies' (their manual is --help).
 MODULES = [
     "sphpetsc.api",
-    "sphpetsc.schemes",
-    "sphpetsc.domain",
-    "sphpetsc.particles",
-    "sphpetsc.problems",
-    "sphpetsc.expressions",
-    "sphpetsc.geometry_io",
-    "sphpetsc.stencil",
-    "sphpetsc.solver",
-    "sphpetsc.output",
-    "sphpetsc.memory",
-    "sphpetsc.errors",
+    "sphpetsc.discretisation.schemes",
+    "sphpetsc.geometry.domain",
+    "sphpetsc.particles.core",
+    "sphpetsc.problems.problem",
+    "sphpetsc.problems.expressions",
+    "sphpetsc.geometry.readers",
+    "sphpetsc.discretisation.stencil",
+    "sphpetsc.petsc.solver",
+    "sphpetsc.io.output",
+    "sphpetsc.pipeline.memory",
+    "sphpetsc.problems.errors",
 ]
 NOT_DOCUMENTED = {"sphpetsc.studies", "sphpetsc.cli"}
 # documented too, after them, while they are modules of their own
 INTERNALS = [
-    "sphpetsc.kernel",
-    "sphpetsc.quadrature",
-    "sphpetsc.smoothing",
-    "sphpetsc.interpolation",
-    "sphpetsc.compiled",
-    "sphpetsc.baselines",
-    "sphpetsc.serial",
-    "sphpetsc.parallel",
-    "sphpetsc.collective",
-    "sphpetsc.plotting",
+    "sphpetsc.discretisation.kernels",
+    "sphpetsc.discretisation.circle_rules",
+    "sphpetsc.discretisation.smoothing",
+    "sphpetsc.fit.interpolation",
+    "sphpetsc.fit.compiled",
+    "sphpetsc.discretisation.baselines",
+    "sphpetsc.discretisation.serial",
+    "sphpetsc.parallel.partition",
+    "sphpetsc.parallel.collective",
+    "sphpetsc.io.plotting",
 ]
 # pages of the site itself (not results); kernels*.md are the method's derivations
 SITE_PAGES = {"index", "method", "results", "kernels", "kernels3d"}

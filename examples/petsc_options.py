@@ -10,7 +10,7 @@ when PETSc is initialised, before the first PETSc import.
 
 import sys
 
-from sphpetsc.solver import init_petsc
+from sphpetsc.petsc.solver import init_petsc
 
 PETSc = init_petsc(sys.argv)  # -log_view, -options_left, ... from the command line
 from mpi4py import MPI  # noqa: E402

@@ -15,23 +15,26 @@ from typing import TYPE_CHECKING
 #: touches; sympy, meshio, scipy's Delaunay and the geometry readers stay unloaded until
 #: asked for.
 _WHERE = {
-    "METHODS": "api", "LinearSystem": "api", "Solution": "api", "assemble": "api",
-    "get_method": "api", "make_particles": "api", "solve": "api", "write": "api",
-    "Baseline": "baselines",
-    "Annulus": "domain", "Disk": "domain", "Domain": "domain", "LShape": "domain",
-    "Polygon": "domain", "Rectangle": "domain", "UnitSquare": "domain",
-    "domain_from_spec": "domain",
-    "delta": "errors", "l2_error": "errors",
-    "problem_from_strings": "expressions",
-    "read_mesh_geometry": "geometry_io", "read_particles": "geometry_io",
-    "read_polygon_file": "geometry_io",
-    "LAYOUTS": "particles", "Particles": "particles", "from_arrays": "particles",
-    "generate": "particles",
-    "PAPER_SOLUTIONS": "problems", "Problem": "problems", "get_problem": "problems",
-    "CircleRule": "quadrature", "circle_rule": "quadrature",
-    "PRESETS": "schemes", "Scheme": "schemes", "get_scheme": "schemes",
-    "solve_serial": "serial",
-    "LocalRows": "stencil", "assemble_rows": "stencil",
+    **dict.fromkeys([
+        "METHODS", "LinearSystem", "Solution", "assemble", "get_method", "make_particles", "solve",
+        "write",
+    ], "api"),
+    **dict.fromkeys(["Baseline"], "discretisation.baselines"),
+    **dict.fromkeys([
+        "Annulus", "Disk", "Domain", "LShape", "Polygon", "Rectangle", "UnitSquare",
+        "domain_from_spec",
+    ], "geometry.domain"),
+    **dict.fromkeys(["delta", "l2_error"], "problems.errors"),
+    **dict.fromkeys(["problem_from_strings"], "problems.expressions"),
+    **dict.fromkeys([
+        "read_mesh_geometry", "read_particles", "read_polygon_file",
+    ], "geometry.readers"),
+    **dict.fromkeys(["LAYOUTS", "Particles", "from_arrays", "generate"], "particles.core"),
+    **dict.fromkeys(["PAPER_SOLUTIONS", "Problem", "get_problem"], "problems.problem"),
+    **dict.fromkeys(["CircleRule", "circle_rule"], "discretisation.circle_rules"),
+    **dict.fromkeys(["PRESETS", "Scheme", "get_scheme"], "discretisation.schemes"),
+    **dict.fromkeys(["solve_serial"], "discretisation.serial"),
+    **dict.fromkeys(["LocalRows", "assemble_rows"], "discretisation.stencil"),
 }
 
 
@@ -61,8 +64,12 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the names as plain imports
         solve,
         write,
     )
-    from .baselines import Baseline
-    from .domain import (
+    from .discretisation.baselines import Baseline
+    from .discretisation.circle_rules import CircleRule, circle_rule
+    from .discretisation.schemes import PRESETS, Scheme, get_scheme
+    from .discretisation.serial import solve_serial
+    from .discretisation.stencil import LocalRows, assemble_rows
+    from .geometry.domain import (
         Annulus,
         Disk,
         Domain,
@@ -72,15 +79,11 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the names as plain imports
         UnitSquare,
         domain_from_spec,
     )
-    from .errors import delta, l2_error
-    from .expressions import problem_from_strings
-    from .geometry_io import read_mesh_geometry, read_particles, read_polygon_file
-    from .particles import LAYOUTS, Particles, from_arrays, generate
-    from .problems import PAPER_SOLUTIONS, Problem, get_problem
-    from .quadrature import CircleRule, circle_rule
-    from .schemes import PRESETS, Scheme, get_scheme
-    from .serial import solve_serial
-    from .stencil import LocalRows, assemble_rows
+    from .geometry.readers import read_mesh_geometry, read_particles, read_polygon_file
+    from .particles.core import LAYOUTS, Particles, from_arrays, generate
+    from .problems.errors import delta, l2_error
+    from .problems.expressions import problem_from_strings
+    from .problems.problem import PAPER_SOLUTIONS, Problem, get_problem
 
 __version__ = "0.1.0"
 

@@ -1,7 +1,7 @@
-"""``python -m sphpetsc``: see :mod:`sphpetsc.cli`."""
+"""``python -m sphpetsc``: see :mod:`sphpetsc.cli.main`."""
 
 import sys
 
-from .cli import main
+from sphpetsc.cli.main import main
 
 sys.exit(main())

@@ -30,16 +30,10 @@ from typing import Any, Callable
 
 import numpy as np
 
-from . import errors, parallel
-from .baselines import BASELINES, Baseline
-from .collective import collective_errors
-from .interpolation import LEAST_SQUARES
-from .memory import peak_rss_mb
-from .particles import Particles, find_duplicates, generate
-from .problems import Problem
-from .quadrature import circle_rule
-from .schemes import PRESETS, Scheme, get_scheme
-from .stencil import (
+from sphpetsc.discretisation.baselines import BASELINES, Baseline
+from sphpetsc.discretisation.circle_rules import circle_rule
+from sphpetsc.discretisation.schemes import PRESETS, Scheme, get_scheme
+from sphpetsc.discretisation.stencil import (
     POOR_ROW_RATIO,
     SMALL_SYSTEM,
     LocalRows,
@@ -50,6 +44,13 @@ from .stencil import (
     row_quality,
     scheme_interpolator,
 )
+from sphpetsc.fit.interpolation import LEAST_SQUARES
+from sphpetsc.parallel import partition as parallel
+from sphpetsc.parallel.collective import collective_errors
+from sphpetsc.particles.core import Particles, find_duplicates, generate
+from sphpetsc.pipeline.memory import peak_rss_mb
+from sphpetsc.problems import errors
+from sphpetsc.problems.problem import Problem
 
 __all__ = [
     "METHODS",
@@ -87,7 +88,7 @@ def get_method(name: str, **overrides: Any) -> Discretisation:
 
 
 def make_particles(comm, domain, n: int, layout: str = "halton", seed: int = 0) -> Particles:
-    """This rank's block of the particles of :func:`sphpetsc.particles.generate`, carrying
+    """This rank's block of the particles of :func:`sphpetsc.particles.core.generate`, carrying
     ``comm`` and ``domain`` (collective: a bad argument raises on every rank).
 
     Every rank makes only its own contiguous block of ids; nothing global is built.
@@ -340,7 +341,7 @@ class LinearSystem:
             On every rank, if the KSP diverged (the message names the reason and options
             to try).
         """
-        from .solver import KrylovSolver, SolverError
+        from sphpetsc.petsc.solver import KrylovSolver, SolverError
 
         comm = self.comm
         if ksp is not None or petsc_options is not None or self.solver is None:
@@ -470,14 +471,14 @@ class LinearSystem:
         (the property tests found lsq4 on the L shape's grid of 150 particles with rows of
         negative diagonal, on which GMRES + BoomerAMG breaks down; LU gives δ 2e-13 for
         x + y). A larger one by MUMPS where its estimated memory
-        (:func:`~sphpetsc.memory.direct_solve_mb`) fits in what this machine has free.
+        (:func:`~sphpetsc.pipeline.memory.direct_solve_mb`) fits in what this machine has free.
         The net is not the fix: the summary keeps the poor-row count either way.
         """
         from mpi4py import MPI
         from petsc4py import PETSc
 
-        from .memory import available_mb, current_rss_mb, direct_solve_mb
-        from .solver import SolverError
+        from sphpetsc.petsc.solver import SolverError
+        from sphpetsc.pipeline.memory import available_mb, current_rss_mb, direct_solve_mb
 
         comm = self.comm
         n = self.A.getSize()[0]
@@ -508,7 +509,7 @@ class LinearSystem:
         too."""
         from petsc4py import PETSc
 
-        from .solver import KrylovSolver, SolverError
+        from sphpetsc.petsc.solver import KrylovSolver, SolverError
 
         if package == "mumps":
             options = {"ksp_type": "preonly", "pc_type": "lu",
@@ -742,7 +743,7 @@ def assemble(particles: Particles, problem: Problem, scheme: Discretisation | No
         Build BoomerAMG from this discretisation's matrix P on the same particles instead of
         from A (``KSP.setOperators(A, P)``): a sparser, closer-to-M-matrix P (``robust``,
         ``p1fem``) makes the AMG set-up cheaper. Its rows are scaled to a unit diagonal.
-    stages : sphpetsc.solver.Stages, optional
+    stages : sphpetsc.petsc.solver.Stages, optional
         Where to record stage times (PETSc log stages; a new one if omitted).
     log : callable, optional
         Progress messages (the CLI passes a rank-0 printer).
@@ -751,7 +752,7 @@ def assemble(particles: Particles, problem: Problem, scheme: Discretisation | No
     -------
     LinearSystem
     """
-    from .solver import Stages
+    from sphpetsc.petsc.solver import Stages
 
     _check_arguments(particles, problem, scheme, preconditioner)
     t_start = time.perf_counter()
@@ -872,7 +873,7 @@ def _petsc_system(comm, stages, local, rows_local: LocalRows, rows_p, own_range,
                   n_global_int: int, disc: Discretisation, preconditioner, radius: float):
     """The checks of the rows, then A, b (and P) in PETSc (collective). Returns
     (A, b, P or None, the matrix and halo numbers of the summary)."""
-    from .solver import build_matrix
+    from sphpetsc.petsc.solver import build_matrix
 
     lp = local.particles
     search_t = getattr(rows_local, "search_seconds", 0.0)
@@ -1062,7 +1063,8 @@ WORST_ROWS = 3
 
 
 def _poor_rows(comm, rows: LocalRows, lp: Particles) -> dict:
-    """How many rows are poor (:data:`~sphpetsc.stencil.POOR_ROW_RATIO`) over all ranks,
+    """How many rows are poor (:data:`~sphpetsc.discretisation.stencil.POOR_ROW_RATIO`) over all
+    ranks,
     and the worst few: where they are, their diagonal and off-diagonal ratio (collective).
     """
     diag, ratio = rows.quality if rows.quality is not None else row_quality(rows)
@@ -1140,7 +1142,7 @@ def _check_scale(comm, n_interior: int, n_boundary: int | None, name: str) -> No
     from mpi4py import MPI
     from petsc4py import PETSc
 
-    from . import memory
+    from sphpetsc.pipeline import memory
 
     node = comm.Split_type(MPI.COMM_TYPE_SHARED)
     here = node.Get_size()
@@ -1183,7 +1185,7 @@ def _check_duplicates(comm, lp: Particles, n_own: int) -> None:
 def write(solution: Solution, path) -> str:
     """Write the solution as ``.vtu`` (one rank) or ``.vtu`` pieces + ``.pvtu`` (several);
     collective, all-or-nothing. Returns the path of the main file."""
-    from .output import write_solution
+    from sphpetsc.io.output import write_solution
 
     return str(write_solution(path, solution.particles.points, solution.point_data(),
                               comm=solution.comm))

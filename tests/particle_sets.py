@@ -1,6 +1,6 @@
 """Particle sets that users bring, for the property tests and the benchmarks (issue 17).
 
-Every generator takes a :mod:`sphpetsc.domain` object, a count ``n`` and a numpy
+Every generator takes a :mod:`sphpetsc.geometry.domain` object, a count ``n`` and a numpy
 ``Generator`` and returns interior points of D, all farther than ``gap`` from ∂D (default
 1e-6 of the mean spacing). The count returned may be a little below ``n`` where points fall
 outside D and are dropped (never above it).
@@ -78,7 +78,7 @@ def clustered(dom, n: int, rng: np.random.Generator, k: int | None = None,
 def lattice(dom, n: int, rng: np.random.Generator | None = None,
             gap: float | None = None) -> np.ndarray:
     """The library's grid layout of D (its interior particles)."""
-    from sphpetsc.particles import generate
+    from sphpetsc.particles.core import generate
 
     p = generate(dom, n, "grid")
     return _inside(dom, p.points[~p.boundary], _gap(dom, n, gap))

@@ -68,7 +68,7 @@ def test_example(name, tmp_path):
             # 1e-12) differ by ~1e-12 in it (1.404e-10 against 1.415e-10 seen)
             assert runs[2][key] == pytest.approx(v1, rel=2e-3, abs=5e-12), key
     if "output" in runs[2]:
-        from sphpetsc.output import read_solution
+        from sphpetsc.io.output import read_solution
 
         pts, data = read_solution(runs[2]["output"])
         assert len(pts) == len(data["u"]) > 40_000

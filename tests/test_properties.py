@@ -17,7 +17,8 @@ one of two ways:
 
 Never a hang, a NaN, a traceback from deep inside a library, one rank failing while the
 others carry on, or a wrong answer. Serial cases run in-process
-(:func:`sphpetsc.serial.solve_serial`); MPI cases go to one long-lived ``mpiexec`` job per
+(:func:`sphpetsc.discretisation.serial.solve_serial`); MPI cases go to one long-lived ``mpiexec``
+job per
 rank count (a *worker* that solves case after case, so that a case costs a solve, not an
 MPI start-up) and a case that does not answer within its time limit is a hang.
 
@@ -181,7 +182,7 @@ def _points(kind: str, dom, n: int, rng: np.random.Generator, seed: int) -> np.n
     """Interior points of a particle set ``kind`` (before near-boundary / near-duplicate
     edits), all farther than 1e-6·dx from ∂D (inputs nearer than that are drawn on purpose
     by ``near_boundary``)."""
-    from sphpetsc.particles import generate
+    from sphpetsc.particles.core import generate
 
     x0, y0, x1, y1 = dom.bounds
     gap = 1e-6 * np.sqrt(dom.area / n)
@@ -294,7 +295,7 @@ def cases(draw, ranks=None, max_n: int = 300, families=None, large: bool = True)
 #: Solve one case on this rank; a dict that says how it ended (shared by both sides).
 SOLVE_ONE = '''
 def make_domain(spec: dict | None, bounds=None):
-    """The :mod:`sphpetsc.domain` object a case's JSON-able ``spec`` describes.
+    """The :mod:`sphpetsc.geometry.domain` object a case's JSON-able ``spec`` describes.
 
     ``spec`` is ``{"kind": "rectangle", "bounds": [x0, y0, x1, y1]}``, ``{"kind": "disk",
     "cx", "cy", "r"}``, ``{"kind": "annulus", "cx", "cy", "r0", "r1"}``, ``{"kind":
@@ -302,7 +303,7 @@ def make_domain(spec: dict | None, bounds=None):
     "size"}``; ``None`` is the rectangle ``bounds`` (cases saved before domains existed).
     """
     import numpy as np
-    from sphpetsc import domain as dm
+    from sphpetsc.geometry import domain as dm
 
     if spec is None:
         return dm.Rectangle(*bounds)
@@ -324,7 +325,7 @@ def solve_one(bounds, interior, scheme, comm=None, domain=None):
     import traceback
     import numpy as np
     import sphpetsc
-    from sphpetsc.problems import Problem
+    from sphpetsc.problems.problem import Problem
 
     def lin(x, y):
         return x + y
@@ -336,7 +337,7 @@ def solve_one(bounds, interior, scheme, comm=None, domain=None):
     try:
         domain = make_domain(domain, bounds)
         if comm is None:
-            from sphpetsc.serial import solve_serial
+            from sphpetsc.discretisation.serial import solve_serial
 
             parts = sphpetsc.from_arrays(domain, interior)
             sol = solve_serial(parts, problem, sphpetsc.get_scheme(scheme))
@@ -784,7 +785,7 @@ def _lattice_case(domain, n: int, scheme: str):
     from mpi4py import MPI
 
     import sphpetsc
-    from sphpetsc.problems import Problem
+    from sphpetsc.problems.problem import Problem
 
     def lin(x, y):
         return x + y
@@ -801,7 +802,7 @@ def test_small_indefinite_lsq6_system_on_a_disk_lattice_is_solved_exactly():
     """lsq6 on the disk's grid of 600 particles: GMRES + BoomerAMG broke down on this
     indefinite system (DIVERGED_BREAKDOWN); a failed Krylov solve of a small system is now
     redone by LU, which gives x + y to round-off."""
-    from sphpetsc.domain import Disk
+    from sphpetsc.geometry.domain import Disk
 
     system = _lattice_case(Disk(0.0, 0.0, 1.0), 600, "lsq6")
     assert system.solve().delta <= DELTA_MAX
@@ -813,7 +814,7 @@ def test_lsq4_rows_on_a_disk_lattice_keep_a_positive_diagonal():
     GMRES broke down (issue 17; a strict xfail until the issue-17 work made it pass)."""
     import scipy.sparse as sp
 
-    from sphpetsc.domain import Disk
+    from sphpetsc.geometry.domain import Disk
 
     system = _lattice_case(Disk(0.0, 0.0, 1.0), 2400, "lsq4")
     ai, aj, av = system.A.getValuesCSR()

@@ -15,7 +15,7 @@ from conftest import run_mpi_code
 from mpi4py import MPI
 
 import sphpetsc
-from sphpetsc import errors
+from sphpetsc.problems import errors
 
 SQ = sphpetsc.UnitSquare()
 
@@ -72,7 +72,7 @@ import json
 import sys
 import numpy as np
 from mpi4py import MPI
-from sphpetsc import errors
+from sphpetsc.problems import errors
 
 comm = MPI.COMM_WORLD
 r = comm.rank

@@ -15,7 +15,8 @@ c_1(d) = 1/(2d), so the first term is (M₂/2) Δu in every dimension: **M₂ = 
 the row (exact on u = |x|², Δu = 2d), and M₄ = … = M_{2n} = 0 makes the truncation error
 O(h^{2n}). Every kernel is w(ρ) = (1 − ρ²) Σ_l c_l ρ^{2l} (zero on the rim, as Brookshaw's),
 so the conditions are a linear system for the c_l, solved here in exact rationals with
-sympy. ``dim=2`` reproduces :mod:`sphpetsc.kernel` (24, 240 (1 − ρ²)(3/5 − ρ²), …); in 3D:
+sympy. ``dim=2`` reproduces :mod:`sphpetsc.discretisation.kernels` (24, 240 (1 − ρ²)(3/5 − ρ²), …);
+in 3D:
 
 ==============  ==========================================  =====  ==========
 kernel          w(ρ) in 3D                                   order  W = mean w
@@ -53,7 +54,7 @@ __all__ = [
     "write_page",
 ]
 
-#: The kernels, as in :data:`sphpetsc.kernel.KERNELS`.
+#: The kernels, as in :data:`sphpetsc.discretisation.kernels.KERNELS`.
 KERNELS = ("brookshaw", "corrected4", "corrected6")
 _VANISHING = {"brookshaw": 0, "corrected4": 1, "corrected6": 2}
 _RHO = sp.Symbol("rho", positive=True)
@@ -155,7 +156,7 @@ def _frac(v) -> str:
 
 def page() -> str:
     """The derivation page docs/kernels3d.md, computed here (sympy, exact)."""
-    from .ball_rules import ball_rule
+    from sphpetsc.discretisation.ball_rules import ball_rule
 
     lines = [
         "# Kernels in three dimensions",
@@ -209,7 +210,8 @@ def page() -> str:
                 f"{radial_moment(name, nxt, dim)} | {weight_sum(name, dim)} |")
     lines += [
         "",
-        "The 2D rows repeat `sphpetsc.kernel` (24, 144 − 240ρ², 480 − 1920ρ² + 1680ρ⁴ "
+        "The 2D rows repeat `sphpetsc.discretisation.kernels` (24, 144 − 240ρ², "
+        "480 − 1920ρ² + 1680ρ⁴ "
         "times (1 − ρ²)), and the 3D ones give METHOD.md's table: Brookshaw 35 (1 − ρ²) "
         "with W = 14, and the order-4 kernel (3465/8)(1 − ρ²)(7/11 − ρ²) with **W = 36**, "
         "the value of issue 20. The next moment does not vanish, so each kernel is of the "
@@ -251,7 +253,8 @@ def page() -> str:
         "The integrand w·p has degree 2 + 3 = 5 (Brookshaw, cubic fit), 4 + 5 = 9 "
         "(corrected4, quintic) and 6 + 7 = 13 (corrected6, degree 7): ball rules of "
         "degrees 5, 9, 13 with 15, 77 and 235 nodes (the centre and 1, 2, 3 shells of "
-        "14, 38, 78 sphere points). `tests/test_ball_rules.py` checks every monomial up to "
+        "14, 38, 78 sphere points). `tests/discretisation/test_ball_rules.py` checks every "
+        "monomial up to "
         "the degree, and that the next degree fails.",
         "",
     ]

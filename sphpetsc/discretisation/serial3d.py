@@ -35,11 +35,11 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
-from ..fit import monomials
-from ..fit.least_squares import fit as lsq_fit
-from ..fit.least_squares import nearest_neighbours
-from . import kernels3d
-from .ball_rules import ball_rule
+from sphpetsc.discretisation import kernels3d
+from sphpetsc.discretisation.ball_rules import ball_rule
+from sphpetsc.fit import monomials
+from sphpetsc.fit.least_squares import fit as lsq_fit
+from sphpetsc.fit.least_squares import nearest_neighbours
 
 __all__ = ["PRESETS", "Scheme3D", "System3D", "assemble", "relative_error", "solve"]
 

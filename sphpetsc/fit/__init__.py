@@ -1,4 +1,4 @@
-"""Least-squares fits in d variables (d = 2 or 3): monomials and the QR fit whose
-targets (values, Laplacian, gradient, normal derivative) all come out as
-``indices (Q, M), coefficients (Q, M)`` (DESIGN.md, "One representation carries the
-method"). Plain numpy; no MPI or PETSc."""
+"""Fits in d variables: monomials, least squares (QR), the linear rules, the interpolators
+of the quadrature nodes (numpy, :mod:`.interpolation`; numba, :mod:`.compiled`), whose
+targets all come out as ``indices (Q, M), coefficients (Q, M)`` (DESIGN.md). Plain numpy
+and numba; no MPI or PETSc."""

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from . import monomials
+from sphpetsc.fit import monomials
 
 __all__ = ["RANK_TOLERANCE", "LocalFits", "fit", "nearest_neighbours"]
 

@@ -1,7 +1,7 @@
 """Monomials in d variables (d = 2 or 3): exponents, values and derivatives.
 
 Order: by total degree, then by descending exponent of the first variable, then of the
-second, … In 2D that is 1, x, y, x², xy, y², … (the order of ``sphpetsc.interpolation``'s
+second, … In 2D that is 1, x, y, x², xy, y², … (the order of ``sphpetsc.fit.interpolation``'s
 ``_monomial_exponents``); in 3D 1, x, y, z, x², xy, xz, y², yz, z², …
 
 All values come from one recurrence: every monomial of degree n ≥ 1 is a monomial of

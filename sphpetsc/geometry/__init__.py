@@ -1,3 +1,4 @@
-"""Geometry: 3D solids (:mod:`.solids`), closed triangulated surfaces (:mod:`.surface`) and
-3D particle layouts (:mod:`.layouts3d`). The 2D domains (``sphpetsc.domain``) move here in
-a later refactor. Plain numpy; no MPI or PETSc."""
+"""Geometry: the :class:`~sphpetsc.geometry.domain.Domain` protocol and the 2D shapes and
+polygons (:mod:`.domain`), 3D solids (:mod:`.solids`), closed triangulated surfaces
+(:mod:`.surface`), and readers of geometry files (:mod:`.readers`). Plain numpy; no MPI
+or PETSc."""

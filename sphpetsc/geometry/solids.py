@@ -1,6 +1,6 @@
 """Solids D ⊂ R³: box, ball, spherical shell, cylinder, and their unions and differences.
 
-They answer what the 2D :class:`sphpetsc.domain.Domain` protocol asks, with the same
+They answer what the 2D :class:`sphpetsc.geometry.domain.Domain` protocol asks, with the same
 method names where they exist, for points of shape (n, 3):
 
 - ``dim`` (3), ``bounds`` (xmin, ymin, zmin, xmax, ymax, zmax), ``volume`` (and

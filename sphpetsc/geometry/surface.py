@@ -37,7 +37,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .solids import BoundarySample, Solid
+from sphpetsc.geometry.solids import BoundarySample, Solid
 
 __all__ = ["SurfaceMesh", "read_surface", "torus"]
 

@@ -6,12 +6,12 @@ import csv
 from pathlib import Path
 from typing import Any, Callable, Iterable
 
-from .. import api
-from ..api import METHODS
-from ..domain import Domain, UnitSquare
-from ..output import atomic_write
-from ..problems import get_problem
-from ..solver import Stages
+from sphpetsc import api
+from sphpetsc.api import METHODS
+from sphpetsc.geometry.domain import Domain, UnitSquare
+from sphpetsc.io.output import atomic_write
+from sphpetsc.petsc.solver import Stages
+from sphpetsc.problems.problem import get_problem
 
 __all__ = ["METHODS", "run_case", "write_csv", "write_text"]
 

@@ -36,12 +36,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..cliutil import Parser, UsageError, add_list_arg, positive_int, rank0_printer
-from ..output import save_figure
-from ..particles import LAYOUTS
-from ..problems import PAPER_SOLUTIONS
-from .common import METHODS, write_csv, write_text
-from .table1 import attempt_case
+from sphpetsc.cli.options import Parser, UsageError, add_list_arg, positive_int, rank0_printer
+from sphpetsc.io.output import save_figure
+from sphpetsc.particles.core import LAYOUTS
+from sphpetsc.problems.problem import PAPER_SOLUTIONS
+from sphpetsc.studies.common import METHODS, write_csv, write_text
+from sphpetsc.studies.table1 import attempt_case
 
 __all__ = ["COLUMNS", "FLOOR", "HIGH_ORDER", "LINEAR", "counts_for", "fit_orders", "main"]
 

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..domain import Domain
+from sphpetsc.geometry.domain import Domain
 
 __all__ = ["CLUMPS", "GAP", "PARTICLE_SETS", "SPH_SHIFT", "particle_set"]
 
@@ -86,7 +86,7 @@ def particle_set(kind: str, domain: Domain, n: int, seed: int = 0) -> np.ndarray
 
     Examples
     --------
-    >>> from sphpetsc.domain import UnitSquare
+    >>> from sphpetsc.geometry.domain import UnitSquare
     >>> pts = particle_set("clustered", UnitSquare(), 500, seed=1)
     >>> pts.shape, bool((pts > 0).all() and (pts < 1).all())
     ((500, 2), True)

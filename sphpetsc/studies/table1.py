@@ -9,7 +9,7 @@ What the paper leaves open, and what we chose:
 * A count is the number of *interior* particles (the unknowns); the boundary particles on
   ∂D come on top (their number is in the CSV).
 * Placements (``--layouts``): ``grid`` — the nx × ny lattice nearest the count
-  (:func:`sphpetsc.particles.grid_shape`: 19 → 4 × 5 = 20, 30 → 5 × 6, 67 → 8 × 8 = 64,
+  (:func:`sphpetsc.particles.core.grid_shape`: 19 → 4 × 5 = 20, 30 → 5 × 6, 67 → 8 × 8 = 64,
   108 → 10 × 11 = 110, 228 → 15 × 15 = 225), one solve; ``jitter`` — that lattice moved
   by up to a quarter step, ``halton`` — exactly the count of scrambled Halton points, both
   over seeds 0 … K−1: the table gives the median and the min–max spread over the seeds.
@@ -32,14 +32,21 @@ from pathlib import Path
 
 import numpy as np
 
-from ..cliutil import Parser, UsageError, add_list_arg, positive_float, positive_int, rank0_printer
-from ..collective import RankError
-from ..domain import UnitSquare
-from ..interpolation import LEAST_SQUARES
-from ..particles import LAYOUTS, grid_shape
-from ..schemes import PRESETS, get_scheme
-from ..solver import SolverError
-from .common import run_case, write_csv, write_text
+from sphpetsc.cli.options import (
+    Parser,
+    UsageError,
+    add_list_arg,
+    positive_float,
+    positive_int,
+    rank0_printer,
+)
+from sphpetsc.discretisation.schemes import PRESETS, get_scheme
+from sphpetsc.fit.interpolation import LEAST_SQUARES
+from sphpetsc.geometry.domain import UnitSquare
+from sphpetsc.parallel.collective import RankError
+from sphpetsc.particles.core import LAYOUTS, grid_shape
+from sphpetsc.petsc.solver import SolverError
+from sphpetsc.studies.common import run_case, write_csv, write_text
 
 __all__ = [
     "PAPER_COUNTS",

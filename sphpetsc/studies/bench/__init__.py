@@ -47,7 +47,7 @@ baseline's BoomerAMG settings stay pinned). Which targets a run meets is for
 Memory
 ------
 The peak resident set of every rank is the kernel's high-water mark (VmHWM,
-:mod:`sphpetsc.memory`). Before each measured run the mark is reset, so the number of a run
+:mod:`sphpetsc.pipeline.memory`). Before each measured run the mark is reset, so the number of a run
 is the peak of that run alone, even when several sizes share one process; where the reset
 is refused, the numbers are cumulative over the process and the summary says so
 (``rss_reset: false``).
@@ -66,8 +66,8 @@ import os
 from pathlib import Path
 from typing import Any, Callable
 
-from ...api import METHODS
-from ...cliutil import (
+from sphpetsc.api import METHODS
+from sphpetsc.cli.options import (
     Parser,
     UsageError,
     add_list_arg,
@@ -78,11 +78,10 @@ from ...cliutil import (
     positive_int,
     rank0_printer,
 )
-from ...collective import collective_errors
-from ...output import write_json
-from ..common import write_text
-from .accuracy import format_tta, grid_count, search_count, time_to_accuracy
-from .amg import (
+from sphpetsc.io.output import write_json
+from sphpetsc.parallel.collective import collective_errors
+from sphpetsc.studies.bench.accuracy import format_tta, grid_count, search_count, time_to_accuracy
+from sphpetsc.studies.bench.amg import (
     AMG_DEFAULTS,
     AMG_SETS,
     amg_options,
@@ -92,8 +91,8 @@ from .amg import (
     format_amg_row,
     write_amg_section,
 )
-from .machine import load_average, machine_info, utc_now
-from .measure import (
+from sphpetsc.studies.bench.machine import load_average, machine_info, utc_now
+from sphpetsc.studies.bench.measure import (
     BASELINE_OPTIONS,
     KSP_STAGES,
     PRESOLVE_STAGES,
@@ -103,7 +102,14 @@ from .measure import (
     measure_baseline,
     measure_solve,
 )
-from .report import load_results, markdown_report, merge_results, plot_stages, split_results
+from sphpetsc.studies.bench.report import (
+    load_results,
+    markdown_report,
+    merge_results,
+    plot_stages,
+    split_results,
+)
+from sphpetsc.studies.common import write_text
 
 __all__ = [
     "AMG_DEFAULTS",
@@ -346,8 +352,8 @@ def _amg_mode(comm, args, say, petsc_options, argv: list[str]) -> None:
 
 
 def _peer_mode(comm, args, say, petsc_options, argv: list[str]) -> None:
-    from ...problems import get_problem
-    from .peer import PEER_DEGREES, peer_python, peer_report, peer_study
+    from sphpetsc.problems.problem import get_problem
+    from sphpetsc.studies.bench.peer import PEER_DEGREES, peer_python, peer_report, peer_study
 
     for u in args.solutions:
         if get_problem(u).exact is None:

@@ -13,10 +13,10 @@ from __future__ import annotations
 import math
 from typing import Any, Callable, Mapping
 
-from ...domain import UnitSquare
-from ...solver import SolverError
-from .machine import load_average, machine_info, utc_now
-from .measure import measure_solve
+from sphpetsc.geometry.domain import UnitSquare
+from sphpetsc.petsc.solver import SolverError
+from sphpetsc.studies.bench.machine import load_average, machine_info, utc_now
+from sphpetsc.studies.bench.measure import measure_solve
 
 __all__ = [
     "STEP",
@@ -175,7 +175,7 @@ def _found(info: dict, below: dict | None, seen: dict) -> dict:
 
 def grid_count(n: int) -> int:
     """The interior count of the grid that a request of ``n`` particles makes."""
-    from ...particles import grid_shape
+    from sphpetsc.particles.core import grid_shape
 
     nx, ny = grid_shape(UnitSquare(), n)
     return nx * ny

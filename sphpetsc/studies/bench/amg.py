@@ -19,11 +19,11 @@ import time
 from contextlib import contextmanager
 from typing import Any, Callable, Iterator, Mapping
 
-from ... import api
-from ...domain import UnitSquare
-from ...problems import get_problem
-from ...solver import SolverError
-from .measure import AMG_PREFIX, BASELINE_OPTIONS, format_seconds
+from sphpetsc import api
+from sphpetsc.geometry.domain import UnitSquare
+from sphpetsc.petsc.solver import SolverError
+from sphpetsc.problems.problem import get_problem
+from sphpetsc.studies.bench.measure import AMG_PREFIX, BASELINE_OPTIONS, format_seconds
 
 __all__ = [
     "AMG_DEFAULTS",
@@ -123,7 +123,7 @@ AMG_DEFAULTS = {k: v for k, v in BASELINE_OPTIONS.items() if k.startswith(AMG_PR
 def amg_options(name: str, petsc_options: Mapping[str, Any] | None = None) -> dict:
     """The solve options of set ``name``: the command line's ``petsc_options``, then
     PETSc's BoomerAMG defaults with the set's changes (so a set means the same whatever
-    :data:`sphpetsc.solver.DEFAULT_OPTIONS` holds).
+    :data:`sphpetsc.petsc.solver.DEFAULT_OPTIONS` holds).
 
     Examples
     --------
@@ -355,7 +355,7 @@ def write_amg_section(path, key: str, text: str) -> None:
     import fcntl
     from pathlib import Path
 
-    from ...output import atomic_write
+    from sphpetsc.io.output import atomic_write
 
     p = Path(path)
     start, end = f"<!-- amg:{key} -->", f"<!-- /amg:{key} -->"

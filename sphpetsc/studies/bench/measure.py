@@ -18,12 +18,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-from ... import api
-from ...domain import UnitSquare
-from ...memory import current_rss_mb, peak_rss_mb, reset_peak_rss
-from ...problems import get_problem
-from ...solver import DEFAULT_OPTIONS, OPTIONS_PREFIX, Stages
-from .machine import load_average, machine_info, utc_now
+from sphpetsc import api
+from sphpetsc.geometry.domain import UnitSquare
+from sphpetsc.petsc.solver import DEFAULT_OPTIONS, OPTIONS_PREFIX, Stages
+from sphpetsc.pipeline.memory import current_rss_mb, peak_rss_mb, reset_peak_rss
+from sphpetsc.problems.problem import get_problem
+from sphpetsc.studies.bench.machine import load_average, machine_info, utc_now
 
 __all__ = [
     "AMG_PREFIX",
@@ -91,7 +91,7 @@ def baseline_options(petsc_options: Mapping[str, Any] | None = None) -> dict:
 
 
 def effective_options(solver) -> dict:
-    """The options a :class:`~sphpetsc.solver.KrylovSolver` was configured with: its
+    """The options a :class:`~sphpetsc.petsc.solver.KrylovSolver` was configured with: its
     defaults with the caller's options over them (names without dash or prefix)."""
     return {**{_bare(k): v for k, v in solver.defaults.items()},
             **{_bare(k): v for k, v in solver.options.items()}}
@@ -99,7 +99,7 @@ def effective_options(solver) -> dict:
 
 @dataclass
 class MemoryStages(Stages):
-    """:class:`~sphpetsc.solver.Stages` that also note this rank's memory high-water mark
+    """:class:`~sphpetsc.petsc.solver.Stages` that also note this rank's memory high-water mark
     at the end of every stage (the mark only grows: the stage after which it jumps is the
     one that set the peak)."""
 
@@ -159,7 +159,7 @@ def measure_solve(comm, n: int, scheme, solution: str = "u3", layout: str = "hal
     n : int
         Interior particles.
     scheme : Scheme or Baseline
-        The discretisation (:func:`sphpetsc.cliutil.make_method`).
+        The discretisation (:func:`sphpetsc.cli.options.make_method`).
     solution, layout, seed
         Problem and particle placement.
     output_root : str, optional

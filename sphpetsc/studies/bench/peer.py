@@ -157,7 +157,7 @@ def solve_gmls(particles, problem, degree: int, python: str, neighbours: int | N
     import subprocess
     import tempfile
 
-    from ...errors import delta
+    from sphpetsc.problems.errors import delta
 
     k = neighbours or 2 * monomials(degree)
     pts = particles.points
@@ -209,10 +209,10 @@ def peer_study(comm, counts: list[int], solutions: list[str], schemes: list[str]
 
     With ``python=None`` the peer is not run: its records are issue 9's quoted numbers
     (:data:`QUOTED`, marked ``quoted``) where there are any."""
-    from ... import api
-    from ...domain import UnitSquare
-    from ...particles import generate
-    from ...problems import get_problem
+    from sphpetsc import api
+    from sphpetsc.geometry.domain import UnitSquare
+    from sphpetsc.particles.core import generate
+    from sphpetsc.problems.problem import get_problem
 
     out: list[dict] = []
     for n in counts:

@@ -1,7 +1,7 @@
 """Reports of bench results: reading and merging JSON, the Markdown page, the stage plot.
 
 No solve and no MPI here (the caller writes on one rank); files go through
-:func:`sphpetsc.output.atomic_write` (:func:`~sphpetsc.output.save_figure` for the plot),
+:func:`sphpetsc.io.output.atomic_write` (:func:`~sphpetsc.io.output.save_figure` for the plot),
 so a report is never half-written. Acceptance thresholds are not here either:
 ``benchmarks/targets.py`` reads the JSON and says which targets are met.
 """
@@ -14,9 +14,9 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from ...output import save_figure
-from .accuracy import TTA_HEADER, tta_rows
-from .measure import STAGES, format_seconds
+from sphpetsc.io.output import save_figure
+from sphpetsc.studies.bench.accuracy import TTA_HEADER, tta_rows
+from sphpetsc.studies.bench.measure import STAGES, format_seconds
 
 __all__ = [
     "SHORT_NAMES",
@@ -240,7 +240,7 @@ def markdown_report(results: list[dict], tta: dict | list[dict] | None = None,
 
 def plot_stages(results: list[dict], path: str | Path) -> Path:
     """Log-log time against N of every stage, one panel per rank count (matplotlib, Agg),
-    written atomically (:func:`sphpetsc.output.save_figure`)."""
+    written atomically (:func:`sphpetsc.io.output.save_figure`)."""
     import matplotlib
 
     matplotlib.use("Agg")

@@ -1,0 +1,1 @@
+"""The command line, ``python -m sphpetsc``: :mod:`.main` runs, :mod:`.options` parses."""

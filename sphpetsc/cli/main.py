@@ -1,0 +1,218 @@
+"""Command line: ``mpiexec -n 2 python -m sphpetsc [COMMAND] [--options] [-petsc_options]``.
+
+Our own flags are ``--long-options``; single-dash options go to PETSc. Solver options
+(``-ksp_*``, ``-pc_*``, as petsc4py users write them, or with our prefix
+``-sphpetsc_ksp_*``) configure our KSP and PC for this solve only; the others
+(``-log_view``, ``-options_left`` …) go to PETSc's global options database.
+
+Commands: ``solve`` (the default), ``table1``, ``convergence``, ``bench``.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import numpy as np
+
+from sphpetsc.cli.options import (
+    Parser,
+    UsageError,
+    add_problem_args,
+    make_method,
+    rank0_printer,
+    solver_options,
+    split_petsc_args,
+)
+
+__all__ = ["main"]
+
+COMMANDS = ("solve", "table1", "convergence", "bench")
+
+
+def _build_parser() -> Parser:
+    p = Parser(
+        prog="sphpetsc",
+        description="Meshfree (modified SPH) Poisson solver on MPI + PETSc/hypre. "
+                    "Commands: solve (default), table1, convergence, bench. "
+                    "Single-dash options go to PETSc: solver ones (-ksp_*, -pc_*, also written "
+                    "-sphpetsc_ksp_*) to our KSP, the others (-log_view, ...) to PETSc itself.",
+        epilog="Examples: mpiexec -n 2 python -m sphpetsc --particles 100000 -ksp_monitor; "
+               "... --domain annulus:0,0,0.3,1 --exact \"log(sqrt(x**2+y**2)) + x*y**2\" "
+               "--plot annulus.png; ... --domain mesh:plate.msh --exact \"x*y\"; "
+               "... --particles-file particles.vtu --exact \"x + y\"",
+    )
+    add_problem_args(p)
+    from sphpetsc.api import METHODS
+    from sphpetsc.geometry.domain import DOMAIN_SPECS
+
+    d = p.add_argument_group("your domain, problem and particles")
+    d.add_argument("--domain", metavar="SPEC", default=None,
+                   help="the domain D (square); e.g. " + "; ".join(
+                       f"{example} ({what})" for _, example, what in DOMAIN_SPECS))
+    d.add_argument("--exact", metavar="EXPR", default=None,
+                   help="the solution u(x, y), e.g. \"exp(x)*sin(y)\": f = Δu (symbolic), g = u; "
+                        "replaces --solution")
+    d.add_argument("--f", metavar="EXPR", default=None, help="the source f(x, y) of Δu = f")
+    d.add_argument("--g", metavar="EXPR", default=None, help="the boundary values g(x, y)")
+    d.add_argument("--particles-file", metavar="FILE", default=None,
+                   help="particles from a file: .npy/.csv (x, y[, boundary]) or any mesh "
+                        "meshio reads (points, optional 'boundary' field); each rank keeps "
+                        "its share")
+
+    s = p.add_argument_group("solver")
+    s.add_argument("--pmat", choices=["A", *METHODS], default="A",
+                   help="matrix BoomerAMG is built from: A itself (default), or a sparser "
+                        "discretisation on the same particles (robust, p1fem, ...)")
+    o = p.add_argument_group("output")
+    o.add_argument("--output", default="sphpetsc-output/", metavar="PATH",
+                   help="a .vtu or .pvtu file name, or a folder (sphpetsc-output/)")
+    o.add_argument("--no-output", action="store_true", help="write no VTU files")
+    o.add_argument("--summary", metavar="FILE", default=None,
+                   help="also write the JSON summary here")
+    o.add_argument("--plot", metavar="FILE.png", default=None,
+                   help="draw u (and the error, when known) over the domain into a PNG")
+    o.add_argument("--quiet", action="store_true",
+                   help="no progress lines (the summary is printed)")
+    return p
+
+
+def _problem(args):
+    """The problem the flags name: expressions (--exact / --f / --g) or a paper solution."""
+    from sphpetsc.problems.expressions import problem_from_strings
+    from sphpetsc.problems.problem import get_problem
+
+    if args.exact or args.f or args.g:
+        return problem_from_strings(exact=args.exact, f=args.f, g=args.g)
+    return get_problem(args.solution)
+
+
+def _particles(comm, args, stages):
+    """This rank's particles: from --particles-file, or generated in --domain."""
+    from sphpetsc import api
+    from sphpetsc.geometry.domain import UnitSquare, domain_from_spec
+
+    domain = domain_from_spec(args.domain) if args.domain else None
+    with stages("particles"):
+        if args.particles_file:
+            from sphpetsc.geometry.readers import read_particles  # (meshio only for files)
+
+            return read_particles(args.particles_file, domain=domain, comm=comm)
+        return api.make_particles(comm, domain or UnitSquare(), args.particles, args.layout,
+                                  args.seed)
+
+
+def _plot(comm, sol, path: str, problem) -> None:
+    """Gather (at most ~200,000 of) the interior values to rank 0 and draw them."""
+    from sphpetsc.io.plotting import plot_solution
+    from sphpetsc.parallel.collective import collective_errors
+
+    p = sol.particles
+    n_all = max(p.n_interior, 1)
+    step = max(1, n_all // 200_000)
+    keep = ~p.boundary & (p.ids % step == 0)
+    pieces = comm.gather((p.points[keep], sol.u[keep],
+                          None if sol.exact is None else sol.exact[keep],
+                          p.points[p.boundary], sol.u[p.boundary]), root=0)
+    with collective_errors(comm, "plot"):
+        if comm.Get_rank() == 0:
+            pts, u, ex, bp, bu = (np.concatenate(list(x)) if x[0] is not None else None
+                                  for x in zip(*pieces))
+            plot_solution(path, pts, u, p.domain, exact=ex, boundary=(bp, bu),
+                          title=f"{problem.name}, {sol.meta.get('scheme')}, "
+                                f"{p.n_interior:,} particles")
+
+
+def run_solve(comm, args, stages, petsc_options: dict | None = None) -> dict:
+    """The default command: one solve, its files and its summary."""
+    from sphpetsc import api
+    from sphpetsc.pipeline.memory import peak_rss_mb
+
+    say = rank0_printer(comm, args.quiet, prefix="sphpetsc: ")
+    scheme = make_method(args)
+    problem = _problem(args)
+    out_path = None
+    if not args.no_output:
+        from sphpetsc.io.output import check_writable  # (meshio only when files are written)
+
+        # before the solve: a read-only or full folder is found now, not after it
+        out_path = check_writable(args.output, comm)
+    if args.plot and not str(args.plot).lower().endswith(".png"):
+        raise UsageError(f"--plot needs a .png file name, got {args.plot!r}")
+    parts = _particles(comm, args, stages)
+    say(f"{problem.name} on {parts.domain!r}, {parts.n_interior} {parts.layout} particles, "
+        f"scheme {scheme.name} ({scheme.quadrature}-point, {scheme.interpolation}, "
+        f"kappa {scheme.kappa:g}), {comm.Get_size()} rank(s)")
+    pmat = None if args.pmat == "A" else api.get_method(args.pmat)
+    sol = api.solve(parts, problem, scheme, petsc_options=petsc_options, preconditioner=pmat,
+                    stages=stages, log=say)
+    say(f"solved: {sol.iterations} iterations, {sol.converged_reason}"
+        + ("" if sol.delta is None else f", delta {sol.delta:.3e}"))
+    info = sol.to_dict()
+    info["output"] = None
+    if out_path is not None:
+        with stages("output"):
+            info["output"] = api.write(sol, out_path)
+        info["times"]["output"] = stages.reduced()["output"]
+    if args.plot:
+        _plot(comm, sol, args.plot, problem)
+        info["plot"] = args.plot
+    info["peak_rss_mb"] = comm.allgather(round(peak_rss_mb(), 1))
+    if args.summary and comm.Get_rank() == 0:
+        from sphpetsc.io.output import write_json
+
+        write_json(args.summary, info)
+    if comm.Get_rank() == 0:
+        print(json.dumps(info, indent=2), flush=True)
+        if info.get("output"):
+            print(f"sphpetsc: wrote {info['output']} (open it in ParaView)", flush=True)
+    return info
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; returns the exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ours, petsc_args = split_petsc_args(argv)
+    command = "solve"
+    if ours and ours[0] in COMMANDS:
+        command = ours.pop(0)
+    from sphpetsc.petsc.solver import init_petsc
+
+    # solver options (-ksp_*, -pc_*) go to our KSP under its prefix; the rest to PETSc
+    ksp_options, global_args = solver_options(petsc_args)
+    init_petsc([sys.argv[0], *global_args])
+    from mpi4py import MPI
+
+    comm = MPI.COMM_WORLD
+    rank = comm.Get_rank()
+    try:
+        if command == "solve":
+            args = _build_parser().parse_args(ours)
+            from sphpetsc.petsc.solver import Stages
+
+            run_solve(comm, args, Stages(comm), ksp_options or None)
+        else:
+            from sphpetsc import studies
+
+            studies.main(command, comm, ours, ksp_options or None)
+    except SystemExit as exc:  # --help
+        return int(exc.code or 0)
+    except UsageError as exc:
+        if rank == 0:
+            print(f"sphpetsc: error: {exc}", file=sys.stderr, flush=True)
+        return 2
+    except (ValueError, RuntimeError, OSError, NotImplementedError) as exc:
+        if rank == 0:
+            print(f"sphpetsc: error: {exc}", file=sys.stderr, flush=True)
+        return 1
+    except Exception as exc:  # a bug, possibly on one rank only: never leave the others waiting
+        import traceback
+
+        traceback.print_exc()
+        print(f"sphpetsc: internal error on rank {rank}: {exc}", file=sys.stderr, flush=True)
+        if comm.Get_size() > 1:
+            comm.Abort(3)
+        return 3
+    return 0
+
+

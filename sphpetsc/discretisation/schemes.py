@@ -1,0 +1,237 @@
+"""Schemes: the choices that make a discretisation, as named presets.
+
+========  ==========  =============  ==================  ==========  ==========  =====
+preset    quadrature  interpolation  degree, neighbours  kernel      boundary    order
+========  ==========  =============  ==================  ==========  ==========  =====
+paper     21          nearest3       –                   brookshaw   shrink      –
+robust    21          delaunay       –                   brookshaw   shrink      –
+lsq       7           lsq            3, 20               brookshaw   shrink      2
+lsq4      21          lsq            5, 30               corrected4  shrink      4
+lsq6      43          lsq            7, 50               corrected6  shrink      6
+lsq4p     21          lsqp           5, 45               corrected4  shrink      4
+lsq6p     43          lsqp           7, 50               corrected6  shrink      6
+========  ==========  =============  ==================  ==========  ==========  =====
+
+Every preset uses h = κ·dx with κ = 2 (dx the mean particle spacing; ``smoothing="local"``
+takes κ times each particle's own spacing instead, for graded particles); every field can
+be overridden. :data:`DEFAULT_SCHEME` (``lsq4p``) is the default: of every preset it
+reaches the default run's accuracy (δ3 ≈ 1e-4) and δ3 ≤ 1e-6 in the least time
+(docs/bench.md, time to accuracy: 0.31× and 0.016× the 5-point Laplacian's). ``lsq`` is
+the second-order scheme of the first round (a cubic fit per quadrature node); the linear
+rules (``paper``, ``robust``) do not converge when h shrinks with dx (METHOD.md, "What we
+measured"). ``lsq4`` and ``lsq6`` are the moment-corrected kernels
+of docs/kernels.md: a kernel whose radial moments M₄ (and M₆) vanish, a fit of degree 5 (7)
+and a rule exact for the row's integrand (degree 9, 13). Neighbour counts, measured
+(docs/highorder.md): for ``lsq4`` k = 30 is best on jitter and grid particles and second on
+Halton (where 25 is 3x better, but 25 is 2.4x worse on grid); for ``lsq6`` only Halton was
+measured (1,600 particles: k = 40 / 50 / 60 give δ3 = 8.1e-7 / 2.9e-6 / 7.0e-6), and 50 is
+kept: on 2,500 particles k = 40 is 3.9x better on Halton but 3.4x worse on grid and
+breaks the solve on jitter (docs/amg_tuning.md).
+
+``lsq4p`` and ``lsq6p`` fit once per particle (``lsqp``: one polynomial around x_i, valued
+at all of its quadrature nodes) instead of once per node: a fraction of the stencil's cost
+and of its nonzeros, and more accurate at equal N (docs/kernels.md says why the row is
+then the fit's Laplacian plus a multiple of its residual at x_i;
+docs/fit_per_particle.md measures it). ``lsq4``/``lsq6`` keep the paper's reading, a fit
+per node. The corrected kernels' matrices have negative outer weights; BoomerAMG's strong
+threshold 0.5 (``solver_options``) cut lsq6's iterations from 128 to 46 at 20,000
+particles, and lsq4's from 35 to 29 at 40,000 (docs/amg_tuning.md); it would cost ``lsq``
+two iterations, so it is the presets' own option, not the solver's default.
+
+Any particle set (docs/particle_sets.md): ``lsq4p`` fits each particle to its 45 nearest
+(2.1× the 21 monomials of degree 5) with the local h (``smoothing="local"``). With 30
+and the global h, its matrices on uniform random, clustered and graded particles have
+spurious modes of negative eigenvalue that GMRES + BoomerAMG cannot get past, although
+LU solves them; 45 and the local h remove them, at no cost in order on Halton, grid and
+jitter. Every least-squares preset also refits its poor rows
+(:data:`~sphpetsc.discretisation.stencil.POOR_ROW_RATIO`) to more neighbours, and the
+per-particle ones every fit whose Lebesgue constant at its nodes exceeds 20 (``lebesgue``): on 8,000
+particles that takes lsq6p from 113 to 31 iterations on jitter and 114 to 50 on uniform
+random particles, and lsq4p from 47 to 33 on clustered ones, with the rows of Halton and
+grid particles unchanged.
+"""
+
+from __future__ import annotations
+
+import numbers
+from dataclasses import asdict, dataclass, replace
+
+import numpy as np
+
+from sphpetsc.discretisation.circle_rules import RULES
+from sphpetsc.discretisation.kernels import KERNELS
+from sphpetsc.discretisation.smoothing import NEAR_BOUNDARY, OUTSIDE_NODES, SMOOTHING
+from sphpetsc.fit.interpolation import DEGREES, INTERPOLATIONS, LEAST_SQUARES, n_monomials
+
+__all__ = ["BOUNDARY_RULES", "DEFAULT_SCHEME", "PRESETS", "Scheme", "get_scheme"]
+
+BOUNDARY_RULES = tuple(NEAR_BOUNDARY)
+
+
+@dataclass(frozen=True)
+class Scheme:
+    """A complete choice of discretisation.
+
+    Attributes
+    ----------
+    name : str
+        The preset it came from (or ``custom``).
+    quadrature : int
+        Points of the circle rule, one of :data:`~sphpetsc.discretisation.circle_rules.RULES`.
+    interpolation : str
+        ``nearest3``, ``delaunay`` or ``lsq``.
+    kappa : float
+        h = κ · dx.
+    degree, neighbours : int
+        Polynomial degree (one of :data:`~sphpetsc.fit.interpolation.DEGREES`) and neighbour
+        count of ``lsq`` (ignored by the linear rules).
+    boundary : str
+        Near-boundary rule: ``shrink`` (the paper's: h_i = min(h, dist(x_i, ∂D)/ρ_max)) or
+        ``floor`` (the same, but h_i ≥ h/2; the quadrature points that then fall outside D
+        take the least-squares fit's value; ``lsq`` interpolation only; docs/boundary.md).
+    kernel : str
+        The radial weight of the row, one of :data:`~sphpetsc.discretisation.kernels.KERNELS`:
+        ``brookshaw`` (the paper's) or a moment-corrected one.
+    smoothing : str
+        ``global`` (h = κ·dx, dx the mean spacing; the paper's) or ``local`` (h_i = κ·s_i,
+        s_i the particle's own spacing from its nearest neighbours, smoothed; for graded
+        particles: :mod:`sphpetsc.discretisation.smoothing`). The boundary rule applies on
+        top of either.
+    solver_options : tuple of (str, str)
+        PETSc options of this scheme's own (name without the leading dash → value), applied
+        as defaults over the solver's and under the user's: e.g. BoomerAMG settings that
+        suit the matrix of a corrected kernel.
+    lebesgue : float
+        ``lsqp`` only: a particle's fit whose Lebesgue constant max_j Σ_m |c_m(x_ij)| at
+        its quadrature nodes exceeds this is refitted to ⌈1.5 k⌉ neighbours (up to
+        :data:`~sphpetsc.fit.interpolation.LEBESGUE_ROUNDS` times); ``inf``: never.
+    """
+
+    name: str = "lsq"
+    quadrature: int = 7
+    interpolation: str = "lsq"
+    kappa: float = 2.0
+    degree: int = 3
+    neighbours: int = 20
+    boundary: str = "shrink"
+    kernel: str = "brookshaw"
+    smoothing: str = "global"
+    solver_options: tuple[tuple[str, str], ...] = ()
+    lebesgue: float = float("inf")
+
+    def __post_init__(self):
+        if self.quadrature not in RULES:
+            raise ValueError(f"quadrature must be one of {list(RULES)}, got {self.quadrature!r}")
+        if self.interpolation not in INTERPOLATIONS:
+            raise ValueError(
+                f"interpolation must be one of {list(INTERPOLATIONS)}, got {self.interpolation!r}"
+            )
+        k = self.kappa
+        if isinstance(k, bool) or not isinstance(k, numbers.Real) or not 0 < k < float("inf"):
+            raise ValueError(f"kappa must be a positive number (h = kappa·dx), got {k!r}")
+        object.__setattr__(self, "kappa", float(k))
+        if self.boundary not in BOUNDARY_RULES:
+            raise ValueError(
+                f"boundary must be one of {list(BOUNDARY_RULES)}, got {self.boundary!r}"
+            )
+        if self.boundary in OUTSIDE_NODES and self.interpolation not in LEAST_SQUARES:
+            raise ValueError(f"boundary {self.boundary!r} puts quadrature points outside D, "
+                             f"which only a least-squares fit can value; use interpolation "
+                             f"'lsq' or boundary 'shrink'")
+        opts = self.solver_options
+        if isinstance(opts, dict):
+            opts = tuple(opts.items())
+        try:
+            opts = tuple((str(k), str(v)) for k, v in opts)
+        except (TypeError, ValueError):
+            raise ValueError("solver_options must be pairs (PETSc option name without the "
+                             f"dash, value), got {self.solver_options!r}") from None
+        if any(k.startswith("-") or not k for k, _ in opts):
+            raise ValueError(f"solver_options: option names go without the leading dash, "
+                             f"got {[k for k, _ in opts]!r}")
+        object.__setattr__(self, "solver_options", opts)
+        if self.smoothing not in SMOOTHING:
+            raise ValueError(f"smoothing must be one of {list(SMOOTHING)}, got "
+                             f"{self.smoothing!r}")
+        lb = self.lebesgue
+        if isinstance(lb, bool) or not isinstance(lb, numbers.Real) or not lb > 1:
+            raise ValueError(f"lebesgue must be a number > 1 (a bound on Σ|c|), got {lb!r}")
+        object.__setattr__(self, "lebesgue", float(lb))
+        if self.kernel not in KERNELS:
+            raise ValueError(f"kernel must be one of {list(KERNELS)}, got {self.kernel!r}")
+        if self.interpolation in LEAST_SQUARES:
+            if not _is_int(self.degree) or self.degree not in DEGREES:
+                raise ValueError(f"degree must be one of {list(DEGREES)}, got {self.degree!r}")
+            nm = n_monomials(self.degree)
+            if not _is_int(self.neighbours) or self.neighbours < nm:
+                raise ValueError(
+                    f"neighbours must be an integer ≥ {nm} for a degree-{self.degree} "
+                    f"least-squares fit, got {self.neighbours!r}"
+                )
+
+    def as_dict(self) -> dict:
+        d = asdict(self)
+        if self.interpolation not in LEAST_SQUARES:
+            d.pop("degree")
+            d.pop("neighbours")
+        if self.smoothing == "global":  # the default: summaries read as before
+            d.pop("smoothing")
+        if self.lebesgue == float("inf"):
+            d.pop("lebesgue")
+        if self.solver_options:
+            d["solver_options"] = dict(self.solver_options)
+        else:
+            d.pop("solver_options")
+        return d
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
+
+
+#: BoomerAMG for the moment-corrected kernels' matrices (module doc).
+_CORRECTED_AMG = (("pc_hypre_boomeramg_strong_threshold", "0.5"),)
+
+#: The per-particle presets refit a particle whose fit has a Lebesgue constant above this
+#: at its nodes (module doc): no fit of Halton or grid particles reaches it (largest 17 for
+#: degree 7 at k = 50, 5.3 for degree 5 at k = 45, 8,000 particles), while the median fit
+#: of uniform random particles has 14 (degree 7) and clustered ones up to 10⁵.
+_LEBESGUE = 20.0
+
+PRESETS: dict[str, Scheme] = {
+    "paper": Scheme("paper", quadrature=21, interpolation="nearest3"),
+    "robust": Scheme("robust", quadrature=21, interpolation="delaunay"),
+    "lsq": Scheme("lsq", quadrature=7, interpolation="lsq", degree=3, neighbours=20),
+    "lsq4": Scheme("lsq4", quadrature=21, interpolation="lsq", degree=5, neighbours=30,
+                   kernel="corrected4", solver_options=_CORRECTED_AMG),
+    "lsq6": Scheme("lsq6", quadrature=43, interpolation="lsq", degree=7, neighbours=50,
+                   kernel="corrected6", solver_options=_CORRECTED_AMG),
+    # 45 neighbours and the local h: what keeps its rows and its solve good on any
+    # particle set (module doc, docs/particle_sets.md)
+    "lsq4p": Scheme("lsq4p", quadrature=21, interpolation="lsqp", degree=5, neighbours=45,
+                    kernel="corrected4", smoothing="local", solver_options=_CORRECTED_AMG,
+                    lebesgue=_LEBESGUE),
+    "lsq6p": Scheme("lsq6p", quadrature=43, interpolation="lsqp", degree=7, neighbours=50,
+                    kernel="corrected6", solver_options=_CORRECTED_AMG, lebesgue=_LEBESGUE),
+}
+
+
+#: The preset of the CLI and of every library call that is given no scheme (module doc).
+DEFAULT_SCHEME = "lsq4p"
+
+
+def get_scheme(name: str = DEFAULT_SCHEME, **overrides) -> Scheme:
+    """The preset ``name`` (default :data:`DEFAULT_SCHEME`) with fields replaced by the
+    non-None ``overrides``.
+
+    Examples
+    --------
+    >>> get_scheme("paper", kappa=3.0).kappa
+    3.0
+    >>> get_scheme().name
+    'lsq4p'
+    """
+    if name not in PRESETS:
+        raise ValueError(f"scheme must be one of {list(PRESETS)}, got {name!r}")
+    fields = {k: v for k, v in overrides.items() if v is not None}
+    return replace(PRESETS[name], **fields) if fields else PRESETS[name]

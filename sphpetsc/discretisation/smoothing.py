@@ -1,0 +1,174 @@
+"""Smoothing lengths h_i: the global h = κ·dx or a local one, then the near-boundary rule.
+
+``global`` (the paper's, the default)
+    h = κ·dx for every particle, dx the mean spacing sqrt(|D|/N).
+``local`` (ours)
+    h_i = κ·s_i with s_i a local spacing from the particle's k = :data:`LOCAL_NEIGHBOURS`
+    nearest neighbours, s_i = sqrt(A_i / k), A_i the area of the disk of radius r_k (the
+    k-th neighbour distance) that lies in D (the disk is cut by the tangent line at
+    distance dist(x_i, ∂D), so a particle next to ∂D is not taken for a sparse one). The
+    raw s_i are then averaged :data:`LOCAL_PASSES` times over the same neighbours with
+    the weight (1 − d²/r_k²)², so neighbouring h differ little.
+
+Measured (docs/graded.md: unit square, Halton particles graded by ρ = (0.1/(r + 0.1))^β,
+u3, 4,000 / 16,000 / 64,000 particles): with ``lsq`` the local h keeps order 2 (2.07, 1.76
+for β = 1; 2.09, 1.95 for β = 2) at 0.43–0.53× (β = 1) and 0.13–0.14× (β = 2) the global
+h's δ. ``lsq4p`` keeps order 4 with either rule, but at the preset's κ = 2 its local h is
+2.3–2.4× *above* the global one for β = 1 (0.46–0.50× below for β = 2): lsq4p's error has
+a sharp minimum near κ = 1.5 (the kernel's and the fit's error terms cancel; uniform
+Halton, 4,000: δ3 1.6e-6 at κ = 1.5 against 1.1e-5 at κ = 2), and the global h, whose
+h/s falls to about 1.5 where the particles are coarse and u3's error peaks, sits near it
+there. At κ = 1.5 the local h is the better one at every N. The local spacing itself
+scales as it should (s·√N at a fixed point is constant to 1 % over 4,000 … 64,000); 0–6
+averaging passes or 32 neighbours change δ by at most 10 %.
+
+On top of either, the near-boundary rule of the scheme (:data:`NEAR_BOUNDARY`), today the
+paper's shrink h_i = min(h_i, dist(x_i, ∂D)/ρ_max).
+
+Rank invariance of the local rule: a row's h_i depends on the particles within a radius
+R_i that is tracked exactly (R⁰_i = r_k(i), Rᵖ_i = max(Rᵖ⁻¹_i, max_j d_ij + Rᵖ⁻¹_j)), and
+is returned as a *reach*: a holder of every particle within R_i of x_i computes the same
+h_i as a holder of all particles. Neighbours tied at the distance r_k get weight exactly
+0, and the weighted sums run over the neighbours in global-id order, so the value does
+not depend on storage order either.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from sphpetsc.geometry.domain import Domain
+
+__all__ = [
+    "FLOOR",
+    "LOCAL_NEIGHBOURS",
+    "LOCAL_PASSES",
+    "NEAR_BOUNDARY",
+    "OUTSIDE_NODES",
+    "SMOOTHING",
+    "floored_lengths",
+    "local_spacing",
+    "row_smoothing_lengths",
+    "smoothing_lengths",
+]
+
+#: The smoothing-length rules a :class:`~sphpetsc.discretisation.schemes.Scheme` may name.
+SMOOTHING = ("global", "local")
+#: Neighbours of the local spacing estimate (a grid gives s = 0.99 dx with 16: the 16th
+#: neighbour is at √5 dx, π·5/16 = 0.98).
+LOCAL_NEIGHBOURS = 16
+#: Averaging passes over the neighbours.
+LOCAL_PASSES = 3
+
+
+def smoothing_lengths(points: np.ndarray, domain: Domain, h, rho_max: float) -> np.ndarray:
+    """The paper's shrink rule: h_i = min(h_i, dist(x_i, ∂D) / ρ_max) (``h`` scalar or per
+    point)."""
+    return np.minimum(h, domain.distance(points) / rho_max)
+
+
+#: The ``floor`` rule never shrinks h_i below this fraction of the particle's unshrunk h.
+FLOOR = 0.5
+
+
+def floored_lengths(points: np.ndarray, domain: Domain, h, rho_max: float) -> np.ndarray:
+    """The shrink rule with a floor: h_i = min(h_i, max(dist(x_i, ∂D)/ρ_max, FLOOR·h_i)).
+
+    Quadrature points of a particle closer than FLOOR·h_i·ρ_max to ∂D then lie outside D
+    (at most that far); the least-squares fit, which includes the boundary particles and
+    their known values, extends u there. Why: with the plain shrink a particle at distance
+    ε from ∂D gets h_i = ε/ρ_max, and its row divides the fit error by h_i² (→ ∞).
+    """
+    return np.minimum(h, np.maximum(domain.distance(points) / rho_max, FLOOR * h))
+
+
+#: Near-boundary rules by ``Scheme.boundary``: (points, domain, h, ρ_max) → h_i per point.
+NEAR_BOUNDARY = {"shrink": smoothing_lengths, "floor": floored_lengths}
+#: The rules whose quadrature points may lie outside D (they need a fit that extends u).
+OUTSIDE_NODES = ("floor",)
+
+
+def _disk_area_inside(r: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Area of the disk of radius r whose centre is d ≥ 0 from a straight boundary, on the
+    inner side."""
+    d = np.clip(d, 0.0, None)
+    t = np.clip(d / r, 0.0, 1.0)
+    cap = r**2 * np.arccos(t) - d * np.sqrt(np.clip(r**2 - d**2, 0.0, None))
+    return np.pi * r**2 - cap
+
+
+def local_spacing(points: np.ndarray, ids: np.ndarray, domain: Domain,
+                  k: int = LOCAL_NEIGHBOURS, passes: int = LOCAL_PASSES,
+                  workers: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """The smoothed local spacing s_i of every point, and the radius R_i it depends on.
+
+    Parameters
+    ----------
+    points : ndarray (n, 2)
+        All particles (interior and boundary; on a rank: its own and its halo).
+    ids : ndarray (n,)
+        Global ids (fix the order of the sums).
+    domain : Domain
+    k, passes : int
+        Neighbours of the estimate and averaging passes.
+    workers : int
+        Threads of the KD-tree query.
+
+    Returns
+    -------
+    s, reach : ndarray (n,)
+        s_i is exact (equal to the value from the whole particle set) wherever every
+        particle within reach_i of x_i is present.
+    """
+    points = np.asarray(points, dtype=float)
+    n = len(points)
+    if n <= k:
+        raise ValueError(f"local smoothing length: {n} particles, need more than {k} "
+                         "(use smoothing='global' for so few particles)")
+    _, nb = cKDTree(points).query(points, k=k + 1, workers=workers)
+    d2 = ((points[nb] - points[:, None, :]) ** 2).sum(axis=2)  # (n, k+1), self included
+    r2 = d2.max(axis=1)
+    r = np.sqrt(r2)
+    dist = np.abs(domain.distance(points))
+    s = np.sqrt(_disk_area_inside(r, dist) / k)
+    w = np.clip(1.0 - d2 / r2[:, None], 0.0, None) ** 2
+    # sum in global-id order, the zero weights (ties at r_k) last: order-independent
+    key = np.where(w > 0, ids[nb], np.iinfo(np.int64).max)
+    order = np.argsort(key, axis=1, kind="stable")
+    nb = np.take_along_axis(nb, order, axis=1)
+    w = np.take_along_axis(w, order, axis=1)
+    dn = np.sqrt(np.take_along_axis(d2, order, axis=1))
+    wsum = np.zeros(n)
+    for c in range(k + 1):
+        wsum += w[:, c]
+    reach = r.copy()
+    for _ in range(passes):
+        acc = np.zeros(n)
+        for c in range(k + 1):
+            acc += w[:, c] * s[nb[:, c]]
+        s = acc / wsum
+        reach = np.maximum(reach, (dn + reach[nb]).max(axis=1))
+    return s, reach
+
+
+def row_smoothing_lengths(points: np.ndarray, ids: np.ndarray, rows: np.ndarray,
+                          domain: Domain, rule: str, boundary_rule: str, h: float,
+                          kappa: float, rho_max: float,
+                          workers: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """h_i of the rows ``rows`` and the radius each depends on (0 for the global rule).
+
+    ``rule`` is ``global`` (h_i = h) or ``local`` (h_i = κ·s_i, :func:`local_spacing`),
+    then the near-boundary rule ``boundary_rule`` of :data:`NEAR_BOUNDARY` on top.
+    """
+    if rule not in SMOOTHING:
+        raise ValueError(f"smoothing must be one of {list(SMOOTHING)}, got {rule!r}")
+    rows = np.asarray(rows, dtype=np.int64)
+    if rule == "global":
+        hr: np.ndarray | float = h
+        reach = np.zeros(len(rows))
+    else:
+        s, reach_all = local_spacing(points, ids, domain, workers=workers)
+        hr = kappa * s[rows]
+        reach = reach_all[rows]
+    return NEAR_BOUNDARY[boundary_rule](points[rows], domain, hr, rho_max), reach

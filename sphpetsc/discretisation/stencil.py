@@ -1,0 +1,608 @@
+"""Rows of the discrete operator −Δ (METHOD.md eq. 14–15, with the corrected sign).
+
+For interior particle i with smoothing length h_i and the off-centre nodes ξ_j of the
+circle rule, x_ij = x_i + h_i ξ_j and w_ij = B_j w(ρ_j) / h_i², w the scheme's kernel
+(:func:`sphpetsc.discretisation.kernels.node_weights`; the paper's is Brookshaw's, w = 24 (1 − ρ²)):
+
+    Δu(x_i) ≈ Σ_j w_ij (u(x_ij) − u_i),    u(x_ij) ≈ Σ_m c_ijm u_m.
+
+The assembled system is A u = b with A = −Δ_h (positive diagonal, the form AMG expects):
+
+    A_ii = Σ_j w_ij − (self-coefficients),  A_im = −Σ_j w_ij c_ijm  (m interior),
+    b_i  = −f(x_i) + Σ_j w_ij Σ_{m ∈ ∂D} c_ijm g_m + Σ_{j: x_ij ∈ ∂D} w_ij g(x_ij).
+
+h_i is the scheme's smoothing-length rule (``Scheme.smoothing``: the global h = κ·dx or
+a local one, :mod:`sphpetsc.discretisation.smoothing`); near ∂D the scheme's boundary rule
+(:data:`NEAR_BOUNDARY`, by ``Scheme.boundary``) caps it; the paper's shrink rule
+h_i = min(h, dist(x_i, ∂D)/ρ_max) keeps every x_ij in D, and the outermost may lie on ∂D,
+where it takes g directly.
+
+Row scaling (ours): by default each row is divided by W_i = Σ_j |w_ij|, so for Brookshaw's
+positive weights it reads u_i − Σ_j (w_ij/W_i) Σ_m c_ijm u_m = −f_i/W_i + …: unit diagonal
+(before self-terms), the same solution. The shrink rule makes W_i ∝ 1/h_i² grow without
+bound near ∂D; unscaled rows then differ by (h/h_i)², and GMRES on the true residual needed
+108 instead of 14 iterations (25,600 Halton particles, rtol 1e-12). (|w|, not w: the
+weights of a moment-corrected kernel change sign: on the 21-point rule the off-centre
+weights of corrected4 sum to 16, their absolute values to 22.9.) ``row_scaling="none"``
+assembles the plain −Δ_h; ``LocalRows.scale`` holds the factors either way.
+
+Poor rows (ours): a least-squares row whose diagonal is not positive, or whose
+off-diagonal weight Σ_{m≠i} |a_im| exceeds :data:`POOR_ROW_RATIO` times it, is made again
+from fits to ⌈1.5 k⌉ neighbours, up to :data:`WIDEN_ROUNDS` times, and the better row is
+kept. The test reads the row alone, so the result is the same on any number of ranks (its
+reach grows with the fit). Clumps and voids of uniform random particles give such rows;
+Halton, grid and jitter particles none (docs/particle_sets.md).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+
+from sphpetsc.discretisation.circle_rules import circle_rule
+from sphpetsc.discretisation.kernels import node_weights
+from sphpetsc.discretisation.schemes import BOUNDARY_RULES, Scheme
+from sphpetsc.discretisation.smoothing import (
+    NEAR_BOUNDARY,
+    OUTSIDE_NODES,
+    row_smoothing_lengths,
+    smoothing_lengths,
+)
+from sphpetsc.fit.interpolation import LEAST_SQUARES, make_interpolator
+from sphpetsc.geometry.domain import Domain
+from sphpetsc.problems.problem import Problem
+
+__all__ = [
+    "NEAR_BOUNDARY",
+    "POOR_ROW_RATIO",
+    "LocalRows",
+    "assemble_rows",
+    "check_singular_rows",
+    "check_small_system",
+    "csr_positions",
+    "replace_rows",
+    "row_quality",
+    "scheme_interpolator",
+    "smoothing_lengths",
+]
+
+_ROW_CHUNK = 1 << 11  # rows per vectorised batch (bounds temporary memory)
+_ON_BOUNDARY = 1e-9  # relative to h_i: a quadrature point this close to ∂D is on ∂D
+
+
+@dataclass
+class LocalRows:
+    """Rows of A = −Δ_h for a subset of interior particles, in CSR form.
+
+    Attributes
+    ----------
+    rows : ndarray (m,)
+        Indices, into the particle arrays given, of the particles whose rows these are.
+    indptr, indices, data : ndarray
+        CSR of the rows; ``indices`` are indices into the particle arrays given (interior
+        particles only; boundary contributions are in ``rhs``), sorted within each row.
+    rhs : ndarray (m,)
+        b_i, with the known boundary values moved in.
+    h : ndarray (m,)
+        Smoothing length h_i of each row.
+    reach : ndarray (m,)
+        Radius around x_i within which particles influence row i; a holder of every
+        particle within ``reach`` of x_i computes the same row as a holder of all particles.
+    scale : ndarray (m,)
+        The factor each row of −Δ_h (and its rhs) was multiplied by (1 without scaling).
+    quality : (ndarray, ndarray) or None
+        :func:`row_quality` of these rows where the assembly already computed it (the
+        least-squares schemes' poor-row test), else None.
+    """
+
+    rows: np.ndarray
+    indptr: np.ndarray
+    indices: np.ndarray
+    data: np.ndarray
+    rhs: np.ndarray
+    h: np.ndarray
+    reach: np.ndarray
+    scale: np.ndarray | None = None
+    quality: tuple[np.ndarray, np.ndarray] | None = None
+
+    @property
+    def nnz(self) -> int:
+        return int(self.indptr[-1])
+
+    def to_scipy(self, n_columns: int) -> sp.csr_matrix:
+        return sp.csr_matrix((self.data, self.indices, self.indptr),
+                             shape=(len(self.rows), n_columns))
+
+
+assert set(NEAR_BOUNDARY) == set(BOUNDARY_RULES)
+
+
+def assemble_rows(
+    points: np.ndarray,
+    boundary: np.ndarray,
+    ids: np.ndarray,
+    rows: np.ndarray,
+    domain: Domain,
+    problem: Problem,
+    scheme: Scheme,
+    spacing: float,
+    workers: int = 1,
+    interpolator=None,
+    row_scaling: str = "unit",
+) -> LocalRows:
+    """Rows of −Δ_h for the interior particles ``rows``.
+
+    Parameters
+    ----------
+    points : ndarray (n, 2)
+        All particles the rows may use (on a rank: its own and its halo).
+    boundary : ndarray of bool (n,)
+        True for boundary particles (known values).
+    ids : ndarray (n,)
+        Global particle ids (tie-breaking must not depend on storage order).
+    rows : ndarray (m,)
+        Indices of the interior particles whose rows to assemble.
+    domain, problem, scheme
+        What to solve and how.
+    spacing : float
+        The mean particle spacing dx; h = scheme.kappa · dx.
+    workers : int
+        Threads for the KD-tree queries (1 under MPI).
+    interpolator : optional
+        A prebuilt interpolator over ``points`` (else one is made). One with an
+        ``around(centres, q, valid)`` method (the least-squares rule) is given each row's
+        quadrature points grouped by row, which lets it share one search per row.
+    row_scaling : {'unit', 'none'}
+        Divide each row by Σ_j w_ij (default) or assemble −Δ_h as it is.
+
+    Returns
+    -------
+    LocalRows
+    """
+    if row_scaling not in ("unit", "none"):
+        raise ValueError(f"row_scaling must be 'unit' or 'none', got {row_scaling!r}")
+    points = np.asarray(points, dtype=float)
+    rows = np.asarray(rows, dtype=np.int64)
+    boundary = np.asarray(boundary, dtype=bool)
+    if np.any(boundary[rows]):
+        raise ValueError("assemble_rows: rows must be interior particles")
+    rule = circle_rule(scheme.quadrature)
+    h, h_reach = row_smoothing_lengths(points, ids, rows, domain, scheme.smoothing,
+                                       scheme.boundary, scheme.kappa * spacing, scheme.kappa,
+                                       rule.rho_max, workers)
+    if np.any(h <= 0):
+        raise ValueError("assemble_rows: an interior particle lies on or outside ∂D")
+    if interpolator is None:
+        interpolator = scheme_interpolator(scheme, points, ids, spacing, workers, domain.bounds)
+    args = (points, boundary, ids, domain, problem, scheme, row_scaling)
+    out = _assemble(*args, rows, h, h_reach, interpolator)
+    if scheme.interpolation not in LEAST_SQUARES:
+        return out
+    # rows that came out poor are made again from wider fits (module docstring)
+    out.quality = row_quality(out)
+    k = scheme.neighbours
+    for _ in range(WIDEN_ROUNDS):
+        ratio = out.quality[1]
+        todo = np.flatnonzero(~(ratio <= POOR_ROW_RATIO))
+        k = min(len(points) - 1, -(-3 * k // 2))
+        if not len(todo) or k < scheme.neighbours:
+            break
+        wide = scheme_interpolator(scheme, points, ids, spacing, workers, domain.bounds, k)
+        sub = _assemble(*args, rows[todo], h[todo], h_reach[todo], wide)
+        sub.quality = row_quality(sub)
+        better = sub.quality[1] < ratio[todo]  # a widened row replaces a poor one if better
+        out = replace_rows(out, todo[better], sub, np.flatnonzero(better))
+    return out
+
+
+def scheme_interpolator(scheme: Scheme, points: np.ndarray, ids: np.ndarray, spacing: float,
+                        workers: int = 1, bounds=None, neighbours: int | None = None):
+    """The interpolator of ``scheme`` over ``points`` (its rule, degree, neighbours — or
+    ``neighbours`` — and Lebesgue bound)."""
+    return make_interpolator(scheme.interpolation, points, ids, spacing, scheme.degree,
+                             scheme.neighbours if neighbours is None else neighbours, workers,
+                             bounds=bounds, lebesgue=scheme.lebesgue)
+
+
+#: Rounds of widening for poor rows: k → ⌈1.5 k⌉ each (30 → 45 → 68 → 102 neighbours).
+WIDEN_ROUNDS = 3
+
+
+def csr_positions(indptr: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """The positions in a CSR's entry arrays of the entries of ``rows``, row after row.
+
+    Examples
+    --------
+    >>> csr_positions(np.array([0, 2, 3, 6]), np.array([2, 0])).tolist()
+    [3, 4, 5, 0, 1]
+    """
+    cnt = indptr[rows + 1] - indptr[rows]
+    if not len(cnt):
+        return np.zeros(0, dtype=np.int64)
+    first = np.repeat(indptr[rows] - np.concatenate([[0], np.cumsum(cnt)[:-1]]), cnt)
+    return first + np.arange(int(cnt.sum()))
+
+
+def replace_rows(base: LocalRows, pos: np.ndarray, sub: LocalRows | None = None,
+                 which: np.ndarray | None = None, columns: np.ndarray | None = None
+                 ) -> LocalRows:
+    """``base`` with its rows ``pos`` replaced by the rows ``which`` of ``sub`` (the same
+    particles' rows, made otherwise: from wider fits, or on a larger halo).
+
+    Every per-row array (rhs, h, reach, scale, quality) follows the rows. ``columns``, if
+    given, maps ``base``'s column indices to ``sub``'s particle numbering (``base`` was
+    built on a smaller set of particles); ``sub``'s columns are taken as they are.
+    """
+    pos = np.asarray(pos, dtype=np.int64)
+    if which is None:
+        which = np.arange(len(pos))
+    if sub is None or not len(pos):
+        pos, sub = np.zeros(0, dtype=np.int64), None
+    if not len(pos) and columns is None:
+        return base
+    m = len(base.rows)
+    counts = np.diff(base.indptr)
+    if sub is not None:
+        counts[pos] = np.diff(sub.indptr)[which]
+    indptr = np.zeros(m + 1, dtype=base.indptr.dtype)
+    np.cumsum(counts, out=indptr[1:])
+    indices = np.empty(int(indptr[-1]), dtype=base.indices.dtype)
+    data = np.empty(int(indptr[-1]), dtype=base.data.dtype)
+    kept = np.setdiff1d(np.arange(m), pos, assume_unique=True)
+    src, dst = csr_positions(base.indptr, kept), csr_positions(indptr, kept)
+    indices[dst] = base.indices[src] if columns is None else columns[base.indices[src]]
+    data[dst] = base.data[src]
+    fields: dict = {}
+    if sub is not None:
+        src, dst = csr_positions(sub.indptr, which), csr_positions(indptr, pos)
+        indices[dst] = sub.indices[src]
+        data[dst] = sub.data[src]
+        for name in ("rhs", "h", "reach", "scale"):
+            value = getattr(base, name)
+            if value is not None:
+                value = value.copy()
+                value[pos] = getattr(sub, name)[which]
+            fields[name] = value
+        quality = None
+        if base.quality is not None and sub.quality is not None:
+            quality = tuple(a.copy() for a in base.quality)
+            for a, b in zip(quality, sub.quality):
+                a[pos] = b[which]
+        fields["quality"] = quality
+    return replace(base, indptr=indptr, indices=indices, data=data, **fields)
+
+
+def _assemble(points, boundary, ids, domain, problem, scheme, row_scaling, rows, h, h_reach,
+              interpolator) -> LocalRows:
+    """The rows ``rows`` (smoothing lengths ``h``, their reach ``h_reach``) from the fits of
+    ``interpolator`` (see :func:`assemble_rows`)."""
+    rule = circle_rule(scheme.quadrature)
+    off = rule.radii > 0.0  # the centre adds nothing: u(x_i) − u_i = 0
+    xi = rule.points[off]
+    wq = node_weights(scheme.kernel, rule.weights[off], rule.radii[off])
+    nq = len(xi)
+    outside_ok = scheme.boundary in OUTSIDE_NODES
+    n = len(points)
+    if n >= 2**31 - 1:
+        raise ValueError("assemble_rows: more than 2^31 particles on one rank; use more ranks")
+    # boundary values, and a padding column n (no particle) with g = 0
+    gvals = np.zeros(n + 1)
+    gvals[:n][boundary] = problem.boundary_values(points[boundary])
+    is_bnd = np.append(boundary, True)
+    f = problem.rhs(points[rows])
+    m_all = len(rows)
+    scale = h**2 / np.abs(wq).sum() if row_scaling == "unit" else np.ones(m_all)  # 1/Σ|w_ij|
+
+    rhs = -f
+    reach = np.empty(m_all)
+    csr = _CsrBuilder(m_all)
+    around = getattr(interpolator, "around", None)
+    shared = around is not None and getattr(interpolator, "shared_rows", False)
+    # an interpolator that assembles whole rows itself (the compiled per-node rule); it
+    # stops before a row with a fit to widen, which then takes the general path below
+    fused = getattr(interpolator, "assemble_chunk", None)
+    lo = 0
+    general_to = 0  # rows below this take the general path (the fused pass stopped there)
+    while lo < m_all:
+        hi = general_to if lo < general_to else min(m_all, lo + _ROW_CHUNK)
+        r = rows[lo:hi]
+        m = hi - lo
+        hr = h[lo:hi]
+        xr = points[r]
+        q = xr[:, None, :] + hr[:, None, None] * xi[None, :, :]  # (m, nq, 2)
+        w = wq[None, :] / hr[:, None] ** 2  # (m, nq)
+        dq_bnd = domain.distance(q.reshape(-1, 2))
+        if outside_ok:  # nodes outside D (the boundary rule puts them there): the fit's
+            dq_bnd = np.abs(dq_bnd)
+        on_bnd = (dq_bnd <= _ON_BOUNDARY * np.repeat(hr, nq)).reshape(m, nq)
+        inner = ~on_bnd
+        gsum = None
+        if np.any(on_bnd):  # a node on ∂D takes g there
+            gq = np.zeros((m, nq))
+            gq[on_bnd] = w[on_bnd] * problem.boundary_values(domain.project(q[on_bnd]))
+            gsum = gq.sum(axis=1)
+        if fused is not None and lo >= general_to:
+            # the compiled per-node rule: whole rows in one pass, up to a fit to widen
+            done, counts, ccols, cvals, drhs, rq_max = fused(
+                r, xr, q, inner, w, w.sum(axis=1),
+                scale[lo:hi] if row_scaling == "unit" else None, is_bnd, gvals)
+            b = lo + done
+            if gsum is not None:
+                rhs[lo:b] += gsum[:done]
+            rhs[lo:b] -= drhs
+            reach[lo:b] = np.maximum(np.maximum(rq_max, hr[:done] * rule.rho_max),
+                                     h_reach[lo:b])
+            csr.append(counts, ccols, cvals)
+            general_to = b + 1 if done < m else 0  # row b: the general path, alone
+            lo = b
+            continue
+        if gsum is not None:
+            rhs[lo:hi] += gsum
+        if around is not None:
+            itp = around(xr, q, inner)
+        else:
+            itp = interpolator(q[inner])
+        mq = itp.indices.shape[1]
+        merged = _shared_row(itp, inner, w) if shared else None
+        if merged is not None:
+            # one neighbour list per row (a per-particle fit): Σ_j w_ij c_ijm summed here,
+            # k + 1 entries per row instead of nq·k scattered and sorted
+            crow, vrow = merged
+            cols = np.full((m, mq + 1), n, dtype=np.int64)
+            vals = np.zeros((m, mq + 1))
+            cols[:, :-1] = crow
+            vals[:, :-1] = vrow
+        else:
+            # entries of row i in one line: query j at j·mq … j·mq + mq − 1, the diagonal last
+            width = nq * mq + 1
+            cols = np.full((m, width), n, dtype=np.int64)
+            vals = np.zeros((m, width))
+            cq = cols[:, :-1].reshape(m, nq, mq)
+            vq = vals[:, :-1].reshape(m, nq, mq)
+            if inner.all():
+                cq[...] = itp.indices.reshape(m, nq, mq)
+                np.multiply(itp.coefficients.reshape(m, nq, mq), -w[:, :, None], out=vq)
+            else:
+                cq[inner] = itp.indices
+                vq[inner] = -w[inner][:, None] * itp.coefficients  # A_im = −w c
+        # per-query reach, grown by the distance of the query from its particle
+        rq = np.zeros((m, nq))
+        dq = (q - xr[:, None, :])[inner]
+        rq[inner] = itp.reach + np.hypot(dq[:, 0], dq[:, 1])
+        reach[lo:hi] = np.maximum(np.maximum(rq.max(axis=1), hr * rule.rho_max),
+                                  h_reach[lo:hi])
+        # boundary particles carry known values: to the right-hand side
+        bcol = is_bnd[cols]
+        bi, bj = np.nonzero(bcol)
+        rhs[lo:hi] -= np.bincount(bi, weights=vals[bi, bj] * gvals[cols[bi, bj]], minlength=m)
+        cols[bcol] = n
+        vals[bcol] = 0.0
+        cols[:, -1] = r
+        vals[:, -1] = w.sum(axis=1)  # Σ_j w_ij (all nodes, incl. ∂D)
+        csr.add(cols, vals, n, scale[lo:hi] if row_scaling == "unit" else None)
+        lo = hi
+    rhs *= scale
+    indptr, indices, data = csr.finish()
+    return LocalRows(rows=rows, indptr=indptr, indices=indices, data=data, rhs=rhs, h=h,
+                     reach=reach, scale=scale)
+
+
+def _shared_row(itp, inner: np.ndarray, w: np.ndarray):
+    """(columns (m, M), values (m, M)) of rows whose valid nodes all share one neighbour
+    list (``itp`` from an interpolator with ``shared_rows``): values −Σ_j w_ij c_ijm. None
+    when a row has no valid node or the lists differ (then the general path runs)."""
+    cnt = inner.sum(axis=1)
+    if not len(cnt) or cnt.min() == 0:
+        return None
+    start = np.cumsum(cnt) - cnt
+    crow = itp.indices[start]
+    if not np.array_equal(itp.indices, np.repeat(crow, cnt, axis=0)):
+        return None
+    wc = itp.coefficients * -w[inner][:, None]  # A_im = −w c, node by node
+    return crow, np.add.reduceat(wc, start, axis=0)
+
+
+class _CsrBuilder:
+    """CSR rows appended chunk by chunk, duplicates summed and columns sorted per row.
+
+    The arrays grow in place (``ndarray.resize``), sized from the first chunk, so the rows
+    are written once into their final storage."""
+
+    def __init__(self, m: int):
+        self.m = m
+        self.indptr = np.zeros(m + 1, dtype=np.int64)
+        self.row = 0
+        self.nnz = 0
+        # int32 columns: half the memory of the largest array of the pre-solve
+        self.indices = np.empty(0, dtype=np.int32)
+        self.data = np.empty(0)
+
+    def _reserve(self, need: int, per_row: float) -> None:
+        if need <= len(self.data):
+            return
+        if self.nnz == 0:  # first chunk: room for every row at its density, + 5 %
+            cap = max(need, int(1.05 * per_row * self.m) + 64)
+            self.indices = np.empty(cap, dtype=np.int32)
+            self.data = np.empty(cap)
+        else:
+            cap = max(need, int(1.25 * len(self.data)))
+            self.indices.resize(cap, refcheck=False)
+            self.data.resize(cap, refcheck=False)
+
+    def add(self, cols: np.ndarray, vals: np.ndarray, pad: int,
+            scale: np.ndarray | None = None) -> None:
+        """Append rows given as entries (m, W): columns ``cols`` (``pad`` = unused, value
+        0) and values ``vals``; equal columns of a row are summed. With ``scale`` (m,),
+        row i is multiplied by scale[i] after the sums, and entries that are then exactly
+        zero are dropped (as the product diag(scale)·A did)."""
+        m, width = cols.shape
+        bits = max(1, int(width - 1).bit_length())
+        # sort each row by (column, position): the key's float64 view sorts the same
+        # (non-negative, below 2⁶²) and faster
+        key = cols << bits
+        key |= np.arange(width, dtype=np.int64)
+        key.view(np.float64).sort(axis=1)
+        pos = key & np.int64((1 << bits) - 1)
+        pos += (np.arange(m, dtype=np.int64) * width)[:, None]
+        v = vals.ravel()[pos.ravel()]
+        key >>= bits  # the columns, sorted within each row
+        first = np.empty((m, width), dtype=bool)
+        first[:, 0] = True
+        np.not_equal(key[:, 1:], key[:, :-1], out=first[:, 1:])
+        first &= key != pad
+        starts = np.flatnonzero(first)
+        counts = np.count_nonzero(first, axis=1)
+        # a run of equal columns is summed up to the next start (pads carry 0)
+        sums = np.add.reduceat(v, starts)
+        cols_u = key.ravel()[starts]
+        if scale is not None:
+            sums *= np.repeat(scale, counts)
+            zero = sums == 0.0
+            if np.any(zero):
+                counts -= np.bincount(starts[zero] // width, minlength=m)
+                keep = ~zero
+                cols_u, sums = cols_u[keep], sums[keep]
+        a = self.nnz
+        b = a + len(sums)
+        self._reserve(b, len(sums) / m)
+        self.indices[a:b] = cols_u
+        self.data[a:b] = sums
+        np.cumsum(counts, out=self.indptr[self.row + 1:self.row + m + 1])
+        self.indptr[self.row + 1:self.row + m + 1] += a
+        self.row += m
+        self.nnz = b
+
+    def append(self, counts: np.ndarray, cols: np.ndarray, vals: np.ndarray) -> None:
+        """Append rows already merged: ``counts`` (m,) entries per row, their sorted
+        unique columns ``cols`` and final values ``vals`` (nnz,), row after row."""
+        m = len(counts)
+        a = self.nnz
+        b = a + len(vals)
+        self._reserve(b, len(vals) / max(m, 1))
+        self.indices[a:b] = cols
+        self.data[a:b] = vals
+        np.cumsum(counts, out=self.indptr[self.row + 1:self.row + m + 1])
+        self.indptr[self.row + 1:self.row + m + 1] += a
+        self.row += m
+        self.nnz = b
+
+    def finish(self):
+        self.indices.resize(self.nnz, refcheck=False)
+        self.data.resize(self.nnz, refcheck=False)
+        return self.indptr, self.indices, self.data
+
+
+def check_singular_rows(rows: LocalRows, disc: Any, comm: Any = None) -> None:
+    """Refuse an exactly singular matrix: rows whose entries all (nearly) cancel.
+
+    The paper's rule does this near ∂D on scattered nodes: with h_i shrunk, every
+    quadrature point of particle i has the same three nearest particles, i itself among
+    them, and the symmetric rule sums the linear interpolant's increments to zero.
+    ``disc`` is the scheme (or a baseline) that made the rows; with ``comm`` the count is
+    summed over its ranks (collective), so every rank raises alike.
+
+    Raises
+    ------
+    sphpetsc.petsc.solver.SolverError
+        ``reason='SINGULAR_MATRIX'``, naming how many rows vanish.
+    """
+    from sphpetsc.petsc.solver import SolverError
+
+    counts = np.diff(rows.indptr)
+    # Σ_m |A_im| per row (bincount, not reduceat: empty rows at the end are fine)
+    absrow = np.bincount(np.repeat(np.arange(len(counts)), counts), minlength=len(counts),
+                         weights=np.abs(rows.data[: rows.nnz]))
+    # a scheme's rows are scaled to a unit weight sum: each row is its own yardstick (a
+    # rank with one row must be judged too); a baseline's against a typical row
+    if isinstance(disc, Scheme):
+        ref = 1.0
+    else:
+        ref = float(np.median(absrow)) if len(absrow) else 0.0
+    nzero = int(np.count_nonzero(absrow <= 1e-10 * ref))
+    nzero = nzero if comm is None else comm.allreduce(nzero)
+    if nzero:
+        hint = ""
+        if isinstance(disc, Scheme) and disc.interpolation == "nearest3":
+            hint = ("; the three-nearest rule (scheme 'paper') does this near ∂D on "
+                    "scattered particles: use scheme 'robust' or 'lsq', or layout 'grid'")
+        raise SolverError(f"singular matrix: {nzero} row(s) of −Δ_h vanish{hint}",
+                          reason="SINGULAR_MATRIX")
+
+
+#: A row is *poor* when its diagonal is not positive or its off-diagonal weight
+#: Σ_{m≠i} |a_im| exceeds this multiple of a_ii: on Halton, grid, jitter and SPH-like
+#: particles every row of every preset stays below 9 (docs/particle_sets.md), while the
+#: rows of a fit with too few neighbours on uniform random particles reach 10³–10⁴.
+POOR_ROW_RATIO = 10.0
+
+
+def row_quality(rows: LocalRows) -> tuple[np.ndarray, np.ndarray]:
+    """The diagonal a_ii of each row and its off-diagonal ratio Σ_{m≠i} |a_im| / a_ii
+    (``inf`` where a_ii ≤ 0): what a failed solve reports about the rows it was given.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> r = LocalRows(np.array([0, 1]), np.array([0, 2, 4]), np.array([0, 1, 0, 1]),
+    ...               np.array([1.0, -0.5, 2.0, -0.1]), np.zeros(2), np.ones(2),
+    ...               np.zeros(2), np.ones(2))
+    >>> diag, ratio = row_quality(r)
+    >>> diag.tolist(), ratio.tolist()
+    ([1.0, -0.1], [0.5, inf])
+    """
+    counts = np.diff(rows.indptr)
+    nnz = int(rows.indptr[-1]) if len(rows.indptr) else 0
+    owner = np.repeat(np.arange(len(counts)), counts)
+    data = rows.data[:nnz]
+    absrow = np.bincount(owner, weights=np.abs(data), minlength=len(counts))
+    on_diag = rows.indices[:nnz] == rows.rows[owner]
+    diag = np.bincount(owner[on_diag], weights=data[on_diag], minlength=len(counts))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(diag > 0, (absrow - np.abs(diag)) / diag, np.inf)
+    return diag, ratio
+
+
+#: Systems up to this many unknowns get a dense rank check (a few ms): with very few
+#: particles a rule can give rows that do not vanish but depend on each other.
+SMALL_SYSTEM = 1000
+#: unit-scaled rows: a larger condition number is refused as singular. 1e8, not 1e13: the
+#: property tests' clustered particles gave small systems of condition 6.8e9 and 4.5e11 whose
+#: LU solution missed x + y by up to 7.8e-7 (cond · 1e-16 is the error an answer carries)
+_SINGULAR_COND = 1e8
+
+
+def check_small_system(dense: np.ndarray, disc: Any) -> float:
+    """Refuse a small matrix that is singular although no row vanishes.
+
+    With a handful of particles the three-nearest rule can make two rows multiples of
+    each other (found by the property tests: 3 particles, δ = 2.2 for a linear u, the
+    consistent but non-unique system solved anyway). Called on systems of at most
+    :data:`SMALL_SYSTEM` unknowns, as a dense array (the whole matrix, on one rank).
+
+    Returns
+    -------
+    float
+        The condition number (2-norm; 1.0 for an empty matrix).
+
+    Raises
+    ------
+    sphpetsc.petsc.solver.SolverError
+        ``reason='SINGULAR_MATRIX'`` when the condition number exceeds 1e8.
+    """
+    from sphpetsc.petsc.solver import SolverError
+
+    if dense.size == 0:
+        return 1.0
+    sv = np.linalg.svd(dense, compute_uv=False)
+    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
+    if not cond <= _SINGULAR_COND:
+        hint = ""
+        if isinstance(disc, Scheme) and disc.interpolation == "nearest3":
+            hint = ": the three-nearest rule (scheme 'paper') does not determine u here"
+        raise SolverError(f"singular matrix: {dense.shape[0]} unknowns, condition number "
+                          f"{cond:.1e}{hint}; use more particles, or scheme 'lsq'",
+                          reason="SINGULAR_MATRIX")
+    return cond

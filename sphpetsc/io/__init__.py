@@ -1,0 +1,1 @@
+"""Input and output: VTU/PVTU for ParaView, atomic files, the JSON summary, plots."""

@@ -1,0 +1,268 @@
+"""This process's memory: the one probe every report uses (Linux ``/proc``, else rusage)."""
+
+from __future__ import annotations
+
+import math
+import resource
+
+import numpy as np
+
+__all__ = [
+    "InsufficientMemoryError",
+    "available_mb",
+    "check_fits",
+    "check_index_range",
+    "current_rss_mb",
+    "direct_solve_mb",
+    "estimate_peak_mb",
+    "peak_rss_mb",
+    "reset_peak_rss",
+]
+
+
+def _status_mb(field: str) -> float | None:
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith(field + ":"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return None
+
+
+def peak_rss_mb() -> float:
+    """Peak resident set size of this process in MiB (since start, or since the last
+    :func:`reset_peak_rss`)."""
+    v = _status_mb("VmHWM")
+    if v is None:  # no /proc: ru_maxrss is in KiB on Linux
+        v = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    return v
+
+
+def current_rss_mb() -> float:
+    """Resident set size now, in MiB (0 where ``/proc`` is missing)."""
+    v = _status_mb("VmRSS")
+    return 0.0 if v is None else v
+
+
+def reset_peak_rss() -> bool:
+    """Reset the high-water mark to the current RSS (Linux ≥ 4.0); False if not possible."""
+    try:
+        with open("/proc/self/clear_refs", "w") as fh:
+            fh.write("5")
+    except OSError:
+        return False
+    return True
+
+
+# --------------------------------------------------------------------------------------------
+# scale guards: estimate the peak before allocating, refuse what cannot fit or overflow
+
+#: Fitted model of the peak resident memory of one rank (see ``benchmarks/memory_estimate.py``
+#: and ``docs/memory.md``): a fixed part (interpreter, numpy/scipy/numba, PETSc, MPI), a part
+#: per own interior particle (points, ids, h, f, u, the neighbour search), and a part per
+#: stored nonzero (our CSR rows while PETSc copies them, the AIJ matrix, hypre's copy and its
+#: coarse levels).
+BASE_MB = 129.0
+BYTES_PER_PARTICLE = 487.0
+BYTES_PER_NONZERO = 29.1
+
+#: Nonzeros per matrix row of every discretisation the library runs: the one table the
+#: memory guard and :func:`estimate_peak_mb` use. ``lsq`` and ``robust`` measured at
+#: N = 10^6 on halton particles, ``paper`` on a 200 × 200 grid, ``lsq4`` and ``lsq6`` at
+#: N = 20,000 halton particles in the unit square; the baselines by their stencils (``fd5``:
+#: the 5-point star, ``p1fem``: a vertex and its 6 neighbours of a regular P1 mesh).
+NNZ_PER_ROW: dict[str, float] = {"lsq": 51.0, "robust": 23.1, "paper": 20.6, "lsq4": 72.3,
+                                 "lsq6": 104.5, "fd5": 5.0, "p1fem": 7.0,
+                                 # one fit per particle: its k neighbours (+ the widened
+                                 # ones); measured at 20,000 (lsq4p, k = 45) and 1,000
+                                 # (lsq6p) halton
+                                 "lsq4p": 44.3, "lsq6p": 47.0}
+
+
+def estimate_peak_mb(n_interior: int, ranks: int = 1, nnz_per_row: float | None = None,
+                     n_boundary: int | None = None, scheme: str = "lsq") -> float:
+    """Estimated peak resident memory of one rank of a solve, in MiB.
+
+    Parameters
+    ----------
+    n_interior : int
+        Global number of interior particles (unknowns).
+    ranks : int
+        MPI ranks sharing the particles evenly.
+    nnz_per_row : float, optional
+        Nonzeros per row of −Δ_h (the scheme's stencil size); default the value of
+        ``scheme`` in :data:`NNZ_PER_ROW`.
+    n_boundary : int, optional
+        Global number of boundary particles; default 4·sqrt(n_interior) (the unit square).
+    scheme : str
+        Preset or baseline (any name of :data:`NNZ_PER_ROW`, e.g. ``"lsq6"`` or ``"fd5"``)
+        whose stencil size is used when ``nnz_per_row`` is not given.
+
+    Returns
+    -------
+    float
+        MiB per rank (the same meaning as the summary's ``peak_rss_mb``).
+
+    Raises
+    ------
+    ValueError
+        For a non-positive count or rank number, or a name not in :data:`NNZ_PER_ROW`.
+
+    Examples
+    --------
+    >>> estimate_peak_mb(10**6, ranks=2) < estimate_peak_mb(10**6, ranks=1)
+    True
+    """
+    n = _positive_int(n_interior, "n_interior")
+    r = _positive_int(ranks, "ranks")
+    if nnz_per_row is None:
+        if scheme not in NNZ_PER_ROW:
+            raise ValueError(f"scheme must be one of {sorted(NNZ_PER_ROW)}, got {scheme!r}")
+        nnz_per_row = NNZ_PER_ROW[scheme]
+    if not (nnz_per_row > 0 and math.isfinite(nnz_per_row)):
+        raise ValueError(f"nnz_per_row must be a positive number, got {nnz_per_row!r}")
+    nb = 4.0 * math.sqrt(n) if n_boundary is None else float(n_boundary)
+    n_local = (n + nb) / r
+    rows_local = n / r
+    per_rank = BYTES_PER_PARTICLE * n_local + BYTES_PER_NONZERO * nnz_per_row * rows_local
+    return BASE_MB + per_rank / 2.0**20
+
+
+#: MUMPS LU of −Δ_h, measured (INFOG(17), the total over ranks, one rank, lsq4p's rows of
+#: uniform random particles, 29.6 nonzeros per row): 57 MB at 20,000 and 287 MB at 80,000
+#: unknowns, so ∝ N^1.17 (nested dissection in 2D); the model doubles it for safety.
+DIRECT_MB_COEFFICIENT = 2 * 5.3e-4
+DIRECT_MB_EXPONENT = 1.17
+
+
+def direct_solve_mb(n_unknowns: int, nnz_per_row: float, ranks: int = 1) -> float:
+    """Estimated MiB per rank that a direct solve (MUMPS LU) of the system needs on top of
+    what the run already holds.
+
+    Examples
+    --------
+    >>> round(direct_solve_mb(20000, 29.6))
+    114
+    """
+    n = _positive_int(n_unknowns, "n_unknowns")
+    r = _positive_int(ranks, "ranks")
+    total = DIRECT_MB_COEFFICIENT * n**DIRECT_MB_EXPONENT * max(float(nnz_per_row), 1.0) / 29.6
+    return total / r
+
+
+def available_mb(meminfo: str = "/proc/meminfo") -> float | None:
+    """``MemAvailable`` of this machine in MiB (None where the kernel does not report it)."""
+    try:
+        with open(meminfo) as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) / 1024.0
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+class InsufficientMemoryError(MemoryError, ValueError):
+    """A run that cannot fit in this machine's memory (also a ``ValueError``, so the CLI
+    reports it as one line like any other bad input)."""
+
+
+def check_fits(estimate_mb: float, ranks: int = 1, available: float | None = None,
+               ranks_here: int | None = None, margin: float = 0.9) -> None:
+    """Refuse a run whose estimated peak does not fit in the memory available here.
+
+    Parameters
+    ----------
+    estimate_mb : float
+        Estimated peak per rank in MiB (:func:`estimate_peak_mb`).
+    ranks : int
+        Ranks of the run.
+    available : float, optional
+        MiB available; default ``MemAvailable`` from ``/proc/meminfo`` (no check where
+        that is missing).
+    ranks_here : int, optional
+        How many of the ranks share this machine's memory (default all of them).
+    margin : float
+        Fraction of the available memory a run may use (the rest is left to the system, so
+        that the kernel's OOM killer never has to choose).
+
+    Raises
+    ------
+    InsufficientMemoryError
+        One line: the estimate per rank, what is available, and what to change.
+
+    Examples
+    --------
+    >>> check_fits(100.0, ranks=2, available=1000.0)
+    >>> check_fits(800.0, ranks=2, available=1000.0)  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    sphpetsc.pipeline.memory.InsufficientMemoryError: needs about 0.78 GiB per rank (1.6 GiB on 2
+    ...
+    """
+    r = _positive_int(ranks, "ranks")
+    here = r if ranks_here is None else _positive_int(ranks_here, "ranks_here")
+    avail = available_mb() if available is None else float(available)
+    if avail is None:
+        return
+    need = estimate_mb * here
+    if need > margin * avail:
+        gib = 1024.0
+        total = f" ({need / gib:.2g} GiB on {here} ranks)" if here > 1 else ""
+        raise InsufficientMemoryError(
+            f"needs about {estimate_mb / gib:.2g} GiB per rank{total}, the machine has "
+            f"{avail / gib:.2g} GiB available: use fewer particles or more ranks"
+            + (" on more machines" if here == r else "")
+        )
+
+
+def check_index_range(n_global: int, nnz_local: int = 0, index_dtype=np.int32) -> None:
+    """Refuse global ids or local nonzero counts that PETSc's integer type cannot hold.
+
+    PETSc here is built with 32-bit ``PetscInt`` (``PETSc.IntType`` is int32): row and column
+    numbers, and a rank's CSR row pointer, must stay ≤ 2^31 − 1, or the casts wrap around
+    silently. Pass ``PETSc.IntType`` as ``index_dtype`` to follow the PETSc in use.
+
+    Parameters
+    ----------
+    n_global : int
+        Global number of unknowns (ids 0 … n_global − 1).
+    nnz_local : int
+        Nonzeros of the largest rank's block of rows.
+    index_dtype : numpy dtype
+        PETSc's index type.
+
+    Raises
+    ------
+    ValueError
+        One line naming the count, the limit and the fix.
+
+    Examples
+    --------
+    >>> check_index_range(2**31 - 1)
+    >>> check_index_range(2**31)  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    ValueError: 2147483648 unknowns exceed PETSc's 32-bit index range (at most 2147483647 ...
+    """
+    limit = int(np.iinfo(np.dtype(index_dtype)).max)
+    bits = np.dtype(index_dtype).itemsize * 8
+    fix = "use fewer particles, or a PETSc built with --with-64-bit-indices"
+    if int(n_global) > limit:
+        raise ValueError(
+            f"{int(n_global)} unknowns exceed PETSc's {bits}-bit index range (at most "
+            f"{limit} global ids): {fix}"
+        )
+    if int(nnz_local) > limit:
+        raise ValueError(
+            f"{int(nnz_local)} nonzeros on one rank exceed PETSc's {bits}-bit index range "
+            f"(at most {limit}): use more ranks, {fix}"
+        )
+
+
+def _positive_int(v, what: str) -> int:
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v <= 0:
+        raise ValueError(f"{what} must be a positive integer, got {v!r}")
+    return int(v)

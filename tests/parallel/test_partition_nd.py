@@ -1,0 +1,97 @@
+"""The partition's Morton keys, key boxes and halo in 2 and 3 dimensions (points (n, d))."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import run_mpi_code
+
+from sphpetsc.parallel.partition import _box_distance, key_range_boxes, morton_keys
+
+
+def test_keys_interleave_the_axes():
+    cell2 = 1.0 / (1 << 21)
+    p = np.array([[0, 0], [1, 0], [0, 1], [1, 1], [2, 0]]) * cell2 + cell2 / 2
+    assert morton_keys(p, (0, 0, 1, 1)).tolist() == [0, 1, 2, 3, 4]
+    cell3 = 1.0 / (1 << 17)
+    q = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1], [2, 0, 0]]
+                 ) * cell3 + cell3 / 2
+    assert morton_keys(q, (0, 0, 0, 1, 1, 1)).tolist() == [0, 1, 2, 4, 7, 8]
+    top = morton_keys(np.array([[1.0, 1.0, 1.0]]), (0, 0, 0, 1, 1, 1))[0]
+    assert top == 2**51 - 1  # 17 bits per axis: exact in the float64 rows packed
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_key_range_boxes_cover_exactly_the_range(d):
+    rng = np.random.default_rng(d)
+    pts = rng.uniform(-1, 2, size=(5000, d))
+    bounds = (*([-1.0] * d), *([2.0] * d))
+    keys = morton_keys(pts, bounds)
+    ks = np.sort(keys)
+    for a, b in ((ks[10], ks[3000]), (ks[0], ks[-1]), (ks[77], ks[78])):
+        boxes = key_range_boxes(a, b, bounds, d)
+        assert boxes.shape[1] == 2 * d
+        inside = (keys >= a) & (keys <= b)
+        dist = _box_distance(pts, boxes)
+        assert np.all(dist[inside] == 0) and np.all(dist[~inside] > 0)
+
+
+def test_bad_dimension_and_bounds():
+    with pytest.raises(ValueError, match="Morton keys need points in 2 or 3 dimensions"):
+        morton_keys(np.zeros((3, 4)), (0,) * 8)
+    with pytest.raises(ValueError, match="bounds of 3-dimensional points must be 6 numbers"):
+        morton_keys(np.zeros((3, 3)), (0, 0, 1, 1))
+
+
+_CODE3 = """
+    import numpy as np
+    from mpi4py import MPI
+    from sphpetsc.parallel import partition as parallel
+    from sphpetsc.particles.core import Particles
+    comm = MPI.COMM_WORLD
+    rank, size = comm.Get_rank(), comm.Get_size()
+    # 3,000 points in the unit cube, each rank holding a different (unsorted) share
+    allp = np.random.default_rng(0).random((3000, 3))
+    share = np.arange(3000)[rank::size]
+    mine = Particles(allp[share], allp[share, 2] > 0.95, share.astype(np.int64),
+                     spacing=0.07, n_interior=3000, n_boundary=0)
+    bounds = (0, 0, 0, 1, 1, 1)
+    own, keys = parallel.partition(comm, mine, bounds)
+    assert own.points.shape[1] == 3 and np.all(np.diff(keys.astype(np.int64)) >= 0)
+    ids = np.concatenate(comm.allgather(own.ids))
+    assert np.array_equal(np.sort(ids), np.arange(3000))
+    assert np.array_equal(own.points, allp[own.ids]) and np.array_equal(
+        own.boundary, allp[own.ids, 2] > 0.95)
+    pidx, rng = parallel.number_unknowns(comm, own)
+    local = parallel.exchange_halo(comm, own, keys, pidx, rng, 0.1, bounds)
+    held = set(local.particles.ids.tolist())
+    # every particle within the radius of an own particle is held
+    d = np.linalg.norm(allp[:, None] - own.points[None], axis=-1).min(axis=1)
+    need = set(np.flatnonzero(d <= 0.1).tolist())
+    assert need <= held, len(need - held)
+    print("ok", rank)
+"""
+
+
+@pytest.mark.mpi
+def test_partition_and_halo_in_3d():
+    out = run_mpi_code(2, _CODE3, timeout=180)
+    assert out.stdout.count("ok") == 2
+
+
+def test_3d_particles_are_tagged_from_their_solid():
+    """A solid that only has its own boundary sample (geometry.solids) tags its own
+    boundary particles by looking them up in it; given points it cannot tag."""
+    from sphpetsc.geometry.domain import boundary_info, boundary_tags
+    from sphpetsc.geometry.solids import Box
+    from sphpetsc.particles.layouts3d import generate as generate3
+
+    box = Box()
+    p = generate3(box, 500, "grid").with_tags()
+    assert p.tag_names == boundary_tags(box) == ("x0", "x1", "y0", "y1", "z0", "z1")
+    b = p.points[p.boundary]
+    on_x0 = p.boundary_tag_ids == 0
+    assert on_x0.any() and np.all(b[on_x0, 0] == 0)
+    assert np.all(p.boundary_normals[on_x0] == [-1, 0, 0])
+    with pytest.raises(ValueError, match="cannot tell them at given points"):
+        boundary_info(box, b[:3])

@@ -1,0 +1,171 @@
+"""LinearSystem.update_positions (an ISPH step): a moved system solves to the u of a fresh
+assembly on the moved positions, on 1 rank and on 2 (partition kept, and repartitioned);
+the kernels are not compiled again; bad positions raise one ValueError on every rank."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from conftest import run_mpi_code
+
+import sphpetsc
+
+
+def _move(parts, step: int, frac: float = 0.1) -> np.ndarray:
+    """Interior particles moved by frac·dx in a direction drawn by id, reflected into the
+    unit square."""
+    pts = parts.points.copy()
+    inner = ~parts.boundary
+    theta = np.random.default_rng([7, step]).uniform(0, 2 * np.pi, int(parts.ids.max()) + 1)
+    th = theta[parts.ids[inner]]
+    new = pts[inner] + frac * parts.spacing * np.column_stack([np.cos(th), np.sin(th)])
+    pts[inner] = 1.0 - np.abs(1.0 - np.abs(new))
+    return pts
+
+
+def _by_id(sol) -> dict:
+    return dict(zip(sol.particles.ids.tolist(), sol.u))
+
+
+def _signatures() -> int:
+    from sphpetsc.fit import compiled
+
+    return sum(len(getattr(f, "signatures", ())) for f in vars(compiled).values()
+               if hasattr(f, "signatures"))
+
+
+@pytest.mark.parametrize("reuse", [None, True, False])
+def test_moved_system_solves_like_a_fresh_one(reuse):
+    from mpi4py import MPI
+
+    problem = sphpetsc.get_problem("u3")
+    parts = sphpetsc.make_particles(MPI.COMM_WORLD, sphpetsc.UnitSquare(), 3000)
+    with sphpetsc.assemble(parts, problem) as system:
+        system.solve()
+        sigs = _signatures()
+        for step in (1, 2):
+            pts = _move(system.particles, step)
+            if step == 2:  # boundary particles slide along the bottom edge
+                p = system.particles
+                bottom = p.boundary & (p.points[:, 1] == 0.0) & (p.points[:, 0] > 0.1) \
+                    & (p.points[:, 0] < 0.9)
+                assert bottom.any()
+                pts[bottom, 0] += 0.1 * p.spacing
+            system.update_positions(pts, reuse_preconditioner=reuse)
+            sol = system.solve()
+            assert np.array_equal(sol.particles.points, pts)
+            assert sol.meta["updates"] == step
+            # None: the first update reuses the set-up, later ones as it pays
+            if reuse is not None or step == 1:
+                assert sol.meta["preconditioner_reused"] == (reuse is not False)
+            assert sol.meta["initial_guess"]
+            fresh = sphpetsc.solve(replace(system.particles,
+                                           points=system.particles.points.copy()), problem)
+            a, b = _by_id(sol), _by_id(fresh)
+            assert a.keys() == b.keys()
+            assert max(abs(a[i] - b[i]) for i in a) < 1e-10
+            assert abs(sol.delta - fresh.delta) < 1e-8 * fresh.delta + 1e-12
+        assert _signatures() == sigs  # nothing compiled again
+
+
+def test_bad_positions_one_line():
+    from mpi4py import MPI
+
+    parts = sphpetsc.make_particles(MPI.COMM_WORLD, sphpetsc.UnitSquare(), 400)
+    with sphpetsc.assemble(parts, sphpetsc.get_problem("u1")) as system:
+        pts = system.particles.points
+        inner = np.flatnonzero(~system.particles.boundary)
+        nan = pts.copy()
+        nan[inner[3]] = np.nan
+        out = pts.copy()
+        out[inner[5]] = (1.5, 0.5)
+        bnd = pts.copy()
+        bnd[np.flatnonzero(system.particles.boundary)[2]] += 0.01
+        for bad, words in ((pts[:-1], "shape"), (nan, "NaN"), (out, "outside the domain"),
+                           (bnd, "off ∂D"), ("points", "array"),
+                           (pts[:, :1], "shape")):
+            with pytest.raises(ValueError, match=words) as info:
+                system.update_positions(bad)
+            assert "\n" not in str(info.value)
+            assert str(info.value).startswith("update_positions")
+        # the system is unharmed: it still solves
+        assert system.solve().converged_reason.startswith("CONVERGED")
+
+
+_TWO_RANKS = """
+import json
+from dataclasses import replace
+import numpy as np
+from mpi4py import MPI
+import sphpetsc
+import sphpetsc.api as api
+
+comm = MPI.COMM_WORLD
+problem = sphpetsc.get_problem("u3")
+
+def move(parts, step, frac):
+    pts = parts.points.copy()
+    inner = ~parts.boundary
+    n = comm.allreduce(int(parts.ids.max()) + 1, op=MPI.MAX)
+    th = np.random.default_rng([7, step]).uniform(0, 2 * np.pi, n)[parts.ids[inner]]
+    new = pts[inner] + frac * parts.spacing * np.column_stack([np.cos(th), np.sin(th)])
+    pts[inner] = 1.0 - np.abs(1.0 - np.abs(new))
+    return pts
+
+def gathered(sol):
+    out = {}
+    for d in comm.allgather(dict(zip(sol.particles.ids.tolist(), sol.u.tolist()))):
+        out.update(d)
+    return out
+
+res = {"diff": [], "repartitions": [], "reused": [], "errors": []}
+parts = sphpetsc.make_particles(comm, sphpetsc.UnitSquare(), 4000)
+system = sphpetsc.assemble(parts, problem)
+system.solve()
+for step, frac in ((1, 0.1), (2, 0.3), (3, 0.1)):
+    if step == 3:
+        api.STRAY_LIMIT = 0.0  # any particle out of its range: partition again
+    system.update_positions(move(system.particles, step, frac))
+    sol = system.solve()
+    fresh = sphpetsc.solve(replace(system.particles,
+                                   points=system.particles.points.copy()), problem)
+    a, b = gathered(sol), gathered(fresh)
+    assert a.keys() == b.keys()
+    res["diff"].append(max(abs(a[i] - b[i]) for i in a))
+    res["repartitions"].append(sol.meta["repartitions"])
+    res["reused"].append(sol.meta["preconditioner_reused"])
+# bad input on one rank only: the same ValueError on both
+pts = system.particles.points.copy()
+if comm.Get_rank() == 1:
+    pts[np.flatnonzero(~system.particles.boundary)[0]] = np.nan
+try:
+    system.update_positions(pts)
+except ValueError as exc:
+    res["errors"].append(str(exc))
+try:
+    system.update_positions(system.particles.points[: 5 if comm.Get_rank() == 0 else None])
+except ValueError as exc:
+    res["errors"].append(str(exc))
+system.destroy()
+if comm.Get_rank() == 0:
+    print("RESULT " + json.dumps(res))
+else:
+    assert len(res["errors"]) == 2, res
+"""
+
+
+@pytest.mark.mpi
+def test_moved_system_two_ranks():
+    proc = run_mpi_code(2, _TWO_RANKS, timeout=300)
+    line = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")]
+    assert line, proc.stdout + proc.stderr
+    res = json.loads(line[0][len("RESULT "):])
+    assert max(res["diff"]) < 1e-10, res
+    assert res["repartitions"] == [0, 0, 1], res  # kept, kept, then partitioned again
+    assert res["reused"][2] is False  # a new numbering sets the AMG up afresh
+    assert len(res["errors"]) == 2
+    assert "rank 1" in res["errors"][0] and "NaN" in res["errors"][0]
+    assert "rank 0" in res["errors"][1] and "shape" in res["errors"][1]
