@@ -506,10 +506,10 @@ def check_singular_rows(rows: LocalRows, disc: Any, comm: Any = None) -> None:
 
     Raises
     ------
-    sphpetsc.petsc.solver.SolverError
+    sphpetsc.exceptions.SolverError
         ``reason='SINGULAR_MATRIX'``, naming how many rows vanish.
     """
-    from sphpetsc.petsc.solver import SolverError
+    from sphpetsc.exceptions import SolverError
 
     counts = np.diff(rows.indptr)
     # Σ_m |A_im| per row (bincount, not reduceat: empty rows at the end are fine)
@@ -589,10 +589,10 @@ def check_small_system(dense: np.ndarray, disc: Any) -> float:
 
     Raises
     ------
-    sphpetsc.petsc.solver.SolverError
+    sphpetsc.exceptions.SolverError
         ``reason='SINGULAR_MATRIX'`` when the condition number exceeds 1e8.
     """
-    from sphpetsc.petsc.solver import SolverError
+    from sphpetsc.exceptions import SolverError
 
     if dense.size == 0:
         return 1.0

@@ -13,6 +13,8 @@ from typing import Iterator, Mapping
 
 import numpy as np
 
+from sphpetsc.exceptions import SolverError
+
 __all__ = [
     "DEFAULT_OPTIONS",
     "OPTIONS_PREFIX",
@@ -48,25 +50,6 @@ DEFAULT_OPTIONS = {
     "pc_hypre_boomeramg_relax_type_down": "l1-Gauss-Seidel",
     "pc_hypre_boomeramg_relax_type_up": "backward-l1-Gauss-Seidel",
 }
-
-
-class SolverError(RuntimeError):
-    """The linear system could not be solved; ``reason`` is PETSc's converged reason
-    (``DIVERGED_…``) or ``SINGULAR_MATRIX`` (found before the solve).
-
-    A failed Krylov solve also carries ``iterations``, ``residuals`` (the last values of
-    the residual history, oldest first), ``trend`` (``growing``, ``stagnating`` or
-    ``falling``) and ``hint`` (what to try), all of them in the one-line message too.
-    """
-
-    def __init__(self, message: str, reason: str = "DIVERGED", iterations: int | None = None,
-                 residuals: tuple[float, ...] = (), trend: str = "", hint: str = ""):
-        super().__init__(message)
-        self.reason = reason
-        self.iterations = iterations
-        self.residuals = tuple(residuals)
-        self.trend = trend
-        self.hint = hint
 
 
 #: Residuals of the history quoted in a :class:`SolverError`, and the window (iterations)

@@ -41,11 +41,11 @@ from sphpetsc.cli.options import (
     rank0_printer,
 )
 from sphpetsc.discretisation.schemes import PRESETS, get_scheme
+from sphpetsc.exceptions import SolverError
 from sphpetsc.fit.interpolation import LEAST_SQUARES
 from sphpetsc.geometry.domain import UnitSquare
 from sphpetsc.parallel.collective import RankError
 from sphpetsc.particles.core import LAYOUTS, grid_shape
-from sphpetsc.petsc.solver import SolverError
 from sphpetsc.studies.common import run_case, write_csv, write_text
 
 __all__ = [

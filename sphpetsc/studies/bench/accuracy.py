@@ -13,8 +13,8 @@ from __future__ import annotations
 import math
 from typing import Any, Callable, Mapping
 
+from sphpetsc.exceptions import SolverError
 from sphpetsc.geometry.domain import UnitSquare
-from sphpetsc.petsc.solver import SolverError
 from sphpetsc.studies.bench.machine import load_average, machine_info, utc_now
 from sphpetsc.studies.bench.measure import measure_solve
 

@@ -20,8 +20,8 @@ from contextlib import contextmanager
 from typing import Any, Callable, Iterator, Mapping
 
 from sphpetsc import api
+from sphpetsc.exceptions import SolverError
 from sphpetsc.geometry.domain import UnitSquare
-from sphpetsc.petsc.solver import SolverError
 from sphpetsc.problems.problem import get_problem
 from sphpetsc.studies.bench.measure import AMG_PREFIX, BASELINE_OPTIONS, format_seconds
 
