@@ -60,7 +60,8 @@ from sphpetsc import UnitSquare, generate, get_problem, get_scheme, solve_serial
 sol = solve_serial(generate(UnitSquare(), 3000, "halton"), get_problem("u3"),
                    get_scheme("lsq4p"), workers=1)
 assert sol.delta < 2e-5, sol.delta
-bad = sorted(m for m in sys.modules if m.startswith(("petsc4py", "mpi4py")))
+bad = sorted(m for m, v in sys.modules.items()
+             if v is not None and m.startswith(("petsc4py", "mpi4py")))
 print("delta", sol.delta, "loaded", bad)
 """
 
