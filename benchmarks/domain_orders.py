@@ -71,7 +71,7 @@ def main() -> None:
         out.append(f"| {label} | `{expr}` | {scheme} | "
                    + " | ".join(f"{d:.2e}" for d in deltas) + f" | {order:.2f} |")
     out.append("")
-    (ROOT / "docs" / "domains.md").write_text("\n".join(out))
+    (ROOT / "docs/results/domains/domains.md").write_text("\n".join(out))
 
 
 if __name__ == "__main__":

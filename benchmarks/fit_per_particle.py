@@ -9,7 +9,7 @@ error over max |u|, u3 and u4), observed orders between successive N, the stenci
 in µs per particle (compiled kernel, best of ``--repeats``, compile excluded), and an
 estimate of the serial time to δ3 ≤ ``--target`` (log-log interpolation in N of δ3 and of
 stencil + solve time between the two runs that bracket the target). Writes
-``docs/fit_per_particle.md`` (``--out``) and its JSON.
+``docs/results/fit_per_particle/fit_per_particle.md`` (``--out``) and its JSON.
 
     nice -n 19 .venv/bin/python benchmarks/fit_per_particle.py \\
         [--sizes 2500 10000 40000] [--layouts halton jitter grid]
@@ -92,7 +92,8 @@ def main(argv=None) -> None:
     ap.add_argument("--target", type=float, default=1e-6)
     ap.add_argument("--cap", nargs="*", default=[], metavar="PRESET=N",
                     help="largest N for a preset (e.g. lsq6=20000: its floor comes early)")
-    ap.add_argument("--out", default=str(ROOT / "docs" / "fit_per_particle.md"))
+    ap.add_argument("--out",
+                    default=str(ROOT / "docs/results/fit_per_particle/fit_per_particle.md"))
     args = ap.parse_args(argv)
     cap = {c.split("=")[0]: int(c.split("=")[1]) for c in args.cap}
     load0 = os.getloadavg()

@@ -1,7 +1,8 @@
 """Graded particles on the unit square: the global against the local smoothing length.
 
-Run: ``.venv/bin/python benchmarks/graded.py`` (writes docs/graded.md, docs/graded.png and
-docs/graded.json; ``--from docs/graded.json`` re-renders the page without solving).
+Run: ``.venv/bin/python benchmarks/graded.py`` (writes graded.md, graded.png and graded.json
+in docs/results/graded/; ``--from docs/results/graded/graded.json`` re-renders the page
+without solving).
 
 Halton particles graded towards the corner (0, 0), ``generate(UnitSquare(), N, "halton",
 density=ρ)`` with ρ = (0.1/(r + 0.1))^β, r the distance to the corner; every scheme once
@@ -82,7 +83,7 @@ def main() -> None:
     ap.add_argument("--schemes", default="lsq,lsq4p,lsq4p@1.5",
                     help="presets, name@κ for another κ")
     ap.add_argument("--problems", default="u3")
-    ap.add_argument("--out", default=str(ROOT / "docs" / "graded"))
+    ap.add_argument("--out", default=str(ROOT / "docs/results/graded/graded"))
     ap.add_argument("--from", dest="src", help="re-render from this json, no solves")
     ap.add_argument("--kappa-scan", default="",
                     help="κ values: δ of lsq4p at N = 4,000 against κ, uniform (β = 0) and "

@@ -7,7 +7,8 @@
 
 Sections (``--sections``, default all): ``orders:lsq4``, ``orders:lsq6``, ``floor``,
 ``neighbours:lsq4``, ``neighbours:lsq6``, ``big:lsq4``, ``big:lsq6``. The results of every
-section are kept in docs/highorder.json (merged under a lock, so several processes can run
+section are kept in docs/results/highorder/highorder.json (merged under a lock, so several
+processes can run
 sections at once) and the page is rewritten from all of them after each section.
 
 Serial (scipy SuperLU, ``sphpetsc.discretisation.serial.solve_serial``), unit square, particles from
@@ -302,7 +303,7 @@ def report(res: dict, command: str) -> str:
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="small counts only (a check)")
-    ap.add_argument("--output", type=Path, default=ROOT / "docs" / "highorder.md")
+    ap.add_argument("--output", type=Path, default=ROOT / "docs/results/highorder/highorder.md")
     ap.add_argument("--sections", default=",".join(SECTIONS),
                     help=f"comma-separated, of {', '.join(SECTIONS)} (default: all)")
     args = ap.parse_args(argv)

@@ -1,6 +1,7 @@
 """The L-shaped domain with its corner singularity: uniform and graded particles, lsq and P1 FEM.
 
-Run: ``.venv/bin/python benchmarks/lshape.py`` (writes docs/lshape.md and docs/lshape.png).
+Run: ``.venv/bin/python benchmarks/lshape.py`` (writes lshape.md and lshape.png in
+docs/results/lshape/).
 
 u = r^{2/3} sin(2θ/3) on (−1, 1)² minus [0, 1) × (−1, 0] (θ ∈ [0, 3π/2] from the positive x
 axis; the NIST/hp-FEM benchmark), f = 0, g = u. Serial solves (SuperLU) of
@@ -78,7 +79,7 @@ def main() -> None:
     ap.add_argument("--seeds", default="0,1,2,3",
                     help="Halton seeds of the pollution table (empty: none)")
     ap.add_argument("--seed-counts", default="4000,16000")
-    ap.add_argument("--out", default=str(ROOT / "docs" / "lshape"))
+    ap.add_argument("--out", default=str(ROOT / "docs/results/lshape/lshape"))
     args = ap.parse_args()
     counts = [int(c) for c in args.counts.split(",")]
     dom = LShape()

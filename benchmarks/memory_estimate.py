@@ -3,14 +3,15 @@
 
     python benchmarks/memory_estimate.py                 # measure (10^5, 10^6, 4·10^6 lsq and
                                                          # 10^6 robust on 2 ranks), fit, write
-    python benchmarks/memory_estimate.py --from docs/memory.json   # the page from saved runs
+    python benchmarks/memory_estimate.py --from docs/results/memory/memory.json  # from saved runs
 
 Each run is ``python -m sphpetsc --particles N --scheme S --no-output --quiet`` on 2 ranks
 (4·10^6 needs about 8 GB and, on a quiet machine, a few minutes). The summary's
 ``peak_rss_mb`` is per rank; the largest rank counts. The fit (least squares over the runs)
 gives the three constants of the model in ``sphpetsc/memory.py``; the page shows the
 model's estimate against every measured peak and fails (exit 1) if one is off by > 30 %.
-Writes ``docs/memory.md`` and the raw summaries to ``docs/memory.json``.
+Writes ``docs/results/memory/memory.md`` and the raw summaries to
+``docs/results/memory/memory.json``.
 """
 
 from __future__ import annotations
@@ -24,17 +25,15 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from shared import MPI_ENV as ENV
+from shared import ROOT, portable
 
 from sphpetsc.pipeline import memory
 
-ROOT = Path(__file__).resolve().parents[1]
 RUNS = [(100_000, "lsq"), (1_000_000, "lsq"), (4_000_000, "lsq"), (1_000_000, "robust")]
 RANKS = 2
 KEYS = ("scheme", "interior_particles", "boundary_particles", "ranks", "nonzeros",
         "peak_rss_mb", "halo_particles", "wall_time", "iterations")
-ENV = {"OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
-       "OMPI_MCA_rmaps_base_oversubscribe": "1", "OMP_NUM_THREADS": "1",
-       "OPENBLAS_NUM_THREADS": "1"}
 
 
 def measure(n: int, scheme: str, ranks: int = RANKS, timeout: int = 3000) -> dict:
@@ -81,8 +80,8 @@ def table(runs: list[dict]) -> tuple[list[str], float]:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--from", dest="source", type=Path,
-                   help="saved runs (docs/memory.json) instead of measuring")
-    p.add_argument("--output", type=Path, default=ROOT / "docs" / "memory.md")
+                   help="saved runs (docs/results/memory/memory.json) instead of measuring")
+    p.add_argument("--output", type=Path, default=ROOT / "docs/results/memory/memory.md")
     a = p.parse_args(argv)
     if a.source:
         runs = json.loads(a.source.read_text())["runs"]
@@ -99,7 +98,8 @@ def main(argv: list[str] | None = None) -> int:
         "# Peak memory per rank: estimate and measurement",
         "",
         "Written by `python benchmarks/memory_estimate.py"
-        + (f" --from {a.source}`" if a.source else "`") + " (raw runs in `docs/memory.json`).",
+        + (f" --from {portable(a.source)}`" if a.source else "`")
+        + " (raw runs in `docs/results/memory/memory.json`).",
         "",
         "Measured: `mpiexec -n 2 python -m sphpetsc --particles N --scheme S --no-output "
         "--quiet`, the summary's `peak_rss_mb` (per rank; the larger of the two). "

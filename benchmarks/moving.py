@@ -259,8 +259,8 @@ def main(argv=None) -> int:
                     help="how many of the modes to run (the first has the fresh solves)")
     ap.add_argument("--other-steps", type=int, default=4,
                     help="steps of the modes after the first (the machine is shared)")
-    ap.add_argument("--doc", default="docs/moving.md")
-    ap.add_argument("--json", default="docs/moving.json")
+    ap.add_argument("--doc", default="docs/results/moving/moving.md")
+    ap.add_argument("--json", default="docs/results/moving/moving.json")
     ap.add_argument("--page-only", action="store_true",
                     help="rewrite the page from the JSON (no runs)")
     args = ap.parse_args(argv)

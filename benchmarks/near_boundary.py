@@ -4,7 +4,7 @@ Run: ``.venv/bin/python benchmarks/near_boundary.py`` (the ε study below, print
 ``.venv/bin/python benchmarks/near_boundary.py --layer`` (where the max-norm error sits:
 error against distance to ∂D for lsq and lsq4 on grid, jitter and Halton particles, square
 and disk, u = exp(x) sin(y) (harmonic), boundary rules ``shrink`` and ``floor``; writes
-docs/boundary.md and docs/boundary.png).
+docs/results/boundary/boundary.md and docs/results/boundary/boundary.png).
 
 The ε study: on a disk (Halton, N interior
 particles, scheme lsq, u = exp(x) sin(y)) a ring of extra interior particles is put at
@@ -114,7 +114,7 @@ def _layer_page(rows, curves, counts, root: Path) -> None:
         ax.set_ylabel("|u − u_exact| / max|u|")
         ax.legend(markerscale=6, fontsize=8)
     fig.tight_layout()
-    save_figure(fig, root / "docs" / "boundary.png", dpi=100)
+    save_figure(fig, root / "docs/results/boundary/boundary.png", dpi=100)
     bins = [f"[{a:g}, {b:g})" for a, b in zip(BINS[:-1], BINS[1:])]
     cmd = "python benchmarks/near_boundary.py " + " ".join(sys.argv[1:])
     out = [
@@ -145,7 +145,7 @@ def _layer_page(rows, curves, counts, root: Path) -> None:
              / np.log(np.sqrt(counts[-1] / counts[0])) for rule in ("shrink", "floor")]
         out.append(f"| {dname} | {scheme} | {layout} | {o[0]:.2f} | {o[1]:.2f} |")
     out += ["", "![error against distance to ∂D](boundary.png)", ""]
-    (root / "docs" / "boundary.md").write_text("\n".join(out))
+    (root / "docs/results/boundary/boundary.md").write_text("\n".join(out))
 
 
 if __name__ == "__main__":

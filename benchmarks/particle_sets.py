@@ -1,6 +1,6 @@
 """Iterations and δ by particle set × preset: does every scheme solve what users bring?
 
-Run (2 ranks; writes docs/particle_sets.json and docs/particle_sets.md)::
+Run (2 ranks; writes particle_sets.json and particle_sets.md in docs/results/particle_sets/)::
 
     timeout -k 10 7200 mpiexec -n 2 .venv/bin/python benchmarks/particle_sets.py \\
         --counts 2000,20000 --label after
@@ -8,7 +8,8 @@ Run (2 ranks; writes docs/particle_sets.json and docs/particle_sets.md)::
 ``--before DIR`` solves with an older copy of the library instead (a folder holding it as
 the package ``sphpetsc_before``: ``git archive REV sphpetsc | tar -x -C DIR`` and rename),
 with the same particles; ``--label`` names the column the results go to, and the page
-shows every label the JSON holds side by side. ``--from docs/particle_sets.json`` only
+shows every label the JSON holds side by side.
+``--from docs/results/particle_sets/particle_sets.json`` only
 re-renders the page.
 
 The sets (:mod:`sphpetsc.studies.particle_sets`): the library's Halton, grid and jitter
@@ -94,8 +95,8 @@ def main() -> None:
     ap.add_argument("--label", default="after", help="the column the results go to")
     ap.add_argument("--before", default=None,
                     help="folder holding an older library as the package sphpetsc_before")
-    ap.add_argument("--output", default=str(ROOT / "docs" / "particle_sets.json"))
-    ap.add_argument("--page", default=str(ROOT / "docs" / "particle_sets.md"))
+    ap.add_argument("--output", default=str(ROOT / "docs/results/particle_sets/particle_sets.json"))
+    ap.add_argument("--page", default=str(ROOT / "docs/results/particle_sets/particle_sets.md"))
     ap.add_argument("--from", dest="from_json", default=None)
     args = ap.parse_args()
     if args.from_json:

@@ -7,7 +7,8 @@ to build P (its search, stencil; its PETSc insertion is inside the shared assemb
 PC setup, KSP solve, the pre-solve and the total, BoomerAMG's levels and operator
 complexity, δ, and the load average at the time. Each system is assembled once and solved
 ``--repeat`` times with a fresh KSP (each paying its AMG set-up): the fastest setup + solve
-counts. Writes ``docs/preconditioner.md`` and ``docs/preconditioner.json``; a later run
+counts. Writes ``preconditioner.md`` and ``preconditioner.json`` in
+``docs/results/preconditioner/``; a later run
 merges into the JSON (same scheme, N and P replaced), so the big counts can be run apart:
 
     nice -n 19 .venv/bin/python benchmarks/preconditioner.py --particles 100000 1000000
@@ -28,15 +29,13 @@ import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
-from conftest import MPI_ENV  # noqa: E402  (the one copy of the MPI environment)
-from weak_scaling import YIELD_ENV, cpu_stages  # noqa: E402
+from shared import MPI_ENV, ROOT, portable_command
+from weak_scaling import YIELD_ENV, cpu_stages
 
-from sphpetsc.studies.bench.measure import format_seconds as _seconds  # noqa: E402
+from sphpetsc.studies.bench.measure import format_seconds as _seconds
 
-DOC = ROOT / "docs" / "preconditioner.md"
-JSON = ROOT / "docs" / "preconditioner.json"
+DOC = ROOT / "docs/results/preconditioner/preconditioner.md"
+JSON = ROOT / "docs/results/preconditioner/preconditioner.json"
 
 #: The preconditioning matrices tried per scheme ("A": BoomerAMG on A itself).
 PMATS = {"lsq": ["A", "robust", "p1fem"], "lsq4": ["A", "robust", "p1fem", "lsq"]}
@@ -282,8 +281,7 @@ def main(argv: list[str] | None = None) -> int:
         old["runs"] += more["runs"]
     runs = {_key(r): r for r in old["runs"]}
     nice = os.nice(0)
-    command = (f"nice -n {nice} " if nice else "") + "python benchmarks/preconditioner.py " \
-        + " ".join(argv)
+    command = (f"nice -n {nice} " if nice else "") + portable_command("preconditioner.py", argv)
     if not a.particles:
         if a.add_json and command.strip() not in old["commands"]:
             old["commands"].append(command.strip())  # the merge that made the page

@@ -1,6 +1,6 @@
 """The long property-based profile: thousands of random cases on 1-4 ranks, every defect kept.
 
-    python benchmarks/properties_long.py --cases 2000            # writes docs/properties.md
+    python benchmarks/properties_long.py --cases 2000   # docs/results/properties/properties.md
     python benchmarks/properties_long.py --cases 200 --seed 5 --output /tmp/p.md
     python benchmarks/properties_long.py --schemes paper,robust,lsq,lsq4,lsq6 --seed 2
     python benchmarks/properties_long.py --families disk,annulus --cases 300 --output /tmp/p.md
@@ -42,6 +42,7 @@ _spec.loader.exec_module(props)
 
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import seed as hseed  # noqa: E402
+from shared import portable, portable_command  # noqa: E402
 
 
 def _group(defect: str) -> str:
@@ -193,15 +194,17 @@ def library_version() -> str:
 
     where = Path(sphpetsc.__file__).resolve().parent
     if os.environ.get("SPHPETSC_COMMIT"):
-        return f"commit {os.environ['SPHPETSC_COMMIT']} (a snapshot at {where})"
+        # a snapshot elsewhere on this machine: its commit says what it is, not its path
+        return f"commit {os.environ['SPHPETSC_COMMIT']} (a snapshot of it: `git archive`)"
     try:
         head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short=10", "HEAD"],
                               capture_output=True, text=True, check=True).stdout.strip()
         dirty = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "sphpetsc"],
                                capture_output=True, text=True).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
-        return str(where)
-    return f"commit {head}" + (" with uncommitted changes" if dirty else "") + f" ({where})"
+        return f"sphpetsc {sphpetsc.__version__} ({portable(where)})"
+    return f"commit {head}" + (" with uncommitted changes" if dirty else "") + (
+        " (the checkout itself)" if where == ROOT / "sphpetsc" else " (another copy)")
 
 
 def repro_folder(page: Path) -> Path:
@@ -211,7 +214,7 @@ def repro_folder(page: Path) -> Path:
     name = ("properties_repro" + stem[len("properties"):]
             if stem.startswith("properties") else f"{stem}_repro")
     # the repository's pages keep their reproducers with the tests that replay them
-    if page.resolve().parent == (ROOT / "docs").resolve():
+    if page.resolve().parent == (ROOT / "docs/results/properties").resolve():
         return ROOT / "tests" / "data" / name
     return page.parent / name
 
@@ -245,12 +248,14 @@ KNOWN_CAUSES: dict[str, dict[str, str]] = {"properties": {
         "of the nine are lsq4 on the L shape's grid (the library's own layout, ≤ 120 "
         "particles). Wrong file/function: sphpetsc/api.py, LinearSystem.solve (a small "
         "system's measured condition number is not used). Fix: "
-        "`/tmp/patches/P-small-direct.patch` (a system of ≤ 1,000 unknowns whose condition "
+        "`P-small-direct.patch` (a system of ≤ 1,000 unknowns whose condition "
         "number, measured by the existing dense check, exceeds 1e4 is solved by LU: δ "
-        "2.2e-12); the same seed with the patch: `docs/properties_seed4_patched.md` (0 "
+        "2.2e-12); the same seed with the patch: "
+        "`docs/results/properties/properties_seed4_patched.md` (0 "
         "diverged, 9 other wrong answers: condition numbers up to 4.5e11), with it and "
-        "`/tmp/patches/P-ill-conditioned.patch` (refuse condition numbers above 1e8): "
-        "`docs/properties_seed4_patched2.md`, **0 defects, 0 diverged in the same 2,800 "
+        "`P-ill-conditioned.patch` (refuse condition numbers above 1e8): "
+        "`docs/results/properties/properties_seed4_patched2.md`, **0 defects, 0 diverged in "
+        "the same 2,800 "
         "cases** (1,735 solved exactly instead of 1,689; 20 refused as ill-conditioned "
         "instead of 9)."),
 }, "properties_seed4_patched": {
@@ -262,12 +267,13 @@ KNOWN_CAUSES: dict[str, dict[str, str]] = {"properties": {
         "2) that were clear errors without the patch (the smallest: DIVERGED_BREAKDOWN at "
         "99b391c); the unpatched page's nine wrong answers are all gone (lsq4 on the L "
         "shape's grid: 26/0/6 → 32/0/0). Fix: "
-        "`/tmp/patches/P-ill-conditioned.patch` (sphpetsc/stencil.py, `_SINGULAR_COND` 1e13 "
+        "`P-ill-conditioned.patch` (sphpetsc/stencil.py, `_SINGULAR_COND` 1e13 "
         "→ 1e8: one SINGULAR_MATRIX line naming the condition number); the same seed with "
-        "both patches: `docs/properties_seed4_patched2.md`."),
+        "both patches: `docs/results/properties/properties_seed4_patched2.md`."),
 }}
 
-#: Written under the list of diverged solves of docs/properties.md (seed 4, unpatched).
+#: Written under the list of diverged solves of docs/results/properties/properties.md
+#: (seed 4, unpatched).
 DIVERGED_NOTE = (
     "Cause (the 14 smallest cases above, re-solved on one rank with the matrix read back): "
     "every one is a small system (≤ 125 unknowns here) that LU solves, 13 of them to δ ≤ "
@@ -276,7 +282,7 @@ DIVERGED_NOTE = (
     "of 94 for lsq, 1-14 for the moment-corrected presets) and −Δ_h eigenvalues with a "
     "negative real part (up to 17), on which BoomerAMG-preconditioned GMRES breaks down; "
     "the condition numbers are 1e3-7e9. Fix for small systems: "
-    "`/tmp/patches/P-small-direct.patch` (sphpetsc/api.py, LinearSystem.solve: LU when the "
+    "`P-small-direct.patch` (sphpetsc/api.py, LinearSystem.solve: LU when the "
     "Krylov solve of ≤ 1,000 unknowns fails, or straight away above condition number "
     "1e4). It leaves the lsq6p disk case (condition number 6.8e9, LU δ 1.8e-7, above the "
     "oracle's 1e-8) and larger systems: the library's own grid layout of a disk, annulus, "
@@ -430,7 +436,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="comma-separated presets to draw from (default: every preset)")
     p.add_argument("--families", default=",".join(props.FAMILIES),
                    help="comma-separated domain families to draw from (default: all)")
-    p.add_argument("--output", type=Path, default=ROOT / "docs" / "properties.md")
+    p.add_argument("--output", type=Path, default=ROOT / "docs/results/properties/properties.md")
     p.add_argument("--no-recheck", action="store_true",
                    help="do not re-run the earlier runs' reproducers (FIXED)")
     p.add_argument("--replay", type=Path, metavar="FILE",
@@ -444,8 +450,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.source:
         saved = json.loads(a.source.read_text())
         command = saved.pop("command")
-        write_page(saved, a.output, command,
-                   "python benchmarks/properties_long.py " + " ".join(argv))
+        write_page(saved, a.output, command, portable_command("properties_long.py", argv))
         print(f"re-rendered {a.output}")
         return 0
     # the strategy reads the module's SCHEMES when it draws, and the page lists them
@@ -458,7 +463,7 @@ def main(argv: list[str] | None = None) -> int:
         result = run(a.cases, a.seed, Path(tmp), a.max_n, a.time_limit, families,
                      None if a.no_recheck else ROOT / "tests" / "data")
     save_reproducers(result, a.output)
-    write_page(result, a.output, "python benchmarks/properties_long.py " + " ".join(argv))
+    write_page(result, a.output, portable_command("properties_long.py", argv))
     print(f"{result['stats'].get('cases', 0)} cases, "
           f"{result['stats'].get('defects', 0)} defects; wrote {a.output}")
     return 0 if not result["defects"] else 1

@@ -7,7 +7,7 @@ holes (a polygon file), a disk, an annulus and the L shape — for every preset 
 ``paper`` (singular near a curved or holed ∂D on either layout), solve on each rank
 count, read the written ``.pvtu``/``.vtu`` back with
 :func:`sphpetsc.io.output.read_solution`, and compare u by global id with the 1-rank result.
-Writes ``docs/rank_invariance.md``.
+Writes ``docs/results/rank_invariance/rank_invariance.md``.
 
     python benchmarks/rank_invariance.py                     # the full table (7 oversubscribed)
     python benchmarks/rank_invariance.py --ranks 1 2 --particles 2000
@@ -32,12 +32,9 @@ import time
 from pathlib import Path
 
 import numpy as np
+from shared import MPI_ENV, ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
-from conftest import MPI_ENV  # noqa: E402  (the one copy of the MPI environment)
-
-DOC = ROOT / "docs" / "rank_invariance.md"
+DOC = ROOT / "docs/results/rank_invariance/rank_invariance.md"
 
 #: The rectangle: aspect ratio 3, away from the origin.
 RECTANGLE = (0.5, -0.25, 3.5, 0.75)
@@ -73,7 +70,7 @@ _DELAUNAY_TIES = (
     "re-splits the cell by the order in which it met the particles, which depends on the "
     "local point set. Those cells' quadrature points are then interpolated from the other "
     "diagonal: exact for linear u, not for u3 (a difference of O(h²)). Fix: "
-    "`/tmp/patches/delaunay.patch` (interpolation.DelaunayInterpolator re-triangulates "
+    "`delaunay.patch` (interpolation.DelaunayInterpolator re-triangulates "
     "every face that is cocircular to round-off as the fan from its smallest global id).")
 
 _OUTSIDE_HULL = (
@@ -81,7 +78,7 @@ _OUTSIDE_HULL = (
     "quadrature points between a chord and its arc lie in D but outside the triangulated "
     "particles, which the Delaunay rule refuses (the same on every rank count, so not a "
     "rank-invariance defect: the robust preset does not run on curved domains). Fix: "
-    "`/tmp/patches/delaunay.patch` (a point at most one spacing outside is extrapolated "
+    "`delaunay.patch` (a point at most one spacing outside is extrapolated "
     "from the triangle on the nearest hull edge; with it, robust on the disk and the "
     "annulus agrees to 1.7e-12 on 1-4 ranks at 2000 particles).")
 

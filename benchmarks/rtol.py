@@ -1,7 +1,8 @@
 """How much of the KSP's work buys accuracy: δ, iterations and time against ``ksp_rtol``.
 
     timeout -k 5 3600 mpiexec -n 2 .venv/bin/python benchmarks/rtol.py \\
-        --particles 100000 1000000 --schemes lsq lsq4p --doc docs/rtol.md --json docs/rtol.json
+        --particles 100000 1000000 --schemes lsq lsq4p \\
+        --doc docs/results/rtol/rtol.md --json docs/results/rtol/rtol.json
 
 Each scheme's system (u3, Halton, unit square) is assembled once per N; then one fresh KSP
 per rtol (GMRES + BoomerAMG with the scheme's options, PC setup included), the loosest

@@ -237,8 +237,8 @@ def main(argv=None) -> int:
     ap.add_argument("--before", default=None,
                     help="the revision whose start-up files make 'before'")
     ap.add_argument("--rounds", type=int, default=5)
-    ap.add_argument("--doc", default="docs/startup.md")
-    ap.add_argument("--json", default="docs/startup.json")
+    ap.add_argument("--doc", default="docs/results/startup/startup.md")
+    ap.add_argument("--json", default="docs/results/startup/startup.json")
     ap.add_argument("--note", default="", help="a file whose text ends the page")
     ap.add_argument("--page-only", action="store_true",
                     help="rewrite the page from the JSON (with --note), measuring the floor "

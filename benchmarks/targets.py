@@ -2,8 +2,9 @@
 """Which targets of issue 11 a benchmark run meets: reads bench JSON (``scripts/bench``'s
 merged list) and time-to-accuracy JSON, prints a Markdown table of target, measured, verdict.
 
-    python benchmarks/targets.py docs/bench.json docs/bench_tta.json [more.json ...]
-    python benchmarks/targets.py docs/bench.json --output targets.md
+    python benchmarks/targets.py docs/results/bench/bench.json \\
+        docs/results/bench/bench_tta.json [more.json ...]
+    python benchmarks/targets.py docs/results/bench/bench.json --output targets.md
 
 The thresholds live here and nowhere in the package: a run's numbers are the package's, the
 verdict is this script's. A target whose numbers are not in the files is "not measured".

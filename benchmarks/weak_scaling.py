@@ -7,7 +7,7 @@ every stage, its own rows, the MatMult ghost columns of A (the vector entries it
 per multiplication) and the ranks it receives them from; the halo's particle count (summed
 over ranks) and its bytes; KSP iterations; BoomerAMG's levels and complexities. From these,
 a projection for 10^8 particles on 100 ranks (model and assumptions written out on the
-page). Writes ``docs/weak_scaling.md`` and ``docs/weak_scaling.json``.
+page). Writes ``weak_scaling.md`` and ``weak_scaling.json`` in ``docs/results/weak_scaling/``.
 
     nice -n 19 .venv/bin/python benchmarks/weak_scaling.py                 # the full table
     .venv/bin/python benchmarks/weak_scaling.py --ranks 1 2 --per-rank 5000 \\
@@ -31,14 +31,12 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
-from conftest import MPI_ENV  # noqa: E402  (the one copy of the MPI environment)
+from shared import MPI_ENV, ROOT
 
-from sphpetsc.studies.bench.measure import format_seconds as _seconds  # noqa: E402
+from sphpetsc.studies.bench.measure import format_seconds as _seconds
 
-DOC = ROOT / "docs" / "weak_scaling.md"
-JSON = ROOT / "docs" / "weak_scaling.json"
+DOC = ROOT / "docs/results/weak_scaling/weak_scaling.md"
+JSON = ROOT / "docs/results/weak_scaling/weak_scaling.json"
 
 #: Stages of one solve, in order (``search`` is split out of the stencil stage).
 STAGES = ("particles", "partition", "halo", "neighbour search", "stencil", "assembly",
