@@ -32,10 +32,9 @@ import time
 from datetime import datetime, timezone
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from shared import MPI_ENV, ROOT
 
-from sphpetsc.studies.common import write_text  # noqa: E402
+from sphpetsc.studies.common import write_text
 
 COMMAND = ".venv/bin/python benchmarks/startup.py"
 FILES = ("sphpetsc/__init__.py", "sphpetsc/cli.py")
@@ -96,9 +95,7 @@ def drop_numba_cache(tree: Path) -> None:
 
 def env_for(tree: Path) -> dict:
     env = dict(os.environ)
-    env.update(PYTHONPATH=str(tree), OMPI_ALLOW_RUN_AS_ROOT="1",
-               OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1", OMPI_MCA_rmaps_base_oversubscribe="1",
-               OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
+    env.update(MPI_ENV, PYTHONPATH=str(tree))
     env.pop("NUMBA_CACHE_DIR", None)
     return env
 
