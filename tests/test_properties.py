@@ -5,7 +5,8 @@ non-convex polygons with 0-2 holes, the L shape), random particle sets (uniform,
 as a mixture of Gaussians, SPH-like: a lattice with displacements up to 0.45 dx, graded
 random, graded through ``generate(..., density=)``, the library's grid, particles within a
 few 1e-9·dx of ∂D, near-duplicates, very few particles, a rank holding everything or
-nothing; the generators are ``tests/particle_sets.py``), every preset and rank counts 1-4.
+nothing; the generators are :mod:`sphpetsc.studies.particle_sets`), every preset and rank
+counts 1-4.
 The oracle: every scheme reproduces the linear u = x + y exactly, so each case must end in
 one of two ways:
 
@@ -47,12 +48,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import particle_sets
 import pytest
 from conftest import MPI_ENV, ROOT, descendants, hypothesis_seed, note_mpiexec
 from hypothesis import HealthCheck, given, settings
 from hypothesis import seed as hseed
 from hypothesis import strategies as st
+
+from sphpetsc.studies import particle_sets
 
 DELTA_MAX = 1e-8
 SCHEMES = ("paper", "robust", "lsq", "lsq4", "lsq6", "lsq4p", "lsq6p")
@@ -174,7 +176,7 @@ def _random_polygon(rng: np.random.Generator, cx: float, cy: float, r: float, k:
     return {"kind": "polygon", "outer": outer.tolist(), "holes": [h.tolist() for h in holes]}
 
 
-_inside = particle_sets._inside
+_inside = particle_sets.inside
 _uniform_in = particle_sets.uniform
 
 
@@ -187,7 +189,7 @@ def _points(kind: str, dom, n: int, rng: np.random.Generator, seed: int) -> np.n
     x0, y0, x1, y1 = dom.bounds
     gap = 1e-6 * np.sqrt(dom.area / n)
     if kind == "clustered":  # a mixture of 1-12 Gaussians, with or without a background
-        pts = particle_sets.clustered(dom, n, rng, gap=gap)
+        pts = particle_sets.clustered_mixture(dom, n, rng, gap=gap)
     elif kind == "sph_like":  # the grid, moved by up to 0.45 dx
         pts = particle_sets.sph_like(dom, n, rng, gap=gap)
     elif kind == "graded_random":  # random points of density floor + t^g
@@ -851,7 +853,7 @@ def set_case(scheme: str, kind: str, dname: str, n: int = SET_N, seed: int = SET
     spec = SET_DOMAINS[dname]
     dom = make_domain(spec)
     if points is None:
-        points = particle_sets.make(kind, dom, n, seed, **SET_OPTIONS.get(kind, {}))
+        points = particle_sets.draw(kind, dom, n, seed, **SET_OPTIONS.get(kind, {}))
     return Case(tuple(float(v) for v in dom.bounds), points, scheme, 1,
                 np.zeros(len(points), dtype=np.int64), kind, "whole",
                 None if spec["kind"] == "rectangle" else spec)
@@ -866,7 +868,7 @@ def matrix_outcome(scheme: str, kind: str, dname: str) -> tuple[Case, str | None
     return _MATRIX[key]
 
 
-MATRIX = [(s, k, d) for d in SET_DOMAINS for k in particle_sets.KINDS for s in SCHEMES]
+MATRIX = [(s, k, d) for d in SET_DOMAINS for k in particle_sets.DRAWN_SETS for s in SCHEMES]
 
 
 @pytest.mark.slow
@@ -881,7 +883,7 @@ def test_issue17_set_is_solved_or_refused(scheme, kind, dname):
 @pytest.mark.slow
 @pytest.mark.parametrize("scheme", SCHEMES)
 def test_share_of_issue17_sets_each_preset_solves(scheme):
-    outs = [matrix_outcome(scheme, k, d) for d in SET_DOMAINS for k in particle_sets.KINDS]
+    outs = [matrix_outcome(scheme, k, d) for d in SET_DOMAINS for k in particle_sets.DRAWN_SETS]
     solved = sum(res[0]["outcome"] == "solved" and defect is None for _, defect, res in outs)
     assert solved >= MIN_SOLVED[scheme] * len(outs), (scheme, solved, len(outs))
 
