@@ -1,5 +1,10 @@
 """Shared test helpers: running code under mpiexec in a subprocess, bounded in time.
 
+MPI code lives in real scripts, ``tests/mpi/NAME.py`` (ruff reads them like any module):
+:func:`run_mpi_script` runs one on K ranks with arguments, :func:`run_mpi_json` returns what
+each rank reported (``tests/mpi/mpiresult.py``). :func:`run_mpi_code` (a snippet in a
+string) remains for the tests not converted yet.
+
 The ``mpi`` marker is exact, both ways, and enforced here: every ``mpiexec`` started while a
 test (or one of its fixtures) runs goes through a logging shim put first on the PATH, and a
 test that starts mpiexec without ``@pytest.mark.mpi``, or carries the marker but never
@@ -20,14 +25,27 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+#: The MPI scripts the tests run (:func:`run_mpi_script`).
+MPI_SCRIPTS = Path(__file__).resolve().parent / "mpi"
 
-MPI_ENV = {
-    "OMPI_ALLOW_RUN_AS_ROOT": "1",
-    "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
-    "OMPI_MCA_rmaps_base_oversubscribe": "1",
-    "OMP_NUM_THREADS": "1",
-    "OPENBLAS_NUM_THREADS": "1",
-}
+
+def _mpienv(path: Path = ROOT / "scripts" / "mpienv") -> dict[str, str]:
+    """The variables ``scripts/mpienv`` exports: the one copy of the MPI environment
+    (Open MPI as root, oversubscription, one thread), read rather than repeated."""
+    import shlex
+
+    env: dict[str, str] = {}
+    for line in path.read_text().splitlines():
+        line = line.split("#", 1)[0].strip()
+        if line.startswith("export "):
+            for word in shlex.split(line[len("export "):]):
+                key, eq, value = word.partition("=")
+                if eq and key.isidentifier():
+                    env[key] = value
+    return env
+
+
+MPI_ENV = _mpienv()
 
 
 # --------------------------------------------------------------------------------------------
@@ -180,6 +198,38 @@ def run_mpi_code(n: int, code: str, timeout: float = 120, cwd=None,
                  check: bool = True) -> subprocess.CompletedProcess:
     """Run a snippet of Python on ``n`` ranks (see :func:`run_mpi`)."""
     return run_mpi(n, ["-c", textwrap.dedent(code)], timeout=timeout, cwd=cwd, check=check)
+
+
+def run_mpi_script(n: int, name: str, *args, timeout: float = 120, cwd=None,
+                   check: bool = True) -> subprocess.CompletedProcess:
+    """Run ``tests/mpi/NAME.py ARGS`` on ``n`` ranks (see :func:`run_mpi`), under
+    ``python -m mpi4py`` so that a rank that raises aborts the job instead of leaving the
+    others waiting in a collective."""
+    script = MPI_SCRIPTS / (name if name.endswith(".py") else f"{name}.py")
+    if not script.is_file():
+        pytest.fail(f"no MPI script {script}", pytrace=False)
+    return run_mpi(n, ["-m", "mpi4py", str(script), *map(str, args)], timeout=timeout,
+                   cwd=cwd, check=check)
+
+
+def mpi_results(proc: subprocess.CompletedProcess, n: int) -> list:
+    """The ``RESULT <rank> <json>`` lines of a job's stdout, as values in rank order; fails
+    the test unless each of the ``n`` ranks reported exactly once."""
+    import json
+    import re
+
+    got: dict[int, list] = {}
+    for m in re.finditer(r"^RESULT (\d+) (.*)$", proc.stdout, flags=re.M):
+        got.setdefault(int(m.group(1)), []).append(json.loads(m.group(2)))
+    if sorted(got) != list(range(n)) or any(len(v) != 1 for v in got.values()):
+        pytest.fail(f"expected one RESULT line from each of {n} ranks:\n{proc.stdout}\n"
+                    f"{proc.stderr}", pytrace=False)
+    return [got[r][0] for r in range(n)]
+
+
+def run_mpi_json(n: int, name: str, *args, **kw) -> list:
+    """:func:`run_mpi_script`, then each rank's reported value (:func:`mpi_results`)."""
+    return mpi_results(run_mpi_script(n, name, *args, **kw), n)
 
 
 def write_plate_mesh(path, n: int = 24, holes=((0.3, 0.35, 0.12), (0.68, 0.62, 0.15))) -> Path:

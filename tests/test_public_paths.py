@@ -5,13 +5,11 @@ and ``rhs=``."""
 
 from __future__ import annotations
 
-import json
-import re
 from dataclasses import replace
 
 import numpy as np
 import pytest
-from conftest import run_mpi_code
+from conftest import run_mpi_json
 from mpi4py import MPI
 
 import sphpetsc
@@ -67,31 +65,11 @@ def test_solution_l2_error_is_the_formula_on_its_own_values(parts):
                                       rel=1e-12)
 
 
-L2_RANKS = r"""
-import json
-import sys
-import numpy as np
-from mpi4py import MPI
-from sphpetsc.problems import errors
-
-comm = MPI.COMM_WORLD
-r = comm.rank
-# rank 0 holds [1, 2], rank 1 holds [3] and rank 2 nothing: as one array [1, 2, 3]
-mine = {0: [1.0, 2.0], 1: [3.0]}.get(r, [])
-u = np.array(mine) + np.array([0.5, -1.0][: len(mine)] if r == 0 else [2.0] * len(mine))
-out = [errors.l2_error(u, np.array(mine), area=3.0, comm=comm),
-       errors.delta(u, np.array(mine), comm=comm)]
-# one write per line: print's separate pieces of three ranks interleave on mpiexec's stdout
-sys.stdout.write(f"RESULT {r} {json.dumps(out)}\n")
-sys.stdout.flush()
-"""
 
 
 @pytest.mark.mpi
 def test_error_measures_across_ranks_equal_the_whole_arrays():
-    out = run_mpi_code(3, L2_RANKS, timeout=120).stdout
-    got = [json.loads(m) for m in re.findall(r"RESULT \d (\[[^]]*\])", out)]
-    assert len(got) == 3
+    got = run_mpi_json(3, "error_measures", timeout=120)  # tests/mpi/error_measures.py
     # by hand: errors 0.5, -1, 2 over N = 3: sqrt(3/3 · 5.25); δ = 2 / 3
     for l2, d in got:  # the same number on every rank, the empty one too
         assert l2 == pytest.approx(np.sqrt(5.25), rel=1e-14)
@@ -137,43 +115,14 @@ def test_inconsistent_shares_are_one_clear_error(parts):
         sphpetsc.assemble(bad, sphpetsc.get_problem("u1"), sphpetsc.get_method("lsq"))
 
 
-HALO = r"""
-import sys
-
-from mpi4py import MPI
-import sphpetsc
-
-class Greedy:
-    '''p1fem's rows, but each call claims ten times the reach of the last one.'''
-    name = "greedy"
-
-    def __init__(self):
-        self.inner, self.calls = sphpetsc.get_method("p1fem"), 0
-
-    def local_rows(self, *args):
-        rows = self.inner.local_rows(*args)
-        self.calls += 1
-        rows.reach[:] = 10.0 ** self.calls
-        return rows
-
-comm = MPI.COMM_WORLD
-parts = sphpetsc.make_particles(comm, sphpetsc.UnitSquare(), 200, layout="grid")
-try:
-    sphpetsc.assemble(parts, sphpetsc.get_problem("u1"), Greedy())
-except RuntimeError as exc:
-    # one write per line: print's separate pieces of two ranks interleave on mpiexec's stdout
-    sys.stdout.write(f"ERROR {comm.rank} {type(exc).__name__} {exc}\n")
-    sys.stdout.flush()
-"""
 
 
 @pytest.mark.mpi
 def test_halo_radius_that_never_settles_is_an_error_on_every_rank():
-    out = run_mpi_code(2, HALO, timeout=120).stdout
-    # the two ranks' lines may reach mpiexec's stdout run together
-    found = re.findall(r"ERROR (\d) RuntimeError halo radius did not settle after 6 attempts",
-                       out)
-    assert sorted(found) == ["0", "1"], out
+    got = run_mpi_json(2, "halo_never_settles", timeout=120)  # tests/mpi/halo_never_settles.py
+    for kind, message in got:  # every rank, the same error
+        assert kind == "RuntimeError", got
+        assert message.startswith("halo radius did not settle after 6 attempts"), got
 
 
 # ------------------------------------------------------------------ LinearSystem.solve
