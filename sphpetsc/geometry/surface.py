@@ -34,293 +34,21 @@ physical surface names (``$PhysicalNames`` of dimension 2), else ``boundary``; `
 
 from __future__ import annotations
 
-import numpy as np
-from numba import njit
+import warnings
 
-from sphpetsc.geometry.solids import BoundarySample, Solid
+import numpy as np
+
+from sphpetsc.geometry.domain import BoundaryInfo
+from sphpetsc.geometry.solids_core import BoundarySample, Solid, block_indices, unit_rows
+from sphpetsc.geometry.surface_bvh3d import build_bvh, kernels, morton_keys
 
 __all__ = ["SurfaceMesh", "read_surface", "torus"]
 
-_LEAF = 4
 _THIN = 0.72  # the sample's minimum distance / spacing: about one point per spacing²
 _OVERSAMPLE = 6.0  # candidates per spacing² of area before the thinning
 
 
-# ---------------------------------------------------------------------------- numba kernels
-
-# compiled on first call and cached (numba's on-disk cache needs module-level functions)
-@njit(cache=True, inline="always")
-def closest(px, py, pz, ax, ay, az, bx, by, bz, cx, cy, cz):
-    """Closest point of triangle abc to p and its feature: 0, 1, 2 the vertices a, b,
-    c; 3, 4, 5 the edges ab, bc, ca; 6 the face (Ericson §5.1.5)."""
-    abx, aby, abz = bx - ax, by - ay, bz - az
-    acx, acy, acz = cx - ax, cy - ay, cz - az
-    apx, apy, apz = px - ax, py - ay, pz - az
-    d1 = abx * apx + aby * apy + abz * apz
-    d2 = acx * apx + acy * apy + acz * apz
-    if d1 <= 0.0 and d2 <= 0.0:
-        return ax, ay, az, 0
-    bpx, bpy, bpz = px - bx, py - by, pz - bz
-    d3 = abx * bpx + aby * bpy + abz * bpz
-    d4 = acx * bpx + acy * bpy + acz * bpz
-    if d3 >= 0.0 and d4 <= d3:
-        return bx, by, bz, 1
-    vc = d1 * d4 - d3 * d2
-    if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
-        v = d1 / (d1 - d3)
-        return ax + v * abx, ay + v * aby, az + v * abz, 3
-    cpx, cpy, cpz = px - cx, py - cy, pz - cz
-    d5 = abx * cpx + aby * cpy + abz * cpz
-    d6 = acx * cpx + acy * cpy + acz * cpz
-    if d6 >= 0.0 and d5 <= d6:
-        return cx, cy, cz, 2
-    vb = d5 * d2 - d1 * d6
-    if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
-        w = d2 / (d2 - d6)
-        return ax + w * acx, ay + w * acy, az + w * acz, 5
-    va = d3 * d6 - d5 * d4
-    if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
-        w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
-        return bx + w * (cx - bx), by + w * (cy - by), bz + w * (cz - bz), 4
-    den = 1.0 / (va + vb + vc)
-    v = vb * den
-    w = vc * den
-    return ax + abx * v + acx * w, ay + aby * v + acy * w, az + abz * v + acz * w, 6
-
-@njit(cache=True)
-def nearest_kernel(p, order, tri, faces, lo, hi, left, right, start, end, perm, fnorm, enorm,
-            vnorm, fedge, dist, q, face, sign):
-    """For every query (in ``order``): the distance to the nearest triangle, the
-    closest point, the triangle and the sign (+1 inside, −1 outside)."""
-    stack = np.empty(512, dtype=np.int64)
-    prev = perm[0]
-    for t in range(len(order)):
-        i = order[t]
-        px, py, pz = p[i, 0], p[i, 1], p[i, 2]
-        f = prev  # the previous query's nearest triangle: a tight first bound
-        bqx, bqy, bqz, bft = closest(px, py, pz, tri[f, 0, 0], tri[f, 0, 1], tri[f, 0, 2],
-                                     tri[f, 1, 0], tri[f, 1, 1], tri[f, 1, 2],
-                                     tri[f, 2, 0], tri[f, 2, 1], tri[f, 2, 2])
-        best = (px - bqx) ** 2 + (py - bqy) ** 2 + (pz - bqz) ** 2
-        bf = f
-        stack[0] = 0
-        top = 1
-        while top > 0:
-            top -= 1
-            k = stack[top]
-            dx = max(lo[k, 0] - px, 0.0, px - hi[k, 0])
-            dy = max(lo[k, 1] - py, 0.0, py - hi[k, 1])
-            dz = max(lo[k, 2] - pz, 0.0, pz - hi[k, 2])
-            if dx * dx + dy * dy + dz * dz >= best:
-                continue
-            if left[k] < 0:
-                for s in range(start[k], end[k]):
-                    f = perm[s]
-                    qx, qy, qz, ft = closest(px, py, pz, tri[f, 0, 0], tri[f, 0, 1],
-                                             tri[f, 0, 2], tri[f, 1, 0], tri[f, 1, 1],
-                                             tri[f, 1, 2], tri[f, 2, 0], tri[f, 2, 1],
-                                             tri[f, 2, 2])
-                    d2 = (px - qx) ** 2 + (py - qy) ** 2 + (pz - qz) ** 2
-                    if d2 < best:
-                        best, bf, bft = d2, f, ft
-                        bqx, bqy, bqz = qx, qy, qz
-                continue
-            lch, rch = left[k], right[k]
-            dl = 0.0
-            dr = 0.0
-            for a in range(3):
-                pv = p[i, a]
-                el = max(lo[lch, a] - pv, 0.0, pv - hi[lch, a])
-                er = max(lo[rch, a] - pv, 0.0, pv - hi[rch, a])
-                dl += el * el
-                dr += er * er
-            # the nearer child on top of the stack: searched first, tightens the bound
-            if dl < dr:
-                stack[top] = rch
-                stack[top + 1] = lch
-            else:
-                stack[top] = lch
-                stack[top + 1] = rch
-            top += 2
-        prev = bf
-        dist[i] = np.sqrt(best)
-        q[i, 0] = bqx
-        q[i, 1] = bqy
-        q[i, 2] = bqz
-        face[i] = bf
-        if bft == 6:
-            nx, ny, nz = fnorm[bf, 0], fnorm[bf, 1], fnorm[bf, 2]
-        elif bft >= 3:
-            e = fedge[bf, bft - 3]
-            nx, ny, nz = enorm[e, 0], enorm[e, 1], enorm[e, 2]
-        else:
-            v = faces[bf, bft]
-            nx, ny, nz = vnorm[v, 0], vnorm[v, 1], vnorm[v, 2]
-        sv = (px - bqx) * nx + (py - bqy) * ny + (pz - bqz) * nz
-        sign[i] = -1.0 if sv > 0.0 else 1.0
-
-@njit(cache=True)
-def seg_tri(p0, p1, a, b, c):
-    """Whether the segment p0p1 crosses triangle abc (Möller–Trumbore, both ends
-    strictly apart; coplanar touching is not a crossing)."""
-    e1 = b - a
-    e2 = c - a
-    d = p1 - p0
-    h = np.cross(d, e2)
-    det = np.dot(e1, h)
-    scale = np.sqrt(np.dot(e1, e1) * np.dot(e2, e2) * np.dot(d, d))
-    if abs(det) <= 1e-12 * scale:
-        return False
-    inv = 1.0 / det
-    s = p0 - a
-    u = inv * np.dot(s, h)
-    if u <= 1e-12 or u >= 1.0 - 1e-12:
-        return False
-    qv = np.cross(s, e1)
-    v = inv * np.dot(d, qv)
-    if v <= 1e-12 or u + v >= 1.0 - 1e-12:
-        return False
-    t = inv * np.dot(e2, qv)
-    return 1e-12 < t < 1.0 - 1e-12
-
-@njit(cache=True)
-def crossing_kernel(tri, faces, tlo, thi, lo, hi, left, right, start, end, perm):
-    """The first pair of triangles without a shared vertex that cross, or (−1, −1)."""
-    stack = np.empty(512, dtype=np.int64)
-    for f in range(len(faces)):
-        stack[0] = 0
-        top = 1
-        while top > 0:
-            top -= 1
-            k = stack[top]
-            if (lo[k, 0] > thi[f, 0] or hi[k, 0] < tlo[f, 0] or lo[k, 1] > thi[f, 1]
-                    or hi[k, 1] < tlo[f, 1] or lo[k, 2] > thi[f, 2] or hi[k, 2] < tlo[f, 2]):
-                continue
-            if left[k] >= 0:
-                stack[top] = left[k]
-                stack[top + 1] = right[k]
-                top += 2
-                continue
-            for s in range(start[k], end[k]):
-                g = perm[s]
-                if g <= f:
-                    continue
-                shared = False
-                for x in range(3):
-                    for y in range(3):
-                        if faces[f, x] == faces[g, y]:
-                            shared = True
-                if shared:
-                    continue
-                hit = False
-                for x in range(3):
-                    if seg_tri(tri[f, x], tri[f, (x + 1) % 3], tri[g, 0], tri[g, 1],
-                               tri[g, 2]):
-                        hit = True
-                    if seg_tri(tri[g, x], tri[g, (x + 1) % 3], tri[f, 0], tri[f, 1],
-                               tri[f, 2]):
-                        hit = True
-                if hit:
-                    return f, g
-    return -1, -1
-
-@njit(cache=True)
-def thin_kernel(points, cell, r2, lo, dims):
-    """Greedy thinning in the given order: keep a point when no kept point is within
-    √r2 (a grid hash of cell size ≥ √r2: the 27 neighbouring cells suffice)."""
-    n = len(points)
-    ncell = dims[0] * dims[1] * dims[2]
-    head = -np.ones(ncell, dtype=np.int64)
-    nxt = -np.ones(n, dtype=np.int64)
-    keep = np.zeros(n, dtype=np.bool_)
-    for i in range(n):
-        ix = int((points[i, 0] - lo[0]) / cell)
-        iy = int((points[i, 1] - lo[1]) / cell)
-        iz = int((points[i, 2] - lo[2]) / cell)
-        ok = True
-        for a in range(max(ix - 1, 0), min(ix + 2, dims[0])):
-            for b in range(max(iy - 1, 0), min(iy + 2, dims[1])):
-                for c in range(max(iz - 1, 0), min(iz + 2, dims[2])):
-                    j = head[(a * dims[1] + b) * dims[2] + c]
-                    while j >= 0 and ok:
-                        d = ((points[i, 0] - points[j, 0]) ** 2
-                             + (points[i, 1] - points[j, 1]) ** 2
-                             + (points[i, 2] - points[j, 2]) ** 2)
-                        if d < r2:
-                            ok = False
-                        j = nxt[j]
-        if ok:
-            keep[i] = True
-            h = (ix * dims[1] + iy) * dims[2] + iz
-            nxt[i] = head[h]
-            head[h] = i
-    return keep
-
-
-def _kernels() -> dict:
-    """The compiled kernels by name."""
-    return {"nearest": nearest_kernel, "crossing": crossing_kernel, "thin": thin_kernel}
-
-
-# ---------------------------------------------------------------------------- the BVH
-
-
-def _morton(c: np.ndarray, lo: np.ndarray, hi: np.ndarray, bits: int = 21) -> np.ndarray:
-    """63-bit Morton keys of points in the box [lo, hi] (21 bits per axis)."""
-    span = np.where(hi > lo, hi - lo, 1.0)
-    g = np.clip(((c - lo) / span * ((1 << bits) - 1)).astype(np.uint64), 0, (1 << bits) - 1)
-    key = np.zeros(len(c), dtype=np.uint64)
-    for b in range(bits):
-        for a in range(3):
-            key |= ((g[:, a] >> np.uint64(b)) & np.uint64(1)) << np.uint64(3 * b + a)
-    return key
-
-
-def _build_bvh(tlo: np.ndarray, thi: np.ndarray, centroid: np.ndarray):
-    """A BVH over the triangles: each node's range split at the median centroid along
-    its longest axis, down to leaves of :data:`_LEAF`; boxes bottom-up.
-
-    (Morton order with the index ranges halved builds faster but searched 1.7× slower:
-    2.27 against 1.31 CPU s for 2·10⁵ queries on a 10⁵-triangle torus.)"""
-    m = len(tlo)
-    perm = np.arange(m)
-    start, end, left, right = [0], [m], [-1], [-1]
-    i = 0
-    while i < len(start):  # breadth first: children get larger indices than parents
-        s, e = start[i], end[i]
-        if e - s > _LEAF:
-            idx = perm[s:e]
-            c = centroid[idx]
-            axis = int(np.argmax(c.max(axis=0) - c.min(axis=0)))
-            half = (e - s) // 2
-            perm[s:e] = idx[np.argpartition(c[:, axis], half)]
-            left[i], right[i] = len(start), len(start) + 1
-            start += [s, s + half]
-            end += [s + half, e]
-            left += [-1, -1]
-            right += [-1, -1]
-        i += 1
-    start, end = np.array(start, np.int64), np.array(end, np.int64)
-    left, right = np.array(left, np.int64), np.array(right, np.int64)
-    lo = np.empty((len(start), 3))
-    hi = np.empty((len(start), 3))
-    leaf = np.flatnonzero(left < 0)
-    # leaves partition perm: their boxes by reduceat in range order, then parents
-    order = leaf[np.argsort(start[leaf])]
-    lo[order] = np.minimum.reduceat(tlo[perm], start[order], axis=0)
-    hi[order] = np.maximum.reduceat(thi[perm], start[order], axis=0)
-    for k in np.flatnonzero(left >= 0)[::-1]:
-        lo[k] = np.minimum(lo[left[k]], lo[right[k]])
-        hi[k] = np.maximum(hi[left[k]], hi[right[k]])
-    return perm, lo, hi, left, right, start, end
-
-
 # ---------------------------------------------------------------------------- the mesh
-
-
-def _normalised(v: np.ndarray) -> np.ndarray:
-    n = np.linalg.norm(v, axis=1, keepdims=True)
-    return v / np.where(n > 0, n, 1.0)
 
 
 class SurfaceMesh(Solid):
@@ -398,6 +126,8 @@ class SurfaceMesh(Solid):
             cr = -cr
             volume = -volume
             self.repaired = True
+            warnings.warn(f"{name}: the surface's triangles faced inward; flipped them so "
+                          "that the normals point out of the domain", stacklevel=2)
             e = np.stack([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]], axis=1).reshape(-1, 2)
             einv = np.unique(np.sort(e, axis=1), axis=0, return_inverse=True)[1].reshape(-1)
         self.vertices, self.faces = v, f
@@ -405,7 +135,7 @@ class SurfaceMesh(Solid):
         self._volume = volume
         self._area = float(area2.sum() / 2.0)
         self.face_areas = area2 / 2.0
-        fn = _normalised(cr)
+        fn = unit_rows(cr)
         self.face_normals = fn
         # pseudonormals: edges (sum of the two faces), vertices (angle-weighted)
         enorm = np.zeros((len(uniq), 3))
@@ -419,18 +149,45 @@ class SurfaceMesh(Solid):
         self._enorm, self._vnorm = enorm, vnorm
         self._fedge = np.ascontiguousarray(einv.reshape(-1, 3))
         tlo, thi = tri.min(axis=1), tri.max(axis=1)
-        self._bvh = _build_bvh(tlo, thi, tri.mean(axis=1))
+        self._bvh = build_bvh(tlo, thi, tri.mean(axis=1))
         self._tlo, self._thi = tlo, thi
         self.face_tags = (np.full(len(f), "boundary", dtype=object) if face_tags is None
                           else np.asarray(face_tags, dtype=object))
         if len(self.face_tags) != len(f):
             raise ValueError(f"{name}: face_tags needs one tag per triangle")
+        self._tag_owners(einv)
         if check_intersections:
             self._check_intersections()
 
+    def _tag_owners(self, einv: np.ndarray) -> None:
+        """Per triangle, edge and vertex: the tag that owns it (the first in tag order
+        among its triangles' tags), the corner tag (the second, or −1) and the normal
+        (the triangle's; the sum of the two triangles' at an edge; area-weighted at a
+        vertex)."""
+        names = self.boundary_tags()
+        tid = np.array([names.index(str(t)) for t in self.face_tags], dtype=np.int64)
+        nt = len(names)
+        slot_face = np.repeat(np.arange(len(self.faces)), 3)
+
+        def owners(group: np.ndarray, faces: np.ndarray, m: int):
+            first = np.full(m, nt)
+            np.minimum.at(first, group, tid[faces])
+            other = np.where(tid[faces] != first[group], tid[faces], nt)
+            second = np.full(m, nt)
+            np.minimum.at(second, group, other)
+            return first, np.where(second < nt, second, -1)
+
+        self._edge_tag = owners(einv, slot_face, len(self._enorm))
+        self._vert_tag = owners(self.faces.reshape(-1), slot_face, len(self.vertices))
+        self._face_tag = tid
+        area_n = np.zeros((len(self.vertices), 3))  # Σ area · n = Σ cross / 2
+        np.add.at(area_n, self.faces.reshape(-1),
+                  np.repeat(self.face_normals * self.face_areas[:, None], 3, axis=0))
+        self.vertex_normals = unit_rows(area_n)
+
     def _check_intersections(self) -> None:
         perm, lo, hi, left, right, start, end = self._bvh
-        a, b = _kernels()["crossing"](self._tri, self.faces, self._tlo, self._thi, lo, hi,
+        a, b = kernels()["crossing"](self._tri, self.faces, self._tlo, self._thi, lo, hi,
                                       left, right, start, end, perm)
         if a >= 0:
             p = self._tri[a].mean(axis=0)
@@ -462,10 +219,10 @@ class SurfaceMesh(Solid):
         face, sign = np.empty(n, dtype=np.int64), np.empty(n)
         if n:
             lo, hi = np.array(self.bounds[:3]), np.array(self.bounds[3:])
-            order = np.argsort(_morton(p, np.minimum(p.min(axis=0), lo),
+            order = np.argsort(morton_keys(p, np.minimum(p.min(axis=0), lo),
                                        np.maximum(p.max(axis=0), hi)), kind="stable")
             perm, blo, bhi, left, right, start, end = self._bvh
-            _kernels()["nearest"](p, order, self._tri, self.faces, blo, bhi, left, right,
+            kernels()["nearest"](p, order, self._tri, self.faces, blo, bhi, left, right,
                                   start, end, perm, self.face_normals, self._enorm,
                                   self._vnorm, self._fedge, dist, q, face, sign)
         return dist, q, face, sign
@@ -477,9 +234,50 @@ class SurfaceMesh(Solid):
     def project(self, points) -> np.ndarray:
         return self.nearest(points)[1]
 
+    def boundary_info(self, points) -> BoundaryInfo:
+        """Tags and outward unit normals of points on the surface: the nearest triangle's
+        tag and normal; within a relative 1e-9 of an edge or a vertex, the first tag (in
+        tag order) of the triangles that meet there, the second as corner tag, and the
+        normal of the edge (normalised sum of its two triangles') or of the vertex
+        (area-weighted mean of its triangles')."""
+        p = np.asarray(points, dtype=float).reshape(-1, 3)
+        _, q, face, _ = self.nearest(p)
+        tol = self.tolerance
+        tri = self._tri[face]
+        tag = self._face_tag[face].copy()
+        corner = np.full(len(p), -1, dtype=np.int64)
+        nrm = self.face_normals[face].copy()
+        # edges (j: the edge from corner j to j + 1), then vertices, which override them
+        for j in range(3):
+            a, b = tri[:, j], tri[:, (j + 1) % 3]
+            ab = b - a
+            off = np.linalg.norm(np.cross(q - a, ab), axis=1) / np.linalg.norm(ab, axis=1)
+            at = np.flatnonzero(off <= tol)
+            e = self._fedge[face[at], j]
+            tag[at], corner[at] = self._edge_tag[0][e], self._edge_tag[1][e]
+            nrm[at] = unit_rows(self._enorm[e])
+        for j in range(3):
+            at = np.flatnonzero(np.linalg.norm(q - tri[:, j], axis=1) <= tol)
+            v = self.faces[face[at], j]
+            tag[at], corner[at] = self._vert_tag[0][v], self._vert_tag[1][v]
+            nrm[at] = self.vertex_normals[v]
+        return BoundaryInfo(tag.astype(np.int16), corner.astype(np.int16), nrm)
+
+    def boundary_count(self, spacing: float) -> int:
+        return len(self._sample_points(spacing))
+
+    def boundary_block(self, spacing: float, start: int = 0, stop: int | None = None
+                       ) -> np.ndarray:
+        pts = self._sample_points(spacing)
+        return pts[block_indices(len(pts), start, stop)]
+
     def boundary_sample(self, spacing: float, seed: int = 0) -> BoundarySample:
         """Area-weighted points on the triangles, thinned to a minimum distance of
-        0.72 × ``spacing`` (module docstring); normals and tags of their triangles."""
+        0.72 × ``spacing`` (module docstring), tagged and oriented by
+        :meth:`boundary_info`."""
+        return self.tagged_sample(self._sample_points(spacing, seed))
+
+    def _sample_points(self, spacing: float, seed: int = 0) -> np.ndarray:
         if not (np.isfinite(spacing) and spacing > 0):
             raise ValueError(f"boundary spacing must be positive, got {spacing!r}")
         rng = np.random.default_rng([seed, 7])
@@ -494,25 +292,11 @@ class SurfaceMesh(Solid):
         # the vertices first, so that corners and sharp edges keep a particle
         cand = np.vstack([self.vertices, cand]) if len(self.vertices) * spacing**2 < \
             2 * self._area else cand
-        vert_tri = np.zeros(len(self.vertices), dtype=np.int64)
-        vert_tri[self.faces[:, 0]] = np.arange(len(self.faces))
-        ids = np.concatenate([vert_tri, tri_id]) if len(cand) > ncand else tri_id
         r = _THIN * spacing
         lo = cand.min(axis=0)
         dims = np.maximum(1, np.ceil((cand.max(axis=0) - lo) / r).astype(np.int64) + 1)
-        keep = _kernels()["thin"](np.ascontiguousarray(cand), r, r * r, lo, dims)
-        pts, tid = cand[keep], ids[keep]
-        normals = self.face_normals[tid]
-        if len(cand) > ncand:  # a vertex keeps its pseudonormal, not one face's normal
-            nv = len(self.vertices)
-            vk = np.flatnonzero(keep[:nv])
-            normals[: len(vk)] = _normalised(self._vnorm[vk])
-        tags = {}
-        ft = self.face_tags[tid]
-        for name in self.tags()[:-1]:
-            tags[name] = np.flatnonzero(ft == name)
-        tags["all"] = np.arange(len(pts))
-        return BoundarySample(pts, normals, tags)
+        keep = kernels()["thin"](np.ascontiguousarray(cand), r, r * r, lo, dims)
+        return cand[keep]
 
 
 def read_surface(path: str, check_intersections: bool = True) -> SurfaceMesh:
