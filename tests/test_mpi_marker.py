@@ -55,7 +55,11 @@ def _path_without_mpiexec(tmp: Path) -> str:
 
 @pytest.fixture
 def inner(pytester, monkeypatch):
-    pytester.makeconftest((HERE / "conftest.py").read_text())
+    # the copy runs from a temporary folder: its ROOT (scripts/mpienv) stays this checkout
+    text = (HERE / "conftest.py").read_text()
+    line = "ROOT = Path(__file__).resolve().parents[1]"
+    assert line in text
+    pytester.makeconftest(text.replace(line, f"ROOT = Path({str(HERE.parent)!r})"))
     pytester.makeini("[pytest]\nmarkers =\n    mpi: starts mpiexec\n")
     pytester.makepyfile(test_inner=TESTS)
     for var in ("SPHPETSC_TEST_MPI_LOG", "SPHPETSC_TEST_MPI_TAG"):
