@@ -1,5 +1,8 @@
-"""Particles: the :class:`~sphpetsc.particles.core.Particles` container (points (n, d),
-boundary mask, tags, normals, global ids), the layouts that fill a domain, and user arrays.
+"""Particles: the :class:`~sphpetsc.particles.container.Particles` container (points (n, d),
+boundary mask, tags, normals, global ids; :mod:`.container`), their tags from the domain
+(:mod:`.tagging`), the layouts that fill a 2D domain (:mod:`.layouts`) or a 3D one
+(:mod:`.layouts3d`), user arrays (:mod:`.arrays`) and files (:mod:`.files`), and the checks
+of a set (:mod:`.validation`).
 
-Plain numpy; nothing here imports MPI or PETSc.
+Plain numpy and scipy; nothing here imports MPI or PETSc.
 """

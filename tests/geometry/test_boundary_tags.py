@@ -8,20 +8,14 @@ import numpy as np
 import pytest
 from conftest import run_mpi_code
 
-from sphpetsc.geometry.domain import (
-    LSHAPE_TAGS,
-    Annulus,
-    Disk,
-    LShape,
-    Polygon,
-    Rectangle,
-    UnitSquare,
-    boundary_info,
-    boundary_tags,
-)
-from sphpetsc.geometry.readers import read_mesh_geometry, read_particles, read_polygon_file
+from sphpetsc.geometry.polygon import LSHAPE_TAGS, LShape, Polygon
+from sphpetsc.geometry.protocol import boundary_info, boundary_tags
+from sphpetsc.geometry.readers import read_mesh_geometry, read_polygon_file
+from sphpetsc.geometry.shapes import Annulus, Disk, Rectangle, UnitSquare
 from sphpetsc.io.output import particle_point_data, read_solution, write_solution
-from sphpetsc.particles.core import from_arrays, generate
+from sphpetsc.particles.arrays import from_arrays
+from sphpetsc.particles.files import read_particles
+from sphpetsc.particles.layouts import generate
 
 PLATE = Rectangle(0, 0, 2, 1).to_polygon() - Disk(0.5, 0.5, 0.2) - Disk(1.4, 0.5, 0.25)
 
@@ -437,9 +431,10 @@ _RANK_CODE = """
     import numpy as np
     from mpi4py import MPI
     from sphpetsc.parallel import partition as parallel
-    from sphpetsc.geometry.domain import LShape
+    from sphpetsc.geometry.polygon import LShape
     from sphpetsc.io.output import particle_point_data, write_solution
-    from sphpetsc.particles.core import from_arrays, generate
+    from sphpetsc.particles.arrays import from_arrays
+    from sphpetsc.particles.layouts import generate
     comm = MPI.COMM_WORLD
     rank, size = comm.Get_rank(), comm.Get_size()
     dom = LShape()

@@ -8,17 +8,12 @@ import shapely
 from conftest import run_mpi_code
 
 import sphpetsc
-from sphpetsc.geometry.domain import (
-    Annulus,
-    Disk,
-    Domain,
-    LShape,
-    Polygon,
-    Rectangle,
-    UnitSquare,
-    domain_from_spec,
-)
-from sphpetsc.particles.core import from_arrays, generate
+from sphpetsc.geometry.polygon import LShape, Polygon, signed_area
+from sphpetsc.geometry.protocol import Domain
+from sphpetsc.geometry.shapes import Annulus, Disk, Rectangle, UnitSquare
+from sphpetsc.geometry.specs import domain_from_spec
+from sphpetsc.particles.arrays import from_arrays
+from sphpetsc.particles.layouts import generate
 from sphpetsc.problems.expressions import problem_from_strings
 from sphpetsc.problems.problem import get_problem
 
@@ -132,9 +127,7 @@ def test_polygon_orientation_normalised():
     a = Polygon(sq, [hole])
     b = Polygon(sq[::-1], [hole[::-1]])
     for p in (a, b):
-        from sphpetsc.geometry.domain import _signed_area
-
-        assert _signed_area(p.outer) > 0 and _signed_area(p.holes[0]) < 0
+        assert signed_area(p.outer) > 0 and signed_area(p.holes[0]) < 0
         assert p.area == pytest.approx(0.96)
     pts = np.array([[0.5, 0.5], [0.2, 0.5], [1.5, 0.5]])
     assert np.allclose(a.distance(pts), [-0.1, 0.2, -0.5])
@@ -282,8 +275,9 @@ def test_from_arrays_comm_two_ranks():
     code = """
         import numpy as np
         from mpi4py import MPI
-        from sphpetsc.geometry.domain import Disk
-        from sphpetsc.particles.core import from_arrays, generate
+        from sphpetsc.geometry.shapes import Disk
+        from sphpetsc.particles.arrays import from_arrays
+        from sphpetsc.particles.layouts import generate
         from sphpetsc.parallel.collective import RankError
         comm = MPI.COMM_WORLD
         dom = Disk()
@@ -374,7 +368,7 @@ def test_mpi_agrees_on_polygon_with_holes():
         import numpy as np
         from mpi4py import MPI
         import sphpetsc
-        from sphpetsc.geometry.domain import Polygon
+        from sphpetsc.geometry.polygon import Polygon
         from sphpetsc.problems.expressions import problem_from_strings
         comm = MPI.COMM_WORLD
         dom = Polygon([(0, 0), (2, 0), (2, 0.8), (1, 0.8), (1, 1.6), (0, 1.6)],

@@ -8,9 +8,12 @@ import pytest
 from conftest import run_mpi_code, write_plate_mesh
 
 import sphpetsc
-from sphpetsc.geometry.domain import Disk, Polygon, Rectangle, domain_from_spec
-from sphpetsc.geometry.readers import read_mesh_geometry, read_particles, read_polygon_file
-from sphpetsc.particles.core import generate
+from sphpetsc.geometry.polygon import Polygon
+from sphpetsc.geometry.readers import read_mesh_geometry, read_polygon_file
+from sphpetsc.geometry.shapes import Disk, Rectangle
+from sphpetsc.geometry.specs import domain_from_spec
+from sphpetsc.particles.files import read_particles
+from sphpetsc.particles.layouts import generate
 from sphpetsc.problems.expressions import problem_from_strings
 from sphpetsc.problems.problem import get_problem
 
@@ -212,8 +215,8 @@ def test_read_particles_shares_on_two_ranks(tmp_path):
     code = """
         import numpy as np
         from mpi4py import MPI
-        from sphpetsc.geometry.domain import Disk
-        from sphpetsc.geometry.readers import read_particles
+        from sphpetsc.geometry.shapes import Disk
+        from sphpetsc.particles.files import read_particles
         from sphpetsc.parallel.collective import RankError
         comm = MPI.COMM_WORLD
         p = read_particles("p.npy", domain=Disk(), comm=comm)

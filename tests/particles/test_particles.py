@@ -1,4 +1,4 @@
-"""Particles (sphpetsc.particles.core): layouts, split independence, user arrays."""
+"""Particles (sphpetsc.particles): layouts, split independence, user arrays."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ from sphpetsc import (
     get_scheme,
     solve_serial,
 )
-from sphpetsc.particles.core import _split, boundary_share, grid_shape
+from sphpetsc.particles.layouts import block_range, boundary_share, grid_shape
 
 DOM = UnitSquare()
 
@@ -123,7 +123,7 @@ def test_generate_geometry(layout, dom):
         assert p.n_interior == 777
         assert p.spacing == pytest.approx(np.sqrt(dom.area / 777), rel=1e-14)
     else:
-        from sphpetsc.particles.core import grid_shape
+        from sphpetsc.particles.layouts import grid_shape
 
         nx, ny = grid_shape(dom, 777)
         assert p.n_interior == nx * ny
@@ -195,8 +195,8 @@ def test_each_rank_makes_only_its_share_of_the_boundary(dom, layout, monkeypatch
     if isinstance(dom, Rectangle) and layout == "grid":  # its boundary follows the lattice
         nx, ny = grid_shape(dom, 800)
         nb = 2 * (nx + ny + 2)
-        blocks = [(dom.boundary_points_counts(nx + 1, ny + 1, *_split(nb, (r, 3))), nb,
-                   _split(nb, (r, 3))[0]) for r in range(3)]
+        blocks = [(dom.boundary_points_counts(nx + 1, ny + 1, *block_range(nb, (r, 3))), nb,
+                   block_range(nb, (r, 3))[0]) for r in range(3)]
     else:
         blocks = [boundary_share(dom, whole.spacing, (r, 3)) for r in range(3)]
     assert [b[1] for b in blocks] == [len(bnd)] * 3

@@ -254,7 +254,7 @@ def test_generate_needs_a_domain():
 
 
 def test_grid_layout_in_a_disk():
-    from sphpetsc.geometry.domain import Disk
+    from sphpetsc.geometry.shapes import Disk
 
     p = generate(Disk(), 50, "grid")
     assert p.n_interior == 50 and np.count_nonzero(~p.boundary) == 50
