@@ -14,15 +14,13 @@ __all__ = ["delta", "l2_error"]
 
 
 def _max(comm: Any, v: float) -> float:
-    if comm is None:
-        return v
-    from mpi4py import MPI
-
-    return float(comm.allreduce(v, op=MPI.MAX))
+    # one float per rank: gathering them all costs what a MAX reduction costs and needs
+    # no mpi4py here (the numerical core does not import it)
+    return v if comm is None else float(np.max(comm.allgather(v)))  # NaN propagates
 
 
 def _sum(comm: Any, v: float) -> float:
-    return v if comm is None else float(comm.allreduce(v))
+    return v if comm is None else float(comm.allreduce(v))  # the default op is a sum
 
 
 def delta(u: np.ndarray, exact: np.ndarray, comm: Any = None) -> float:

@@ -1,7 +1,7 @@
 """Problems ∇·(k ∇u) − c u = f in D with conditions on the tagged parts of ∂D.
 
 Δu = f with u = g on all of ∂D (the paper's problem, u1–u4) is the case k = 1, c = 0 and
-no ``bc``. Each tag of the domain (:func:`sphpetsc.geometry.domain.boundary_tags`) may carry one
+no ``bc``. Each tag of the domain (:func:`sphpetsc.geometry.protocol.boundary_tags`) may carry one
 condition:
 
 * :class:`Dirichlet`: u = g;
@@ -11,154 +11,39 @@ condition:
 Tags not named stay Dirichlet with the problem's g; ``all`` names every tag (a tag named
 as well overrides it). Interior data are functions of ``(x, y)``; the data of Neumann and
 Robin conditions are functions of ``(points (m, d), normals (m, d))``, since g_N = k ∇u·n
-needs the normal. Strings are expressions (:mod:`sphpetsc.problems.expressions`): given the exact
+needs the normal. Strings are expressions (:mod:`sphpetsc.problems.symbolic`): given the exact
 solution and k as expressions, f = ∇·(k∇u) − c u, g, g_N and g_R are derived symbolically.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping, Union
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from sphpetsc.geometry.protocol import ALL, boundary_tags, check_tag_name
+from sphpetsc.problems.conditions import (
+    KINDS,
+    Condition,
+    Dirichlet,
+    Field,
+    Neumann,
+    Robin,
+    is_number,
+    parse_bc,
+    parse_condition,
+)
+from sphpetsc.problems.symbolic import complete_problem
+
+# the conditions live in .conditions; their names are here too, where callers found them
 __all__ = ["DIRICHLET", "INTERIOR", "KINDS", "NEUMANN", "PAPER_SOLUTIONS", "ROBIN", "Condition",
            "Dirichlet", "Neumann", "ParticleConditions", "Problem", "Robin", "get_problem",
            "parse_bc", "parse_condition"]
 
-Field = Callable[[np.ndarray, np.ndarray], np.ndarray]
-#: Boundary data of a Neumann or Robin condition: values at points (m, d) with normals (m, d).
-BoundaryField = Callable[[np.ndarray, np.ndarray], np.ndarray]
-
-#: The condition kinds, as ``--bc TAG:KIND`` spells them (Robin as ``robin:ALPHA``).
-KINDS = ("dirichlet", "neumann", "robin")
-
-
-# ---------------------------------------------------------------------------- conditions
-
-
-@dataclass(frozen=True)
-class Dirichlet:
-    """u = g on a part of ∂D.
-
-    Parameters
-    ----------
-    g : callable, str, float or None
-        g(x, y), an expression in x and y, or a number. None: the problem's g.
-    """
-
-    g: Field | str | float | None = None
-    kind = "dirichlet"
-
-
-@dataclass(frozen=True)
-class Neumann:
-    """k ∂u/∂n = g_N on a part of ∂D (n the outward unit normal).
-
-    Parameters
-    ----------
-    gn : callable, str, float or None
-        g_N(points, normals) with arrays (m, d) → (m,), an expression in x, y, nx, ny, or
-        a number. None: k ∇u·n of the exact solution (which must then be an expression,
-        and so must k).
-    """
-
-    gn: BoundaryField | str | float | None = None
-    kind = "neumann"
-
-
-@dataclass(frozen=True)
-class Robin:
-    """k ∂u/∂n + α u = g_R on a part of ∂D, α > 0.
-
-    Parameters
-    ----------
-    alpha : float
-        α, a finite number > 0.
-    gr : callable, str, float or None
-        g_R(points, normals), an expression in x, y, nx, ny, or a number. None:
-        k ∇u·n + α u of the exact solution (an expression, as k).
-    """
-
-    alpha: float
-    gr: BoundaryField | str | float | None = None
-    kind = "robin"
-
-    def __post_init__(self):
-        a = self.alpha
-        if (isinstance(a, bool) or not isinstance(a, (int, float, np.integer, np.floating))
-                or not np.isfinite(a) or a <= 0):
-            raise ValueError(f"a Robin condition needs a number alpha > 0, got alpha={a!r}")
-
-
-Condition = Union[Dirichlet, Neumann, Robin]
-
-
-def parse_condition(spec: Any) -> Condition:
-    """A condition from a kind spec: ``dirichlet``, ``neumann`` or ``robin:ALPHA`` (a
-    :class:`Dirichlet`, :class:`Neumann` or :class:`Robin` passes through).
-
-    Raises
-    ------
-    ValueError
-        One line naming the spec and the accepted kinds, or a bad α.
-    """
-    if isinstance(spec, (Dirichlet, Neumann, Robin)):
-        return spec
-    accepted = "dirichlet, neumann, robin:ALPHA"
-    if not isinstance(spec, str):
-        raise ValueError(f"a boundary condition must be Dirichlet(g), Neumann(gn), "
-                         f"Robin(alpha, gr) or one of {accepted}, got {spec!r}")
-    kind, _, rest = spec.strip().partition(":")
-    kind = kind.strip().lower()
-    if kind not in KINDS:
-        raise ValueError(f"unknown boundary condition kind {kind!r} in {spec!r}; the kinds "
-                         f"are {accepted}")
-    if kind != "robin":
-        if rest:
-            raise ValueError(f"boundary condition {spec!r}: {kind} takes no parameter")
-        return Dirichlet() if kind == "dirichlet" else Neumann()
-    try:
-        alpha = float(rest)
-    except ValueError:
-        raise ValueError(f"boundary condition {spec!r}: robin needs a number alpha > 0, as "
-                         "in robin:2") from None
-    return Robin(alpha)
-
-
-def parse_bc(spec: str) -> tuple[str, Condition]:
-    """A command-line ``--bc TAG:KIND`` spec, e.g. ``top:robin:2`` → ``("top", Robin(2))``.
-
-    KIND is ``dirichlet``, ``neumann`` or ``robin:ALPHA``; the data (g, g_N, g_R) are
-    left to the problem (derived from the exact solution, or ``--gn``).
-
-    Raises
-    ------
-    ValueError
-        One line for a spec without a tag or a kind, an unknown kind, or α ≤ 0.
-    """
-    if not isinstance(spec, str) or ":" not in spec:
-        raise ValueError(f"--bc {spec!r}: expected TAG:KIND, KIND one of dirichlet, neumann, "
-                         "robin:ALPHA (e.g. left:neumann, top:robin:2)")
-    tag, _, kind = spec.strip().partition(":")
-    if not tag.strip():
-        raise ValueError(f"--bc {spec!r}: the tag is empty; expected TAG:KIND")
-    try:
-        return tag.strip(), parse_condition(kind)
-    except ValueError as exc:
-        raise ValueError(f"--bc {spec!r}: {exc}") from None
-
-
-# ---------------------------------------------------------------------------- problems
-
-
-def is_number(v) -> bool:
-    """True for a real number given as data (not a bool, a string or an array)."""
-    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
-
 
 def _symbolic(v) -> bool:
-    """Whether ``v`` needs :mod:`sphpetsc.problems.expressions`: a string, or a function made from
+    """Whether ``v`` needs :mod:`sphpetsc.problems.symbolic`: a string, or a function made from
     one (it has an ``expression``) that derived data may need."""
     return isinstance(v, str) or getattr(v, "expression", None) is not None
 
@@ -218,8 +103,6 @@ class Problem:
     def __post_init__(self):
         if not isinstance(self.bc, Mapping):
             raise ValueError(f"bc must be a mapping tag → condition, got {type(self.bc).__name__}")
-        from sphpetsc.geometry.domain import ALL, check_tag_name
-
         bc = {}
         for tag, cond in self.bc.items():
             name = tag if tag == ALL else check_tag_name(tag)
@@ -235,8 +118,6 @@ class Problem:
                  or self.f is None
                  or any(_needs_data(c) for c in bc.values()))
         if needs:
-            from sphpetsc.problems.expressions import complete_problem
-
             for key, val in complete_problem(self).items():
                 object.__setattr__(self, key, val)
         elif self.k_gradient is None and (self.k is None or is_number(self.k)):
@@ -341,15 +222,13 @@ class Problem:
 
     def conditions(self, tag_names) -> tuple[Condition, ...]:
         """The condition of each tag id of a domain (``tag_names``: its
-        :func:`~sphpetsc.geometry.domain.boundary_tags`, or a domain).
+        :func:`~sphpetsc.geometry.protocol.boundary_tags`, or a domain).
 
         Raises
         ------
         ValueError
             One line for a tag the domain does not have, naming the domain's tags.
         """
-        from sphpetsc.geometry.domain import ALL, boundary_tags
-
         names = tuple(tag_names) if not hasattr(tag_names, "distance") else boundary_tags(
             tag_names)
         unknown = [t for t in self.bc if t != ALL and t not in names]
@@ -491,16 +370,6 @@ def _needs_data(cond: Condition) -> bool:
 def _zero_gradient(points: np.ndarray) -> np.ndarray:
     return np.zeros(np.shape(points))
 
-
-def constant_data(value: float) -> BoundaryField:
-    """Boundary data that is one number."""
-    v = float(value)
-
-    def data(points, normals):
-        return np.full(len(points), v)
-
-    data.__doc__ = f"constant {v:g}"
-    return data
 
 
 def _evaluate(fun: Field, points: np.ndarray, what: str) -> np.ndarray:

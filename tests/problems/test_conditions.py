@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sphpetsc.geometry.domain import Annulus, Disk, UnitSquare
+from sphpetsc.geometry.shapes import Annulus, Disk, UnitSquare
 from sphpetsc.problems.expressions import problem_from_strings
 from sphpetsc.problems.problem import (
     Dirichlet,
@@ -199,7 +199,8 @@ def test_particle_conditions_and_the_corner_rule():
     """Neumann on left and top of the square: the corner (1, 1) between top (Neumann) and
     right (Dirichlet) is Dirichlet; (0, 1) between two Neumann sides keeps left's with the
     bisector normal, whose data is k∇u·n there exactly."""
-    from sphpetsc.particles.core import from_arrays, generate
+    from sphpetsc.particles.arrays import from_arrays
+    from sphpetsc.particles.layouts import generate
     from sphpetsc.problems.problem import DIRICHLET, INTERIOR, NEUMANN, ROBIN
 
     sq = UnitSquare()

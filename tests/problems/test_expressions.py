@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 import sphpetsc
-from sphpetsc.geometry.domain import LShape
-from sphpetsc.particles.core import generate
-from sphpetsc.problems.expressions import parse_expression, problem_from_strings
+from sphpetsc.geometry.polygon import LShape
+from sphpetsc.particles.layouts import generate
+from sphpetsc.problems.expressions import problem_from_strings
+from sphpetsc.problems.symbolic import parse_expression
 
 PTS = np.array([[0.3, 0.4], [0.9, 0.2], [0.55, 0.75]])
 
