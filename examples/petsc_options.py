@@ -22,7 +22,7 @@ parts = sphpetsc.make_particles(comm, sphpetsc.UnitSquare(), 20_000)
 with sphpetsc.assemble(parts, sphpetsc.get_problem("u4")) as system:
     gmres = system.solve()  # GMRES + BoomerAMG, rtol 1e-12 (solver.DEFAULT_OPTIONS)
     # BiCGStab, same tolerance: the default scheme's error here is 7e-10, and an rtol
-    # looser than 1e-12 would show in it (docs/rtol.md measures δ against rtol)
+    # looser than 1e-12 would show in it (docs/results/rtol/rtol.md measures δ against rtol)
     bcgs = system.solve(petsc_options={"ksp_type": "bcgs", "ksp_rtol": 1e-12})
 left = PETSc.Options().getAll()  # what remains in the global database: only -log_view
 if comm.rank == 0:
