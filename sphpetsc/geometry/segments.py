@@ -102,6 +102,16 @@ def _nearest_kernel():
     if _NEAREST is None:
         import numba
 
+        @numba.njit(inline="always", cache=True)
+        def closest(x, y, ax, ay, bx, by):
+            """The nearest point of segment a→b to (x, y): t along it, the point, d²."""
+            ex, ey = bx - ax, by - ay
+            ll = ex * ex + ey * ey
+            t = ((x - ax) * ex + (y - ay) * ey) / ll if ll > 0 else 0.0
+            t = min(1.0, max(0.0, t))
+            cx, cy = ax + t * ex, ay + t * ey
+            return t, cx, cy, (x - cx) ** 2 + (y - cy) ** 2
+
         @numba.njit(cache=True, nogil=True)
         def nearest(px, py, order, ax, ay, bx, by, prv, nxt, lo, hi, left, right, start, end,
                     dist, qx, qy, sign, seg):
@@ -111,13 +121,8 @@ def _nearest_kernel():
                 i = order[ii]
                 x, y = px[i], py[i]
                 # the previous point's nearest segment bounds this one's distance
-                ex, ey = bx[prev] - ax[prev], by[prev] - ay[prev]
-                ll = ex * ex + ey * ey
-                t = ((x - ax[prev]) * ex + (y - ay[prev]) * ey) / ll if ll > 0 else 0.0
-                t = min(1.0, max(0.0, t))
-                bqx, bqy = ax[prev] + t * ex, ay[prev] + t * ey
-                best = (x - bqx) ** 2 + (y - bqy) ** 2
-                bseg, bt = prev, t
+                bt, bqx, bqy, best = closest(x, y, ax[prev], ay[prev], bx[prev], by[prev])
+                bseg = prev
                 stack[0] = 0
                 top = 1
                 while top > 0:
@@ -129,12 +134,7 @@ def _nearest_kernel():
                         continue
                     if left[k] < 0:
                         for s in range(start[k], end[k]):
-                            ex, ey = bx[s] - ax[s], by[s] - ay[s]
-                            ll = ex * ex + ey * ey
-                            t = ((x - ax[s]) * ex + (y - ay[s]) * ey) / ll if ll > 0 else 0.0
-                            t = min(1.0, max(0.0, t))
-                            cx, cy = ax[s] + t * ex, ay[s] + t * ey
-                            d2 = (x - cx) ** 2 + (y - cy) ** 2
+                            t, cx, cy, d2 = closest(x, y, ax[s], ay[s], bx[s], by[s])
                             if d2 < best:
                                 best, bqx, bqy, bseg, bt = d2, cx, cy, s, t
                         continue

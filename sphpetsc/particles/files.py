@@ -214,11 +214,11 @@ def read_particles(path, domain: Domain | None = None, comm: Any = None,
     if n_out:
         f = next(s[1] for s in stats if s[1] is not None)
         raise file_error(path, f"{n_out:,} particles lie outside the domain (first: "
-                          f"({f[0]:.6g}, {f[1]:.6g}))")
+                          f"({', '.join(f'{v:.6g}' for v in f)}))")
     if n_off:
         f = next(s[3] for s in stats if s[3] is not None)
         raise file_error(path, f"{n_off:,} particles flagged as boundary are not on ∂D (first: "
-                          f"({f[0]:.6g}, {f[1]:.6g}))")
+                          f"({', '.join(f'{v:.6g}' for v in f)}))")
     boundary = pts[isb] if (fl is not None or n_bnd) else None
     flags = values = None
     if dfl is not None:

@@ -175,7 +175,8 @@ def boundary_share(domain: Domain, spacing: float, part: tuple[int, int] = (0, 1
         nb = int(domain.boundary_count(spacing))
         ba, bb = block_range(nb, part)
         return np.asarray(domain.boundary_block(spacing, ba, bb), dtype=float), nb, ba
-    bnd_all = np.asarray(domain.boundary_points(spacing), dtype=float).reshape(-1, 2)
+    d = int(getattr(domain, "dim", 2))
+    bnd_all = np.asarray(domain.boundary_points(spacing), dtype=float).reshape(-1, d)
     ba, bb = block_range(len(bnd_all), part)
     return bnd_all[ba:bb], len(bnd_all), ba
 
@@ -256,9 +257,9 @@ def _density_values(density, pts: np.ndarray) -> np.ndarray:
     bad = ~((vals > 0) & (vals <= 1))
     if np.any(bad):
         p = pts[np.flatnonzero(bad)[0]]
+        where = ", ".join(f"{v:.6g}" for v in p)
         raise ValueError(f"density must lie in (0, 1] (an acceptance probability), got "
-                         f"{vals[bad][0]!r} at ({p[0]:.6g}, {p[1]:.6g}); divide it by its "
-                         f"maximum")
+                         f"{vals[bad][0]!r} at ({where}); divide it by its maximum")
     return vals
 
 
