@@ -20,6 +20,7 @@ __all__ = [
     "positive_float",
     "positive_int",
     "rank0_printer",
+    "scheme_flags",
     "solver_options",
     "split_petsc_args",
 ]
@@ -171,11 +172,7 @@ def add_problem_args(p: argparse.ArgumentParser,
     """The flags shared by every command that solves (``baselines``: ``--scheme`` also
     accepts fd5 and p1fem)."""
     from sphpetsc.api import METHODS
-    from sphpetsc.discretisation import kernels as kernel
-    from sphpetsc.discretisation import smoothing
-    from sphpetsc.discretisation.circle_rules import RULES
     from sphpetsc.discretisation.schemes import PRESETS, get_scheme
-    from sphpetsc.fit import interpolation
     from sphpetsc.particles.core import LAYOUTS
     from sphpetsc.problems.problem import PAPER_SOLUTIONS
 
@@ -192,27 +189,30 @@ def add_problem_args(p: argparse.ArgumentParser,
     g.add_argument("--scheme", choices=list(METHODS if baselines else PRESETS), default=default,
                    help=f"preset ({default}); see sphpetsc.discretisation.schemes for what "
                     "each one is")
-    g.add_argument("--quadrature", type=int, choices=sorted(RULES), default=None,
-                   help="circle rule points (overrides the preset)")
-    g.add_argument("--interpolation", choices=interpolation.INTERPOLATIONS, default=None,
-                   help="values at quadrature points (overrides the preset)")
-    kernels = getattr(kernel, "KERNELS", None)
-    if kernels:
-        g.add_argument("--kernel", choices=kernels, default=None,
-                       help="kernel of the Laplacian integral (overrides the preset)")
-    g.add_argument("--kappa", type=positive_float, default=None,
-                   help="h = kappa × mean particle spacing (2)")
-    g.add_argument("--degree", type=int, default=None,
-                   choices=getattr(interpolation, "DEGREES", (1, 2, 3, 4)),
-                   help="lsq polynomial degree (overrides the preset)")
-    g.add_argument("--neighbours", type=positive_int, default=None,
-                   help="lsq neighbours per fit (overrides the preset)")
-    g.add_argument("--smoothing", choices=smoothing.SMOOTHING, default=None,
-                   help="h_i = kappa × the mean spacing (global, the default) or × each "
-                        "particle's own spacing, smoothed (local: for graded particles)")
-    g.add_argument("--boundary", choices=smoothing.NEAR_BOUNDARY, default=None,
-                   help="near-boundary rule: shrink h_i to stay in D (shrink, the paper's) "
-                        "or keep h_i ≥ h/2 with the fit valuing nodes outside D (floor)")
+    for f, kind, choices, text in scheme_flags():
+        g.add_argument(f"--{f}", type=kind, choices=choices, default=None,
+                       help=f"{text} (overrides the preset)")
+
+
+def scheme_flags() -> list[tuple[str, Callable[[str], Any], list | None, str]]:
+    """(field, argparse type, choices, help) of every
+    :class:`~sphpetsc.discretisation.schemes.Scheme` field whose metadata offers it on the
+    command line, in field order: a new field with a help text is a new flag."""
+    import dataclasses
+
+    from sphpetsc.discretisation.schemes import Scheme
+
+    kinds: dict[str, Callable[[str], Any]] = {"int": positive_int, "float": positive_float,
+                                              "str": str}
+    out = []
+    for f in dataclasses.fields(Scheme):
+        if "help" not in f.metadata:
+            continue
+        choices = f.metadata.get("choices")
+        kind = int if f.type == "int" and choices else kinds[str(f.type)]
+        out.append((f.name, kind, None if choices is None else list(choices),
+                    f.metadata["help"]))
+    return out
 
 
 def make_method(args: argparse.Namespace) -> Any:
@@ -220,9 +220,7 @@ def make_method(args: argparse.Namespace) -> Any:
     scheme-from-flags function of the package."""
     from sphpetsc.api import get_method
 
-    overrides = {k: getattr(args, k, None)
-                 for k in ("quadrature", "interpolation", "kernel", "kappa", "degree",
-                           "neighbours", "smoothing", "boundary")}
+    overrides = {f: getattr(args, f, None) for f, *_ in scheme_flags()}
     return get_method(args.scheme, **overrides)
 
 

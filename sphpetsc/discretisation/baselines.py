@@ -314,6 +314,10 @@ def p1fem_rows(
     return _local_rows(rows, mat, out_rhs, h, reach * (1.0 + _REACH_MARGIN))
 
 
+_NONZEROS_PER_ROW = {"fd5": 5.0, "p1fem": 7.0}
+_PLOT_STYLES = {"fd5": ("black", "s"), "p1fem": ("tab:green", "^")}
+
+
 @dataclass(frozen=True)
 class Baseline:
     """A baseline discretisation that :func:`sphpetsc.assemble` accepts like a scheme.
@@ -341,6 +345,21 @@ class Baseline:
 
     def as_dict(self) -> dict:
         return {"name": self.name, "rhs": self.rhs} if self.name == "p1fem" else {"name": "fd5"}
+
+    @property
+    def nonzeros_per_row(self) -> float:
+        """Nonzeros per row: the 5-point star (``fd5``), or a vertex and its 6 neighbours
+        of a regular P1 mesh (``p1fem``)."""
+        return _NONZEROS_PER_ROW[self.name]
+
+    def initial_halo_radius(self, spacing: float) -> float:
+        """A first halo radius: the rows reach the nearest neighbours only."""
+        return 3.0 * spacing
+
+    @property
+    def plot_style(self) -> tuple[str, str]:
+        """(matplotlib colour, marker) of this baseline in the studies' plots."""
+        return _PLOT_STYLES[self.name]
 
     def local_rows(self, points: np.ndarray, boundary: np.ndarray, ids: np.ndarray,
                    rows: np.ndarray, problem: Problem, spacing: float) -> LocalRows:

@@ -54,18 +54,39 @@ grid particles unchanged.
 from __future__ import annotations
 
 import numbers
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
-from sphpetsc.discretisation.circle_rules import RULES
+from sphpetsc.discretisation.circle_rules import RULES, circle_rule
 from sphpetsc.discretisation.kernels import KERNELS
 from sphpetsc.discretisation.smoothing import NEAR_BOUNDARY, OUTSIDE_NODES, SMOOTHING
 from sphpetsc.fit.interpolation import DEGREES, INTERPOLATIONS, LEAST_SQUARES, n_monomials
 
-__all__ = ["BOUNDARY_RULES", "DEFAULT_SCHEME", "PRESETS", "Scheme", "get_scheme"]
+__all__ = ["BOUNDARY_RULES", "DEFAULT_SCHEME", "LSQ_RADIUS_MARGIN", "NONZEROS_PER_ROW",
+           "PLOT_STYLES", "PRESETS", "Scheme", "get_scheme"]
 
 BOUNDARY_RULES = tuple(NEAR_BOUNDARY)
+
+#: Nonzeros per matrix row of each preset (:attr:`Scheme.nonzeros_per_row`): ``lsq`` and
+#: ``robust`` measured at N = 10^6 on Halton particles, ``paper`` on a 200 × 200 grid,
+#: ``lsq4`` and ``lsq6`` at N = 20,000 Halton particles in the unit square; the
+#: per-particle fits (their k neighbours and the widened ones) at 20,000 (``lsq4p``,
+#: k = 45) and 1,000 (``lsq6p``) Halton particles (docs/results/memory/).
+NONZEROS_PER_ROW: dict[str, float] = {"lsq": 51.0, "robust": 23.1, "paper": 20.6,
+                                      "lsq4": 72.3, "lsq6": 104.5, "lsq4p": 44.3,
+                                      "lsq6p": 47.0}
+
+#: The first halo radius of a least-squares scheme over the estimate of
+#: :meth:`Scheme.initial_halo_radius`: lsq4p's rows reach 9.4 dx at the median and
+#: 11.7 dx at most against the estimate's 9.0 dx; a few rows beyond it are rebuilt alone.
+LSQ_RADIUS_MARGIN = 1.25
+
+#: (colour, marker) of each method in the studies' plots (:attr:`Scheme.plot_style`).
+PLOT_STYLES: dict[str, tuple[str, str]] = {
+    "paper": ("tab:red", "v"), "robust": ("tab:orange", "D"), "lsq": ("tab:blue", "o"),
+    "lsq4": ("tab:purple", "P"), "lsq6": ("tab:brown", "X"), "lsq4p": ("tab:pink", "p"),
+    "lsq6p": ("tab:olive", "*")}
 
 
 @dataclass(frozen=True)
@@ -107,17 +128,32 @@ class Scheme:
         :data:`~sphpetsc.fit.interpolation.LEBESGUE_ROUNDS` times); ``inf``: never.
     """
 
+    # ``metadata``: what a command line needs to offer the field as a flag (its choices
+    # and help); the CLI generates one ``--field`` per field that has a help text.
     name: str = "lsq"
-    quadrature: int = 7
-    interpolation: str = "lsq"
-    kappa: float = 2.0
-    degree: int = 3
-    neighbours: int = 20
-    boundary: str = "shrink"
-    kernel: str = "brookshaw"
-    smoothing: str = "global"
+    quadrature: int = field(default=7, metadata={
+        "choices": tuple(sorted(RULES)), "help": "circle rule points"})
+    interpolation: str = field(default="lsq", metadata={
+        "choices": tuple(INTERPOLATIONS), "help": "values at quadrature points"})
+    kappa: float = field(default=2.0, metadata={
+        "help": "h = kappa × mean particle spacing"})
+    degree: int = field(default=3, metadata={
+        "choices": tuple(DEGREES), "help": "least-squares polynomial degree"})
+    neighbours: int = field(default=20, metadata={
+        "help": "least-squares neighbours per fit"})
+    boundary: str = field(default="shrink", metadata={
+        "choices": BOUNDARY_RULES,
+        "help": "near-boundary rule: shrink h_i to stay in D (shrink, the paper's) or keep "
+                "h_i ≥ h/2 with the fit valuing nodes outside D (floor)"})
+    kernel: str = field(default="brookshaw", metadata={
+        "choices": tuple(KERNELS), "help": "kernel of the Laplacian integral"})
+    smoothing: str = field(default="global", metadata={
+        "choices": tuple(SMOOTHING),
+        "help": "h_i = kappa × the mean spacing (global) or × each particle's own spacing, "
+                "smoothed (local: for graded particles)"})
     solver_options: tuple[tuple[str, str], ...] = ()
-    lebesgue: float = float("inf")
+    lebesgue: float = field(default=float("inf"), metadata={
+        "help": "lsqp: refit a particle whose fit's Lebesgue constant exceeds this"})
 
     def __post_init__(self):
         if self.quadrature not in RULES:
@@ -183,6 +219,33 @@ class Scheme:
         else:
             d.pop("solver_options")
         return d
+
+    @property
+    def nonzeros_per_row(self) -> float:
+        """Nonzeros per row of −Δ_h, measured for the preset this scheme is named after
+        (:data:`NONZEROS_PER_ROW`; a custom scheme takes ``lsq``'s): the memory guard's
+        stencil size."""
+        return NONZEROS_PER_ROW.get(self.name, NONZEROS_PER_ROW["lsq"])
+
+    def initial_halo_radius(self, spacing: float) -> float:
+        """A first halo radius for particles of mean spacing ``spacing``: h·ρ_max plus
+        the expected reach of the interpolation rule (the pipeline grows it if a row
+        reaches further)."""
+        h = self.kappa * spacing * circle_rule(self.quadrature).rho_max
+        margin = 1.0
+        if self.interpolation in LEAST_SQUARES:
+            k = self.neighbours + 8
+            margin = LSQ_RADIUS_MARGIN
+        elif self.interpolation == "nearest3":
+            k = 8
+        else:
+            k = 12
+        return margin * (h + 1.5 * np.sqrt(k / np.pi) * spacing + spacing)
+
+    @property
+    def plot_style(self) -> tuple[str, str]:
+        """(matplotlib colour, marker) of this preset in the studies' plots."""
+        return PLOT_STYLES.get(self.name, ("gray", "."))
 
 
 def _is_int(v) -> bool:

@@ -7,6 +7,9 @@ import resource
 
 import numpy as np
 
+from sphpetsc.discretisation.baselines import BASELINES, Baseline
+from sphpetsc.discretisation.schemes import PRESETS
+
 __all__ = [
     "InsufficientMemoryError",
     "available_mb",
@@ -68,17 +71,14 @@ BASE_MB = 129.0
 BYTES_PER_PARTICLE = 487.0
 BYTES_PER_NONZERO = 29.1
 
-#: Nonzeros per matrix row of every discretisation the library runs: the one table the
-#: memory guard and :func:`estimate_peak_mb` use. ``lsq`` and ``robust`` measured at
-#: N = 10^6 on halton particles, ``paper`` on a 200 × 200 grid, ``lsq4`` and ``lsq6`` at
-#: N = 20,000 halton particles in the unit square; the baselines by their stencils (``fd5``:
-#: the 5-point star, ``p1fem``: a vertex and its 6 neighbours of a regular P1 mesh).
-NNZ_PER_ROW: dict[str, float] = {"lsq": 51.0, "robust": 23.1, "paper": 20.6, "lsq4": 72.3,
-                                 "lsq6": 104.5, "fd5": 5.0, "p1fem": 7.0,
-                                 # one fit per particle: its k neighbours (+ the widened
-                                 # ones); measured at 20,000 (lsq4p, k = 45) and 1,000
-                                 # (lsq6p) halton
-                                 "lsq4p": 44.3, "lsq6p": 47.0}
+#: Nonzeros per matrix row of every discretisation the library runs, by name: each
+#: method's own number (:attr:`~sphpetsc.discretisation.schemes.Scheme.nonzeros_per_row`,
+#: :attr:`~sphpetsc.discretisation.baselines.Baseline.nonzeros_per_row`), gathered here
+#: for :func:`estimate_peak_mb` and the memory page.
+NNZ_PER_ROW: dict[str, float] = {
+    **{name: s.nonzeros_per_row for name, s in PRESETS.items()},
+    **{name: Baseline(name).nonzeros_per_row for name in BASELINES},
+}
 
 
 def estimate_peak_mb(n_interior: int, ranks: int = 1, nnz_per_row: float | None = None,

@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sphpetsc import api
 from sphpetsc.cli.options import Parser, UsageError, add_list_arg, positive_int, rank0_printer
 from sphpetsc.io.output import save_figure
 from sphpetsc.particles.core import LAYOUTS
@@ -61,11 +62,12 @@ ORDER_COLUMNS = ["scheme", "layout", "solution", "order_delta", "order_l2", "fit
                  "at_floor"]
 FEM_RHS_TEXT = "consistent mass right-hand side"
 
-_STYLE = {"paper": ("tab:red", "v"), "robust": ("tab:orange", "D"), "lsq": ("tab:blue", "o"),
-          "lsq4": ("tab:purple", "P"), "lsq6": ("tab:brown", "X"),
-          "lsq4p": ("tab:pink", "p"), "lsq6p": ("tab:olive", "*"),
-          "fd5": ("black", "s"), "p1fem": ("tab:green", "^")}
 _LAYOUT_STYLE = {"grid": ("-", "o"), "jitter": (":", "s"), "halton": ("--", "^")}
+
+
+def _style(name: str) -> tuple[str, str]:
+    """(colour, marker) of a method in the plots: the method's own ``plot_style``."""
+    return api.get_method(name).plot_style if name in METHODS else ("gray", ".")
 
 
 def _count_list(text: str) -> list[int]:
@@ -321,7 +323,7 @@ def plot(rows: list[dict], out_dir: Path, solutions, layouts) -> list[Path]:
                              and r["solution"] == sol), key=lambda r: int(r["particles"]))
                 if not rs:
                     continue
-                c, m = _STYLE.get(scheme, ("gray", "."))
+                c, m = _style(scheme)
                 # paper and robust coincide on the grid: draw paper hollow and dashed on top
                 hollow = scheme == "paper"
                 ax.loglog([int(r["particles"]) for r in rs], [_f(r["delta"]) for r in rs],
@@ -343,7 +345,7 @@ def plot(rows: list[dict], out_dir: Path, solutions, layouts) -> list[Path]:
             handles, _ = ax.get_legend_handles_labels()
             for (s, lay, so), k in sorted(div.items(), key=lambda kv: _order_key(kv[0][0])):
                 if lay == layout and so == sol:
-                    c, _ = _STYLE.get(s, ("gray", "."))
+                    c, _ = _style(s)
                     handles.append(Line2D([], [], color=c, marker="x", ls="none",
                                           label=f"{s}: {k} run(s) diverged, not shown"))
             ax.legend(handles=handles, fontsize=8, loc="lower left")
@@ -362,7 +364,7 @@ def plot(rows: list[dict], out_dir: Path, solutions, layouts) -> list[Path]:
                              and r["solution"] == sol), key=lambda r: int(r["particles"]))
                 if not rs:
                     continue
-                c, _ = _STYLE.get(scheme, ("gray", "."))
+                c, _ = _style(scheme)
                 ls, m = _LAYOUT_STYLE.get(layout, ("-", "."))
                 ax.loglog([_f(r["seconds"]) for r in rs], [_f(r["delta"]) for r in rs],
                           color=c, ls=ls, marker=m, ms=3.5, lw=1.2)
@@ -370,7 +372,7 @@ def plot(rows: list[dict], out_dir: Path, solutions, layouts) -> list[Path]:
         ax.set_xlabel("wall time of the solve [s] (partition → solution)")
         ax.grid(True, which="major", alpha=0.3)
     axes[0][0].set_ylabel("δ = max|u − u_h| / max|u|")
-    handles = [Line2D([], [], color=_STYLE.get(s, ("gray",))[0], lw=2, label=s) for s in schemes]
+    handles = [Line2D([], [], color=_style(s)[0], lw=2, label=s) for s in schemes]
     handles += [Line2D([], [], color="0.3", ls=_LAYOUT_STYLE[lay][0], marker=_LAYOUT_STYLE[lay][1],
                        label=lay) for lay in layouts]
     axes[0][-1].legend(handles=handles, fontsize=8, loc="upper right")

@@ -17,6 +17,8 @@ SUMMARY_KEYS = [
     "scheme", "scheme_parameters", "delta", "l2_error", "ksp_type", "pc_type", "iterations",
     "residual_norm", "relative_residual", "converged_reason", "nonzeros", "mallocs",
     "halo_radius_spacings", "halo_particles", "times", "wall_time", "peak_rss_mb",
+    # the row quality and the solver's fallback (only in Solution.meta before)
+    "poor_rows", "worst_rows", "solver_fallback",
 ]
 
 PIPELINE = r"""
@@ -36,13 +38,14 @@ with sphpetsc.assemble(parts, u4) as system:
     out["size"] = system.A.getSize()
     out["b_norm"] = system.b.norm()
     out["own_rows"] = comm.allgather(system.own_range)
-    out["halo"] = [system.meta["halo_particles"], system.meta["halo_particles_per_rank"]]
+    counts = system.to_dict()
+    out["halo"] = [counts["halo_particles"], counts["halo_particles_per_rank"]]
     first = system.solve(petsc_options={"ksp_rtol": 1e-12, "ksp_monitor": None})
     again = system.solve()  # the same KSP, reused
     cg = system.solve(petsc_options={"ksp_type": "bcgs"})
     out["during"] = sorted(PETSc.Options().getAll())
     out["reused_same"] = bool(np.array_equal(first.u, again.u))
-    out["bcgs"] = [cg.meta["ksp_type"], comm.allreduce(float(np.abs(cg.u - first.u).max()),
+    out["bcgs"] = [cg.to_dict()["ksp_type"], comm.allreduce(float(np.abs(cg.u - first.u).max()),
                                                        op=MPI.MAX)]
     # a new source with the same g: only b changes
     u2 = sphpetsc.get_problem("u2")

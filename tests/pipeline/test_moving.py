@@ -101,7 +101,7 @@ from dataclasses import replace
 import numpy as np
 from mpi4py import MPI
 import sphpetsc
-import sphpetsc.api as api
+import sphpetsc.pipeline.moving as moving
 
 comm = MPI.COMM_WORLD
 problem = sphpetsc.get_problem("u3")
@@ -127,7 +127,7 @@ system = sphpetsc.assemble(parts, problem)
 system.solve()
 for step, frac in ((1, 0.1), (2, 0.3), (3, 0.1)):
     if step == 3:
-        api.STRAY_LIMIT = 0.0  # any particle out of its range: partition again
+        moving.STRAY_LIMIT = 0.0  # any particle out of its range: partition again
     system.update_positions(move(system.particles, step, frac))
     sol = system.solve()
     fresh = sphpetsc.solve(replace(system.particles,

@@ -22,6 +22,7 @@ from typing import Any, Callable, Iterator, Mapping
 from sphpetsc import api
 from sphpetsc.exceptions import SolverError
 from sphpetsc.geometry.domain import UnitSquare
+from sphpetsc.petsc.solver import Stages
 from sphpetsc.problems.problem import get_problem
 from sphpetsc.studies.bench.measure import AMG_PREFIX, BASELINE_OPTIONS, format_seconds
 
@@ -193,7 +194,7 @@ def amg_statistics(system, options: Mapping[str, Any]) -> dict:
     return system.comm.bcast(parse_statistics(text[0]), root=0)
 
 
-def _amg_run(system, name: str, petsc_options: Mapping[str, Any] | None) -> dict:
+def _amg_run(system, stages, name: str, petsc_options: Mapping[str, Any] | None) -> dict:
     """PC setup + solve with AMG set ``name``: wall and CPU seconds (max over ranks; CPU
     time does not count the time another process had the core), iterations."""
     from mpi4py import MPI
@@ -202,16 +203,16 @@ def _amg_run(system, name: str, petsc_options: Mapping[str, Any] | None) -> dict
     gc.collect()
     comm.Barrier()
     err, sol = None, None
-    before = dict(system.stages.times)
+    before = dict(stages.times)
     c0 = time.process_time()
     try:
         sol = system.solve(petsc_options=amg_options(name, petsc_options))
     except SolverError as exc:
         err = str(exc)
     cpu = comm.allreduce(time.process_time() - c0, op=MPI.MAX)
-    t = system.stages.increments(before)
+    t = stages.increments(before)
     rec = {"set": name, "options": AMG_SETS[name], "ranks": comm.Get_size(),
-           "interior_particles": system.meta["interior_particles"],
+           "interior_particles": system.to_dict()["interior_particles"],
            "pc_setup_s": t.get("pc setup"), "solve_s": t.get("solve"), "cpu_s": cpu,
            "iterations": None if sol is None else sol.iterations,
            "converged_reason": "DIVERGED" if sol is None else sol.converged_reason,
@@ -253,12 +254,14 @@ def amg_sweep(comm, scheme, counts: list[int], names: list[str], solution: str =
     rows: list[dict] = []
     for n in counts:
         parts = api.make_particles(comm, UnitSquare(), n, layout, seed)
-        with api.assemble(parts, problem, scheme, preconditioner=preconditioner) as system:
+        stages = Stages(comm)  # ours, so a run's pc setup and solve can be read apart
+        with api.assemble(parts, problem, scheme, preconditioner=preconditioner,
+                          stages=stages) as system:
             del parts
             best: dict[str, dict] = {}
             for _ in range(1 + repeat):
                 for name in names:
-                    rec = _amg_run(system, name, petsc_options)
+                    rec = _amg_run(system, stages, name, petsc_options)
                     if name not in best or rec["ksp_s"] < best[name]["ksp_s"]:
                         best[name] = rec
             if all(r["error"] is not None for r in best.values()):
@@ -267,10 +270,11 @@ def amg_sweep(comm, scheme, counts: list[int], names: list[str], solution: str =
                 rec = best[name]
                 rec["complexity"] = amg_statistics(system, amg_options(name, petsc_options))
                 rec["runs"] = 1 + repeat
+                counts = system.to_dict()
                 rec.update(scheme=scheme.name, pmat=pmat, layout=layout, n=n,
-                           nnz_per_row=system.meta["nonzeros"] / max(1, system.meta[
+                           nnz_per_row=counts["nonzeros"] / max(1, counts[
                                "interior_particles"]),
-                           stencil_s=system.stages.times.get("stencil"))
+                           stencil_s=stages.times.get("stencil"))
                 rows.append(rec)
                 if on_row is not None:
                     on_row(rec)
