@@ -88,7 +88,7 @@ def make_particles(comm, domain, n: int, layout: str = "halton", seed: int = 0) 
 def write(solution: Solution, path) -> str:
     """Write the solution as ``.vtu`` (one rank) or ``.vtu`` pieces + ``.pvtu`` (several);
     collective, all-or-nothing. Returns the path of the main file."""
-    from sphpetsc.io.output import write_solution
+    from sphpetsc.io.vtu import write_solution
 
     return str(write_solution(path, solution.particles.points, solution.point_data(),
                               comm=solution.comm))

@@ -133,7 +133,7 @@ def run_solve(comm, args, stages, petsc_options: dict | None = None) -> dict:
     problem = _problem(args)
     out_path = None
     if not args.no_output:
-        from sphpetsc.io.output import check_writable  # (meshio only when files are written)
+        from sphpetsc.io.paths import check_writable
 
         # before the solve: a read-only or full folder is found now, not after it
         out_path = check_writable(args.output, comm)
@@ -159,7 +159,7 @@ def run_solve(comm, args, stages, petsc_options: dict | None = None) -> dict:
         info["plot"] = args.plot
     info["peak_rss_mb"] = comm.allgather(round(peak_rss_mb(), 1))
     if args.summary and comm.Get_rank() == 0:
-        from sphpetsc.io.output import write_json
+        from sphpetsc.io.files import write_json
 
         write_json(args.summary, info)
     if comm.Get_rank() == 0:

@@ -9,7 +9,7 @@ from typing import Any, Callable, Iterable
 from sphpetsc import api
 from sphpetsc.api import METHODS
 from sphpetsc.geometry.domain import Domain, UnitSquare
-from sphpetsc.io.output import atomic_write
+from sphpetsc.io.files import atomic_write
 from sphpetsc.petsc.solver import Stages
 from sphpetsc.problems.problem import get_problem
 

@@ -38,7 +38,7 @@ import numpy as np
 
 from sphpetsc import api
 from sphpetsc.cli.options import Parser, UsageError, add_list_arg, positive_int, rank0_printer
-from sphpetsc.io.output import save_figure
+from sphpetsc.io.files import save_figure
 from sphpetsc.particles.core import LAYOUTS
 from sphpetsc.problems.problem import PAPER_SOLUTIONS
 from sphpetsc.studies.common import METHODS, write_csv, write_text

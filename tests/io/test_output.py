@@ -14,7 +14,7 @@ import vtk
 from conftest import run_mpi_code
 from vtk.util.numpy_support import vtk_to_numpy
 
-from sphpetsc.io import output
+from sphpetsc.io import output, vtu
 from sphpetsc.io.output import (
     atomic_write,
     read_solution,
@@ -249,7 +249,7 @@ def test_write_solution_failure_keeps_good_file(tmp_path, monkeypatch):
         Path(path).write_text("<?xml version=")
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(output.meshio, "write", half_write)
+    monkeypatch.setattr(vtu.meshio, "write", half_write)
     with pytest.raises(OSError, match="No space left"):
         write_solution(out, pts * 2, data)
     with pytest.raises(OSError, match="No space left"):
@@ -384,7 +384,7 @@ MPI_FAIL = """
 import sys
 import numpy as np
 from mpi4py import MPI
-from sphpetsc.io import output
+from sphpetsc.io import output, vtu
 
 comm = MPI.COMM_WORLD
 rank = comm.Get_rank()
@@ -401,7 +401,7 @@ if rank == 1:
         def half_write(path, mesh, **kwargs):
             open(path, "w").write("<?xml version=")
             raise OSError(28, "No space left on device")
-        output.meshio.write = half_write
+        vtu.meshio.write = half_write
 failed = False
 try:
     output.write_solution({path!r}, pts, data, comm)

@@ -359,7 +359,7 @@ def write_amg_section(path, key: str, text: str) -> None:
     import fcntl
     from pathlib import Path
 
-    from sphpetsc.io.output import atomic_write
+    from sphpetsc.io.files import atomic_write
 
     p = Path(path)
     start, end = f"<!-- amg:{key} -->", f"<!-- /amg:{key} -->"

@@ -14,7 +14,7 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from sphpetsc.io.output import save_figure
+from sphpetsc.io.files import save_figure
 from sphpetsc.studies.bench.accuracy import TTA_HEADER, tta_rows
 from sphpetsc.studies.bench.measure import STAGES, format_seconds
 
