@@ -108,7 +108,8 @@ def time_to(rows: list[dict], target: float) -> dict:
     total = [sum(r["seconds"].values()) for r in (a, b)]
     if b["delta"] <= target:  # measured: the smallest count that reaches it
         hit = next(r for r in rows if r["delta"] <= target)
-        return {"N": hit["N"], "seconds": sum(hit["seconds"].values()), "extrapolated": False}
+        return {"N": hit["N"], "seconds": sum(hit["seconds"].values()), "extrapolated": False,
+                "at_smallest": hit is rows[0]}
     slope = np.log(b["delta"] / a["delta"]) / np.log(b["N"] / a["N"])
     if slope >= 0:
         return {"N": None, "seconds": None, "extrapolated": True}
@@ -122,6 +123,8 @@ def _fmt_t(t: dict) -> str:
     if t["seconds"] is None:
         return "–"
     star = " (extrapolated)" if t["extrapolated"] else ""
+    if t.get("at_smallest"):  # reached already by the smallest count: an upper bound
+        return f"≤ {t['seconds']:.3g} s (reached at the smallest N, {t['N']:,.0f})"
     return f"{t['seconds']:.3g} s at N ≈ {t['N']:,.0f}{star}"
 
 

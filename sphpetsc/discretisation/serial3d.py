@@ -44,6 +44,10 @@ from sphpetsc.fit.least_squares import nearest_neighbours
 __all__ = ["PRESETS", "Scheme3D", "System3D", "assemble", "relative_error", "solve"]
 
 _ON_BOUNDARY = 1e-9  # relative to h_i: a node this close to ∂D is on ∂D
+#: Refits of a fit above the Lebesgue bound (k → ⌈1.5 k⌉ each: 85 → 128 → 192).
+LEBESGUE_ROUNDS = 2
+#: A row is poor when a_ii ≤ 0 or Σ_{m≠i} |a_im| > this × a_ii (the 2D stencil's rule).
+POOR_ROW_RATIO = 10.0
 _CHUNK = 1024  # rows per batch (the (rows, K, M) QR temporaries: 1024·101·56·8 B = 46 MB)
 
 
@@ -65,7 +69,12 @@ class Scheme3D:
         Value the rule's centre node by the fit (``particle`` only): W = d·M₀. Otherwise
         the centre is skipped, as in 2D.
     kappa : float
-        h = κ · dx.
+        h = κ · dx (``smoothing='global'``) or κ · s_i, the local spacing of
+        :mod:`sphpetsc.discretisation.smoothing3d` (``'local'``).
+    lebesgue : float
+        ``particle`` only: a fit whose Lebesgue constant max_q Σ_m |c_m(q)| at the rule's
+        outer nodes exceeds this is refit to ⌈1.5 k⌉ neighbours, up to
+        :data:`LEBESGUE_ROUNDS` times (the 2D presets use 20; default off).
     """
 
     name: str = "lsq4p"
@@ -77,8 +86,14 @@ class Scheme3D:
     centre: bool = False
     kappa: float = 2.0
     boundary: str = "shrink"
+    smoothing: str = "global"
+    lebesgue: float = float("inf")
 
     def __post_init__(self):
+        if self.smoothing not in ("global", "local"):
+            raise ValueError(f"smoothing must be 'global' or 'local', got {self.smoothing!r}")
+        if not self.lebesgue > 1:
+            raise ValueError(f"lebesgue must be a number > 1, got {self.lebesgue!r}")
         if self.boundary not in ("shrink", "none"):
             raise ValueError(f"boundary must be 'shrink' or 'none', got {self.boundary!r}")
         if self.boundary == "none" and self.fit != "particle":
@@ -121,7 +136,8 @@ class System3D:
         Indices of the interior particles (the unknowns' order).
     h : ndarray (m,)
     widened : int
-        Fits that were redone with more neighbours (rank-deficient V).
+        Fits that were redone with more neighbours (rank-deficient V, or above the
+        Lebesgue bound).
     seconds : dict
         Time per stage (``search``, ``fit``, ``assemble``).
     """
@@ -136,6 +152,15 @@ class System3D:
     @property
     def nnz_per_row(self) -> np.ndarray:
         return np.diff(self.matrix.indptr)
+
+    def row_quality(self) -> tuple[np.ndarray, np.ndarray]:
+        """The diagonal a_ii and the off-diagonal ratio Σ_{m≠i} |a_im| / a_ii (inf where
+        a_ii ≤ 0) of every row; poor rows: :data:`POOR_ROW_RATIO`."""
+        a = self.matrix
+        diag = a.diagonal()
+        off = np.asarray(abs(a).sum(axis=1)).ravel() - np.abs(diag)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return diag, np.where(diag > 0, off / diag, np.inf)
 
 
 def _fit_rows(points, tree, centres, k, degree, ids):
@@ -191,7 +216,12 @@ def assemble(points: np.ndarray, boundary: np.ndarray, domain, f: Callable, g: C
     dist = domain.distance(xint)
     if np.any(dist <= 0):
         raise ValueError("assemble: an interior particle lies on or outside ∂D")
-    h = np.full(m, scheme.kappa * spacing)
+    if scheme.smoothing == "local":
+        from sphpetsc.discretisation.smoothing3d import local_spacing3d
+
+        h = scheme.kappa * local_spacing3d(points, xint, dist)
+    else:
+        h = np.full(m, scheme.kappa * spacing)
     if scheme.boundary == "shrink":
         h = np.minimum(h, dist / rule.rho_max)
     t0 = time.perf_counter()
@@ -223,9 +253,16 @@ def assemble(points: np.ndarray, boundary: np.ndarray, domain, f: Callable, g: C
             t1 = time.perf_counter()
             k = scheme.neighbours
             todo = np.arange(hi - lo)
+            rounds = 0
+            outer = rule.radii[use] == rule.radii.max()
             while len(todo):
                 fits = _fit_rows(points, tree, x[todo], k, scheme.degree, ids)
                 ok = fits.determined
+                if np.isfinite(scheme.lebesgue) and rounds < LEBESGUE_ROUNDS and ok.any():
+                    good = np.flatnonzero(ok)
+                    _, cv = _subset(fits, ok).value(q[todo[good]][:, outer])
+                    ok[good[np.abs(cv).sum(axis=2).max(axis=1) > scheme.lebesgue]] = False
+                rounds += 1
                 if not ok.all():
                     widened += int((~ok).sum())
                 sel = todo[ok]
