@@ -1,4 +1,5 @@
-"""Surface-mesh queries: our numba BVH against libigl, VTK and trimesh (docs/surface_queries.md).
+"""Surface-mesh queries: our numba BVH against libigl, VTK and trimesh
+(docs/results/surface_queries/surface_queries.md).
 
     .venv/bin/python benchmarks/surface_queries.py [--queries N] [--out PAGE]
 
@@ -39,7 +40,7 @@ def _timed(fn):
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--queries", type=int, default=1_000_000)
-    ap.add_argument("--out", default="docs/surface_queries.md")
+    ap.add_argument("--out", default="docs/results/surface_queries/surface_queries.md")
     ap.add_argument("--render", action="store_true", help="only rewrite the page from its JSON")
     args = ap.parse_args(argv)
     if args.render:

@@ -1,6 +1,7 @@
-"""Orders of the 3D per-particle rows (serial, scipy): docs/three_d_orders.md.
+"""Orders of the 3D per-particle rows (serial, scipy): docs/results/three_d/three_d_orders.md.
 
-    .venv/bin/python benchmarks/three_d_orders.py [--quick] [--out docs/three_d_orders.md]
+    .venv/bin/python benchmarks/three_d_orders.py [--quick]
+        [--out docs/results/three_d/three_d_orders.md]
 
 Unit cube, unit ball, the shell 0.5 < |x| < 1 and an STL torus, scrambled Halton
 particles (seed 0) at about 3,600, 12,700 and 30,500 interior particles, Dirichlet
@@ -240,7 +241,7 @@ def _reading(result: dict) -> list[str]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="the two smaller counts only")
-    ap.add_argument("--out", default="docs/three_d_orders.md")
+    ap.add_argument("--out", default="docs/results/three_d/three_d_orders.md")
     ap.add_argument("--skip-neighbours", action="store_true")
     ap.add_argument("--domains", default="cube,ball,shell,torus.stl",
                     help="comma-separated names (cube, ball, shell, torus.stl)")

@@ -22,7 +22,7 @@ b), each row divided by Σ_j |w_j| / h_i² (unit scale, as the 2D stencil does).
 Presets (:data:`PRESETS`): ``lsq4p`` (degree-5 fit per particle to 85 neighbours,
 corrected4, ball rule of degree 9, 77 nodes, the centre skipped: W = 21.6), ``lsqp``
 (cubic per particle to 36, Brookshaw, degree-5 rule, 15 nodes, W = 14) and ``lsq`` (cubic
-per node). Neighbour counts and both centre choices: docs/three_d_orders.md.
+per node). Neighbour counts and both centre choices: docs/results/three_d/three_d_orders.md.
 """
 
 from __future__ import annotations
@@ -115,7 +115,8 @@ class Scheme3D:
 
 #: The 3D presets. ``lsq4p``: k = 85 and the centre node skipped (W = 21.6) measured 1.3–3×
 #: more accurate than the prototype's k = 101 with W = 36 on the cube, ball, shell and an
-#: STL torus, with fewer nonzeros per row and GMRES + AMG iterations (docs/three_d_orders.md).
+#: STL torus, with fewer nonzeros per row and GMRES + AMG iterations
+#: (docs/results/three_d/three_d_orders.md).
 PRESETS = {
     "lsq4p": Scheme3D("lsq4p", 5, 85, "corrected4", 9, "particle", False),
     "lsqp": Scheme3D("lsqp", 3, 36, "brookshaw", 5, "particle", True),

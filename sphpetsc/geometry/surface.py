@@ -4,9 +4,10 @@
 ``bounds``, ``volume``, ``surface_area``, ``distance`` (positive inside), ``inside``,
 ``project``, ``boundary_sample`` / ``boundary_count`` / ``boundary_block``, ``tags``).
 
-Queries (our own numba code; docs/surface_queries.md measures it against libigl, VTK
-and trimesh): a bounding-volume hierarchy over the triangles (median splits along the
-longest axis, leaves of 4), and for each query the nearest triangle by a
+Queries (our own numba code, :mod:`sphpetsc.geometry.surface_bvh3d`;
+docs/results/surface_queries/surface_queries.md measures it against libigl, VTK and
+trimesh): a bounding-volume hierarchy over the triangles (median splits along the longest
+axis, leaves of 4), and for each query the nearest triangle by a
 depth-first search that visits the nearer child first and starts from the previous
 query's nearest triangle (queries are taken in Morton order, so that bound is tight).
 The closest point on a triangle is Ericson's region test (Real-Time Collision Detection
