@@ -1,8 +1,10 @@
 """Sphinx configuration of the HTML site; ``scripts/docs`` builds it.
 
-The site reads the numpydoc docstrings (API reference), the literate ``examples/*.py``
-(a gallery that shows them, without running them: they need MPI), the method pages and
-every results page under ``docs/`` as they are (MyST Markdown).
+The site reads the numpydoc docstrings (API reference: ``sphpetsc.api`` and every
+subpackage, walked), the literate ``examples/*.py`` (a gallery that shows them, without
+running them: they need MPI), and ``docs/`` as it is (MyST Markdown): the guide
+(``docs/guide/``), the method (``docs/method/``) and one folder per study
+(``docs/results/<study>/``).
 
 ``scripts/docs`` copies ``docs/`` to ``build/docs/src`` and builds from that copy with this
 file as the configuration (``sphinx-build -c docs``): the pages this file generates (the
@@ -67,46 +69,18 @@ myst_heading_anchors = 4
 myst_enable_extensions = ["colon_fence"]
 suppress_warnings = [
     # a page may link to a results page that its study has not written yet
-    # (kernels3d.md -> three_d_orders.md)
     "myst.xref_missing",
     # results pages whose headings skip a level (targets.md starts at ###, under the # that
     # the site adds); they are read on their own too
     "myst.header",
 ]
 
-# The public modules of the API reference, in reading order; then every subpackage of
-# sphpetsc (geometry, fit, discretisation, ...) with its modules, walked, so that they appear
-# as they land, but the command line's and the studies' (their manual is --help).
-MODULES = [
-    "sphpetsc.api",
-    "sphpetsc.discretisation.schemes",
-    "sphpetsc.geometry.domain",
-    "sphpetsc.particles.core",
-    "sphpetsc.problems.problem",
-    "sphpetsc.problems.expressions",
-    "sphpetsc.geometry.readers",
-    "sphpetsc.discretisation.stencil",
-    "sphpetsc.petsc.solver",
-    "sphpetsc.io.output",
-    "sphpetsc.pipeline.memory",
-    "sphpetsc.problems.errors",
-]
+# The API reference: ``sphpetsc.api`` (the pipeline), then every subpackage of sphpetsc
+# (geometry, particles, fit, discretisation, parallel, petsc, io, ...) with its modules,
+# walked, so that a module appears as it lands, but the command line's and the studies'
+# (their manual is --help).
+MODULES = ["sphpetsc.api", "sphpetsc.exceptions"]
 NOT_DOCUMENTED = {"sphpetsc.studies", "sphpetsc.cli"}
-# documented too, after them, while they are modules of their own
-INTERNALS = [
-    "sphpetsc.discretisation.kernels",
-    "sphpetsc.discretisation.circle_rules",
-    "sphpetsc.discretisation.smoothing",
-    "sphpetsc.fit.interpolation",
-    "sphpetsc.fit.compiled",
-    "sphpetsc.discretisation.baselines",
-    "sphpetsc.discretisation.serial",
-    "sphpetsc.parallel.partition",
-    "sphpetsc.parallel.collective",
-    "sphpetsc.io.plotting",
-]
-# pages of the site itself (not results); kernels*.md are the method's derivations
-SITE_PAGES = {"index", "method", "results", "kernels", "kernels3d"}
 
 
 def _write(path: Path, text: str) -> None:
@@ -133,7 +107,7 @@ def _public(name: str) -> bool:
 
 
 def _modules() -> list[str]:
-    names = list(MODULES)
+    names = [m for m in MODULES if _importable(m)]
     packages = [
         info.name
         for info in pkgutil.iter_modules(sphpetsc.__path__, prefix="sphpetsc.")
@@ -158,7 +132,6 @@ def _module_table(names: list[str]) -> str:
 
 def _api_pages(src: Path) -> None:
     mods = _modules()
-    inner = [m for m in INTERNALS if m not in mods and _importable(m)]
     surface = "\n".join(f"   {name}" for name in sphpetsc.__all__)
     index = (
         _heading("API reference")
@@ -171,19 +144,20 @@ def _api_pages(src: Path) -> None:
         ".. autosummary::\n   :toctree: generated\n   :nosignatures:\n\n"
         f"{surface}\n\n"
         ".. currentmodule:: None\n\n"
-        + _heading("Modules", "-")
-        + "\n"
+        + _heading("Subpackages and modules", "-")
+        + "\nOne subpackage per concept, in the order data flows: geometry, particles,"
+        " neighbours, fit, discretisation, then the parallel and PETSc layers and the"
+        " pipeline above them.\n\n"
         + _module_table(mods)
-        + _heading("Inside the library", "-")
-        + "\nThe numerical core's building blocks and the parallel layer, which the modules"
-        " above use.\n\n"
-        + _module_table(inner)
     )
     _write(src / "api" / "index.rst", index)
-    for m in mods + inner:
+    for m in mods:
         _write(
             src / "api" / f"{m}.rst",
-            _heading(f"``{m}``") + f"\n.. automodule:: {m}\n   :members:\n   :show-inheritance:\n",
+            # what the module defines, not what it re-exports (a subpackage's __init__, a
+            # module kept as a re-export while its callers move): one description per object
+            _heading(f"``{m}``") + f"\n.. automodule:: {m}\n   :members:\n"
+            "   :show-inheritance:\n   :ignore-module-all:\n",
         )
 
 
@@ -240,22 +214,30 @@ def _title(md: Path) -> str:
     return next((t for _, t in _headings(md.read_text(encoding="utf-8"))), md.stem)
 
 
+def _is_result(doc: str) -> bool:
+    return doc.startswith("results/")
+
+
 def _results(src: Path) -> None:
+    """``results.rst``: every page under ``docs/results/``, one section per study folder."""
     pages = sorted(
-        p.relative_to(src).with_suffix("").as_posix()
-        for p in src.rglob("*.md")
-        if p.relative_to(src).with_suffix("").as_posix() not in SITE_PAGES
-        and not p.relative_to(src).parts[0].startswith(("_", "."))
+        p.relative_to(src).with_suffix("").as_posix() for p in (src / "results").rglob("*.md")
     )
     lines = [
         _heading("Results"),
-        "Every page under ``docs/`` that a study or benchmark wrote, as it wrote it; the pages"
-        " say which command makes them. The README's table says which study is which.\n",
-        ".. toctree::\n   :maxdepth: 1\n",
+        "One folder per study under ``docs/results/``, holding its pages and its data, as the"
+        " study wrote them; each page says which command makes it.\n",
     ]
-    for p in pages:
-        title = _title(src / f"{p}.md")
-        lines.append(f"   {p}.md <{p}>" if title == Path(p).name else f"   {title} ({p}.md) <{p}>")
+    studies = sorted({p.split("/")[1] for p in pages})
+    for study in studies:
+        mine = [p for p in pages if p.split("/")[1] == study]
+        # the study's own page first (results/bench/bench.md), then the others
+        mine.sort(key=lambda p: (Path(p).name != study, p))
+        lines += [".. toctree::", "   :maxdepth: 1", f"   :caption: {study}", ""]
+        for p in mine:
+            title = _title(src / f"{p}.md")
+            lines.append(f"   {p}.md <{p}>" if title == Path(p).name else f"   {title} <{p}>")
+        lines.append("")
     _write(src / "results.rst", "\n".join(lines) + "\n")
 
 
@@ -360,14 +342,25 @@ def _docstring(app, what, name, obj, options, lines) -> None:
 def _titled(app, docname, source) -> None:
     """A results page without a # heading gets its file name as one: the site's title of the
     page, above the page's own headings."""
-    if docname in SITE_PAGES or docname.startswith(("api/", "examples/")):
+    if not _is_result(docname):
         return
     path = Path(app.srcdir) / f"{docname}.md"
     if path.exists() and not any(level == 1 for level, _ in _headings(source[0])):
-        source[0] = f"# {docname}.md\n\n" + source[0]
+        source[0] = f"# {Path(docname).name}.md\n\n" + source[0]
+
+
+def _skip_foreign(app, what, name, obj, skip, options):
+    """A module page documents sphpetsc's own objects, never one imported from a library
+    (scipy's cKDTree passes autodoc's own check and fails to format)."""
+    if what == "module" and not skip:
+        owner = getattr(obj, "__module__", None)
+        if isinstance(owner, str) and not owner.startswith("sphpetsc"):
+            return True
+    return None
 
 
 def setup(app):
+    app.connect("autodoc-skip-member", _skip_foreign)
     # the generated pages exist before Sphinx looks for its sources
     app.connect("config-inited", _generate)
     # before numpydoc turns the sections into reStructuredText

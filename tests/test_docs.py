@@ -49,9 +49,31 @@ def test_scripts_docs_builds_the_site():
     assert solve.is_file()
     assert 'id="sphpetsc.solve"' in solve.read_text(encoding="utf-8")
     home = index.read_text(encoding="utf-8")
-    for page in ("api/index.html", "examples/index.html", "method.html", "results.html"):
+    for page in ("guide/index.html", "api/index.html", "examples/index.html",
+                 "method/method.html", "results.html"):
         assert f'href="{page}' in home, page
+    # docs/ as guide, method and results: one folder per study
     results = (HTML / "results.html").read_text(encoding="utf-8")
-    assert 'href="table1.html"' in results and 'href="bench.html"' in results
+    for page in ("results/table1/table1.html", "results/bench/bench.html",
+                 "results/convergence/convergence.html"):
+        assert f'href="{page}' in results, page
+    assert (HTML / "guide" / "installation.html").is_file()
+    assert (HTML / "method" / "kernels.html").is_file()
+    # the gallery, and an API page per subpackage and module
     assert (HTML / "examples" / "unit_square.html").is_file()
     assert (HTML / "api" / "sphpetsc.api.html").is_file()
+    assert (HTML / "api" / "sphpetsc.geometry.html").is_file()
+    assert (HTML / "api" / "sphpetsc.fit.html").is_file()
+
+
+def test_no_page_quotes_a_path_of_the_machine_it_was_made_on():
+    """docs/ (pages and data) never names a folder of the machine that made it."""
+    import re
+
+    bad = re.compile(r"(?<![\w.])(/work/|/tmp/|/root/|/home/|/Users/)")
+    found = [f"{p.relative_to(ROOT)}:{i}"
+             for p in sorted((ROOT / "docs").rglob("*"))
+             if p.is_file() and p.suffix in (".md", ".json", ".csv", ".txt", ".py")
+             for i, line in enumerate(p.read_text(encoding="utf-8").splitlines(), 1)
+             if bad.search(line)]
+    assert not found, found
