@@ -4,8 +4,8 @@ The pipeline (:mod:`sphpetsc.api`): particles → :func:`assemble` → :class:`L
 → ``.solve()`` → :class:`Solution` → :func:`write`, or :func:`solve` in one call. The
 numerical core (kernel, quadrature, domain, particles, problems, interpolation, stencil,
 schemes, baselines) is plain numpy/scipy and needs no MPI. The parallel layer
-(:mod:`sphpetsc.parallel`, :mod:`sphpetsc.solver`, :mod:`sphpetsc.output`) imports mpi4py
-and petsc4py only when used.
+(:mod:`sphpetsc.parallel`, :mod:`sphpetsc.petsc`, :mod:`sphpetsc.io` and the pipeline
+above them) imports mpi4py and petsc4py only when used.
 """
 
 from typing import TYPE_CHECKING
@@ -20,16 +20,17 @@ _WHERE = {
         "write",
     ], "api"),
     **dict.fromkeys(["Baseline"], "discretisation.baselines"),
-    **dict.fromkeys([
-        "Annulus", "Disk", "Domain", "LShape", "Polygon", "Rectangle", "UnitSquare",
-        "domain_from_spec",
-    ], "geometry.domain"),
+    **dict.fromkeys(["Annulus", "Disk", "Rectangle", "UnitSquare"], "geometry.shapes"),
+    **dict.fromkeys(["Domain"], "geometry.protocol"),
+    **dict.fromkeys(["LShape", "Polygon"], "geometry.polygon"),
+    **dict.fromkeys(["domain_from_spec"], "geometry.specs"),
     **dict.fromkeys(["delta", "l2_error"], "problems.errors"),
     **dict.fromkeys(["problem_from_strings"], "problems.expressions"),
-    **dict.fromkeys([
-        "read_mesh_geometry", "read_particles", "read_polygon_file",
-    ], "geometry.readers"),
-    **dict.fromkeys(["LAYOUTS", "Particles", "from_arrays", "generate"], "particles.core"),
+    **dict.fromkeys(["read_mesh_geometry", "read_polygon_file"], "geometry.readers"),
+    **dict.fromkeys(["read_particles"], "particles.files"),
+    **dict.fromkeys(["LAYOUTS", "generate"], "particles.layouts"),
+    **dict.fromkeys(["Particles"], "particles.container"),
+    **dict.fromkeys(["from_arrays"], "particles.arrays"),
     **dict.fromkeys(["PAPER_SOLUTIONS", "Problem", "get_problem"], "problems.problem"),
     **dict.fromkeys(["CircleRule", "circle_rule"], "discretisation.circle_rules"),
     **dict.fromkeys(["PRESETS", "Scheme", "get_scheme"], "discretisation.schemes"),
@@ -69,18 +70,15 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the names as plain imports
     from .discretisation.schemes import PRESETS, Scheme, get_scheme
     from .discretisation.serial import solve_serial
     from .discretisation.stencil import LocalRows, assemble_rows
-    from .geometry.domain import (
-        Annulus,
-        Disk,
-        Domain,
-        LShape,
-        Polygon,
-        Rectangle,
-        UnitSquare,
-        domain_from_spec,
-    )
-    from .geometry.readers import read_mesh_geometry, read_particles, read_polygon_file
-    from .particles.core import LAYOUTS, Particles, from_arrays, generate
+    from .geometry.polygon import LShape, Polygon
+    from .geometry.protocol import Domain
+    from .geometry.readers import read_mesh_geometry, read_polygon_file
+    from .geometry.shapes import Annulus, Disk, Rectangle, UnitSquare
+    from .geometry.specs import domain_from_spec
+    from .particles.arrays import from_arrays
+    from .particles.container import Particles
+    from .particles.files import read_particles
+    from .particles.layouts import LAYOUTS, generate
     from .problems.errors import delta, l2_error
     from .problems.expressions import problem_from_strings
     from .problems.problem import PAPER_SOLUTIONS, Problem, get_problem

@@ -13,7 +13,15 @@ from sphpetsc.io.files import atomic_write
 from sphpetsc.petsc.solver import Stages
 from sphpetsc.problems.problem import get_problem
 
-__all__ = ["METHODS", "run_case", "write_csv", "write_text"]
+__all__ = ["METHODS", "RESULTS", "results_dir", "run_case", "write_csv", "write_text"]
+
+#: Where the studies' pages live, one folder per study (run from the repository's root).
+RESULTS = Path("docs") / "results"
+
+
+def results_dir(study: str) -> Path:
+    """The folder of ``study``'s results pages: ``docs/results/<study>``."""
+    return RESULTS / study
 
 
 def run_case(comm, method: str, solution: str, n: int, layout: str = "halton", seed: int = 0,

@@ -41,7 +41,7 @@ from sphpetsc.cli.options import Parser, UsageError, add_list_arg, positive_int,
 from sphpetsc.io.files import save_figure
 from sphpetsc.particles.core import LAYOUTS
 from sphpetsc.problems.problem import PAPER_SOLUTIONS
-from sphpetsc.studies.common import METHODS, write_csv, write_text
+from sphpetsc.studies.common import METHODS, results_dir, write_csv, write_text
 from sphpetsc.studies.table1 import attempt_case
 
 __all__ = ["COLUMNS", "FLOOR", "HIGH_ORDER", "LINEAR", "counts_for", "fit_orders", "main"]
@@ -106,8 +106,9 @@ def _parser() -> Parser:
     p.add_argument("--seed", type=int, default=0, help="seed of jitter/halton (0)")
     p.add_argument("--fit-points", type=positive_int, default=3, metavar="K",
                    help="fit the order over the finest K converged counts (3)")
-    p.add_argument("--output", default="sphpetsc-output/convergence", metavar="DIR",
-                   help="folder of the CSVs, orders.md and PNGs (sphpetsc-output/convergence)")
+    p.add_argument("--output", default=str(results_dir("convergence")), metavar="DIR",
+                   help="folder of the CSVs, orders.md and PNGs (docs/results/convergence, "
+                        "the results page's)")
     p.add_argument("--no-plots", action="store_true", help="write no PNGs")
     p.add_argument("--replot", action="store_true",
                    help="solve nothing: refit and replot DIR/convergence.csv of an earlier run")

@@ -46,7 +46,7 @@ from sphpetsc.fit.interpolation import LEAST_SQUARES
 from sphpetsc.geometry.domain import UnitSquare
 from sphpetsc.parallel.collective import RankError
 from sphpetsc.particles.core import LAYOUTS, grid_shape
-from sphpetsc.studies.common import run_case, write_csv, write_text
+from sphpetsc.studies.common import results_dir, run_case, write_csv, write_text
 
 __all__ = [
     "PAPER_COUNTS",
@@ -66,6 +66,8 @@ PAPER_TABLE1: dict[int, tuple[str, str, str, str]] = {
 }
 PAPER_COUNTS = tuple(PAPER_TABLE1)
 SOLUTIONS = ("u1", "u2", "u3", "u4")
+#: Where the study writes by default: the data of its results page.
+TABLE1_DIR = results_dir("table1") / "data"
 FD5_CHECK_GRID = 225  # 15 × 15 interior nodes, the lattice nearest the paper's 228
 
 RUN_COLUMNS = ["scheme", "layout", "paper_particles", "seed", "solution", "particles",
@@ -118,9 +120,9 @@ def _parser() -> Parser:
                    help="seeds 0..K-1 of the scattered layouts (5)")
     p.add_argument("--kappa", type=positive_float, default=None,
                    help="h = kappa × mean spacing (the presets' 2)")
-    p.add_argument("--output", default="sphpetsc-output/table1", metavar="DIR",
+    p.add_argument("--output", default=str(TABLE1_DIR), metavar="DIR",
                    help="folder of table1.md, table1.csv, table1_runs.csv "
-                        "(sphpetsc-output/table1)")
+                        f"({TABLE1_DIR}, the results page's data)")
     p.add_argument("--no-output", action="store_true", help="write no files")
     return p
 
@@ -212,7 +214,7 @@ def _singular_note(scheme: str, layout: str, counts: list[int]) -> str:
     note = SINGULAR_NOTE.format(counts=", ".join(map(str, counts)))
     if scheme == "paper" and layout != "grid":
         note += (" (the paper's nearest-3 rule: rows of particles next to ∂D vanish, "
-                 "see docs/table1.md)")
+                 "see docs/results/table1/table1.md)")
     return note
 
 

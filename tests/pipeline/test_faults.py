@@ -328,14 +328,14 @@ def test_residual_trend_words():
 
 
 def test_memory_estimate_matches_the_recorded_peaks_within_30_percent():
-    """docs/results/memory/memory.json holds the measured runs (benchmarks/memory_estimate.py)."""
+    """tests/data/memory.json: the runs measured by benchmarks/memory_estimate.py."""
     import json
 
     from conftest import ROOT
 
     from sphpetsc.pipeline import memory
 
-    runs = json.loads((ROOT / "docs" / "results" / "memory" / "memory.json").read_text())["runs"]
+    runs = json.loads((ROOT / "tests" / "data" / "memory.json").read_text())["runs"]
     assert {r["interior_particles"] for r in runs} >= {10**5, 10**6, 4 * 10**6}
     for r in runs:
         est = memory.estimate_peak_mb(r["interior_particles"], r["ranks"], scheme=r["scheme"])

@@ -187,7 +187,8 @@ def _parser() -> Parser:
                         "particles (A: the scheme's own)")
     a.add_argument("--amg-doc", metavar="FILE", default=None,
                    help="write the results as a section of this Markdown page (e.g. "
-                        "docs/amg_tuning.md), replacing the section of the same --amg-key")
+                        "docs/results/amg_tuning/amg_tuning.md), replacing the section of "
+                        "the same --amg-key")
     a.add_argument("--amg-key", metavar="KEY", default=None,
                    help="the section's key in --amg-doc (default: scheme-layout-pmat)")
     a.add_argument("--amg-title", metavar="TEXT", default=None,
@@ -205,7 +206,7 @@ def _parser() -> Parser:
     q.add_argument("--solutions", nargs="+", default=["u3", "u4"], metavar="U",
                    help="manufactured solutions of the peer comparison (u3 u4)")
     q.add_argument("--peer-doc", metavar="FILE", default=None,
-                   help="write the comparison page here (e.g. docs/peer.md)")
+                   help="write the comparison page here (e.g. docs/results/peer/peer.md)")
     q.add_argument("--peer-note", metavar="TEXT", default="",
                    help="a closing paragraph for --peer-doc (e.g. how the peer was built)")
     m = p.add_argument_group("reports (no solve)")

@@ -340,8 +340,8 @@ def format_amg_pivot(rows: list[dict], names: list[str] | None = None) -> str:
 
 def amg_section(rows: list[dict], title: str, command: str, load: str,
                 names: list[str] | None = None) -> str:
-    """A results section for docs/amg_tuning.md: the command, the load, the side-by-side
-    table and the full table."""
+    """A results section for docs/results/amg_tuning/amg_tuning.md: the command, the load,
+    the side-by-side table and the full table."""
     return "\n".join([
         f"### {title}", "",
         f"Written by `{command}` (load average {load}).", "",

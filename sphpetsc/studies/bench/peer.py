@@ -248,7 +248,7 @@ def peer_study(comm, counts: list[int], solutions: list[str], schemes: list[str]
 
 
 def peer_report(rows: list[dict], command: str, load: str, note: str = "") -> str:
-    """docs/peer.md: δ of every method side by side per (solution, N), then the peer's
+    """docs/results/peer/peer.md: δ of every method side by side per (solution, N), then the peer's
     times, our solves and ``note`` (a paragraph of Markdown)."""
     methods = list(dict.fromkeys(r["method"] for r in rows))
     version = next((r["version"] for r in rows if "version" in r), "1.7.6")

@@ -192,11 +192,15 @@ def tta_section(tta: dict) -> list[str]:
 #: What the page says about how it was made (the same for every run).
 HOW = """\
 ```bash
-scripts/bench --particles 10000 100000 1000000 --summary docs/bench.json \\
-    --table docs/bench.md --plot docs/bench_stages.png  # 1 and 2 ranks, a process each
-scripts/run bench --time-to-accuracy --target-delta 1e-4 --summary docs/bench_tta.json
-python -m sphpetsc bench --merge docs/bench.json docs/bench_tta.json --table docs/bench.md
-python benchmarks/targets.py docs/bench.json docs/bench_tta.json   # which targets are met
+scripts/bench --particles 10000 100000 1000000 --summary docs/results/bench/bench.json \\
+    --table docs/results/bench/bench.md \\
+    --plot docs/results/bench/bench_stages.png  # 1 and 2 ranks, a process each
+scripts/run bench --time-to-accuracy --target-delta 1e-4 \\
+    --summary docs/results/bench/bench_tta.json
+python -m sphpetsc bench --merge docs/results/bench/bench.json \\
+    docs/results/bench/bench_tta.json --table docs/results/bench/bench.md
+# which targets are met:
+python benchmarks/targets.py docs/results/bench/bench.json docs/results/bench/bench_tta.json
 ```
 
 - **A full solve**, every stage timed: particle generation, Morton partition, halo,
