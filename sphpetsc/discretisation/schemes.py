@@ -12,43 +12,24 @@ lsq4p     21          lsqp           5, 45               corrected4  shrink     
 lsq6p     43          lsqp           7, 50               corrected6  shrink      6
 ========  ==========  =============  ==================  ==========  ==========  =====
 
-Every preset uses h = κ·dx with κ = 2 (dx the mean particle spacing; ``smoothing="local"``
-takes κ times each particle's own spacing instead, for graded particles); every field can
-be overridden. :data:`DEFAULT_SCHEME` (``lsq4p``) is the default: of every preset it
-reaches the default run's accuracy (δ3 ≈ 1e-4) and δ3 ≤ 1e-6 in the least time
-(docs/bench.md, time to accuracy: 0.31× and 0.016× the 5-point Laplacian's). ``lsq`` is
-the second-order scheme of the first round (a cubic fit per quadrature node); the linear
-rules (``paper``, ``robust``) do not converge when h shrinks with dx (METHOD.md, "What we
-measured"). ``lsq4`` and ``lsq6`` are the moment-corrected kernels
-of docs/kernels.md: a kernel whose radial moments M₄ (and M₆) vanish, a fit of degree 5 (7)
-and a rule exact for the row's integrand (degree 9, 13). Neighbour counts, measured
-(docs/highorder.md): for ``lsq4`` k = 30 is best on jitter and grid particles and second on
-Halton (where 25 is 3x better, but 25 is 2.4x worse on grid); for ``lsq6`` only Halton was
-measured (1,600 particles: k = 40 / 50 / 60 give δ3 = 8.1e-7 / 2.9e-6 / 7.0e-6), and 50 is
-kept: on 2,500 particles k = 40 is 3.9x better on Halton but 3.4x worse on grid and
-breaks the solve on jitter (docs/amg_tuning.md).
+Every preset uses h = κ·dx with κ = 2 (``smoothing="local"``: κ times each particle's own
+spacing, for graded particles); every field can be overridden. :data:`DEFAULT_SCHEME`
+(``lsq4p``) is the default: it reaches the default run's accuracy in the least time
+(docs/results/bench/bench.md). ``lsq`` is the second-order scheme of the first round; the
+linear rules (``paper``, ``robust``) do not converge when h shrinks with dx
+(docs/method/method.md). ``lsq4``/``lsq6`` are the moment-corrected kernels of
+docs/method/kernels.md with one fit per quadrature node; ``lsq4p``/``lsq6p`` fit once per
+particle, a fraction of the cost and the nonzeros and more accurate at equal N
+(docs/results/fit_per_particle/). Neighbour counts were measured
+(docs/results/highorder/highorder.md), and so was BoomerAMG's strong threshold 0.5 of the
+corrected kernels (``solver_options``, docs/results/amg_tuning/amg_tuning.md).
 
-``lsq4p`` and ``lsq6p`` fit once per particle (``lsqp``: one polynomial around x_i, valued
-at all of its quadrature nodes) instead of once per node: a fraction of the stencil's cost
-and of its nonzeros, and more accurate at equal N (docs/kernels.md says why the row is
-then the fit's Laplacian plus a multiple of its residual at x_i;
-docs/fit_per_particle.md measures it). ``lsq4``/``lsq6`` keep the paper's reading, a fit
-per node. The corrected kernels' matrices have negative outer weights; BoomerAMG's strong
-threshold 0.5 (``solver_options``) cut lsq6's iterations from 128 to 46 at 20,000
-particles, and lsq4's from 35 to 29 at 40,000 (docs/amg_tuning.md); it would cost ``lsq``
-two iterations, so it is the presets' own option, not the solver's default.
-
-Any particle set (docs/particle_sets.md): ``lsq4p`` fits each particle to its 45 nearest
-(2.1× the 21 monomials of degree 5) with the local h (``smoothing="local"``). With 30
-and the global h, its matrices on uniform random, clustered and graded particles have
-spurious modes of negative eigenvalue that GMRES + BoomerAMG cannot get past, although
-LU solves them; 45 and the local h remove them, at no cost in order on Halton, grid and
-jitter. Every least-squares preset also refits its poor rows
+Any particle set: ``lsq4p``'s 45 neighbours and local h remove the spurious modes that
+uniform random, clustered and graded particles gave with 30 and the global h; every
+least-squares preset refits its poor rows
 (:data:`~sphpetsc.discretisation.stencil.POOR_ROW_RATIO`) to more neighbours, and the
-per-particle ones every fit whose Lebesgue constant at its nodes exceeds 20 (``lebesgue``): on 8,000
-particles that takes lsq6p from 113 to 31 iterations on jitter and 114 to 50 on uniform
-random particles, and lsq4p from 47 to 33 on clustered ones, with the rows of Halton and
-grid particles unchanged.
+per-particle ones every fit whose Lebesgue constant exceeds 20 (``lebesgue``)
+(docs/results/particle_sets/particle_sets.md).
 """
 
 from __future__ import annotations

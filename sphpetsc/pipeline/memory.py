@@ -196,11 +196,11 @@ def check_fits(estimate_mb: float, ranks: int = 1, available: float | None = Non
     Examples
     --------
     >>> check_fits(100.0, ranks=2, available=1000.0)
-    >>> check_fits(800.0, ranks=2, available=1000.0)  # doctest: +ELLIPSIS
-    Traceback (most recent call last):
-    ...
-    sphpetsc.pipeline.memory.InsufficientMemoryError: needs about 0.78 GiB per rank (1.6 GiB on 2
-    ...
+    >>> try:
+    ...     check_fits(800.0, ranks=2, available=1000.0)
+    ... except InsufficientMemoryError as exc:
+    ...     print(str(exc)[:51])
+    needs about 0.78 GiB per rank (1.6 GiB on 2 ranks),
     """
     r = _positive_int(ranks, "ranks")
     here = r if ranks_here is None else _positive_int(ranks_here, "ranks_here")
