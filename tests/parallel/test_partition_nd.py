@@ -92,6 +92,12 @@ def test_3d_particles_are_tagged_from_their_solid():
     b = p.points[p.boundary]
     on_x0 = p.boundary_tag_ids == 0
     assert on_x0.any() and np.all(b[on_x0, 0] == 0)
-    assert np.all(p.boundary_normals[on_x0] == [-1, 0, 0])
-    with pytest.raises(ValueError, match="cannot tell them at given points"):
-        boundary_info(box, b[:3])
+    # the face's own particles carry its normal; its edges the bisector of two faces
+    face = on_x0 & (b[:, 1] > 0) & (b[:, 1] < 1) & (b[:, 2] > 0) & (b[:, 2] < 1)
+    assert face.any() and np.all(p.boundary_normals[face] == [-1, 0, 0])
+    edge = on_x0 & ~face
+    assert np.allclose(np.linalg.norm(p.boundary_normals[edge], axis=1), 1.0)
+    assert np.all(p.boundary_normals[edge][:, 0] < 0)
+    # a solid tags any points given to it, as the partition's tags say
+    assert (boundary_info(box, b[:3]).tags.tolist()
+            == box.boundary_info(b[:3]).tags.tolist())
