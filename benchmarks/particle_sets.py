@@ -63,8 +63,10 @@ def measure(lib, comm, kind: str, scheme: str, n: int, seed: int, lu_max: int) -
         return {"error": str(err).splitlines()[0][:200]}
     out["assemble_seconds"] = time.perf_counter() - t0
     out["unknowns"] = int(system.A.getSize()[0])
-    out["nonzeros_per_row"] = system.meta["nonzeros"] / max(out["unknowns"], 1)
-    out["poor_rows"] = system.meta.get("poor_rows")
+    # the assembly's numbers (an older library, --before, kept them in .meta)
+    meta = system.to_dict() if hasattr(system, "to_dict") else system.meta
+    out["nonzeros_per_row"] = meta["nonzeros"] / max(out["unknowns"], 1)
+    out["poor_rows"] = meta.get("poor_rows")
     with system:
         try:
             sol = system.solve()

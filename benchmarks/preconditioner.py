@@ -74,7 +74,7 @@ def measure(comm, n: int, scheme_name: str, pmat: str, repeat: int = 2,
             cruns.append({k: comm.allreduce(stages.cpu[k] - c0.get(k, 0.0), op=MPI.MAX)
                           for k in KSP_STAGES})
         stats = amg_statistics(system, effective_options(system.solver)) if amg_stats else {}
-        meta = dict(system.meta)
+        meta = system.to_dict()
         times = system.times
     best = min(runs, key=lambda t: sum(t.values()))
     cbest = min(cruns, key=lambda t: sum(t.values()))

@@ -134,7 +134,7 @@ def test_solve_with_another_rhs_and_with_our_own_ksp(parts):
     u3 = sphpetsc.get_problem("u3")
     with sphpetsc.assemble(parts, u3, sphpetsc.get_method("lsq")) as system:
         first = system.solve()
-        inner = system.interior
+        inner = system.interior_mask
         # rhs = A·v for a known v: the solve must give v back (independent of f and g)
         v = np.sin(3 * parts.points[inner][:, 0]) + parts.points[inner][:, 1] ** 2
         x = system.A.createVecRight()
