@@ -12,10 +12,12 @@ Writes ``docs/results/rank_invariance/rank_invariance.md``.
     python benchmarks/rank_invariance.py                     # the full table (7 oversubscribed)
     python benchmarks/rank_invariance.py --ranks 1 2 --particles 2000
     python benchmarks/rank_invariance.py --cases robust:grid:rectangle lsq6:halton:disk
+    python benchmarks/rank_invariance.py --list      # CASES and DOMAINS as JSON, no runs
 
 Each rank count is one ``python benchmarks/rank_invariance.py --worker ...`` job under
 ``mpiexec`` solving every case in turn (the worker holds the only MPI code here).
-``tests/parallel/test_rank_invariance.py`` runs a cheap subset.
+``tests/parallel/test_rank_invariance.py`` runs a cheap subset through this command line
+(``--output``'s ``.json`` holds the rows; ``--list`` tells it the cases and domains).
 """
 
 from __future__ import annotations
@@ -102,7 +104,7 @@ def solve_and_write(comm, scheme: str, layout: str, n: int, solution: str, path:
     ``solve(particles, problem, scheme)`` with particles that carry comm and domain.
     """
     import sphpetsc
-    from sphpetsc.geometry.domain import domain_from_spec
+    from sphpetsc.geometry.specs import domain_from_spec
 
     domain = domain_from_spec(DOMAINS[domain])
     problem = sphpetsc.get_problem(solution)
@@ -321,6 +323,9 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv and argv[0] == "--worker":
         return _worker(argv[1:])
+    if argv == ["--list"]:  # what the test's coverage check compares its subset with
+        print(json.dumps({"cases": CASES, "domains": DOMAINS}))
+        return 0
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--ranks", type=int, nargs="+", default=[1, 2, 3, 4, 7])
     p.add_argument("--particles", type=int, default=6000)
@@ -330,6 +335,8 @@ def main(argv: list[str] | None = None) -> int:
                         "rows replacing an earlier one's for the same case")
     p.add_argument("--cases", nargs="+", metavar="SCHEME:LAYOUT:DOMAIN",
                    help="a subset of the cases (default all)")
+    p.add_argument("--list", action="store_true",
+                   help="print CASES and DOMAINS as JSON and run nothing (alone)")
     a = p.parse_args(argv)
     cases = CASES if not a.cases else [tuple(c.split(":")) for c in a.cases]
     unknown = [c for c in cases if len(c) != 3 or c[2] not in DOMAINS]

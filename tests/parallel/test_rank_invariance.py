@@ -7,21 +7,55 @@ holes, a disk, an annulus, the L shape). ``robust`` on a lattice was a defect (Q
 split grid cells whose per-id offsets nearly cancel by the local point order, 1e-3 between
 rank counts): the tests below hold it fixed (faces cocircular to round-off re-triangulated
 by global id), as well as ``robust`` on curved boundaries, which it once refused. The full
-table with 7 ranks is ``benchmarks/rank_invariance.py`` → ``docs/rank_invariance.md``.
+table with 7 ranks is ``benchmarks/rank_invariance.py`` →
+``docs/results/rank_invariance/rank_invariance.md``; the tests run it as a command.
 """
 
 from __future__ import annotations
 
-import importlib.util
+import json
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 from conftest import ROOT
 
-_spec = importlib.util.spec_from_file_location(
-    "rank_invariance", ROOT / "benchmarks" / "rank_invariance.py")
-rank_invariance = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(rank_invariance)
+#: The benchmark whose command line these tests drive (a script, not an importable module).
+SCRIPT = ROOT / "benchmarks" / "rank_invariance.py"
+
+
+def _script(*args: str, timeout: float) -> subprocess.CompletedProcess:
+    # env: os.environ, not the C environment, where an MPI initialised in this process
+    # (the serial tests below) left its singleton's variables for a child mpiexec to trip on
+    return subprocess.run([sys.executable, str(SCRIPT), *args], capture_output=True,
+                          text=True, timeout=timeout, env=dict(os.environ))
+
+
+def _listing() -> dict:
+    """The benchmark's CASES (as tuples) and DOMAINS (``--list``)."""
+    proc = _script("--list", timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    got = json.loads(proc.stdout)
+    return {"cases": [tuple(c) for c in got["cases"]], "domains": got["domains"]}
+
+
+def compare(cases: list[tuple[str, str, str]], ranks: list[int], n: int, folder) -> list[dict]:
+    """The benchmark's rows (its ``--output``'s ``.json``) for these cases and rank counts.
+
+    The benchmark exits 1 when a case is not rank invariant: the rows say which, so only a
+    run that wrote no rows fails here.
+    """
+    page = folder / "ri.md"
+    proc = _script("--ranks", *map(str, ranks), "--particles", str(n),
+                   "--cases", *[":".join(c) for c in cases], "--output", str(page),
+                   timeout=3600)
+    if proc.returncode not in (0, 1) or not page.with_suffix(".json").exists():
+        pytest.fail(f"benchmarks/rank_invariance.py failed (rc {proc.returncode}):\n"
+                    f"{proc.stdout[-2000:]}\n{proc.stderr[-4000:]}", pytrace=False)
+    return json.loads(page.with_suffix(".json").read_text())["rows"]
+
 
 RANKS = [1, 2, 3, 4]
 N = 600
@@ -37,16 +71,17 @@ QUICK = [("paper", "grid", "rectangle"), ("robust", "grid", "rectangle"),
 
 @pytest.fixture(scope="module")
 def rows(tmp_path_factory):
-    return rank_invariance.compare(QUICK, RANKS, N, tmp_path_factory.mktemp("ranks"))
+    return compare(QUICK, RANKS, N, tmp_path_factory.mktemp("ranks"))
 
 
 def test_quick_subset_covers_every_preset_and_domain():
     from sphpetsc.discretisation.schemes import PRESETS
 
-    assert set(QUICK) <= set(rank_invariance.CASES)
+    listing = _listing()
+    assert set(QUICK) <= set(listing["cases"])
     assert {c[0] for c in QUICK} == set(PRESETS)
-    assert {c[2] for c in QUICK} == set(rank_invariance.DOMAINS)
-    assert {c[0] for c in rank_invariance.CASES} == set(PRESETS)
+    assert {c[2] for c in QUICK} == set(listing["domains"])
+    assert {c[0] for c in listing["cases"]} == set(PRESETS)
 
 
 @pytest.mark.slow
@@ -95,7 +130,7 @@ def test_rank_counts_really_differ(rows):
 @pytest.mark.mpi
 def test_robust_on_a_lattice_is_rank_invariant_at_4000(tmp_path):
     """Found by benchmarks/rank_invariance.py: 1 and 2 ranks differed by about 1e-3 here."""
-    rows = rank_invariance.compare([("robust", "grid", "rectangle")], [1, 2], 4000, tmp_path)
+    rows = compare([("robust", "grid", "rectangle")], [1, 2], 4000, tmp_path)
     assert rows[1]["same_ids"]
     assert rows[1]["max_diff"] <= 1e-10, rows[1]
 
@@ -135,9 +170,10 @@ def _local_sets_disagree(domain, n: int) -> int:
 
 @pytest.mark.parametrize("spec", ["rectangle", "disk"])
 def test_delaunay_triangles_do_not_depend_on_the_local_share(spec):
-    from sphpetsc.geometry.domain import domain_from_spec
+    from sphpetsc.geometry.specs import domain_from_spec
 
-    assert _local_sets_disagree(domain_from_spec(rank_invariance.DOMAINS[spec]), 4000) == 0
+    spec_text = _listing()["domains"][spec]
+    assert _local_sets_disagree(domain_from_spec(spec_text), 4000) == 0
 
 
 def test_robust_runs_on_a_disk_and_is_exact_for_linear_u():
