@@ -1,33 +1,42 @@
 """The weak-scaling and preconditioning-matrix benchmarks, run end to end at tiny N.
 
-Each runs its ``mpiexec`` job(s) and writes its page and JSON to a temporary folder; the
-checks are on counts and errors, never on times.
+Each runs as a command (``python benchmarks/NAME.py ...``: benchmarks are scripts, not
+modules to import), starts its ``mpiexec`` job(s) and writes its page and JSON to a
+temporary folder; the checks are on counts and errors, never on times.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import subprocess
 import sys
-from pathlib import Path
 
 import pytest
+from conftest import ROOT
 from mpi4py import MPI
 
 import sphpetsc
 
-ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT / "benchmarks"))
 
-import preconditioner  # noqa: E402
-import weak_scaling  # noqa: E402
+def run_benchmark(name: str, *args: str, timeout: float = 900) -> None:
+    """``python benchmarks/NAME.py ARGS``; fails the test unless it exits 0."""
+    proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / f"{name}.py"), *args],
+                          capture_output=True, text=True, timeout=timeout,
+                          # this process's MPI (imported above) put its singleton's variables
+                          # in the C environment; a child mpiexec must not inherit them
+                          env=dict(os.environ))
+    if proc.returncode != 0:
+        pytest.fail(f"benchmarks/{name}.py failed (rc {proc.returncode}):\n"
+                    f"{proc.stdout[-2000:]}\n{proc.stderr[-4000:]}", pytrace=False)
 
 
 @pytest.mark.slow
 @pytest.mark.mpi
 def test_weak_scaling_script(tmp_path):
     doc, js = tmp_path / "ws.md", tmp_path / "ws.json"
-    assert weak_scaling.main(["--ranks", "1", "2", "--per-rank", "2000", "--big", "0",
-                              "--json", str(js), "--doc", str(doc), "--timeout", "240"]) == 0
+    run_benchmark("weak_scaling", "--ranks", "1", "2", "--per-rank", "2000", "--big", "0",
+                  "--json", str(js), "--doc", str(doc), "--timeout", "240")
     data = json.loads(js.read_text())
     one, two = data["runs"]
     assert (one["ranks"], two["ranks"]) == (1, 2)
@@ -51,7 +60,9 @@ def test_weak_scaling_script(tmp_path):
         ref = sphpetsc.solve(parts, sphpetsc.get_problem("u3"), sphpetsc.get_method("lsq"))
         assert r["delta"] == pytest.approx(ref.delta, rel=1e-5), r["ranks"]
     proj = data["projection"]
-    assert proj["bound"] in weak_scaling.STAGES
+    # the stage that bounds the projection is one of the stages the runs measured
+    assert proj["bound"] in one["summary"]["us_per_particle_cpu"]
+    assert set(proj["us_per_particle_cpu"]) == set(one["summary"]["us_per_particle_cpu"])
     text = doc.read_text()
     assert "Running across nodes" in text and "mpiexec --hostfile" in text
 
@@ -60,9 +71,9 @@ def test_weak_scaling_script(tmp_path):
 @pytest.mark.mpi
 def test_preconditioner_script(tmp_path):
     doc, js = tmp_path / "pc.md", tmp_path / "pc.json"
-    assert preconditioner.main(["--particles", "3000", "--schemes", "lsq", "--pmats", "A",
-                                "robust", "--repeat", "1", "--no-amg-stats", "--fresh",
-                                "--json", str(js), "--doc", str(doc)]) == 0
+    run_benchmark("preconditioner", "--particles", "3000", "--schemes", "lsq", "--pmats",
+                  "A", "robust", "--repeat", "1", "--no-amg-stats", "--fresh",
+                  "--json", str(js), "--doc", str(doc))
     runs = {r["pmat"]: r for r in json.loads(js.read_text())["runs"]}
     a, rob = runs["A"], runs["robust"]
     # P changes the preconditioner only: the same A, solved to rtol 1e-12, gives the same δ
