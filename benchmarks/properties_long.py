@@ -8,9 +8,9 @@
 The strategies (random rectangles of any aspect ratio, disks, annuli, star-shaped polygons
 with 0-2 holes, the L shape; seven particle sets; every preset; 1-4 ranks), the oracle
 (u = x + y exact to δ ≤ 1e-8, or one clear error on every rank) and the MPI workers are
-those of ``tests/test_properties.py``. Unlike the test, a defect does not stop the run:
-every case is recorded, defects are grouped by their message (numbers stripped), and the
-smallest case of each group is saved as a reproducer
+those of ``tests/test_properties.py``: :mod:`sphpetsc.studies.properties`. Unlike the test,
+a defect does not stop the run: every case is recorded, defects are grouped by their
+message (numbers stripped), and the smallest case of each group is saved as a reproducer
 (``tests/data/properties_repro<page suffix>/defect-<k>.npz`` for a page in docs/, else
 beside the page; ``Case.load`` it and pass it to ``run_case``, or run
 ``python benchmarks/properties_long.py --replay FILE``).
@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import collections
-import importlib.util
 import json
 import os
 import re
@@ -32,17 +31,16 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
-_spec = importlib.util.spec_from_file_location("test_properties",
-                                               ROOT / "tests" / "test_properties.py")
-props = importlib.util.module_from_spec(_spec)
-sys.modules["test_properties"] = props  # its dataclass looks itself up there
-_spec.loader.exec_module(props)
+from hypothesis import HealthCheck, given, settings
+from hypothesis import seed as hseed
+from shared import MPI_ENV, ROOT, portable, portable_command
 
-from hypothesis import HealthCheck, given, settings  # noqa: E402
-from hypothesis import seed as hseed  # noqa: E402
-from shared import portable, portable_command  # noqa: E402
+from sphpetsc.studies import properties as props
+
+
+def _workers(folder: Path) -> dict:
+    """One worker job per rank count 2-4, under scripts/mpienv's environment."""
+    return {n: props.Worker(n, folder / f"ranks-{n}", env=MPI_ENV) for n in (2, 3, 4)}
 
 
 def _group(defect: str) -> str:
@@ -122,7 +120,7 @@ def run(n_cases: int, seed: int, folder: Path, max_n: int = 300,
     :data:`FIXED` with ``docs``), with the defect groups under ``"defects"``, each holding
     its smallest :class:`Case` under ``"smallest"`` (see :func:`save_reproducers`).
     """
-    workers = {n: props.Worker(n, folder / f"ranks-{n}") for n in (2, 3, 4)}
+    workers = _workers(folder)
     stats: collections.Counter = collections.Counter()
     by_ranks: collections.Counter = collections.Counter()
     errors: collections.Counter = collections.Counter()
@@ -310,7 +308,8 @@ def write_page(result: dict, path: Path, command: str, rendered: str | None = No
         "",
         f"Written by `{command}`"
         + (f" (the page re-rendered from its saved rows by `{rendered}`)" if rendered else "")
-        + ". Strategies and oracle: `tests/test_properties.py`."
+        + ". Strategies and oracle: `sphpetsc/studies/properties.py` (the quick profile: "
+        "`tests/test_properties.py`)."
         + (f" Library: sphpetsc {result['library']}." if result.get("library") else ""),
         "",
         f"**{stats.get('cases', 0)} random cases** in {result['seconds']:.0f} s "
@@ -409,7 +408,7 @@ def replay(path: Path) -> int:
     """Run one saved case on its rank count and print the case, the outcome and the verdict."""
     case = props.Case.load(path)
     with tempfile.TemporaryDirectory(prefix="properties-") as tmp:
-        workers = {n: props.Worker(n, Path(tmp) / f"ranks-{n}") for n in (2, 3, 4)}
+        workers = _workers(Path(tmp))
         try:
             defect, res = props.run_case(case, workers)
         finally:

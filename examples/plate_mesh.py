@@ -5,7 +5,8 @@ examples/). Rank 0 writes
 
 * ``plate_holes.msh``: an ASCII gmsh 2.2 triangle mesh of the unit square minus the disks
   (0.3, 0.35; 0.12) and (0.68, 0.62; 0.15) (a Delaunay triangulation of a lattice and of
-  points on the circles, triangles inside the holes dropped), for ``--domain mesh:FILE``;
+  points on the circles, triangles inside the holes dropped:
+  :func:`sphpetsc.geometry.meshes.plate_mesh`), for ``--domain mesh:FILE``;
 * ``plate_particles.vtu``: 20,000 Halton particles in that domain with a ``boundary``
   point field (1 on ∂D), for ``--particles-file FILE`` (binary VTU: not committed);
 
@@ -25,28 +26,11 @@ from pathlib import Path
 
 import meshio
 import numpy as np
-from scipy.spatial import Delaunay
 
-HOLES = ((0.3, 0.35, 0.12), (0.68, 0.62, 0.15))
-
-
-def plate_mesh(n: int = 40, holes=HOLES) -> meshio.Mesh:
-    """The plate (unit square minus the disks ``holes``, (cx, cy, r) each) as a triangle
-    mesh with about n cells along a side."""
-    t = np.linspace(0.0, 1.0, n + 1)
-    x, y = np.meshgrid(t, t)
-    pts = np.column_stack([x.ravel(), y.ravel()])
-    for cx, cy, r in holes:  # drop lattice points in and near the hole, ring it
-        pts = pts[np.hypot(pts[:, 0] - cx, pts[:, 1] - cy) > r + 0.5 / n]
-        m = max(12, int(2 * np.pi * r * n * 1.2))
-        a = 2 * np.pi * np.arange(m) / m
-        pts = np.vstack([pts, np.column_stack([cx + r * np.cos(a), cy + r * np.sin(a)])])
-    tri = Delaunay(pts).simplices
-    c = pts[tri].mean(axis=1)
-    keep = np.ones(len(tri), dtype=bool)
-    for cx, cy, r in holes:
-        keep &= np.hypot(c[:, 0] - cx, c[:, 1] - cy) > r
-    return meshio.Mesh(np.column_stack([pts, np.zeros(len(pts))]), [("triangle", tri[keep])])
+# the mesh another code would have made: sphpetsc.geometry.meshes.plate_mesh triangulates
+# a lattice of the square and rings of points on the circles, and drops the triangles
+# inside the holes
+from sphpetsc.geometry.meshes import write_plate_mesh
 
 
 def main() -> None:
@@ -60,7 +44,7 @@ def main() -> None:
     vtu = out / "plate_particles.vtu"
     if comm.rank == 0:  # the files another code would have written
         out.mkdir(parents=True, exist_ok=True)
-        meshio.write(msh, plate_mesh(), file_format="gmsh22", binary=False)
+        write_plate_mesh(msh)  # .msh: ASCII gmsh 2.2
         dom = sphpetsc.read_mesh_geometry(str(msh))
         p = sphpetsc.generate(dom, 20000, "halton", seed=5)
         pts = np.column_stack([p.points, np.zeros(len(p))])

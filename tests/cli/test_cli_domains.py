@@ -6,7 +6,9 @@ import json
 
 import numpy as np
 import pytest
-from conftest import run_mpi, write_plate_mesh
+from conftest import run_mpi
+
+from sphpetsc.geometry.meshes import write_plate_mesh
 
 pytestmark = pytest.mark.mpi
 
@@ -30,7 +32,7 @@ def test_annulus_with_exact_expression_and_plot(tmp_path):
 
 
 def test_mesh_with_holes(tmp_path):
-    mesh = write_plate_mesh(tmp_path / "plate.msh")
+    mesh = write_plate_mesh(tmp_path / "plate.msh", n=24)  # the size the test was set for
     _, info = _solve(tmp_path, "--domain", f"mesh:{mesh}", "--exact",
                      "sin(3*x)*cos(2*y) + x**2", "--particles", "8000")
     assert info["delta"] < 1e-3

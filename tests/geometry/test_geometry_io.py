@@ -5,9 +5,10 @@ from __future__ import annotations
 import meshio
 import numpy as np
 import pytest
-from conftest import run_mpi_code, write_plate_mesh
+from conftest import run_mpi_code
 
 import sphpetsc
+from sphpetsc.geometry.meshes import write_plate_mesh
 from sphpetsc.geometry.polygon import Polygon
 from sphpetsc.geometry.readers import read_mesh_geometry, read_polygon_file
 from sphpetsc.geometry.shapes import Disk, Rectangle

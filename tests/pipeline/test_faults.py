@@ -16,9 +16,10 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import MPI_ENV, descendants, run_mpi
+from conftest import MPI_ENV, run_mpi
 
 from sphpetsc.io.output import read_solution
+from sphpetsc.studies.processes import descendants
 
 SMALL = ["--particles", "400", "--layout", "grid", "--quiet"]
 
