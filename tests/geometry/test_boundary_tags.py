@@ -6,7 +6,7 @@ from __future__ import annotations
 import meshio
 import numpy as np
 import pytest
-from conftest import run_mpi_code
+from conftest import run_mpi_json
 
 from sphpetsc.geometry.polygon import LSHAPE_TAGS, LShape, Polygon
 from sphpetsc.geometry.protocol import boundary_info, boundary_tags
@@ -427,54 +427,12 @@ def test_vtu_carries_tags_and_normals(tmp_path):
 # ---------------------------------------------------------------------------- ranks
 
 
-_RANK_CODE = """
-    import numpy as np
-    from mpi4py import MPI
-    from sphpetsc.parallel import partition as parallel
-    from sphpetsc.geometry.polygon import LShape
-    from sphpetsc.io.output import particle_point_data, write_solution
-    from sphpetsc.particles.arrays import from_arrays
-    from sphpetsc.particles.layouts import generate
-    comm = MPI.COMM_WORLD
-    rank, size = comm.Get_rank(), comm.Get_size()
-    dom = LShape()
-    whole = generate(dom, 900, "halton", seed=3)
-    mine = generate(dom, 900, "halton", seed=3, part=(rank, size))
-    own, keys = parallel.partition(comm, mine, dom.bounds)
-    pidx, rng = parallel.number_unknowns(comm, own)
-    local = parallel.exchange_halo(comm, own, keys, pidx, rng, 0.2, dom.bounds)
-    lp = local.particles
-    assert lp.tag_names == whole.tag_names
-    where = np.searchsorted(whole.ids, lp.ids)  # whole is in id order
-    assert np.array_equal(whole.ids[where], lp.ids)
-    for name in ("tags", "corner_tags", "normals"):
-        assert np.array_equal(getattr(lp, name), getattr(whole, name)[where]), name
-    assert np.array_equal(local.own.boundary_tag_ids, whole.tags[where][:local.n_own][
-        lp.boundary[:local.n_own]])
-    # user sets with free-surface flags on one rank's share only
-    inner = whole.interior if rank == 0 else np.empty((0, 2))
-    flags = inner[:, 1] > 0.8 if rank == 0 else None
-    vals = 1.5 if rank == 0 else None
-    user = from_arrays(dom, inner, comm=comm, dirichlet=flags, values=vals)
-    uown, ukeys = parallel.partition(comm, user, dom.bounds)
-    got = comm.allgather((uown.ids, uown.dirichlet, uown.dirichlet_values, uown.points))
-    ids = np.concatenate([g[0] for g in got])
-    dl = np.concatenate([g[1] for g in got])
-    pts = np.concatenate([g[3] for g in got])
-    assert np.array_equal(np.sort(ids), np.arange(len(ids)))
-    assert dl.sum() == (whole.interior[:, 1] > 0.8).sum()
-    assert np.all(pts[dl, 1] > 0.8)
-    assert np.all(np.concatenate([g[2] for g in got])[dl] == 1.5)
-    write_solution("out/", own.points, {"id": own.ids, **particle_point_data(own)}, comm)
-    print("ok", rank)
-"""
-
-
 @pytest.mark.mpi
 @pytest.mark.parametrize("ranks", [1, 2])
 def test_tags_survive_partition_and_halo(tmp_path, ranks):
-    out = run_mpi_code(ranks, _RANK_CODE, timeout=180, cwd=tmp_path)
-    assert out.stdout.count("ok") == ranks
+    for rank, checks in enumerate(run_mpi_json(ranks, "tags_partition_halo", timeout=180,
+                                               cwd=tmp_path)):
+        assert all(checks.values()), (rank, [k for k, ok in checks.items() if not ok])
     name = "solution.vtu" if ranks == 1 else "solution.pvtu"
     _, data = read_solution(tmp_path / "out" / name)
     ref = generate(LShape(), 900, "halton", seed=3)

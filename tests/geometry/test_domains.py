@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import shapely
-from conftest import run_mpi_code
+from conftest import run_mpi_json
 
 import sphpetsc
 from sphpetsc.geometry.polygon import LShape, Polygon, signed_area
@@ -272,39 +272,13 @@ def test_from_arrays_empty_share_with_totals():
 def test_from_arrays_comm_two_ranks():
     """Rank 0 passes every array, rank 1 empty ones: ids and totals agree with a whole set;
     bad data on one rank makes every rank raise (no hang)."""
-    code = """
-        import numpy as np
-        from mpi4py import MPI
-        from sphpetsc.geometry.shapes import Disk
-        from sphpetsc.particles.arrays import from_arrays
-        from sphpetsc.particles.layouts import generate
-        from sphpetsc.parallel.collective import RankError
-        comm = MPI.COMM_WORLD
-        dom = Disk()
-        ref = generate(dom, 300, "halton", seed=2)
-        pts = ref.interior if comm.rank == 0 else np.zeros((0, 2))
-        p = from_arrays(dom, pts, comm=comm)
-        assert p.comm is comm and p.domain is dom
-        assert p.n_interior == 300 and p.n_boundary == ref.n_boundary, (p.n_interior, p.n_boundary)
-        allids = np.concatenate(comm.allgather(p.ids))
-        assert np.array_equal(np.sort(allids), np.arange(300 + ref.n_boundary))
-        nb = comm.allgather(int(p.boundary.sum()))
-        assert min(nb) > 0, nb   # each rank its block of the placed boundary
-        bad = pts.copy()
-        if comm.rank == 1:
-            bad = np.array([[5.0, 5.0]])
-        try:
-            from_arrays(dom, bad, comm=comm)
-        except RankError as exc:
-            assert comm.rank == 0 and "rank 1" in str(exc), str(exc)
-        except ValueError as exc:
-            assert comm.rank == 1 and "outside the domain" in str(exc), str(exc)
-        else:
-            raise AssertionError("no error")
-        print("ok", comm.rank)
-    """
-    out = run_mpi_code(2, code, timeout=120)
-    assert out.stdout.count("ok") == 2
+    r0, r1 = run_mpi_json(2, "from_arrays_two_ranks", timeout=120)
+    for r in (r0, r1):
+        assert r["same_comm_and_domain"] and r["ids_once"], r
+        assert r["n_interior"] == 300 and r["n_boundary"] == r["ref_boundary"], r
+        assert r["own_boundary"] > 0, r  # each rank its block of the placed boundary
+    assert r0["raised"] == "RankError" and "rank 1" in r0["message"], r0
+    assert r1["raised"] == "ValueError" and "outside the domain" in r1["message"], r1
 
 
 # ---------------------------------------------------------------------------- solutions
@@ -364,31 +338,12 @@ def test_order_of_the_default_scheme(name, dom, exact, order_min, last_max):
 @pytest.mark.mpi
 def test_mpi_agrees_on_polygon_with_holes():
     """1, 2 and 3 ranks give the same solution to 1e-10 on the plate with two holes."""
-    code = """
-        import numpy as np
-        from mpi4py import MPI
-        import sphpetsc
-        from sphpetsc.geometry.polygon import Polygon
-        from sphpetsc.problems.expressions import problem_from_strings
-        comm = MPI.COMM_WORLD
-        dom = Polygon([(0, 0), (2, 0), (2, 0.8), (1, 0.8), (1, 1.6), (0, 1.6)],
-                      [[(0.2, 0.2), (0.5, 0.2), (0.5, 0.5), (0.2, 0.5)],
-                       [(1.3, 0.2), (1.7, 0.2), (1.5, 0.55)]])
-        prob = problem_from_strings(exact="sin(3*x)*cos(2*y) + x**2")
-        parts = sphpetsc.make_particles(comm, dom, 1500, "halton", seed=0)
-        sol = sphpetsc.solve(parts, prob, sphpetsc.get_scheme("lsq"),
-                             petsc_options={"ksp_rtol": 1e-13})
-        own = ~sol.particles.boundary
-        ids = np.concatenate(comm.allgather(sol.particles.ids[own]))
-        u = np.concatenate(comm.allgather(sol.u[own]))
-        if comm.rank == 0:
-            np.save(f"u{comm.size}.npy", u[np.argsort(ids)])
-    """
     import tempfile
     from pathlib import Path
 
     with tempfile.TemporaryDirectory() as tmp:
         for n in (1, 2, 3):
-            run_mpi_code(n, code, timeout=180, cwd=tmp)
+            owned = run_mpi_json(n, "polygon_ranks", timeout=180, cwd=tmp)
+            assert len(owned) == n and min(owned) > 0, owned  # every rank solved a share
         u = [np.load(Path(tmp) / f"u{n}.npy") for n in (1, 2, 3)]
     assert np.abs(u[1] - u[0]).max() < 1e-10 and np.abs(u[2] - u[0]).max() < 1e-10

@@ -5,7 +5,7 @@ from __future__ import annotations
 import meshio
 import numpy as np
 import pytest
-from conftest import run_mpi_code
+from conftest import run_mpi_json
 
 import sphpetsc
 from sphpetsc.geometry.meshes import write_plate_mesh
@@ -213,29 +213,12 @@ def test_read_particles_shares_on_two_ranks(tmp_path):
     ref = generate(dom, 400, "halton", seed=5)
     np.save(tmp_path / "p.npy", _flagged(ref))
     np.save(tmp_path / "bad.npy", np.vstack([_flagged(ref), [[3.0, 0.0, 0.0]]]))
-    code = """
-        import numpy as np
-        from mpi4py import MPI
-        from sphpetsc.geometry.shapes import Disk
-        from sphpetsc.particles.files import read_particles
-        from sphpetsc.parallel.collective import RankError
-        comm = MPI.COMM_WORLD
-        p = read_particles("p.npy", domain=Disk(), comm=comm)
-        n_total = comm.allreduce(len(p))
-        assert len(p) < n_total   # each rank holds only its share
-        ids = np.concatenate(comm.allgather(p.ids))
-        assert np.array_equal(np.sort(ids), np.arange(n_total)), ids
-        assert p.n_interior == 400, p.n_interior
-        try:
-            read_particles("bad.npy", domain=Disk(), comm=comm)
-        except (ValueError, RankError) as exc:
-            assert "1 particles lie outside the domain (first: (3, 0))" in str(exc), str(exc)
-        else:
-            raise AssertionError("no error")
-        print("ok")
-    """
-    out = run_mpi_code(2, code, timeout=120, cwd=tmp_path)
-    assert out.stdout.count("ok") == 2
+    for r in run_mpi_json(2, "read_particles_shares", "p.npy", "bad.npy", timeout=120,
+                          cwd=tmp_path):
+        assert r["mine"] < r["total"], r  # each rank holds only its share
+        assert r["ids_once"] and r["n_interior"] == 400, r
+        assert r["error"] is not None, "no error"
+        assert "1 particles lie outside the domain (first: (3, 0))" in r["error"], r["error"]
 
 
 # ---------------------------------------------------------------------------- a solve

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -11,7 +10,7 @@ import meshio
 import numpy as np
 import pytest
 import vtk
-from conftest import run_mpi_code
+from conftest import run_mpi_json
 from vtk.util.numpy_support import vtk_to_numpy
 
 from sphpetsc.io import output, vtu
@@ -292,34 +291,6 @@ def test_read_solution_errors(tmp_path):
 # --------------------------------------------------------------------------------------------
 # MPI: 2 and 3 ranks
 
-MPI_WRITE = """
-import numpy as np
-from mpi4py import MPI
-from sphpetsc.io.output import write_solution
-
-comm = MPI.COMM_WORLD
-rank = comm.Get_rank()
-counts = {counts!r}
-total = sum(counts)
-start = sum(counts[:rank])
-n = counts[rank]
-ids = np.arange(start, start + n, dtype=np.int64)
-x = ids / total
-y = (ids * 7 % total) / total
-if n == 0:
-    # an empty rank may give untyped empty arrays: it takes the types of the others
-    pts = np.empty((0, 2))
-    data = dict(id=np.array([]), u=np.array([]), rank=np.array([]), flag=np.array([]))
-else:
-    pts = np.column_stack([x, y])
-    data = dict(id=ids, u=np.sin(3 * x) + y, rank=np.full(n, rank, dtype=np.int32),
-                flag=x > 0.5)
-out = write_solution({path!r}, pts, data, comm)
-with open({log!r} + f"/rank{{rank}}.txt", "w") as f:
-    f.write(f"wrote {{out}}")
-"""
-
-
 def expected_global(counts):
     total = sum(counts)
     ids = np.arange(total)
@@ -361,61 +332,14 @@ def check_parallel_result(main: Path, counts):
     np.testing.assert_array_equal(rdata["rank"], data["rank"])
 
 
-def rank_reports(log: Path, nranks: int) -> list[str]:
-    """What each rank wrote to its report file (a missing file: that rank did not get there)."""
-    return [(log / f"rank{r}.txt").read_text() if (log / f"rank{r}.txt").exists() else "MISSING"
-            for r in range(nranks)]
-
-
 @pytest.mark.mpi
 @pytest.mark.parametrize("counts", [[7, 5], [6, 0, 5]], ids=["2ranks", "3ranks-empty"])
 def test_mpi_pvtu(tmp_path, counts):
     target = tmp_path / "res" / "u.vtu"  # a .vtu name on several ranks → u.pvtu
-    log = tmp_path / "log"
-    log.mkdir()
-    run_mpi_code(len(counts), MPI_WRITE.format(counts=counts, path=str(target), log=str(log)),
-                 timeout=60)
+    wrote = run_mpi_json(len(counts), "write_solution_ranks", target, *counts, timeout=60)
     main = tmp_path / "res" / "u.pvtu"
-    assert rank_reports(log, len(counts)) == [f"wrote {main}"] * len(counts)
+    assert wrote == [str(main)] * len(counts)
     check_parallel_result(main, counts)
-
-
-MPI_FAIL = """
-import sys
-import numpy as np
-from mpi4py import MPI
-from sphpetsc.io import output, vtu
-
-comm = MPI.COMM_WORLD
-rank = comm.Get_rank()
-mode = {mode!r}
-n = 4
-pts = np.random.default_rng(rank).random((n, 2))
-data = dict(id=np.arange(n) + 10 * rank, u=pts[:, 0] + 99.0)
-if rank == 1:
-    if mode == "bad_length":
-        data["u"] = np.zeros(n + 1)
-    elif mode == "names_differ":
-        data["extra"] = np.zeros(n)
-    elif mode == "write_error":
-        def half_write(path, mesh, **kwargs):
-            open(path, "w").write("<?xml version=")
-            raise OSError(28, "No space left on device")
-        vtu.meshio.write = half_write
-failed = False
-try:
-    output.write_solution({path!r}, pts, data, comm)
-except Exception as exc:
-    status = f"{{type(exc).__name__}}: {{exc}}"
-    failed = True
-else:
-    status = "no error"
-# one file per rank: the stdout of several ranks comes back interleaved
-with open({log!r} + f"/rank{{rank}}.txt", "w") as f:
-    f.write(status)
-comm.Barrier()  # every rank has reported before any exits (mpiexec may kill the rest then)
-sys.exit(3 if failed else 0)
-"""
 
 
 @pytest.mark.mpi
@@ -428,19 +352,13 @@ def test_mpi_failure_on_one_rank(tmp_path, mode, nranks, rank0_error):
     counts = [5] * nranks
     folder = tmp_path / "out"
     target = folder / "u.pvtu"
-    log = tmp_path / "log"
-    log.mkdir()
-    run_mpi_code(nranks, MPI_WRITE.format(counts=counts, path=str(target), log=str(log)),
-                 timeout=60)
+    run_mpi_json(nranks, "write_solution_ranks", target, *counts, timeout=60)
     before = {name: (folder / name).read_bytes() for name in files_in(folder)}
     assert len(before) == nranks + 1
-    for f in log.iterdir():
-        f.unlink()
 
-    proc = run_mpi_code(nranks, MPI_FAIL.format(mode=mode, path=str(target), log=str(log)),
-                        timeout=60, check=False)
-    assert proc.returncode == 3, proc.stdout + proc.stderr
-    reports = rank_reports(log, nranks)  # every rank raised, none hung
+    got = run_mpi_json(nranks, "write_solution_fails", mode, target, timeout=60)
+    assert all(r["failed"] for r in got), got  # every rank raised, none hung
+    reports = [r["status"] for r in got]
     assert reports[0].startswith(rank0_error), reports
     if mode == "names_differ":  # detected collectively: the same error everywhere
         assert reports[1].startswith("ValueError: write_solution: rank 1"), reports
@@ -532,23 +450,11 @@ def test_check_writable_is_collective(tmp_path):
         pytest.skip("NOT TESTED here: a read-only output folder (read-only bind mounts are "
                     "not allowed on this machine)")
     try:
-        proc = run_mpi_code(2, f"""
-            from mpi4py import MPI
-            from sphpetsc.io import output
-            comm = MPI.COMM_WORLD
-            path = {str(ro)!r} if comm.rank == 1 else {str(tmp_path / "ok")!r}
-            try:
-                output.check_writable(path + "/", comm)
-            except Exception as exc:
-                print(f"rank {{comm.rank}}: {{type(exc).__name__}}: {{exc}}", flush=True)
-            """)
+        errors = run_mpi_json(2, "check_writable_ranks", ro, tmp_path / "ok")
     finally:
         _umount(ro)
-    # the two ranks' lines may reach mpiexec's stdout run together (split at "rank k: " not
-    # inside a message)
-    lines = sorted(p.strip() for p in re.split(r"(?<! )(?=rank [01]: )", proc.stdout)
-                   if p.startswith("rank "))
-    assert len(lines) == 2, proc.stdout
+    assert None not in errors, errors  # both ranks raised
+    lines = [f"rank {r}: {e}" for r, e in enumerate(errors)]
     assert lines[0].startswith("rank 0: RankError: output failed on rank 1: "
                                "OutputNotWritableError: cannot write output"), lines
     assert "(read-only file system)" in lines[0]

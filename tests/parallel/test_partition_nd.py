@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import run_mpi_code
+from conftest import run_mpi_json
 
 from sphpetsc.parallel.partition import _box_distance, key_range_boxes, morton_keys
 
@@ -43,40 +43,12 @@ def test_bad_dimension_and_bounds():
         morton_keys(np.zeros((3, 3)), (0, 0, 1, 1))
 
 
-_CODE3 = """
-    import numpy as np
-    from mpi4py import MPI
-    from sphpetsc.parallel import partition as parallel
-    from sphpetsc.particles.core import Particles
-    comm = MPI.COMM_WORLD
-    rank, size = comm.Get_rank(), comm.Get_size()
-    # 3,000 points in the unit cube, each rank holding a different (unsorted) share
-    allp = np.random.default_rng(0).random((3000, 3))
-    share = np.arange(3000)[rank::size]
-    mine = Particles(allp[share], allp[share, 2] > 0.95, share.astype(np.int64),
-                     spacing=0.07, n_interior=3000, n_boundary=0)
-    bounds = (0, 0, 0, 1, 1, 1)
-    own, keys = parallel.partition(comm, mine, bounds)
-    assert own.points.shape[1] == 3 and np.all(np.diff(keys.astype(np.int64)) >= 0)
-    ids = np.concatenate(comm.allgather(own.ids))
-    assert np.array_equal(np.sort(ids), np.arange(3000))
-    assert np.array_equal(own.points, allp[own.ids]) and np.array_equal(
-        own.boundary, allp[own.ids, 2] > 0.95)
-    pidx, rng = parallel.number_unknowns(comm, own)
-    local = parallel.exchange_halo(comm, own, keys, pidx, rng, 0.1, bounds)
-    held = set(local.particles.ids.tolist())
-    # every particle within the radius of an own particle is held
-    d = np.linalg.norm(allp[:, None] - own.points[None], axis=-1).min(axis=1)
-    need = set(np.flatnonzero(d <= 0.1).tolist())
-    assert need <= held, len(need - held)
-    print("ok", rank)
-"""
-
-
 @pytest.mark.mpi
 def test_partition_and_halo_in_3d():
-    out = run_mpi_code(2, _CODE3, timeout=180)
-    assert out.stdout.count("ok") == 2
+    for r in run_mpi_json(2, "partition_halo_3d", timeout=180):
+        assert r["dim"] == 3 and r["keys_sorted"] and r["all_ids_once"], r
+        assert r["own_points_kept"], r
+        assert r["needed"] > 0 and r["missing"] == 0, r  # the whole radius is held
 
 
 def test_3d_particles_are_tagged_from_their_solid():

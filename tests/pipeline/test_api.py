@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from conftest import run_mpi, run_mpi_code
+from conftest import run_mpi, run_mpi_json
 
 import sphpetsc
 from sphpetsc.api import Solution
@@ -21,69 +21,9 @@ SUMMARY_KEYS = [
     "poor_rows", "worst_rows", "solver_fallback",
 ]
 
-PIPELINE = r"""
-import json
-import numpy as np
-from mpi4py import MPI
-from petsc4py import PETSc
-import sphpetsc
-from sphpetsc.discretisation.serial import solve_serial
-
-comm = MPI.COMM_WORLD
-out = {}
-before = PETSc.Options().getAll()
-parts = sphpetsc.make_particles(comm, sphpetsc.UnitSquare(), 3000, layout="halton", seed=2)
-u4 = sphpetsc.get_problem("u4")
-with sphpetsc.assemble(parts, u4) as system:
-    out["size"] = system.A.getSize()
-    out["b_norm"] = system.b.norm()
-    out["own_rows"] = comm.allgather(system.own_range)
-    counts = system.to_dict()
-    out["halo"] = [counts["halo_particles"], counts["halo_particles_per_rank"]]
-    first = system.solve(petsc_options={"ksp_rtol": 1e-12, "ksp_monitor": None})
-    again = system.solve()  # the same KSP, reused
-    cg = system.solve(petsc_options={"ksp_type": "bcgs"})
-    out["during"] = sorted(PETSc.Options().getAll())
-    out["reused_same"] = bool(np.array_equal(first.u, again.u))
-    out["bcgs"] = [cg.to_dict()["ksp_type"], comm.allreduce(float(np.abs(cg.u - first.u).max()),
-                                                       op=MPI.MAX)]
-    # a new source with the same g: only b changes
-    u2 = sphpetsc.get_problem("u2")
-    g_same = sphpetsc.Problem(f=u2.f, g=u4.g, exact=None, name="same g")
-    system.update_source(g_same)
-    upd = system.solve()
-    try:
-        system.update_source(u2)
-    except ValueError as exc:
-        out["g_differs"] = str(exc)
-with sphpetsc.assemble(parts, g_same) as fresh:
-    direct = fresh.solve()
-out["update_matches"] = comm.allreduce(float(np.abs(upd.u - direct.u).max()), op=MPI.MAX)
-out["after"] = sorted(PETSc.Options().getAll())
-out["before"] = sorted(before)
-out["delta"] = first.delta
-out["summary"] = list(first.to_dict())
-ref = solve_serial(sphpetsc.generate(sphpetsc.UnitSquare(), 3000, "halton", 2), u4)
-out["serial_delta"] = ref.delta
-grid = sphpetsc.make_particles(comm, sphpetsc.UnitSquare(), 900, layout="grid")
-fd5 = sphpetsc.solve(grid, sphpetsc.get_problem("u3"), sphpetsc.get_method("fd5"))
-out["fd5"] = [fd5.delta, solve_serial(sphpetsc.generate(sphpetsc.UnitSquare(), 900, "grid"),
-                                       sphpetsc.get_problem("u3"),
-                                       sphpetsc.get_method("fd5")).delta]
-if comm.rank == 0:
-    print("RESULT " + json.dumps(out))
-"""
-
-
-def _result(proc) -> dict:
-    line = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")]
-    assert line, proc.stdout + proc.stderr
-    return json.loads(line[0][len("RESULT "):])
-
-
 @pytest.mark.mpi
 def test_pipeline_on_two_ranks():
-    r = _result(run_mpi_code(2, PIPELINE, timeout=180))
+    r = run_mpi_json(2, "pipeline_two_ranks", timeout=180)[0]
     assert r["size"] == [3000, 3000]
     (a0, a1), (b0, b1) = r["own_rows"]  # contiguous rows along the curve, all covered
     assert a0 == 0 and a1 == b0 and b1 == 3000 and abs(a1 - 1500) < 100

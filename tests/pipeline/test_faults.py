@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import MPI_ENV, run_mpi
+from conftest import MPI_ENV, MPI_SCRIPTS, run_mpi
 
 from sphpetsc.io.output import read_solution
 from sphpetsc.studies.processes import descendants
@@ -186,20 +186,6 @@ def test_read_only_folder_is_one_clear_error_and_no_partial_pvtu(tmp_path):
 # disk full
 
 
-#: Runs the CLI with the file size limit set after MPI_Init (MPI's own shared-memory files
-#: are made at init and would not survive the limit) and SIGXFSZ ignored (EFBIG instead of
-#: a core dump), as on a full disk.
-LIMITED = """
-import resource, runpy, signal, sys
-from mpi4py import MPI
-limit = int(sys.argv.pop(1))
-resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
-signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
-sys.argv[0] = "sphpetsc"
-runpy.run_module("sphpetsc", run_name="__main__")
-"""
-
-
 @pytest.mark.mpi
 @pytest.mark.parametrize("ranks", [1, 2])
 def test_file_size_limit_is_one_clear_error_and_old_file_untouched(tmp_path, ranks):
@@ -207,8 +193,11 @@ def test_file_size_limit_is_one_clear_error_and_old_file_untouched(tmp_path, ran
     out = tmp_path / "out"
     before = good_output(out, ranks=2)
     name = "solution.pvtu"
-    proc = run_mpi(ranks, ["-c", LIMITED, str(64 * 1024), "--particles", "20000", "--quiet",
-                           "--output", str(out / name)], timeout=300, check=False)
+    # the script runs the CLI as python -m sphpetsc would (not under -m mpi4py, which
+    # would turn its exit status into an MPI abort)
+    proc = run_mpi(ranks, [str(MPI_SCRIPTS / "cli_file_size_limit.py"), str(64 * 1024),
+                           "--particles", "20000", "--quiet", "--output", str(out / name)],
+                   timeout=300, check=False)
     if "signal 25" in proc.stderr:
         pytest.fail(f"a rank was killed by SIGXFSZ instead of seeing EFBIG:\n{proc.stderr}")
     assert_one_clear_error(proc, "too large")

@@ -4,12 +4,11 @@ the kernels are not compiled again; bad positions raise one ValueError on every 
 
 from __future__ import annotations
 
-import json
 from dataclasses import replace
 
 import numpy as np
 import pytest
-from conftest import run_mpi_code
+from conftest import run_mpi_json
 
 import sphpetsc
 
@@ -95,74 +94,12 @@ def test_bad_positions_one_line():
         assert system.solve().converged_reason.startswith("CONVERGED")
 
 
-_TWO_RANKS = """
-import json
-from dataclasses import replace
-import numpy as np
-from mpi4py import MPI
-import sphpetsc
-import sphpetsc.pipeline.moving as moving
-
-comm = MPI.COMM_WORLD
-problem = sphpetsc.get_problem("u3")
-
-def move(parts, step, frac):
-    pts = parts.points.copy()
-    inner = ~parts.boundary
-    n = comm.allreduce(int(parts.ids.max()) + 1, op=MPI.MAX)
-    th = np.random.default_rng([7, step]).uniform(0, 2 * np.pi, n)[parts.ids[inner]]
-    new = pts[inner] + frac * parts.spacing * np.column_stack([np.cos(th), np.sin(th)])
-    pts[inner] = 1.0 - np.abs(1.0 - np.abs(new))
-    return pts
-
-def gathered(sol):
-    out = {}
-    for d in comm.allgather(dict(zip(sol.particles.ids.tolist(), sol.u.tolist()))):
-        out.update(d)
-    return out
-
-res = {"diff": [], "repartitions": [], "reused": [], "errors": []}
-parts = sphpetsc.make_particles(comm, sphpetsc.UnitSquare(), 4000)
-system = sphpetsc.assemble(parts, problem)
-system.solve()
-for step, frac in ((1, 0.1), (2, 0.3), (3, 0.1)):
-    if step == 3:
-        moving.STRAY_LIMIT = 0.0  # any particle out of its range: partition again
-    system.update_positions(move(system.particles, step, frac))
-    sol = system.solve()
-    fresh = sphpetsc.solve(replace(system.particles,
-                                   points=system.particles.points.copy()), problem)
-    a, b = gathered(sol), gathered(fresh)
-    assert a.keys() == b.keys()
-    res["diff"].append(max(abs(a[i] - b[i]) for i in a))
-    res["repartitions"].append(sol.meta["repartitions"])
-    res["reused"].append(sol.meta["preconditioner_reused"])
-# bad input on one rank only: the same ValueError on both
-pts = system.particles.points.copy()
-if comm.Get_rank() == 1:
-    pts[np.flatnonzero(~system.particles.boundary)[0]] = np.nan
-try:
-    system.update_positions(pts)
-except ValueError as exc:
-    res["errors"].append(str(exc))
-try:
-    system.update_positions(system.particles.points[: 5 if comm.Get_rank() == 0 else None])
-except ValueError as exc:
-    res["errors"].append(str(exc))
-system.destroy()
-if comm.Get_rank() == 0:
-    print("RESULT " + json.dumps(res))
-else:
-    assert len(res["errors"]) == 2, res
-"""
 
 
 @pytest.mark.mpi
 def test_moved_system_two_ranks():
-    proc = run_mpi_code(2, _TWO_RANKS, timeout=300)
-    line = [ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT ")]
-    assert line, proc.stdout + proc.stderr
-    res = json.loads(line[0][len("RESULT "):])
+    res, other = run_mpi_json(2, "moving_two_ranks", timeout=300)
+    assert len(other["errors"]) == 2, other  # rank 1 raised both errors too
     assert max(res["diff"]) < 1e-10, res
     assert res["repartitions"] == [0, 0, 1], res  # kept, kept, then partitioned again
     assert res["reused"][2] is False  # a new numbering sets the AMG up afresh
