@@ -18,9 +18,10 @@ import numpy as np
 
 import sphpetsc
 from sphpetsc.discretisation.serial import solve_serial
-from sphpetsc.geometry.domain import Annulus, Disk, LShape, Polygon
+from sphpetsc.geometry.polygon import LShape, Polygon
 from sphpetsc.geometry.readers import read_mesh_geometry
-from sphpetsc.particles.core import generate
+from sphpetsc.geometry.shapes import Annulus, Disk
+from sphpetsc.particles.layouts import generate
 from sphpetsc.problems.expressions import problem_from_strings
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -13,7 +13,8 @@ import time
 
 import numpy as np
 
-from sphpetsc.geometry.domain import Disk, Polygon, UnitSquare
+from sphpetsc.geometry.polygon import Polygon
+from sphpetsc.geometry.shapes import Disk, UnitSquare
 
 
 def star_polygon(m: int, holes: int = 2) -> Polygon:

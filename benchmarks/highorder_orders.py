@@ -12,8 +12,8 @@ processes can run
 sections at once) and the page is rewritten from all of them after each section.
 
 Serial (scipy SuperLU, ``sphpetsc.discretisation.serial.solve_serial``), unit square, particles from
-``sphpetsc.particles.core.generate(domain, n, layout, seed)``. For every scheme, layout and count:
-δ3 and δ4, and the observed order between consecutive counts,
+``sphpetsc.particles.layouts.generate(domain, n, layout, seed)``. For every scheme, layout and
+count: δ3 and δ4, and the observed order between consecutive counts,
 log(δ(N₁)/δ(N₂)) / log(√(N₂/N₁)) (the spacing is ∝ 1/√N). Then the two targets at large N
 (lsq4 δ3 at 10⁵ Halton particles, lsq6 δ3 at 20,000), the neighbour-count study (δ3 and δ4
 of lsq4 and lsq6 for several k on the three layouts at one count) and the floor of the

@@ -31,9 +31,9 @@ from pathlib import Path
 import numpy as np
 
 import sphpetsc
-from sphpetsc.geometry.domain import LShape
+from sphpetsc.geometry.polygon import LShape
 from sphpetsc.io.output import save_figure
-from sphpetsc.particles.core import generate
+from sphpetsc.particles.layouts import generate
 from sphpetsc.problems.problem import Problem
 from sphpetsc.studies.common import write_text
 

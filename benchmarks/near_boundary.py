@@ -10,7 +10,7 @@ The ε study: on a disk (Halton, N interior
 particles, scheme lsq, u = exp(x) sin(y)) a ring of extra interior particles is put at
 distance ε·dx from ∂D, for ε from 0.3 down to 1e-8; printed are δ, the GMRES+BoomerAMG
 iterations and the smallest smoothing length h_min / h. This decides
-``sphpetsc.particles.core.MIN_GAP``.
+``sphpetsc.particles.layouts.MIN_GAP``.
 """
 
 from __future__ import annotations
@@ -23,9 +23,10 @@ import numpy as np
 import scipy.sparse.linalg as spla
 
 import sphpetsc
-from sphpetsc.geometry.domain import Disk, UnitSquare
+from sphpetsc.geometry.shapes import Disk, UnitSquare
 from sphpetsc.io.output import save_figure
-from sphpetsc.particles.core import from_arrays, generate
+from sphpetsc.particles.arrays import from_arrays
+from sphpetsc.particles.layouts import generate
 from sphpetsc.problems.problem import Problem
 
 

@@ -31,7 +31,8 @@ import numpy as np
 from sphpetsc.discretisation.baselines import BASELINES, Baseline
 from sphpetsc.discretisation.schemes import PRESETS, get_scheme
 from sphpetsc.parallel.collective import collective_errors
-from sphpetsc.particles.core import Particles, generate
+from sphpetsc.particles.container import Particles
+from sphpetsc.particles.layouts import generate
 from sphpetsc.pipeline.assemble import assemble, solve
 from sphpetsc.pipeline.checks import check_scale
 from sphpetsc.pipeline.rows import Discretisation
@@ -72,7 +73,7 @@ def get_method(name: str, **overrides: Any) -> Discretisation:
 
 
 def make_particles(comm, domain, n: int, layout: str = "halton", seed: int = 0) -> Particles:
-    """This rank's block of the particles of :func:`sphpetsc.particles.core.generate`, carrying
+    """This rank's block of the particles of :func:`sphpetsc.particles.layouts.generate`, carrying
     ``comm`` and ``domain`` (collective: a bad argument raises on every rank).
 
     Every rank makes only its own contiguous block of ids; nothing global is built.

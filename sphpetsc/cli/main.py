@@ -44,7 +44,7 @@ def _build_parser() -> Parser:
     )
     add_problem_args(p)
     from sphpetsc.api import METHODS
-    from sphpetsc.geometry.domain import DOMAIN_SPECS
+    from sphpetsc.geometry.specs import DOMAIN_SPECS
 
     d = p.add_argument_group("your domain, problem and particles")
     d.add_argument("--domain", metavar="SPEC", default=None,
@@ -90,12 +90,13 @@ def _problem(args):
 def _particles(comm, args, stages):
     """This rank's particles: from --particles-file, or generated in --domain."""
     from sphpetsc import api
-    from sphpetsc.geometry.domain import UnitSquare, domain_from_spec
+    from sphpetsc.geometry.shapes import UnitSquare
+    from sphpetsc.geometry.specs import domain_from_spec
 
     domain = domain_from_spec(args.domain) if args.domain else None
     with stages("particles"):
         if args.particles_file:
-            from sphpetsc.geometry.readers import read_particles  # (meshio only for files)
+            from sphpetsc.particles.files import read_particles  # (meshio only for files)
 
             return read_particles(args.particles_file, domain=domain, comm=comm)
         return api.make_particles(comm, domain or UnitSquare(), args.particles, args.layout,

@@ -173,7 +173,7 @@ def add_problem_args(p: argparse.ArgumentParser,
     accepts fd5 and p1fem)."""
     from sphpetsc.api import METHODS
     from sphpetsc.discretisation.schemes import PRESETS, get_scheme
-    from sphpetsc.particles.core import LAYOUTS
+    from sphpetsc.particles.layouts import LAYOUTS
     from sphpetsc.problems.problem import PAPER_SOLUTIONS
 
     default = get_scheme().name

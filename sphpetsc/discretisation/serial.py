@@ -21,7 +21,7 @@ from sphpetsc.discretisation.stencil import (
     check_singular_rows,
     check_small_system,
 )
-from sphpetsc.particles.core import Particles
+from sphpetsc.particles.container import Particles
 from sphpetsc.problems.errors import delta, l2_error
 from sphpetsc.problems.problem import Problem
 

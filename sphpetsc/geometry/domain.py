@@ -1,8 +1,10 @@
 """The 2D domains under their first address: this module re-exports the names that now live
-in :mod:`.protocol` (the ``Domain`` protocol, tags, ``boundary_info``), :mod:`.shapes`
-(rectangle, disk, annulus), :mod:`.polygon` (polygons, the L shape) and :mod:`.specs`
-(``domain_from_spec``), so that callers written against it keep working. New code imports
-from those modules.
+in :mod:`sphpetsc.geometry.protocol` (the ``Domain`` protocol, tags, ``boundary_info``),
+:mod:`sphpetsc.geometry.shapes` (rectangle, disk, annulus), :mod:`sphpetsc.geometry.polygon`
+(polygons, the L shape) and :mod:`sphpetsc.geometry.specs`
+(``domain_from_spec``). Every caller in the package imports from those modules; this
+module stays only until the last callers written against it (the fit and stencil work in
+progress) move, and then goes.
 """
 
 from sphpetsc.geometry.polygon import LSHAPE_TAGS, LShape, Polygon, signed_area

@@ -270,13 +270,3 @@ def read_polygon_file(path) -> Polygon:
     if name == ALL or pending == ALL or ALL in names:
         raise file_error(path, f"the loop name {ALL!r} is reserved (it selects every tag)")
     return _polygon_from_loops(path, loops, names if any(names) else None)
-
-
-def __getattr__(name: str):
-    # read_particles and COLUMNS moved to sphpetsc.particles.files; this old path serves
-    # them, loaded on first use, until every caller imports them from there
-    if name in ("COLUMNS", "read_particles"):
-        import importlib
-
-        return getattr(importlib.import_module("sphpetsc.particles.files"), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -3,7 +3,7 @@
 specs ``box:…``, ``ball:…``, ``shell:…``, ``mesh:FILE`` in
 :mod:`sphpetsc.geometry.solids_specs`).
 
-They answer what the 2D :class:`sphpetsc.geometry.domain.Domain` protocol asks, with the same
+They answer what the 2D :class:`sphpetsc.geometry.protocol.Domain` protocol asks, with the same
 method names where they exist, for points of shape (n, 3):
 
 - ``dim`` (3), ``bounds`` (xmin, ymin, zmin, xmax, ymax, zmax), ``volume`` (and

@@ -1,7 +1,7 @@
 """The shared part of the 3D solids: :class:`Solid`, boundary tags and normals, unions and
 differences (the shapes themselves are in :mod:`sphpetsc.geometry.solids`).
 
-Tags and normals, as the 2D domains have them (:func:`sphpetsc.geometry.domain.boundary_info`):
+Tags and normals, as the 2D domains have them (:func:`sphpetsc.geometry.protocol.boundary_info`):
 ``boundary_tags()`` lists the names of the parts of ∂D in tag-id order (``all`` implicit),
 and ``boundary_info(points)`` gives each point on ∂D its tag id, a corner tag and its
 outward unit normal. The rule where tagged parts meet (box edges and corners, cylinder
@@ -12,7 +12,7 @@ sum of those parts' outward normals (the bisector at an edge, the diagonal at a 
 corner: it points out of D at convex and re-entrant creases alike). So a box edge between
 ``x0`` and ``y1`` is ``x0`` with corner tag ``y1``, the corner (0, 0, 0) is ``x0`` with
 corner tag ``y0``; the third face at a box corner (``z0`` there) is listed by
-:meth:`Solid.touching` but has no slot in :class:`~sphpetsc.geometry.domain.BoundaryInfo`.
+:meth:`Solid.touching` but has no slot in :class:`~sphpetsc.geometry.protocol.BoundaryInfo`.
 ``boundary_sample(spacing)`` tags and orients its points with ``boundary_info``, so the
 two always agree and the tags partition the sample.
 
@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sphpetsc.geometry.domain import ALL, BoundaryInfo
+from sphpetsc.geometry.protocol import ALL, BoundaryInfo
 
 __all__ = ["BoundarySample", "Difference", "Solid", "Union", "crease_info",
            "fibonacci_sphere", "unit_rows"]

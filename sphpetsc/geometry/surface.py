@@ -39,7 +39,7 @@ import warnings
 
 import numpy as np
 
-from sphpetsc.geometry.domain import BoundaryInfo
+from sphpetsc.geometry.protocol import BoundaryInfo
 from sphpetsc.geometry.solids_core import BoundarySample, Solid, block_indices, unit_rows
 from sphpetsc.geometry.surface_bvh3d import build_bvh, kernels, morton_keys
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sphpetsc.geometry.domain import Domain
+from sphpetsc.geometry.protocol import Domain
 
 __all__ = ["masked_triangulation", "plot_solution"]
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sphpetsc.particles.core import Particles
+from sphpetsc.particles.container import Particles
 
 __all__ = ["check_in_domain3d", "from_arrays3d"]
 

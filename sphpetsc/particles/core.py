@@ -1,7 +1,9 @@
 """Particles under their first address: this module re-exports the names that now live in
-:mod:`.container` (``Particles``), :mod:`.layouts` (``generate``, ``LAYOUTS``, …),
-:mod:`.arrays` (``from_arrays``), :mod:`.validation` and :mod:`.tagging`, so that callers
-written against it keep working. New code imports from those modules.
+:mod:`sphpetsc.particles.container` (``Particles``), :mod:`sphpetsc.particles.layouts`
+(``generate``, ``LAYOUTS``, …), :mod:`sphpetsc.particles.arrays` (``from_arrays``),
+:mod:`sphpetsc.particles.validation` and :mod:`sphpetsc.particles.tagging`. Every caller in
+the package imports from those modules; this one stays only until the last callers written
+against it (the partition and smoothing work in progress) move, and then goes.
 """
 
 from sphpetsc.particles.arrays import from_arrays

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sphpetsc.particles.core import Particles
+from sphpetsc.particles.container import Particles
 
 __all__ = ["LAYOUTS", "boundary_share", "generate", "spacing_of"]
 

@@ -10,7 +10,7 @@ from typing import Callable
 from sphpetsc.discretisation.baselines import Baseline
 from sphpetsc.discretisation.schemes import NONZEROS_PER_ROW, Scheme, get_scheme
 from sphpetsc.parallel import partition as parallel
-from sphpetsc.particles.core import Particles
+from sphpetsc.particles.container import Particles
 from sphpetsc.pipeline.checks import (
     check_arguments,
     check_distributed,

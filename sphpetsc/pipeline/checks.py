@@ -11,7 +11,8 @@ import numpy as np
 from sphpetsc.discretisation.schemes import Scheme
 from sphpetsc.discretisation.stencil import check_small_system
 from sphpetsc.parallel.collective import collective_errors
-from sphpetsc.particles.core import Particles, find_duplicates
+from sphpetsc.particles.container import Particles
+from sphpetsc.particles.validation import find_duplicates
 from sphpetsc.problems.problem import Problem
 
 __all__ = [

@@ -8,7 +8,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from sphpetsc.particles.core import Particles
+from sphpetsc.particles.container import Particles
 
 __all__ = ["REUSE_RETRY", "STRAY_LIMIT", "cover_boxes", "moved_points",
            "retag_moved_boundary"]

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from sphpetsc.discretisation.stencil import POOR_ROW_RATIO, LocalRows, row_quality
-from sphpetsc.particles.core import Particles
+from sphpetsc.particles.container import Particles
 
 __all__ = ["WORST_ROWS", "describe_poor", "poor_rows"]
 

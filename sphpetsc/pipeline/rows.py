@@ -25,7 +25,7 @@ from sphpetsc.discretisation.stencil import (
 )
 from sphpetsc.parallel import partition as parallel
 from sphpetsc.parallel.collective import collective_errors
-from sphpetsc.particles.core import Particles
+from sphpetsc.particles.container import Particles
 from sphpetsc.pipeline.checks import check_duplicates, check_small
 from sphpetsc.pipeline.poor_rows import poor_rows
 

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sphpetsc.particles.core import Particles
+from sphpetsc.particles.container import Particles
 from sphpetsc.pipeline.checks import comm_of
 
 __all__ = ["SUMMARY_KEYS", "Solution"]

@@ -14,7 +14,7 @@ import numpy as np
 from sphpetsc.exceptions import SolverError
 from sphpetsc.parallel import partition as parallel
 from sphpetsc.parallel.collective import collective_errors
-from sphpetsc.particles.core import Particles
+from sphpetsc.particles.container import Particles
 from sphpetsc.pipeline import moving
 from sphpetsc.pipeline.checks import comm_of
 from sphpetsc.pipeline.direct import DIRECT_CONDITION, direct_solve, safety_net

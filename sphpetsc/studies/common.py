@@ -8,7 +8,8 @@ from typing import Any, Callable, Iterable
 
 from sphpetsc import api
 from sphpetsc.api import METHODS
-from sphpetsc.geometry.domain import Domain, UnitSquare
+from sphpetsc.geometry.protocol import Domain
+from sphpetsc.geometry.shapes import UnitSquare
 from sphpetsc.io.files import atomic_write
 from sphpetsc.petsc.solver import Stages
 from sphpetsc.problems.problem import get_problem

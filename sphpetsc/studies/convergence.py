@@ -39,7 +39,7 @@ import numpy as np
 from sphpetsc import api
 from sphpetsc.cli.options import Parser, UsageError, add_list_arg, positive_int, rank0_printer
 from sphpetsc.io.files import save_figure
-from sphpetsc.particles.core import LAYOUTS
+from sphpetsc.particles.layouts import LAYOUTS
 from sphpetsc.problems.problem import PAPER_SOLUTIONS
 from sphpetsc.studies.common import METHODS, results_dir, write_csv, write_text
 from sphpetsc.studies.table1 import attempt_case

@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sphpetsc.geometry.domain import Domain
+from sphpetsc.geometry.protocol import Domain
 
 __all__ = ["CLUMPS", "DRAWN_SETS", "GAP", "PARTICLE_SETS", "SPH_SHIFT", "clustered_mixture",
            "draw", "graded_random", "inside", "lattice", "particle_set", "sph_like", "uniform"]
@@ -203,7 +203,7 @@ def clustered_mixture(domain: Domain, n: int, rng: np.random.Generator, k: int |
 def lattice(domain: Domain, n: int, rng: np.random.Generator | None = None,
             gap: float | None = None) -> np.ndarray:
     """The library's grid layout of D (its interior particles)."""
-    from sphpetsc.particles.core import generate
+    from sphpetsc.particles.layouts import generate
 
     p = generate(domain, n, "grid")
     return inside(domain, p.points[~p.boundary], _gap(domain, n, gap))

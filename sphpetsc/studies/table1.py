@@ -9,7 +9,7 @@ What the paper leaves open, and what we chose:
 * A count is the number of *interior* particles (the unknowns); the boundary particles on
   ∂D come on top (their number is in the CSV).
 * Placements (``--layouts``): ``grid`` — the nx × ny lattice nearest the count
-  (:func:`sphpetsc.particles.core.grid_shape`: 19 → 4 × 5 = 20, 30 → 5 × 6, 67 → 8 × 8 = 64,
+  (:func:`sphpetsc.particles.layouts.grid_shape`: 19 → 4 × 5 = 20, 30 → 5 × 6, 67 → 8 × 8 = 64,
   108 → 10 × 11 = 110, 228 → 15 × 15 = 225), one solve; ``jitter`` — that lattice moved
   by up to a quarter step, ``halton`` — exactly the count of scrambled Halton points, both
   over seeds 0 … K−1: the table gives the median and the min–max spread over the seeds.
@@ -43,9 +43,9 @@ from sphpetsc.cli.options import (
 from sphpetsc.discretisation.schemes import PRESETS, get_scheme
 from sphpetsc.exceptions import SolverError
 from sphpetsc.fit.interpolation import LEAST_SQUARES
-from sphpetsc.geometry.domain import UnitSquare
+from sphpetsc.geometry.shapes import UnitSquare
 from sphpetsc.parallel.collective import RankError
-from sphpetsc.particles.core import LAYOUTS, grid_shape
+from sphpetsc.particles.layouts import LAYOUTS, grid_shape
 from sphpetsc.studies.common import results_dir, run_case, write_csv, write_text
 
 __all__ = [

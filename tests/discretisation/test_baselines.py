@@ -10,8 +10,8 @@ import scipy.sparse.linalg as spla
 from scipy.spatial import cKDTree
 
 from sphpetsc.discretisation.baselines import BASELINES, Baseline, fd5_rows, p1fem_rows
-from sphpetsc.geometry.domain import UnitSquare
-from sphpetsc.particles.core import generate
+from sphpetsc.geometry.shapes import UnitSquare
+from sphpetsc.particles.layouts import generate
 from sphpetsc.problems.errors import delta
 from sphpetsc.problems.problem import Problem, get_problem
 

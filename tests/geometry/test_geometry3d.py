@@ -118,7 +118,7 @@ def test_grid_in_the_unit_cube_is_the_lattice():
 
 
 def test_generate_rejects_2d_domains():
-    from sphpetsc.geometry.domain import UnitSquare
+    from sphpetsc.geometry.shapes import UnitSquare
 
     with pytest.raises(ValueError, match="3D domain"):
         generate(UnitSquare(), 100)

@@ -54,7 +54,7 @@ def test_partition_and_halo_in_3d():
 def test_3d_particles_are_tagged_from_their_solid():
     """A solid that only has its own boundary sample (geometry.solids) tags its own
     boundary particles by looking them up in it; given points it cannot tag."""
-    from sphpetsc.geometry.domain import boundary_info, boundary_tags
+    from sphpetsc.geometry.protocol import boundary_info, boundary_tags
     from sphpetsc.geometry.solids import Box
     from sphpetsc.particles.layouts3d import generate as generate3
 

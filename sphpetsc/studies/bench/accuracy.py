@@ -14,7 +14,7 @@ import math
 from typing import Any, Callable, Mapping
 
 from sphpetsc.exceptions import SolverError
-from sphpetsc.geometry.domain import UnitSquare
+from sphpetsc.geometry.shapes import UnitSquare
 from sphpetsc.studies.bench.machine import load_average, machine_info, utc_now
 from sphpetsc.studies.bench.measure import measure_solve
 
@@ -175,7 +175,7 @@ def _found(info: dict, below: dict | None, seen: dict) -> dict:
 
 def grid_count(n: int) -> int:
     """The interior count of the grid that a request of ``n`` particles makes."""
-    from sphpetsc.particles.core import grid_shape
+    from sphpetsc.particles.layouts import grid_shape
 
     nx, ny = grid_shape(UnitSquare(), n)
     return nx * ny

@@ -21,7 +21,7 @@ from typing import Any, Callable, Iterator, Mapping
 
 from sphpetsc import api
 from sphpetsc.exceptions import SolverError
-from sphpetsc.geometry.domain import UnitSquare
+from sphpetsc.geometry.shapes import UnitSquare
 from sphpetsc.petsc.solver import Stages
 from sphpetsc.problems.problem import get_problem
 from sphpetsc.studies.bench.measure import AMG_PREFIX, BASELINE_OPTIONS, format_seconds

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from sphpetsc import api
-from sphpetsc.geometry.domain import UnitSquare
+from sphpetsc.geometry.shapes import UnitSquare
 from sphpetsc.petsc.solver import DEFAULT_OPTIONS, OPTIONS_PREFIX, Stages
 from sphpetsc.pipeline.memory import current_rss_mb, peak_rss_mb, reset_peak_rss
 from sphpetsc.problems.problem import get_problem

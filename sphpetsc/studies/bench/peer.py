@@ -210,8 +210,8 @@ def peer_study(comm, counts: list[int], solutions: list[str], schemes: list[str]
     With ``python=None`` the peer is not run: its records are issue 9's quoted numbers
     (:data:`QUOTED`, marked ``quoted``) where there are any."""
     from sphpetsc import api
-    from sphpetsc.geometry.domain import UnitSquare
-    from sphpetsc.particles.core import generate
+    from sphpetsc.geometry.shapes import UnitSquare
+    from sphpetsc.particles.layouts import generate
     from sphpetsc.problems.problem import get_problem
 
     out: list[dict] = []
