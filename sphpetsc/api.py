@@ -28,9 +28,9 @@ from typing import Any
 
 import numpy as np
 
+from sphpetsc.collective import collective_errors
 from sphpetsc.discretisation.baselines import BASELINES, Baseline
 from sphpetsc.discretisation.schemes import PRESETS, get_scheme
-from sphpetsc.parallel.collective import collective_errors
 from sphpetsc.particles.container import Particles
 from sphpetsc.particles.layouts import generate
 from sphpetsc.pipeline.assemble import assemble, solve

@@ -105,8 +105,8 @@ def _particles(comm, args, stages):
 
 def _plot(comm, sol, path: str, problem) -> None:
     """Gather (at most ~200,000 of) the interior values to rank 0 and draw them."""
+    from sphpetsc.collective import collective_errors
     from sphpetsc.io.plotting import plot_solution
-    from sphpetsc.parallel.collective import collective_errors
 
     p = sol.particles
     n_all = max(p.n_interior, 1)

@@ -9,8 +9,8 @@ import secrets
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from sphpetsc.collective import SELF, collective_errors
 from sphpetsc.io.files import PathLike, remove_quietly
-from sphpetsc.parallel.collective import SELF, collective_errors
 
 if TYPE_CHECKING:  # pragma: no cover
     from mpi4py import MPI
@@ -117,7 +117,7 @@ def check_writable(path: PathLike, comm: MPI.Comm | None = None) -> Path:
     OutputNotWritableError
         One line: the folder, why (read-only file system, permission denied, no space …)
         and what to do; on the ranks that did not fail themselves a
-        :class:`~sphpetsc.parallel.collective.RankError` naming the rank that did.
+        :class:`~sphpetsc.collective.RankError` naming the rank that did.
     ValueError
         A bad output name (:func:`resolve_output`).
 

@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING, Any
 import meshio
 import numpy as np
 
+from sphpetsc.collective import SELF, agree, collective_errors
 from sphpetsc.io.files import (
     PathLike,
     atomic_write,
@@ -34,7 +35,6 @@ from sphpetsc.io.files import (
     temp_path,
 )
 from sphpetsc.io.paths import check_writable, piece_name, resolve_output
-from sphpetsc.parallel.collective import SELF, agree, collective_errors
 
 if TYPE_CHECKING:  # pragma: no cover
     from mpi4py import MPI
@@ -193,7 +193,7 @@ def write_solution(path: PathLike, points: Any, point_data: Mapping[str, Any],
         between ranks (on all ranks), or a bad output name.
     OSError
         The write failed on this rank.
-    sphpetsc.parallel.collective.RankError
+    sphpetsc.collective.RankError
         ``"output failed on rank k: ..."`` on the ranks that did not fail themselves.
 
     Notes

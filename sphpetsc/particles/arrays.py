@@ -63,7 +63,7 @@ def from_arrays(
         held whole). With ``comm`` they are computed (ignored if given).
     comm : mpi4py communicator, optional
         The ranks sharing the set. Collective: every rank must call; if one rank's data is
-        bad, every rank raises (the others a :class:`~sphpetsc.parallel.collective.RankError`).
+        bad, every rank raises (the others a :class:`~sphpetsc.collective.RankError`).
     tags : array_like, shape (m,), optional
         The boundary particles' tags, as names or as ids into the domain's
         :func:`~sphpetsc.geometry.protocol.boundary_tags` (needs ``boundary``). Default: from the
@@ -87,7 +87,7 @@ def from_arrays(
         off ∂D, duplicate particles (within a rank's share), no interior particle, or bad
         tags, normals, dirichlet flags or values.
     """
-    from sphpetsc.parallel.collective import collective_errors
+    from sphpetsc.collective import collective_errors
 
     with collective_errors(comm, "from_arrays"):
         check_domain(domain)

@@ -145,7 +145,7 @@ def read_particles(path, domain: Domain | None = None, comm: Any = None,
         ``FILE: why``, e.g. ``FILE: 1,203 particles lie outside the domain (first: (1.2,
         0.4))``; with ``comm`` on every rank.
     """
-    from sphpetsc.parallel.collective import collective_errors
+    from sphpetsc.collective import collective_errors
 
     rank, size = (0, 1) if comm is None else (comm.Get_rank(), comm.Get_size())
     with collective_errors(comm, "read_particles"):

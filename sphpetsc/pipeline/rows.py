@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from sphpetsc.collective import collective_errors
 from sphpetsc.discretisation.baselines import Baseline
 from sphpetsc.discretisation.schemes import Scheme
 from sphpetsc.discretisation.stencil import (
@@ -24,7 +25,6 @@ from sphpetsc.discretisation.stencil import (
     scheme_interpolator,
 )
 from sphpetsc.parallel import partition as parallel
-from sphpetsc.parallel.collective import collective_errors
 from sphpetsc.particles.container import Particles
 from sphpetsc.pipeline.checks import check_duplicates, check_small
 from sphpetsc.pipeline.poor_rows import poor_rows

@@ -11,9 +11,9 @@ from typing import Any, Callable
 
 import numpy as np
 
+from sphpetsc.collective import collective_errors
 from sphpetsc.exceptions import SolverError
 from sphpetsc.parallel import partition as parallel
-from sphpetsc.parallel.collective import collective_errors
 from sphpetsc.particles.container import Particles
 from sphpetsc.pipeline import moving
 from sphpetsc.pipeline.checks import comm_of

@@ -40,11 +40,11 @@ from sphpetsc.cli.options import (
     positive_int,
     rank0_printer,
 )
+from sphpetsc.collective import RankError
 from sphpetsc.discretisation.schemes import PRESETS, get_scheme
 from sphpetsc.exceptions import SolverError
 from sphpetsc.fit.interpolation import LEAST_SQUARES
 from sphpetsc.geometry.shapes import UnitSquare
-from sphpetsc.parallel.collective import RankError
 from sphpetsc.particles.layouts import LAYOUTS, grid_shape
 from sphpetsc.studies.common import results_dir, run_case, write_csv, write_text
 

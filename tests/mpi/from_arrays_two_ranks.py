@@ -9,8 +9,8 @@ import numpy as np
 from mpi4py import MPI
 from mpiresult import report
 
+from sphpetsc.collective import RankError
 from sphpetsc.geometry.shapes import Disk
-from sphpetsc.parallel.collective import RankError
 from sphpetsc.particles.arrays import from_arrays
 from sphpetsc.particles.layouts import generate
 

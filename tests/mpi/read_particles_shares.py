@@ -13,8 +13,8 @@ import numpy as np
 from mpi4py import MPI
 from mpiresult import report
 
+from sphpetsc.collective import RankError
 from sphpetsc.geometry.shapes import Disk
-from sphpetsc.parallel.collective import RankError
 from sphpetsc.particles.files import read_particles
 
 

@@ -78,8 +78,8 @@ from sphpetsc.cli.options import (
     positive_int,
     rank0_printer,
 )
+from sphpetsc.collective import collective_errors
 from sphpetsc.io.files import write_json
-from sphpetsc.parallel.collective import collective_errors
 from sphpetsc.studies.bench.accuracy import format_tta, grid_count, search_count, time_to_accuracy
 from sphpetsc.studies.bench.amg import (
     AMG_DEFAULTS,

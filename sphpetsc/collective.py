@@ -5,6 +5,10 @@ Every public call that can fail on one rank therefore runs its rank-local work i
 :func:`collective_errors`; one ``allgather`` afterwards tells every rank whether any rank
 failed and why, and all raise together. Works with any object that has ``Get_rank``,
 ``Get_size`` and ``allgather`` (an mpi4py communicator, or :data:`SELF` for serial use).
+
+No mpi4py here: this module sits below every layer (beside :mod:`sphpetsc.exceptions`), so
+the numerical folders that must fail together, such as the particle readers, use it
+without importing the parallel layer.
 """
 
 from __future__ import annotations
