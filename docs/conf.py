@@ -20,13 +20,11 @@ import inspect
 import pkgutil
 import re
 import shutil
-import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+import sphpetsc  # installed editable (scripts/setup): no sys.path entry needed
 
-import sphpetsc  # noqa: E402
+ROOT = Path(__file__).resolve().parent.parent
 
 project = "sphpetsc"
 author = "the sphpetsc authors"
@@ -79,7 +77,7 @@ suppress_warnings = [
 # (geometry, particles, fit, discretisation, parallel, petsc, io, ...) with its modules,
 # walked, so that a module appears as it lands, but the command line's and the studies'
 # (their manual is --help).
-MODULES = ["sphpetsc.api", "sphpetsc.exceptions"]
+MODULES = ["sphpetsc.api", "sphpetsc.exceptions", "sphpetsc.collective"]
 NOT_DOCUMENTED = {"sphpetsc.studies", "sphpetsc.cli"}
 
 

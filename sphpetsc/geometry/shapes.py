@@ -1,6 +1,6 @@
 """The analytic 2D shapes: the rectangle (and the unit square), the disk and the annulus,
-with exact boundaries, tags and normals; each can become a :class:`~.polygon.Polygon` for
-set operations.
+with exact boundaries, tags and normals; each can become a
+:class:`~sphpetsc.geometry.polygon.Polygon` for set operations.
 """
 
 from __future__ import annotations
@@ -144,7 +144,7 @@ class Rectangle:
         return np.column_stack([x, y])
 
     def to_polygon(self) -> Polygon:
-        """The rectangle as a :class:`~.polygon.Polygon` (for composition)."""
+        """The rectangle as a :class:`~sphpetsc.geometry.polygon.Polygon` (for composition)."""
         return Polygon([(self.x0, self.y0), (self.x1, self.y0), (self.x1, self.y1),
                         (self.x0, self.y1)])
 
