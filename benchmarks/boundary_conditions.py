@@ -275,9 +275,10 @@ def order(a: dict, b: dict, key: str) -> float:
 
 
 #: The default runs: (scheme, cases, counts).
-PLAN = [("lsq4p", list(CASES), [5000, 20000, 80000]),
-        ("lsq", [c for c in CASES if not c.endswith("-k")], [5000, 20000, 80000]),
-        ("lsq6p", ["square-dirichlet", "square-neumann2"], [2000, 5000, 20000])]
+PLAN = [("lsq4p", list(CASES), [5000, 10000, 20000]),
+        ("lsq4p", ["square-dirichlet", "square-neumann2"], [80000]),
+        ("lsq", [c for c in CASES if not c.endswith("-k")], [5000, 10000, 20000]),
+        ("lsq6p", ["square-dirichlet", "square-neumann2"], [2000, 5000, 10000])]
 
 
 def _fmt(v) -> str:
