@@ -9,7 +9,8 @@ condition:
 * :class:`Robin`: k ∂u/∂n + α u = g_R, α > 0.
 
 Tags not named stay Dirichlet with the problem's g; ``all`` names every tag (a tag named
-as well overrides it). Interior data are functions of ``(x, y)``; the data of Neumann and
+as well overrides it). Interior data are functions of the coordinates, ``(x, y)`` in 2D
+and ``(x, y, z)`` in 3D (every column of the points); the data of Neumann and
 Robin conditions are functions of ``(points (m, d), normals (m, d))``, since g_N = k ∇u·n
 needs the normal. Strings are expressions (:mod:`sphpetsc.problems.symbolic`): given the exact
 solution and k as expressions, f = ∇·(k∇u) − c u, g, g_N and g_R are derived symbolically.
@@ -55,7 +56,8 @@ class Problem:
     Parameters
     ----------
     f : callable or str, optional
-        Right-hand side f(x, y) (vectorised over arrays), or an expression. Default:
+        Right-hand side f(x, y) (f(x, y, z) in 3D; vectorised over arrays), or an
+        expression. Default:
         ∇·(k∇u) − c u of ``exact`` (an expression, like k and c then).
     g : callable or str, optional
         Dirichlet values g(x, y). Default: ``exact``.
@@ -125,7 +127,7 @@ class Problem:
         for key in ("f", "g", "exact"):
             val = getattr(self, key)
             if val is not None and not callable(val):
-                raise ValueError(f"problem {key} must be a function of (x, y) or an "
+                raise ValueError(f"problem {key} must be a function of the coordinates or an "
                                  f"expression string, got {type(val).__name__}")
 
     @staticmethod
@@ -137,7 +139,7 @@ class Problem:
                 raise ValueError(f"k as an array must hold one number per particle (by "
                                  f"global id), got shape {v.shape} of {v.dtype}")
             return
-        raise ValueError(f"the coefficient {what} must be a function of (x, y), an "
+        raise ValueError(f"the coefficient {what} must be a function of the coordinates, an "
                          f"expression, a number{' or a per-particle array' if what == 'k' else ''}"
                          f", got {type(v).__name__}")
 
@@ -373,11 +375,17 @@ def _zero_gradient(points: np.ndarray) -> np.ndarray:
 
 
 def _evaluate(fun: Field, points: np.ndarray, what: str) -> np.ndarray:
-    x, y = points[:, 0], points[:, 1]
-    val = np.broadcast_to(np.asarray(fun(x, y), dtype=float), x.shape)
+    """``fun`` of every coordinate column, f(x, y) in 2D and f(x, y, z) in 3D."""
+    pts = np.asarray(points, dtype=float)
+    if pts.ndim != 2:
+        pts = pts.reshape(len(pts), -1)
+    cols = pts.T
+    val = np.broadcast_to(np.asarray(fun(*cols), dtype=float), (len(pts),))
     if not np.all(np.isfinite(val)):
-        bad = points[~np.isfinite(val)][0]
-        raise ValueError(f"problem function {what}(x, y) is not finite at ({bad[0]:g}, {bad[1]:g})")
+        bad = pts[~np.isfinite(val)][0]
+        names = ", ".join("xyz"[: pts.shape[1]]) if pts.shape[1] <= 3 else "x"
+        raise ValueError(f"problem function {what}({names}) is not finite at "
+                         f"({', '.join(f'{v:g}' for v in bad)})")
     return np.array(val)
 
 

@@ -43,7 +43,7 @@ FUNCTIONS: dict[str, tuple[str, int]] = {
     "exp": ("exp", 1), "log": ("log", 1), "ln": ("log", 1), "sqrt": ("sqrt", 1),
     "abs": ("Abs", 1), "cbrt": ("cbrt", 1),
 }
-_NAMES = ("x", "y", "pi", "e")
+_NAMES = ("x", "y", "z", "pi", "e")
 _MAX_LENGTH = 2000
 _MAX_NODES = 500
 _MAX_INT = 10**6  # larger integer literals become floats (no huge exact arithmetic)
@@ -91,11 +91,11 @@ def parse_expression(text: str, what: str = "the", normal: bool = False):
                                  f"{exc.offset})") from None
     if sum(1 for _ in ast.walk(tree)) > _MAX_NODES:
         raise _error(text, what, f"more than {_MAX_NODES} terms")
-    x, y = sympy.symbols("x y", real=True)
-    names = {"x": x, "y": y, "pi": sympy.pi, "e": sympy.E}
+    x, y, z = sympy.symbols("x y z", real=True)
+    names = {"x": x, "y": y, "z": z, "pi": sympy.pi, "e": sympy.E}
     if normal:
-        names.update(zip(("nx", "ny"), sympy.symbols("nx ny", real=True)))
-    shown_names = "x, y, nx, ny, pi, e" if normal else "x, y, pi, e"
+        names.update(zip(("nx", "ny", "nz"), sympy.symbols("nx ny nz", real=True)))
+    shown_names = "x, y, z, nx, ny, nz, pi, e" if normal else "x, y, z, pi, e"
     binops = {ast.Add: lambda a, b: a + b, ast.Sub: lambda a, b: a - b,
               ast.Mult: lambda a, b: a * b, ast.Div: lambda a, b: a / b, ast.Pow: _power}
     allowed_funcs = ", ".join(sorted(FUNCTIONS))
@@ -169,23 +169,34 @@ def _power(a, b):
 
 
 def _numeric(expr, text: str, what: str) -> Field:
-    """A numpy function of (x, y) for ``expr``; constants broadcast to the input's shape."""
+    """A numpy function of the coordinates (x, y) or (x, y, z) for ``expr`` (z is 0 when
+    only two are given); constants broadcast to the input's shape."""
     import sympy
 
-    x, y = sympy.symbols("x y", real=True)
+    syms = sympy.symbols("x y z", real=True)
     try:
-        raw = sympy.lambdify((x, y), expr, modules="numpy")
+        raw = sympy.lambdify(syms, expr, modules="numpy")
     except Exception as exc:  # sympy's printers raise assorted types
         raise _error(text, what, f"cannot be turned into a numpy function ({exc})") from None
 
-    def fun(xv, yv):
+    def fun(xv, yv, zv=None):
         xv, yv = np.asarray(xv, dtype=float), np.asarray(yv, dtype=float)
+        shape = np.broadcast_shapes(xv.shape, yv.shape)
+        zv = np.zeros(shape) if zv is None else np.asarray(zv, dtype=float)
+        shape = np.broadcast_shapes(shape, zv.shape)
         with np.errstate(all="ignore"):  # non-finite values are reported by Problem
-            val = np.asarray(raw(xv, yv), dtype=float)
-        return np.array(np.broadcast_to(val, np.broadcast_shapes(xv.shape, yv.shape)))
+            val = np.asarray(raw(xv, yv, zv), dtype=float)
+        return np.array(np.broadcast_to(val, shape))
 
     return _probed(fun, (np.array([0.31, 0.72]), np.array([0.53, 0.27])), expr, text, what,
-                   "x, y")
+                   "x, y, z")
+
+
+def _columns(a: np.ndarray, d: int = 3) -> list:
+    """The first ``d`` columns of (m, d') ``a``, zeros for the missing ones (a 2D point
+    has z = 0, a 2D normal n_z = 0)."""
+    a = np.asarray(a, dtype=float)
+    return [a[:, i] if i < a.shape[1] else np.zeros(len(a)) for i in range(d)]
 
 
 def _probed(fun, probe: tuple, expr, text: str, what: str, variables: str):
@@ -203,36 +214,36 @@ def _probed(fun, probe: tuple, expr, text: str, what: str, variables: str):
 
 def _numeric_boundary(expr, text: str, what: str):
     """Boundary data ``data(points (m, d), normals (m, d)) → (m,)`` for an expression in
-    x, y, nx, ny."""
+    x, y, z, nx, ny, nz (z and n_z are 0 in 2D)."""
     import sympy
 
-    x, y = sympy.symbols("x y", real=True)
-    nx, ny = sympy.symbols("nx ny", real=True)
+    syms = sympy.symbols("x y z nx ny nz", real=True)
     try:
-        raw = sympy.lambdify((x, y, nx, ny), expr, modules="numpy")
+        raw = sympy.lambdify(syms, expr, modules="numpy")
     except Exception as exc:  # sympy's printers raise assorted types
         raise _error(text, what, f"cannot be turned into a numpy function ({exc})") from None
 
     def data(points, normals):
         p, n = np.asarray(points, dtype=float), np.asarray(normals, dtype=float)
         with np.errstate(all="ignore"):
-            val = np.asarray(raw(p[:, 0], p[:, 1], n[:, 0], n[:, 1]), dtype=float)
+            val = np.asarray(raw(*_columns(p), *_columns(n)), dtype=float)
         return np.array(np.broadcast_to(val, (len(p),)))
 
     return _probed(data, (np.array([[0.31, 0.53]]), np.array([[0.6, 0.8]])), expr, text,
-                   what, "x, y, nx, ny")
+                   what, "x, y, z, nx, ny, nz")
 
 
 def _numeric_gradient(expr, text: str, what: str):
-    """∇ of an expression in x, y as a function of points (m, 2) → (m, 2)."""
+    """∇ of an expression in x, y, z as a function of points (m, d) → (m, d)."""
     import sympy
 
-    x, y = sympy.symbols("x y", real=True)
-    parts = [_numeric(sympy.diff(expr, v), text, f"∂{what}/∂{v}") for v in (x, y)]
+    syms = sympy.symbols("x y z", real=True)
+    parts = [_numeric(sympy.diff(expr, v), text, f"∂{what}/∂{v}") for v in syms]
 
     def grad(points):
         p = np.asarray(points, dtype=float)
-        return np.column_stack([f(p[:, 0], p[:, 1]) for f in parts])
+        cols = _columns(p)
+        return np.column_stack([f(*cols) for f in parts[: p.shape[1]]])
 
     grad.__doc__ = f"∇{what} = ({', '.join(str(f.expression) for f in parts)})"
     grad.expressions = tuple(f.expression for f in parts)
@@ -242,8 +253,8 @@ def _numeric_gradient(expr, text: str, what: str):
 def _constant_field(value: float):
     v = float(value)
 
-    def fun(x, y):
-        return np.full(np.broadcast_shapes(np.shape(x), np.shape(y)), v)
+    def fun(x, y, z=None):
+        return np.full(np.broadcast_shapes(np.shape(x), np.shape(y), np.shape(z)), v)
 
     fun.__doc__ = f"constant {v:g}"
     return fun
@@ -266,8 +277,8 @@ def complete_problem(problem: Any) -> dict:
     """
     import sympy
 
-    x, y = sympy.symbols("x y", real=True)
-    nx, ny = sympy.symbols("nx ny", real=True)
+    x, y, z = sympy.symbols("x y z", real=True)
+    nx, ny, nz = sympy.symbols("nx ny nz", real=True)
     out: dict = {}
 
     def symbolic(v, what):
@@ -304,11 +315,11 @@ def complete_problem(problem: Any) -> dict:
                                  "expression; pass f, or give it as an expression")
         if p.k is None and p.c is None:
             # Δu exactly as before (the same expression, so the same numbers)
-            f_expr = sympy.diff(u, x, 2) + sympy.diff(u, y, 2)
+            f_expr = sympy.diff(u, x, 2) + sympy.diff(u, y, 2) + sympy.diff(u, z, 2)
             out["f"] = _numeric(f_expr, text, "Δ(exact)")
         else:
-            f_expr = (sympy.diff(kx * sympy.diff(u, x), x)
-                      + sympy.diff(kx * sympy.diff(u, y), y) - cx * u)
+            f_expr = sum((sympy.diff(kx * sympy.diff(u, v), v) for v in (x, y, z)),
+                         sympy.Integer(0)) - cx * u
             out["f"] = _numeric(f_expr, text, "∇·(k∇u) − c u")
     if isinstance(p.g, str):
         out["g"] = _numeric(parse_expression(p.g, "g"), p.g, "g")
@@ -323,8 +334,9 @@ def complete_problem(problem: Any) -> dict:
             elif is_number(cond.g):
                 cond = Dirichlet(_constant_field(cond.g))
             elif cond.g is not None and not callable(cond.g):
-                raise ValueError(f"Dirichlet data on {tag!r} must be a function of (x, y), an "
-                                 f"expression or a number, got {type(cond.g).__name__}")
+                raise ValueError(f"Dirichlet data on {tag!r} must be a function of the "
+                                 "coordinates, an expression or a number, got "
+                                 f"{type(cond.g).__name__}")
             bc[tag] = cond
             continue
         neumann = isinstance(cond, Neumann)
@@ -339,7 +351,8 @@ def complete_problem(problem: Any) -> dict:
                 raise ValueError(f"the {cond.kind} condition on {tag!r} needs its data "
                                  f"{what.split()[0]} (or an exact solution and k given as "
                                  "expressions to derive it from)")
-            flux = kx * (sympy.diff(u, x) * nx + sympy.diff(u, y) * ny)
+            flux = kx * (sympy.diff(u, x) * nx + sympy.diff(u, y) * ny
+                         + sympy.diff(u, z) * nz)
             expr = flux if neumann else flux + sympy.Float(float(cond.alpha)) * u
             data = _numeric_boundary(expr, text, what)
         elif not callable(data):

@@ -175,7 +175,7 @@ def _bad(kind):
     ("k_array_shape", r"k as an array must hold one number per particle"),
     ("k_array_ids", r"k is given per particle: its values need the particles' global ids"),
     ("k_array_negative", r"the coefficient k must be > 0 in D; k = -1 at \(0.3, 0.4\)"),
-    ("k_type", r"the coefficient k must be a function of \(x, y\), an expression"),
+    ("k_type", r"the coefficient k must be a function of the coordinates, an expression"),
     ("c_negative", r"the coefficient c must be ≥ 0, got c=-1"),
     ("c_negative_somewhere", r"the coefficient c must be ≥ 0 in D; c = -0.2 at \(0.3, 0.4\)"),
     ("no_f", r"a problem needs f, or an exact solution given as an expression"),

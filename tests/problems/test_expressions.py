@@ -71,7 +71,7 @@ def test_missing_pieces():
     ("sum(t for t in (1, 2))", r"'sum' is not an allowed function"),
     ("open('f')", r"'open' is not an allowed function"),
     ("eval('1')", r"'eval' is not an allowed function"),
-    ("z + 1", r"the name 'z' is not allowed \(use x, y, pi, e"),
+    ("w + 1", r"the name 'w' is not allowed \(use x, y, z, pi, e"),
     ("X + 1", r"the name 'X' is not allowed"),
     ("'a'", r"the constant 'a' is not a number"),
     ("True", r"the constant True is not a number"),

@@ -50,3 +50,22 @@ def test_problem_non_finite_raises():
         with np.errstate(divide="ignore"):
             prob.rhs(np.array([[0.5, 0.1]]))
 
+
+
+def test_problem_evaluates_every_coordinate_column():
+    """A 3D problem needs no subclass: callables get (x, y, z), expressions take z, and
+    the derived f, g_N and ∇u are those of three variables."""
+    p3 = Problem(f=lambda x, y, z: x + y + z, g=lambda x, y, z: x * y * z)
+    pts = np.array([[0.1, 0.2, 0.3], [1.0, 2.0, 3.0]])
+    assert np.allclose(p3.rhs(pts), [0.6, 6.0])
+    assert np.allclose(p3.boundary_values(pts), [0.006, 6.0])
+    pe = Problem(exact="x**2 + y**2 + z**2", bc={"all": "neumann"})
+    assert np.allclose(pe.rhs(pts), 6.0)
+    assert np.allclose(pe.exact_gradient(pts), 2 * pts)
+    nrm = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0]])
+    gn = pe.bc["all"].gn(pts, nrm)
+    assert np.allclose(gn, 2 * pts[:, 2])
+    # 2D as before: f(x, y), ∇u with two columns
+    p2 = Problem(exact="x**2 * y")
+    assert np.allclose(p2.rhs(np.array([[0.5, 3.0]])), 6.0)
+    assert p2.exact_gradient(np.array([[0.5, 3.0]])).shape == (1, 2)
