@@ -1,6 +1,6 @@
 """The least-squares stencil: the compiled (numba) kernel, the default, against numpy.
 
-Writes ``docs/compiled_kernel.md`` (``--out``) with:
+Writes ``docs/results/compiled_kernel/compiled_kernel.md`` (``--out``) with:
 
 * the stencil's cost (``assemble_rows`` of one rank, one thread, Halton particles in the
   unit square, best of ``--repeats``) in µs per particle for ``lsq``, ``lsq4``, ``lsq6``
@@ -10,14 +10,17 @@ Writes ``docs/compiled_kernel.md`` (``--out``) with:
   the targets of issue 11 (≤ 15, ≤ 65, ≤ 140 µs);
 * with ``--before DIR`` (a directory holding an older copy of the package renamed
   ``sphpetsc_before``, e.g. ``git archive <commit> sphpetsc``), that copy's compiled kernel
-  beside it, measured in the same process, and the ratio;
+  beside it, measured in the same process and interleaved with this one (run by run, the
+  order alternating), and the ratio of the best CPU times; ``--notes FILE`` appends a
+  paragraph (e.g. the reason for a regression) to the page;
 * the compile: import + first calls in a child process with a fresh ``NUMBA_CACHE_DIR``
   (cold cache), then again with that cache warm — kept out of the numbers above;
 * the default run (``scripts/run --quiet``, 2 ranks) wall time with a cold and a warm
   cache.
 
     .venv/bin/python benchmarks/compiled_kernel.py [--particles 40000] [--numpy-particles
-        10000] [--repeats 3] [--before DIR] [--skip-compile] [--skip-run] [--skip-stencil]
+        10000] [--repeats 3] [--before DIR] [--notes FILE] [--skip-compile] [--skip-run]
+        [--skip-stencil]
 """
 
 from __future__ import annotations
@@ -44,10 +47,13 @@ import profile_stencil  # noqa: E402
 TARGETS = {"lsq": 15.0, "lsq4": 65.0, "lsq6": 140.0}
 
 _COMPILE = """
-import time
+import importlib, time
 t0 = time.perf_counter()
 import numpy as np
-from sphpetsc.fit.interpolation import make_interpolator
+try:
+    make_interpolator = importlib.import_module("sphpetsc.fit.interpolation").make_interpolator
+except ModuleNotFoundError:  # an older copy: the flat layout
+    make_interpolator = importlib.import_module("sphpetsc.interpolation").make_interpolator
 pts = np.random.default_rng(0).random((400, 2))
 for name in ("lsq", "lsqp"):
     for degree, k in ((3, 20), (5, 30)):  # one specialisation serves every degree
@@ -69,7 +75,7 @@ def compile_seconds(cache_dir: str, before: str | None = None) -> float:
     code = _COMPILE
     if before:
         env["PYTHONPATH"] = os.pathsep.join([before, env.get("PYTHONPATH", "")])
-        code = code.replace("from sphpetsc.", "from sphpetsc_before.")
+        code = code.replace('"sphpetsc.', '"sphpetsc_before.')
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
                          text=True, check=True, timeout=900, cwd=ROOT)
     return float(out.stdout.split()[-1])
@@ -85,11 +91,16 @@ def default_run_seconds(cache_dir: str) -> float:
 
 
 def best(n: int, preset: str, interpolation: str | None, backend: str, repeats: int,
-         package: str = "sphpetsc") -> dict:
-    """The run (profile_stencil.run) with the least CPU time of ``repeats``."""
-    runs = [profile_stencil.run(n, "halton", scheme_name=preset, interpolation=interpolation,
-                                backend=backend, package=package) for _ in range(repeats)]
-    return min(runs, key=lambda r: r["cpu"])
+         packages: tuple[str, ...] = ("sphpetsc",)) -> list[dict]:
+    """Per package, the run (profile_stencil.run) with the least CPU time of ``repeats``;
+    the packages' runs interleaved, their order alternating from one repeat to the next."""
+    runs: dict[str, list] = {pkg: [] for pkg in packages}
+    for rep in range(repeats):
+        for pkg in packages if rep % 2 == 0 else packages[::-1]:
+            runs[pkg].append(profile_stencil.run(n, "halton", scheme_name=preset,
+                                                 interpolation=interpolation, backend=backend,
+                                                 package=pkg))
+    return [min(runs[pkg], key=lambda r: r["cpu"]) for pkg in packages]
 
 
 def main(argv=None) -> None:
@@ -105,8 +116,11 @@ def main(argv=None) -> None:
     ap.add_argument("--skip-run", action="store_true", help="no scripts/run timing")
     ap.add_argument("--skip-stencil", action="store_true",
                     help="only the compile and default-run timings (written to --out-timings)")
-    ap.add_argument("--out", default=str(ROOT / "docs" / "compiled_kernel.md"))
-    ap.add_argument("--out-timings", default=str(ROOT / "docs" / "compiled_kernel_compile.md"),
+    ap.add_argument("--notes", default=None,
+                    help="a Markdown file whose text is appended to the page")
+    page = ROOT / "docs" / "results" / "compiled_kernel"
+    ap.add_argument("--out", default=str(page / "compiled_kernel.md"))
+    ap.add_argument("--out-timings", default=str(page / "compiled_kernel_compile.md"),
                     help="the page of the compile and default-run timings")
     args = ap.parse_args(argv)
     if args.skip_stencil:
@@ -126,6 +140,8 @@ def main(argv=None) -> None:
     if not args.skip_stencil:
         lines += stencil_table(args)
     timings(args, lines)
+    if args.notes:
+        lines += [Path(args.notes).read_text().strip(), ""]
     Path(args.out).write_text("\n".join(lines))
     print(f"wrote {args.out}")
 
@@ -151,18 +167,19 @@ def stencil_table(args) -> list[str]:
               f"CPU time of {args.repeats}. With the whole-row pass of the per-node rule "
               "(`CompiledLeastSquares.assemble_chunk`) `fit` holds the merge into rows too. "
               "`numba before` is the older copy given by `--before`, run in the same "
-              "process; `CPU vs before` compares the numba rows.", "",
+              f"process, interleaved with `numba` ({args.repeats} runs each, the order "
+              "alternating); `CPU vs before` compares the numba rows.", "",
               "| preset | rule | kernel | N | search | fit | stencil numpy | wall | CPU | "
               "target | CPU vs numpy | CPU vs before |",
               "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for preset in args.presets.split(","):
         for interpolation in (None, "lsqp"):
             ref = best(args.numpy_particles, preset, interpolation, "numpy",
-                       max(1, args.repeats - 2))
+                       max(1, args.repeats - 2))[0]
             rows = [("numpy", ref, args.numpy_particles)]
-            for name, package in kernels:
-                rows.append((name, best(args.particles, preset, interpolation, "numba",
-                                        args.repeats, package), args.particles))
+            got = best(args.particles, preset, interpolation, "numba", args.repeats,
+                       tuple(package for _, package in kernels))
+            rows += [(name, r, args.particles) for (name, _), r in zip(kernels, got)]
             rule = interpolation or "lsq"
             old = rows[2][1] if len(rows) > 2 else None
             for name, r, n in rows:

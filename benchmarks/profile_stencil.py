@@ -37,20 +37,21 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 
+from sphpetsc.fit.protocol import Interpolator  # noqa: E402
 from sphpetsc.pipeline.memory import peak_rss_mb  # noqa: E402
 
 
-class _Timed:
-    """Wraps an interpolator: total time of its calls (search + fit)."""
+class _Timed(Interpolator):
+    """Wraps an interpolator: total time of its calls (search + fit). An older copy of the
+    package (``--package``) may predate the protocol: what it lacks takes the defaults."""
 
     def __init__(self, itp):
         self.itp = itp
+        self.name = itp.name
         self.seconds = 0.0
-        if hasattr(itp, "around"):  # the grouped entry point, when the rule has one
-            self.around = self._around
+        self.shared_rows = getattr(itp, "shared_rows", False)
         if getattr(itp, "assemble_chunk", None) is not None:  # whole rows, compiled
             self.assemble_chunk = self._assemble_chunk
-        self.shared_rows = getattr(itp, "shared_rows", False)
 
     def _timed(self, fun, *args):
         t0 = time.perf_counter()
@@ -61,7 +62,9 @@ class _Timed:
     def __call__(self, q):
         return self._timed(self.itp, q)
 
-    def _around(self, centres, q, valid=None):
+    def around(self, centres, q, valid=None):
+        if not hasattr(self.itp, "around"):  # an older copy's linear rules
+            return super().around(centres, q, valid)
         return self._timed(self.itp.around, centres, q, valid)
 
     def _assemble_chunk(self, *args):

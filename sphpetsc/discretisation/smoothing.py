@@ -4,23 +4,13 @@
     h = κ·dx for every particle, dx the mean spacing sqrt(|D|/N).
 ``local`` (ours)
     h_i = κ·s_i with s_i a local spacing from the particle's k = :data:`LOCAL_NEIGHBOURS`
-    nearest neighbours, s_i = sqrt(A_i / k), A_i the area of the disk of radius r_k (the
-    k-th neighbour distance) that lies in D (the disk is cut by the tangent line at
-    distance dist(x_i, ∂D), so a particle next to ∂D is not taken for a sparse one). The
-    raw s_i are then averaged :data:`LOCAL_PASSES` times over the same neighbours with
-    the weight (1 − d²/r_k²)², so neighbouring h differ little.
-
-Measured (docs/graded.md: unit square, Halton particles graded by ρ = (0.1/(r + 0.1))^β,
-u3, 4,000 / 16,000 / 64,000 particles): with ``lsq`` the local h keeps order 2 (2.07, 1.76
-for β = 1; 2.09, 1.95 for β = 2) at 0.43–0.53× (β = 1) and 0.13–0.14× (β = 2) the global
-h's δ. ``lsq4p`` keeps order 4 with either rule, but at the preset's κ = 2 its local h is
-2.3–2.4× *above* the global one for β = 1 (0.46–0.50× below for β = 2): lsq4p's error has
-a sharp minimum near κ = 1.5 (the kernel's and the fit's error terms cancel; uniform
-Halton, 4,000: δ3 1.6e-6 at κ = 1.5 against 1.1e-5 at κ = 2), and the global h, whose
-h/s falls to about 1.5 where the particles are coarse and u3's error peaks, sits near it
-there. At κ = 1.5 the local h is the better one at every N. The local spacing itself
-scales as it should (s·√N at a fixed point is constant to 1 % over 4,000 … 64,000); 0–6
-averaging passes or 32 neighbours change δ by at most 10 %.
+    nearest neighbours, s_i = (V_i / k)^(1/d), V_i the part inside D of the ball of radius
+    r_k (the k-th neighbour distance), the ball cut by the tangent line (plane) at
+    distance dist(x_i, ∂D), so a particle next to ∂D is not taken for a sparse one. The
+    raw s_i are then averaged :data:`LOCAL_PASSES` times over the same neighbours with the
+    weight (1 − d²/r_k²)², so neighbouring h differ little. Why and when it pays (graded
+    particles, against the global h): docs/results/graded/graded.md and
+    docs/results/stencil/stencil.md.
 
 On top of either, the near-boundary rule of the scheme (:data:`NEAR_BOUNDARY`), today the
 paper's shrink h_i = min(h_i, dist(x_i, ∂D)/ρ_max).
@@ -30,7 +20,7 @@ R_i that is tracked exactly (R⁰_i = r_k(i), Rᵖ_i = max(Rᵖ⁻¹_i, max_j d_
 is returned as a *reach*: a holder of every particle within R_i of x_i computes the same
 h_i as a holder of all particles. Neighbours tied at the distance r_k get weight exactly
 0, and the weighted sums run over the neighbours in global-id order, so the value does
-not depend on storage order either.
+not depend on storage order either. Points are (n, d), d = 2 or 3.
 """
 
 from __future__ import annotations
@@ -89,13 +79,18 @@ NEAR_BOUNDARY = {"shrink": smoothing_lengths, "floor": floored_lengths}
 OUTSIDE_NODES = ("floor",)
 
 
-def _disk_area_inside(r: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """Area of the disk of radius r whose centre is d ≥ 0 from a straight boundary, on the
-    inner side."""
+def _spacing_inside(r: np.ndarray, d: np.ndarray, k: int, dim: int) -> np.ndarray:
+    """(V / k)^(1/dim), V the part of the ball of radius r whose centre is d ≥ 0 from a
+    straight (plane) boundary that lies on the inner side."""
     d = np.clip(d, 0.0, None)
-    t = np.clip(d / r, 0.0, 1.0)
-    cap = r**2 * np.arccos(t) - d * np.sqrt(np.clip(r**2 - d**2, 0.0, None))
-    return np.pi * r**2 - cap
+    if dim == 2:
+        t = np.clip(d / r, 0.0, 1.0)
+        cap = r**2 * np.arccos(t) - d * np.sqrt(np.clip(r**2 - d**2, 0.0, None))
+        return np.sqrt((np.pi * r**2 - cap) / k)
+    if dim != 3:
+        raise ValueError(f"local smoothing length: points in 2 or 3 dimensions, got {dim}")
+    cap = np.clip(r - d, 0.0, 2 * r)  # height of the part of the ball beyond ∂D
+    return np.cbrt((4.0 / 3.0 * np.pi * r**3 - np.pi * cap**2 * (3 * r - cap) / 3.0) / k)
 
 
 def local_spacing(points: np.ndarray, ids: np.ndarray, domain: Domain,
@@ -105,8 +100,8 @@ def local_spacing(points: np.ndarray, ids: np.ndarray, domain: Domain,
 
     Parameters
     ----------
-    points : ndarray (n, 2)
-        All particles (interior and boundary; on a rank: its own and its halo).
+    points : ndarray (n, d)
+        All particles (interior and boundary; on a rank: its own and its halo); d = 2, 3.
     ids : ndarray (n,)
         Global ids (fix the order of the sums).
     domain : Domain
@@ -131,7 +126,7 @@ def local_spacing(points: np.ndarray, ids: np.ndarray, domain: Domain,
     r2 = d2.max(axis=1)
     r = np.sqrt(r2)
     dist = np.abs(domain.distance(points))
-    s = np.sqrt(_disk_area_inside(r, dist) / k)
+    s = _spacing_inside(r, dist, k, points.shape[1])
     w = np.clip(1.0 - d2 / r2[:, None], 0.0, None) ** 2
     # sum in global-id order, the zero weights (ties at r_k) last: order-independent
     key = np.where(w > 0, ids[nb], np.iinfo(np.int64).max)

@@ -17,21 +17,23 @@ a local one, :mod:`sphpetsc.discretisation.smoothing`); near ∂D the scheme's b
 h_i = min(h, dist(x_i, ∂D)/ρ_max) keeps every x_ij in D, and the outermost may lie on ∂D,
 where it takes g directly.
 
-Row scaling (ours): by default each row is divided by W_i = Σ_j |w_ij|, so for Brookshaw's
-positive weights it reads u_i − Σ_j (w_ij/W_i) Σ_m c_ijm u_m = −f_i/W_i + …: unit diagonal
-(before self-terms), the same solution. The shrink rule makes W_i ∝ 1/h_i² grow without
-bound near ∂D; unscaled rows then differ by (h/h_i)², and GMRES on the true residual needed
-108 instead of 14 iterations (25,600 Halton particles, rtol 1e-12). (|w|, not w: the
-weights of a moment-corrected kernel change sign: on the 21-point rule the off-centre
-weights of corrected4 sum to 16, their absolute values to 22.9.) ``row_scaling="none"``
-assembles the plain −Δ_h; ``LocalRows.scale`` holds the factors either way.
+Row scaling (ours): by default each row is divided by W_i = Σ_j |w_ij| (|w|: the weights
+of a moment-corrected kernel change sign), so for Brookshaw's positive weights it reads
+u_i − Σ_j (w_ij/W_i) Σ_m c_ijm u_m = −f_i/W_i + …: unit diagonal (before self-terms), the
+same solution. The shrink rule makes W_i ∝ 1/h_i² grow without bound near ∂D, and GMRES
+on unscaled rows needs many more iterations (docs/results/stencil/stencil.md).
+``row_scaling="none"`` assembles the plain −Δ_h; ``LocalRows.scale`` holds the factors
+either way.
 
 Poor rows (ours): a least-squares row whose diagonal is not positive, or whose
 off-diagonal weight Σ_{m≠i} |a_im| exceeds :data:`POOR_ROW_RATIO` times it, is made again
 from fits to ⌈1.5 k⌉ neighbours, up to :data:`WIDEN_ROUNDS` times, and the better row is
 kept. The test reads the row alone, so the result is the same on any number of ranks (its
 reach grows with the fit). Clumps and voids of uniform random particles give such rows;
-Halton, grid and jitter particles none (docs/particle_sets.md).
+Halton, grid and jitter particles none (docs/results/particle_sets/particle_sets.md).
+
+Points are (n, d); the quadrature of a row is the circle rule of the scheme, so the rows
+themselves are 2D.
 """
 
 from __future__ import annotations
@@ -51,23 +53,15 @@ from sphpetsc.discretisation.smoothing import (
     row_smoothing_lengths,
     smoothing_lengths,
 )
+from sphpetsc.exceptions import SolverError
 from sphpetsc.fit.interpolation import LEAST_SQUARES, make_interpolator
+from sphpetsc.fit.protocol import Interpolator
 from sphpetsc.geometry.domain import Domain
 from sphpetsc.problems.problem import Problem
 
-__all__ = [
-    "NEAR_BOUNDARY",
-    "POOR_ROW_RATIO",
-    "LocalRows",
-    "assemble_rows",
-    "check_singular_rows",
-    "check_small_system",
-    "csr_positions",
-    "replace_rows",
-    "row_quality",
-    "scheme_interpolator",
-    "smoothing_lengths",
-]
+__all__ = ["NEAR_BOUNDARY", "POOR_ROW_RATIO", "LocalRows", "assemble_rows",
+           "check_singular_rows", "check_small_system", "csr_positions", "replace_rows",
+           "row_quality", "scheme_interpolator", "smoothing_lengths"]
 
 _ROW_CHUNK = 1 << 11  # rows per vectorised batch (bounds temporary memory)
 _ON_BOUNDARY = 1e-9  # relative to h_i: a quadrature point this close to ∂D is on ∂D
@@ -96,6 +90,9 @@ class LocalRows:
     quality : (ndarray, ndarray) or None
         :func:`row_quality` of these rows where the assembly already computed it (the
         least-squares schemes' poor-row test), else None.
+    search_seconds : float
+        Time spent in neighbour queries while these rows were assembled (the pipeline's
+        profile: the interpolator's :attr:`~sphpetsc.fit.protocol.Interpolator.search_seconds`).
     """
 
     rows: np.ndarray
@@ -107,6 +104,7 @@ class LocalRows:
     reach: np.ndarray
     scale: np.ndarray | None = None
     quality: tuple[np.ndarray, np.ndarray] | None = None
+    search_seconds: float = 0.0
 
     @property
     def nnz(self) -> int:
@@ -130,14 +128,14 @@ def assemble_rows(
     scheme: Scheme,
     spacing: float,
     workers: int = 1,
-    interpolator=None,
+    interpolator: Interpolator | None = None,
     row_scaling: str = "unit",
 ) -> LocalRows:
     """Rows of −Δ_h for the interior particles ``rows``.
 
     Parameters
     ----------
-    points : ndarray (n, 2)
+    points : ndarray (n, d)
         All particles the rows may use (on a rank: its own and its halo).
     boundary : ndarray of bool (n,)
         True for boundary particles (known values).
@@ -151,10 +149,10 @@ def assemble_rows(
         The mean particle spacing dx; h = scheme.kappa · dx.
     workers : int
         Threads for the KD-tree queries (1 under MPI).
-    interpolator : optional
-        A prebuilt interpolator over ``points`` (else one is made). One with an
-        ``around(centres, q, valid)`` method (the least-squares rule) is given each row's
-        quadrature points grouped by row, which lets it share one search per row.
+    interpolator : Interpolator, optional
+        A prebuilt interpolator over ``points`` (else one is made,
+        :func:`scheme_interpolator`). It is given each row's quadrature points grouped by
+        row (``around``), which lets it share one search (or one fit) per row.
     row_scaling : {'unit', 'none'}
         Divide each row by Σ_j w_ij (default) or assemble −Δ_h as it is.
 
@@ -299,11 +297,9 @@ def _assemble(points, boundary, ids, domain, problem, scheme, row_scaling, rows,
     rhs = -f
     reach = np.empty(m_all)
     csr = _CsrBuilder(m_all)
-    around = getattr(interpolator, "around", None)
-    shared = around is not None and getattr(interpolator, "shared_rows", False)
     # an interpolator that assembles whole rows itself (the compiled per-node rule); it
     # stops before a row with a fit to widen, which then takes the general path below
-    fused = getattr(interpolator, "assemble_chunk", None)
+    fused = interpolator.assemble_chunk
     lo = 0
     general_to = 0  # rows below this take the general path (the fused pass stopped there)
     while lo < m_all:
@@ -312,9 +308,9 @@ def _assemble(points, boundary, ids, domain, problem, scheme, row_scaling, rows,
         m = hi - lo
         hr = h[lo:hi]
         xr = points[r]
-        q = xr[:, None, :] + hr[:, None, None] * xi[None, :, :]  # (m, nq, 2)
+        q = xr[:, None, :] + hr[:, None, None] * xi[None, :, :]  # (m, nq, d)
         w = wq[None, :] / hr[:, None] ** 2  # (m, nq)
-        dq_bnd = domain.distance(q.reshape(-1, 2))
+        dq_bnd = domain.distance(q.reshape(-1, q.shape[2]))
         if outside_ok:  # nodes outside D (the boundary rule puts them there): the fit's
             dq_bnd = np.abs(dq_bnd)
         on_bnd = (dq_bnd <= _ON_BOUNDARY * np.repeat(hr, nq)).reshape(m, nq)
@@ -341,12 +337,9 @@ def _assemble(points, boundary, ids, domain, problem, scheme, row_scaling, rows,
             continue
         if gsum is not None:
             rhs[lo:hi] += gsum
-        if around is not None:
-            itp = around(xr, q, inner)
-        else:
-            itp = interpolator(q[inner])
+        itp = interpolator.around(xr, q, inner)
         mq = itp.indices.shape[1]
-        merged = _shared_row(itp, inner, w) if shared else None
+        merged = _shared_row(itp, inner, w) if interpolator.shared_rows else None
         if merged is not None:
             # one neighbour list per row (a per-particle fit): Σ_j w_ij c_ijm summed here,
             # k + 1 entries per row instead of nq·k scattered and sorted
@@ -371,7 +364,7 @@ def _assemble(points, boundary, ids, domain, problem, scheme, row_scaling, rows,
         # per-query reach, grown by the distance of the query from its particle
         rq = np.zeros((m, nq))
         dq = (q - xr[:, None, :])[inner]
-        rq[inner] = itp.reach + np.hypot(dq[:, 0], dq[:, 1])
+        rq[inner] = itp.reach + _lengths(dq)
         reach[lo:hi] = np.maximum(np.maximum(rq.max(axis=1), hr * rule.rho_max),
                                   h_reach[lo:hi])
         # boundary particles carry known values: to the right-hand side
@@ -388,6 +381,13 @@ def _assemble(points, boundary, ids, domain, problem, scheme, row_scaling, rows,
     indptr, indices, data = csr.finish()
     return LocalRows(rows=rows, indptr=indptr, indices=indices, data=data, rhs=rhs, h=h,
                      reach=reach, scale=scale)
+
+
+def _lengths(v: np.ndarray) -> np.ndarray:
+    """|v| of each row of v (m, d) (``hypot`` in 2D, as every rank computes it)."""
+    if v.shape[1] == 2:
+        return np.hypot(v[:, 0], v[:, 1])
+    return np.sqrt(np.einsum("ij,ij->i", v, v))
 
 
 def _shared_row(itp, inner: np.ndarray, w: np.ndarray):
@@ -465,15 +465,7 @@ class _CsrBuilder:
                 counts -= np.bincount(starts[zero] // width, minlength=m)
                 keep = ~zero
                 cols_u, sums = cols_u[keep], sums[keep]
-        a = self.nnz
-        b = a + len(sums)
-        self._reserve(b, len(sums) / m)
-        self.indices[a:b] = cols_u
-        self.data[a:b] = sums
-        np.cumsum(counts, out=self.indptr[self.row + 1:self.row + m + 1])
-        self.indptr[self.row + 1:self.row + m + 1] += a
-        self.row += m
-        self.nnz = b
+        self.append(counts, cols_u, sums)
 
     def append(self, counts: np.ndarray, cols: np.ndarray, vals: np.ndarray) -> None:
         """Append rows already merged: ``counts`` (m,) entries per row, their sorted
@@ -509,8 +501,6 @@ def check_singular_rows(rows: LocalRows, disc: Any, comm: Any = None) -> None:
     sphpetsc.exceptions.SolverError
         ``reason='SINGULAR_MATRIX'``, naming how many rows vanish.
     """
-    from sphpetsc.exceptions import SolverError
-
     counts = np.diff(rows.indptr)
     # Σ_m |A_im| per row (bincount, not reduceat: empty rows at the end are fine)
     absrow = np.bincount(np.repeat(np.arange(len(counts)), counts), minlength=len(counts),
@@ -545,7 +535,6 @@ def row_quality(rows: LocalRows) -> tuple[np.ndarray, np.ndarray]:
 
     Examples
     --------
-    >>> import numpy as np
     >>> r = LocalRows(np.array([0, 1]), np.array([0, 2, 4]), np.array([0, 1, 0, 1]),
     ...               np.array([1.0, -0.5, 2.0, -0.1]), np.zeros(2), np.ones(2),
     ...               np.zeros(2), np.ones(2))
@@ -592,8 +581,6 @@ def check_small_system(dense: np.ndarray, disc: Any) -> float:
     sphpetsc.exceptions.SolverError
         ``reason='SINGULAR_MATRIX'`` when the condition number exceeds 1e8.
     """
-    from sphpetsc.exceptions import SolverError
-
     if dense.size == 0:
         return 1.0
     sv = np.linalg.svd(dense, compute_uv=False)

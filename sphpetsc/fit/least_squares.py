@@ -31,22 +31,23 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from sphpetsc.fit import monomials
+from sphpetsc.fit.constants import RANK
+from sphpetsc.neighbours.knn import k_nearest
 
 __all__ = ["RANK_TOLERANCE", "LocalFits", "fit", "nearest_neighbours"]
 
-#: V counts as rank deficient when some |R_jj| < RANK_TOLERANCE · ‖V_j‖ (the 2D rule's).
-RANK_TOLERANCE = 1e-10
+#: V counts as rank deficient when some |R_jj| < RANK_TOLERANCE · ‖V_j‖ (the 2D rules'
+#: :data:`~sphpetsc.fit.constants.RANK`).
+RANK_TOLERANCE = RANK
 _CHUNK = 4096  # centres per batch of the QR (bounds the (Q, K, M) temporaries)
 
 
 def nearest_neighbours(points: np.ndarray, centres: np.ndarray, k: int,
                        ids: np.ndarray | None = None, extra: int = 8,
                        tree: cKDTree | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """The k nearest points of each centre, ties at equal distance broken by ``ids``.
-
-    Why the tie rule: on a lattice many neighbours are equidistant, and which of them a
-    KD-tree returns depends on the storage order; sorting by (squared distance, id) over
-    ``k + extra`` candidates makes the choice a property of the particles.
+    """The k nearest points of each centre, ties at equal distance broken by ``ids``
+    (default: the position): :func:`sphpetsc.neighbours.knn.k_nearest` over ``k + extra``
+    candidates.
 
     ``tree`` is a prebuilt ``cKDTree(points)`` (callers that query in batches reuse one).
 
@@ -58,14 +59,8 @@ def nearest_neighbours(points: np.ndarray, centres: np.ndarray, k: int,
     points = np.asarray(points, dtype=float)
     centres = np.asarray(centres, dtype=float)
     ids = np.arange(len(points)) if ids is None else np.asarray(ids)
-    kk = min(k + extra, len(points))
-    _, idx = (cKDTree(points) if tree is None else tree).query(centres, k=kk)
-    idx = idx.reshape(len(centres), kk)
-    # recompute the distances here: the same bits whatever the tree did
-    d2 = np.sum((points[idx] - centres[:, None, :]) ** 2, axis=2)
-    order = np.lexsort((ids[idx], d2), axis=-1)[:, :k]
-    idx = np.take_along_axis(idx, order, axis=1)
-    return idx, np.sqrt(np.take_along_axis(d2, order, axis=1))
+    idx, d2, _ = k_nearest(points, ids, centres, k, tree, extra)
+    return idx, np.sqrt(d2)
 
 
 @dataclass

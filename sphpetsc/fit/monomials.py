@@ -1,12 +1,12 @@
 """Monomials in d variables (d = 2 or 3): exponents, values and derivatives.
 
 Order: by total degree, then by descending exponent of the first variable, then of the
-second, … In 2D that is 1, x, y, x², xy, y², … (the order of ``sphpetsc.fit.interpolation``'s
-``_monomial_exponents``); in 3D 1, x, y, z, x², xy, xz, y², yz, z², …
+second, … In 2D that is 1, x, y, x², xy, y², …; in 3D 1, x, y, z, x², xy, xz, y², yz, z², …
 
-All values come from one recurrence: every monomial of degree n ≥ 1 is a monomial of
-degree n − 1 (its *parent*) times one variable (the first whose exponent is positive), so
-the values cost one multiplication each and no power is ever formed. Derivatives use
+All values come from one recurrence (:func:`recurrence`): every monomial of degree n ≥ 1
+is a monomial of degree n − 1 (its *parent*) times one variable (the first whose exponent
+is positive), so the values cost one multiplication each and no power is ever formed; the
+compiled fits (:mod:`sphpetsc.fit.compiled_fits`) run the same table. Derivatives use
 ∂_k z^α = α_k z^{α − e_k}, a scaled value of another monomial of the same table.
 """
 
@@ -20,16 +20,18 @@ import numpy as np
 __all__ = [
     "exponents",
     "gradients",
+    "gram_index",
     "index_of",
     "laplacians",
     "n_monomials",
+    "recurrence",
     "values",
 ]
 
 
-def n_monomials(degree: int, dim: int) -> int:
+def n_monomials(degree: int, dim: int = 2) -> int:
     """The number of monomials of total degree ≤ ``degree`` in ``dim`` variables,
-    C(degree + dim, dim): 10, 20, 56, 120 for degrees 2, 3, 5, 7 in 3D."""
+    C(degree + dim, dim): 6, 10, 21, 36 for degrees 2, 3, 5, 7 in 2D; 10, 20, 56, 120 in 3D."""
     return comb(degree + dim, dim)
 
 
@@ -74,8 +76,14 @@ def index_of(alpha, degree: int) -> int:
 
 
 @cache
-def _recurrence(degree: int, dim: int) -> tuple[np.ndarray, np.ndarray]:
-    """(parent, variable) of every monomial after the constant: z^α = z^parent · z_var."""
+def recurrence(degree: int, dim: int) -> tuple[np.ndarray, np.ndarray]:
+    """(parent, variable) of every monomial after the constant: z^α = z^parent · z_var.
+
+    Examples
+    --------
+    >>> [a.tolist() for a in recurrence(2, 2)]  # x, y, x², xy, y²
+    [[0, 0, 1, 2, 2], [0, 1, 0, 0, 1]]
+    """
     e = exponents(degree, dim)
     look = _lookup(degree, dim)
     parent = np.empty(len(e) - 1, dtype=np.int64)
@@ -99,12 +107,32 @@ def values(z: np.ndarray, degree: int) -> np.ndarray:
     z = np.asarray(z, dtype=float)
     dim = z.shape[-1]
     _check(degree, dim)
-    parent, var = _recurrence(degree, dim)
+    parent, var = recurrence(degree, dim)
     out = np.empty((*z.shape[:-1], len(parent) + 1))
     out[..., 0] = 1.0
     # parents always come before their children (lower degree), so one forward sweep
     for i, (p, k) in enumerate(zip(parent, var), start=1):
         np.multiply(out[..., p], z[..., k], out=out[..., i])
+    return out
+
+
+@cache
+def gram_index(degree: int, dim: int = 2) -> np.ndarray:
+    """G[a, b]: the position, among the monomials of degree ≤ 2·degree, of the product of
+    monomials a and b of the basis (z_1, …, z_d, …, 1) (the constant *last*), so that the
+    Gram matrix VᵀV of that basis is the moments Σ_m z_m^γ at G.
+
+    Examples
+    --------
+    >>> gram_index(1).tolist()  # basis x, y, 1
+    [[3, 4, 1], [4, 5, 2], [1, 2, 0]]
+    """
+    e = exponents(degree, dim)
+    basis = np.r_[1:len(e), 0]
+    sums = e[basis][:, None, :] + e[basis][None, :, :]
+    out = np.array([[index_of(alpha, 2 * degree) for alpha in row] for row in sums],
+                   dtype=np.int64)
+    out.setflags(write=False)
     return out
 
 

@@ -15,11 +15,13 @@ import pytest
 import scipy.sparse as sp
 from conftest import ROOT
 
-import sphpetsc.fit.interpolation as itp_mod
 from sphpetsc import UnitSquare, generate, get_problem, get_scheme
 from sphpetsc.discretisation.circle_rules import circle_rule
 from sphpetsc.discretisation.stencil import _CsrBuilder, assemble_rows, smoothing_lengths
-from sphpetsc.fit.interpolation import LeastSquaresInterpolator, _monomial_exponents
+from sphpetsc.fit.interpolation import Interpolator, LeastSquaresInterpolator
+from sphpetsc.fit.monomials import exponents
+from sphpetsc.neighbours import constants
+from sphpetsc.neighbours.candidates import CandidateSearch
 
 DOM = UnitSquare()
 
@@ -33,7 +35,7 @@ def _reference(points, ids, q, degree, k):
     dk2 = np.take_along_axis(d2, order[:, -1:], axis=1)
     s = np.sqrt(dk2)[..., None]
     z = (points[idx] - q[:, None, :]) / s
-    ex = _monomial_exponents(degree)
+    ex = exponents(degree, 2)
     vand = z[..., 0, None] ** ex[:, 0] * z[..., 1, None] ** ex[:, 1]  # (Q, k, nm)
     gram = np.einsum("qka,qkb->qab", vand, vand)
     rhs = np.zeros((len(q), len(ex), 1))
@@ -86,16 +88,16 @@ def test_kdtree_fallback_matches(layout, monkeypatch):
     centres, q, valid = _quadrature_queries(p)
     fast = LeastSquaresInterpolator(p.points, p.ids).around(centres, q, valid)
     calls = []
-    orig = LeastSquaresInterpolator._exact_neighbours
+    orig = CandidateSearch.exact
 
-    def spy(self, qq):
+    def spy(self, qq, k):
         calls.append(len(qq))
-        return orig(self, qq)
+        return orig(self, qq, k)
 
-    monkeypatch.setattr(LeastSquaresInterpolator, "_exact_neighbours", spy)
-    for name, value in (("_BETA", 1e-3), ("_MAX_CANDIDATES", 1)):
+    monkeypatch.setattr(CandidateSearch, "exact", spy)
+    for name, value in (("CANDIDATE_BETA", 1e-3), ("MAX_CANDIDATES", 1)):
         with monkeypatch.context() as m:
-            m.setattr(itp_mod, name, value)
+            m.setattr(constants, name, value)
             calls.clear()
             slow = LeastSquaresInterpolator(p.points, p.ids).around(centres, q, valid)
         assert sum(calls) == int(valid.sum()), name  # every query went the slow way
@@ -110,9 +112,9 @@ def test_tie_groups_on_the_integer_lattice(force_tree, monkeypatch):
     xs, ys = np.meshgrid(np.arange(-6.0, 7.0), np.arange(-6.0, 7.0))
     pts = np.column_stack([xs.ravel(), ys.ravel()])
     q = np.array([[0.0, 0.0], [0.5, 0.0], [0.5, 0.5], [1.0, 2.0]])
-    monkeypatch.setattr(itp_mod, "_EXTRA", 0)
+    monkeypatch.setattr(constants, "EXTRA", 0)
     if force_tree:
-        monkeypatch.setattr(itp_mod, "_BETA", 1e-3)
+        monkeypatch.setattr(constants, "CANDIDATE_BETA", 1e-3)
     for seed in range(3):
         ids = np.random.default_rng(seed).permutation(len(pts)).astype(np.int64)
         res = LeastSquaresInterpolator(pts, ids, degree=1, k=15)(q)
@@ -219,13 +221,16 @@ def test_csr_builder_matches_scipy(scaled):
 
 
 def test_assemble_rows_generic_and_grouped_paths_agree():
-    """An interpolator without ``around`` (queries one by one) gives the same rows."""
+    """An interpolator with the protocol's default ``around`` (the valid queries one by
+    one, no grouping) gives the same rows."""
     p = generate(DOM, 700, "jitter", seed=6)
     rows = np.flatnonzero(~p.boundary)
     sch = get_scheme("lsq")
     full = LeastSquaresInterpolator(p.points, p.ids)
 
-    class Plain:
+    class Plain(Interpolator):
+        name = "plain"
+
         def __call__(self, q):
             return full(q)
 

@@ -14,8 +14,10 @@ import pytest
 from sphpetsc import UnitSquare, generate, get_problem, get_scheme
 from sphpetsc.discretisation.circle_rules import circle_rule
 from sphpetsc.discretisation.stencil import smoothing_lengths
-from sphpetsc.fit.compiled import CompiledLeastSquares, build_cells, lsq_around
-from sphpetsc.fit.interpolation import LeastSquaresInterpolator, _monomial_exponents, n_monomials
+from sphpetsc.fit.compiled import CompiledLeastSquares, lsq_around
+from sphpetsc.fit.interpolation import Interpolator, LeastSquaresInterpolator
+from sphpetsc.fit.monomials import exponents, n_monomials
+from sphpetsc.neighbours.cells import build_cells
 
 DOM = UnitSquare()
 DEFAULT_K = {1: 6, 2: 12, 3: 20, 4: 20}
@@ -75,7 +77,7 @@ def _brute(points, ids, q, k):
 def _rounding_tolerance(points, q, idx, reach, coef, degree):
     """Per row: 1e-15 · cond(VᵀV) · max(1, max|c|), at least 1e-12 — what two correct
     normal-equation solves may differ by (their moments are summed in different orders)."""
-    ex = _monomial_exponents(degree)
+    ex = exponents(degree, 2)
     z = (points[idx] - q[:, None, :]) / reach[:, None, None]
     vand = z[..., 0, None] ** ex[:, 0] * z[..., 1, None] ** ex[:, 1]
     cond = np.linalg.cond(np.einsum("qka,qkb->qab", vand, vand))
@@ -83,7 +85,7 @@ def _rounding_tolerance(points, q, idx, reach, coef, degree):
 
 
 def _vandermonde(points, q, idx, reach, degree):
-    ex = _monomial_exponents(degree)
+    ex = exponents(degree, 2)
     z = (points[idx] - q[:, None, :]) / reach[:, None, None]
     return z[..., 0, None] ** ex[:, 0] * z[..., 1, None] ** ex[:, 1]
 
@@ -178,7 +180,7 @@ def test_qr_degrees_exact_and_lstsq(degree, k, layout):
     assert np.array_equal(got.indices, idx)
     assert np.array_equal(got.reach, np.sqrt(d2k))
     # reference: the minimum-norm least-squares fit by np.linalg.lstsq (SVD)
-    ex = _monomial_exponents(degree)
+    ex = exponents(degree, 2)
     z = (p.points[idx] - qv[:, None, :]) / got.reach[:, None, None]
     vand = _vandermonde(p.points, qv, idx, got.reach, degree)
     ref = np.array([np.linalg.lstsq(v, np.eye(k), rcond=None)[0][0] for v in vand])
@@ -247,7 +249,7 @@ def test_collinear_neighbours_raise_one_line(degree, k):
 
 def test_bad_arguments():
     pts = np.random.default_rng(0).random((50, 2))
-    with pytest.raises(ValueError, match="degree must be an integer 1 … 7"):
+    with pytest.raises(ValueError, match=r"degree must be one of \[1, 2, 3, 4, 5, 6, 7\]"):
         CompiledLeastSquares(pts, np.arange(50), 8, 60)
     with pytest.raises(ValueError, match=f"≥ {n_monomials(5)}"):
         CompiledLeastSquares(pts, np.arange(50), 5, 20)
@@ -285,7 +287,7 @@ def test_assembled_rows_match_numpy_path(preset, interpolation, layout, n):
     itp_a, a = _rows(p, scheme, "numpy")
     itp_b, b = _rows(p, scheme, "numba")
     assert type(itp_b).__module__ == "sphpetsc.fit.compiled"
-    assert type(itp_a).__module__ == "sphpetsc.fit.interpolation"
+    assert type(itp_a).__module__ in ("sphpetsc.fit.per_node", "sphpetsc.fit.per_particle")
     ma, mb = a.to_scipy(len(p.points)), b.to_scipy(len(p.points))
     size = abs(ma).max(axis=1).toarray()[:, 0]
     dev = abs(ma - mb).max(axis=1).toarray()[:, 0]
@@ -296,9 +298,11 @@ def test_assembled_rows_match_numpy_path(preset, interpolation, layout, n):
     np.testing.assert_allclose(b.reach, a.reach, rtol=1e-14, atol=0)
 
 
-class _GeneralPath:
+class _GeneralPath(Interpolator):
     """The compiled interpolator without its whole-row kernel: assemble_rows then takes its
     general path (``around`` + the numpy merge and CSR builder)."""
+
+    name = "general"
 
     def __init__(self, itp):
         self.itp = itp
@@ -337,7 +341,7 @@ def test_whole_row_kernel_matches_general_path(preset, domain, layout, n, option
         itp = make_interpolator(scheme.interpolation, p.points, p.ids, p.spacing,
                                 scheme.degree, scheme.neighbours, bounds=dom.bounds,
                                 backend=backend)
-        assert (backend == "numba") == (getattr(itp, "assemble_chunk", None) is not None)
+        assert (backend == "numba") == (itp.assemble_chunk is not None)
         out.append(assemble_rows(p.points, p.boundary, p.ids, rows, dom, get_problem("u3"),
                                  scheme, p.spacing, row_scaling=scaling,
                                  interpolator=_GeneralPath(itp) if wrap else itp))
@@ -411,7 +415,7 @@ def _fitted_polynomial(p, centre, u, degree, k):
     np.linalg.lstsq): its value and its Laplacian at the centre."""
     order, d2k = _brute(p.points, p.ids, centre[None], k)
     s = np.sqrt(d2k[0])
-    ex = _monomial_exponents(degree)
+    ex = exponents(degree, 2)
     z = (p.points[order[0]] - centre) / s
     vand = z[:, 0, None] ** ex[:, 0] * z[:, 1, None] ** ex[:, 1]
     a = np.linalg.lstsq(vand, u[order[0]], rcond=None)[0]

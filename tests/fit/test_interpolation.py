@@ -205,3 +205,33 @@ def test_storage_order_changes_result_without_ids():
     assert differ > 0
 
 
+
+
+# ------------------------------------------------------------------------- the protocol
+
+
+@pytest.mark.parametrize("name", ["nearest3", "delaunay", "lsq", "lsqp", "lsqpa"])
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_every_rule_meets_the_protocol(name, backend):
+    """Each rule is an Interpolator: ``around`` of grouped queries equals the rule at the
+    valid queries alone for the rules that do not share work by centre (the per-node and
+    linear rules), and ``shared_rows`` / ``assemble_chunk`` say what the stencil may use."""
+    from sphpetsc.fit.interpolation import make_interpolator
+    from sphpetsc.fit.protocol import Interpolator
+
+    p = generate(DOM, 300, "halton", seed=1)
+    itp = make_interpolator(name, p.points, p.ids, p.spacing, backend=backend)
+    assert isinstance(itp, Interpolator) and itp.name == name
+    assert itp.shared_rows == (name in ("lsqp", "lsqpa"))
+    assert (itp.assemble_chunk is not None) == (name == "lsq" and backend == "numba")
+    assert itp.search_seconds >= 0.0
+    centres = p.points[~p.boundary][:20]
+    q = centres[:, None, :] + 0.3 * p.spacing * np.array([[1.0, 0.0], [0.0, 1.0], [-1, 0]])
+    valid = np.ones(q.shape[:2], dtype=bool)
+    valid[::3, 1] = False
+    got = itp.around(centres, q, valid)
+    assert got.indices.shape[0] == valid.sum() == len(got.reach)
+    if not itp.shared_rows:
+        one = itp(q[valid])
+        assert np.array_equal(got.indices, one.indices)
+        assert np.allclose(got.coefficients, one.coefficients, rtol=0, atol=1e-13)

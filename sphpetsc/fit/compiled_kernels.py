@@ -1,0 +1,151 @@
+"""The compiled (numba) least-squares queries: the k nearest, their fit, its check.
+
+A query's work is written once: :func:`nearest_scaled` (the search of
+:mod:`sphpetsc.neighbours.compiled` and the scaling z = (p − q)/d_k) and :func:`fit_nodes`
+(that, then the fit of :mod:`sphpetsc.fit.compiled_fits` by the degree's recipe and its
+checks, for a batch of queries, straight into the output rows). The per-node kernel
+(:func:`lsq_kernel`), the whole-row kernel (:mod:`sphpetsc.fit.compiled_rows`, a row at a
+time) and the widening refits (one query) all run :func:`fit_nodes`; the per-particle kernel
+(:func:`particle_kernel`) runs :func:`nearest_scaled` once per centre and fits once.
+
+Why functions and not ``inline="always"`` helpers or NamedTuples read in the loop: either
+makes numba count references to every array they touch once per query, measured at 5 to
+10 % of the per-node kernel at degree 3 (docs/results/compiled_kernel/compiled_kernel.md);
+a call per query (or per row) costs less. All on one thread; 2D queries.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sphpetsc.fit.compiled_fits import (
+    exactness_error,
+    fit_normal,
+    fit_qr,
+    qr_evaluate,
+    qr_factor,
+    scratch,
+)
+from sphpetsc.fit.constants import EXACTNESS, LIMIT, QR_FROM, RANK
+from sphpetsc.neighbours.compiled import first_radius, k_nearest
+from sphpetsc.neighbours.jit import kernel
+
+__all__ = ["fit_nodes", "lsq_kernel", "nearest_scaled", "particle_kernel"]
+
+
+@kernel(error_model="numpy")
+def nearest_scaled(cells, qx, qy, k, beta, fallback, bd2, slots, idx, zx, zy):
+    """The k nearest of (qx, qy) (their slots in the cell order in ``slots``, their
+    indices in ``idx``) and their offsets scaled by the k-th distance into ``zx``, ``zy``
+    (k,); returns that distance d_k."""
+    r0 = first_radius(cells, qx, qy, k, beta, fallback)
+    dk = k_nearest(cells, qx, qy, r0, k, bd2, slots)
+    pts, order = cells.points, cells.order
+    for m in range(k):
+        j = slots[m]
+        idx[m] = order[j]
+        zx[m] = (pts[j, 0] - qx) / dk  # p − q as in the search: the same bits
+        zy[m] = (pts[j, 1] - qy) / dk
+    return dk
+
+
+@kernel(error_model="numpy")
+def fit_nodes(qs, valid, degree, k, cells, beta, fallback, tab, s, out_idx, out_coef,
+              out_reach, out_bad, out_err):
+    """The k nearest and the fit of every valid query of ``qs`` (M, P, 2), into rows 0, 1,
+    … of the outputs (the valid queries, row-major): indices, coefficients, reach d_k,
+    ``bad`` where a coefficient is not finite, Σ|c| exceeds the limit, the fit does not
+    reproduce its monomials or (QR) V is rank deficient, and the exactness error. ``s``
+    is a :class:`~sphpetsc.fit.compiled_fits.Scratch` for k neighbours."""
+    parent, var, gidx = tab
+    nm = gidx.shape[0]
+    bd2, slots, idx, zx, zy, c, mon, mom, chol, y, vt, tau, cnorm, rdiag = s[:14]
+    row = 0
+    for i in range(qs.shape[0]):
+        for j in range(qs.shape[1]):
+            if not valid[i, j]:
+                continue
+            dk = nearest_scaled(cells, qs[i, j, 0], qs[i, j, 1], k, beta, fallback, bd2,
+                                slots, idx, zx, zy)
+            rank = np.inf
+            if degree < QR_FROM:
+                fit_normal(zx, zy, k, parent, var, gidx, mon, mom, chol, y, c)
+            else:
+                rank = fit_qr(zx, zy, k, nm, parent, var, vt, tau, cnorm, rdiag, c)
+            exact = exactness_error(zx, zy, k, nm, parent, var, mon, c, degree >= QR_FROM)
+            total = 0.0
+            for m in range(k):
+                out_idx[row, m] = idx[m]
+                out_coef[row, m] = c[m]
+                total += abs(c[m])
+            out_reach[row] = dk
+            out_bad[row] = not (total <= LIMIT and exact <= EXACTNESS and rank > RANK)
+            out_err[row] = exact  # NaN too: not below the limits
+            row += 1
+
+
+@kernel(error_model="numpy")
+def lsq_kernel(qs, valid, degree, k, cells, beta, fallback, tab, out_idx, out_coef,
+               out_reach, out_bad, out_err):
+    """:func:`fit_nodes` of all queries, with its scratch."""
+    parent, _, gidx = tab
+    fit_nodes(qs, valid, degree, k, cells, beta, fallback, tab,
+              scratch(gidx.shape[0], parent.shape[0], k), out_idx, out_coef, out_reach,
+              out_bad, out_err)
+
+
+@kernel(error_model="numpy")
+def particle_kernel(centres, qs, valid, k, cells, beta, fallback, tab, lebesgue, out_idx,
+                    out_coef, out_reach, out_bad):
+    """One QR fit per centre (its k nearest), evaluated at each of its valid queries.
+
+    Row r of the outputs is the r-th valid query (row-major). ``out_bad[i]`` (per centre):
+    1 = V rank deficient or a coefficient sum above the limit, 2 = the fit's disk
+    (radius d_k) does not cover the centre's queries, 3 = a coefficient sum (the Lebesgue
+    constant) above ``lebesgue`` (coefficients still written); 0 = fine."""
+    parent, var, gidx = tab
+    nm = gidx.shape[0]
+    bd2, slots, idx, zx, zy, c, _, _, _, _, vt, tau, cnorm, rdiag, phi, ex, ey, w = scratch(
+        nm, parent.shape[0], k)
+    row = 0
+    for i in range(qs.shape[0]):
+        out_bad[i] = 0
+        first = row
+        rmax = 0.0
+        for j in range(qs.shape[1]):
+            if valid[i, j]:
+                ox = qs[i, j, 0] - centres[i, 0]
+                oy = qs[i, j, 1] - centres[i, 1]
+                rmax = max(rmax, np.sqrt(ox * ox + oy * oy))
+                row += 1
+        if row == first:
+            continue
+        cx, cy = centres[i, 0], centres[i, 1]
+        dk = nearest_scaled(cells, cx, cy, k, beta, fallback, bd2, slots, idx, zx, zy)
+        worst = qr_factor(zx, zy, k, nm, parent, var, vt, tau, rdiag, cnorm)
+        if not worst > RANK:  # NaN too
+            out_bad[i] = 1
+        elif dk < rmax:
+            out_bad[i] = 2
+        r = first
+        for j in range(qs.shape[1]):
+            if not valid[i, j]:
+                continue
+            ox = qs[i, j, 0] - cx
+            oy = qs[i, j, 1] - cy
+            for m in range(k):
+                out_idx[r, m] = idx[m]
+            out_reach[r] = dk + np.sqrt(ox * ox + oy * oy)
+            if out_bad[i] == 0 or out_bad[i] == 3:
+                ex[0] = ox / dk
+                ey[0] = oy / dk
+                qr_evaluate(ex, ey, k, nm, parent, var, vt, tau, rdiag, phi, w, c)
+                total = 0.0
+                for m in range(k):
+                    out_coef[r, m] = c[m]
+                    total += abs(c[m])
+                if not total <= LIMIT:
+                    out_bad[i] = 1
+                elif total > lebesgue:
+                    out_bad[i] = 3
+            r += 1

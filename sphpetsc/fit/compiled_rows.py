@@ -1,0 +1,127 @@
+"""The compiled (numba) whole-row kernel of the per-node rule: rows of −Δ_h in one pass.
+
+Per valid quadrature node the k nearest and their fit
+(:func:`~sphpetsc.fit.compiled_kernels.fit_nodes`, a row at a time; widened where not
+determined), times −w_ij, are merged into the row's sorted unique
+columns with the diagonal Σ_j w_ij; boundary columns go to the right-hand side. It gives
+what :func:`sphpetsc.discretisation.stencil.assemble_rows`'s general path builds from the
+interpolation (the same sums in the same order), without its temporaries.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from sphpetsc.fit.compiled_fits import scratch
+from sphpetsc.fit.compiled_kernels import fit_nodes
+from sphpetsc.fit.widening import wider
+from sphpetsc.neighbours.jit import kernel
+
+__all__ = ["rows_kernel"]
+
+_wider = numba.njit(inline="always")(wider)  # the widening's neighbour count
+
+
+@kernel(error_model="numpy")
+def rows_kernel(rows, xr, qs, valid, w, diag, scale, drop, widen, is_bnd, gvals, degree, k,
+                cells, beta, fallback, tab, slot, out_cnt, out_col, out_val, out_rhs,
+                out_reach):
+    """Rows of −Δ_h from one fit per valid node, merged in place (see
+    :meth:`sphpetsc.fit.compiled.CompiledLeastSquares.assemble_chunk`). ``slot`` (n + 1,)
+    is −1 on entry and on return. A node whose k nearest do not determine the fit is
+    refitted to its ⌈1.5 k'⌉ nearest until they do (``widen``, as
+    :func:`sphpetsc.fit.widening.widened`). Returns (rows done, entries written): it stops
+    before a row with a node no fit determines (or any such node without ``widen``); the
+    caller's general path then raises."""
+    parent, _, gidx = tab
+    nm, n2 = gidx.shape[0], parent.shape[0]
+    s = scratch(nm, n2, k)
+    nq = qs.shape[1]
+    n = cells.points.shape[0]
+    # the fits of one row's nodes, then of one widened node
+    nidx, ncoef = np.empty((nq, k), dtype=np.int64), np.empty((nq, k))
+    nreach, nbad, nerr = np.empty(nq), np.empty(nq, dtype=np.bool_), np.empty(nq)
+    ucol = np.empty(nq * k + 1, dtype=np.int64)
+    usum = np.empty(nq * k + 1)
+    nnz = 0
+    for i in range(qs.shape[0]):
+        u = 0
+        bsum = 0.0
+        rmax = 0.0
+        fit_nodes(qs[i:i + 1], valid[i:i + 1], degree, k, cells, beta, fallback, tab, s, nidx,
+                  ncoef, nreach, nbad, nerr)
+        r = -1
+        for j in range(nq):
+            if not valid[i, j]:
+                continue
+            r += 1
+            qx, qy = qs[i, j, 0], qs[i, j, 1]
+            kk, idx, coef, at, dk, bad = k, nidx, ncoef, r, nreach[r], nbad[r]
+            while bad and widen and kk < n:  # refit to the ⌈1.5 k'⌉ nearest
+                kk = _wider(kk, n)
+                idx, coef = np.empty((1, kk), dtype=np.int64), np.empty((1, kk))
+                wreach, wbad = np.empty(1), np.empty(1, dtype=np.bool_)
+                fit_nodes(qs[i:i + 1, j:j + 1], valid[i:i + 1, j:j + 1], degree, kk, cells,
+                          beta, fallback, tab, scratch(nm, n2, kk), idx, coef, wreach, wbad,
+                          np.empty(1))
+                at, dk, bad = 0, wreach[0], wbad[0]
+            if bad:  # not determined even by all: the general path raises
+                for a in range(u):
+                    slot[ucol[a]] = -1
+                return i, nnz
+            rmax = max(rmax, dk + np.hypot(qx - xr[i, 0], qy - xr[i, 1]))
+            wij = -w[i, j]
+            if kk > k:  # the entries of this node may outnumber the buffers
+                need = u + (nq - j) * kk + 1
+                if need > len(ucol):
+                    ucol2 = np.empty(need, dtype=np.int64)
+                    usum2 = np.empty(need)
+                    ucol2[:u] = ucol[:u]
+                    usum2[:u] = usum[:u]
+                    ucol, usum = ucol2, usum2
+            for m in range(kk):  # node by node, neighbour by neighbour: the numpy order
+                col = idx[at, m]
+                v = coef[at, m] * wij
+                if is_bnd[col]:
+                    bsum += v * gvals[col]
+                elif slot[col] < 0:
+                    slot[col] = u
+                    ucol[u] = col
+                    usum[u] = v
+                    u += 1
+                else:
+                    usum[slot[col]] += v
+        col = rows[i]  # the diagonal, last
+        if slot[col] < 0:
+            slot[col] = u
+            ucol[u] = col
+            usum[u] = diag[i]
+            u += 1
+        else:
+            usum[slot[col]] += diag[i]
+        for a in range(u):
+            slot[ucol[a]] = -1
+        if nnz + u > out_col.shape[0]:  # (widened rows) out of room: the rest to the caller
+            return i, nnz
+        for a in range(1, u):  # insertion sort by column (u ~ 50 unique columns)
+            ca, va = ucol[a], usum[a]
+            b = a
+            while b > 0 and ucol[b - 1] > ca:
+                ucol[b] = ucol[b - 1]
+                usum[b] = usum[b - 1]
+                b -= 1
+            ucol[b] = ca
+            usum[b] = va
+        cnt = 0
+        for a in range(u):
+            v = usum[a] * scale[i]
+            if v != 0.0 or not drop:  # exact zeros of scaled rows dropped, as in numpy
+                out_col[nnz] = ucol[a]
+                out_val[nnz] = v
+                nnz += 1
+                cnt += 1
+        out_cnt[i] = cnt
+        out_rhs[i] = bsum
+        out_reach[i] = rmax
+    return qs.shape[0], nnz

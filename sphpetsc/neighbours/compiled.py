@@ -1,0 +1,106 @@
+"""The compiled (numba) k-nearest search over the cell index, one query at a time.
+
+Each query gathers the square block of cells that covers a disk of radius r₀ = β·(the
+k-th distance estimated from the cell counts), keeps the k smallest (d², id) by insertion,
+and certifies the answer: every particle outside the block is farther than the block's
+inner gap, so d_k < gap proves the k are the k nearest of *all* particles. When that
+fails the block is regrown to d_k (or doubled while it holds fewer than k). Squared
+distances are computed as (p_x − q_x)² + (p_y − q_y)², in that order and without
+contraction, so they carry the same bits as the numpy path's. The k come out in (d², id)
+order, which does not depend on how the particles are stored. 2D.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sphpetsc.neighbours.cells import CellIndex
+from sphpetsc.neighbours.jit import kernel
+
+__all__ = ["first_radius", "first_radius_fallback", "k_nearest"]
+
+
+def first_radius_fallback(cells: CellIndex, k: int, beta: float) -> float:
+    """The first radius where the density block of a query is empty: the estimate from
+    the global mean spacing."""
+    n = len(cells.points)
+    span = cells.cell * float(cells.shape.max())
+    return float(beta * span * np.sqrt(k / (np.pi * n)) + cells.cell)
+
+
+@kernel()
+def first_radius(cells, qx, qy, k, beta, fallback):
+    """β · the k-th neighbour distance of (qx, qy) estimated from the particle count in
+    the block of cells around it (``fallback`` where that block is empty)."""
+    lox, loy, cell = cells.lo[0], cells.lo[1], cells.cell
+    ncx, ncy, block, sat = cells.shape[0], cells.shape[1], cells.block, cells.sat
+    cx = min(max(int(np.floor((qx - lox) / cell)), 0), ncx - 1)
+    cy = min(max(int(np.floor((qy - loy) / cell)), 0), ncy - 1)
+    x0, x1 = max(cx - block, 0), min(cx + block + 1, ncx)
+    y0, y1 = max(cy - block, 0), min(cy + block + 1, ncy)
+    count = sat[y1, x1] - sat[y0, x1] - sat[y1, x0] + sat[y0, x0]
+    if count <= 0.0:
+        return fallback
+    area = ((2 * block + 1) * cell) ** 2
+    return beta * np.sqrt(k * area / (np.pi * count))
+
+
+@kernel(error_model="numpy")
+def k_nearest(cells, qx, qy, r, k, bd2, bslot):
+    """The k nearest sorted particles of (qx, qy) by (d², id) (module docstring): their d²
+    and sorted slots into ``bd2``, ``bslot`` (k,); ``r`` is the first block radius.
+    Returns the k-th distance."""
+    lox, loy, cell = cells.lo[0], cells.lo[1], cells.cell
+    ncx, ncy, slack = cells.shape[0], cells.shape[1], cells.slack
+    start, pts, sid = cells.start, cells.points, cells.ids
+    while True:
+        cx0 = int(np.floor((qx - r - lox) / cell))
+        cx1 = int(np.floor((qx + r - lox) / cell))
+        cy0 = int(np.floor((qy - r - loy) / cell))
+        cy1 = int(np.floor((qy + r - loy) / cell))
+        # the gap: no particle outside the block lies nearer to q than this
+        gap = np.inf
+        if cx0 > 0:
+            gap = min(gap, qx - (lox + cx0 * cell))
+        if cx1 < ncx - 1:
+            gap = min(gap, lox + (cx1 + 1) * cell - qx)
+        if cy0 > 0:
+            gap = min(gap, qy - (loy + cy0 * cell))
+        if cy1 < ncy - 1:
+            gap = min(gap, loy + (cy1 + 1) * cell - qy)
+        cx0, cx1 = max(cx0, 0), min(cx1, ncx - 1)
+        cy0, cy1 = max(cy0, 0), min(cy1, ncy - 1)
+        found = 0
+        last = np.inf
+        for cy in range(cy0, cy1 + 1):
+            base = cy * ncx
+            for j in range(start[base + cx0], start[base + cx1 + 1]):
+                dx = pts[j, 0] - qx
+                dy = pts[j, 1] - qy
+                d2 = dx * dx + dy * dy
+                if d2 > last:
+                    continue
+                if d2 == last and sid[j] > sid[bslot[k - 1]]:
+                    continue
+                if found < k:
+                    pos = found
+                    found += 1
+                else:
+                    pos = k - 1
+                # insertion: shift the larger (d², id) up by one (ids only read on a tie)
+                while pos > 0 and (bd2[pos - 1] > d2 or (bd2[pos - 1] == d2
+                                                         and sid[bslot[pos - 1]] > sid[j])):
+                    bd2[pos] = bd2[pos - 1]
+                    bslot[pos] = bslot[pos - 1]
+                    pos -= 1
+                bd2[pos] = d2
+                bslot[pos] = j
+                if found == k:
+                    last = bd2[k - 1]
+        if found == k:
+            dk = np.sqrt(bd2[k - 1])
+            if gap == np.inf or dk < gap * (1.0 - 1e-12) - slack:
+                return dk
+            r = max(dk * (1.0 + 1e-9) + 4.0 * slack, 1.001 * r)
+        else:
+            r = 2.0 * r + cell
