@@ -33,7 +33,8 @@ import scipy.sparse as sp
 from scipy.spatial import Delaunay, cKDTree
 
 from sphpetsc.discretisation.stencil import LocalRows
-from sphpetsc.fit.interpolation import _tiebreak_offsets
+from sphpetsc.neighbours.morton import morton_order
+from sphpetsc.neighbours.ties import tiebreak_offsets
 from sphpetsc.problems.problem import Problem
 
 __all__ = ["BASELINES", "FEM_RHS", "Baseline", "fd5_rows", "p1fem_rows"]
@@ -164,19 +165,6 @@ def fd5_rows(
     return _local_rows(rows, mat, rhs, np.sqrt(dx * dy), 1.01 * np.maximum(dx, dy))
 
 
-def _morton_order(points: np.ndarray, bits: int = 8) -> np.ndarray:
-    """A permutation of ``points`` along a Morton (Z-order) curve of 2^bits × 2^bits cells."""
-    lo = points.min(axis=0)
-    ext = np.maximum(np.ptp(points, axis=0), np.finfo(float).tiny)
-    cell = np.minimum(((points - lo) / ext * (1 << bits)).astype(np.uint64), (1 << bits) - 1)
-    code = np.zeros(len(points), dtype=np.uint64)
-    for b in range(bits):
-        one = np.uint64(1)
-        code |= ((cell[:, 0] >> np.uint64(b)) & one) << np.uint64(2 * b)
-        code |= ((cell[:, 1] >> np.uint64(b)) & one) << np.uint64(2 * b + 1)
-    return np.argsort(code, kind="stable")
-
-
 def p1fem_rows(
     points: np.ndarray,
     boundary: np.ndarray,
@@ -252,10 +240,10 @@ def p1fem_rows(
         return _local_rows(rows, sp.csr_matrix((0, n)), np.zeros(0), np.zeros(0), np.zeros(0))
     if n < 3:
         raise ValueError(f"p1fem needs at least 3 particles, got {n}")
-    moved = points + 1e-7 * spacing * _tiebreak_offsets(ids)
+    moved = points + 1e-7 * spacing * tiebreak_offsets(ids)
     # qhull inserts points in the order given; a spatial (Morton) order is 1.2–1.5× faster on
     # scattered points, and the triangulation of points in general position is unique
-    order = _morton_order(moved)
+    order = morton_order(moved, bits=8)
     simp = order[Delaunay(moved[order]).simplices.astype(np.int64)]
     pos = np.full(n, -1, dtype=np.int64)
     pos[rows] = np.arange(m)

@@ -23,6 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sphpetsc.neighbours import morton
+from sphpetsc.neighbours.morton import compact_bits, default_bits
 from sphpetsc.particles.core import Particles
 
 __all__ = [
@@ -32,90 +34,23 @@ __all__ = [
     "partition",
 ]
 
-_BITS = 21  # per axis in 2D: keys of 42 bits
-_BITS3 = 17  # per axis in 3D: keys of 51 bits, still exact in the float64 rows we pack
-
-
-def _bits(d: int) -> int:
+def morton_keys(points: np.ndarray, bounds: tuple[float, ...]) -> np.ndarray:
+    """The partition's Z-order keys (uint64) of points (n, d), d = 2 or 3, in the box
+    ``bounds`` (:func:`sphpetsc.neighbours.morton.morton_keys`: 21 bits per axis in 2D, 17
+    in 3D)."""
+    d = np.shape(points)[1] if np.ndim(points) == 2 else 0
     if d not in (2, 3):
         raise ValueError(f"Morton keys need points in 2 or 3 dimensions, got {d}")
-    return _BITS if d == 2 else _BITS3
-
-
-def _spread_bits(v: np.ndarray) -> np.ndarray:
-    """Insert a zero bit between the low 32 bits of v (uint64)."""
-    v = v.astype(np.uint64) & np.uint64(0xFFFFFFFF)
-    for shift, mask in ((16, 0x0000FFFF0000FFFF), (8, 0x00FF00FF00FF00FF),
-                        (4, 0x0F0F0F0F0F0F0F0F), (2, 0x3333333333333333),
-                        (1, 0x5555555555555555)):
-        v = (v | (v << np.uint64(shift))) & np.uint64(mask)
-    return v
-
-
-def _compact_bits(v: np.ndarray) -> np.ndarray:
-    """Inverse of :func:`_spread_bits`: the even bits of v."""
-    v = v.astype(np.uint64) & np.uint64(0x5555555555555555)
-    for shift, mask in ((1, 0x3333333333333333), (2, 0x0F0F0F0F0F0F0F0F),
-                        (4, 0x00FF00FF00FF00FF), (8, 0x0000FFFF0000FFFF),
-                        (16, 0x00000000FFFFFFFF)):
-        v = (v | (v >> np.uint64(shift))) & np.uint64(mask)
-    return v
-
-
-_SPREAD3 = ((32, 0x001F00000000FFFF), (16, 0x001F0000FF0000FF), (8, 0x100F00F00F00F00F),
-            (4, 0x10C30C30C30C30C3), (2, 0x1249249249249249))
-
-
-def _spread_bits3(v: np.ndarray) -> np.ndarray:
-    """Insert two zero bits between the low 21 bits of v (uint64)."""
-    v = v.astype(np.uint64) & np.uint64(0x1FFFFF)
-    for shift, mask in _SPREAD3:
-        v = (v | (v << np.uint64(shift))) & np.uint64(mask)
-    return v
-
-
-def _compact_bits3(v: np.ndarray) -> np.ndarray:
-    """Inverse of :func:`_spread_bits3`: every third bit of v."""
-    v = v.astype(np.uint64) & np.uint64(0x1249249249249249)
-    for shift, mask in ((2, 0x10C30C30C30C30C3), (4, 0x100F00F00F00F00F),
-                        (8, 0x001F0000FF0000FF), (16, 0x001F00000000FFFF), (32, 0x1FFFFF)):
-        v = (v | (v >> np.uint64(shift))) & np.uint64(mask)
-    return v
-
-
-def _box(bounds, d: int) -> tuple[np.ndarray, float]:
-    """The lower corner and the side of the cube of the box ``bounds`` (lo…, hi…)."""
-    b = np.asarray(bounds, dtype=float)
-    if b.shape != (2 * d,):
-        raise ValueError(f"bounds of {d}-dimensional points must be {2 * d} numbers (lower "
-                         f"corner, then upper), got {tuple(bounds)}")
-    return b[:d], float(np.max(b[d:] - b[:d]))
-
-
-def morton_keys(points: np.ndarray, bounds: tuple[float, ...]) -> np.ndarray:
-    """Z-order keys (uint64) of points (n, d), d = 2 or 3, in the box ``bounds``
-    ((xmin, ymin, xmax, ymax), or the 6 numbers of a 3D box): 21 bits per axis in 2D,
-    17 in 3D."""
-    pts = np.asarray(points, dtype=float)
-    d = pts.shape[1]
-    bits = _bits(d)
-    lo, side = _box(bounds, d)  # square cells keep the curve's boxes square
-    scale = (1 << bits) / side
-    spread = _spread_bits if d == 2 else _spread_bits3
-    key = np.zeros(len(pts), dtype=np.uint64)
-    for j in range(d):
-        ij = np.clip(((pts[:, j] - lo[j]) * scale).astype(np.int64), 0, (1 << bits) - 1)
-        key |= spread(ij) << np.uint64(j)
-    return key
+    return morton.morton_keys(points, bounds)
 
 
 def key_range_boxes(kmin: int, kmax: int, bounds, d: int = 2) -> np.ndarray:
     """Aligned quadtree (octree in 3D) boxes (k, 2d: lower corner, upper corner) whose
     union covers the cells of keys kmin … kmax (inclusive)."""
-    bits = _bits(d)
-    lo0, side = _box(bounds, d)
+    bits = default_bits(d)
+    b = np.asarray(bounds, dtype=float)
+    lo0, side = b[:d], float(np.max(b[d:2 * d] - b[:d]))  # the cube of morton_keys
     cell = side / (1 << bits)
-    compact = _compact_bits if d == 2 else _compact_bits3
     boxes = []
     lo, hi = int(kmin), int(kmax) + 1
     while lo < hi:
@@ -127,7 +62,8 @@ def key_range_boxes(kmin: int, kmax: int, bounds, d: int = 2) -> np.ndarray:
                 break
             level += 1
         size = 1 << (d * level)
-        corner = [lo0[j] + int(compact(np.array([lo >> j], dtype=np.uint64))[0]) * cell
+        corner = [lo0[j] + int(compact_bits(np.array([lo >> j], dtype=np.uint64), d,
+                                            bits)[0]) * cell
                   for j in range(d)]
         w = cell * (1 << level)
         boxes.append((*corner, *(c + w for c in corner)))
