@@ -105,12 +105,16 @@ class RowBlock:
     vals : ndarray (Q, W)
     rhs : ndarray (Q,)
         With the known values and the flux data moved in.
+    reach : ndarray (Q,) or None
+        The distance from each row's particle to the farthest particle its fits used
+        (a halo of that radius gives the same row on any number of ranks).
     """
 
     rows: np.ndarray
     cols: np.ndarray
     vals: np.ndarray
     rhs: np.ndarray
+    reach: np.ndarray | None = None
 
     def diagonal(self) -> np.ndarray:
         """Each row's entry at its own particle (summed)."""
@@ -125,6 +129,11 @@ def _to_g(cf: ConditionedFits) -> np.ndarray:
     """Per datum, the factor from a fit's coefficient to the coefficient of the value
     (1) or of the flux data g (s/k)."""
     return np.where(cf.flux, cf.data_scale, 1.0)
+
+
+def _reach(points: np.ndarray, centres: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """max_m |x_m − c_q| over each centre's neighbours ``idx`` (Q, K)."""
+    return np.sqrt(((points[idx] - centres[:, None, :]) ** 2).sum(axis=2)).max(axis=1)
 
 
 def _to_block(rows, idx, coef, fd: FluxData, rhs, diag=None) -> RowBlock:
@@ -143,7 +152,7 @@ def _to_block(rows, idx, coef, fd: FluxData, rhs, diag=None) -> RowBlock:
 
 
 def flux_rows(points: np.ndarray, ids: np.ndarray, fd: FluxData, degree: int,
-              neighbours: int) -> RowBlock:
+              neighbours: int, at: np.ndarray | None = None) -> RowBlock:
     """The row u_b − P̃_b(x_b) = g-part of every flux particle b (module docstring).
 
     P̃_b is fitted to b's ``neighbours`` nearest other particles plus b's own condition
@@ -159,14 +168,19 @@ def flux_rows(points: np.ndarray, ids: np.ndarray, fd: FluxData, degree: int,
     fd : FluxData
     degree, neighbours : int
         The fit's degree and value neighbour count (the scheme's).
+    at : ndarray of int, optional
+        Only the flux particles among these (a rank's own; default every one).
 
     Returns
     -------
     RowBlock
     """
     fb = np.flatnonzero(fd.flux)
+    if at is not None:
+        fb = np.intersect1d(fb, np.asarray(at, dtype=np.int64))
     if not len(fb):
-        return RowBlock(fb, np.zeros((0, 1), dtype=np.int64), np.zeros((0, 1)), np.zeros(0))
+        return RowBlock(fb, np.zeros((0, 1), dtype=np.int64), np.zeros((0, 1)), np.zeros(0),
+                        np.zeros(0))
     idx, _ = nearest_neighbours(points, points[fb], neighbours + 1, ids=ids)
     if not np.all(idx[:, 0] == fb):
         raise ValueError("flux_rows: two particles share a position")
@@ -174,7 +188,9 @@ def flux_rows(points: np.ndarray, ids: np.ndarray, fd: FluxData, degree: int,
     _, c = cf.fits.value(points[fb])
     c = c * _to_g(cf)
     # the row u_b − Σ c_m d_m = 0 on data d: values are columns, data moves across
-    return _to_block(fb, idx, -c, fd, np.zeros(len(fb)), diag=np.ones(len(fb)))
+    block = _to_block(fb, idx, -c, fd, np.zeros(len(fb)), diag=np.ones(len(fb)))
+    block.reach = _reach(points, points[fb], idx)
+    return block
 
 
 def interior_rows(points: np.ndarray, ids: np.ndarray, rows: np.ndarray, h: np.ndarray,
@@ -219,7 +235,7 @@ def interior_rows(points: np.ndarray, ids: np.ndarray, rows: np.ndarray, h: np.n
     m = len(rows)
     if m == 0:
         return RowBlock(rows, np.zeros((0, 1), dtype=np.int64), np.zeros((0, 1)),
-                        np.zeros(0))
+                        np.zeros(0), np.zeros(0))
     x = points[rows]
     kv = fd.k[rows]
     if not per_particle and (k_gradient is not None and np.any(k_gradient != 0)):
@@ -251,6 +267,7 @@ def interior_rows(points: np.ndarray, ids: np.ndarray, rows: np.ndarray, h: np.n
     scale = h**2 / (kv * np.abs(weights).sum())
     # −(Σ_j w_j P(x_ij) − u_i Σ_j w_j)·k … + c u_i = −f, then × scale
     block = _to_block(rows, idx, -coef * scale[:, None], fd, -f * scale, diag=diag * scale)
+    block.reach = _reach(points, x, idx)
     return block
 
 

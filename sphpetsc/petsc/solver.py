@@ -18,11 +18,14 @@ from sphpetsc.exceptions import SolverError
 __all__ = [
     "DEFAULT_OPTIONS",
     "OPTIONS_PREFIX",
+    "SINGULAR_OPTIONS",
     "KrylovSolver",
     "SolverError",
     "Stages",
+    "attach_null_spaces",
     "build_matrix",
     "diverged_error",
+    "gather_entries",
     "init_petsc",
     "pushed_options",
     "residual_trend",
@@ -50,6 +53,22 @@ DEFAULT_OPTIONS = {
     "pc_hypre_boomeramg_relax_type_down": "l1-Gauss-Seidel",
     "pc_hypre_boomeramg_relax_type_up": "backward-l1-Gauss-Seidel",
 }
+
+
+#: Defaults added for a singular A (every part of ∂D Neumann, c = 0): no direct solve of
+#: the singular coarsest matrix, and the residual of the true (projected) system.
+SINGULAR_OPTIONS = {
+    "pc_hypre_boomeramg_relax_type_coarse": "l1-Gauss-Seidel",
+    "ksp_pc_side": "right",
+}
+
+#: Krylov method, iterations and tolerance of the transposed null vector's solve: b is
+#: made compatible with ψ, so ψ's error is the floor of the main solve's residual
+#: (disk, all Neumann, 5,000: GMRES to 1e-10 gave a floor of 4e-10 and 148 iterations;
+#: BiCGStab to 1e-13, 112 iterations, gives 47 as with an exact ψ).
+PSI_KSP = "bcgs"
+PSI_MAX_IT = 1000
+PSI_RTOL = 1e-13
 
 
 #: Residuals of the history quoted in a :class:`SolverError`, and the window (iterations)
@@ -356,3 +375,59 @@ class KrylovSolver:
         if self.own and self.ksp is not None:
             self.ksp.destroy()
         self.ksp = None
+
+
+def gather_entries(vec, indices: np.ndarray) -> np.ndarray:
+    """The entries ``indices`` (global) of a distributed ``vec`` on this rank: a halo
+    update (collective, every rank passes its own indices)."""
+    PETSc = _petsc()
+    idx = np.asarray(indices, dtype=PETSc.IntType)
+    iset = PETSc.IS().createGeneral(idx, comm=PETSc.COMM_SELF)
+    out = PETSc.Vec().createSeq(len(idx), comm=PETSc.COMM_SELF)
+    sc = PETSc.Scatter().create(vec, iset, out, None)
+    sc.scatter(vec, out, addv=PETSc.InsertMode.INSERT_VALUES,
+               mode=PETSc.ScatterMode.FORWARD)
+    vals = out.getArray().copy()
+    for obj in (sc, out, iset):
+        obj.destroy()
+    return vals
+
+
+def attach_null_spaces(A, defaults: Mapping[str, object] | None = None):
+    """Attach the constant null space to a singular ``A`` (A 1 = 0) and its transposed
+    null space ψ (Aᵀψ = 0), found by GMRES + BoomerAMG on Aᵀ from ψ₀ = 1 with b = 0
+    (collective).
+
+    Returns
+    -------
+    (psi, iterations)
+        ψ (a PETSc Vec of unit norm, owned by the caller) and the solve's iterations.
+    """
+    PETSc = _petsc()
+    comm = A.getComm()
+    A.setNullSpace(PETSc.NullSpace().create(constant=True, comm=comm))
+    at = A.transpose(PETSc.Mat())  # a new matrix: transpose() alone works in place
+    ksp = PETSc.KSP().create(comm=comm)
+    prefix = OPTIONS_PREFIX + "psi_"
+    ksp.setOptionsPrefix(prefix)
+    ksp.setOperators(at)
+    opts = {**DEFAULT_OPTIONS, **(defaults or {}), **SINGULAR_OPTIONS,
+            "ksp_type": PSI_KSP, "ksp_rtol": str(PSI_RTOL), "ksp_max_it": str(PSI_MAX_IT)}
+    psi = at.createVecRight()
+    psi.set(1.0)
+    zero = at.createVecLeft()
+    zero.set(0.0)
+    with pushed_options(opts, prefix, keep_existing=True):
+        ksp.setFromOptions()
+        ksp.setInitialGuessNonzero(True)
+        ksp.solve(zero, psi)
+    its = int(ksp.getIterationNumber())
+    nrm = psi.norm()
+    if not nrm > 0:
+        psi.set(1.0)
+        nrm = psi.norm()
+    psi.scale(1.0 / nrm)
+    A.setTransposeNullSpace(PETSc.NullSpace().create(vectors=[psi], comm=comm))
+    for obj in (ksp, at, zero):
+        obj.destroy()
+    return psi, its

@@ -5,7 +5,10 @@ and :func:`solve`, assemble and solve in one call."""
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from typing import Callable
+
+import numpy as np
 
 from sphpetsc.discretisation.baselines import Baseline
 from sphpetsc.discretisation.schemes import NONZEROS_PER_ROW, Scheme, get_scheme
@@ -17,12 +20,13 @@ from sphpetsc.pipeline.checks import (
     check_scale,
     comm_of,
 )
+from sphpetsc.pipeline.flux import check_pairing, needs_conditions
 from sphpetsc.pipeline.rows import Discretisation, halo_and_rows, initial_radius, petsc_system
 from sphpetsc.pipeline.solution import Solution
 from sphpetsc.pipeline.system import LinearSystem
 from sphpetsc.problems.problem import Problem
 
-__all__ = ["assemble", "nonzeros_per_row", "solve"]
+__all__ = ["assemble", "known_flagged", "nonzeros_per_row", "solve"]
 
 
 def nonzeros_per_row(disc: Discretisation) -> float:
@@ -76,6 +80,10 @@ def assemble(particles: Particles, problem: Problem, scheme: Discretisation | No
     say = log or (lambda msg: None)
     stages = stages or Stages(comm)
     size = comm.Get_size()
+    particles = known_flagged(comm, particles)
+    conditional = needs_conditions(problem, particles)
+    if conditional:
+        _check_conditions(comm, particles, problem, disc, preconditioner)
     n_global_int = particles.n_interior
     check_distributed(comm, particles)
     check_scale(comm, particles.n_interior, particles.n_boundary, nonzeros_per_row(disc))
@@ -87,7 +95,7 @@ def assemble(particles: Particles, problem: Problem, scheme: Discretisation | No
         pidx, own_range = parallel.number_unknowns(comm, own)
 
     radius = initial_radius(disc, particles.spacing)
-    local, rows_local, rows_p, radius = halo_and_rows(
+    local, rows_local, rows_p, radius, cond = halo_and_rows(
         comm, own, keys, pidx, own_range, radius, disc, preconditioner, stages, problem,
         check_dups=particles.layout == "user", say=say)
     mat, b, pmat, meta = petsc_system(comm, stages, local, rows_local, rows_p, own_range,
@@ -103,10 +111,59 @@ def assemble(particles: Particles, problem: Problem, scheme: Discretisation | No
         "scheme_parameters": disc.as_dict() if isinstance(disc, Scheme) else {},
         **meta,
     }
+    if cond is not None:
+        from mpi4py import MPI
+
+        n_own = local.n_own
+        fd = cond.fd
+        anchored = bool(np.any(fd.known[:n_own]) or np.any(fd.alpha[:n_own] > 0))
+        anchored = comm.allreduce(anchored, op=MPI.LOR)
+        c_zero = problem.c is None or (np.isscalar(problem.c) and float(problem.c) == 0.0)
+        meta["flux_particles"] = comm.allreduce(len(cond.flux.rows))
+        meta["null_space"] = bool(not anchored and c_zero)
     return LinearSystem(mat, b, local.own, pidx, own_range, problem, disc, P=pmat,
                         h=rows_local.h, stages=stages, meta=meta, t_start=t_start,
                         scale=rows_local.scale, preconditioner=preconditioner,
-                        keys=keys, radius=radius)
+                        keys=keys, radius=radius, local=local, conditions=cond)
+
+
+def known_flagged(comm, particles: Particles) -> Particles:
+    """``particles`` with the interior particles a user flagged Dirichlet (a free
+    surface) counted as boundary particles: their values are known, not unknowns."""
+    from mpi4py import MPI
+
+    if particles.dirichlet is None:
+        return particles
+    extra = np.asarray(particles.dirichlet, dtype=bool) & ~particles.boundary
+    n = comm.allreduce(int(np.count_nonzero(extra)), op=MPI.SUM)
+    if not n:
+        return particles
+    return replace(particles, boundary=particles.boundary | extra,
+                   n_interior=particles.n_interior - n, n_boundary=particles.n_boundary + n)
+
+
+def _check_conditions(comm, particles: Particles, problem: Problem, disc,
+                      preconditioner) -> None:
+    """One line, on every rank, for conditions this assembly cannot take."""
+    from mpi4py import MPI
+
+    from sphpetsc.collective import collective_errors
+
+    with collective_errors(comm):
+        if particles.n_boundary and particles.tags is None and problem.bc:
+            raise ValueError("these particles carry no boundary tags, so --bc/bc= cannot "
+                             "name their parts (give tags with the particles, or a domain "
+                             "that tags them)")
+        problem.conditions(particles.tag_names)  # an unknown tag: one line
+        has_flux = any(c.kind != "dirichlet" for c in problem.conditions(
+            particles.tag_names)) if particles.tag_names else False
+        has_flux = comm.allreduce(has_flux, op=MPI.LOR)
+        check_pairing(problem, disc, has_flux)
+        if preconditioner is not None:
+            raise ValueError("preconditioner= takes Δu = f with u = g only (its rows "
+                             "have no Neumann/Robin rows, k or c)")
+        if particles.n_boundary:
+            problem.k_values(particles.points, particles.ids)  # k ≤ 0: naming a point
 
 
 def solve(particles: Particles, problem: Problem, scheme: Discretisation | None = None, *,

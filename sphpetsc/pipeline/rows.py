@@ -27,6 +27,7 @@ from sphpetsc.discretisation.stencil import (
 from sphpetsc.parallel import partition as parallel
 from sphpetsc.particles.container import Particles
 from sphpetsc.pipeline.checks import check_duplicates, check_small
+from sphpetsc.pipeline.flux import boundary_rows, condition_rows, flux_data, needs_conditions
 from sphpetsc.pipeline.poor_rows import poor_rows
 
 __all__ = [
@@ -58,7 +59,12 @@ def halo_and_rows(comm, own: Particles, keys, pidx, own_range, radius: float,
                   check_dups: bool, say, cover=None):
     """The halo of radius ``radius`` around this rank's particles and their rows (and those
     of ``preconditioner``), the radius grown until every row's reach is inside it
-    (collective). Returns (local particles, rows, preconditioner rows or None, radius).
+    (collective). Returns (local particles, rows, preconditioner rows or None, radius,
+    the :class:`~sphpetsc.pipeline.flux.ConditionRows` or None).
+
+    A problem with conditions (:func:`~sphpetsc.pipeline.flux.needs_conditions`) has its
+    rows made by :func:`~sphpetsc.pipeline.flux.condition_rows`, and the reach of the own
+    flux particles' rows and of every own particle's gradient fit joins the check.
 
     When the radius grows, only the rows whose reach passed it are built again on the
     larger halo: a row whose reach was inside the radius it was built with is the row a
@@ -70,6 +76,8 @@ def halo_and_rows(comm, own: Particles, keys, pidx, own_range, radius: float,
     domain = own.domain
     size = comm.Get_size()
     rows_p = None
+    cond = None
+    conditional = needs_conditions(problem, own)
     prev = None  # (local, rows_local, rows_p, redo) of the attempt before
     for attempt in range(HALO_ATTEMPTS):
         with stages("halo"):
@@ -84,8 +92,9 @@ def halo_and_rows(comm, own: Particles, keys, pidx, own_range, radius: float,
             f" dx (attempt {attempt + 1})")
         with collective_errors(comm):
             built = built_p = None
+            fd = flux_data(problem, lp)[0] if conditional else None
             if prev is None or len(todo):
-                built = method_rows(disc, stages, lp, todo, domain, problem)
+                built = method_rows(disc, stages, lp, todo, domain, problem, fd=fd)
                 if preconditioner is not None:
                     built_p = method_rows(preconditioner, stages, lp, todo, domain, problem,
                                           tag="pmat ")
@@ -96,10 +105,15 @@ def halo_and_rows(comm, own: Particles, keys, pidx, own_range, radius: float,
                 rows_local = merge_rows(old_rows, old_local.particles, built, lp, redo)
                 if preconditioner is not None:
                     rows_p = merge_rows(old_p, old_local.particles, built_p, lp, redo)
+            extra = np.zeros(0)
+            if conditional:
+                cond, extra = boundary_rows(lp, local.n_own, fd, disc)
         reach = rows_local.reach
         if preconditioner is not None and len(rows):
             reach = np.maximum(reach, rows_p.reach)
         need = float(reach.max()) if len(rows) else 0.0
+        if len(extra):
+            need = max(need, float(extra.max()))
         grow = comm.allreduce(need > radius, op=MPI.LOR)
         if not grow or size == 1:
             break
@@ -107,7 +121,7 @@ def halo_and_rows(comm, own: Particles, keys, pidx, own_range, radius: float,
         radius = max(1.25 * need, 1.1 * radius)
     else:  # pragma: no cover - the reach is bounded by a few spacings
         raise RuntimeError(f"halo radius did not settle after {HALO_ATTEMPTS} attempts")
-    return local, rows_local, rows_p, radius
+    return local, rows_local, rows_p, radius, cond
 
 
 def merge_rows(old: LocalRows, old_lp: Particles, new: LocalRows | None, lp: Particles,
@@ -125,9 +139,16 @@ def merge_rows(old: LocalRows, old_lp: Particles, new: LocalRows | None, lp: Par
 
 
 def method_rows(disc: Discretisation, stages, lp: Particles, rows, domain, problem,
-                tag: str = "") -> LocalRows:
+                tag: str = "", fd=None) -> LocalRows:
     """This rank's rows: a baseline's, or the scheme's stencil (search timed apart); stage
-    names start with ``tag``."""
+    names start with ``tag``. With ``fd`` (the particles'
+    :class:`~sphpetsc.discretisation.conditions.FluxData`) the rows of a problem with
+    conditions (:func:`~sphpetsc.pipeline.flux.condition_rows`)."""
+    if fd is not None and isinstance(disc, Scheme):
+        def stencil(pr):
+            return method_rows(disc, stages, lp, rows, domain, pr, tag)
+
+        return condition_rows(lp, rows, domain, problem, disc, stencil, fd)
     if not isinstance(disc, Scheme):
         with stages(f"{tag}stencil"):
             return disc.local_rows(lp.points, lp.boundary, lp.ids, rows, problem, lp.spacing)

@@ -4,6 +4,7 @@ one JSON summary :meth:`Solution.to_dict`."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any, Callable
 
 import numpy as np
 
@@ -20,6 +21,7 @@ SUMMARY_KEYS = (
     "residual_norm", "relative_residual", "converged_reason", "nonzeros", "mallocs",
     "halo_radius_spacings", "halo_particles", "times", "wall_time", "peak_rss_mb",
     "poor_rows", "worst_rows", "solver_fallback",
+    "flux_particles", "null_space", "null_space_iterations", "mismatch", "grad_error",
 )
 
 
@@ -55,6 +57,18 @@ class Solution:
     meta : dict
         Every other number of the run (counts, scheme, solver, matrix, halo, row quality,
         updates); the summary :meth:`to_dict` holds the ones a report needs.
+    values : LocalValues or None
+        u on this rank's own and halo particles with their conditions (what
+        :meth:`gradient` fits).
+    exact_gradient : callable or None
+        ∇u of the exact solution, points (m, d) → (m, d), if known.
+
+    Notes
+    -----
+    ``u`` holds the solution at interior and Neumann/Robin particles (recovered from
+    their rows) and the known values at Dirichlet ones; δ and the L2 error are over every
+    unknown (interior and flux). When every part of ∂D is Neumann and c = 0, u is
+    normalised to the exact solution's mean over the unknowns (zero mean without one).
     """
 
     particles: Particles
@@ -71,6 +85,40 @@ class Solution:
     times: dict = field(default_factory=dict)
     peak_rss_mb: list = field(default_factory=list)
     meta: dict = field(default_factory=dict)
+    values: Any = field(default=None, repr=False)
+    exact_gradient: Callable | None = field(default=None, repr=False)
+    _grad: np.ndarray | None = field(default=None, repr=False)
+
+    def gradient(self) -> np.ndarray:
+        """∇u at every own particle, (n, d), from the scheme's fit of the solution (at a
+        flux particle, the fit of its row, which honours its condition). Not collective.
+
+        Raises
+        ------
+        ValueError
+            For a discretisation without a least-squares fit (a baseline).
+        """
+        if self._grad is None:
+            if self.values is None:
+                raise ValueError("this solution carries no fit to take gradients from")
+            self._grad = self.values.gradient()
+        return self._grad
+
+    def gradient_error(self) -> float | None:
+        """max |∇u_h − ∇u| / max |∇u| over every own particle of every rank (collective),
+        or None without the exact gradient; also stored as ``grad_error`` in
+        :meth:`to_dict`."""
+        from mpi4py import MPI
+
+        if self.exact_gradient is None or self.values is None:
+            return None
+        ge = np.asarray(self.exact_gradient(self.particles.points), dtype=float)
+        err = float(np.abs(self.gradient() - ge).max(initial=0.0))
+        ref = float(np.abs(ge).max(initial=0.0))
+        err = self.comm.allreduce(err, op=MPI.MAX)
+        ref = self.comm.allreduce(ref, op=MPI.MAX)
+        self.meta["grad_error"] = err / ref if ref > 0 else err
+        return self.meta["grad_error"]
 
     @property
     def comm(self):
@@ -95,6 +143,17 @@ class Solution:
         if self.exact is not None:
             data["u_exact"] = self.exact
             data["error"] = self.u - self.exact
+        if self.values is not None:
+            fd = self.values.fd
+            n = len(p)
+            kind = np.where(fd.flux[:n], 1, 0) + np.where(fd.alpha[:n] > 0, 1, 0)
+            data["condition"] = np.where(fd.known[:n] | fd.flux[:n], kind, -1).astype(
+                np.int8)
+            grad = self.gradient()
+            data["grad_u"] = _three(grad)
+            if self.exact_gradient is not None:
+                ge = np.asarray(self.exact_gradient(p.points), dtype=float)
+                data["grad_error"] = _three(grad - ge)
         return data
 
     def to_dict(self) -> dict:
@@ -127,4 +186,13 @@ class Solution:
             "poor_rows": m.get("poor_rows"),
             "worst_rows": m.get("worst_rows"),
             "solver_fallback": m.get("solver_fallback"),
+            **{k: m[k] for k in ("flux_particles", "null_space", "null_space_iterations",
+                                 "mismatch", "grad_error") if k in m},
         }
+
+
+def _three(v: np.ndarray) -> np.ndarray:
+    """(n, d) vectors as (n, 3), zero beyond d (ParaView's glyphs want 3 components)."""
+    out = np.zeros((len(v), 3))
+    out[:, : v.shape[1]] = v
+    return out

@@ -22,10 +22,15 @@ from sphpetsc.pipeline.memory import peak_rss_mb
 from sphpetsc.pipeline.moving import cover_boxes, moved_points, retag_moved_boundary
 from sphpetsc.pipeline.rows import Discretisation, halo_and_rows, petsc_system
 from sphpetsc.pipeline.solution import Solution
+from sphpetsc.pipeline.values import local_values
 from sphpetsc.problems import errors
 from sphpetsc.problems.problem import Problem
 
-__all__ = ["LinearSystem"]
+__all__ = ["MISMATCH_WARNING", "LinearSystem"]
+
+#: An all-Neumann mismatch ψ·b / Σ|ψ_i b_i| above this is far above the discretisation
+#: error (exact data give 1e-9 with lsq4p, 1e-6 with lsq at 5,000 particles): a warning.
+MISMATCH_WARNING = 1e-3
 
 
 class LinearSystem:
@@ -63,8 +68,12 @@ class LinearSystem:
                  discretisation: Discretisation, *, P: Any = None, h: np.ndarray,
                  stages: Any, meta: dict, t_start: float = 0.0,
                  scale: np.ndarray | None = None, preconditioner: Any = None,
-                 keys: np.ndarray | None = None, radius: float = 0.0) -> None:
+                 keys: np.ndarray | None = None, radius: float = 0.0, local: Any = None,
+                 conditions: Any = None) -> None:
         self.A, self.b, self.P = A, b, P
+        self._local = local  # own and halo particles (the halo update of the solution)
+        self._cond = conditions  # FluxData and the flux rows (pipeline.flux)
+        self._psi = None  # the transposed null vector of an all-Neumann A
         self.solver: Any = None
         self.particles = particles
         self.petsc_index = petsc_index
@@ -149,18 +158,35 @@ class LinearSystem:
             On every rank, if the KSP diverged (the message names the reason and options
             to try).
         """
-        from sphpetsc.petsc.solver import KrylovSolver
+        from sphpetsc.petsc.solver import SINGULAR_OPTIONS, KrylovSolver, attach_null_spaces
 
         comm = self.comm
+        singular = bool(self._meta.get("null_space"))
+        defaults = dict(getattr(self.discretisation, "solver_options", ()) or ())
+        if singular:
+            defaults.update(SINGULAR_OPTIONS)
+            if self._psi is None:
+                with self._stages("null space"):
+                    self._psi, its = attach_null_spaces(self.A, defaults)
+                self._meta["null_space_iterations"] = its
         if ksp is not None or petsc_options is not None or self.solver is None:
             if self.solver is not None:
                 self.solver.destroy()
-            defaults = dict(getattr(self.discretisation, "solver_options", ()) or ())
             self.solver = KrylovSolver(self.A, self.P, petsc_options, defaults, ksp=ksp)
         b = self.b
-        if rhs is not None:
+        if rhs is not None or singular:
             b = self.b.duplicate()
-            b.setArray(np.asarray(rhs, dtype=float))
+            b.setArray(self.b.getArray() if rhs is None else np.asarray(rhs, dtype=float))
+        if singular:  # the discrete ∫f − ∮g_N: b's part along ψ
+            psi = self._psi
+            pb = psi.dot(b)
+            tmp = psi.duplicate()
+            tmp.pointwiseMult(psi, b)
+            tmp.abs()
+            total = tmp.sum()
+            tmp.destroy()
+            self._meta["mismatch"] = float(pb / total) if total else 0.0
+            b.axpy(-pb, psi)
         x = self.A.createVecRight()
         x.set(0.0)
         st = self._state
@@ -204,6 +230,11 @@ class LinearSystem:
                     sinfo, fallback = safety_net(comm, self.A, self._stages, self._meta,
                                                   b, x, exc)
             u_int = x.getArray().copy()
+            vals = None
+            if self._local is not None:  # the halo update: every rank takes part
+                with collective_errors(comm):
+                    vals = local_values(self._local, x, self._cond,
+                                        self.problem.boundary_values, self.discretisation)
         finally:
             x.destroy()
             if b is not self.b:
@@ -217,17 +248,29 @@ class LinearSystem:
         u = np.empty(len(ownp))
         f = np.zeros(len(ownp))
         h = np.zeros(len(ownp))
+        from mpi4py import MPI
+
         with collective_errors(comm):  # the user's functions may fail on one rank
-            u[inner] = u_int
-            u[ownp.boundary] = problem.boundary_values(ownp.points[ownp.boundary])
             exact = problem.exact_values(ownp.points)
+            unknown = inner if vals is None else vals.unknown
+            if vals is not None and singular:  # stated normalisation: the exact mean
+                n_unk = comm.allreduce(int(np.count_nonzero(unknown)), op=MPI.SUM)
+                mean = comm.allreduce(float(vals.own[unknown].sum()), op=MPI.SUM) / n_unk
+                target = 0.0 if exact is None else comm.allreduce(
+                    float(exact[unknown].sum()), op=MPI.SUM) / n_unk
+                vals.shift(target - mean)
+            if vals is not None:
+                u[:] = vals.own
+            else:
+                u[inner] = u_int
+                u[ownp.boundary] = problem.boundary_values(ownp.points[ownp.boundary])
             f[inner] = problem.rhs(ownp.points[inner])
             h[inner] = self._h
         delta = l2 = None
         if exact is not None:
-            delta = errors.delta(u[inner], exact[inner], comm=comm)
-            l2 = errors.l2_error(u[inner], exact[inner], self.particles.domain.area, comm=comm)
-        from mpi4py import MPI
+            delta = errors.delta(u[unknown], exact[unknown], comm=comm)
+            l2 = errors.l2_error(u[unknown], exact[unknown], self.particles.domain.area,
+                                 comm=comm)
 
         meta = {
             **self._meta,
@@ -239,6 +282,13 @@ class LinearSystem:
         }
         if fallback:
             meta["solver_fallback"] = fallback
+        if singular:
+            mismatch = self._meta.get("mismatch", 0.0)
+            if abs(mismatch) > MISMATCH_WARNING:
+                warnings.warn(f"all-Neumann data: the discrete ∫f − ∮g_N mismatch is "
+                              f"{mismatch:.2e} of Σ|ψ_i b_i| (far above the discretisation "
+                              "error): the data are not compatible; its part along ψ was "
+                              "removed", stacklevel=2)
         if "updates" in st:
             meta["updates"] = st["updates"]
             meta["preconditioner_reused"] = reused
@@ -249,6 +299,7 @@ class LinearSystem:
             residual_norm=sinfo.residual_norm,
             times={**self._stages.reduced(), **incr},
             peak_rss_mb=comm.allgather(round(peak_rss_mb(), 1)), meta=meta,
+            values=vals, exact_gradient=problem.exact_gradient,
         )
 
     def _judge_reuse(self, reused: bool, iterations: int, times: dict) -> None:
@@ -394,7 +445,7 @@ class LinearSystem:
             if not renumber:
                 pidx, own_range = self.petsc_index, self.own_range
         say(f"update_positions: {'repartitioned' if renumber else 'partition kept'}")
-        local, rows_local, rows_p, radius = halo_and_rows(
+        local, rows_local, rows_p, radius, cond = halo_and_rows(
             comm, moved, keys, pidx, own_range, st["radius"], disc, self._preconditioner,
             stages, self.problem, check_dups=True, say=say, cover=cover)
         n_int = self.A.getSize()[0]
@@ -404,6 +455,10 @@ class LinearSystem:
         old = (self.A, self.b, self.P)
         self.A, self.b, self.P = mat, b, pmat
         self.particles, self.petsc_index, self.own_range = local.own, pidx, own_range
+        self._local, self._cond = local, cond
+        if self._psi is not None:  # the new A has its own transposed null space
+            self._psi.destroy()
+            self._psi = None
         self._h, self._scale = rows_local.h, rows_local.scale
         self._meta = {**self._meta, **meta}
         st["radius"] = radius
@@ -458,6 +513,9 @@ class LinearSystem:
         if self.solver is not None:
             self.solver.destroy()
             self.solver = None
+        if self._psi is not None:
+            self._psi.destroy()
+            self._psi = None
         for name in ("A", "b", "P"):
             obj = getattr(self, name)
             if obj is not None:
