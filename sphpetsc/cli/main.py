@@ -55,6 +55,18 @@ def _build_parser() -> Parser:
                         "replaces --solution")
     d.add_argument("--f", metavar="EXPR", default=None, help="the source f(x, y) of Δu = f")
     d.add_argument("--g", metavar="EXPR", default=None, help="the boundary values g(x, y)")
+    d.add_argument("--bc", metavar="TAG:KIND", action="append", default=None,
+                   help="the condition on a tagged part of the boundary (repeatable): KIND "
+                        "dirichlet, neumann or robin:ALPHA (k du/dn + ALPHA u = g_R); tags "
+                        "not named stay Dirichlet; 'all' names every tag. E.g. --bc "
+                        "left:neumann --bc top:robin:2")
+    d.add_argument("--k", metavar="EXPR", default=None,
+                   help="the coefficient k(x, y) > 0 of div(k grad u) - c u = f (1)")
+    d.add_argument("--c", metavar="EXPR", default=None,
+                   help="the coefficient c(x, y) >= 0 (0)")
+    d.add_argument("--gn", metavar="EXPR", default=None,
+                   help="with --f/--g: g_N (or g_R) of the Neumann (Robin) parts, an "
+                        "expression in x, y, z, nx, ny, nz (with --exact: derived)")
     d.add_argument("--particles-file", metavar="FILE", default=None,
                    help="particles from a file: .npy/.csv (x, y[, boundary]) or any mesh "
                         "meshio reads (points, optional 'boundary' field); each rank keeps "
@@ -82,9 +94,36 @@ def _problem(args):
     from sphpetsc.problems.expressions import problem_from_strings
     from sphpetsc.problems.problem import get_problem
 
-    if args.exact or args.f or args.g:
-        return problem_from_strings(exact=args.exact, f=args.f, g=args.g)
+    extra = [f"--{k}" for k in ("bc", "k", "c", "gn") if getattr(args, k, None)]
+    try:
+        if args.exact or args.f or args.g:
+            return problem_from_strings(exact=args.exact, f=args.f, g=args.g, k=args.k,
+                                        c=args.c, bc=args.bc, gn=args.gn)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    if extra:
+        raise UsageError(f"{', '.join(extra)} need the problem as expressions: --exact EXPR "
+                         "(or --f EXPR --g EXPR)")
     return get_problem(args.solution)
+
+
+def _check_problem(comm, parts, problem) -> None:
+    """Bad conditions or coefficients as one usage line on every rank, before anything is
+    written: an unknown tag, --bc on particles without tags, k ≤ 0 or c < 0 somewhere."""
+    why = None
+    try:
+        if problem.bc and parts.n_boundary and parts.tags is None:
+            raise ValueError("--bc names parts of the boundary, but these particles carry "
+                             "no boundary tags (give a --domain that tags them, or tags in "
+                             "the particle file)")
+        problem.conditions(parts.tag_names)
+        problem.k_values(parts.points, parts.ids)
+        problem.c_values(parts.points)
+    except ValueError as exc:
+        why = str(exc)
+    whys = [w for w in comm.allgather(why) if w is not None]
+    if whys:
+        raise UsageError(whys[0])
 
 
 def _particles(comm, args, stages):
@@ -132,15 +171,16 @@ def run_solve(comm, args, stages, petsc_options: dict | None = None) -> dict:
     say = rank0_printer(comm, args.quiet, prefix="sphpetsc: ")
     scheme = make_method(args)
     problem = _problem(args)
+    if args.plot and not str(args.plot).lower().endswith(".png"):
+        raise UsageError(f"--plot needs a .png file name, got {args.plot!r}")
+    parts = _particles(comm, args, stages)
+    _check_problem(comm, parts, problem)
     out_path = None
     if not args.no_output:
         from sphpetsc.io.paths import check_writable
 
         # before the solve: a read-only or full folder is found now, not after it
         out_path = check_writable(args.output, comm)
-    if args.plot and not str(args.plot).lower().endswith(".png"):
-        raise UsageError(f"--plot needs a .png file name, got {args.plot!r}")
-    parts = _particles(comm, args, stages)
     say(f"{problem.name} on {parts.domain!r}, {parts.n_interior} {parts.layout} particles, "
         f"scheme {scheme.name} ({scheme.quadrature}-point, {scheme.interpolation}, "
         f"kappa {scheme.kappa:g}), {comm.Get_size()} rank(s)")
@@ -149,6 +189,8 @@ def run_solve(comm, args, stages, petsc_options: dict | None = None) -> dict:
                     stages=stages, log=say)
     say(f"solved: {sol.iterations} iterations, {sol.converged_reason}"
         + ("" if sol.delta is None else f", delta {sol.delta:.3e}"))
+    if sol.values is not None and sol.values.degree is not None:
+        sol.gradient_error()  # collective: every rank, before the summary
     info = sol.to_dict()
     info["output"] = None
     if out_path is not None:

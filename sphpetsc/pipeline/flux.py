@@ -43,9 +43,10 @@ from sphpetsc.problems.problem import Problem
 __all__ = ["SENTINEL", "ConditionRows", "boundary_rows", "check_pairing",
            "condition_rows", "flux_data", "needs_conditions", "variable_k"]
 
-#: g given to the stencil where no value is known: a row that used it has |b_i| > 1e25.
-SENTINEL = 1e30
-_USED = 1e25
+#: g given to the stencil where no value is known: a row that used it has a NaN b_i,
+#: whatever its coefficient (a large number times a tiny coefficient hid in a finite b:
+#: 1e30 leaked at 40,000 particles).
+SENTINEL = float("nan")
 
 #: Interpolations whose fits can take a condition as datum.
 _FLUX_READY = ("lsq", "lsqp")
@@ -107,8 +108,27 @@ class ConditionRows:
     k: np.ndarray
 
 
+@dataclass(frozen=True)
+class _StencilProblem:
+    """What the stencil reads of a problem (f and g at points), unchecked: g may be
+    :data:`SENTINEL`."""
+
+    f: object
+    g: object
+    name: str
+
+    def rhs(self, points: np.ndarray) -> np.ndarray:
+        return self.f(*np.asarray(points, dtype=float).T)
+
+    def boundary_values(self, points: np.ndarray) -> np.ndarray:
+        return self.g(*np.asarray(points, dtype=float).T)
+
+    def exact_values(self, points: np.ndarray) -> None:
+        return None
+
+
 def _stencil_problem(problem: Problem, lp: Particles, fd: FluxData, domain,
-                     k_scale: float) -> Problem:
+                     k_scale: float) -> _StencilProblem:
     """``problem`` as the stencil must see it: g is a known particle's datum, the
     condition's g at a Dirichlet part of ∂D, :data:`SENTINEL` at flux particles and flux
     parts; f is divided by the constant k."""
@@ -145,7 +165,7 @@ def _stencil_problem(problem: Problem, lp: Particles, fd: FluxData, domain,
     def f(*cols):
         return problem.rhs(np.column_stack(cols)) / k_scale
 
-    return Problem(f=f, g=g, name=problem.name)
+    return _StencilProblem(f, g, problem.name)
 
 
 def _to_local(block: RowBlock, n: int, h: np.ndarray, reach: np.ndarray,
@@ -218,7 +238,7 @@ def condition_rows(lp: Particles, rows: np.ndarray, domain, problem: Problem,
     if varying:  # the stencil's rows are of Δ: every row is made here
         redo = np.arange(len(rows))
     else:
-        redo = np.flatnonzero(~(np.abs(lr.rhs) < _USED))
+        redo = np.flatnonzero(~np.isfinite(lr.rhs))
     keep = np.setdiff1d(np.arange(len(rows)), redo)
     scale = (lr.scale if lr.scale is not None else np.ones(len(rows))) / k0
     if c is not None and len(keep):  # −Δu + (c/k) u: c/k joins the kept rows' diagonal

@@ -284,7 +284,7 @@ class LinearSystem:
             meta["solver_fallback"] = fallback
         if singular:
             mismatch = self._meta.get("mismatch", 0.0)
-            if abs(mismatch) > MISMATCH_WARNING:
+            if abs(mismatch) > MISMATCH_WARNING and comm.Get_rank() == 0:
                 warnings.warn(f"all-Neumann data: the discrete ∫f − ∮g_N mismatch is "
                               f"{mismatch:.2e} of Σ|ψ_i b_i| (far above the discretisation "
                               "error): the data are not compatible; its part along ψ was "
