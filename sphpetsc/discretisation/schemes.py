@@ -34,18 +34,23 @@ per-particle ones every fit whose Lebesgue constant exceeds 20 (``lebesgue``)
 
 from __future__ import annotations
 
+import math
 import numbers
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field, fields, replace
+from functools import cache
 
 import numpy as np
 
+from sphpetsc.discretisation import kernels, kernels3d
+from sphpetsc.discretisation.ball_rules import ball_rule
 from sphpetsc.discretisation.circle_rules import RULES, circle_rule
 from sphpetsc.discretisation.kernels import KERNELS
 from sphpetsc.discretisation.smoothing import NEAR_BOUNDARY, OUTSIDE_NODES, SMOOTHING
 from sphpetsc.fit.interpolation import DEGREES, INTERPOLATIONS, LEAST_SQUARES, n_monomials
 
-__all__ = ["BOUNDARY_RULES", "DEFAULT_SCHEME", "LSQ_RADIUS_MARGIN", "NONZEROS_PER_ROW",
-           "PLOT_STYLES", "PRESETS", "Scheme", "get_scheme"]
+__all__ = ["BALL_RULES", "BOUNDARY_RULES", "DEFAULT_SCHEME", "LSQ_RADIUS_MARGIN",
+           "NONZEROS_PER_ROW", "NONZEROS_PER_ROW_3D", "PLOT_STYLES", "PRESETS", "PRESETS_3D",
+           "Scheme", "get_scheme"]
 
 BOUNDARY_RULES = tuple(NEAR_BOUNDARY)
 
@@ -57,6 +62,13 @@ BOUNDARY_RULES = tuple(NEAR_BOUNDARY)
 NONZEROS_PER_ROW: dict[str, float] = {"lsq": 51.0, "robust": 23.1, "paper": 20.6,
                                       "lsq4": 72.3, "lsq6": 104.5, "lsq4p": 44.3,
                                       "lsq6p": 47.0}
+
+#: Nonzeros per row of the 3D presets (``Scheme(dim=3)``), measured through the pipeline
+#: on Halton particles in the unit cube (docs/results/three_d/three_d.md).
+NONZEROS_PER_ROW_3D: dict[str, float] = {"lsq4p": 80.0, "lsq": 33.0}
+
+#: The ball rules by their node count (``Scheme.quadrature`` in 3D) → degree.
+BALL_RULES: dict[int, int] = {15: 5, 77: 9, 235: 13}
 
 #: The first halo radius of a least-squares scheme over the estimate of
 #: :meth:`Scheme.initial_halo_radius`: lsq4p's rows reach 9.4 dx at the median and
@@ -135,10 +147,20 @@ class Scheme:
     solver_options: tuple[tuple[str, str], ...] = ()
     lebesgue: float = field(default=float("inf"), metadata={
         "help": "lsqp: refit a particle whose fit's Lebesgue constant exceeds this"})
+    #: The dimension of the rows (no flag: it is the domain's, :meth:`in_dimension`).
+    dim: int = 2
 
     def __post_init__(self):
-        if self.quadrature not in RULES:
-            raise ValueError(f"quadrature must be one of {list(RULES)}, got {self.quadrature!r}")
+        if self.dim not in (2, 3):
+            raise ValueError(f"dim must be 2 or 3, got {self.dim!r}")
+        rules = RULES if self.dim == 2 else tuple(BALL_RULES)
+        if self.quadrature not in rules:
+            what = "circle" if self.dim == 2 else "ball"
+            raise ValueError(f"quadrature must be one of {list(rules)} ({what} rule "
+                             f"points), got {self.quadrature!r}")
+        if self.dim == 3 and self.interpolation not in LEAST_SQUARES:
+            raise ValueError(f"interpolation {self.interpolation!r} is 2D only; in 3D the "
+                             f"values come from least-squares fits ({list(LEAST_SQUARES)})")
         if self.interpolation not in INTERPOLATIONS:
             raise ValueError(
                 f"interpolation must be one of {list(INTERPOLATIONS)}, got {self.interpolation!r}"
@@ -179,12 +201,15 @@ class Scheme:
         if self.interpolation in LEAST_SQUARES:
             if not _is_int(self.degree) or self.degree not in DEGREES:
                 raise ValueError(f"degree must be one of {list(DEGREES)}, got {self.degree!r}")
-            nm = n_monomials(self.degree)
+            nm = n_monomials(self.degree, self.dim)
             if not _is_int(self.neighbours) or self.neighbours < nm:
                 raise ValueError(
                     f"neighbours must be an integer ≥ {nm} for a degree-{self.degree} "
-                    f"least-squares fit, got {self.neighbours!r}"
+                    f"least-squares fit in {self.dim}D, got {self.neighbours!r}"
                 )
+            if self.dim == 3 and self.interpolation != "lsqp":
+                raise ValueError(f"interpolation {self.interpolation!r} has no 3D path yet; "
+                                 "3D fits are per particle ('lsqp')")
 
     def as_dict(self) -> dict:
         d = asdict(self)
@@ -199,20 +224,80 @@ class Scheme:
             d["solver_options"] = dict(self.solver_options)
         else:
             d.pop("solver_options")
+        if self.dim == 2:  # the default: 2D summaries read as before
+            d.pop("dim")
         return d
+
+    def in_dimension(self, dim: int) -> Scheme:
+        """This scheme for rows in ``dim`` dimensions (the domain's).
+
+        In 2D, the scheme itself. In 3D, the fields left at their 2D preset's value take
+        the 3D preset's (:data:`PRESETS_3D`: its measured neighbour count, ball rule and
+        fit), and the fields a caller changed stay; a changed circle rule becomes the ball
+        rule of the same degree. A scheme whose preset has no 3D form is one line.
+
+        Examples
+        --------
+        >>> s = get_scheme("lsq4p", kappa=2.5).in_dimension(3)
+        >>> s.dim, s.quadrature, s.neighbours, s.kappa
+        (3, 77, 85, 2.5)
+        """
+        if dim == self.dim:
+            return self
+        if dim != 3 or self.dim != 2:
+            raise ValueError(f"a {self.dim}D scheme cannot be used in {dim}D")
+        base, three = PRESETS.get(self.name), PRESETS_3D.get(self.name)
+        if base is not None and three is None:
+            raise ValueError(f"scheme {self.name!r} has no 3D form; the 3D presets are "
+                             f"{list(PRESETS_3D)}")
+        if base is None:  # a custom scheme: its own fields, the rule mapped
+            three, base = replace(self, quadrature=77, dim=3), self
+        changes = {f.name: getattr(three, f.name) for f in fields(self)
+                   if getattr(self, f.name) == getattr(base, f.name)}
+        if self.quadrature != base.quadrature:
+            degree = circle_rule(self.quadrature).degree
+            ball = [n for n, d in BALL_RULES.items() if d == degree]
+            if not ball:
+                raise ValueError(f"the {self.quadrature}-point circle rule (degree {degree}) "
+                                 f"has no ball rule of its degree; 3D rules: "
+                                 f"{ {n: d for n, d in BALL_RULES.items()} } (points: degree)")
+            changes["quadrature"] = ball[0]
+        changes["dim"] = 3
+        return replace(self, **changes)
+
+    @property
+    def rule(self):
+        """The quadrature rule of the rows: the circle rule (2D) or the ball rule of
+        ``quadrature`` points (3D)."""
+        if self.dim == 2:
+            return circle_rule(self.quadrature)
+        return _ball_rule(BALL_RULES[self.quadrature])
+
+    def row_nodes(self) -> tuple[np.ndarray, np.ndarray]:
+        """The rule's off-centre nodes ξ_j (P, d) and their weights B_j w(ρ_j) (P,): the
+        kernel's exact-fraction weights of the rows' dimension (the centre adds nothing:
+        u(x_i) − u_i = 0)."""
+        rule = self.rule
+        off = rule.radii > 0.0
+        if self.dim == 2:
+            w = kernels.node_weights(self.kernel, rule.weights[off], rule.radii[off])
+        else:
+            w = kernels3d.node_weights(self.kernel, rule.weights[off], rule.radii[off], 3)
+        return rule.points[off], w
 
     @property
     def nonzeros_per_row(self) -> float:
         """Nonzeros per row of −Δ_h, measured for the preset this scheme is named after
         (:data:`NONZEROS_PER_ROW`; a custom scheme takes ``lsq``'s): the memory guard's
-        stencil size."""
-        return NONZEROS_PER_ROW.get(self.name, NONZEROS_PER_ROW["lsq"])
+        stencil size; :data:`NONZEROS_PER_ROW_3D` in 3D)."""
+        table = NONZEROS_PER_ROW if self.dim == 2 else NONZEROS_PER_ROW_3D
+        return table.get(self.name, table["lsq"])
 
     def initial_halo_radius(self, spacing: float) -> float:
         """A first halo radius for particles of mean spacing ``spacing``: h·ρ_max plus
         the expected reach of the interpolation rule (the pipeline grows it if a row
         reaches further)."""
-        h = self.kappa * spacing * circle_rule(self.quadrature).rho_max
+        h = self.kappa * spacing * self.rule.rho_max
         margin = 1.0
         if self.interpolation in LEAST_SQUARES:
             k = self.neighbours + 8
@@ -221,12 +306,21 @@ class Scheme:
             k = 8
         else:
             k = 12
-        return margin * (h + 1.5 * np.sqrt(k / np.pi) * spacing + spacing)
+        if self.dim == 2:
+            return margin * (h + 1.5 * np.sqrt(k / np.pi) * spacing + spacing)
+        # the k-th neighbour's distance: k particles fill a ball of that radius
+        return margin * (h + 1.5 * (k / (4.0 / 3.0 * math.pi)) ** (1.0 / 3.0) * spacing
+                         + spacing)
 
     @property
     def plot_style(self) -> tuple[str, str]:
         """(matplotlib colour, marker) of this preset in the studies' plots."""
         return PLOT_STYLES.get(self.name, ("gray", "."))
+
+
+@cache
+def _ball_rule(degree: int):
+    return ball_rule(degree)
 
 
 def _is_int(v) -> bool:
@@ -259,6 +353,22 @@ PRESETS: dict[str, Scheme] = {
                     kernel="corrected6", solver_options=_CORRECTED_AMG, lebesgue=_LEBESGUE),
 }
 
+
+#: The 3D forms of the presets (:meth:`Scheme.in_dimension`), measured in
+#: docs/results/three_d/three_d_orders.md: ``lsq4p`` fits a quintic per particle to 85
+#: neighbours (56 monomials; the 2D 45 cannot determine it) with the 77-node ball rule of
+#: degree 9 and the global h (Halton and uniform random particles; clustered ones want
+#: ``smoothing="local"`` and 118 neighbours, docs/results/three_d/disorder.md); ``lsq`` is
+#: the second-order row of 3D: Brookshaw's kernel on the 15-node rule of degree 5 with a
+#: cubic per particle to 36 (the per-node cubic of 2D costs 15–25× more in 3D for the
+#: same order). ``lsq6p`` (120 monomials, a 235-node rule) has no 3D form yet.
+PRESETS_3D: dict[str, Scheme] = {
+    "lsq": Scheme("lsq", quadrature=15, interpolation="lsqp", degree=3, neighbours=36,
+                  dim=3),
+    "lsq4p": Scheme("lsq4p", quadrature=77, interpolation="lsqp", degree=5, neighbours=85,
+                    kernel="corrected4", solver_options=_CORRECTED_AMG, lebesgue=_LEBESGUE,
+                    dim=3),
+}
 
 #: The preset of the CLI and of every library call that is given no scheme (module doc).
 DEFAULT_SCHEME = "lsq4p"

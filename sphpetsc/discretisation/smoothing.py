@@ -33,6 +33,7 @@ from sphpetsc.geometry.domain import Domain
 __all__ = [
     "FLOOR",
     "LOCAL_NEIGHBOURS",
+    "LOCAL_NEIGHBOURS_3D",
     "LOCAL_PASSES",
     "NEAR_BOUNDARY",
     "OUTSIDE_NODES",
@@ -48,6 +49,8 @@ SMOOTHING = ("global", "local")
 #: Neighbours of the local spacing estimate (a grid gives s = 0.99 dx with 16: the 16th
 #: neighbour is at √5 dx, π·5/16 = 0.98).
 LOCAL_NEIGHBOURS = 16
+#: The same in 3D (a cubic lattice of step dx gives s ≈ dx with 32).
+LOCAL_NEIGHBOURS_3D = 32
 #: Averaging passes over the neighbours.
 LOCAL_PASSES = 3
 
@@ -94,7 +97,7 @@ def _spacing_inside(r: np.ndarray, d: np.ndarray, k: int, dim: int) -> np.ndarra
 
 
 def local_spacing(points: np.ndarray, ids: np.ndarray, domain: Domain,
-                  k: int = LOCAL_NEIGHBOURS, passes: int = LOCAL_PASSES,
+                  k: int | None = None, passes: int = LOCAL_PASSES,
                   workers: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """The smoothed local spacing s_i of every point, and the radius R_i it depends on.
 
@@ -106,7 +109,8 @@ def local_spacing(points: np.ndarray, ids: np.ndarray, domain: Domain,
         Global ids (fix the order of the sums).
     domain : Domain
     k, passes : int
-        Neighbours of the estimate and averaging passes.
+        Neighbours of the estimate (default :data:`LOCAL_NEIGHBOURS` in 2D,
+        :data:`LOCAL_NEIGHBOURS_3D` in 3D) and averaging passes.
     workers : int
         Threads of the KD-tree query.
 
@@ -118,6 +122,8 @@ def local_spacing(points: np.ndarray, ids: np.ndarray, domain: Domain,
     """
     points = np.asarray(points, dtype=float)
     n = len(points)
+    if k is None:
+        k = LOCAL_NEIGHBOURS if points.shape[1] == 2 else LOCAL_NEIGHBOURS_3D
     if n <= k:
         raise ValueError(f"local smoothing length: {n} particles, need more than {k} "
                          "(use smoothing='global' for so few particles)")

@@ -32,8 +32,10 @@ kept. The test reads the row alone, so the result is the same on any number of r
 reach grows with the fit). Clumps and voids of uniform random particles give such rows;
 Halton, grid and jitter particles none (docs/results/particle_sets/particle_sets.md).
 
-Points are (n, d); the quadrature of a row is the circle rule of the scheme, so the rows
-themselves are 2D.
+Points are (n, d), d = 2 or 3, the domain's: the scheme is taken in that dimension
+(:meth:`~sphpetsc.discretisation.schemes.Scheme.in_dimension`), so a row's quadrature is
+the circle rule in 2D and the ball rule of the same degree in 3D, with the kernel's
+weights of that dimension (:meth:`~sphpetsc.discretisation.schemes.Scheme.row_nodes`).
 """
 
 from __future__ import annotations
@@ -44,8 +46,6 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from sphpetsc.discretisation.circle_rules import circle_rule
-from sphpetsc.discretisation.kernels import node_weights
 from sphpetsc.discretisation.schemes import BOUNDARY_RULES, Scheme
 from sphpetsc.discretisation.smoothing import (
     NEAR_BOUNDARY,
@@ -167,7 +167,8 @@ def assemble_rows(
     boundary = np.asarray(boundary, dtype=bool)
     if np.any(boundary[rows]):
         raise ValueError("assemble_rows: rows must be interior particles")
-    rule = circle_rule(scheme.quadrature)
+    scheme = scheme.in_dimension(points.shape[1])
+    rule = scheme.rule
     h, h_reach = row_smoothing_lengths(points, ids, rows, domain, scheme.smoothing,
                                        scheme.boundary, scheme.kappa * spacing, scheme.kappa,
                                        rule.rho_max, workers)
@@ -199,7 +200,8 @@ def assemble_rows(
 def scheme_interpolator(scheme: Scheme, points: np.ndarray, ids: np.ndarray, spacing: float,
                         workers: int = 1, bounds=None, neighbours: int | None = None):
     """The interpolator of ``scheme`` over ``points`` (its rule, degree, neighbours — or
-    ``neighbours`` — and Lebesgue bound)."""
+    ``neighbours`` — and Lebesgue bound), in the points' dimension."""
+    scheme = scheme.in_dimension(np.shape(points)[1])
     return make_interpolator(scheme.interpolation, points, ids, spacing, scheme.degree,
                              scheme.neighbours if neighbours is None else neighbours, workers,
                              bounds=bounds, lebesgue=scheme.lebesgue)
@@ -277,10 +279,8 @@ def _assemble(points, boundary, ids, domain, problem, scheme, row_scaling, rows,
               interpolator) -> LocalRows:
     """The rows ``rows`` (smoothing lengths ``h``, their reach ``h_reach``) from the fits of
     ``interpolator`` (see :func:`assemble_rows`)."""
-    rule = circle_rule(scheme.quadrature)
-    off = rule.radii > 0.0  # the centre adds nothing: u(x_i) − u_i = 0
-    xi = rule.points[off]
-    wq = node_weights(scheme.kernel, rule.weights[off], rule.radii[off])
+    rule = scheme.rule
+    xi, wq = scheme.row_nodes()  # the centre adds nothing: u(x_i) − u_i = 0
     nq = len(xi)
     outside_ok = scheme.boundary in OUTSIDE_NODES
     n = len(points)

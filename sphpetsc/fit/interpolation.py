@@ -25,7 +25,8 @@ Rules
 
 The least-squares rules run through the compiled kernels (:mod:`sphpetsc.fit.compiled`, numba) when
 they import, and through the numpy code otherwise; ``SPHPETSC_KERNEL=numpy`` (or
-``make_interpolator(..., backend="numpy")``) forces the numpy path, the reference.
+``make_interpolator(..., backend="numpy")``) forces the numpy path, the reference. Points
+in 3D take the numpy path (the compiled kernels are 2D).
 """
 
 from __future__ import annotations
@@ -123,6 +124,8 @@ def make_interpolator(name: str, points: np.ndarray, ids: np.ndarray, spacing: f
     if name not in LEAST_SQUARES:
         raise ValueError(f"interpolation must be one of {list(INTERPOLATIONS)}, got {name!r}")
     use = pick_backend(backend)
+    if np.shape(points)[1] != 2:  # the compiled kernels are 2D (module docstring)
+        use = "numpy"
     default_fit = "qr" if degree >= QR_FROM else "cholesky"
     if name == "lsq" and fit is not None and fit != default_fit:
         use = "numpy"

@@ -145,6 +145,17 @@ class Solid:
         return self.volume
 
     @property
+    def area(self) -> float:
+        """|D|, the :class:`~sphpetsc.geometry.protocol.Domain` protocol's name for the
+        measure of D (in 3D the volume), so a solid answers the protocol."""
+        return self.volume
+
+    @property
+    def perimeter(self) -> float:
+        """|∂D|, the protocol's name (in 3D the surface area)."""
+        return self.surface_area
+
+    @property
     def tolerance(self) -> float:
         """Points closer than this to a part of ∂D are on it (relative 1e-9)."""
         lo, hi = np.array(self.bounds[:3]), np.array(self.bounds[3:])

@@ -6,6 +6,7 @@ from __future__ import annotations
 from sphpetsc.geometry.polygon import LShape
 from sphpetsc.geometry.protocol import Domain
 from sphpetsc.geometry.shapes import Annulus, Disk, Rectangle, UnitSquare
+from sphpetsc.geometry.solids_specs import SOLID_SPECS, solid_from_spec
 
 __all__ = ["DOMAIN_SPECS", "domain_from_spec"]
 
@@ -17,8 +18,17 @@ DOMAIN_SPECS = (
     ("annulus:cx,cy,r0,r1", "annulus:0,0,0.3,1", "a ring"),
     ("lshape", "lshape", "(−1, 1)² minus [0, 1) × (−1, 0]"),
     ("polygon:FILE", "polygon:plate.txt", "x y per line, a blank line between loops"),
-    ("mesh:FILE", "mesh:plate.msh", "the boundary of a 2D mesh meshio reads"),
+    ("mesh:FILE", "mesh:plate.msh", "the boundary of a 2D mesh meshio reads; a closed "
+     "surface (.stl, .obj, or a 3D gmsh surface) is a 3D domain"),
+    ("box:x0,y0,z0,x1,y1,z1", "box:0,0,0,1,1,1", "an axis-aligned box (3D)"),
+    ("ball:cx,cy,cz,r", "ball:0,0,0,1", "a ball (3D)"),
+    ("shell:cx,cy,cz,r0,r1", "shell:0,0,0,0.5,1", "a spherical shell (3D)"),
+    ("cylinder:cx,cy,r,z0,z1", "cylinder:0,0,1,0,2", "a cylinder along z (3D)"),
 )
+
+#: Surface files that are 3D domains whatever they hold (a ``.msh`` is one when its
+#: points do not all lie in the plane z = 0).
+_SURFACE_SUFFIXES = (".stl", ".obj", ".ply", ".off")
 
 
 def _spec_error(spec: str, why: str = "") -> ValueError:
@@ -43,6 +53,11 @@ def domain_from_spec(spec: str) -> Domain:
         if rest:
             raise _spec_error(spec, f"{kind} takes no parameters")
         return UnitSquare() if kind == "square" else LShape()
+    if kind in SOLID_SPECS or (kind == "mesh" and _is_surface(rest)):
+        try:  # the 3D domains: one line from their own parser
+            return solid_from_spec(spec.strip())
+        except ValueError as exc:
+            raise ValueError(f"domain {spec!r}: {exc}") from None
     if kind in ("polygon", "mesh"):
         if not rest:
             raise _spec_error(spec, f"{kind} needs a file name")
@@ -64,3 +79,20 @@ def domain_from_spec(spec: str) -> Domain:
         return cls(*vals)
     except ValueError as exc:
         raise _spec_error(spec, str(exc)) from None
+
+
+def _is_surface(path: str) -> bool:
+    """Whether ``mesh:path`` names a closed surface in 3D (module constant's rule)."""
+    if not path:
+        return False
+    if path.lower().endswith(_SURFACE_SUFFIXES):
+        return True
+    if not path.lower().endswith(".msh"):
+        return False
+    try:
+        import meshio
+
+        pts = meshio.read(path).points
+    except Exception:  # unreadable: the 2D reader says so in one line
+        return False
+    return pts.ndim == 2 and pts.shape[1] == 3 and bool(abs(pts[:, 2]).max() > 0.0)

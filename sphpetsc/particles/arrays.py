@@ -11,7 +11,7 @@ from sphpetsc.geometry.protocol import Domain, boundary_tags
 from sphpetsc.particles.container import Particles
 from sphpetsc.particles.layouts import boundary_share
 from sphpetsc.particles.tagging import tag_arrays
-from sphpetsc.particles.validation import check_domain, validate
+from sphpetsc.particles.validation import check_domain, mean_spacing, validate
 
 __all__ = ["from_arrays"]
 
@@ -118,7 +118,7 @@ def from_arrays(
             raise ValueError("interior particles: every rank's share is empty; at least one "
                              "interior particle is needed")
         if spacing is None:
-            spacing = float(np.sqrt(domain.area / n_tot))
+            spacing = mean_spacing(domain, n_tot)
         if not (isinstance(spacing, (int, float, np.floating, np.integer)) and spacing > 0
                 and np.isfinite(spacing)):
             raise ValueError(f"spacing must be a positive number, got {spacing!r}")

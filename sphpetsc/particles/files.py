@@ -16,6 +16,7 @@ from sphpetsc.geometry.protocol import Domain
 from sphpetsc.geometry.readers import file_error, planar_points, read_mesh, read_mesh_geometry
 from sphpetsc.particles.arrays import from_arrays
 from sphpetsc.particles.layouts import block_range
+from sphpetsc.particles.validation import mean_spacing
 
 __all__ = ["COLUMNS", "read_particles"]
 
@@ -190,7 +191,7 @@ def read_particles(path, domain: Domain | None = None, comm: Any = None,
             raise file_error(path, "particles contain NaN or infinite coordinates")
         _flag_column(path, fl, "boundary")
         _flag_column(path, dfl, "dirichlet")
-        dx = spacing if spacing is not None else float(np.sqrt(domain.area / n))
+        dx = spacing if spacing is not None else mean_spacing(domain, n)
         tol = 1e-9 * dx
         d = domain.distance(pts)
         out = d < -tol

@@ -15,8 +15,8 @@ METHOD.md leaves the placement open; these are ours:
 The count given is the number of *interior* particles. Global particle ids: interior
 particles 0 … N−1 in generation order, boundary particles N … N+N_b−1. Generation is
 deterministic for a seed and independent of how it is split, so any part ``(rank, size)``
-can be generated on its own (see :func:`generate`). The 3D layouts are in
-:mod:`.layouts3d`.
+can be generated on its own (see :func:`generate`). A 3D domain (``dim == 3``) is
+handed to the layouts of :mod:`.layouts3d`, and its particles tagged here as in 2D.
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ import numpy as np
 
 from sphpetsc.geometry.protocol import Domain
 from sphpetsc.geometry.shapes import Rectangle
+from sphpetsc.particles import layouts3d
 from sphpetsc.particles.container import Particles
 from sphpetsc.particles.tagging import tag_arrays
 from sphpetsc.particles.validation import check_domain
@@ -121,6 +122,15 @@ def generate(
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
     part = _check_part(part)
+    if getattr(domain, "dim", 2) == 3:  # the 3D layouts, tagged as the 2D ones are
+        if density is not None:
+            raise ValueError("density (graded particles) is 2D only")
+        check_domain(domain)
+        p = layouts3d.generate(domain, n, layout, seed, part)
+        tags, corner, normals, names = tag_arrays(domain, p.points, p.boundary)
+        return Particles(p.points, p.boundary, p.ids, p.spacing, p.n_interior, p.n_boundary,
+                         p.layout, domain, tags=tags, corner_tags=corner, normals=normals,
+                         tag_names=names)
     if density is not None:
         if layout != "halton":
             raise ValueError(f"density (graded particles) needs layout 'halton', got "

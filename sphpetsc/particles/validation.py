@@ -9,7 +9,7 @@ from scipy.spatial import cKDTree
 
 from sphpetsc.geometry.protocol import Domain
 
-__all__ = ["check_domain", "find_duplicates", "validate"]
+__all__ = ["check_domain", "find_duplicates", "mean_spacing", "validate"]
 
 
 def check_domain(domain) -> None:
@@ -19,6 +19,22 @@ def check_domain(domain) -> None:
             f"domain must be a Domain (Rectangle, Disk, Annulus, Polygon, …), got "
             f"{type(domain).__name__}"
         )
+
+
+def mean_spacing(domain, n: int) -> float:
+    """The mean spacing dx = (|D|/n)^(1/d) of n particles in ``domain`` (d its ``dim``,
+    default 2; sqrt(|D|/n) in 2D, as every 2D layout has computed it).
+
+    Examples
+    --------
+    >>> from sphpetsc.geometry.shapes import UnitSquare
+    >>> mean_spacing(UnitSquare(), 100)
+    0.1
+    """
+    d = int(getattr(domain, "dim", 2))
+    if d == 2:
+        return float(np.sqrt(domain.area / n))
+    return float((domain.area / n) ** (1.0 / d))
 
 
 def _coords(p: np.ndarray) -> str:
