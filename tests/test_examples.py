@@ -24,7 +24,13 @@ CHECKS = {
     # 3.79e-6 measured (the CLI on the same files)
     "plate_mesh.py": lambda v: v["loops"] == 3 and v["particles"] == 20_000
     and v["delta"] < 1e-5,
+    # Crank-Nicolson, 3,000 particles, 10 steps: 4.04e-5 on 1 and 2 ranks (20 steps:
+    # 1.01e-5, order 2 in dt); backward Euler in its place gives 2.5e-3
+    "heat.py": lambda v: v["heat_error"] < 1e-4 and v["particles"] > 2_000,
 }
+
+#: per example: its arguments (default: the output folder)
+ARGS = {"heat.py": lambda out: ["--particles", "3000", "--steps", "10", "--output", out]}
 
 
 def _values(stdout: str) -> dict:
@@ -39,6 +45,10 @@ def _values(stdout: str) -> dict:
         m = re.fullmatch(r"(gmres|bcgs) iterations (\d+) delta (\S+)", line.strip())
         if m:
             out[f"{m[1]}_iterations"], out[f"{m[1]}_delta"] = int(m[2]), float(m[3])
+            continue
+        m = re.fullmatch(r"heat: error (\S+) step/solve (\S+)", line.strip())
+        if m:
+            out["heat_error"], out["heat_step_solve"] = float(m[1]), float(m[2])
             continue
         m = re.fullmatch(r"(options left|delta|l2_error|iterations|output|particles|loops) (.+)",
                          line.strip())
@@ -58,8 +68,10 @@ def test_every_example_is_checked():
 def test_example(name, tmp_path):
     runs = {}
     for n in (1, 2):
-        proc = run_mpi(n, ["-m", "mpi4py", str(EXAMPLES / name), f"{tmp_path}/out{n}/"],
-                       timeout=240, cwd=tmp_path)
+        out = f"{tmp_path}/out{n}/"
+        args = ARGS[name](out) if name in ARGS else [out]
+        proc = run_mpi(n, ["-m", "mpi4py", str(EXAMPLES / name), *args], timeout=240,
+                       cwd=tmp_path)
         runs[n] = _values(proc.stdout)
         assert CHECKS[name](runs[n]), (n, proc.stdout)
     for key, v1 in runs[1].items():  # the same numbers on 1 and 2 ranks, as printed
@@ -67,7 +79,13 @@ def test_example(name, tmp_path):
             # abs: δ of u4 is 1.4e-10 here, and 1 and 2 ranks' AMG (hence GMRES at rtol
             # 1e-12) differ by ~1e-12 in it (1.404e-10 against 1.415e-10 seen)
             assert runs[2][key] == pytest.approx(v1, rel=2e-3, abs=5e-12), key
-    if "output" in runs[2]:
+    if name == "heat.py":  # a time series: t = 0 and every 10th step
+        from sphpetsc.io.pvd import read_collection
+
+        series = read_collection(runs[2]["output"])
+        assert [t for t, _ in series] == pytest.approx([0.0, 0.5])
+        assert all(f.suffix == ".pvtu" and f.exists() for _, f in series)
+    elif "output" in runs[2]:
         from sphpetsc.io.output import read_solution
 
         pts, data = read_solution(runs[2]["output"])

@@ -107,6 +107,16 @@ class LinearSystem:
         return self._stages.reduced()
 
     @property
+    def row_scale(self) -> np.ndarray | None:
+        """Each own row's factor of f in :attr:`b` (b_i = −s_i f(x_i) plus terms of the
+        boundary data), in row order; the diagonal of c u is s_i c(x_i) too. None for a
+        baseline (its load is not pointwise). A copy.
+
+        With it a time step makes its own right-hand side for :meth:`solve` (``rhs=``):
+        examples/heat.py."""
+        return None if self._scale is None else np.array(self._scale, dtype=float)
+
+    @property
     def interior_mask(self) -> np.ndarray:
         """Mask of the own particles that are unknowns (rows of A)."""
         return ~self.particles.boundary
