@@ -199,16 +199,19 @@ def apply_q(vt, tau, nref, c):
 
 
 @kernel(fastmath=FIT_MATH, error_model="numpy")
-def fit_qr(zx, zy, k, nm, parent, var, vt, tau, cnorm, rdiag, c):
+def fit_qr(zx, zy, k, nm, parent, var, vt, tau, cnorm, rdiag, c, mon):
     """Householder QR fit: c = Q R⁻ᵀ e_const with the constant column last.
 
     ``vt`` (nm, k) holds the columns of V (one contiguous row per monomial): the
-    non-constant monomials 1 … nm−1 in rows 0 … nm−2, the constant in row nm−1. Returns
-    min_j |R_jj| / ‖V_j‖ over all nm columns (the constant's: the residual's norm / √k).
+    non-constant monomials 1 … nm−1 in rows 0 … nm−2, the constant in row nm−1; the
+    monomials go to rows 1 … nm−1 of ``mon`` as well (for :func:`exactness_error`: the QR
+    overwrites ``vt``). Returns min_j |R_jj| / ‖V_j‖ over all nm columns (the constant's:
+    the residual's norm / √k).
     """
     for m in range(k):
         vt[nm - 1, m] = 1.0
     monomials_into(vt, zx, zy, k, nm, parent, var, 1)
+    monomials_into(mon, zx, zy, k, nm, parent, var, 0)
     worst = householder(vt, k, nm, nm - 1, cnorm, tau, rdiag)
     # residual of the constant column: zero its first nm−1 entries, transform back
     rr = 0.0
@@ -225,16 +228,14 @@ def fit_qr(zx, zy, k, nm, parent, var, vt, tau, cnorm, rdiag, c):
 
 
 @kernel(fastmath=FIT_MATH, error_model="numpy")
-def exactness_error(zx, zy, k, nm, parent, var, mon, c, fill):
-    """max over the monomials α of the degree of |Σ_m c_m z_m^α − δ_α0| (``mon`` scratch,
-    filled here when ``fill``; the normal-equation fit has filled it already)."""
+def exactness_error(k, nm, mon, c):
+    """max over the monomials α of the degree of |Σ_m c_m z_m^α − δ_α0|, the monomials in
+    rows 1 … nm−1 of ``mon`` (both fits fill them)."""
     err = 0.0
     t = -1.0
     for m in range(k):
         t += c[m]
     err = max(err, abs(t))
-    if fill:
-        monomials_into(mon, zx, zy, k, nm, parent, var, 0)
     for a in range(1, nm):
         ma = mon[a]
         t = 0.0

@@ -1,17 +1,18 @@
 """The compiled (numba) least-squares queries: the k nearest, their fit, its check.
 
-A query's work is written once: :func:`nearest_scaled` (the search of
-:mod:`sphpetsc.neighbours.compiled` and the scaling z = (p − q)/d_k) and :func:`fit_nodes`
-(that, then the fit of :mod:`sphpetsc.fit.compiled_fits` by the degree's recipe and its
-checks, for a batch of queries, straight into the output rows). The per-node kernel
-(:func:`lsq_kernel`), the whole-row kernel (:mod:`sphpetsc.fit.compiled_rows`, a row at a
-time) and the widening refits (one query) all run :func:`fit_nodes`; the per-particle kernel
-(:func:`particle_kernel`) runs :func:`nearest_scaled` once per centre and fits once.
+A query's work is written once, in :func:`fit_nodes`: the k nearest and their scaled
+offsets z = (p − q)/d_k (:func:`sphpetsc.neighbours.compiled.k_nearest`), the fit of
+:mod:`sphpetsc.fit.compiled_fits` by the degree's recipe and its checks, for a batch of
+queries, straight into the output rows. The per-node kernel (:func:`lsq_kernel`), the
+whole-row kernel (:mod:`sphpetsc.fit.compiled_rows`, a row at a time) and the widening
+refits (one query) all run it; the per-particle kernel (:func:`particle_kernel`) searches
+once per centre and fits once.
 
-Why functions and not ``inline="always"`` helpers or NamedTuples read in the loop: either
-makes numba count references to every array they touch once per query, measured at 5 to
-10 % of the per-node kernel at degree 3 (docs/results/compiled_kernel/compiled_kernel.md);
-a call per query (or per row) costs less. All on one thread; 2D queries.
+Why no ``inline="always"`` helper, no NamedTuple field read in the query loop and no
+function between the loop and the search: numba counts references to the arrays a
+function hands on to another, on every call, and an inlined helper's or a tuple's arrays
+likewise; once per query that cost 4 to 10 % of the per-node kernel at degree 3
+(docs/results/compiled_kernel/compiled_kernel.md). All on one thread; 2D queries.
 """
 
 from __future__ import annotations
@@ -27,26 +28,10 @@ from sphpetsc.fit.compiled_fits import (
     scratch,
 )
 from sphpetsc.fit.constants import EXACTNESS, LIMIT, QR_FROM, RANK
-from sphpetsc.neighbours.compiled import first_radius, k_nearest
+from sphpetsc.neighbours.compiled import k_nearest
 from sphpetsc.neighbours.jit import kernel
 
-__all__ = ["fit_nodes", "lsq_kernel", "nearest_scaled", "particle_kernel"]
-
-
-@kernel(error_model="numpy")
-def nearest_scaled(cells, qx, qy, k, beta, fallback, bd2, slots, idx, zx, zy):
-    """The k nearest of (qx, qy) (their slots in the cell order in ``slots``, their
-    indices in ``idx``) and their offsets scaled by the k-th distance into ``zx``, ``zy``
-    (k,); returns that distance d_k."""
-    r0 = first_radius(cells, qx, qy, k, beta, fallback)
-    dk = k_nearest(cells, qx, qy, r0, k, bd2, slots)
-    pts, order = cells.points, cells.order
-    for m in range(k):
-        j = slots[m]
-        idx[m] = order[j]
-        zx[m] = (pts[j, 0] - qx) / dk  # p − q as in the search: the same bits
-        zy[m] = (pts[j, 1] - qy) / dk
-    return dk
+__all__ = ["fit_nodes", "lsq_kernel", "particle_kernel"]
 
 
 @kernel(error_model="numpy")
@@ -65,14 +50,14 @@ def fit_nodes(qs, valid, degree, k, cells, beta, fallback, tab, s, out_idx, out_
         for j in range(qs.shape[1]):
             if not valid[i, j]:
                 continue
-            dk = nearest_scaled(cells, qs[i, j, 0], qs[i, j, 1], k, beta, fallback, bd2,
-                                slots, idx, zx, zy)
+            dk = k_nearest(cells, qs[i, j, 0], qs[i, j, 1], k, beta, fallback, bd2, slots,
+                           idx, zx, zy)
             rank = np.inf
             if degree < QR_FROM:
                 fit_normal(zx, zy, k, parent, var, gidx, mon, mom, chol, y, c)
             else:
-                rank = fit_qr(zx, zy, k, nm, parent, var, vt, tau, cnorm, rdiag, c)
-            exact = exactness_error(zx, zy, k, nm, parent, var, mon, c, degree >= QR_FROM)
+                rank = fit_qr(zx, zy, k, nm, parent, var, vt, tau, cnorm, rdiag, c, mon)
+            exact = exactness_error(k, nm, mon, c)
             total = 0.0
             for m in range(k):
                 out_idx[row, m] = idx[m]
@@ -121,7 +106,7 @@ def particle_kernel(centres, qs, valid, k, cells, beta, fallback, tab, lebesgue,
         if row == first:
             continue
         cx, cy = centres[i, 0], centres[i, 1]
-        dk = nearest_scaled(cells, cx, cy, k, beta, fallback, bd2, slots, idx, zx, zy)
+        dk = k_nearest(cells, cx, cy, k, beta, fallback, bd2, slots, idx, zx, zy)
         worst = qr_factor(zx, zy, k, nm, parent, var, vt, tau, rdiag, cnorm)
         if not worst > RANK:  # NaN too
             out_bad[i] = 1

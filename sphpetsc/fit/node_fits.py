@@ -41,12 +41,11 @@ class NodeFits:
         if fit not in FITS:
             raise ValueError(f"lsq fit must be one of {list(FITS)}, got {fit!r}")
         self.degree, self.fit = degree, fit
-        exps = monomials.exponents(degree, 2)
-        nm = len(exps)
+        nm = n_monomials(degree)
         # the Gram matrix in the basis order (x, y, x², …, 1): the constant last, so that
         # (VᵀV)⁻¹ e₀ is one back substitution after the Cholesky factorisation
         self._gidx = monomials.gram_index(degree)
-        self._basis = exps[np.r_[1:nm, 0]]  # the Vandermonde's columns (QR): constant last
+        self._basis = np.r_[1:nm, 0]  # the Vandermonde's columns (QR): the constant last
         self._work = None
 
     def _workspace(self, nq: int, k: int):
@@ -69,17 +68,8 @@ class NodeFits:
 
     def qr(self, zx: np.ndarray, zy: np.ndarray, out: np.ndarray) -> np.ndarray:
         """The QR recipe (module docstring): c = Q e_c / R_cc of V = QR, V (Q, k, nm)."""
-        nq, k = zx.shape
-        deg = self.degree
-        px = [np.ones_like(zx), zx]
-        py = [np.ones_like(zy), zy]
-        for _ in range(2, deg + 1):
-            px.append(px[-1] * zx)
-            py.append(py[-1] * zy)
-        vand = np.empty((nq, k, len(self._basis)))
-        for col, (a, b) in enumerate(self._basis):
-            np.multiply(px[a], py[b], out=vand[:, :, col])
-        nm = vand.shape[2]
+        nm = len(self._basis)
+        vand = monomials.values(np.stack([zx, zy], axis=-1), self.degree)[..., self._basis]
         with np.errstate(invalid="ignore", divide="ignore"):
             # Householder QR (LAPACK geqrf, as "raw": the reflectors v_i, τ_i and R in h,
             # transposed); Q e_c = H_0 … H_(nm−1) e_c applied here, O(k) per reflector,
@@ -98,7 +88,7 @@ class NodeFits:
         # |Q| ≤ 1, so Σ_m |c_m| ≤ √k / |R_cc|: a tiny R_cc is a V without full rank
         bad = ~np.isfinite(out).all(axis=1) | (np.abs(out).sum(axis=1) > LIMIT)
         # ... but a rank-deficient V need not give a large Σ|c|: what fails then is
-        # exactness, Vᵀc = e_c (the compiled kernel's test, sphpetsc.fit.compiled.EXACTNESS)
+        # exactness, Vᵀc = e_c (sphpetsc.fit.constants.EXACTNESS)
         moments = np.einsum("qk,qka->qa", out, vand)
         moments[:, nm - 1] -= 1.0
         # and a rank-deficient V has no unique c (two correct solvers differ by O(1))
@@ -113,15 +103,15 @@ class NodeFits:
         deg = self.degree
         nm = n_monomials(deg)
         mon, mom, chol = self._workspace(nq, k)
-        # monomials of degree 1 … 2·degree of every neighbour, by degree (x^d, …, y^d), and
-        # their sums, the moments Σ_m z_m^α (one matrix-vector product)
+        # monomials of degree 1 … 2·degree of every neighbour (the recurrence of
+        # sphpetsc.fit.monomials), and their sums, the moments Σ_m z_m^α (one
+        # matrix-vector product)
+        parent, var = monomials.recurrence(2 * deg, 2)
+        zs = (zx, zy)
         mon[1] = zx
         mon[2] = zy
-        start = 1
-        for d in range(2, 2 * deg + 1):
-            prev, start = start, start + d
-            np.multiply(mon[prev:prev + d], zx, out=mon[start:start + d])
-            np.multiply(mon[prev + d - 1], zy, out=mon[start + d])
+        for a in range(3, len(parent) + 1):
+            np.multiply(mon[parent[a - 1]], zs[var[a - 1]], out=mon[a])
         mom[0] = k
         np.dot(mon[1:].reshape(-1, k), np.ones(k), out=mom[1:].reshape(-1))
         # Cholesky factor L (lower) of the Gram matrix G_ab = mom[gidx[a, b]] (constant

@@ -140,7 +140,6 @@ class PerParticleLeastSquares(LeastSquaresInterpolator):
         bad = np.zeros(len(centres), dtype=np.int8)
         counts = valid.sum(axis=1)
         first = np.concatenate([[0], np.cumsum(counts)])
-        ex = monomials.exponents(self.degree, 2)  # the constant first
         for lo in range(0, len(centres), _CHUNK):
             hi = min(len(centres), lo + _CHUNK)
             sel = lo + np.flatnonzero(counts[lo:hi])
@@ -150,7 +149,7 @@ class PerParticleLeastSquares(LeastSquaresInterpolator):
             idx, d2k = self.search.exact(c, k)
             dk = np.sqrt(d2k)
             z = (self.points[idx] - c[:, None, :]) / dk[:, None, None]
-            vand = z[..., 0, None] ** ex[:, 0] * z[..., 1, None] ** ex[:, 1]  # (m, k, nm)
+            vand = monomials.values(z, self.degree)  # (m, k, nm)
             qq, rr = np.linalg.qr(vand)
             diag = np.abs(np.diagonal(rr, axis1=1, axis2=2))
             with np.errstate(invalid="ignore", divide="ignore"):
@@ -162,7 +161,7 @@ class PerParticleLeastSquares(LeastSquaresInterpolator):
             sing = ~(worst > RANK)
             rr[sing] = np.eye(rr.shape[1])  # placeholder: these centres are refitted
             e = off / dk[:, None, None]
-            phi = e[..., 0, None] ** ex[:, 0] * e[..., 1, None] ** ex[:, 1]  # (m, P, nm)
+            phi = monomials.values(e, self.degree)  # (m, P, nm)
             w = np.linalg.solve(np.transpose(rr, (0, 2, 1)), np.transpose(phi, (0, 2, 1)))
             coef = np.transpose(qq @ w, (0, 2, 1))  # (m, P, k)
             rows = np.concatenate([np.arange(first[i], first[i + 1]) for i in sel])

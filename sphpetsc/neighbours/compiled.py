@@ -1,7 +1,8 @@
 """The compiled (numba) k-nearest search over the cell index, one query at a time.
 
 Each query gathers the square block of cells that covers a disk of radius r₀ = β·(the
-k-th distance estimated from the cell counts), keeps the k smallest (d², id) by insertion,
+k-th distance estimated from the cell counts: a block of cells around the query, its
+particle count from the summed-area table), keeps the k smallest (d², id) by insertion,
 and certifies the answer: every particle outside the block is farther than the block's
 inner gap, so d_k < gap proves the k are the k nearest of *all* particles. When that
 fails the block is regrown to d_k (or doubled while it holds fewer than k). Squared
@@ -17,7 +18,7 @@ import numpy as np
 from sphpetsc.neighbours.cells import CellIndex
 from sphpetsc.neighbours.jit import kernel
 
-__all__ = ["first_radius", "first_radius_fallback", "k_nearest"]
+__all__ = ["first_radius_fallback", "k_nearest"]
 
 
 def first_radius_fallback(cells: CellIndex, k: int, beta: float) -> float:
@@ -28,31 +29,31 @@ def first_radius_fallback(cells: CellIndex, k: int, beta: float) -> float:
     return float(beta * span * np.sqrt(k / (np.pi * n)) + cells.cell)
 
 
-@kernel()
-def first_radius(cells, qx, qy, k, beta, fallback):
-    """β · the k-th neighbour distance of (qx, qy) estimated from the particle count in
-    the block of cells around it (``fallback`` where that block is empty)."""
+@kernel(error_model="numpy")
+def k_nearest(cells, qx, qy, k, beta, fallback, bd2, bslot, idx, zx, zy):
+    """The k nearest particles of (qx, qy) by (d², id) (module docstring): their d², slots
+    in the cell order, original indices and offsets p − q scaled by the k-th distance d_k
+    (what a fit centred at the query needs) into ``bd2``, ``bslot``, ``idx``, ``zx``,
+    ``zy`` (k,). The
+    first block radius is β · the k-th neighbour distance estimated from the particle count
+    in the block of cells around the query (``fallback`` where that block is empty,
+    :func:`first_radius_fallback`). Returns d_k.
+
+    One function, without calls: a kernel that passes arrays on to other functions pays
+    numba's reference counts of them on every call (docs/results/compiled_kernel)."""
     lox, loy, cell = cells.lo[0], cells.lo[1], cells.cell
-    ncx, ncy, block, sat = cells.shape[0], cells.shape[1], cells.block, cells.sat
+    ncx, ncy, slack = cells.shape[0], cells.shape[1], cells.slack
+    start, pts, sid = cells.start, cells.points, cells.ids
+    # the first radius, from the count in the density block of (2·block + 1)² cells
+    block, sat = cells.block, cells.sat
     cx = min(max(int(np.floor((qx - lox) / cell)), 0), ncx - 1)
     cy = min(max(int(np.floor((qy - loy) / cell)), 0), ncy - 1)
     x0, x1 = max(cx - block, 0), min(cx + block + 1, ncx)
     y0, y1 = max(cy - block, 0), min(cy + block + 1, ncy)
     count = sat[y1, x1] - sat[y0, x1] - sat[y1, x0] + sat[y0, x0]
-    if count <= 0.0:
-        return fallback
-    area = ((2 * block + 1) * cell) ** 2
-    return beta * np.sqrt(k * area / (np.pi * count))
-
-
-@kernel(error_model="numpy")
-def k_nearest(cells, qx, qy, r, k, bd2, bslot):
-    """The k nearest sorted particles of (qx, qy) by (d², id) (module docstring): their d²
-    and sorted slots into ``bd2``, ``bslot`` (k,); ``r`` is the first block radius.
-    Returns the k-th distance."""
-    lox, loy, cell = cells.lo[0], cells.lo[1], cells.cell
-    ncx, ncy, slack = cells.shape[0], cells.shape[1], cells.slack
-    start, pts, sid = cells.start, cells.points, cells.ids
+    r = fallback
+    if count > 0.0:
+        r = beta * np.sqrt(k * ((2 * block + 1) * cell) ** 2 / (np.pi * count))
     while True:
         cx0 = int(np.floor((qx - r - lox) / cell))
         cx1 = int(np.floor((qx + r - lox) / cell))
@@ -100,6 +101,12 @@ def k_nearest(cells, qx, qy, r, k, bd2, bslot):
         if found == k:
             dk = np.sqrt(bd2[k - 1])
             if gap == np.inf or dk < gap * (1.0 - 1e-12) - slack:
+                order = cells.order
+                for m in range(k):
+                    j = bslot[m]
+                    idx[m] = order[j]
+                    zx[m] = (pts[j, 0] - qx) / dk  # p − q as in the search: the same bits
+                    zy[m] = (pts[j, 1] - qy) / dk
                 return dk
             r = max(dk * (1.0 + 1e-9) + 4.0 * slack, 1.001 * r)
         else:

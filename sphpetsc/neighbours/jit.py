@@ -71,8 +71,8 @@ def kernel(**options):
 
     Examples
     --------
-    >>> from sphpetsc.neighbours.compiled import first_radius
-    >>> type(first_radius).__name__
+    >>> from sphpetsc.neighbours.compiled import k_nearest
+    >>> type(k_nearest).__name__
     'CPUDispatcher'
     """
     def wrap(fun):
