@@ -66,11 +66,11 @@ def build_cells(points: np.ndarray, ids: np.ndarray, k: int = 20,
     if points.ndim != 2 or n == 0 or ids.shape != (n,):
         raise ValueError(f"build_cells: need points (n, d) with n > 0 and ids (n,), got "
                          f"{points.shape} and {ids.shape}")
-    if not np.isfinite(points).all():
-        raise ValueError("build_cells: particle coordinates must be finite")
     d = points.shape[1]
-    lo = points.min(axis=0)
-    ext = points.max(axis=0) - lo
+    lo, hi = points.min(axis=0), points.max(axis=0)  # NaN and inf reach these
+    if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
+        raise ValueError("build_cells: particle coordinates must be finite")
+    ext = hi - lo
     volume = occupancy
     for e in ext:
         volume *= e
@@ -95,7 +95,7 @@ def build_cells(points: np.ndarray, ids: np.ndarray, k: int = 20,
     # density blocks of (2a + 1)^d cells hold about 4k particles at uniform density
     ratio = k / max(occupancy, 1e-12)
     block = max(1, round(float(np.sqrt(ratio) if d == 2 else ratio ** (1.0 / d))))
-    slack = 1e-12 * float(np.abs(points).max() + ext.max())
+    slack = 1e-12 * float(max(np.abs(lo).max(), np.abs(hi).max()) + ext.max())
     return CellIndex(lo, cell, shape, start, points[order], ids[order], order, sat, block,
                      slack)
 
