@@ -24,6 +24,12 @@ from pathlib import Path
 
 import pytest
 
+#: tests/mpi holds the scripts the MPI tests run under mpiexec (run_mpi_script): pytest
+#: neither collects nor imports them (--doctest-modules would import every .py). Not a
+#: conftest.py of their own: a second module named conftest would shadow this one for
+#: every ``from conftest import ...``.
+collect_ignore = ["mpi"]
+
 ROOT = Path(__file__).resolve().parents[1]
 #: The MPI scripts the tests run (:func:`run_mpi_script`).
 MPI_SCRIPTS = Path(__file__).resolve().parent / "mpi"
