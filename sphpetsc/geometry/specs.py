@@ -14,12 +14,12 @@ __all__ = ["DOMAIN_SPECS", "domain_from_spec"]
 DOMAIN_SPECS = (
     ("square", "square", "the unit square (default)"),
     ("rectangle:x0,y0,x1,y1", "rectangle:0,0,2,1", "an axis-aligned rectangle"),
-    ("disk:cx,cy,r", "disk:0,0,1", "a disk"),
-    ("annulus:cx,cy,r0,r1", "annulus:0,0,0.3,1", "a ring"),
+    ("disk[:cx,cy,r]", "disk:0,0,1", "a disk (bare: the unit disk)"),
+    ("annulus[:cx,cy,r0,r1]", "annulus:0,0,0.3,1", "a ring (bare: 0.5 < r < 1 at 0)"),
     ("lshape", "lshape", "(−1, 1)² minus [0, 1) × (−1, 0]"),
     ("polygon:FILE", "polygon:plate.txt", "x y per line, a blank line between loops"),
     ("mesh:FILE", "mesh:plate.msh", "the boundary of a 2D mesh meshio reads; a closed "
-     "surface (.stl, .obj, or a 3D gmsh surface) is a 3D domain"),
+     "surface (.stl, or .obj/.ply/.off/gmsh off the plane z = 0) is a 3D domain"),
     ("box:x0,y0,z0,x1,y1,z1", "box:0,0,0,1,1,1", "an axis-aligned box (3D)"),
     ("ball:cx,cy,cz,r", "ball:0,0,0,1", "a ball (3D)"),
     ("shell:cx,cy,cz,r0,r1", "shell:0,0,0,0.5,1", "a spherical shell (3D)"),
@@ -69,6 +69,8 @@ def domain_from_spec(spec: str) -> Domain:
     if kind not in want:
         raise _spec_error(spec, f"unknown kind {kind!r}")
     n, cls = want[kind]
+    if not rest:  # the shape's defaults: the unit disk, the annulus 0.5 < r < 1 at 0
+        return cls()
     try:
         vals = [float(s) for s in rest.split(",")] if rest else []
     except ValueError:
@@ -82,12 +84,15 @@ def domain_from_spec(spec: str) -> Domain:
 
 
 def _is_surface(path: str) -> bool:
-    """Whether ``mesh:path`` names a closed surface in 3D (module constant's rule)."""
+    """Whether ``mesh:path`` names a closed surface in 3D: an STL always, another mesh
+    format (OBJ, PLY, OFF, gmsh) when its points leave the plane z = 0 (a planar mesh of
+    any format is a 2D domain's triangulation)."""
     if not path:
         return False
-    if path.lower().endswith(_SURFACE_SUFFIXES):
+    low = path.lower()
+    if low.endswith(".stl"):
         return True
-    if not path.lower().endswith(".msh"):
+    if not low.endswith((*_SURFACE_SUFFIXES, ".msh")):
         return False
     try:
         import meshio

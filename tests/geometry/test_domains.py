@@ -201,7 +201,7 @@ def test_domain_specs(spec, cls, area):
 @pytest.mark.parametrize("spec,why", [
     ("circle:0,0,1", r"unknown kind 'circle'"), ("disk:0,0", r"disk needs 3 comma-separated "
                                                              r"numbers, got 2"),
-    ("disk:0,0,a", r"disk needs 3 comma-separated numbers"), ("disk", r"needs 3"),
+    ("disk:0,0,a", r"disk needs 3 comma-separated numbers"), ("annulus:1", r"needs 4"),
     ("rectangle:1,0,0,1", r"rectangle needs finite x0 < x1"),
     ("annulus:0,0,1,0.5", r"annulus needs radii"), ("square:1", r"square takes no parameters"),
     ("polygon:", r"polygon needs a file name"), ("", r"empty"),
@@ -210,8 +210,16 @@ def test_bad_domain_specs(spec, why):
     with pytest.raises(ValueError, match=why) as exc:
         domain_from_spec(spec)
     msg = str(exc.value)
-    assert "\n" not in msg and "accepted forms: square, rectangle:x0,y0,x1,y1, disk:cx,cy,r, " \
-        "annulus:cx,cy,r0,r1, lshape, polygon:FILE, mesh:FILE" in msg
+    assert "\n" not in msg and "accepted forms: square, rectangle:x0,y0,x1,y1, " \
+        "disk[:cx,cy,r], annulus[:cx,cy,r0,r1], lshape, polygon:FILE, mesh:FILE, " \
+        "box:x0,y0,z0,x1,y1,z1, ball:cx,cy,cz,r, shell:cx,cy,cz,r0,r1" in msg
+
+
+@pytest.mark.parametrize("spec,cls,area", [("disk", Disk, np.pi), ("annulus", Annulus,
+                                                                    0.75 * np.pi)])
+def test_bare_disk_and_annulus_take_the_defaults(spec, cls, area):
+    d = domain_from_spec(spec)
+    assert isinstance(d, cls) and d.area == pytest.approx(area)
 
 
 def test_polygon_spec_missing_file(tmp_path):
