@@ -77,6 +77,11 @@ def assemble(particles: Particles, problem: Problem, scheme: Discretisation | No
                          "from_arrays (or pass domain= to Particles)")
     disc = get_scheme() if scheme is None else scheme
     domain = particles.domain
+    dim = int(getattr(domain, "dim", 2))
+    if isinstance(disc, Scheme):  # the scheme in the domain's dimension (its 3D preset)
+        disc = disc.in_dimension(dim)
+    if isinstance(preconditioner, Scheme):
+        preconditioner = preconditioner.in_dimension(dim)
     say = log or (lambda msg: None)
     stages = stages or Stages(comm)
     size = comm.Get_size()
