@@ -24,7 +24,6 @@ from dataclasses import dataclass, replace
 import numpy as np
 import scipy.sparse as sp
 
-from sphpetsc.discretisation.circle_rules import circle_rule
 from sphpetsc.discretisation.conditions import (
     FluxData,
     RowBlock,
@@ -32,7 +31,6 @@ from sphpetsc.discretisation.conditions import (
     gradients,
     interior_rows,
 )
-from sphpetsc.discretisation.kernels import node_weights
 from sphpetsc.discretisation.schemes import Scheme
 from sphpetsc.discretisation.stencil import LocalRows, replace_rows
 from sphpetsc.geometry.protocol import boundary_info
@@ -248,10 +246,7 @@ def condition_rows(lp: Particles, rows: np.ndarray, domain, problem: Problem,
     lr = replace(lr, scale=scale)
     if not len(redo):
         return lr
-    rule = circle_rule(scheme.quadrature)
-    off = rule.radii > 0
-    nodes = rule.points[off]
-    wq = node_weights(scheme.kernel, rule.weights[off], rule.radii[off])
+    nodes, wq = scheme.row_nodes()  # the circle or the ball rule, by the scheme's dim
     sel = rows[redo]
     kgrad = None
     if varying:

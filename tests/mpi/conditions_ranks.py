@@ -11,13 +11,20 @@ from mpi4py import MPI
 from mpiresult import report
 
 import sphpetsc
+from sphpetsc.geometry.solids import Box
 
 EXACT = "exp(x)*sin(y) + x*y"
+EXACT3 = "exp(x)*sin(y)*cos(z) + x*y*z"
+#: name → (domain, bc, k, c, exact)
 CASES = {
-    "square-neumann2": (sphpetsc.UnitSquare(), {"left": "neumann", "top": "neumann"}, None),
-    "disk-all-neumann": (sphpetsc.Disk(), {"all": "neumann"}, None),
-    "annulus-robin": (sphpetsc.Annulus(), {"inner": "robin:2"}, None),
-    "square-k": (sphpetsc.UnitSquare(), {"left": "neumann"}, "1 + 0.5*sin(2*x)*cos(y)"),
+    "square-neumann2": (sphpetsc.UnitSquare(), {"left": "neumann", "top": "neumann"}, None,
+                        None, EXACT),
+    "disk-all-neumann": (sphpetsc.Disk(), {"all": "neumann"}, None, None, EXACT),
+    "annulus-robin": (sphpetsc.Annulus(), {"inner": "robin:2"}, None, None, EXACT),
+    "square-k": (sphpetsc.UnitSquare(), {"left": "neumann"}, "1 + 0.5*sin(2*x)*cos(y)",
+                 None, EXACT),
+    "square-c": (sphpetsc.UnitSquare(), {"left": "robin:1"}, None, "2 + x", EXACT),
+    "box-neumann-x0": (Box(), {"x0": "neumann"}, None, None, EXACT3),
 }
 
 
@@ -25,9 +32,9 @@ def main() -> None:
     comm = MPI.COMM_WORLD
     n = int(sys.argv[1]) if len(sys.argv) > 1 else 2000
     out = {}
-    for name, (domain, bc, k) in CASES.items():
+    for name, (domain, bc, k, c, exact) in CASES.items():
         parts = sphpetsc.make_particles(comm, domain, n)
-        problem = sphpetsc.Problem(exact=EXACT, bc=bc, k=k)
+        problem = sphpetsc.Problem(exact=exact, bc=bc, k=k, c=c)
         sol = sphpetsc.solve(parts, problem)
         grad = sol.gradient()
         # gathered: one rank's long line would interleave with another's on stdout

@@ -61,6 +61,27 @@ def test_annulus_robin_inside():
     assert sol.to_dict()["null_space"] is False
 
 
+def test_box_neumann_face_3d():
+    """3D through the pipeline: the flux rows on the scheme's ball rule (Scheme.row_nodes);
+    δ 3.28e-6 -> 9.40e-7 at 2,000 -> 5,000 (order 4.1 in N^(-1/3)), 144 and 256 flux
+    particles, 33 and 37 iterations measured."""
+    from sphpetsc.geometry.solids import Box
+
+    parts = {}
+    for n in (2000, 5000):
+        from mpi4py import MPI
+
+        p = sphpetsc.make_particles(MPI.COMM_SELF, Box(), n)
+        parts[n] = sphpetsc.solve(p, sphpetsc.Problem(exact="exp(x)*sin(y)*cos(z) + x*y*z",
+                                                      bc={"x0": "neumann"}))
+    s1, s2 = parts[2000], parts[5000]
+    assert s1.to_dict()["scheme_parameters"]["quadrature"] == 77  # the ball rule
+    assert s1.to_dict()["flux_particles"] > 100
+    assert s2.delta < 2e-6
+    assert -3 * np.log(s2.delta / s1.delta) / np.log(5000 / 2000) >= 3.5
+    assert s2.gradient().shape[1] == 3
+
+
 def test_hydrostatic_tank_round_off():
     """Walls Neumann with ∂p/∂n = ρ g·n, the top row flagged p = 0 (as ISPH holds its
     free surface): p = ρ g (H − y) to round-off."""
