@@ -62,13 +62,24 @@ SINGULAR_OPTIONS = {
     "ksp_pc_side": "right",
 }
 
-#: Krylov method, iterations and tolerance of the transposed null vector's solve: b is
-#: made compatible with ψ, so ψ's error is the floor of the main solve's residual
-#: (disk, all Neumann, 5,000: GMRES to 1e-10 gave a floor of 4e-10 and 148 iterations;
-#: BiCGStab to 1e-13, 112 iterations, gives 47 as with an exact ψ).
+#: Krylov method, iterations and tolerance of the transposed null vector's first solve
+#: (BiCGStab + AMG on Aᵀψ = 0 from ψ₀ = 1). b is made compatible with ψ, so ψ's error is
+#: the floor of the main solve's residual; and ψ's residual is at round-off long before
+#: its error is small in the smooth modes, where Aᵀ is near singular: on the disk, all
+#: Neumann, BiCGStab to 1e-13 (‖Aᵀψ‖ 1e-14) left a floor of 5e-12 and 100 iterations at
+#: 20,000 particles, 156 at 40,000 (an LU ψ: 49). So ψ is then corrected by δ from
+#: GMRES + AMG on Aᵀδ = Aᵀψ (PSI_REFINE_IT iterations, one restart cycle, each time)
+#: until ‖δ‖ ≤ PSI_CORRECTION or ‖δ‖ stops halving (round-off), at most
+#: PSI_REFINE_CYCLES times. 40,000 on 2 ranks: corrections 2.3e-8, 1.1e-11, 2.2e-12, ψ
+#: in 309 iterations (BiCGStab to 1e-13 alone: 385), the main solve 50 (was 156).
 PSI_KSP = "bcgs"
 PSI_MAX_IT = 1000
-PSI_RTOL = 1e-13
+PSI_RTOL = 1e-10
+PSI_REFINE_IT = 50
+PSI_CORRECTION = 1e-11
+PSI_REFINE_CYCLES = 4
+#: The sizes ‖δ‖ of the corrections of the last ψ, one per cycle (for the measurements).
+CORRECTIONS: list[float] = []
 
 
 #: Residuals of the history quoted in a :class:`SolverError`, and the window (iterations)
@@ -393,10 +404,46 @@ def gather_entries(vec, indices: np.ndarray) -> np.ndarray:
     return vals
 
 
+def _refine_psi(at, psi, defaults: Mapping[str, object] | None) -> int:
+    """Correct ψ (unit norm) in place by δ from Aᵀδ = Aᵀψ until ‖δ‖ ≤
+    :data:`PSI_CORRECTION` (see there); the iterations spent."""
+    PETSc = _petsc()
+    CORRECTIONS.clear()
+    ksp = PETSc.KSP().create(comm=at.getComm())
+    prefix = OPTIONS_PREFIX + "psi_refine_"
+    ksp.setOptionsPrefix(prefix)
+    ksp.setOperators(at)
+    opts = {**DEFAULT_OPTIONS, **(defaults or {}), **SINGULAR_OPTIONS,
+            "ksp_type": "gmres", "ksp_rtol": "1e-6", "ksp_max_it": str(PSI_REFINE_IT),
+            "ksp_gmres_restart": str(PSI_REFINE_IT)}
+    r, d = at.createVecLeft(), at.createVecRight()
+    its, last = 0, np.inf
+    with pushed_options(opts, prefix, keep_existing=True):
+        ksp.setFromOptions()
+        for _ in range(PSI_REFINE_CYCLES):
+            at.mult(psi, r)
+            d.set(0.0)
+            ksp.solve(r, d)  # stops at its iteration limit: the rtol is below round-off
+            its += int(ksp.getIterationNumber())
+            size = d.norm()
+            CORRECTIONS.append(size)
+            if size > 0.5 * last:  # no longer falling: round-off, not ψ's error
+                break
+            psi.axpy(-1.0, d)
+            psi.scale(1.0 / psi.norm())
+            if size <= PSI_CORRECTION:
+                break
+            last = size
+    for obj in (ksp, r, d):
+        obj.destroy()
+    return its
+
+
 def attach_null_spaces(A, defaults: Mapping[str, object] | None = None):
     """Attach the constant null space to a singular ``A`` (A 1 = 0) and its transposed
-    null space ψ (Aᵀψ = 0), found by GMRES + BoomerAMG on Aᵀ from ψ₀ = 1 with b = 0
-    (collective).
+    null space ψ (Aᵀψ = 0), found by BiCGStab + BoomerAMG on Aᵀ from ψ₀ = 1 with b = 0
+    and corrected until its error in the smooth modes is small (collective; see
+    :data:`PSI_CORRECTION`).
 
     Returns
     -------
@@ -427,6 +474,7 @@ def attach_null_spaces(A, defaults: Mapping[str, object] | None = None):
         psi.set(1.0)
         nrm = psi.norm()
     psi.scale(1.0 / nrm)
+    its += _refine_psi(at, psi, defaults)
     A.setTransposeNullSpace(PETSc.NullSpace().create(vectors=[psi], comm=comm))
     for obj in (ksp, at, zero):
         obj.destroy()
