@@ -165,3 +165,19 @@ def test_cli_neumann_square_two_ranks(tmp_path):
     if m is None:
         m = meshio.read(next(tmp_path.glob("*.vtu")))
     assert m.point_data["grad_u"].shape[1] == 3 and "grad_error" in m.point_data
+
+
+@pytest.mark.mpi
+def test_cli_c_term_two_ranks(tmp_path):
+    """--c: f = Δu − c u is derived with c, and c/k joins the rows' diagonal (a c the
+    rows ignored would leave δ of order 1). Serially at 3,000 particles with Neumann on
+    the left: δ 9.7e-9, 28 iterations, gradient error 5.1e-8."""
+    import json
+
+    proc = run_mpi(2, ["-m", "sphpetsc", "--particles", "3000", "--exact", EXACT, "--c",
+                       "2 + x", "--bc", "left:neumann", "--quiet", "--output",
+                       str(tmp_path / "c.pvtu"), "--summary", str(tmp_path / "s.json")],
+                   cwd=tmp_path)
+    assert proc.returncode == 0
+    d = json.loads((tmp_path / "s.json").read_text())
+    assert d["delta"] < 5e-8 and d["flux_particles"] > 20 and d["grad_error"] < 5e-7
