@@ -55,7 +55,7 @@ from sphpetsc.discretisation.smoothing import (
 )
 from sphpetsc.exceptions import SolverError
 from sphpetsc.fit.interpolation import LEAST_SQUARES, make_interpolator
-from sphpetsc.fit.protocol import Interpolator
+from sphpetsc.fit.protocol import Interpolation, Interpolator
 from sphpetsc.geometry.domain import Domain
 from sphpetsc.problems.problem import Problem
 
@@ -337,9 +337,15 @@ def _assemble(points, boundary, ids, domain, problem, scheme, row_scaling, rows,
             continue
         if gsum is not None:
             rhs[lo:hi] += gsum
-        itp = interpolator.around(xr, q, inner)
+        # 3D per-particle fits sum a row's nodes themselves: one solve per row, not per node
+        row_sums = getattr(interpolator, "row_sums", None) if xr.shape[1] == 3 else None
+        if row_sums is not None and inner.any(axis=1).all():
+            itp = Interpolation(*row_sums(xr, q, inner, w))  # a row per centre, reach per node
+            merged = itp.indices, -itp.coefficients
+        else:
+            itp = interpolator.around(xr, q, inner)
+            merged = _shared_row(itp, inner, w) if interpolator.shared_rows else None
         mq = itp.indices.shape[1]
-        merged = _shared_row(itp, inner, w) if interpolator.shared_rows else None
         if merged is not None:
             # one neighbour list per row (a per-particle fit): Σ_j w_ij c_ijm summed here,
             # k + 1 entries per row instead of nq·k scattered and sorted
@@ -385,9 +391,8 @@ def _assemble(points, boundary, ids, domain, problem, scheme, row_scaling, rows,
 
 def _lengths(v: np.ndarray) -> np.ndarray:
     """|v| of each row of v (m, d) (``hypot`` in 2D, as every rank computes it)."""
-    if v.shape[1] == 2:
-        return np.hypot(v[:, 0], v[:, 1])
-    return np.sqrt(np.einsum("ij,ij->i", v, v))
+    return np.hypot(v[:, 0], v[:, 1]) if v.shape[1] == 2 else np.sqrt(np.einsum(
+        "ij,ij->i", v, v))
 
 
 def _shared_row(itp, inner: np.ndarray, w: np.ndarray):

@@ -17,11 +17,12 @@ from sphpetsc.fit import monomials
 from sphpetsc.fit.constants import LEBESGUE_ROUNDS, LIMIT, RANK
 from sphpetsc.fit.per_node import LeastSquaresInterpolator
 from sphpetsc.fit.protocol import Interpolation, grouped_queries
-from sphpetsc.fit.widening import not_determined, widen_rows, wider
+from sphpetsc.fit.widening import not_determined, pad, widen_rows, wider
 
 __all__ = ["PerParticleLeastSquares", "per_particle", "per_particle_widened"]
 
 _CHUNK = 2048  # centres per vectorised batch of the QR fits
+_ROW_CHUNK = 512  # centres per batch of the row sums: (s, P, M) temporaries, ~25 MB in 3D
 
 
 def per_particle_widened(fit, centres, q, valid, k, n, widen, name, degree) -> Interpolation:
@@ -131,6 +132,108 @@ class PerParticleLeastSquares(LeastSquaresInterpolator):
         return per_particle(self._fit_centres, self.points, centres, q, valid, self.k,
                              self.widen, self.name, self.degree, self.anchor)
 
+    def row_sums(self, centres: np.ndarray, q: np.ndarray, valid: np.ndarray,
+                 w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Σ_j w_j c(q_j) over each centre's valid queries: the quadrature sum of a row,
+        one functional of the fit, so one triangular solve instead of one per node.
+
+        The same fits, refits and reach as :meth:`around` (``anchor`` off): a centre's
+        Lebesgue constant at its queries is certified by Σ|c(q)| ≤ √k ‖R⁻ᵀφ(q)‖ and
+        computed node by node only where that bound exceeds the scheme's.
+
+        Returns
+        -------
+        (indices (M, K), sums (M, K), reach of each valid query (row-major))
+        """
+        centres, q, valid = grouped_queries(centres, q, valid)
+        w = np.where(valid, w, 0.0)
+        k, n = self.k, len(self.points)
+        idx, val, reach, bad = self._row_sums(k, centres, q, valid, w)
+        counts = valid.sum(axis=1)
+        first = np.concatenate([[0], np.cumsum(counts)])
+        rounds = 0
+        while bad.any():  # the refits of per_particle_widened, centre by centre
+            if rounds >= LEBESGUE_ROUNDS or k == n or not self.widen:
+                bad[bad == 3] = 0
+                if not bad.any():
+                    break
+            rounds += 1
+            which = np.flatnonzero(bad)
+            if not self.widen or k == n:
+                b = centres[which[0]]
+                if bad[which[0]] == 1:
+                    raise not_determined(self.name, k, self.degree, b)
+                raise ValueError(f"{self.name} interpolation: the {k} particles nearest "
+                                 f"to {tuple(float(f'{x:.6g}') for x in b)} do not reach "
+                                 "its farthest quadrature point; use more neighbours")
+            k = wider(k, n)
+            w_idx, w_val, w_reach, w_bad = self._row_sums(k, centres[which], q[which],
+                                                          valid[which], w[which])
+            ok = (w_bad == 0) | (w_bad == 3)
+            idx, val = pad(idx, val, k)
+            idx[which[ok]], val[which[ok]] = w_idx[ok], w_val[ok]
+            if ok.any():
+                rows = np.concatenate([np.arange(first[c], first[c + 1]) for c in which[ok]])
+                reach[rows] = w_reach[np.repeat(ok, counts[which])]
+            bad = np.zeros_like(bad)
+            bad[which] = w_bad
+        return idx, val, reach
+
+    def _row_sums(self, k: int, centres: np.ndarray, q: np.ndarray, valid: np.ndarray,
+                  w: np.ndarray):
+        """One QR fit per centre to its k nearest and its row sum (see :meth:`row_sums`):
+        indices (M, k), sums (M, k), reach per valid query, bad per centre (the codes of
+        :func:`per_particle_widened`)."""
+        m = len(centres)
+        counts = valid.sum(axis=1)
+        first = np.concatenate([[0], np.cumsum(counts)])
+        out_idx = np.zeros((m, k), dtype=np.int64)
+        out_val = np.zeros((m, k))
+        out_reach = np.empty(int(first[-1]))
+        bad = np.zeros(m, dtype=np.int8)
+        bound = min(self.lebesgue, LIMIT) / np.sqrt(k)  # ‖c‖₁ ≤ √k ‖c‖₂ = √k ‖y‖₂
+        for lo in range(0, m, _ROW_CHUNK):
+            hi = min(m, lo + _ROW_CHUNK)
+            sel = lo + np.flatnonzero(counts[lo:hi])
+            if not len(sel):
+                continue
+            c = centres[sel]
+            idx, d2k = self.search.exact(c, k)
+            dk = np.sqrt(d2k)
+            vand = monomials.values((self.points[idx] - c[:, None, :]) / dk[:, None, None],
+                                    self.degree)  # (s, k, nm)
+            qq, rr = np.linalg.qr(vand)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                worst = (np.abs(np.diagonal(rr, axis1=1, axis2=2))
+                         / np.linalg.norm(vand, axis=1)).min(axis=1)
+            del vand
+            off = q[sel] - c[:, None, :]
+            dist = np.sqrt(np.einsum("...i,...i->...", off, off))
+            v = valid[sel]
+            rmax = np.where(v, dist, 0.0).max(axis=1)
+            sing = ~(worst > RANK)
+            rr[sing] = np.eye(rr.shape[1])  # placeholder: these centres are refitted
+            phi = monomials.values(off / dk[:, None, None], self.degree)  # (s, P, nm)
+            phi[~v] = 0.0
+            y = np.linalg.solve(np.transpose(rr, (0, 2, 1)), np.transpose(phi, (0, 2, 1)))
+            del phi
+            with np.errstate(invalid="ignore"):
+                unsure = ~(np.sqrt(np.einsum("sap,sap->sp", y, y)).max(axis=1) <= bound)
+            leb = np.zeros(len(sel))  # certified ≤ the bound: only compared with it
+            if unsure.any():  # the Lebesgue constant node by node (NaN stays NaN)
+                cu = qq[unsure] @ y[unsure]  # (u, k, P)
+                leb[unsure] = np.where(v[unsure], np.abs(cu).sum(axis=1), 0.0).max(axis=1)
+            big = ~(leb <= LIMIT)
+            ysum = np.einsum("sap,sp->sa", y, w[sel])
+            out_idx[sel] = idx
+            out_val[sel] = np.where((sing | big)[:, None], 0.0,
+                                    np.einsum("ska,sa->sk", qq, ysum))
+            rows = np.concatenate([np.arange(first[i], first[i + 1]) for i in sel])
+            out_reach[rows] = (dk[:, None] + dist)[v]
+            bad[sel] = np.where(sing | big, 1, np.where(dk < rmax, 2,
+                                                        np.where(leb > self.lebesgue, 3, 0)))
+        return out_idx, out_val, out_reach, bad
+
     def _fit_centres(self, k: int, centres: np.ndarray, q: np.ndarray, valid: np.ndarray):
         """One QR fit per centre to its k nearest (see the class docstring)."""
         nq = int(valid.sum())
@@ -155,7 +258,8 @@ class PerParticleLeastSquares(LeastSquaresInterpolator):
             with np.errstate(invalid="ignore", divide="ignore"):
                 worst = (diag / np.linalg.norm(vand, axis=1)).min(axis=1)
             off = q[sel] - c[:, None, :]
-            dist = np.hypot(off[..., 0], off[..., 1])
+            dist = (np.hypot(off[..., 0], off[..., 1]) if off.shape[-1] == 2
+                    else np.sqrt(np.einsum("...i,...i->...", off, off)))
             v = valid[sel]
             rmax = np.where(v, dist, 0.0).max(axis=1)
             sing = ~(worst > RANK)
