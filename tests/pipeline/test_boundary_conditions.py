@@ -181,3 +181,61 @@ def test_cli_c_term_two_ranks(tmp_path):
     assert proc.returncode == 0
     d = json.loads((tmp_path / "s.json").read_text())
     assert d["delta"] < 5e-8 and d["flux_particles"] > 20 and d["grad_error"] < 5e-7
+
+
+def _curved_tank(n, flag=True):
+    """The tank [0, 1] × [0, 1.2] whose particles on or above the free surface
+    y = 1 + 0.08 sin(2πx) are flagged Dirichlet with the manufactured
+    p = 9.81 (1.1 − y) + ½ eˣ cos 2y (given by from_arrays(dirichlet=, values=)), the
+    walls Neumann with ∂p/∂n exact. Above the surface f is wrong by 1e3 and the top's g
+    is 0: only the flags hold p there."""
+    from sphpetsc.particles.arrays import from_arrays
+
+    def surface(x):
+        return 1.0 + 0.08 * np.sin(2 * np.pi * x)
+
+    def exact(x, y):
+        return 9.81 * (1.1 - y) + 0.5 * np.exp(x) * np.cos(2 * y)
+
+    def f(x, y):  # Δp = -3/2 eˣ cos 2y below the surface
+        return -1.5 * np.exp(x) * np.cos(2 * y) + np.where(y >= surface(x), 1e3, 0.0)
+
+    def grad(x, y):
+        return np.column_stack([0.5 * np.exp(x) * np.cos(2 * y),
+                                -9.81 - np.exp(x) * np.sin(2 * y)])
+
+    gn = Neumann(lambda p, nrm: np.sum(grad(p[:, 0], p[:, 1]) * nrm[:, :2], axis=1))
+    dom = sphpetsc.Rectangle(0.0, 0.0, 1.0, 1.2)
+    made = sphpetsc.generate(dom, n)
+    inner, bnd = made.points[~made.boundary], made.points[made.boundary]
+    pts = np.vstack([inner, bnd])
+    mask = pts[:, 1] >= surface(pts[:, 0])
+    values = np.where(mask, exact(pts[:, 0], pts[:, 1]), np.nan)
+    parts = (from_arrays(dom, inner, bnd, dirichlet=mask, values=values) if flag
+             else from_arrays(dom, inner, bnd))
+    problem = sphpetsc.Problem(f=f, g=lambda x, y: 0.0 * x, exact=exact,
+                               bc={t: gn for t in ("left", "right", "bottom")})
+    sol = sphpetsc.solve(parts, problem)
+    own = sol.particles
+    below = ~own.dirichlet if flag else np.ones(len(sol.u), dtype=bool)
+    xy = own.points[below]
+    gerr = np.abs(sol.gradient()[below, :2] - grad(xy[:, 0], xy[:, 1])).max()
+    return sol, int(mask.sum()), gerr
+
+
+@pytest.mark.slow
+def test_tank_curved_free_surface_manufactured():
+    """Measured (lsq4p, Halton): 2,000 -> 8,000 particles, 394 / 1,451 flagged, δ
+    1.78e-7 -> 7.73e-9 (order 4.5), 35 / 37 iterations, ∇p error below the surface
+    1.18e-5 -> 3.26e-7; without the flags δ = 2.17."""
+    (s1, m1, g1), (s2, m2, g2) = _curved_tank(2000), _curved_tank(8000)
+    for sol, m in ((s1, m1), (s2, m2)):
+        own = sol.particles.dirichlet
+        assert own.sum() == m > 300
+        xy = sol.particles.points[own]
+        assert np.array_equal(sol.u[own], 9.81 * (1.1 - xy[:, 1])
+                              + 0.5 * np.exp(xy[:, 0]) * np.cos(2 * xy[:, 1]))
+    assert s1.delta < 5e-7 and s2.delta < 2e-8
+    assert -2 * np.log(s2.delta / s1.delta) / np.log(4) >= 3.5
+    assert g2 < g1 / 8 and g2 < 1e-6
+    assert _curved_tank(2000, flag=False)[0].delta > 1.0  # the flags are what holds p
