@@ -222,10 +222,11 @@ def timings(args, lines: list[str]) -> None:
         print(lines[-2], flush=True)
     lines += ["## Where the cache lives", "",
               "numba's `cache=True` writes next to the sources "
-              "(`sphpetsc/__pycache__/*.nbi, *.nbc`), so a fresh clone compiles once and "
+              "(`sphpetsc/fit/__pycache__`, `sphpetsc/neighbours/__pycache__`: `*.nbi, "
+              "*.nbc`), so a fresh clone compiles once and "
               "reuses it. `NUMBA_CACHE_DIR` overrides the place. When the package directory "
               "is not writable, numba uses its user-wide cache (`~/.cache/numba`); where "
-              "neither is, `sphpetsc.fit.compiled` points numba at a directory under the "
+              "neither is, `sphpetsc.neighbours.jit` points numba at a directory under the "
               "system's temp dir before it compiles anything (the compile is then paid once "
               "per boot), and if numba still cannot cache or does not import, the "
               "least-squares rules use the numpy path (same rows to rounding). "

@@ -13,6 +13,8 @@ from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
+from sphpetsc.fit.monomials import n_monomials
+
 __all__ = ["Interpolation", "Interpolator", "RowKernel", "check_fit_arguments",
            "grouped_queries"]
 
@@ -89,8 +91,6 @@ def grouped_queries(centres: np.ndarray, q: np.ndarray, valid: np.ndarray | None
 def check_fit_arguments(name: str, degree, k, n: int, degrees, dim: int = 2) -> None:
     """Refuse a least-squares rule's degree (one of ``degrees``), neighbours ``k`` (an
     integer ≥ the number of monomials) or ``n`` < k source particles, in one line each."""
-    from sphpetsc.fit.monomials import n_monomials
-
     if isinstance(degree, bool) or not isinstance(degree, (int, np.integer)) \
             or degree not in degrees:
         raise ValueError(f"{name} degree must be one of {list(degrees)}, got {degree!r}")
