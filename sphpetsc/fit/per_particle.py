@@ -25,6 +25,35 @@ _CHUNK = 2048  # centres per vectorised batch of the QR fits
 _ROW_CHUNK = 512  # centres per batch of the row sums: (s, P, M) temporaries, ~25 MB in 3D
 
 
+def _forward(r: np.ndarray, phi: np.ndarray) -> np.ndarray:
+    """y = R⁻ᵀ φᵀ for upper triangular R (s, M, M) and φ (s, P, M): (s, M, P), by forward
+    substitution vectorised over the centres (M small steps; a batched LU of Rᵀ costs 5×
+    the flops)."""
+    m = r.shape[1]
+    y = np.empty((len(r), m, phi.shape[1]))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for j in range(m):
+            acc = phi[:, :, j]
+            if j:
+                acc = acc - np.einsum("sl,slp->sp", r[:, :j, j], y[:, :j, :])
+            y[:, j, :] = acc / r[:, j, j, None]
+    return y
+
+
+def _backward(r: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """x = R⁻¹ y for upper triangular R (s, M, M) and y (s, M, P), by back substitution
+    vectorised over the centres."""
+    m = r.shape[1]
+    x = np.empty_like(y)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for j in range(m - 1, -1, -1):
+            acc = y[:, j, :]
+            if j < m - 1:
+                acc = acc - np.einsum("sl,slp->sp", r[:, j, j + 1:], x[:, j + 1:, :])
+            x[:, j, :] = acc / r[:, j, j, None]
+    return x
+
+
 def per_particle_widened(fit, centres, q, valid, k, n, widen, name, degree) -> Interpolation:
     """One fit per centre (``fit(k, centres, q, valid)`` → indices, coefficients, reach,
     bad per centre: 0 fine, 1 not determined, 2 not covering its queries, 3 a Lebesgue
@@ -202,11 +231,10 @@ class PerParticleLeastSquares(LeastSquaresInterpolator):
             dk = np.sqrt(d2k)
             vand = monomials.values((self.points[idx] - c[:, None, :]) / dk[:, None, None],
                                     self.degree)  # (s, k, nm)
-            qq, rr = np.linalg.qr(vand)
+            rr = np.linalg.qr(vand, mode="r")  # Q = V R⁻¹ is never formed
             with np.errstate(invalid="ignore", divide="ignore"):
                 worst = (np.abs(np.diagonal(rr, axis1=1, axis2=2))
                          / np.linalg.norm(vand, axis=1)).min(axis=1)
-            del vand
             off = q[sel] - c[:, None, :]
             dist = np.sqrt(np.einsum("...i,...i->...", off, off))
             v = valid[sel]
@@ -215,19 +243,19 @@ class PerParticleLeastSquares(LeastSquaresInterpolator):
             rr[sing] = np.eye(rr.shape[1])  # placeholder: these centres are refitted
             phi = monomials.values(off / dk[:, None, None], self.degree)  # (s, P, nm)
             phi[~v] = 0.0
-            y = np.linalg.solve(np.transpose(rr, (0, 2, 1)), np.transpose(phi, (0, 2, 1)))
+            y = _forward(rr, phi)
             del phi
             with np.errstate(invalid="ignore"):
                 unsure = ~(np.sqrt(np.einsum("sap,sap->sp", y, y)).max(axis=1) <= bound)
             leb = np.zeros(len(sel))  # certified ≤ the bound: only compared with it
             if unsure.any():  # the Lebesgue constant node by node (NaN stays NaN)
-                cu = qq[unsure] @ y[unsure]  # (u, k, P)
+                cu = vand[unsure] @ _backward(rr[unsure], y[unsure])  # (u, k, P)
                 leb[unsure] = np.where(v[unsure], np.abs(cu).sum(axis=1), 0.0).max(axis=1)
             big = ~(leb <= LIMIT)
             ysum = np.einsum("sap,sp->sa", y, w[sel])
             out_idx[sel] = idx
-            out_val[sel] = np.where((sing | big)[:, None], 0.0,
-                                    np.einsum("ska,sa->sk", qq, ysum))
+            out_val[sel] = np.where((sing | big)[:, None], 0.0, np.einsum(
+                "ska,sa->sk", vand, _backward(rr, ysum[:, :, None])[:, :, 0]))
             rows = np.concatenate([np.arange(first[i], first[i + 1]) for i in sel])
             out_reach[rows] = (dk[:, None] + dist)[v]
             bad[sel] = np.where(sing | big, 1, np.where(dk < rmax, 2,
