@@ -8,7 +8,7 @@ import resource
 import numpy as np
 
 from sphpetsc.discretisation.baselines import BASELINES, Baseline
-from sphpetsc.discretisation.schemes import PRESETS
+from sphpetsc.discretisation.schemes import NONZEROS_PER_ROW_3D, PRESETS
 
 __all__ = [
     "InsufficientMemoryError",
@@ -71,6 +71,15 @@ BASE_MB = 129.0
 BYTES_PER_PARTICLE = 487.0
 BYTES_PER_NONZERO = 29.1
 
+#: The 3D model (``dim=3``), fitted to the 2-rank unit-cube runs of ``lsq4p`` in
+#: tests/data/memory.json (``runs_3d``: 30,000, 10^5 and 10^6 particles, 537, 552 and
+#: 2,689 MiB, the model −11 %, +14 %, −6 %): the fixed part is the stencil's chunk of
+#: quintic fits (512 centres × 85 neighbours × 56 monomials) and the gradient fits' chunk
+#: after the solve (1,024 centres), which up to 10^5 particles outweigh what grows; a
+#: particle carries its 3D halo share (0.4–0.8 of the own particles on 2 ranks).
+BASE_MB_3D = 410.0
+BYTES_PER_PARTICLE_3D = 2000.0
+
 #: Nonzeros per matrix row of every discretisation the library runs, by name: each
 #: method's own number (:attr:`~sphpetsc.discretisation.schemes.Scheme.nonzeros_per_row`,
 #: :attr:`~sphpetsc.discretisation.baselines.Baseline.nonzeros_per_row`), gathered here
@@ -82,7 +91,8 @@ NNZ_PER_ROW: dict[str, float] = {
 
 
 def estimate_peak_mb(n_interior: int, ranks: int = 1, nnz_per_row: float | None = None,
-                     n_boundary: int | None = None, scheme: str = "lsq") -> float:
+                     n_boundary: int | None = None, scheme: str = "lsq", dim: int = 2
+                     ) -> float:
     """Estimated peak resident memory of one rank of a solve, in MiB.
 
     Parameters
@@ -95,10 +105,14 @@ def estimate_peak_mb(n_interior: int, ranks: int = 1, nnz_per_row: float | None 
         Nonzeros per row of −Δ_h (the scheme's stencil size); default the value of
         ``scheme`` in :data:`NNZ_PER_ROW`.
     n_boundary : int, optional
-        Global number of boundary particles; default 4·sqrt(n_interior) (the unit square).
+        Global number of boundary particles; default 4·sqrt(n_interior) (the unit square),
+        6·n_interior^(2/3) in 3D (the unit cube).
     scheme : str
         Preset or baseline (any name of :data:`NNZ_PER_ROW`, e.g. ``"lsq6"`` or ``"fd5"``)
-        whose stencil size is used when ``nnz_per_row`` is not given.
+        whose stencil size is used when ``nnz_per_row`` is not given (in 3D a name of
+        :data:`~sphpetsc.discretisation.schemes.NONZEROS_PER_ROW_3D`).
+    dim : int
+        2, or 3 for the 3D model (:data:`BASE_MB_3D`, :data:`BYTES_PER_PARTICLE_3D`).
 
     Returns
     -------
@@ -114,20 +128,30 @@ def estimate_peak_mb(n_interior: int, ranks: int = 1, nnz_per_row: float | None 
     --------
     >>> estimate_peak_mb(10**6, ranks=2) < estimate_peak_mb(10**6, ranks=1)
     True
+    >>> round(estimate_peak_mb(10**6, ranks=2, scheme="lsq4p", dim=3))  # measured 2,689
+    2531
     """
     n = _positive_int(n_interior, "n_interior")
     r = _positive_int(ranks, "ranks")
+    if dim not in (2, 3):
+        raise ValueError(f"dim must be 2 or 3, got {dim!r}")
+    table = NNZ_PER_ROW if dim == 2 else NONZEROS_PER_ROW_3D
     if nnz_per_row is None:
-        if scheme not in NNZ_PER_ROW:
-            raise ValueError(f"scheme must be one of {sorted(NNZ_PER_ROW)}, got {scheme!r}")
-        nnz_per_row = NNZ_PER_ROW[scheme]
+        if scheme not in table:
+            raise ValueError(f"scheme must be one of {sorted(table)}, got {scheme!r}")
+        nnz_per_row = table[scheme]
     if not (nnz_per_row > 0 and math.isfinite(nnz_per_row)):
         raise ValueError(f"nnz_per_row must be a positive number, got {nnz_per_row!r}")
-    nb = 4.0 * math.sqrt(n) if n_boundary is None else float(n_boundary)
+    if n_boundary is not None:
+        nb = float(n_boundary)
+    else:
+        nb = 4.0 * math.sqrt(n) if dim == 2 else 6.0 * n ** (2.0 / 3.0)
     n_local = (n + nb) / r
     rows_local = n / r
-    per_rank = BYTES_PER_PARTICLE * n_local + BYTES_PER_NONZERO * nnz_per_row * rows_local
-    return BASE_MB + per_rank / 2.0**20
+    base, per_particle = ((BASE_MB, BYTES_PER_PARTICLE) if dim == 2
+                          else (BASE_MB_3D, BYTES_PER_PARTICLE_3D))
+    per_rank = per_particle * n_local + BYTES_PER_NONZERO * nnz_per_row * rows_local
+    return base + per_rank / 2.0**20
 
 
 #: MUMPS LU of −Δ_h, measured (INFOG(17), the total over ranks, one rank, lsq4p's rows of
