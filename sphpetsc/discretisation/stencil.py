@@ -46,7 +46,7 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from sphpetsc.discretisation.schemes import BOUNDARY_RULES, Scheme
+from sphpetsc.discretisation.schemes import Scheme
 from sphpetsc.discretisation.smoothing import (
     NEAR_BOUNDARY,
     OUTSIDE_NODES,
@@ -113,9 +113,6 @@ class LocalRows:
     def to_scipy(self, n_columns: int) -> sp.csr_matrix:
         return sp.csr_matrix((self.data, self.indices, self.indptr),
                              shape=(len(self.rows), n_columns))
-
-
-assert set(NEAR_BOUNDARY) == set(BOUNDARY_RULES)
 
 
 def assemble_rows(
@@ -338,7 +335,7 @@ def _assemble(points, boundary, ids, domain, problem, scheme, row_scaling, rows,
         if gsum is not None:
             rhs[lo:hi] += gsum
         # 3D per-particle fits sum a row's nodes themselves: one solve per row, not per node
-        row_sums = getattr(interpolator, "row_sums", None) if xr.shape[1] == 3 else None
+        row_sums = interpolator.row_sums if xr.shape[1] == 3 else None
         if row_sums is not None and inner.any(axis=1).all():
             itp = Interpolation(*row_sums(xr, q, inner, w))  # a row per centre, reach per node
             merged = itp.indices, -itp.coefficients
@@ -391,8 +388,9 @@ def _assemble(points, boundary, ids, domain, problem, scheme, row_scaling, rows,
 
 def _lengths(v: np.ndarray) -> np.ndarray:
     """|v| of each row of v (m, d) (``hypot`` in 2D, as every rank computes it)."""
-    return np.hypot(v[:, 0], v[:, 1]) if v.shape[1] == 2 else np.sqrt(np.einsum(
-        "ij,ij->i", v, v))
+    if v.shape[1] == 2:
+        return np.hypot(v[:, 0], v[:, 1])
+    return np.sqrt(np.einsum("ij,ij->i", v, v))
 
 
 def _shared_row(itp, inner: np.ndarray, w: np.ndarray):
@@ -572,8 +570,7 @@ def check_small_system(dense: np.ndarray, disc: Any) -> float:
     """Refuse a small matrix that is singular although no row vanishes.
 
     With a handful of particles the three-nearest rule can make two rows multiples of
-    each other (found by the property tests: 3 particles, δ = 2.2 for a linear u, the
-    consistent but non-unique system solved anyway). Called on systems of at most
+    each other (a property test's 3 particles). Called on systems of at most
     :data:`SMALL_SYSTEM` unknowns, as a dense array (the whole matrix, on one rank).
 
     Returns

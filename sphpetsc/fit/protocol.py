@@ -15,7 +15,7 @@ import numpy as np
 
 from sphpetsc.fit.monomials import n_monomials
 
-__all__ = ["Interpolation", "Interpolator", "RowKernel", "check_fit_arguments",
+__all__ = ["Interpolation", "Interpolator", "RowKernel", "RowSums", "check_fit_arguments",
            "grouped_queries"]
 
 
@@ -37,6 +37,15 @@ class RowKernel(Protocol):
         ...
 
 
+class RowSums(Protocol):
+    """Σ_j w_j c(q_j) over each centre's valid queries, one functional per row (the 3D
+    per-particle fits): see :meth:`sphpetsc.fit.per_particle.PerParticleLeastSquares.row_sums`."""
+
+    def __call__(self, centres: np.ndarray, q: np.ndarray, valid: np.ndarray,
+                 w: np.ndarray) -> tuple:
+        ...
+
+
 @runtime_checkable
 class Interpolator(Protocol):
     """An interpolation rule over a fixed set of source particles.
@@ -55,12 +64,16 @@ class Interpolator(Protocol):
         the stencil then sums a row's nodes before it builds the row.
     assemble_chunk : RowKernel or None
         Builds whole rows itself (the compiled per-node rule), or None.
+    row_sums : RowSums or None
+        Sums a row's nodes itself, one functional per row (the 3D per-particle fits), or
+        None.
     """
 
     name: str
     search_seconds: float = 0.0
     shared_rows: bool = False
     assemble_chunk: RowKernel | None = None
+    row_sums: RowSums | None = None
 
     def __call__(self, q: np.ndarray) -> Interpolation:
         """The interpolation at query points ``q`` (Q, d)."""

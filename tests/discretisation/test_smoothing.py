@@ -216,3 +216,11 @@ def test_floor_rule_keeps_h_above_half_and_reproduces_linear_u():
     assert shrunk.min() < 0.1 * h0  # the paper's rule does shrink here
     with pytest.raises(ValueError, match="only a least-squares fit"):
         get_scheme("robust", boundary="floor")
+
+
+def test_every_boundary_rule_of_a_scheme_has_its_smoothing_length():
+    """schemes.BOUNDARY_RULES and smoothing.NEAR_BOUNDARY name the same rules."""
+    from sphpetsc.discretisation.schemes import BOUNDARY_RULES
+    from sphpetsc.discretisation.smoothing import NEAR_BOUNDARY
+
+    assert set(NEAR_BOUNDARY) == set(BOUNDARY_RULES)
