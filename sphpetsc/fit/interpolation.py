@@ -38,7 +38,7 @@ import numpy as np
 from sphpetsc.fit.constants import LEBESGUE_ROUNDS, QR_FROM
 from sphpetsc.fit.delaunay import DelaunayInterpolator
 from sphpetsc.fit.linear import Nearest3Interpolator, barycentric
-from sphpetsc.fit.monomials import exponents, n_monomials
+from sphpetsc.fit.monomials import n_monomials
 from sphpetsc.fit.node_fits import FITS
 from sphpetsc.fit.per_node import DEGREES, LeastSquaresInterpolator
 from sphpetsc.fit.per_particle import PerParticleLeastSquares
@@ -71,12 +71,6 @@ LEAST_SQUARES = ("lsq", "lsqp", "lsqpa")
 #: ``numpy`` (vectorised, the reference), ``auto`` (numba when it imports). The default is
 #: the environment variable ``SPHPETSC_KERNEL``, else ``auto``.
 BACKENDS = ("auto", "numba", "numpy")
-
-
-def _monomial_exponents(degree: int) -> np.ndarray:
-    """Deprecated: :func:`sphpetsc.fit.monomials.exponents` (degree, 2). Kept only for
-    tests/discretisation/test_highorder.py until it switches."""
-    return exponents(degree, 2)
 
 
 def pick_backend(choice: str | None = None) -> str:

@@ -21,7 +21,8 @@ from sphpetsc.discretisation.kernels import kernel_order
 from sphpetsc.discretisation.schemes import PRESETS, Scheme
 from sphpetsc.discretisation.serial import solve_serial
 from sphpetsc.discretisation.stencil import assemble_rows
-from sphpetsc.fit.interpolation import DEGREES, LeastSquaresInterpolator, _monomial_exponents
+from sphpetsc.fit.interpolation import DEGREES, LeastSquaresInterpolator
+from sphpetsc.fit.monomials import exponents
 from sphpetsc.problems.problem import Problem
 
 DOM = UnitSquare()
@@ -109,7 +110,7 @@ def test_qr_fit_matches_pseudoinverse_and_beats_normal_equations(degree, k):
     b = LeastSquaresInterpolator(pts, ids, degree, k, fit="cholesky")(q)
     assert np.array_equal(a.indices, b.indices)
     z = (pts[a.indices] - q[:, None, :]) / a.reach[:, None, None]
-    ex = _monomial_exponents(degree)
+    ex = exponents(degree, 2)
     vand = z[..., 0, None] ** ex[:, 0] * z[..., 1, None] ** ex[:, 1]
     ref = np.linalg.pinv(vand)[:, 0, :]  # the constant's row of V⁺ (SVD)
     assert np.abs(a.coefficients - ref).max() < 1e-12
