@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from sphpetsc.geometry.domain import Domain
+from sphpetsc.geometry.protocol import Domain
 
 __all__ = [
     "FLOOR",

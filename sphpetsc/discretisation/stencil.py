@@ -56,7 +56,7 @@ from sphpetsc.discretisation.smoothing import (
 from sphpetsc.exceptions import SolverError
 from sphpetsc.fit.interpolation import LEAST_SQUARES, make_interpolator
 from sphpetsc.fit.protocol import Interpolation, Interpolator
-from sphpetsc.geometry.domain import Domain
+from sphpetsc.geometry.protocol import Domain
 from sphpetsc.problems.problem import Problem
 
 __all__ = ["NEAR_BOUNDARY", "POOR_ROW_RATIO", "LocalRows", "assemble_rows",

@@ -25,7 +25,7 @@ import numpy as np
 
 from sphpetsc.neighbours import morton
 from sphpetsc.neighbours.morton import compact_bits, default_bits
-from sphpetsc.particles.core import Particles
+from sphpetsc.particles.container import Particles
 
 __all__ = [
     "LocalParticles",
@@ -148,7 +148,7 @@ def _agree_optional(comm, particles: Particles) -> tuple[Particles, bool, bool]:
     """Make the optional arrays the same on every rank (a rank holding a set built by hand
     gets tags from the domain, a rank without Dirichlet flags gets none flagged), so that
     every rank packs the same columns."""
-    from sphpetsc.particles.core import can_tag
+    from sphpetsc.particles.tagging import can_tag
 
     have = (particles.tags is not None,
             particles.tags is not None or (particles.domain is not None

@@ -98,7 +98,7 @@ def particle_set(kind: str, domain: Domain, n: int, seed: int = 0) -> np.ndarray
 
     Examples
     --------
-    >>> from sphpetsc.geometry.domain import UnitSquare
+    >>> from sphpetsc.geometry.shapes import UnitSquare
     >>> pts = particle_set("clustered", UnitSquare(), 500, seed=1)
     >>> pts.shape, bool((pts > 0).all() and (pts < 1).all())
     ((500, 2), True)
@@ -256,7 +256,7 @@ def draw(kind: str, domain: Domain, n: int, seed: int = 0, **kw) -> np.ndarray:
 
     Examples
     --------
-    >>> from sphpetsc.geometry.domain import UnitSquare
+    >>> from sphpetsc.geometry.shapes import UnitSquare
     >>> pts = draw("sph_like", UnitSquare(), 400, seed=3, amp=0.3)
     >>> 350 < len(pts) <= 400 and bool(((pts > 0) & (pts < 1)).all())
     True

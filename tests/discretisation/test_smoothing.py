@@ -11,7 +11,7 @@ from scipy.spatial import cKDTree
 
 from sphpetsc import UnitSquare, assemble_rows, generate, get_problem, get_scheme, solve_serial
 from sphpetsc.discretisation.smoothing import local_spacing, row_smoothing_lengths
-from sphpetsc.geometry.domain import LShape
+from sphpetsc.geometry.polygon import LShape
 
 DOM = UnitSquare()
 
@@ -130,8 +130,8 @@ def test_local_rule_same_solution_on_1_2_3_ranks():
         import numpy as np
         from mpi4py import MPI
         import sphpetsc
-        from sphpetsc.geometry.domain import LShape
-        from sphpetsc.particles.core import generate
+        from sphpetsc.geometry.polygon import LShape
+        from sphpetsc.particles.layouts import generate
         from sphpetsc.problems.problem import get_problem
         comm = MPI.COMM_WORLD
         dens = lambda p: (0.05 / (np.hypot(p[:, 0], p[:, 1]) + 0.05)) ** 2
@@ -204,7 +204,7 @@ def test_scheme_smoothing_field():
 
 
 def test_floor_rule_keeps_h_above_half_and_reproduces_linear_u():
-    from sphpetsc.geometry.domain import Disk
+    from sphpetsc.geometry.shapes import Disk
 
     dom = Disk(0.0, 0.0, 1.0)
     p = generate(dom, 1500, "halton", seed=3)

@@ -506,7 +506,7 @@ import json
 import numpy as np
 from mpi4py import MPI
 import sphpetsc
-from sphpetsc.geometry.domain import UnitSquare
+from sphpetsc.geometry.shapes import UnitSquare
 
 comm = MPI.COMM_WORLD
 out = {}
