@@ -34,12 +34,30 @@ from sphpetsc.fit import monomials
 from sphpetsc.fit.constants import RANK
 from sphpetsc.neighbours.knn import k_nearest
 
-__all__ = ["RANK_TOLERANCE", "LocalFits", "fit", "nearest_neighbours"]
+__all__ = ["RANK_TOLERANCE", "LocalFits", "fit", "forward_substitution", "nearest_neighbours"]
 
 #: V counts as rank deficient when some |R_jj| < RANK_TOLERANCE · ‖V_j‖ (the 2D rules'
 #: :data:`~sphpetsc.fit.constants.RANK`).
 RANK_TOLERANCE = RANK
 _CHUNK = 4096  # centres per batch of the QR (bounds the (Q, K, M) temporaries)
+
+
+def forward_substitution(r: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """y = R⁻ᵀ fᵀ for upper triangular R (Q, M, M) and functionals f (Q, T, M): (Q, M, T).
+
+    Vectorised over the centres: M small steps instead of a batched LAPACK solve, whose
+    threads thrash on a loaded machine (measured: 5.9 s against 0.04 s for 1,024 systems
+    of 56 under load 6 on 2 cores); a zero pivot gives inf/NaN, silently.
+    """
+    m = r.shape[1]
+    y = np.empty((len(r), m, f.shape[1]))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for j in range(m):
+            acc = f[:, :, j]
+            if j:
+                acc = acc - np.einsum("ql,qlt->qt", r[:, :j, j], y[:, :j, :])
+            y[:, j, :] = acc / r[:, j, j, None]
+    return y
 
 
 def nearest_neighbours(points: np.ndarray, centres: np.ndarray, k: int,
@@ -112,16 +130,7 @@ class LocalFits:
         if bad.any():
             r = r.copy()
             r[bad] = np.eye(m)
-        # Rᵀ y = φ by forward substitution, vectorised over the centres: M small steps
-        # instead of a batched LAPACK solve, whose threads thrash on a loaded machine
-        # (measured: 5.9 s against 0.04 s for 1,024 systems of 56 under load 6 on 2 cores)
-        y = np.empty((nq, m, f.shape[1]))
-        with np.errstate(invalid="ignore", divide="ignore"):
-            for j in range(m):
-                acc = f[:, :, j]
-                if j:
-                    acc = acc - np.einsum("ql,qlt->qt", r[:, :j, j], y[:, :j, :])
-                y[:, j, :] = acc / r[:, j, j, None]
+        y = forward_substitution(r, f)
         c = np.transpose(self.q @ y, (0, 2, 1))  # (Q, T, K)
         return c.reshape(*shape[:-1], self.q.shape[1])
 

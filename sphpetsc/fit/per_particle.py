@@ -15,6 +15,7 @@ import numpy as np
 
 from sphpetsc.fit import monomials
 from sphpetsc.fit.constants import LEBESGUE_ROUNDS, LIMIT, RANK
+from sphpetsc.fit.least_squares import forward_substitution
 from sphpetsc.fit.per_node import LeastSquaresInterpolator
 from sphpetsc.fit.protocol import Interpolation, grouped_queries
 from sphpetsc.fit.widening import not_determined, pad, widen_rows, wider
@@ -23,21 +24,6 @@ __all__ = ["PerParticleLeastSquares", "per_particle", "per_particle_widened"]
 
 _CHUNK = 2048  # centres per vectorised batch of the QR fits
 _ROW_CHUNK = 512  # centres per batch of the row sums: (s, P, M) temporaries, ~25 MB in 3D
-
-
-def _forward(r: np.ndarray, phi: np.ndarray) -> np.ndarray:
-    """y = R⁻ᵀ φᵀ for upper triangular R (s, M, M) and φ (s, P, M): (s, M, P), by forward
-    substitution vectorised over the centres (M small steps; a batched LU of Rᵀ costs 5×
-    the flops)."""
-    m = r.shape[1]
-    y = np.empty((len(r), m, phi.shape[1]))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        for j in range(m):
-            acc = phi[:, :, j]
-            if j:
-                acc = acc - np.einsum("sl,slp->sp", r[:, :j, j], y[:, :j, :])
-            y[:, j, :] = acc / r[:, j, j, None]
-    return y
 
 
 def _backward(r: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -221,16 +207,7 @@ class PerParticleLeastSquares(LeastSquaresInterpolator):
         out_reach = np.empty(int(first[-1]))
         bad = np.zeros(m, dtype=np.int8)
         bound = min(self.lebesgue, LIMIT) / np.sqrt(k)  # ‖c‖₁ ≤ √k ‖c‖₂ = √k ‖y‖₂
-        for lo in range(0, m, _ROW_CHUNK):
-            hi = min(m, lo + _ROW_CHUNK)
-            sel = lo + np.flatnonzero(counts[lo:hi])
-            if not len(sel):
-                continue
-            c = centres[sel]
-            idx, d2k = self.search.exact(c, k)
-            dk = np.sqrt(d2k)
-            vand = monomials.values((self.points[idx] - c[:, None, :]) / dk[:, None, None],
-                                    self.degree)  # (s, k, nm)
+        for sel, c, idx, dk, vand in self._batches(k, centres, counts, _ROW_CHUNK):
             rr = np.linalg.qr(vand, mode="r")  # Q = V R⁻¹ is never formed
             with np.errstate(invalid="ignore", divide="ignore"):
                 worst = (np.abs(np.diagonal(rr, axis1=1, axis2=2))
@@ -243,7 +220,7 @@ class PerParticleLeastSquares(LeastSquaresInterpolator):
             rr[sing] = np.eye(rr.shape[1])  # placeholder: these centres are refitted
             phi = monomials.values(off / dk[:, None, None], self.degree)  # (s, P, nm)
             phi[~v] = 0.0
-            y = _forward(rr, phi)
+            y = forward_substitution(rr, phi)
             del phi
             with np.errstate(invalid="ignore"):
                 unsure = ~(np.sqrt(np.einsum("sap,sap->sp", y, y)).max(axis=1) <= bound)
@@ -262,6 +239,19 @@ class PerParticleLeastSquares(LeastSquaresInterpolator):
                                                         np.where(leb > self.lebesgue, 3, 0)))
         return out_idx, out_val, out_reach, bad
 
+    def _batches(self, k: int, centres: np.ndarray, counts: np.ndarray, chunk: int):
+        """Per batch of ``chunk`` centres, those with queries: (their positions, centres,
+        k nearest, d_k, Vandermonde (s, k, nm) on z = (p − x_i)/d_k)."""
+        for lo in range(0, len(centres), chunk):
+            sel = lo + np.flatnonzero(counts[lo:lo + chunk])
+            if not len(sel):
+                continue
+            c = centres[sel]
+            idx, d2k = self.search.exact(c, k)
+            dk = np.sqrt(d2k)
+            z = (self.points[idx] - c[:, None, :]) / dk[:, None, None]
+            yield sel, c, idx, dk, monomials.values(z, self.degree)
+
     def _fit_centres(self, k: int, centres: np.ndarray, q: np.ndarray, valid: np.ndarray):
         """One QR fit per centre to its k nearest (see the class docstring)."""
         nq = int(valid.sum())
@@ -271,16 +261,7 @@ class PerParticleLeastSquares(LeastSquaresInterpolator):
         bad = np.zeros(len(centres), dtype=np.int8)
         counts = valid.sum(axis=1)
         first = np.concatenate([[0], np.cumsum(counts)])
-        for lo in range(0, len(centres), _CHUNK):
-            hi = min(len(centres), lo + _CHUNK)
-            sel = lo + np.flatnonzero(counts[lo:hi])
-            if not len(sel):
-                continue
-            c = centres[sel]
-            idx, d2k = self.search.exact(c, k)
-            dk = np.sqrt(d2k)
-            z = (self.points[idx] - c[:, None, :]) / dk[:, None, None]
-            vand = monomials.values(z, self.degree)  # (m, k, nm)
+        for sel, c, idx, dk, vand in self._batches(k, centres, counts, _CHUNK):
             qq, rr = np.linalg.qr(vand)
             diag = np.abs(np.diagonal(rr, axis1=1, axis2=2))
             with np.errstate(invalid="ignore", divide="ignore"):
