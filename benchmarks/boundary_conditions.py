@@ -1,17 +1,15 @@
-"""Neumann and Robin rows, serial: orders and the iterative solve (issue #19, phase 1).
+"""Neumann, Robin and all-Neumann conditions through the product: orders per condition and
+scheme, and the iterative solve against the same case with Dirichlet everywhere (issue #19).
 
-The interior rows are the product's (:func:`sphpetsc.assemble_rows`, given only the
-Dirichlet particles as ``boundary``); the rows a flux (Neumann, Robin) particle enters,
-and the rows with a quadrature node on a flux part of ∂D, are made again by
-:func:`sphpetsc.discretisation.conditions.interior_rows`, and each flux particle gets
-:func:`~sphpetsc.discretisation.conditions.flux_rows`. The stencil is given a problem
-whose g is 1e30 on flux parts, so no row can use a boundary value it would not have: a
-row that did shows a NaN right-hand side and is among those made again (checked).
+Every number is the pipeline's: ``sphpetsc.make_particles(MPI.COMM_SELF, domain, n)``
+(Halton) → ``sphpetsc.solve(particles, Problem(exact=..., bc=..., k=...), scheme)``, serial,
+the presets' KSP and AMG options (:mod:`sphpetsc.pipeline.flux` for the flux rows, the
+null space and ψ). Writes docs/results/boundary_conditions/boundary_conditions.md and
+.json::
 
-Writes docs/results/boundary_conditions/boundary_conditions.md and .json::
+    .venv/bin/python benchmarks/boundary_conditions.py
 
-    PETSC_OPTIONS="-pc_hypre_boomeramg_strong_threshold 0.5" \\
-        .venv/bin/python benchmarks/boundary_conditions.py
+``--counts`` and ``--schemes`` choose a smaller run; ``--quick`` prints and writes nothing.
 """
 
 from __future__ import annotations
@@ -23,349 +21,230 @@ import time
 from pathlib import Path
 
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
-
-from sphpetsc import Annulus, Disk, Problem, UnitSquare, assemble_rows, generate, get_scheme
-from sphpetsc.discretisation.circle_rules import circle_rule
-from sphpetsc.discretisation.conditions import (
-    FluxData,
-    RowBlock,
-    flux_rows,
-    gradients,
-    interior_rows,
-    rows_touching,
-)
-from sphpetsc.discretisation.kernels import node_weights
-from sphpetsc.geometry.protocol import boundary_info
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "docs" / "results" / "boundary_conditions"
+EXACT = "exp(x)*sin(y) + x*y"
+K = "1 + 0.5*sin(2*x)*cos(y)"
+NEUMANN2 = {"left": "neumann", "top": "neumann"}
 
-#: The cases of the page: (name, domain, exact u, bc, k).
+#: The cases: name → (domain spec, bc, k, the Dirichlet case it is compared with).
 CASES = {
-    "square-dirichlet": (UnitSquare, "exp(x)*sin(y) + x*y", {}, None),
-    "square-neumann2": (UnitSquare, "exp(x)*sin(y) + x*y", {"left": "neumann",
-                                                           "top": "neumann"}, None),
-    "disk-all-neumann": (Disk, "exp(x)*sin(y) + x*y", {"all": "neumann"}, None),
-    "annulus-robin-inner": (Annulus, "exp(x)*sin(y) + x*y", {"inner": "robin:2"}, None),
-    "square-neumann2-k": (UnitSquare, "exp(x)*sin(y) + x*y",
-                          {"left": "neumann", "top": "neumann"}, "1 + 0.5*sin(2*x)*cos(y)"),
+    "square Neumann left + top": ("square", NEUMANN2, None, "square Dirichlet"),
+    "disk all Neumann": ("disk", {"all": "neumann"}, None, "disk Dirichlet"),
+    "annulus Robin (α = 2) inside": ("annulus", {"inner": "robin:2"}, None,
+                                     "annulus Dirichlet"),
+    "plate Neumann on both holes": ("polygon:examples/plate.txt",
+                                    {"hole1": "neumann", "hole2": "neumann"}, None,
+                                    "plate Dirichlet"),
+    "square Neumann left + top, variable k": ("square", NEUMANN2, K, "square Dirichlet, k"),
 }
+DIRICHLET = {
+    "square Dirichlet": ("square", {}, None),
+    "disk Dirichlet": ("disk", {}, None),
+    "annulus Dirichlet": ("annulus", {}, None),
+    "plate Dirichlet": ("polygon:examples/plate.txt", {}, None),
+    "square Dirichlet, k": ("square", {}, K),
+}
+SCHEMES = ("lsq4p", "lsq", "lsq6p")
+COUNTS = (2000, 5000, 12500)
 
 
-#: g on flux parts for the stencil: a row that used it shows |b_i| > 1e25.
-SENTINEL = 1e30
+def _domain(spec: str):
+    import sphpetsc
+
+    if spec.startswith("polygon:"):  # relative to the repository, not the caller's cwd
+        spec = "polygon:" + str(ROOT / spec.split(":", 1)[1])
+    return sphpetsc.domain_from_spec(spec)
 
 
-def _masked_problem(problem: Problem, domain, kinds) -> Problem:
-    """``problem`` for the stencil, whose g is :data:`SENTINEL` on the flux parts of ∂D
-    (not at a corner that the corner rule gives to a Dirichlet side)."""
-    flux_tags = np.array([k >= 1 for k in kinds])
+def measure(case: str, spec: str, bc: dict, k, scheme: str, n: int) -> dict:
+    """One solve through the pipeline and what the page reports about it."""
+    from mpi4py import MPI
 
-    def g(x, y):
-        pts = np.column_stack([np.atleast_1d(x), np.atleast_1d(y)])
-        val = np.asarray(problem.boundary_values(pts), dtype=float).copy()
-        info = boundary_info(domain, pts)
-        on_flux = flux_tags[info.tags]
-        ct = info.corner_tags
-        on_flux[ct >= 0] &= flux_tags[ct[ct >= 0]]
-        val[on_flux] = SENTINEL
-        return val
+    import sphpetsc
 
-    return Problem(f=problem.f, g=g, exact=problem.exact, name=problem.name)
-
-
-def build(case: str, n: int, scheme_name: str, seed_layout: str = "halton") -> dict:
-    """The system of ``case`` on ``n`` particles: A, b on the unknowns (interior and flux
-    particles) and what the page reports about it."""
-    dom_cls, expr, bc, kexpr = CASES[case]
-    domain = dom_cls()
-    scheme = get_scheme(scheme_name)
-    parts = generate(domain, n, seed_layout)
-    pts, ids = parts.points, parts.ids
-    problem = Problem(exact=expr, bc=bc, k=kexpr)
-    pc = problem.particle_conditions(parts)
-    kv = problem.k_values(pts)
-    fd = FluxData.from_conditions(pc.kind, pc.data, pc.alpha, parts.normals, kv)
-    conds = problem.conditions(parts.tag_names)
-    kinds = [0 if c.kind == "dirichlet" else 1 for c in conds]
-    t0 = time.perf_counter()
-    interior = np.flatnonzero(pc.kind == -1)
-    rule = circle_rule(scheme.quadrature)
-    off = rule.radii > 0
-    nodes, wq = rule.points[off], node_weights(scheme.kernel, rule.weights[off],
-                                               rule.radii[off])
-    per_particle = scheme.interpolation == "lsqp"
-    lr = assemble_rows(pts, fd.known, ids, interior, domain,
-                       _masked_problem(problem, domain, kinds), scheme, parts.spacing,
-                       workers=1)
-    variable_k = kexpr is not None
-    if variable_k:  # the stencil assembles Δ: every row is made here
-        redo = np.arange(len(interior))
-    else:
-        redo = np.union1d(rows_touching(lr.indptr, lr.indices, fd.flux),
-                          np.flatnonzero(~(np.abs(lr.rhs) < 1e25)))
-    kgrad = problem.k_gradient_values(pts[interior[redo]]) if variable_k else None
-    blk = interior_rows(pts, ids, interior[redo], lr.h[redo], fd,
-                        problem.rhs(pts[interior[redo]]), nodes, wq, scheme.degree,
-                        scheme.neighbours, per_particle, k_gradient=kgrad)
-    keep = np.setdiff1d(np.arange(len(interior)), redo)
-    if not np.all(np.abs(lr.rhs[keep]) < 1e25):
-        raise AssertionError("a kept row used g on a flux part")
-    fr = flux_rows(pts, ids, fd, scheme.degree, scheme.neighbours)
-    seconds = time.perf_counter() - t0
-    unknown = np.concatenate([interior, fr.rows])
-    col = np.full(len(pts), -1)
-    col[unknown] = np.arange(len(unknown))
-    a_keep = lr.to_scipy(len(pts))[keep]
-    coo = a_keep.tocoo()
-    rows_i = [keep[coo.row]]
-    cols_i = [col[coo.col]]
-    vals = [coo.data]
-    rhs = np.zeros(len(unknown))
-    rhs[keep] = lr.rhs[keep]
-    for b, base in ((blk, redo), (fr, len(interior) + np.arange(len(fr.rows)))):
-        ok = b.cols >= 0
-        r = np.broadcast_to(np.asarray(base)[:, None], b.cols.shape)[ok]
-        rows_i.append(r)
-        cols_i.append(col[b.cols[ok]])
-        vals.append(b.vals[ok])
-        rhs[base] = b.rhs
-    a = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows_i),
-                                             np.concatenate(cols_i))),
-                      shape=(len(unknown), len(unknown)))
-    if np.any(np.concatenate(cols_i) < 0):
-        raise AssertionError("a row has a known column left")
-    ue = problem.exact_values(pts)
-    return dict(case=case, scheme=scheme_name, n=len(pts), A=a, b=rhs, unknown=unknown,
-                exact=ue[unknown], flux=len(fr.rows), redone=len(redo), seconds=seconds,
-                fd=fd, points=pts, ids=ids, problem=problem, parts=parts,
-                all_neumann=not fd.known.any() and not np.any(fd.alpha > 0),
-                flux_rows=fr, scheme_obj=scheme)
+    row = dict(case=case, scheme=scheme, n=n, domain=spec.split("/")[-1], bc=bc, k=k)
+    parts = sphpetsc.make_particles(MPI.COMM_SELF, _domain(spec), n)
+    t = time.perf_counter()
+    try:
+        system = sphpetsc.assemble(parts, sphpetsc.Problem(exact=EXACT, bc=bc, k=k),
+                                   sphpetsc.get_scheme(scheme))
+        sol = system.solve()
+    except ValueError as exc:  # a refused pairing: its one line
+        row["refused"] = str(exc)
+        return row
+    d = sol.to_dict()
+    row.update(seconds=round(time.perf_counter() - t, 2),
+               particles=d["interior_particles"] + d["boundary_particles"],
+               flux=d.get("flux_particles", 0), delta=d["delta"],
+               grad_error=sol.gradient_error(), iterations=d["iterations"],
+               ksp=f"{d['ksp_type']}+{d['pc_type']}", fallback=d.get("solver_fallback"),
+               null_space=d.get("null_space", False),
+               null_space_iterations=d.get("null_space_iterations"),
+               mismatch=d.get("mismatch"))
+    if not row["null_space"]:  # the same rows by LU: δ without the KSP's rtol
+        row["lu_delta"] = system.solve({"ksp_type": "preonly", "pc_type": "lu"}).delta
+    return row
 
 
-def _petsc_solve(a: sp.csr_matrix, b: np.ndarray, null: bool = False,
-                 left: np.ndarray | None = None) -> tuple[np.ndarray, int, int]:
-    """GMRES + BoomerAMG (the preset's options) on a, b; with ``null`` the constant null
-    space attached, and ``left`` (a left null vector) as the transposed null space."""
-    from petsc4py import PETSc
-    m = PETSc.Mat().createAIJ(size=a.shape, csr=(a.indptr.astype(PETSc.IntType),
-                                                 a.indices.astype(PETSc.IntType), a.data))
-    if null:
-        m.setNullSpace(PETSc.NullSpace().create(constant=True))
-    if left is not None:
-        v = m.createVecLeft()
-        v.array[:] = left / np.linalg.norm(left)
-        m.setTransposeNullSpace(PETSc.NullSpace().create(vectors=[v]))
-    ksp = PETSc.KSP().create()
-    ksp.setOperators(m)
-    ksp.setType("gmres")
-    ksp.getPC().setType("hypre")
-    opts = PETSc.Options()
-    for k, v in {"pc_hypre_boomeramg_coarsen_type": "HMIS",
-                 "pc_hypre_boomeramg_interp_type": "ext+i", "pc_hypre_boomeramg_P_max": "4",
-                 "pc_hypre_boomeramg_relax_type_down": "l1-Gauss-Seidel",
-                 "pc_hypre_boomeramg_relax_type_up": "backward-l1-Gauss-Seidel",
-                 "ksp_gmres_restart": "100", "ksp_max_it": "1000"}.items():
-        opts[k] = v
-    singular = {"pc_hypre_boomeramg_relax_type_coarse": "l1-Gauss-Seidel",
-                "ksp_pc_side": "right"}
-    for k, v in singular.items():  # no direct solve of the singular coarsest matrix
-        if null:
-            opts[k] = v
-        else:
-            opts.delValue(k)
-    ksp.setTolerances(rtol=1e-12)
-    ksp.setFromOptions()
-    x = m.createVecRight()
-    bb = m.createVecLeft()
-    bb.array[:] = b
-    if left is not None:
-        m.getTransposeNullSpace().remove(bb)
-    ksp.solve(bb, x)
-    out = (x.array.copy(), ksp.getIterationNumber(), ksp.getConvergedReason())
-    for o in (ksp, m, x, bb):
-        o.destroy()
-    return out
-
-
-def _delta(u: np.ndarray, ue: np.ndarray, normalise: bool) -> float:
-    if normalise:  # the exact solution's mean (the constant is free)
-        u = u - u.mean() + ue.mean()
-    return float(np.abs(u - ue).max() / np.abs(ue).max())
-
-
-def left_null_vector(a: sp.csr_matrix) -> np.ndarray:
-    """ψ with Aᵀψ = 0 (inverse iteration on Aᵀ with a sparse LU, two steps)."""
-    lu = spla.splu((a.T + 1e-10 * sp.identity(a.shape[0])).tocsc())
-    psi = np.ones(a.shape[0])
-    for _ in range(2):
-        psi = lu.solve(psi)
-        psi /= np.linalg.norm(psi)
-    return psi
-
-
-def measure(case: str, n: int, scheme: str, iterative: bool = True) -> dict:
-    """δ (LU, and GMRES + AMG), iterations, row numbers of one system.
-
-    The system is block triangular, [A_II 0; A_bI I]: the solvers see A_II (interior
-    unknowns) and the flux values follow, u_b = b_b − A_bI u_I. With all-flux data and
-    c = 0, A_II 1 = 0: the constant null space is attached, b_I is made compatible by
-    removing its component along A_II's left null vector ψ (the transposed null space),
-    and u is normalised to the exact solution's mean.
-    """
-    s = build(case, n, scheme)
-    a, b, ue = s["A"], s["b"], s["exact"]
-    ni = a.shape[0] - s["flux"]
-    aii, abi = a[:ni, :ni].tocsr(), a[ni:, :ni].tocsr()
-    if a[:ni, ni:].nnz:
-        raise AssertionError("an interior row has a flux column")
-    bi, bb = b[:ni], b[ni:]
-    nn = s["all_neumann"]
-    out = dict(case=case, scheme=scheme, n=s["n"], unknowns=a.shape[0], flux=s["flux"],
-               redone=s["redone"], assemble_seconds=round(s["seconds"], 2))
-    fr: RowBlock = s["flux_rows"]
-    if len(fr.rows):
-        out["flux_row_abs_sum_median"] = float(np.median(fr.absolute_sums()))
-        out["flux_row_abs_sum_max"] = float(fr.absolute_sums().max())
-    diag = aii.diagonal()
-    out["interior_diagonal_min"] = float(diag.min())
-
-    def full(u_i):
-        return np.concatenate([u_i, bb - abi @ u_i])
-
-    psi = None
-    if nn:
-        out["constants_residual"] = float(np.abs(aii @ np.ones(ni)).max())
-        psi = left_null_vector(aii)
-        # the discrete ∫f − ∮g_N: b's part along ψ, relative to Σ|ψ_i b_i|
-        out["mismatch"] = float(psi @ bi / np.abs(psi * bi).sum())
-        bc = bi - (psi @ bi) / (psi @ psi) * psi
-        # a consistent b: one changed entry only moves the free constant
-        pin = sp.csr_matrix((np.ones(1), ([0], [0])), shape=aii.shape)
-        u = full(spla.splu((aii + pin).tocsc()).solve(bc))
-    else:
-        u = full(spla.spsolve(aii.tocsc(), bi))
-    out["lu_delta"] = _delta(u, ue, nn)
-    out["lu_delta_flux"] = _delta(u[ni:], ue[ni:], False) if s["flux"] and not nn else None
-    if iterative:
-        t = time.perf_counter()
-        x, its, reason = _petsc_solve(aii, bi, null=nn, left=psi)
-        out.update(gmres_iterations=its, gmres_reason=reason,
-                   gmres_delta=_delta(full(x), ue, nn),
-                   gmres_seconds=round(time.perf_counter() - t, 2))
-        if nn:  # without the transposed null space: b as it is
-            x, its, reason = _petsc_solve(aii, bi, null=True)
-            out.update(gmres_raw_iterations=its, gmres_raw_reason=reason,
-                       gmres_raw_delta=_delta(full(x), ue, nn))
-    # gradients at every particle from the LU solution
-    vals = np.asarray(s["fd"].data, dtype=float).copy()
-    vals[s["unknown"]] = u - (u.mean() - ue.mean() if nn else 0.0)
-    sch = s["scheme_obj"]
-    grad = gradients(s["points"], s["ids"], vals, s["fd"], sch.degree, sch.neighbours)
-    ge = s["problem"].exact_gradient(s["points"])
-    out["grad_delta"] = float(np.abs(grad - ge).max() / np.abs(ge).max())
-    return out
-
-
-def order(a: dict, b: dict, key: str) -> float:
+def order(a: dict, b: dict, key: str = "delta") -> float | None:
     """The order in dx ∝ N^(−1/2) between two measurements."""
+    if not (a.get(key) and b.get(key)):
+        return None
     return float(-2 * np.log(b[key] / a[key]) / np.log(b["n"] / a["n"]))
 
 
-#: The default runs: (scheme, cases, counts).
-PLAN = [("lsq4p", list(CASES), [5000, 10000, 20000]),
-        ("lsq4p", ["square-dirichlet", "square-neumann2"], [80000]),
-        ("lsq", [c for c in CASES if not c.endswith("-k")], [5000, 10000, 20000]),
-        ("lsq6p", ["square-dirichlet", "square-neumann2"], [2000, 5000, 10000])]
+def fitted_order(rows: list[dict], key: str = "delta") -> float | None:
+    """The least-squares slope of log δ against log N^(−1/2) over every count."""
+    rs = [r for r in rows if r.get(key)]
+    if len(rs) < 2:
+        return None
+    x = -0.5 * np.log([r["n"] for r in rs])
+    return float(np.polyfit(x, np.log([r[key] for r in rs]), 1)[0])
 
 
 def _fmt(v) -> str:
     if v is None:
         return "–"
     if isinstance(v, float):
-        return f"{v:.2e}" if abs(v) < 1e-2 or abs(v) >= 1e4 else f"{v:.3g}"
+        return f"{v:.2e}" if abs(v) < 1e-2 or abs(v) >= 1e4 else f"{v:.2f}"
     return str(v)
 
 
-def render(results: list[dict], command: str) -> str:
-    """The page: per case and scheme, δ and iterations over the counts, and orders."""
-    lines = ["# Neumann, Robin and all-Neumann rows: orders and the iterative solve", "",
-             f"Written by `{command}` (serial, Halton particles, exact u = e^x sin y + xy;",
-             "the square's variable-k case k = 1 + ½ sin 2x cos y). Unknowns are the",
-             "interior and the flux (Neumann, Robin) particles; δ is the max error over",
-             "all of them relative to max |u|, after normalising to the exact mean when",
-             "every part is Neumann. Orders are in dx ∝ N^(−1/2) between successive",
-             "counts. `its` is GMRES + BoomerAMG (the preset's options, rtol 1e-12) on",
-             "the interior block A_II; the flux values follow from their rows.", "",
-             "Design (sphpetsc.discretisation.conditions): the fits of the rows near a",
-             "flux part take each flux neighbour's condition as a datum (a Hermite fit,",
-             "sphpetsc.fit.constrained), so A = [A_II 0; A_bI I] and the flux row of b is",
-             "u_b − P̃_b(x_b) = its g part, P̃_b fitted with b's own condition.", ""]
-    keys = sorted({(r["case"], r["scheme"]) for r in results},
-                  key=lambda k: (list(CASES).index(k[0]), k[1]))
-    lines += ["| case | scheme | N | flux | LU δ | order | GMRES its | GMRES δ | "
-              "∇u δ | order ∇u | Σ|c| flux rows (med/max) | notes |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for case, scheme in keys:
-        rs = sorted([r for r in results if r["case"] == case and r["scheme"] == scheme],
-                    key=lambda r: r["n"])
-        for j, r in enumerate(rs):
-            o = order(rs[j - 1], r, "lu_delta") if j else None
-            og = order(rs[j - 1], r, "grad_delta") if j else None
-            note = ""
-            if "mismatch" in r:
-                note = (f"A·1 {r['constants_residual']:.1e}, mismatch {r['mismatch']:.1e}, "
-                        f"its without ψ {r.get('gmres_raw_iterations')}")
-            sums = (f"{r['flux_row_abs_sum_median']:.2f} / {r['flux_row_abs_sum_max']:.2f}"
-                    if "flux_row_abs_sum_median" in r else "–")
-            lines.append(f"| {case} | {scheme} | {r['n']} | {r['flux']} | "
-                         f"{_fmt(r['lu_delta'])} | {_fmt(o)} | {r.get('gmres_iterations', '–')}"
-                         f" | {_fmt(r.get('gmres_delta'))} | {_fmt(r['grad_delta'])} | "
-                         f"{_fmt(og)} | {sums} | {note} |")
-    lines += ["", "Rows that were ruled out (coordinator's scratch measurements, N = 20,000,",
-              "lsq4p, Neumann on left and top, the flux values as columns of the interior",
-              "rows): the normal derivative of b's degree-5 fit (+ γ residual) breaks",
-              "GMRES + AMG down for every γ (LU δ 5e-11 .. 1.5e-10); the constrained-value",
-              "row u_b − P̃(x_b) with b's neighbours' values converges in 173 iterations,",
-              "growing with the number of flux particles, with one eigenvalue of negative",
-              "real part localised on the Neumann side; PDE + BC rows have negative",
-              "diagonals. The same triangular system given to AMG whole (flux unknowns in",
-              "the KSP) broke down (200 iterations at 5,000, DIVERGED_BREAKDOWN): the flux",
-              "values are not AMG unknowns.", ""]
-    return "\n".join(lines)
+def _counts(v: list[int]) -> str:
+    return ", ".join(f"{c:,}" for c in v)
+
+
+def render(results: list[dict], counts, schemes, command: str, seconds: float) -> str:
+    """The page."""
+    by = {(r["case"], r["scheme"], r["n"]): r for r in results}
+    lines = [
+        "# Neumann, Robin and all-Neumann conditions: orders and the iterative solve", "",
+        f"Written by `{command}` in {seconds / 60:.1f} minutes: every number is the "
+        "product's pipeline, serial (`sphpetsc.solve` on `make_particles(MPI.COMM_SELF, "
+        f"domain, N)`, Halton particles, N = {_counts(counts)} interior particles), with "
+        "each preset's own KSP and AMG options. Exact u = eˣ sin y + xy; variable k = 1 + "
+        "½ sin 2x cos y. δ is the max error over every unknown (interior and flux "
+        "particles) relative to max |u|, after normalising to the exact mean when every "
+        "part is Neumann; ∇u δ likewise for the fit's gradient. The order is in "
+        "dx ∝ N^(−1/2): between successive counts, and `fit`, the least-squares slope "
+        "over the three. `its` is the KSP's iteration count; `its (Dirichlet)` the same "
+        "domain, scheme and N with u = g on all of ∂D. `LU δ` is the same assembled "
+        "system solved again by LU (`LinearSystem.solve({'ksp_type': 'preonly', "
+        "'pc_type': 'lu'})`): δ without the KSP's tolerance (rtol 1e-12).", "",
+        "**The corner rule.** A boundary particle at a corner between a Dirichlet part and "
+        "a flux (Neumann or Robin) part takes the Dirichlet condition; a corner between two "
+        "flux parts keeps its own tag's condition, evaluated with its bisector normal "
+        "(for data from an exact solution that is k ∇u·n there, exactly; "
+        "Problem.particle_conditions). The square with Neumann on left and top has both "
+        "kinds: (0, 0) and (1, 1) are Dirichlet, (0, 1) is a Neumann particle with normal "
+        "(−1, 1)/√2; its orders below are the measure that the rule does not cost the "
+        "order.", "",
+        "**All Neumann** (c = 0): the constant null space is attached, the transposed null "
+        "space ψ (Aᵀψ = 0) is solved for first (BiCGStab + AMG on Aᵀ, then GMRES "
+        "corrections; `ψ its`), b is made compatible along ψ, and the discrete mismatch "
+        "∫f − ∮g_N is reported (`mismatch`).", "",
+        "| case | scheme | N (all particles) | flux | δ | order | LU δ | ∇u δ | its | "
+        "its (Dirichlet) | ψ its | mismatch | KSP | notes |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    summary = ["", "## Orders", "",
+               "| case | scheme | δ at the largest N | order (successive) | order (fit) | "
+               "LU δ order (fit) | ∇u order (fit) |", "|---|---|---|---|---|---|---|"]
+    for case, (_spec, _bc, _k, dname) in CASES.items():
+        for scheme in schemes:
+            rs = [by[(case, scheme, n)] for n in counts if (case, scheme, n) in by]
+            if not rs:
+                continue
+            if "refused" in rs[0]:
+                lines.append(f"| {case} | {scheme} | – | – | – | – | – | – | – | – | – | "
+                             f"– | refused: {rs[0]['refused']} |")
+                summary.append(f"| {case} | {scheme} | refused | – | – | – | – |")
+                continue
+            for j, r in enumerate(rs):
+                dr = by.get((dname, scheme, r["n"]), {})
+                note = f"fallback: {r['fallback'].split(';')[0]}" if r.get("fallback") else ""
+                if dr.get("fallback"):
+                    note += ("; " if note else "") + "Dirichlet case fell back to LU"
+                lines.append(
+                    f"| {case} | {scheme} | {r['particles']:,} | {r['flux']} | "
+                    f"{_fmt(r['delta'])} | {_fmt(order(rs[j - 1], r) if j else None)} | "
+                    f"{_fmt(r.get('lu_delta'))} | {_fmt(r['grad_error'])} | {r['iterations']} | "
+                    f"{dr.get('iterations', '–')} | {_fmt(r['null_space_iterations'])} | "
+                    f"{_fmt(r['mismatch'])} | {r['ksp']} | {note} |")
+            succ = ", ".join(_fmt(order(rs[j - 1], rs[j])) for j in range(1, len(rs)))
+            summary.append(f"| {case} | {scheme} | {_fmt(rs[-1]['delta'])} | {succ} | "
+                           f"{_fmt(fitted_order(rs))} | "
+                           f"{_fmt(fitted_order(rs, 'lu_delta'))} | "
+                           f"{_fmt(fitted_order(rs, 'grad_error'))} |")
+    dl = ["", "## Dirichlet everywhere (the iterations' reference)", "",
+          "| case | scheme | N (all particles) | δ | LU δ | its | KSP |",
+          "|---|---|---|---|---|---|---|"]
+    for dname in DIRICHLET:
+        for scheme in schemes:
+            for n in counts:
+                r = by.get((dname, scheme, n))
+                if r is None or "refused" in r:
+                    continue
+                dl.append(f"| {dname} | {scheme} | {r['particles']:,} | {_fmt(r['delta'])} "
+                          f"| {_fmt(r.get('lu_delta'))} | {r['iterations']} | {r['ksp']} |")
+    tail = ["", "The targets of issue #19 are orders ≥ 3.5 for `lsq4p` and ≥ 1.9 for `lsq`; "
+            "`lsq6p` is reported. The per-node `lsq` takes a constant k only (refused above, "
+            "by its one line). Tests holding these orders at smaller counts: "
+            "tests/pipeline/test_boundary_conditions.py and tests/pipeline/test_bc_orders.py "
+            "(the plate and a gmsh file with physical groups).", "",
+            "**lsq6p** with flux rows: its KSP δ sits at 1e-11 .. 4e-10 and does not fall "
+            "with N (negative orders), with 55 .. 93 iterations against Dirichlet's ~30: "
+            "GMRES stops at rtol 1e-12 of a worse-conditioned system. The `LU δ` column "
+            "is the same rows without that floor, near round-off (1e-11 .. 1e-13) at these "
+            "counts, so its orders say little either; the all-Neumann disk, which fell back "
+            "to MUMPS LU after GMRES broke down, shows the scheme's order (6.8). A tighter "
+            "rtol through `LinearSystem.solve({'ksp_rtol': 1e-15})` brings the KSP's δ to "
+            "LU's (square, 12,948 particles: 3.46e-10 at 93 iterations → 5.2e-12 at 128; "
+            "LU 3.5e-12).", "",
+            "Rows that were ruled out while designing the flux rows (serial scratch "
+            "measurements, N = 20,000, lsq4p, Neumann on left and top, the flux values as "
+            "columns of the interior rows): the normal derivative of the boundary particle's "
+            "degree-5 fit (+ γ residual) broke GMRES + AMG down for every γ (LU δ 5e-11 .. "
+            "1.5e-10); the constrained-value row u_b − P̃(x_b) with the neighbours' values "
+            "converged in 173 iterations, growing with the number of flux particles, with "
+            "one eigenvalue of negative real part localised on the Neumann side; PDE + BC "
+            "rows had negative diagonals. The same triangular system given to AMG whole "
+            "(flux unknowns in the KSP) broke down (200 iterations at 5,000, "
+            "DIVERGED_BREAKDOWN): the flux values are not AMG unknowns, u_b follows from "
+            "its row after the solve.", ""]
+    return "\n".join(lines + summary + dl + tail)
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--cases", nargs="*", default=None)
-    ap.add_argument("--schemes", nargs="*", default=None)
-    ap.add_argument("--counts", nargs="*", type=int, default=None)
-    ap.add_argument("--no-iterative", action="store_true")
+    ap.add_argument("--schemes", nargs="*", default=list(SCHEMES))
+    ap.add_argument("--counts", nargs="*", type=int, default=list(COUNTS))
     ap.add_argument("--output", type=Path, default=OUT)
     ap.add_argument("--quick", action="store_true", help="print the runs, write nothing")
     args = ap.parse_args(argv)
-    plan = PLAN
-    if args.cases or args.schemes or args.counts:
-        plan = [(s, args.cases or list(CASES), args.counts or [5000, 20000])
-                for s in (args.schemes or ["lsq4p"])]
+    t0 = time.perf_counter()
     results = []
-    for scheme, cases, counts in plan:
-        for case in cases:
-            if case.endswith("-k") and scheme == "lsq":
-                continue  # the per-node rule takes a constant k
-            for n in counts:
-                r = measure(case, n, scheme, not args.no_iterative)
+    plan = [(c, *v[:3]) for c, v in CASES.items()] + [(c, *v) for c, v in DIRICHLET.items()]
+    for scheme in args.schemes:
+        for case, spec, bc, k in plan:
+            for n in args.counts:
+                r = measure(case, spec, bc, k, scheme, n)
                 print(json.dumps(r), flush=True)
                 results.append(r)
+                if "refused" in r:
+                    break
     if args.quick:
         return 0
+    seconds = time.perf_counter() - t0
     args.output.mkdir(parents=True, exist_ok=True)
     (args.output / "boundary_conditions.json").write_text(json.dumps(results, indent=1))
-    cmd = ("PETSC_OPTIONS=\"-pc_hypre_boomeramg_strong_threshold 0.5\" "
-           "python benchmarks/boundary_conditions.py")
-    (args.output / "boundary_conditions.md").write_text(render(results, cmd))
+    cmd = "python benchmarks/boundary_conditions.py"
+    if args.counts != list(COUNTS) or args.schemes != list(SCHEMES):
+        cmd += (f" --schemes {' '.join(args.schemes)} --counts "
+                f"{' '.join(map(str, args.counts))}")
+    (args.output / "boundary_conditions.md").write_text(
+        render(results, args.counts, args.schemes, cmd, seconds))
     return 0
 
 
