@@ -2,8 +2,7 @@
 
 MPI code lives in real scripts, ``tests/mpi/NAME.py`` (ruff reads them like any module):
 :func:`run_mpi_script` runs one on K ranks with arguments, :func:`run_mpi_json` returns what
-each rank reported (``tests/mpi/mpiresult.py``). :func:`run_mpi_code` (a snippet in a
-string) remains for the tests not converted yet.
+each rank reported (``tests/mpi/mpiresult.py``). No MPI code is written as a string.
 
 The ``mpi`` marker is exact, both ways, and enforced here: every ``mpiexec`` started while a
 test (or one of its fixtures) runs goes through a logging shim put first on the PATH, and a
@@ -19,7 +18,6 @@ import shutil
 import subprocess
 import sys
 import tempfile
-import textwrap
 from pathlib import Path
 
 import pytest
@@ -198,12 +196,6 @@ def run_mpi(n: int, args: list[str], timeout: float = 120, cwd=None,
     if check and proc.returncode != 0:
         pytest.fail(f"mpiexec -n {n} failed (rc {proc.returncode}):\n{proc.stdout}\n{proc.stderr}")
     return proc
-
-
-def run_mpi_code(n: int, code: str, timeout: float = 120, cwd=None,
-                 check: bool = True) -> subprocess.CompletedProcess:
-    """Run a snippet of Python on ``n`` ranks (see :func:`run_mpi`)."""
-    return run_mpi(n, ["-c", textwrap.dedent(code)], timeout=timeout, cwd=cwd, check=check)
 
 
 def run_mpi_script(n: int, name: str, *args, timeout: float = 120, cwd=None,

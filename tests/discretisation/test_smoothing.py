@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import run_mpi_code
+from conftest import run_mpi_json
 from scipy.spatial import cKDTree
 
 from sphpetsc import UnitSquare, assemble_rows, generate, get_problem, get_scheme, solve_serial
@@ -121,38 +121,14 @@ def test_local_rows_from_a_subset_within_reach_equal_full():
 
 
 @pytest.mark.mpi
-def test_local_rule_same_solution_on_1_2_3_ranks():
+def test_local_rule_same_solution_on_1_2_3_ranks(tmp_path):
     """Graded particles on the L shape: the halo loop must grow the halo (the local h of a
     coarse particle depends on particles several mean spacings away)."""
-    code = """
-        import json
-        from dataclasses import replace
-        import numpy as np
-        from mpi4py import MPI
-        import sphpetsc
-        from sphpetsc.geometry.polygon import LShape
-        from sphpetsc.particles.layouts import generate
-        from sphpetsc.problems.problem import get_problem
-        comm = MPI.COMM_WORLD
-        dens = lambda p: (0.05 / (np.hypot(p[:, 0], p[:, 1]) + 0.05)) ** 2
-        p = generate(LShape(), 1500, "halton", seed=0, density=dens,
-                     part=(comm.rank, comm.size))
-        sol = sphpetsc.solve(replace(p, comm=comm), get_problem("u3"),
-                             sphpetsc.get_scheme("lsq", smoothing="local"))
-        inner = ~sol.particles.boundary
-        ids = comm.gather(sol.particles.ids[inner])
-        u = comm.gather(sol.u[inner])
-        if comm.rank == 0:
-            ids, u = np.concatenate(ids), np.concatenate(u)
-            o = np.argsort(ids)
-            print("RESULT" + json.dumps([ids[o].tolist(), u[o].tolist(), sol.delta,
-                                         sol.meta["halo_radius_spacings"]]))
-    """
     out = {}
     for n in (1, 2, 3):
-        proc = run_mpi_code(n, code, timeout=300)
-        line = next(ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT"))
-        out[n] = json.loads(line[6:])
+        path = tmp_path / f"ranks{n}.json"
+        run_mpi_json(n, "graded_local_ranks", path, timeout=300)
+        out[n] = json.loads(path.read_text())
     ids1, u1, d1, _ = out[1]
     assert d1 < 0.1  # u3 on 1,500 strongly graded particles: 0.064 measured (GRADED_GAP)
     for n in (2, 3):

@@ -501,46 +501,22 @@ def test_per_particle_reach_and_coverage(backend):
         strict.around(centres[200:201], far)
 
 
-_RANKS_CODE = r"""
-import json
-import numpy as np
-from mpi4py import MPI
-import sphpetsc
-from sphpetsc.geometry.shapes import UnitSquare
-
-comm = MPI.COMM_WORLD
-out = {}
-for layout in ("halton", "grid"):
-    for rule in ("lsqp", "lsqpa"):
-        sch = sphpetsc.get_scheme("lsq4", interpolation=rule, solver_options=(
-            ("ksp_type", "preonly"), ("pc_type", "lu"),
-            ("pc_factor_mat_solver_type", "mumps")))
-        parts = sphpetsc.make_particles(comm, UnitSquare(), 700, layout=layout, seed=3)
-        sol = sphpetsc.solve(parts, sphpetsc.get_problem("u3"), sch)
-        ids = comm.allgather(sol.particles.ids)
-        u = comm.allgather(sol.u)
-        if comm.rank == 0:
-            ids, u = np.concatenate(ids), np.concatenate(u)
-            out[f"{layout}:{rule}"] = [u[np.argsort(ids)].tolist(), sol.delta]
-if comm.rank == 0:
-    print("RESULT " + json.dumps(out))
-"""
 
 
 @pytest.mark.mpi
-def test_per_particle_rules_rank_invariant():
+def test_per_particle_rules_rank_invariant(tmp_path):
     """lsqp and lsqpa through the MPI pipeline: 1, 2 and 3 ranks agree to 1e-10 (the
     reach d_k + |q − x_i| sizes the halo; on a grid some centres widen). MUMPS, not the
     default GMRES + BoomerAMG: lsqpa's (GMLS) matrices with lsq4's settings make AMG
     stagnate (DIVERGED_BREAKDOWN at 700 Halton particles, measured; lsqp converges in
     22–28 iterations like lsq4)."""
-    from conftest import run_mpi_code
+    from conftest import run_mpi_json
 
     res = {}
     for n in (1, 2, 3):
-        out = run_mpi_code(n, _RANKS_CODE, timeout=300).stdout
-        line = next(ln for ln in out.splitlines() if ln.startswith("RESULT "))
-        res[n] = json.loads(line[7:])
+        path = tmp_path / f"ranks{n}.json"
+        assert run_mpi_json(n, "per_particle_ranks", path, timeout=300)[0] == 4
+        res[n] = json.loads(path.read_text())
     for case, (u1, d1) in res[1].items():
         for n in (2, 3):
             u, d = res[n][case]
