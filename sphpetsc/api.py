@@ -79,8 +79,11 @@ def make_particles(comm, domain, n: int, layout: str = "halton", seed: int = 0) 
     Every rank makes only its own contiguous block of ids; nothing global is built.
     """
     if isinstance(n, (int, np.integer)) and not isinstance(n, bool) and n > 0:
-        # before generating n particles: the default scheme's stencil size
-        check_scale(comm, int(n), None, get_scheme().nonzeros_per_row)
+        # before generating n particles: the default scheme's stencil size, in the
+        # domain's dimension (its memory model too)
+        dim = int(getattr(domain, "dim", 2))
+        check_scale(comm, int(n), None, get_scheme().in_dimension(dim).nonzeros_per_row,
+                    dim=dim)
     with collective_errors(comm):
         parts = generate(domain, n, layout, seed, part=(comm.Get_rank(), comm.Get_size()))
     return replace(parts, comm=comm)

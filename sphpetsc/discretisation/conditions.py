@@ -38,12 +38,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from sphpetsc.fit.constrained import ConditionedFits, conditioned_fit
 from sphpetsc.fit.least_squares import nearest_neighbours
 
 __all__ = ["FluxData", "RowBlock", "flux_rows", "gradients", "interior_rows",
            "rows_touching"]
+_GRADIENT_CHUNK = 1024  # centres per batch of the gradient fits: ~0.3 GB for 3D quintics
 
 
 @dataclass(frozen=True)
@@ -301,12 +303,17 @@ def gradients(points: np.ndarray, ids: np.ndarray, u: np.ndarray, fd: FluxData,
     own_flux = fd.flux[at]
     out = np.empty((len(at), points.shape[1]))
     d = np.where(fd.flux, np.nan_to_num(fd.data), u)
+    tree = None
     for sel, extra in ((np.flatnonzero(~own_flux), 0), (np.flatnonzero(own_flux), 1)):
         if not len(sel):
             continue
-        c = points[at[sel]]
-        idx, _ = nearest_neighbours(points, c, neighbours + extra, ids=ids)
-        cf = fd.fit(points, c, idx, degree)
-        _, g = cf.fits.gradient()  # (Q, d, K) on data
-        out[sel] = np.einsum("qdk,qk->qd", g, _to_g(cf) * d[idx])
+        # in chunks: a fit's QR factor is (Q, K, M), 1.9 GB for 50,000 quintics in 3D
+        tree = cKDTree(points) if tree is None else tree
+        for lo in range(0, len(sel), _GRADIENT_CHUNK):
+            part = sel[lo:lo + _GRADIENT_CHUNK]
+            c = points[at[part]]
+            idx, _ = nearest_neighbours(points, c, neighbours + extra, ids=ids, tree=tree)
+            cf = fd.fit(points, c, idx, degree)
+            _, g = cf.fits.gradient()  # (Q, d, K) on data
+            out[part] = np.einsum("qdk,qk->qd", g, _to_g(cf) * d[idx])
     return out

@@ -91,7 +91,8 @@ def assemble(particles: Particles, problem: Problem, scheme: Discretisation | No
         _check_conditions(comm, particles, problem, disc, preconditioner)
     n_global_int = particles.n_interior
     check_distributed(comm, particles)
-    check_scale(comm, particles.n_interior, particles.n_boundary, nonzeros_per_row(disc))
+    check_scale(comm, particles.n_interior, particles.n_boundary, nonzeros_per_row(disc),
+                dim=dim)
 
     say(f"partition: {particles.n_interior} interior + {particles.n_boundary} boundary "
         f"particles on {size} rank(s) along the Morton curve")

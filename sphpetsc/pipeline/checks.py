@@ -50,12 +50,13 @@ def check_arguments(particles, problem, scheme, preconditioner) -> None:
                              f"got {type(disc).__name__} {disc!r:.60}")
 
 
-def check_scale(comm, n_interior: int, n_boundary: int | None, nnz_per_row: float) -> None:
+def check_scale(comm, n_interior: int, n_boundary: int | None, nnz_per_row: float,
+                dim: int = 2) -> None:
     """Refuse, before allocating, a run that cannot fit in this machine's memory or whose
     numbers PETSc's integers cannot hold (collective: every rank raises alike).
 
     ``nnz_per_row`` is the method's stencil size; ``n_boundary`` None guesses the unit
-    square's 4·sqrt(n_interior).
+    square's 4·sqrt(n_interior); ``dim`` 3 takes the 3D memory model.
     """
     from mpi4py import MPI
     from petsc4py import PETSc
@@ -69,7 +70,7 @@ def check_scale(comm, n_interior: int, n_boundary: int | None, nnz_per_row: floa
         nb = 4 * int(np.sqrt(n_interior)) if n_boundary is None else n_boundary
         memory.check_index_range(n_interior + nb, index_dtype=PETSc.IntType)
         est = memory.estimate_peak_mb(n_interior, comm.Get_size(), nnz_per_row=nnz_per_row,
-                                      n_boundary=nb)
+                                      n_boundary=nb, dim=dim)
         memory.check_fits(est, comm.Get_size(), ranks_here=here)
 
 
