@@ -104,8 +104,18 @@ def assemble(particles: Particles, problem: Problem, scheme: Discretisation | No
     local, rows_local, rows_p, radius, cond = halo_and_rows(
         comm, own, keys, pidx, own_range, radius, disc, preconditioner, stages, problem,
         check_dups=particles.layout == "user", say=say)
+    singular = False  # every part of ∂D a flux one, no Robin, c = 0: u up to a constant
+    if cond is not None:
+        from mpi4py import MPI
+
+        fd = cond.fd
+        anchored = bool(np.any(fd.known[:local.n_own]) or np.any(fd.alpha[:local.n_own] > 0))
+        anchored = comm.allreduce(anchored, op=MPI.LOR)
+        c_zero = problem.c is None or (np.isscalar(problem.c) and float(problem.c) == 0.0)
+        singular = bool(not anchored and c_zero)
     mat, b, pmat, meta = petsc_system(comm, stages, local, rows_local, rows_p, own_range,
-                                      n_global_int, disc, preconditioner, radius)
+                                      n_global_int, disc, preconditioner, radius,
+                                      singular=singular)
     meta = {
         "interior_particles": int(particles.n_interior),
         "boundary_particles": int(particles.n_boundary),
@@ -118,15 +128,8 @@ def assemble(particles: Particles, problem: Problem, scheme: Discretisation | No
         **meta,
     }
     if cond is not None:
-        from mpi4py import MPI
-
-        n_own = local.n_own
-        fd = cond.fd
-        anchored = bool(np.any(fd.known[:n_own]) or np.any(fd.alpha[:n_own] > 0))
-        anchored = comm.allreduce(anchored, op=MPI.LOR)
-        c_zero = problem.c is None or (np.isscalar(problem.c) and float(problem.c) == 0.0)
         meta["flux_particles"] = comm.allreduce(len(cond.flux.rows))
-        meta["null_space"] = bool(not anchored and c_zero)
+        meta["null_space"] = singular
     return LinearSystem(mat, b, local.own, pidx, own_range, problem, disc, P=pmat,
                         h=rows_local.h, stages=stages, meta=meta, t_start=t_start,
                         scale=rows_local.scale, preconditioner=preconditioner,

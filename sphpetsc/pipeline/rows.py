@@ -162,9 +162,12 @@ def method_rows(disc: Discretisation, stages, lp: Particles, rows, domain, probl
 
 
 def petsc_system(comm, stages, local, rows_local: LocalRows, rows_p, own_range,
-                 n_global_int: int, disc: Discretisation, preconditioner, radius: float):
+                 n_global_int: int, disc: Discretisation, preconditioner, radius: float,
+                 singular: bool = False):
     """The checks of the rows, then A, b (and P) in PETSc (collective). Returns
-    (A, b, P or None, the matrix and halo numbers of the summary)."""
+    (A, b, P or None, the matrix and halo numbers of the summary). ``singular``: A has
+    the constant null space on purpose (all-Neumann), so the small-system rank check,
+    which would refuse it, is skipped."""
     from mpi4py import MPI
     from petsc4py import PETSc
 
@@ -193,7 +196,7 @@ def petsc_system(comm, stages, local, rows_local: LocalRows, rows_p, own_range,
                                 rows_p.data)
             del pcols
     small_cond = None
-    if n_global_int <= SMALL_SYSTEM:  # a few particles: rows may depend on each other
+    if n_global_int <= SMALL_SYSTEM and not singular:  # rows may depend on each other
         small_cond = check_small(comm, mat, disc)
     minfo = mat.getInfo()  # collective: every rank calls it
     # the interpolator's search, timed inside the stencil stage (collective on every rank:

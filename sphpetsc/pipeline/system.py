@@ -461,7 +461,8 @@ class LinearSystem:
         n_int = self.A.getSize()[0]
         mat, b, pmat, meta = petsc_system(comm, stages, local, rows_local, rows_p,
                                            own_range, n_int, disc, self._preconditioner,
-                                           radius)
+                                           radius,
+                                           singular=bool(self._meta.get("null_space")))
         old = (self.A, self.b, self.P)
         self.A, self.b, self.P = mat, b, pmat
         self.particles, self.petsc_index, self.own_range = local.own, pidx, own_range

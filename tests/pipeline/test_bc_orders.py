@@ -93,3 +93,19 @@ def test_gmsh_physical_groups_orders(tmp_path, scheme, least, last):
     assert s1.to_dict()["flux_particles"] > 100
     assert s2.delta < last
     assert _order(s1.delta, s2.delta, 2000, 8000) >= least
+
+
+@pytest.mark.parametrize("n", [600, 1000])
+def test_small_all_neumann_system_is_solved_not_refused(n):
+    """At ≤ 1,000 unknowns the pipeline ran its dense rank check, which refused the
+    all-Neumann matrix that is singular on purpose (condition number 2.7e16); the constant
+    null space is attached instead (lsq on the unit disk: δ 1.4e-3 at 600, 3.1e-4 at 1,000
+    measured, with the exact mean)."""
+    from mpi4py import MPI
+
+    p = sphpetsc.make_particles(MPI.COMM_SELF, sphpetsc.Disk(), n)
+    sol = sphpetsc.solve(p, sphpetsc.Problem(exact="exp(x)*sin(y) + x*y", bc={"all": "neumann"}),
+                         sphpetsc.get_scheme("lsq"))
+    d = sol.to_dict()
+    assert d["null_space"] is True
+    assert d["delta"] < {600: 5e-3, 1000: 1e-3}[n]
