@@ -6,7 +6,7 @@ Writes ``docs/results/compiled_kernel/compiled_kernel.md`` (``--out``) with:
   unit square, best of ``--repeats``) in µs per particle for ``lsq``, ``lsq4``, ``lsq6``
   and their one-fit-per-particle variants (interpolation ``lsqp``), split into search
   index / fits / the stencil's own numpy (``benchmarks/profile_stencil.py``), wall and CPU
-  time, the compiled kernel against the numpy path (``SPHPETSC_KERNEL=numpy``), against
+  time, the compiled kernel against the numpy path (``SPHPETSC_BACKEND=numpy``), against
   the targets of issue 11 (≤ 15, ≤ 65, ≤ 140 µs);
 * with ``--before DIR`` (a directory holding an older copy of the package renamed
   ``sphpetsc_before``, e.g. ``git archive <commit> sphpetsc``), that copy's compiled kernel
@@ -230,7 +230,7 @@ def timings(args, lines: list[str]) -> None:
               "system's temp dir before it compiles anything (the compile is then paid once "
               "per boot), and if numba still cannot cache or does not import, the "
               "least-squares rules use the numpy path (same rows to rounding). "
-              "`SPHPETSC_KERNEL=numpy` forces the numpy path.", ""]
+              "`SPHPETSC_BACKEND=numpy` forces the numpy path.", ""]
 
 
 if __name__ == "__main__":

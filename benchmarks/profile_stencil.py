@@ -86,7 +86,7 @@ def run(n: int, layout: str = "halton", seed: int = 0, scheme_name: str = "lsq",
         backend: str | None = None):
     """µs per interior particle of each part (module docstring); ``interpolation``
     replaces the preset's rule (e.g. ``lsqp``), ``backend`` picks the least-squares
-    kernel (``make_interpolator``; default: ``SPHPETSC_KERNEL``, else numba)."""
+    kernel (``make_interpolator``; default: ``SPHPETSC_BACKEND``, else numba)."""
     pkg = importlib.import_module(package)
     UnitSquare = pkg.UnitSquare
     make_interpolator = _module(package, "fit.interpolation", "interpolation").make_interpolator
@@ -138,7 +138,7 @@ def main(argv=None) -> int:
     ap.add_argument("--scheme", default="lsq")
     ap.add_argument("--interpolation", default=None, help="replace the preset's rule (lsqp)")
     ap.add_argument("--backend", default=None, choices=["auto", "numba", "numpy"],
-                    help="least-squares kernel (default: SPHPETSC_KERNEL, else numba)")
+                    help="least-squares kernel (default: SPHPETSC_BACKEND, else numba)")
     ap.add_argument("--package", default="sphpetsc",
                     help="import this package instead (e.g. a renamed copy of older code)")
     ap.add_argument("--json", action="store_true", help="print one JSON line instead")

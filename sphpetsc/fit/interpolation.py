@@ -24,7 +24,7 @@ Rules
     points; ``lsqpa`` anchors it at the particle (:mod:`sphpetsc.fit.per_particle`).
 
 The least-squares rules run through the compiled kernels (:mod:`sphpetsc.fit.compiled`, numba) when
-they import, and through the numpy code otherwise; ``SPHPETSC_KERNEL=numpy`` (or
+they import, and through the numpy code otherwise; ``SPHPETSC_BACKEND=numpy`` (or
 ``make_interpolator(..., backend="numpy")``) forces the numpy path, the reference. Points
 in 3D take the numpy path (the compiled kernels are 2D).
 """
@@ -69,17 +69,29 @@ INTERPOLATIONS = ("nearest3", "delaunay", "lsq", "lsqp", "lsqpa")
 LEAST_SQUARES = ("lsq", "lsqp", "lsqpa")
 #: Implementations of the least-squares rules: ``numba`` (compiled, :mod:`sphpetsc.fit.compiled`),
 #: ``numpy`` (vectorised, the reference), ``auto`` (numba when it imports). The default is
-#: the environment variable ``SPHPETSC_KERNEL``, else ``auto``.
+#: the environment variable ``SPHPETSC_BACKEND`` (its older name ``SPHPETSC_KERNEL`` is
+#: still read: "kernel" is the SPH weight's name), else ``auto``.
 BACKENDS = ("auto", "numba", "numpy")
+#: The environment variables naming the backend, the first set wins.
+BACKEND_VARIABLES = ("SPHPETSC_BACKEND", "SPHPETSC_KERNEL")
+
+
+def _backend_from_environment() -> tuple[str, str]:
+    """(the value, the variable it came from) of the first of :data:`BACKEND_VARIABLES`
+    set, else ``("auto", "SPHPETSC_BACKEND")``."""
+    for var in BACKEND_VARIABLES:
+        if os.environ.get(var):
+            return os.environ[var], var
+    return "auto", BACKEND_VARIABLES[0]
 
 
 def pick_backend(choice: str | None = None) -> str:
     """``numba`` or ``numpy``: the implementation of the least-squares rules that
     ``choice`` (one of :data:`BACKENDS`; default the environment variable
-    ``SPHPETSC_KERNEL``, else ``auto``) picks on this machine."""
-    pick = os.environ.get("SPHPETSC_KERNEL", "auto") if choice is None else choice
+    ``SPHPETSC_BACKEND``, else ``auto``) picks on this machine."""
+    pick, var = _backend_from_environment() if choice is None else (choice, "backend")
     if pick not in BACKENDS:
-        src = "backend" if choice is not None else "SPHPETSC_KERNEL"
+        src = var
         raise ValueError(f"{src} must be one of {list(BACKENDS)}, got {pick!r}")
     if pick == "numpy":
         return "numpy"
@@ -87,7 +99,7 @@ def pick_backend(choice: str | None = None) -> str:
         from sphpetsc.fit import compiled  # noqa: F401
     except (ImportError, RuntimeError, OSError) as err:  # no numba, or it cannot cache
         if pick == "numba":
-            raise ValueError("the numba kernel was asked for (backend or SPHPETSC_KERNEL "
+            raise ValueError("the numba backend was asked for (backend or SPHPETSC_BACKEND "
                              f"'numba') but sphpetsc.fit.compiled does not import ({err}); "
                              "install numba or use 'numpy'") from None
         return "numpy"
@@ -105,7 +117,7 @@ def make_interpolator(name: str, points: np.ndarray, ids: np.ndarray, spacing: f
     of ``delaunay``. ``fit`` (``lsq`` only; one of :data:`FITS`) overrides the default
     recipe of the degree (Cholesky below degree 5, QR from it); an override that is not the
     default is served by the numpy path. ``backend`` (one of :data:`BACKENDS`; default the
-    environment variable ``SPHPETSC_KERNEL``, else ``auto``) picks the implementation of
+    environment variable ``SPHPETSC_BACKEND``, else ``auto``) picks the implementation of
     the least-squares rules: the compiled kernel (numba, one thread; ``workers`` is then
     unused) or the numpy reference. Both give the same rows to rounding. ``lebesgue``
     (``lsqp``/``lsqpa``): the bound on a fit's Lebesgue constant above which a centre is

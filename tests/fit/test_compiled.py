@@ -401,13 +401,19 @@ def test_backend_choice(monkeypatch):
                       LeastSquaresInterpolator)
     # a fit recipe that is not the degree's default is the numpy path's
     assert isinstance(make_interpolator("lsq", *args, fit="qr"), LeastSquaresInterpolator)
-    monkeypatch.setenv("SPHPETSC_KERNEL", "numpy")
+    monkeypatch.setenv("SPHPETSC_BACKEND", "numpy")
     assert isinstance(make_interpolator("lsqp", *args), PerParticleLeastSquares)
     assert isinstance(make_interpolator("lsqp", *args, backend="numba"), CompiledPerParticle)
-    monkeypatch.setenv("SPHPETSC_KERNEL", "fortran")
-    with pytest.raises(ValueError, match=r"^SPHPETSC_KERNEL must be one of \['auto', "
+    monkeypatch.setenv("SPHPETSC_BACKEND", "fortran")
+    with pytest.raises(ValueError, match=r"^SPHPETSC_BACKEND must be one of \['auto', "
                        r"'numba', 'numpy'\], got 'fortran'$"):
         make_interpolator("lsq", *args)
+    # the older name is still read, the new one first
+    monkeypatch.delenv("SPHPETSC_BACKEND")
+    monkeypatch.setenv("SPHPETSC_KERNEL", "numpy")
+    assert isinstance(make_interpolator("lsqp", *args), PerParticleLeastSquares)
+    monkeypatch.setenv("SPHPETSC_BACKEND", "numba")
+    assert isinstance(make_interpolator("lsqp", *args), CompiledPerParticle)
 
 
 def _fitted_polynomial(p, centre, u, degree, k):
