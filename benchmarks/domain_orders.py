@@ -1,4 +1,4 @@
-"""Observed orders per domain, default scheme and lsq4: writes docs/domains.md.
+"""Observed orders per domain, default scheme and lsq4: writes docs/results/domains/domains.md.
 
 Run: ``.venv/bin/python benchmarks/domain_orders.py [--counts 2000,8000]``. Serial solves
 (SuperLU) on Halton particles (seed 0) of the issue-10 test problems: a disk

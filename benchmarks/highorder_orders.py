@@ -1,4 +1,5 @@
-"""The serial order study of the fourth- and sixth-order presets; writes docs/highorder.md.
+"""The serial order study of the fourth- and sixth-order presets; writes
+docs/results/highorder/highorder.md.
 
     .venv/bin/python benchmarks/highorder_orders.py            # the full study
     .venv/bin/python benchmarks/highorder_orders.py --quick    # small counts (a check)

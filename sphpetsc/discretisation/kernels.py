@@ -15,7 +15,7 @@ Every kernel of :data:`KERNELS` is a radial weight w(ρ) = (1 − ρ²) p(ρ²) 
     Δu(x_i) ≈ (1/h_i²) Σ_j B_j w(ρ_j) (u(x_i + h_i ξ_j) − u_i),
 
 the quadrature (B_j, ξ_j) of the disk average (1/(π h²)) ∫ (u − u_i) w dA / h². By the
-Taylor expansion of docs/kernels.md, that average is (Δu/2) M₂ + (Δ²u/32) h² M₄ + … with the
+Taylor expansion of docs/method/kernels.md, that average is (Δu/2) M₂ + (Δ²u/32) h² M₄ + … with the
 radial moments M_k = ∫₀¹ ρ^{k+1} w(ρ) dρ. So w must have M₂ = 2 (the row is exact for
 u = x² + y², Δu = 4), and its truncation error is O(h^{2n}) if M₄ = … = M_{2n} = 0.
 

@@ -27,8 +27,8 @@ kernel          w(ρ) in 3D                                   order  W = mean w
 ==============  ==========================================  =====  ==========
 
 W = Σ_j B_j w_j = d M₀ (the rule integrates w exactly) is the weight sum of the
-per-particle row Δp(x_i) + (W/h²)(p(x_i) − u_i) (docs/kernels3d.md). ``python -m
-sphpetsc.discretisation.kernels3d docs/kernels3d.md`` writes the derivation page.
+per-particle row Δp(x_i) + (W/h²)(p(x_i) − u_i) (docs/method/kernels3d.md). ``python -m
+sphpetsc.discretisation.kernels3d docs/method/kernels3d.md`` writes the derivation page.
 """
 
 from __future__ import annotations
@@ -155,13 +155,13 @@ def _frac(v) -> str:
 
 
 def page() -> str:
-    """The derivation page docs/kernels3d.md, computed here (sympy, exact)."""
+    """The derivation page docs/method/kernels3d.md, computed here (sympy, exact)."""
     from sphpetsc.discretisation.ball_rules import ball_rule
 
     lines = [
         "# Kernels in three dimensions",
         "",
-        "Written by `python -m sphpetsc.discretisation.kernels3d docs/kernels3d.md` "
+        "Written by `python -m sphpetsc.discretisation.kernels3d docs/method/kernels3d.md` "
         "(sympy, exact rationals); the code is `sphpetsc/discretisation/kernels3d.py`, "
         "the rules `sphpetsc/discretisation/ball_rules.py`. The 2D derivation is "
         "[kernels.md](kernels.md); this page repeats it over the ball.",
@@ -288,9 +288,9 @@ def write_page(path: str | Path) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m sphpetsc.discretisation.kernels3d [PAGE]`` (default docs/kernels3d.md)."""
+    """``python -m sphpetsc.discretisation.kernels3d [PAGE]`` (default docs/method/kernels3d.md)."""
     args = sys.argv[1:] if argv is None else argv
-    out = write_page(args[0] if args else "docs/kernels3d.md")
+    out = write_page(args[0] if args else "docs/method/kernels3d.md")
     print(f"wrote {out}")
     return 0
 

@@ -102,7 +102,8 @@ class Scheme:
     boundary : str
         Near-boundary rule: ``shrink`` (the paper's: h_i = min(h, dist(x_i, ∂D)/ρ_max)) or
         ``floor`` (the same, but h_i ≥ h/2; the quadrature points that then fall outside D
-        take the least-squares fit's value; ``lsq`` interpolation only; docs/boundary.md).
+        take the least-squares fit's value; ``lsq`` interpolation only;
+        docs/results/boundary/boundary.md).
     kernel : str
         The radial weight of the row, one of :data:`~sphpetsc.discretisation.kernels.KERNELS`:
         ``brookshaw`` (the paper's) or a moment-corrected one.
@@ -345,7 +346,7 @@ PRESETS: dict[str, Scheme] = {
     "lsq6": Scheme("lsq6", quadrature=43, interpolation="lsq", degree=7, neighbours=50,
                    kernel="corrected6", solver_options=_CORRECTED_AMG),
     # 45 neighbours and the local h: what keeps its rows and its solve good on any
-    # particle set (module doc, docs/particle_sets.md)
+    # particle set (module doc, docs/results/particle_sets/particle_sets.md)
     "lsq4p": Scheme("lsq4p", quadrature=21, interpolation="lsqp", degree=5, neighbours=45,
                     kernel="corrected4", smoothing="local", solver_options=_CORRECTED_AMG,
                     lebesgue=_LEBESGUE),

@@ -1,6 +1,6 @@
 """A serial 3D solve (scipy sparse): the pieces of the 3D method assembled and checked.
 
-Row i of Δ_h is the ball rule's kernel-weighted sum (docs/kernels3d.md)
+Row i of Δ_h is the ball rule's kernel-weighted sum (docs/method/kernels3d.md)
 
     (1/h_i²) Σ_j B_j w(ρ_j) (u(x_i + h_i ξ_j) − u_i),   h_i = min(κ dx, dist(x_i, ∂D)/ρ_max),
 

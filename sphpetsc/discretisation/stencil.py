@@ -527,7 +527,8 @@ def check_singular_rows(rows: LocalRows, disc: Any, comm: Any = None) -> None:
 
 #: A row is *poor* when its diagonal is not positive or its off-diagonal weight
 #: Σ_{m≠i} |a_im| exceeds this multiple of a_ii: on Halton, grid, jitter and SPH-like
-#: particles every row of every preset stays below 9 (docs/particle_sets.md), while the
+#: particles every row of every preset stays below 9
+#: (docs/results/particle_sets/particle_sets.md), while the
 #: rows of a fit with too few neighbours on uniform random particles reach 10³–10⁴.
 POOR_ROW_RATIO = 10.0
 

@@ -46,7 +46,7 @@ DEFAULT_OPTIONS = {
     "pc_type": "hypre",
     "pc_hypre_type": "boomeramg",
     # hypre's own modern defaults instead of PETSc's (Falgout, classical, SOR/Jacobi):
-    # 1.6x faster setup + solve on the lsq matrices at 10^6 (docs/amg_tuning.md)
+    # 1.6x faster setup + solve on the lsq matrices at 10^6 (docs/results/amg_tuning/amg_tuning.md)
     "pc_hypre_boomeramg_coarsen_type": "HMIS",
     "pc_hypre_boomeramg_interp_type": "ext+i",
     "pc_hypre_boomeramg_P_max": "4",

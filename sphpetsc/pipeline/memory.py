@@ -63,7 +63,8 @@ def reset_peak_rss() -> bool:
 # scale guards: estimate the peak before allocating, refuse what cannot fit or overflow
 
 #: Fitted model of the peak resident memory of one rank (see ``benchmarks/memory_estimate.py``
-#: and ``docs/memory.md``): a fixed part (interpreter, numpy/scipy/numba, PETSc, MPI), a part
+#: and ``docs/results/memory/memory.md``): a fixed part (interpreter, numpy/scipy/numba,
+#: PETSc, MPI), a part
 #: per own interior particle (points, ids, h, f, u, the neighbour search), and a part per
 #: stored nonzero (our CSR rows while PETSc copies them, the AIJ matrix, hypre's copy and its
 #: coarse levels).

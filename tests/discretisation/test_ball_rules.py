@@ -105,7 +105,7 @@ def test_3d_coefficients_and_weight_sums():
     assert kernels3d.weight_sum("brookshaw") == 14
     assert kernels3d.weight_sum("corrected4") == 36  # issue 20's W
     assert kernels3d.weight_sum("corrected6") == 66
-    assert kernels3d.weight_sum("corrected4", 2) == 32  # docs/kernels.md
+    assert kernels3d.weight_sum("corrected4", 2) == 32  # docs/method/kernels.md
 
 
 @pytest.mark.parametrize("dim", [2, 3])

@@ -1,4 +1,4 @@
-"""The fourth- and sixth-order presets (moment-corrected kernels, docs/kernels.md).
+"""The fourth- and sixth-order presets (moment-corrected kernels, docs/method/kernels.md).
 
 - exactness: a polynomial of the fit's degree, given its exact values, has its Laplacian
   reproduced by every interior row (the kernel's moments, the rule's degree and the fit
@@ -6,7 +6,8 @@
 - linear u through the whole serial solve, to round-off;
 - the QR fit of degree ≥ 5 against a pseudo-inverse reference, and its accuracy against
   the normal equations;
-- serial convergence orders on small counts (docs/highorder.md has the full study).
+- serial convergence orders on small counts (docs/results/highorder/highorder.md has the
+  full study).
 """
 
 from __future__ import annotations

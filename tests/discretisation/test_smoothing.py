@@ -71,7 +71,8 @@ def test_graded_particles_local_beats_global_and_keeps_the_order():
     """lsq, strong grading (β = 2): order 2 kept, and 8x below the global h (measured
     global 5.19e-2 / 1.35e-2, local 6.36e-3 / 1.70e-3, local order 1.91; 1.74 on the
     particles of the graded-gap patch, /tmp/patches/G-graded-gap.patch: an order over one
-    factor 4 in N moves by ±0.15 with the Halton set; docs/graded.md has 4,000 … 64,000,
+    factor 4 in N moves by ±0.15 with the Halton set; docs/results/graded/graded.md has
+    4,000 … 64,000,
     orders 2.07 / 1.76 and 2.09 / 1.95)."""
     res = _graded_deltas("lsq", 2.0, (2000, 8000))
     for n, (dg, dl) in res.items():
@@ -86,7 +87,7 @@ def test_graded_particles_fourth_order_local_h():
     """lsq4p with κ = 1.5, β = 1: order ≥ 3.6 and below the global h (measured global
     4.76e-4 / 3.33e-5, local 2.03e-4 / 7.81e-6, order 4.7; with the graded-gap patch
     4.65e-4 / 3.21e-5 and 2.71e-4 / 7.25e-6). At the preset's κ = 2 the global rule is
-    the better one on these particles (docs/graded.md, the κ scan, says why)."""
+    the better one on these particles (docs/results/graded/graded.md, the κ scan, says why)."""
     res = _graded_deltas("lsq4p", 1.0, (1000, 4000), kappa=1.5)
     for n, (dg, dl) in res.items():
         assert dl < dg / 1.5, (n, dg, dl)

@@ -431,7 +431,7 @@ def _fitted_polynomial(p, centre, u, degree, k):
 
 @pytest.mark.parametrize("preset", ["lsq", "lsq4", "lsq6"])
 def test_per_particle_row_is_laplacian_of_the_fit(preset):
-    """docs/kernels.md: with one fit P per particle and a rule exact for w·P, row i of
+    """docs/method/kernels.md: with one fit P per particle and a rule exact for w·P, row i of
     Δ_h applied to any data u is ΔP(x_i) for the anchored rule ``lsqpa``, and
     ΔP(x_i) + (P(x_i) − u_i) Σ_j w_ij for ``lsqp`` (the fit's residual at x_i times the
     weight sum). Checked on random data (no polynomial anywhere) to 1e-10 of the row's

@@ -138,7 +138,8 @@ def test_table1_u1_exact(table1):
             too_few.append(r)
             continue
         if (r["scheme"], r["layout"]) == ("paper", "halton"):
-            # the paper's nearest-3 rule: rows of particles next to ∂D vanish (docs/table1.md)
+            # the paper's nearest-3 rule: rows of particles next to ∂D vanish
+            # (docs/results/table1/table1.md)
             singular.append(r)
             continue
         assert r["status"] == "ok", r
