@@ -8,9 +8,10 @@ Helpers that tests use as well live in the package (``sphpetsc.studies.particle_
 from __future__ import annotations
 
 import os
-import re
 import shlex
 from pathlib import Path
+
+from sphpetsc.studies.processes import shell_exports
 
 ROOT = Path(__file__).resolve().parents[1]
 #: One folder per study: ``docs/results/<study>/`` holds its page and its data.
@@ -23,17 +24,9 @@ def results(study: str, name: str) -> Path:
 
 
 def mpi_env(path: Path = ROOT / "scripts" / "mpienv") -> dict[str, str]:
-    """The variables ``scripts/mpienv`` exports (Open MPI as root, oversubscription, one
-    thread): the one copy of the MPI environment, read rather than repeated."""
-    env: dict[str, str] = {}
-    for line in path.read_text().splitlines():
-        line = line.split("#", 1)[0].strip()
-        if line.startswith("export "):
-            for word in shlex.split(line[len("export "):]):
-                key, _, value = word.partition("=")
-                if re.fullmatch(r"[A-Za-z_]\w*", key) and _:
-                    env[key] = value
-    return env
+    """The variables ``scripts/mpienv`` exports (the one copy of the MPI environment, read
+    by :func:`sphpetsc.studies.processes.shell_exports` as the tests read it)."""
+    return shell_exports(path)
 
 
 #: ``scripts/mpienv``'s variables, for the mpiexec jobs a benchmark starts.

@@ -22,6 +22,8 @@ from pathlib import Path
 
 import pytest
 
+from sphpetsc.studies.processes import shell_exports
+
 #: tests/mpi holds the scripts the MPI tests run under mpiexec (run_mpi_script): pytest
 #: neither collects nor imports them (--doctest-modules would import every .py). Not a
 #: conftest.py of their own: a second module named conftest would shadow this one for
@@ -33,23 +35,8 @@ ROOT = Path(__file__).resolve().parents[1]
 MPI_SCRIPTS = Path(__file__).resolve().parent / "mpi"
 
 
-def _mpienv(path: Path = ROOT / "scripts" / "mpienv") -> dict[str, str]:
-    """The variables ``scripts/mpienv`` exports: the one copy of the MPI environment
-    (Open MPI as root, oversubscription, one thread), read rather than repeated."""
-    import shlex
-
-    env: dict[str, str] = {}
-    for line in path.read_text().splitlines():
-        line = line.split("#", 1)[0].strip()
-        if line.startswith("export "):
-            for word in shlex.split(line[len("export "):]):
-                key, eq, value = word.partition("=")
-                if eq and key.isidentifier():
-                    env[key] = value
-    return env
-
-
-MPI_ENV = _mpienv()
+#: ``scripts/mpienv``'s variables, for every mpiexec a test starts.
+MPI_ENV = shell_exports(ROOT / "scripts" / "mpienv")
 
 
 # --------------------------------------------------------------------------------------------

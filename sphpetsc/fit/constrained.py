@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sphpetsc.fit import monomials
-from sphpetsc.fit.least_squares import LocalFits
+from sphpetsc.fit.least_squares import LocalFits, qr_with_rank
 
 __all__ = ["ConditionedFits", "conditioned_fit"]
 
@@ -141,12 +141,7 @@ def conditioned_fit(points: np.ndarray, centres: np.ndarray, indices: np.ndarray
             dn = np.einsum("fd,fdm->fm", normals[b], grad)
             vand[qi, mi] = dn + (s[qi] * alpha[b] / kv[b])[:, None] * vand[qi, mi]
             data_scale[lo + qi, mi] = s[qi] / kv[b]
-        qq, rr = np.linalg.qr(vand)
-        qs[lo:hi], rs[lo:hi] = qq, rr
-        with np.errstate(invalid="ignore", divide="ignore"):
-            rank[lo:hi] = (np.abs(np.diagonal(rr, axis1=1, axis2=2))
-                           / np.linalg.norm(vand, axis=1)).min(axis=1)
-    rank = np.nan_to_num(rank, nan=0.0)
+        qs[lo:hi], rs[lo:hi], rank[lo:hi] = qr_with_rank(vand)
     fits = LocalFits(indices, centres, scale, qs, rs, rank, int(degree))
     return ConditionedFits(fits, fl, data_scale)
 

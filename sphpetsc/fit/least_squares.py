@@ -34,7 +34,8 @@ from sphpetsc.fit import monomials
 from sphpetsc.fit.constants import RANK
 from sphpetsc.neighbours.knn import k_nearest
 
-__all__ = ["RANK_TOLERANCE", "LocalFits", "fit", "forward_substitution", "nearest_neighbours"]
+__all__ = ["RANK_TOLERANCE", "LocalFits", "fit", "forward_substitution", "nearest_neighbours",
+           "qr_with_rank"]
 
 #: V counts as rank deficient when some |R_jj| < RANK_TOLERANCE · ‖V_j‖ (the 2D rules'
 #: :data:`~sphpetsc.fit.constants.RANK`).
@@ -230,10 +231,15 @@ def fit(points: np.ndarray, centres: np.ndarray, indices: np.ndarray, degree: in
         s = np.where(s > 0, s, 1.0)
         scale[lo:hi] = s
         vand = monomials.values(off / s[:, None, None], degree)  # (q, K, M)
-        qq, rr = np.linalg.qr(vand)
-        qs[lo:hi], rs[lo:hi] = qq, rr
-        with np.errstate(invalid="ignore", divide="ignore"):
-            rank[lo:hi] = (np.abs(np.diagonal(rr, axis1=1, axis2=2))
-                           / np.linalg.norm(vand, axis=1)).min(axis=1)
-    rank = np.nan_to_num(rank, nan=0.0)
+        qs[lo:hi], rs[lo:hi], rank[lo:hi] = qr_with_rank(vand)
     return LocalFits(indices, centres, scale, qs, rs, rank, int(degree))
+
+
+def qr_with_rank(vand: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The thin QR of a batch of Vandermonde matrices (Q, K, M) and each one's rank
+    measure min_j |R_jj| / ‖V_j‖ (0 where a column vanishes): :attr:`LocalFits.rank`."""
+    qq, rr = np.linalg.qr(vand)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rank = (np.abs(np.diagonal(rr, axis1=1, axis2=2))
+                / np.linalg.norm(vand, axis=1)).min(axis=1)
+    return qq, rr, np.nan_to_num(rank, nan=0.0)

@@ -9,7 +9,25 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["descendants"]
+__all__ = ["descendants", "shell_exports"]
+
+
+def shell_exports(path: str | Path) -> dict[str, str]:
+    """The variables a shell file sets with ``export NAME=value`` lines (comments and
+    other lines skipped): how tests and benchmarks read ``scripts/mpienv``, the one copy of
+    the MPI environment (Open MPI as root, oversubscription, one thread)."""
+    import re
+    import shlex
+
+    env: dict[str, str] = {}
+    for line in Path(path).read_text().splitlines():
+        line = line.split("#", 1)[0].strip()
+        if line.startswith("export "):
+            for word in shlex.split(line[len("export "):]):
+                key, eq, value = word.partition("=")
+                if eq and re.fullmatch(r"[A-Za-z_]\w*", key):
+                    env[key] = value
+    return env
 
 
 def descendants(pid: int) -> list[int]:
