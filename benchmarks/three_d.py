@@ -40,7 +40,7 @@ MEMORY_NOTE = (
     "the solve (grad_error; sphpetsc.discretisation.conditions.gradients) hold the QR "
     "factors of every own particle at once, (N/2, 85, 56) doubles: 4.6 GB per rank at "
     "10^5, 19 GB at 10^6. The 10^6 run fitted with them in batches of 1,024 centres "
-    "(/work/scratch20/h11/gradients_chunk.patch, run through a driver that loads it), "
+    "(the gradient batching, since committed, run through a driver that loads it), "
     "which leaves 537 / 552 / 2,689 MiB per rank at 3·10^4 / 10^5 / 10^6 "
     "(tests/data/memory.json runs_3d). Its stencil ran in 274 s (547 µs per row and "
     "rank), the gradients another ~6 min, outside the wall time.")

@@ -3,7 +3,6 @@ exactness on polynomials, the shape of the rows, the constant null space, and or
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
@@ -171,33 +170,7 @@ def test_rows_touching_and_gradients():
     np.testing.assert_allclose(g, grad, atol=1e-8)
 
 
-def _harness():
-    spec = importlib.util.spec_from_file_location(
-        "boundary_conditions_bench", ROOT / "benchmarks" / "boundary_conditions.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
-
-@pytest.mark.slow
-@pytest.mark.parametrize("scheme, counts, target, its_max", [
-    ("lsq4p", (2000, 8000), 3.5, 45), ("lsq", (2000, 8000), 1.9, 40)])
-def test_square_two_neumann_sides_order_and_gmres(scheme, counts, target, its_max):
-    """LU order over every unknown (flux ones included) and GMRES + AMG iterations."""
-    bench = _harness()
-    runs = [bench.measure("square-neumann2", n, scheme) for n in counts]
-    assert bench.order(runs[0], runs[1], "lu_delta") >= target
-    for r in runs:
-        assert r["gmres_reason"] > 0 and r["gmres_iterations"] <= its_max
-        assert r["gmres_delta"] <= 1.01 * r["lu_delta"] + 1e-12
-        assert r["interior_diagonal_min"] > 0
-
-
-@pytest.mark.slow
-def test_disk_all_neumann_null_space():
-    bench = _harness()
-    r = bench.measure("disk-all-neumann", 3000, "lsq4p")
-    assert r["constants_residual"] < 1e-12
-    assert abs(r["mismatch"]) < 1e-6
-    assert r["gmres_reason"] > 0 and r["gmres_iterations"] <= 80
-    assert r["gmres_delta"] < 1e-5 and r["lu_delta"] < 1e-5
+# The orders, GMRES iterations and the all-Neumann null space are tested through the
+# product's pipeline in tests/pipeline/test_bc_orders.py and test_boundary_conditions.py
+# (the serial harness these tests once drove is gone from benchmarks/boundary_conditions.py).
