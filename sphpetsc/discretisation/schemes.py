@@ -41,7 +41,7 @@ from functools import cache
 
 import numpy as np
 
-from sphpetsc.discretisation import kernels, kernels3d
+from sphpetsc.discretisation import kernels
 from sphpetsc.discretisation.ball_rules import ball_rule
 from sphpetsc.discretisation.circle_rules import RULES, circle_rule
 from sphpetsc.discretisation.kernels import KERNELS
@@ -282,7 +282,9 @@ class Scheme:
         off = rule.radii > 0.0
         if self.dim == 2:
             w = kernels.node_weights(self.kernel, rule.weights[off], rule.radii[off])
-        else:
+        else:  # kernels3d imports sympy (1.2 s of a 2D run's start-up): 3D runs only
+            from sphpetsc.discretisation import kernels3d
+
             w = kernels3d.node_weights(self.kernel, rule.weights[off], rule.radii[off], 3)
         return rule.points[off], w
 
