@@ -1,6 +1,7 @@
 """Particles that moved (an ISPH step) for :meth:`sphpetsc.api.LinearSystem.update_positions`:
 the new positions checked, the moved boundary particles' tags looked up again, and boxes
-that cover the particles that left their rank's range along the curve."""
+that cover the particles that left their rank's range along the curve, and the previous
+solution carried to the new positions as the next solve's initial guess."""
 
 from __future__ import annotations
 
@@ -10,7 +11,8 @@ import numpy as np
 
 from sphpetsc.particles.container import Particles
 
-__all__ = ["REUSE_RETRY", "STRAY_LIMIT", "cover_boxes", "moved_points",
+__all__ = ["GUESS_MODES", "GUESS_NEIGHBOURS", "REUSE_RETRY", "STRAY_LIMIT",
+           "carried_guess", "cover_boxes", "initial_guess", "moved_points",
            "retag_moved_boundary"]
 
 #: :meth:`~sphpetsc.api.LinearSystem.update_positions` partitions again when more than
@@ -19,6 +21,12 @@ STRAY_LIMIT = 0.05
 #: After a first reuse of an AMG set-up that did not pay, this many updates set it up
 #: afresh before a reuse is tried again (the motion may slow down).
 REUSE_RETRY = 5
+#: Nearest earlier positions (of this rank's unknowns) in each particle's quadratic fit of
+#: the carried initial guess (2D; 3D takes twice as many as the fit has monomials).
+GUESS_NEIGHBOURS = 12
+#: ``initial_guess`` of :meth:`~sphpetsc.api.LinearSystem.update_positions`: True (the
+#: same as ``"carried"``), ``"carried"``, ``"previous"`` or False.
+GUESS_MODES = (True, False, "carried", "previous")
 
 
 def moved_points(own: Particles, points) -> np.ndarray:
@@ -89,3 +97,93 @@ def cover_boxes(points: np.ndarray, cell: float) -> np.ndarray:
     p = points[order]
     return np.hstack([np.minimum.reduceat(p, starts, axis=0),
                       np.maximum.reduceat(p, starts, axis=0)])
+
+
+def _quadratic(d: np.ndarray) -> np.ndarray:
+    """The monomials x_j, x_j x_l (j ≤ l) of offsets ``d`` (..., dim), the constant left out."""
+    dim = d.shape[-1]
+    cols = [d[..., j] for j in range(dim)]
+    cols += [d[..., j] * d[..., m] for j in range(dim) for m in range(j, dim)]
+    return np.stack(cols, axis=-1)
+
+
+def carried_guess(old: np.ndarray, new: np.ndarray, u: np.ndarray,
+                  k: int | None = None) -> np.ndarray:
+    """The solution ``u`` at positions ``old`` (m, d) carried to the moved positions ``new``
+    (the same particles, in the same order): u_i + q_i(new_i) − q_i(old_i), with q_i the
+    least-squares quadratic of u on the k nearest old positions of particle i.
+
+    The initial guess of a solve after a move: the field of the last solve at the new
+    positions, to the fit's error (q's change over the step, O(|Δx| h²)), where ``u`` itself
+    is the field at the old ones, off by Δx·∇u. Each rank fits its own unknowns only (one-
+    sided fits at the rank's edges: a guess, not a row). Particles whose fit is singular,
+    and sets of fewer than twice the monomials, keep u.
+
+    Parameters
+    ----------
+    old, new : ndarray (m, d)
+        Positions before and after the move.
+    u : ndarray (m,)
+        The solution at ``old``.
+    k : int, optional
+        Neighbours per fit (default :data:`GUESS_NEIGHBOURS` in 2D, twice the monomials
+        in 3D).
+
+    Returns
+    -------
+    ndarray (m,)
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> old = rng.random((400, 2))
+    >>> new = old + 1e-3
+    >>> f = lambda p: p[:, 0] ** 2 + 3 * p[:, 1]
+    >>> bool(np.abs(carried_guess(old, new, f(old)) - f(new)).max() < 1e-12)
+    True
+    """
+    from scipy.spatial import cKDTree
+
+    old = np.asarray(old, dtype=float)
+    new = np.asarray(new, dtype=float)
+    u = np.asarray(u, dtype=float)
+    m, dim = old.shape
+    n_mono = 1 + dim + dim * (dim + 1) // 2
+    k = k or (GUESS_NEIGHBOURS if dim == 2 else 2 * n_mono)
+    k = min(k, m)
+    if k < 2 * n_mono:
+        return u.copy()
+    _, nb = cKDTree(old).query(old, k=k)
+    off = old[nb] - old[:, None, :]
+    scale = np.sqrt((off ** 2).sum(axis=-1).max(axis=1))[:, None]  # k-th neighbour's distance
+    scale[scale == 0.0] = 1.0
+    v = np.concatenate([np.ones((m, k, 1)), _quadratic(off / scale[:, :, None])], axis=-1)
+    vt = v.transpose(0, 2, 1)
+    gram = np.matmul(vt, v)
+    rhs = np.matmul(vt, u[nb][..., None])
+    try:
+        coef = np.linalg.solve(gram, rhs)[..., 0]
+    except np.linalg.LinAlgError:  # some fit is singular (its neighbours on a conic)
+        ev = np.linalg.eigvalsh(gram)
+        ok = ev[:, 0] > 1e-12 * ev[:, -1]
+        coef = np.zeros((m, n_mono))
+        coef[ok] = np.linalg.solve(gram[ok], rhs[ok])[..., 0]
+    change = (_quadratic((new - old) / scale) * coef[:, 1:]).sum(axis=-1)
+    change[~np.isfinite(change)] = 0.0
+    return u + change
+
+
+def initial_guess(mode, old: np.ndarray, new: np.ndarray, rows: np.ndarray,
+                  u: np.ndarray) -> np.ndarray:
+    """The initial guess of the solve after a move, in row order: the previous solution
+    ``u`` (row order) carried to the new positions (``mode`` True or ``"carried"``,
+    :func:`carried_guess`) or as it was (``"previous"``). ``old``, ``new``: this rank's
+    unknowns' positions, in particle order; ``rows``: their local rows."""
+    if mode not in GUESS_MODES or mode is False:
+        raise ValueError(f"initial_guess must be one of {GUESS_MODES[:1] + GUESS_MODES[2:]}"
+                         f" (or False), got {mode!r}")
+    if mode == "previous":
+        return np.array(u, dtype=float)
+    po, pn = np.empty_like(old), np.empty_like(new)
+    po[rows], pn[rows] = old, new
+    return carried_guess(po, pn, u)

@@ -1,0 +1,73 @@
+"""The initial guess after a move (sphpetsc.pipeline.moving.carried_guess/initial_guess):
+the previous solution carried to the new positions by local quadratic fits."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sphpetsc.pipeline.moving import carried_guess, initial_guess
+
+
+def _moved(m: int, dim: int, step: float, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    old = rng.random((m, dim))
+    theta = rng.standard_normal((m, dim))
+    new = old + step * theta / np.linalg.norm(theta, axis=1)[:, None]
+    return old, new
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_quadratics_are_carried_exactly(dim):
+    old, new = _moved(2000, dim, 0.01)
+
+    def f(p):
+        return 1.0 + p[:, 0] ** 2 - 2.0 * p[:, 0] * p[:, -1] + 3.0 * p[:, 1]
+
+    g = carried_guess(old, new, f(old))
+    assert np.abs(g - f(new)).max() < 1e-12
+    assert np.abs(f(old) - f(new)).max() > 1e-2  # u itself is far off
+
+
+def test_smooth_field_error_is_the_fits_not_the_motion():
+    # 0.1 dx steps on 20,000 points: the carried guess is off by O(|dx| h^2), u by dx.grad u
+    m = 20_000
+    old, new = _moved(m, 2, 0.1 / np.sqrt(m))
+
+    def f(p):
+        return np.sin(3.0 * p[:, 0]) * np.cos(2.0 * p[:, 1]) + np.exp(p[:, 0] * p[:, 1])
+
+    err_u = np.abs(f(old) - f(new)).max()
+    err_g = np.abs(carried_guess(old, new, f(old)) - f(new)).max()
+    assert err_u > 1e-3
+    assert err_g < 1e-3 * err_u
+
+
+def test_few_or_degenerate_points_keep_u():
+    old, new = _moved(8, 2, 0.01)  # fewer than twice the 6 monomials
+    u = np.arange(8.0)
+    assert np.array_equal(carried_guess(old, new, u), u)
+    # all on one line: every fit is singular, and u is kept
+    line = np.column_stack([np.linspace(0, 1, 50), np.zeros(50)])
+    g = carried_guess(line, line + np.array([0.001, 0.0]), line[:, 0] ** 2)
+    assert np.all(np.isfinite(g))
+    assert np.array_equal(g, line[:, 0] ** 2)
+
+
+def test_initial_guess_modes_and_row_order():
+    old, new = _moved(500, 2, 0.01, seed=1)
+
+    def f(p):
+        return p[:, 0] ** 2 + p[:, 1]
+
+    rows = np.random.default_rng(2).permutation(500)  # particle j is row rows[j]
+    u = np.empty(500)
+    u[rows] = f(old)
+    want = np.empty(500)
+    want[rows] = f(new)
+    assert np.abs(initial_guess(True, old, new, rows, u) - want).max() < 1e-12
+    assert np.array_equal(initial_guess("carried", old, new, rows, u),
+                          initial_guess(True, old, new, rows, u))
+    assert np.array_equal(initial_guess("previous", old, new, rows, u), u)
+    with pytest.raises(ValueError, match="initial_guess must be one of"):
+        initial_guess("nearest", old, new, rows, u)
