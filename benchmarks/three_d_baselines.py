@@ -8,7 +8,8 @@ Unit cube [0, 1]³ and unit ball, Dirichlet u = eˣ sin y cos z + xyz (the issue
 prototype solution, ``p3`` of sphpetsc.problems.solutions3d), δ the relative max norm
 over each method's own unknowns:
 
-- ``lsq4p`` (sphpetsc.discretisation.serial3d's default row) on scrambled Halton
+- ``lsq4p`` (the product's default row, sphpetsc.discretisation.stencil in 3D,
+  assembled whole by sphpetsc.discretisation.serial.assemble_serial) on scrambled Halton
   particles, solved by GMRES + pyamg smoothed aggregation (rtol 1e-10; δ checked
   against LU at the smallest count);
 - ``P1``: P1 FEM on the Delaunay tetrahedralisation of the same particles, CG + pyamg
@@ -36,11 +37,14 @@ import time
 from pathlib import Path
 
 import numpy as np
+from scipy.sparse.linalg import spsolve
 
-from sphpetsc.discretisation.baselines3d import fd7, p1, solve_baseline
-from sphpetsc.discretisation.serial3d import assemble, relative_error, solve
+from sphpetsc.discretisation.baselines3d import amg_solve, fd7, p1, solve_baseline
+from sphpetsc.discretisation.schemes import get_scheme
+from sphpetsc.discretisation.serial import assemble_serial
 from sphpetsc.geometry.solids import Ball, Box
-from sphpetsc.particles.layouts3d import generate
+from sphpetsc.particles.layouts import generate
+from sphpetsc.problems.errors import delta
 from sphpetsc.problems.solutions3d import SOLUTIONS3D
 
 PROBLEM = SOLUTIONS3D["p3"]
@@ -49,7 +53,7 @@ QUICK = {"lsq4p": (1000, 3600), "P1": (1000, 3600), "FD7": (8, 16)}
 
 
 def _delta(u: np.ndarray, points: np.ndarray) -> float:
-    return relative_error(u, PROBLEM.exact_values(points))
+    return delta(u, PROBLEM.exact_values(points))
 
 
 def run_lsq4p(domain, n: int) -> dict:
@@ -57,16 +61,15 @@ def run_lsq4p(domain, n: int) -> dict:
     parts = generate(domain, n, "halton", seed=0)
     t_gen = time.perf_counter() - t0
     t0 = time.perf_counter()
-    system = assemble(parts.points, parts.boundary, domain, PROBLEM.rhs,
-                      PROBLEM.exact_values, "lsq4p", spacing=parts.spacing)
+    mat, rhs, rows = assemble_serial(parts, PROBLEM, get_scheme("lsq4p"), workers=1)
     t_asm = time.perf_counter() - t0
-    u, info = solve(system, "amg", rtol=1e-10)
-    x = parts.points[system.interior]
+    u, info = amg_solve(mat, rhs, 1e-10, "sa", "gmres", maxiter=300)
+    x = parts.points[rows.rows]
     row = {"N": len(x), "delta": _delta(u, x), "iterations": info["iterations"],
-           "nnz_per_row": float(system.nnz_per_row.mean()),
+           "nnz_per_row": float(mat.nnz / mat.shape[0]),
            "seconds": {"particles": t_gen, "assemble": t_asm, "solve": info["seconds"]}}
     if n == min(COUNTS["lsq4p"]) or n <= 1000:
-        row["delta_lu"] = _delta(solve(system, "lu")[0], x)
+        row["delta_lu"] = _delta(spsolve(mat.tocsc(), rhs), x)
     return row
 
 
@@ -131,11 +134,12 @@ def _fmt_t(t: dict) -> str:
 def render(data: dict) -> str:
     out = ["# 3D: the default row against FD7 and P1 FEM (serial)", "",
            "Made by `" + data["command"] + "` (" + data["machine"] + "). **Serial numpy/"
-           "scipy on one core of a shared 2-core machine**, not the product's parallel "
-           "code: the parallel 3D pipeline comes later. Unit cube and unit ball, "
+           "scipy on one core of a shared 2-core machine**: the product's rows assembled "
+           "whole, not the MPI pipeline ([three_d.md](three_d.md) runs that). Unit cube and unit ball, "
            "u = eˣ sin y cos z + xyz, δ the relative max norm over each method's unknowns. "
-           "lsq4p: sphpetsc.discretisation.serial3d's default row (degree-5 fit per "
-           "particle to 85 neighbours, corrected4 kernel, 77-node ball rule) on Halton "
+           "lsq4p: the product's default row in 3D (degree-5 fit per "
+           "particle to 85 neighbours, corrected4 kernel, 77-node ball rule), assembled "
+           "whole on one core, on Halton "
            "particles, GMRES + pyamg smoothed aggregation; P1: FEM on the Delaunay "
            "tetrahedralisation of the same particles, CG + pyamg Ruge–Stüben; FD7: the "
            "7-point Laplacian on an n³ grid (Shortley–Weller at the sphere), CG + "

@@ -6,13 +6,13 @@
 Unit cube, unit ball, the shell 0.5 < |x| < 1 and an STL torus, scrambled Halton
 particles (seed 0) at about 3,600, 12,700 and 30,500 interior particles, Dirichlet
 u = eˣ sin y cos z + xyz (Δu = −eˣ sin y cos z), δ the relative max norm over the
-interior particles. Schemes
-(sphpetsc.discretisation.serial3d): the preset ``lsq4p`` (degree-5 fit per particle to
-85 neighbours, corrected4, 77-node ball rule, its centre skipped: W = 21.6), the
-prototype's k = 101 with the centre valued by the fit (W = 36) and without it, ``lsqp``
-(cubic per particle, Brookshaw, 15 nodes, W = 14) and ``lsq`` (cubic per node). Solved
-by SuperLU (the δ of the discretisation) and by GMRES + pyamg smoothed aggregation
-(iterations). The neighbour counts are measured on the cube first.
+interior particles. The rows are the product's (sphpetsc.discretisation.stencil, the
+scheme taken in 3D by ``Scheme.in_dimension``), assembled whole on one core by
+sphpetsc.discretisation.serial.assemble_serial: the preset ``lsq4p`` (degree-5 fit per
+particle to 85 neighbours, corrected4, 77-node ball rule, its centre skipped: W = 21.6),
+the same with the prototype's k = 101, and ``lsq`` (cubic per particle to 36, Brookshaw,
+15 nodes). Solved by SuperLU (the δ of the discretisation) and by GMRES + pyamg smoothed
+aggregation (iterations). The neighbour counts are measured on the cube first.
 """
 
 from __future__ import annotations
@@ -32,10 +32,15 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from scipy.sparse.linalg import splu
 
-from sphpetsc.discretisation.serial3d import PRESETS, assemble, relative_error, solve
+from sphpetsc.discretisation.baselines3d import amg_solve
+from sphpetsc.discretisation.schemes import get_scheme
+from sphpetsc.discretisation.serial import assemble_serial
 from sphpetsc.geometry.solids import Ball, Box, Shell
-from sphpetsc.particles.layouts3d import generate
+from sphpetsc.particles.layouts import generate
+from sphpetsc.problems.errors import delta
+from sphpetsc.problems.solutions3d import SOLUTIONS3D
 
 COUNTS = (3600, 12700, 30500)
 
@@ -58,14 +63,7 @@ def domains() -> dict:
     return {"cube": Box(), "ball": Ball(), "shell": Shell(), "torus.stl": mesh}
 
 
-def exact(p: np.ndarray) -> np.ndarray:
-    x, y, z = p.T
-    return np.exp(x) * np.sin(y) * np.cos(z) + x * y * z
-
-
-def rhs(p: np.ndarray) -> np.ndarray:
-    x, y, z = p.T
-    return -np.exp(x) * np.sin(y) * np.cos(z)
+PROBLEM = SOLUTIONS3D["p3"]  # u = eˣ sin y cos z + xyz
 
 
 def run_case(domain, n: int, scheme, amg: bool = True) -> dict:
@@ -74,24 +72,25 @@ def run_case(domain, n: int, scheme, amg: bool = True) -> dict:
     parts = generate(domain, n, "halton", seed=0)
     t_gen = time.perf_counter() - t0
     t0 = time.perf_counter()
-    system = assemble(parts.points, parts.boundary, domain, rhs, exact, scheme,
-                      spacing=parts.spacing)
+    mat, rhs, rows = assemble_serial(parts, PROBLEM, scheme, workers=1)
     t_asm = time.perf_counter() - t0
-    ue = exact(parts.points[system.interior])
-    u, lu = solve(system, "lu")
-    nz = system.nnz_per_row
+    ue = PROBLEM.exact_values(parts.points[rows.rows])
+    t0 = time.perf_counter()
+    lu = splu(mat.tocsc())
+    u = lu.solve(rhs)
+    t_lu = time.perf_counter() - t0
+    nz = np.diff(mat.indptr)
     out = {
-        "n": n, "boundary": int(parts.n_boundary), "delta": relative_error(u, ue),
+        "n": n, "boundary": int(parts.n_boundary), "delta": delta(u, ue),
         "nnz_min": int(nz.min()), "nnz_mean": float(nz.mean()), "nnz_max": int(nz.max()),
-        "assemble_s": t_asm, "fit_us_per_particle": 1e6 * system.seconds["fit"] / n,
-        "generate_s": t_gen, "lu_s": lu["seconds"], "lu_fill": lu["fill"],
-        "widened": system.widened,
+        "assemble_s": t_asm, "assemble_us_per_particle": 1e6 * t_asm / n,
+        "generate_s": t_gen, "lu_s": t_lu, "lu_fill": float(lu.L.nnz + lu.U.nnz) / mat.nnz,
     }
     if amg:
         try:
-            ua, info = solve(system, "amg", rtol=1e-10)
+            ua, info = amg_solve(mat, rhs, 1e-10, "sa", "gmres", maxiter=300)
             out.update(amg_iterations=info["iterations"], amg_s=info["seconds"],
-                       amg_delta=relative_error(ua, ue))
+                       amg_delta=delta(ua, ue))
         except ImportError:
             out.update(amg_iterations=None)
     return out
@@ -104,22 +103,18 @@ def orders(rows: list[dict]) -> list[float]:
 
 
 #: Labels of the page's schemes (the first is the 3D preset ``lsq4p``).
-DEFAULT = "lsq4p (k = 85, no centre: W = 21.6)"
-PROTOTYPE = "k = 101, centre by the fit (W = 36)"
-NO_CENTRE = "k = 101, no centre (W = 21.6)"
-CUBIC_P = "lsqp (cubic per particle)"
-CUBIC_N = "lsq (cubic per node)"
+DEFAULT = "lsq4p (k = 85, W = 21.6)"
+K101 = "lsq4p with k = 101"
+CUBIC = "lsq (cubic per particle)"
+#: The commit whose page holds the variants the product's rows do not have (module doc
+#: of the page: the centre node valued by the fit, the cubic per quadrature node).
+VARIANTS_PAGE = "ff5c19c"
 
 
 def schemes() -> dict:
-    lsq4p = PRESETS["lsq4p"]
-    return {
-        DEFAULT: lsq4p,
-        PROTOTYPE: replace(lsq4p, neighbours=101, centre=True),
-        NO_CENTRE: replace(lsq4p, neighbours=101, centre=False),
-        CUBIC_P: PRESETS["lsqp"],
-        CUBIC_N: PRESETS["lsq"],
-    }
+    """The page's schemes, as the product's presets (each taken in 3D by the rows)."""
+    return {DEFAULT: get_scheme("lsq4p"), K101: get_scheme("lsq4p", neighbours=101),
+            CUBIC: get_scheme("lsq")}
 
 
 def page(result: dict) -> str:
@@ -129,11 +124,13 @@ def page(result: dict) -> str:
         "Written by `.venv/bin/python benchmarks/three_d_orders.py` "
         f"({result['when']}, load average {result['load']} on {result['cores']} cores "
         "shared with other work: times are noisy, compare them as ratios). The code: "
-        "`sphpetsc/discretisation/serial3d.py` (rows into scipy sparse), "
-        "`sphpetsc/fit/least_squares.py` (QR fits), `sphpetsc/discretisation/ball_rules.py`, "
-        "`sphpetsc/discretisation/kernels3d.py` ([kernels3d.md](kernels3d.md)), "
-        "`sphpetsc/geometry/` (solids, Halton layouts). This is the serial validation of "
-        "the pieces, not the MPI pipeline.",
+        "the product's rows (`sphpetsc/discretisation/stencil.py`, the scheme taken in 3D "
+        "by `Scheme.in_dimension`), assembled whole on one core "
+        "(`sphpetsc/discretisation/serial.py`) into scipy sparse; "
+        "`sphpetsc/discretisation/ball_rules.py`, `sphpetsc/discretisation/kernels3d.py` "
+        "([kernels3d.md](../../method/kernels3d.md)), `sphpetsc/geometry/` (solids, Halton "
+        "layouts). The MPI pipeline assembles the same rows on every rank count "
+        "([three_d.md](three_d.md)).",
         "",
         "Problem: Δu = f, u = eˣ sin y cos z + xyz on ∂D; scrambled Halton particles (seed "
         "0), boundary particles on ∂D at about the interior spacing dx = (|D|/N)^{1/3}; "
@@ -158,7 +155,7 @@ def page(result: dict) -> str:
         "## Orders",
         "",
         "| domain | scheme | k | δ at N ≈ 3,600 / 12,700 / 30,500 | orders | nonzeros per row "
-        "(mean; min–max) | fit µs per particle | LU fill | GMRES+SA iterations (δ) |",
+        "(mean; min–max) | rows µs per particle | LU fill | GMRES+SA iterations (δ) |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for case in result["orders"]:
@@ -166,7 +163,7 @@ def page(result: dict) -> str:
         ds = " / ".join(f"{r['delta']:.2e}" for r in rows)
         od = ", ".join(f"{o:.2f}" for o in case["orders"])
         nz = "; ".join(f"{r['nnz_mean']:.0f} ({r['nnz_min']}–{r['nnz_max']})" for r in rows)
-        fit = " / ".join(f"{r['fit_us_per_particle']:.0f}" for r in rows)
+        fit = " / ".join(f"{r['assemble_us_per_particle']:.0f}" for r in rows)
         fill = " / ".join(f"{r['lu_fill']:.0f}" for r in rows)
         it = " / ".join(
             "–" if r.get("amg_iterations") is None else
@@ -185,7 +182,7 @@ def _reading(result: dict) -> list[str]:
     by_scheme: dict[str, list] = {}
     for case in result["orders"]:
         by_scheme.setdefault(case["scheme"], []).append(case)
-    targets = {DEFAULT: 3.8, PROTOTYPE: 3.8, NO_CENTRE: 3.8, CUBIC_P: 1.8, CUBIC_N: 1.8}
+    targets = {DEFAULT: 3.8, K101: 3.8, CUBIC: 1.8}
     for name, cases in by_scheme.items():
         lows = [min(c["orders"]) for c in cases if c["orders"]]
         if not lows:
@@ -193,7 +190,7 @@ def _reading(result: dict) -> list[str]:
         nnz = [r["nnz_mean"] for c in cases for r in c["rows"]]
         its = [r["amg_iterations"] for c in cases for r in c["rows"]
                if r.get("amg_iterations") is not None]
-        fit = [r["fit_us_per_particle"] for c in cases for r in c["rows"]]
+        fit = [r["assemble_us_per_particle"] for c in cases for r in c["rows"]]
         target = targets.get(name)
         verdict = ("" if target is None else
                    f" (target ≥ {target}: {'met' if min(lows) >= target else 'NOT met'})")
@@ -201,23 +198,30 @@ def _reading(result: dict) -> list[str]:
                    f"{', '.join(c['domain'] for c in cases)}{verdict}; nonzeros per row "
                    f"{min(nnz):.0f}–{max(nnz):.0f} on average; GMRES + smoothed aggregation "
                    + (f"{min(its)}–{max(its)} iterations" if its else "not run")
-                   + f"; fit {min(fit):.0f}–{max(fit):.0f} µs per particle (numpy).")
+                   + f"; rows {min(fit):.0f}–{max(fit):.0f} µs per particle (numpy, "
+                   "search, fits and assembly).")
     out += [
         "",
-        "The fit times are wall seconds of the fit stage under the loads in the header "
-        "(up to 18 on 2 cores), so the same fit measured 410–5,441 µs per particle in "
-        "different runs; the lowest of each row is the closest to a quiet core. The "
-        "issue's prototype took 2,400–2,700 µs for its degree-5 rows.",
+        "The row times are wall seconds of the whole assembly (neighbour search, fits, "
+        "rows) under the loads in the header, so they are noisy; the lowest of each row is "
+        "the closest to a quiet core. The issue's prototype took 2,400–2,700 µs for its "
+        "degree-5 fits.",
         "",
         "The issue's prototype (a fit per particle and its Laplacian plus (W/h²)(p(x_i) − "
         "u_i), no quadrature, its own Halton set) measured 1.8e-8, 1.6e-9, 3.3e-10 on the "
         "cube (orders 5.8, 5.3); the rows here are the same algebra reached through the "
-        "kernel and the ball rule (tests/discretisation/test_serial3d.py checks the identity to "
-        "round-off), "
-        "with the shrink rule and boundary particles at the interior spacing, so the errors "
-        "differ by a constant but the orders agree. Valuing the rule's centre node by the "
-        "fit (W = 36) or skipping it as the 2D stencil does (W = 21.6) are both consistent; "
-        "the table says which is more accurate and which iterates better.",
+        "kernel and the ball rule (tests/discretisation/test_stencil3d.py checks the "
+        "identity to round-off), with the shrink rule and boundary particles at the "
+        "interior spacing, so the errors differ by a constant but the orders agree.",
+        "",
+        "Two variants of the serial prototype of these rows were measured on this page "
+        f"until commit {VARIANTS_PAGE} (`git show {VARIANTS_PAGE}:"
+        "docs/results/three_d/three_d_orders.md`) and are not among the product's rows: "
+        "the rule's centre node valued by the fit (W = 36), 1.6–1.8× less accurate than "
+        "skipping it (W = 21.6) at k = 101 on the cube, ball and shell, with 5–11 more "
+        "GMRES iterations; and the cubic fitted per quadrature node, 1.3–2.4× more "
+        "accurate than the cubic per particle (with its centre valued) for 3.3–4.6× its "
+        "nonzeros per row and 13–64× its fit time.",
         "",
     ]
     best: dict[str, dict[int, tuple[float, int]]] = {}
@@ -231,10 +235,8 @@ def _reading(result: dict) -> list[str]:
         out.append("")
         out.append(f"Neighbours, {name}: the smallest δ is at {where}"
                    + (f": k = {ks.pop()} is best at both sizes." if len(ks) == 1 else "."))
-    out += ["", "So the preset `serial3d.PRESETS['lsq4p']` takes k = 85 and skips the "
-            "centre node (W = 21.6), the best of the neighbour table and of the centre "
-            "choice on the cube, measured on every domain in the rows above; `lsqp` keeps "
-            "k = 36 (k = 50 gains under 10 % for a third more nonzeros)."]
+    out += ["", "The 3D presets (`sphpetsc.discretisation.schemes.PRESETS_3D`) take k = 85 "
+            "for `lsq4p` and k = 36 for `lsq`."]
     return out
 
 
@@ -268,7 +270,7 @@ def main(argv: list[str] | None = None) -> int:
         result["when"] = old.get("when", result["when"])
         result["load"] = old.get("load", result["load"]) + " / " + result["load"]
     if not args.skip_neighbours:
-        for name, ks in ((PROTOTYPE, (70, 85, 101, 120)), (CUBIC_P, (25, 36, 50))):
+        for name, ks in ((DEFAULT, (70, 85, 101, 120)), (CUBIC, (25, 36, 50))):
             for k in ks:
                 sch = replace(schemes()[name], neighbours=k)
                 for n in COUNTS[:2]:

@@ -29,6 +29,8 @@ and P1 finite elements on a Delaunay tetrahedralisation of the particles (P1).
     their rows. ``info["exposed"]`` counts them.
 
 Both return the solution on their own nodes and the pieces a cost comparison needs.
+:func:`amg_solve` is the serial pyamg solve of these comparisons (the baselines' and the
+method's own rows, scipy matrices from :func:`sphpetsc.discretisation.serial.assemble_serial`).
 """
 
 from __future__ import annotations
@@ -40,7 +42,7 @@ from typing import Callable
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["Baseline3D", "fd7", "p1", "solve_baseline"]
+__all__ = ["Baseline3D", "amg_solve", "fd7", "p1", "solve_baseline"]
 
 
 @dataclass
@@ -244,6 +246,44 @@ def p1(points: np.ndarray, boundary: np.ndarray, domain, f: Callable, g: Callabl
                             "exposed": int(is_exposed.sum())})
 
 
+def amg_solve(matrix, rhs: np.ndarray, rtol: float = 1e-10, amg: str = "sa",
+              accel: str = "gmres", maxiter: int = 500) -> tuple[np.ndarray, dict]:
+    """Solve ``matrix`` u = ``rhs`` by a Krylov method preconditioned by pyamg.
+
+    Parameters
+    ----------
+    matrix : scipy sparse (m, m)
+    rhs : ndarray (m,)
+    rtol : float
+        The relative residual to reach.
+    amg : {'sa', 'rs'}
+        Smoothed aggregation (``symmetry='nonsymmetric'``, for the method's rows) or
+        classical Ruge–Stüben (the baselines').
+    accel : {'gmres', 'cg'}
+    maxiter : int
+
+    Returns
+    -------
+    (ndarray, dict)
+        u and ``seconds``, ``iterations``, ``relative_residual``.
+    """
+    import pyamg
+
+    t0 = time.perf_counter()
+    a = matrix.tocsr()
+    if amg == "sa":
+        ml = pyamg.smoothed_aggregation_solver(a, symmetry="nonsymmetric")
+    elif amg == "rs":
+        ml = pyamg.ruge_stuben_solver(a)
+    else:
+        raise ValueError(f"amg must be 'sa' or 'rs', got {amg!r}")
+    res: list[float] = []
+    u = ml.solve(rhs, tol=rtol, accel=accel, residuals=res, maxiter=maxiter)
+    return u, {"seconds": time.perf_counter() - t0, "iterations": len(res) - 1,
+               "relative_residual": float(np.linalg.norm(rhs - a @ u)
+                                          / np.linalg.norm(rhs))}
+
+
 def solve_baseline(base: Baseline3D, rtol: float = 1e-10) -> Baseline3D:
     """Solve a baseline's system by pyamg's classical AMG (Ruge–Stüben) as the
     preconditioner of CG where the matrix is symmetric (P1, FD7 without cut arms:
@@ -251,8 +291,6 @@ def solve_baseline(base: Baseline3D, rtol: float = 1e-10) -> Baseline3D:
     the diagonally scaled rows where it is not (Shortley–Weller's cut arms: their
     coefficients grow as 1/h⁻, so unscaled rows would make rtol meaningless); records
     ``u``, the time and the iterations."""
-    import pyamg
-
     t0 = time.perf_counter()
     a = base.matrix.tocsr()
     symmetric = base.info.get("symmetric", True)
@@ -260,13 +298,9 @@ def solve_baseline(base: Baseline3D, rtol: float = 1e-10) -> Baseline3D:
     if not symmetric:
         d = 1.0 / a.diagonal()
         a, b = sp.diags(d) @ a, d * b
-    ml = pyamg.ruge_stuben_solver(a.tocsr())
-    res: list[float] = []
-    base.u = ml.solve(b, tol=rtol, accel="cg" if symmetric else "gmres", residuals=res,
-                      maxiter=500)
+    base.u, info = amg_solve(a, b, rtol, "rs", "cg" if symmetric else "gmres")
     base.seconds["solve"] = time.perf_counter() - t0
-    base.info["iterations"] = len(res) - 1
+    base.info["iterations"] = info["iterations"]
     base.info["krylov"] = "cg" if symmetric else "gmres"
-    base.info["relative_residual"] = float(np.linalg.norm(b - a @ base.u)
-                                           / np.linalg.norm(b))
+    base.info["relative_residual"] = info["relative_residual"]
     return base

@@ -3,7 +3,7 @@
 
 Interior points (n, 3) strictly inside D, at least ``GAP`` mean spacings from ∂D, by
 rejection from the bounding box with a seeded generator (the boundary particles are the
-domain's own: :func:`sphpetsc.particles.arrays3d.from_arrays3d`):
+domain's own: :func:`sphpetsc.particles.arrays.from_arrays`):
 
 ``random``
     Uniform random points: clumps and voids of every size.

@@ -16,57 +16,27 @@ what it tests:
 ``p3 = eˣ sin y cos z + xyz``
     the issue's prototype solution (Δu = −eˣ sin y cos z), for its documented numbers.
 
-The 2D :class:`~sphpetsc.problems.problem.Problem` evaluates its functions as f(x, y);
-:class:`Problem3D` is the same problem with f(x, y, z), g and the exact solution in three
-variables, and ∇u as a 3-vector (``exact_gradient``, for Neumann and Robin data).
+Each is a plain :class:`~sphpetsc.problems.problem.Problem` (which evaluates its functions
+of every coordinate column, f(x, y, z) for points (n, 3)), with ∇u as a 3-vector
+(``exact_gradient``, for Neumann and Robin data).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 
-from sphpetsc import Problem
+from sphpetsc.problems.problem import Problem
 
-__all__ = ["SOLUTIONS3D", "Problem3D", "get_problem3d"]
+__all__ = ["SOLUTIONS3D", "get_problem3d"]
 
 Field3 = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 
 
-def _evaluate3(fun: Field3, points: np.ndarray, what: str) -> np.ndarray:
-    p = np.asarray(points, dtype=float).reshape(-1, 3)
-    x, y, z = p[:, 0], p[:, 1], p[:, 2]
-    val = np.broadcast_to(np.asarray(fun(x, y, z), dtype=float), x.shape)
-    if not np.all(np.isfinite(val)):
-        bad = p[~np.isfinite(val)][0]
-        raise ValueError(f"problem function {what}(x, y, z) is not finite at "
-                         f"({bad[0]:g}, {bad[1]:g}, {bad[2]:g})")
-    return np.array(val)
-
-
-@dataclass(frozen=True)
-class Problem3D(Problem):
-    """Δu = f in D ⊂ R³, u = g on ∂D, with f, g and the exact solution functions of
-    (x, y, z) (arrays of one shape)."""
-
-    def rhs(self, points: np.ndarray) -> np.ndarray:
-        return _evaluate3(self.f, points, "f")
-
-    def boundary_values(self, points: np.ndarray) -> np.ndarray:
-        if self.g is None:
-            raise ValueError("this problem has no Dirichlet values g (pass g, or exact)")
-        return _evaluate3(self.g, points, "g")
-
-    def exact_values(self, points: np.ndarray) -> np.ndarray | None:
-        return None if self.exact is None else _evaluate3(self.exact, points, "exact")
-
-    @classmethod
-    def manufactured(cls, u: Field3, laplacian: Field3, gradient: Callable, name: str
-                     ) -> Problem3D:
-        """f = Δu, g = u, exact = u, ∇u from ``gradient(points (m, 3)) → (m, 3)``."""
-        return cls(f=laplacian, g=u, exact=u, name=name, exact_gradient=gradient)
+def _manufactured(u: Field3, laplacian: Field3, gradient: Callable, name: str) -> Problem:
+    """f = Δu, g = u, exact = u, ∇u from ``gradient(points (m, 3)) → (m, 3)``."""
+    return Problem(f=laplacian, g=u, exact=u, name=name, exact_gradient=gradient)
 
 
 def _cols(points: np.ndarray):
@@ -149,16 +119,16 @@ def _grad_p3(points):
 
 
 #: The 3D test solutions by name (module docstring).
-SOLUTIONS3D: dict[str, Problem3D] = {
-    "u1": Problem3D.manufactured(_u1, _lap_u1, _grad_u1, "u1"),
-    "u2": Problem3D.manufactured(_u2, _lap_u2, _grad_u2, "u2"),
-    "u3": Problem3D.manufactured(_u3, _lap_u3, _grad_u3, "u3"),
-    "u4": Problem3D.manufactured(_u4, _lap_u4, _grad_u4, "u4"),
-    "p3": Problem3D.manufactured(_p3, _lap_p3, _grad_p3, "p3"),
+SOLUTIONS3D: dict[str, Problem] = {
+    "u1": _manufactured(_u1, _lap_u1, _grad_u1, "u1"),
+    "u2": _manufactured(_u2, _lap_u2, _grad_u2, "u2"),
+    "u3": _manufactured(_u3, _lap_u3, _grad_u3, "u3"),
+    "u4": _manufactured(_u4, _lap_u4, _grad_u4, "u4"),
+    "p3": _manufactured(_p3, _lap_p3, _grad_p3, "p3"),
 }
 
 
-def get_problem3d(name: str) -> Problem3D:
+def get_problem3d(name: str) -> Problem:
     """One of :data:`SOLUTIONS3D` by name."""
     try:
         return SOLUTIONS3D[name]

@@ -8,8 +8,9 @@ import scipy.sparse.linalg as sla
 
 from sphpetsc.discretisation.baselines3d import fd7, p1, solve_baseline
 from sphpetsc.geometry.solids import Ball, Box, Shell
-from sphpetsc.particles.layouts3d import generate
-from sphpetsc.problems.solutions3d import SOLUTIONS3D, Problem3D, get_problem3d
+from sphpetsc.particles.layouts import generate
+from sphpetsc.problems.problem import Problem
+from sphpetsc.problems.solutions3d import SOLUTIONS3D, get_problem3d
 
 
 @pytest.mark.parametrize("name", sorted(SOLUTIONS3D))
@@ -33,16 +34,14 @@ def test_solutions_laplacian_and_gradient_match_differences(name):
 
 
 def test_solutions3d_are_problems_and_u3_vanishes_on_the_cube():
-    from sphpetsc import Problem
-
     pr = get_problem3d("u3")
-    assert isinstance(pr, Problem) and isinstance(pr, Problem3D) and pr.is_laplace
+    assert isinstance(pr, Problem) and pr.is_laplace
     faces = Box().boundary_points(0.1)
     assert np.abs(pr.exact_values(faces)).max() < 1e-14
     with pytest.raises(ValueError, match="3D solution must be one of"):
         get_problem3d("u5")
     with pytest.raises(ValueError, match=r"not finite at \(0, 0, 0\)"):
-        Problem3D(f=lambda x, y, z: 1 / x, g=lambda x, y, z: x).rhs(np.zeros((1, 3)))
+        Problem(f=lambda x, y, z: 1 / x, g=lambda x, y, z: x).rhs(np.zeros((1, 3)))
 
 
 def _cubic(p):

@@ -401,19 +401,19 @@ def test_mesh_spec_open_self_intersecting_and_inward(tmp_path):
 
 
 def test_particles_from_arrays_3d_checks():
-    from sphpetsc.particles.arrays3d import from_arrays3d
+    from sphpetsc.particles.arrays import from_arrays
 
     rng = np.random.default_rng(1)
     inner = 0.05 + 0.9 * rng.random((500, 3))
-    p = from_arrays3d(Ball(0.5, 0.5, 0.5, 0.5), inner[np.linalg.norm(inner - 0.5, axis=1)
+    p = from_arrays(Ball(0.5, 0.5, 0.5, 0.5), inner[np.linalg.norm(inner - 0.5, axis=1)
                                                     < 0.49])
     assert p.tag_names == ("boundary",) and np.all(p.tags[p.boundary] == 0)
     nb = p.normals[p.boundary]
     assert np.allclose(nb, (p.points[p.boundary] - 0.5) / 0.5, atol=1e-12)
-    with pytest.raises(ValueError, match=r"3 interior particle\(s\) lie on or outside"):
-        from_arrays3d(Box(), np.vstack([inner, [[1.5, 0.5, 0.5], [1, 0.5, 0.5],
+    with pytest.raises(ValueError, match=r"3 interior particle\(s\) lie outside"):
+        from_arrays(Box(), np.vstack([inner, [[1.5, 0.5, 0.5], [1, 0.5, 0.5],
                                                 [0.5, -1, 0.5]]]))
     with pytest.raises(ValueError, match=r"1 boundary particle\(s\) are not on ∂D"):
-        from_arrays3d(Box(), inner, [[0, 0.5, 0.5], [0.01, 0.5, 0.5]])
-    with pytest.raises(ValueError, match=r"must be an array \(n, 3\)"):
-        from_arrays3d(Box(), inner[:, :2])
+        from_arrays(Box(), inner, [[0, 0.5, 0.5], [0.01, 0.5, 0.5]])
+    with pytest.raises(ValueError, match=r"must be an array of shape \(n, 3\)"):
+        from_arrays(Box(), inner[:, :2])
