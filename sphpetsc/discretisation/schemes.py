@@ -22,7 +22,8 @@ docs/method/kernels.md with one fit per quadrature node; ``lsq4p``/``lsq6p`` fit
 particle, a fraction of the cost and the nonzeros and more accurate at equal N
 (docs/results/fit_per_particle/). Neighbour counts were measured
 (docs/results/highorder/highorder.md), and so was BoomerAMG's strong threshold 0.5 of the
-corrected kernels (``solver_options``, docs/results/amg_tuning/amg_tuning.md).
+corrected kernels (``solver_options``, docs/results/amg_tuning/amg_tuning.md); ``lsq6p``
+takes 0.7, which its rows on clustered and graded particles need.
 
 Any particle set: ``lsq4p``'s 45 neighbours and local h remove the spurious modes that
 uniform random, clustered and graded particles gave with 30 and the global h; every
@@ -332,6 +333,12 @@ def _is_int(v) -> bool:
 
 #: BoomerAMG for the moment-corrected kernels' matrices (module doc).
 _CORRECTED_AMG = (("pc_hypre_boomeramg_strong_threshold", "0.5"),)
+#: ``lsq6p``'s: a strong threshold of 0.7. Its rows on clustered and graded particles took
+#: 82 and 89 iterations at 0.5 against Halton's 39 (20,000 particles, 2 ranks, the same
+#: matrices): 64 and 72 at 0.7 (Halton 43, jitter 38), 127 and 142 at 0.25, 108 and 117
+#: with two sweeps; the rows, and so δ, are the same
+#: (docs/results/particle_sets/particle_sets.md).
+_CORRECTED6_AMG = (("pc_hypre_boomeramg_strong_threshold", "0.7"),)
 
 #: The per-particle presets refit a particle whose fit has a Lebesgue constant above this
 #: at its nodes (module doc): no fit of Halton or grid particles reaches it (largest 17 for
@@ -353,7 +360,7 @@ PRESETS: dict[str, Scheme] = {
                     kernel="corrected4", smoothing="local", solver_options=_CORRECTED_AMG,
                     lebesgue=_LEBESGUE),
     "lsq6p": Scheme("lsq6p", quadrature=43, interpolation="lsqp", degree=7, neighbours=50,
-                    kernel="corrected6", solver_options=_CORRECTED_AMG, lebesgue=_LEBESGUE),
+                    kernel="corrected6", solver_options=_CORRECTED6_AMG, lebesgue=_LEBESGUE),
 }
 
 
