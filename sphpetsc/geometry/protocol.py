@@ -15,7 +15,7 @@ from typing import NamedTuple, Protocol, runtime_checkable
 import numpy as np
 
 __all__ = ["ALL", "BoundaryInfo", "Domain", "block_indices", "boundary_info", "boundary_tags",
-           "check_spacing", "check_tag_name", "unit_rows", "vertex_tolerance"]
+           "check_finite", "check_spacing", "check_tag_name", "unit_rows", "vertex_tolerance"]
 
 
 @runtime_checkable
@@ -80,8 +80,9 @@ class BoundaryInfo(NamedTuple):
 
 
 def unit_rows(v: np.ndarray) -> np.ndarray:
-    """Rows of ``v`` scaled to unit length (a zero row stays zero)."""
-    n = np.linalg.norm(v, axis=1, keepdims=True)
+    """Rows of ``v`` (vectors along its last axis) scaled to unit length (a zero row stays
+    zero)."""
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
     return v / np.where(n > 0, n, 1.0)
 
 
@@ -173,15 +174,24 @@ def check_tag_name(name) -> str:
 
 
 def block_indices(total: int, start: int, stop: int | None) -> np.ndarray:
-    """The point indices [start, stop) of a boundary of ``total`` points."""
+    """The point indices [start, stop) of a boundary of ``total`` points (stop None: the
+    end)."""
     stop = total if stop is None else stop
     if not 0 <= start <= stop <= total:
         raise ValueError(f"boundary block [{start}, {stop}) is not within [0, {total})")
-    return np.arange(start, stop)
+    return np.arange(start, stop, dtype=np.int64)
 
 
 def check_spacing(spacing: float) -> float:
-    """``spacing`` itself, if it is a positive finite boundary spacing."""
+    """``spacing`` as a float, if it is a positive finite boundary spacing."""
     if not (spacing > 0 and np.isfinite(spacing)):
         raise ValueError(f"boundary spacing must be positive, got {spacing!r}")
-    return spacing
+    return float(spacing)
+
+
+def check_finite(name: str, **vals: float) -> None:
+    """One line naming the parameters of the shape ``name`` that are not finite numbers."""
+    bad = {k: v for k, v in vals.items()
+           if not (isinstance(v, (int, float, np.integer, np.floating)) and np.isfinite(v))}
+    if bad:
+        raise ValueError(f"{name} needs finite numbers, got {bad}")

@@ -13,6 +13,7 @@ from sphpetsc.geometry.polygon import Polygon
 from sphpetsc.geometry.protocol import (
     BoundaryInfo,
     block_indices,
+    check_finite,
     check_spacing,
     unit_rows,
     vertex_tolerance,
@@ -177,14 +178,6 @@ def _onto_circle(p: np.ndarray, cx: float, cy: float, r: float) -> np.ndarray:
     return np.array([cx, cy]) + r * u
 
 
-def _check_finite(name: str, **vals: float) -> None:
-    bad = {k: v for k, v in vals.items() if not (isinstance(v, (int, float, np.floating,
-                                                                 np.integer))
-                                                 and np.isfinite(v))}
-    if bad:
-        raise ValueError(f"{name} needs finite numbers, got {bad}")
-
-
 @dataclass(frozen=True)
 class Disk:
     """The disk |x − c| < r, with its exact circular boundary."""
@@ -194,7 +187,7 @@ class Disk:
     r: float = 1.0
 
     def __post_init__(self):
-        _check_finite("disk", cx=self.cx, cy=self.cy, r=self.r)
+        check_finite("disk", cx=self.cx, cy=self.cy, r=self.r)
         if not self.r > 0:
             raise ValueError(f"disk needs a radius r > 0, got r={self.r}")
 
@@ -252,7 +245,7 @@ class Annulus:
     r1: float = 1.0
 
     def __post_init__(self):
-        _check_finite("annulus", cx=self.cx, cy=self.cy, r0=self.r0, r1=self.r1)
+        check_finite("annulus", cx=self.cx, cy=self.cy, r0=self.r0, r1=self.r1)
         if not 0 < self.r0 < self.r1:
             raise ValueError(f"annulus needs radii 0 < r0 < r1, got r0={self.r0}, r1={self.r1}")
 

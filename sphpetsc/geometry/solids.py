@@ -36,17 +36,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sphpetsc.geometry.protocol import block_indices, check_finite, check_spacing, unit_rows
 from sphpetsc.geometry.solids_core import (
     BoundarySample,
     Difference,
     Solid,
     Union,
     as_points,
-    block_indices,
-    check_finite,
-    check_spacing,
     fibonacci_sphere,
-    unit_rows,
 )
 
 __all__ = [

@@ -32,10 +32,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sphpetsc.geometry.protocol import ALL, BoundaryInfo
+from sphpetsc.geometry.protocol import ALL, BoundaryInfo, block_indices, unit_rows
 
-__all__ = ["BoundarySample", "Difference", "Solid", "Union", "crease_info",
-           "fibonacci_sphere", "unit_rows"]
+__all__ = ["BoundarySample", "Difference", "Solid", "Union", "as_points", "crease_info",
+           "fibonacci_sphere"]
 
 _GOLDEN = np.pi * (3.0 - np.sqrt(5.0))  # the golden angle
 #: Relative to the bounding box: a point this close to a part of ∂D is on it.
@@ -61,35 +61,6 @@ class BoundarySample:
 def as_points(points) -> np.ndarray:
     """``points`` as a float array (n, 3)."""
     return np.asarray(points, dtype=float).reshape(-1, 3)
-
-
-def check_spacing(spacing: float) -> float:
-    """``spacing`` as a float, refused unless finite and > 0."""
-    if not (np.isfinite(spacing) and spacing > 0):
-        raise ValueError(f"boundary spacing must be positive, got {spacing!r}")
-    return float(spacing)
-
-
-def block_indices(total: int, start: int, stop: int | None) -> np.ndarray:
-    """Indices [start, stop) of a boundary of ``total`` points (stop None: the end)."""
-    stop = total if stop is None else stop
-    if not 0 <= start <= stop <= total:
-        raise ValueError(f"boundary block [{start}, {stop}) is not within [0, {total})")
-    return np.arange(start, stop, dtype=np.int64)
-
-
-def check_finite(name: str, **vals: float) -> None:
-    """One line naming the parameters of ``name`` that are not finite numbers."""
-    bad = {k: v for k, v in vals.items()
-           if not (isinstance(v, (int, float, np.integer, np.floating)) and np.isfinite(v))}
-    if bad:
-        raise ValueError(f"{name} needs finite numbers, got {bad}")
-
-
-def unit_rows(v: np.ndarray) -> np.ndarray:
-    """Rows of ``v`` scaled to unit length (a zero row stays zero)."""
-    n = np.linalg.norm(v, axis=-1, keepdims=True)
-    return v / np.where(n > 0, n, 1.0)
 
 
 def fibonacci_sphere(n: int, k: np.ndarray | None = None) -> np.ndarray:

@@ -39,8 +39,8 @@ import warnings
 
 import numpy as np
 
-from sphpetsc.geometry.protocol import BoundaryInfo
-from sphpetsc.geometry.solids_core import BoundarySample, Solid, block_indices, unit_rows
+from sphpetsc.geometry.protocol import BoundaryInfo, block_indices, unit_rows
+from sphpetsc.geometry.solids_core import BoundarySample, Solid
 from sphpetsc.geometry.surface_bvh3d import build_bvh, kernels, morton_keys
 
 __all__ = ["SurfaceMesh", "read_surface", "torus"]
