@@ -26,6 +26,7 @@ __all__ = [
     "build_matrix",
     "diverged_error",
     "gather_entries",
+    "hypre_operator",
     "init_petsc",
     "pushed_options",
     "residual_trend",
@@ -162,14 +163,19 @@ def init_petsc(argv: list[str] | None = None):
     if argv is None:
         argv = sys.argv
     petsc4py.init(argv)
-    from petsc4py import PETSc
+    return _petsc()
 
-    return PETSc
+
+_MEMORY_RETURNED: list[bool] = []  # allow_returning_memory was called (once per process)
 
 
 def _petsc():
     from petsc4py import PETSc
 
+    if not _MEMORY_RETURNED:  # loading PETSc stopped freed arrays from going back
+        from sphpetsc.pipeline.memory import allow_returning_memory
+
+        _MEMORY_RETURNED.append(allow_returning_memory())
     return PETSc
 
 
@@ -177,11 +183,14 @@ def _petsc():
 class Stages:
     """PETSc log stages with wall-clock times (max over ranks, seconds).
 
-    Use as ``with stages("assembly"): ...``; ``times`` keeps the order of first use.
+    Use as ``with stages("assembly"): ...``; ``times`` keeps the order of first use, and
+    ``cpu`` holds this process's CPU time (``time.process_time``) of each stage, which a
+    shared machine's load does not inflate.
     """
 
     comm: object
     times: dict = field(default_factory=dict)
+    cpu: dict = field(default_factory=dict)
     _stages: dict = field(default_factory=dict)
 
     @contextmanager
@@ -192,22 +201,31 @@ class Stages:
             stage = self._stages[name] = PETSc.Log.Stage(name)
         stage.push()
         t0 = time.perf_counter()
+        c0 = time.process_time()
         try:
             yield
         finally:
             dt = time.perf_counter() - t0
+            dc = time.process_time() - c0
             stage.pop()
             self.times[name] = self.times.get(name, 0.0) + dt
+            self.cpu[name] = self.cpu.get(name, 0.0) + dc
 
-    def increments(self, before: dict, names: tuple[str, ...] = ("pc setup", "solve")
-                   ) -> dict:
-        """What the stages ``names`` added since ``before`` (a copy of :attr:`times`),
-        maximum over ranks (collective): the times of one solve among several."""
-        return self._max({n: self.times.get(n, 0.0) - before.get(n, 0.0) for n in names})
+    def increments(self, before: dict, names: tuple[str, ...] = ("pc setup", "solve"),
+                   cpu: bool = False) -> dict:
+        """What the stages ``names`` added since ``before`` (a copy of :attr:`times`, or of
+        :attr:`cpu` with ``cpu=True``), maximum over ranks (collective): the times of one
+        solve among several."""
+        now = self.cpu if cpu else self.times
+        return self._max({n: now.get(n, 0.0) - before.get(n, 0.0) for n in names})
 
     def reduced(self) -> dict:
         """Stage times, maximum over ranks (collective)."""
         return self._max(self.times)
+
+    def reduced_cpu(self) -> dict:
+        """Stage CPU times, maximum over ranks (collective)."""
+        return self._max(self.cpu)
 
     def _max(self, times: dict) -> dict:
         from mpi4py import MPI
@@ -238,6 +256,40 @@ def build_matrix(comm, own_range: tuple[int, int], n_global: int, indptr: np.nda
     )
     mat.assemble()
     return mat
+
+
+#: From this many unknowns (global) on, the default solve (BoomerAMG on A itself) hands A
+#: to hypre as hypre's own matrix (:func:`hypre_operator`): PCHYPRE then uses it as it is
+#: instead of keeping a converted copy beside PETSc's AIJ for the whole solve. At 45
+#: nonzeros per row (12 B each) that copy is 1.1 GB per 2·10^6 rows
+#: (docs/results/bench/bench.md, the memory of each stage).
+HYPRE_MATRIX_FROM = 200_000
+
+
+def hypre_operator(ksp, A) -> bool:
+    """Make the AIJ matrix ``A``, the operator and preconditioning matrix of ``ksp``, hypre's
+    own matrix (MATHYPRE) in place, so BoomerAMG uses it as it is instead of keeping its
+    own converted copy beside it; True if done, False when that does not apply: a PC that
+    is not BoomerAMG, a separate preconditioning matrix, fewer unknowns than
+    :data:`HYPRE_MATRIX_FROM`, or a matrix that is not AIJ (collective).
+
+    GMRES's products are then hypre's ParCSR products (the same entries; the sums agree
+    to rounding). MATHYPRE has no ``getValuesCSR``, ``getInfo`` or ``transpose``:
+    ``A.convert("aij")`` gives an AIJ copy for those. The in-place conversion is the only
+    safe one: a MATHYPRE made as a new matrix still refers to the AIJ's layout, and freeing
+    the AIJ then crashes its next ``createVecs``.
+    """
+    PETSc = _petsc()
+    pc = ksp.getPC()
+    op, pmat = ksp.getOperators()
+    if (pc.getType() != "hypre" or pc.getHYPREType() != "boomeramg"
+            or op.handle != pmat.handle or op.handle != A.handle
+            or A.getSize()[0] < HYPRE_MATRIX_FROM
+            or A.getType() not in (PETSc.Mat.Type.MPIAIJ, PETSc.Mat.Type.SEQAIJ)):
+        return False
+    A.convert(PETSc.Mat.Type.HYPRE, A)
+    ksp.setOperators(A, A)
+    return True
 
 
 def _reason_name(reason: int) -> str:

@@ -25,7 +25,8 @@ DIRECT_CONDITION = 1e4
 def direct_solve(mat, stages, b, x, failed: Exception, package: str = "petsc") -> Any:
     """Solve ``mat`` x = b by LU: PETSc's own on every rank (PCREDUNDANT, for a small
     system) or MUMPS (distributed); ``failed`` (the Krylov solve's error) is raised if LU
-    fails too. Returns the solve's numbers (``SolveInfo``)."""
+    fails too. Returns the solve's numbers (``SolveInfo``). A hypre matrix (the default
+    solve's, :func:`~sphpetsc.petsc.solver.hypre_operator`) is factored as an AIJ copy."""
     from petsc4py import PETSc
 
     from sphpetsc.petsc.solver import KrylovSolver
@@ -36,7 +37,8 @@ def direct_solve(mat, stages, b, x, failed: Exception, package: str = "petsc") -
     else:
         options = {"ksp_type": "preonly", "pc_type": "redundant",
                    "redundant_pc_type": "lu"}
-    direct = KrylovSolver(mat, mat, options)
+    aij = mat.convert(PETSc.Mat.Type.AIJ) if mat.getType() == PETSc.Mat.Type.HYPRE else None
+    direct = KrylovSolver(mat if aij is None else aij, mat if aij is None else aij, options)
     try:
         x.set(0.0)
         return direct.solve(b, x, stages)
@@ -44,6 +46,8 @@ def direct_solve(mat, stages, b, x, failed: Exception, package: str = "petsc") -
         raise failed from None
     finally:
         direct.destroy()
+        if aij is not None:
+            aij.destroy()
 
 
 def safety_net(comm, mat, stages, meta: dict, b, x, exc: SolverError) -> tuple[Any, str]:

@@ -12,6 +12,7 @@ from sphpetsc.discretisation.schemes import NONZEROS_PER_ROW_3D, PRESETS
 
 __all__ = [
     "InsufficientMemoryError",
+    "allow_returning_memory",
     "available_mb",
     "check_fits",
     "check_index_range",
@@ -57,6 +58,36 @@ def reset_peak_rss() -> bool:
     except OSError:
         return False
     return True
+
+
+#: glibc's ``mallopt`` parameter M_MMAP_MAX and its default: how many allocations at once
+#: may be served by ``mmap`` (large blocks that go back to the system when freed).
+_M_MMAP_MAX = -4
+_MMAP_MAX_DEFAULT = 65536
+
+
+def allow_returning_memory() -> bool:
+    """Let glibc serve large allocations by ``mmap`` again, so that a freed array goes back
+    to the system; True if it was set (False off glibc).
+
+    Loading PETSc here (Debian's 3.18 with its MPI and external packages) leaves
+    M_MMAP_MAX at 0: every block is then cut from the heap, which does not shrink, so a
+    rank's resident set only grows and its peak is the sum of everything it ever held
+    rather than its largest live set (measured: a freed 460 MB array stayed resident; with
+    this call it is returned). Called once when the package first loads PETSc
+    (:mod:`sphpetsc.petsc.solver`).
+    """
+    import ctypes
+    import ctypes.util
+
+    name = ctypes.util.find_library("c")
+    if name is None:
+        return False
+    try:
+        libc = ctypes.CDLL(name)
+        return bool(libc.mallopt(_M_MMAP_MAX, _MMAP_MAX_DEFAULT))
+    except (OSError, AttributeError):
+        return False
 
 
 # --------------------------------------------------------------------------------------------

@@ -36,6 +36,7 @@ __all__ = [
     "initial_radius",
     "merge_rows",
     "method_rows",
+    "petsc_columns",
     "petsc_system",
     "unit_diagonal",
 ]
@@ -178,9 +179,10 @@ def petsc_system(comm, stages, local, rows_local: LocalRows, rows_p, own_range,
     check_singular_rows(rows_local, disc, comm)
     poor = poor_rows(comm, rows_local, lp)
     with stages("assembly"):
-        # PETSc's index type (int32 here) straight away, and our copies of the rows freed
-        # once PETSc holds them: they would otherwise double the peak memory of this stage
-        cols = local.petsc_index.astype(PETSc.IntType)[rows_local.indices]
+        # the columns as PETSc rows, in PETSc's index type and in place where the rows
+        # already are (no second array of the largest size), and our copies of the rows
+        # freed once PETSc holds them: they would otherwise double this stage's peak
+        cols = petsc_columns(local.petsc_index, rows_local.indices, PETSc.IntType)
         rows_local.indices = None
         mat = build_matrix(comm, own_range, n_global_int, rows_local.indptr, cols,
                            rows_local.data)
@@ -220,6 +222,30 @@ def petsc_system(comm, stages, local, rows_local: LocalRows, rows_p, own_range,
         meta["pmat"] = preconditioner.name
         meta["pmat_nonzeros"] = int(pmat.getInfo()["nz_used"])
     return mat, b, pmat, meta
+
+
+#: Entries mapped per step by :func:`petsc_columns` (bounds its temporaries).
+COLUMN_CHUNK = 1 << 20
+
+
+def petsc_columns(petsc_index: np.ndarray, indices: np.ndarray, dtype) -> np.ndarray:
+    """``petsc_index[indices]`` as ``dtype``: written over ``indices`` itself, a chunk at a
+    time, when it already has that type (the stencil's int32 columns), else a new array.
+
+    Examples
+    --------
+    >>> idx = np.array([2, 0, 1], dtype=np.int32)
+    >>> out = petsc_columns(np.array([10, 11, 12]), idx, np.int32)
+    >>> out.tolist(), out is idx
+    ([12, 10, 11], True)
+    """
+    table = petsc_index.astype(dtype, copy=False)
+    if indices.dtype != np.dtype(dtype) or not indices.flags.writeable:
+        return table[indices]
+    for lo in range(0, len(indices), COLUMN_CHUNK):
+        part = indices[lo:lo + COLUMN_CHUNK]
+        part[...] = table[part]
+    return indices
 
 
 def unit_diagonal(rows: LocalRows) -> None:

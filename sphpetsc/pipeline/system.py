@@ -44,7 +44,10 @@ class LinearSystem:
     Attributes
     ----------
     A : petsc4py.PETSc.Mat
-        −Δ_h (rows scaled to a unit diagonal), distributed by rows along the Morton curve.
+        −Δ_h (rows scaled to a unit diagonal), distributed by rows along the Morton curve:
+        PETSc's AIJ, or, after a default solve of a large system, the same matrix as
+        hypre's own (:func:`~sphpetsc.petsc.solver.hypre_operator`; ``A.convert("aij")``
+        for an AIJ copy).
     b : petsc4py.PETSc.Vec
         The right-hand side (f and the boundary values moved in).
     P : petsc4py.PETSc.Mat or None
@@ -168,7 +171,12 @@ class LinearSystem:
             On every rank, if the KSP diverged (the message names the reason and options
             to try).
         """
-        from sphpetsc.petsc.solver import SINGULAR_OPTIONS, KrylovSolver, attach_null_spaces
+        from sphpetsc.petsc.solver import (
+            SINGULAR_OPTIONS,
+            KrylovSolver,
+            attach_null_spaces,
+            hypre_operator,
+        )
 
         comm = self.comm
         singular = bool(self._meta.get("null_space"))
@@ -183,6 +191,12 @@ class LinearSystem:
             if self.solver is not None:
                 self.solver.destroy()
             self.solver = KrylovSolver(self.A, self.P, petsc_options, defaults, ksp=ksp)
+        if self.solver.own and not singular:
+            # BoomerAMG on A: hypre's own matrix, not a copy of it beside PETSc's AIJ
+            # (the largest saving of the solve's memory; the conversion is what PCSetUp
+            # would do anyway)
+            with self._stages("pc setup"):
+                hypre_operator(self.solver.ksp, self.A)
         b = self.b
         if rhs is not None or singular:
             b = self.b.duplicate()
