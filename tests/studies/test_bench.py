@@ -83,7 +83,7 @@ def test_baseline_is_pinned_and_best_of_three(small_bench):
 def test_stages_and_ratios_are_printed(small_bench):
     proc, _, _, _, tmp = small_bench
     out = proc.stdout
-    assert "/ FD5 KSP" in out and "baseline FD5" in out
+    assert "/ FD5" in out and "baseline FD5" in out
     for stage in (*bench.STAGES, "pre-solve", "KSP (setup+solve)", "total"):
         assert f"  {stage} " in out, stage
     # the output stage wrote the files it timed, where --output said

@@ -148,6 +148,10 @@ def _parser() -> Parser:
     g.add_argument("--particles", type=positive_int, nargs="+", metavar="N",
                    default=[10_000, 100_000],
                    help="interior particle counts to time (10000 100000)")
+    g.add_argument("--domain", metavar="SPEC", default=None,
+                   help="where the particles are (the unit square); a 3D one (box:..., "
+                        "ball:..., shell:...) solves the 3D analogue of --solution and "
+                        "compares with FD7 on the unit cube's grid instead of FD5")
     g.add_argument("--no-baseline", action="store_true",
                    help="skip the FD5 baseline (ratios are then not printed)")
     g.add_argument("--baseline-repeat", type=positive_int, default=3, metavar="R",
@@ -227,6 +231,9 @@ def main(comm, argv: list[str], petsc_options: dict | None = None) -> None:
     if sum(modes) > 1:
         raise UsageError("--merge, --time-to-accuracy, --amg-tuning and --peer exclude each "
                          "other")
+    if args.domain is not None and any(modes):
+        raise UsageError("--domain is for the bench mode (no --merge, --time-to-accuracy, "
+                         "--amg-tuning or --peer)")
     if args.output and args.no_output:
         raise UsageError("--output and --no-output exclude each other")
     if args.output:
@@ -271,22 +278,38 @@ def _method(args, name: str):
 # the modes
 
 
+def _domain(spec: str | None):
+    """The domain of ``--domain`` (None: the unit square), a bad spec as a usage line."""
+    if spec is None:
+        return None
+    from sphpetsc.geometry.specs import domain_from_spec
+
+    try:
+        return domain_from_spec(spec)
+    except ValueError as exc:
+        raise UsageError(f"--domain: {exc}") from None
+
+
 def _bench_mode(comm, args, say, petsc_options) -> None:
     scheme = make_method(args)
     size = comm.Get_size()
+    domain = _domain(args.domain)
+    dim = int(getattr(domain, "dim", 2))
     run = {"solution": args.solution, "layout": args.layout, "seed": args.seed,
            "write_output": not args.no_output, "petsc_options": petsc_options}
-    say(f"bench: {args.solution}, {args.layout} particles, scheme {scheme.name}, {size} "
-        f"rank(s), N = {', '.join(f'{n:,}' for n in args.particles)}")
+    say(f"bench: {args.solution}, {args.layout} particles"
+        + (f" in {domain!r}" if domain is not None else "")
+        + f", scheme {scheme.name}, {size} rank(s), N = "
+        + ", ".join(f"{n:,}" for n in args.particles))
     if not args.no_warmup:
-        measure_solve(comm, _WARMUP_N, scheme, **run)
+        measure_solve(comm, _WARMUP_N, scheme, **run, domain=domain)
         if not args.no_baseline:
-            measure_baseline(comm, _WARMUP_N, args.solution, 1, petsc_options)
+            measure_baseline(comm, _WARMUP_N, args.solution, 1, petsc_options, dim)
     results = []
     for n in args.particles:
         entry = bench_entry(comm, n, scheme, output_root=args.output,
                             baseline_repeat=0 if args.no_baseline else args.baseline_repeat,
-                            **run)
+                            domain=domain, **run)
         results.append(entry)
         if comm.Get_rank() == 0:
             print(format_entry(entry), flush=True)

@@ -99,17 +99,47 @@ def effective_options(solver) -> dict:
 
 @dataclass
 class MemoryStages(Stages):
-    """:class:`~sphpetsc.petsc.solver.Stages` that also note this rank's memory high-water mark
-    at the end of every stage (the mark only grows: the stage after which it jumps is the
-    one that set the peak)."""
+    """:class:`~sphpetsc.petsc.solver.Stages` that also measure this rank's memory in every
+    stage: the high-water mark is reset when a stage starts, so ``stage_peak[name]`` is the
+    peak resident set *during* that stage (the largest over its calls), ``rss_after[name]``
+    the resident set when it ended (what it left behind, after its last call), and
+    ``hwm[name]`` the run's high-water mark so far at its end, ``gap_peak[name]`` the peak
+    between the stage before and this one (outside any stage). :meth:`peak` is the run's
+    peak (every reading folded in, inside stages and between them).
+
+    Where the kernel refuses the reset (``resettable`` False) the stage peaks are the
+    cumulative mark, as ``hwm`` is."""
 
     hwm: dict = field(default_factory=dict)
+    stage_peak: dict = field(default_factory=dict)
+    rss_after: dict = field(default_factory=dict)
+    gap_peak: dict = field(default_factory=dict)
+    resettable: bool = True
+    _peak: float = 0.0
+
+    def _fold(self) -> float:
+        """The mark since the last reset, folded into the run's peak, then reset."""
+        mark = peak_rss_mb()
+        self._peak = max(self._peak, mark)
+        if self.resettable:
+            self.resettable = reset_peak_rss()
+        return mark
+
+    def peak(self) -> float:
+        """This rank's peak resident set of the run so far, MiB."""
+        return max(self._peak, peak_rss_mb())
 
     @contextmanager
     def __call__(self, name: str):
+        # what happened between stages stays in the run's peak, and is noted as the gap
+        # before this stage (the checks of the rows run between stencil and assembly)
+        gap = self._fold()
+        self.gap_peak[name] = max(self.gap_peak.get(name, 0.0), gap)
         with Stages.__call__(self, name):
             yield
-        self.hwm[name] = peak_rss_mb()
+        self.stage_peak[name] = max(self.stage_peak.get(name, 0.0), self._fold())
+        self.rss_after[name] = current_rss_mb()
+        self.hwm[name] = self._peak
 
 
 def start_run(comm) -> bool:
@@ -148,9 +178,19 @@ def _remove_dir(comm, path: str) -> None:
         shutil.rmtree(path, ignore_errors=True)
 
 
+def bench_problem(solution: str, dim: int = 2):
+    """The bench's problem ``solution`` (u1 … u4) in dimension ``dim``: the paper's in 2D,
+    its 3D analogue (:mod:`sphpetsc.problems.solutions3d`) in 3D."""
+    if dim == 3:
+        from sphpetsc.problems.solutions3d import get_problem3d
+
+        return get_problem3d(solution)
+    return get_problem(solution)
+
+
 def measure_solve(comm, n: int, scheme, solution: str = "u3", layout: str = "halton",
                   seed: int = 0, output_root: str | None = None, write_output: bool = True,
-                  petsc_options: Mapping[str, Any] | None = None) -> dict:
+                  petsc_options: Mapping[str, Any] | None = None, domain=None) -> dict:
     """One full solve on ``n`` interior particles, every stage timed (collective).
 
     Parameters
@@ -168,6 +208,9 @@ def measure_solve(comm, n: int, scheme, solution: str = "u3", layout: str = "hal
         Write the output (the ``output`` stage) at all.
     petsc_options : mapping, optional
         The solve's PETSc options (as for :meth:`~sphpetsc.api.LinearSystem.solve`).
+    domain : Domain, optional
+        Where the particles are (default the unit square); a 3D domain solves the 3D
+        analogue of ``solution``.
 
     Returns
     -------
@@ -177,14 +220,16 @@ def measure_solve(comm, n: int, scheme, solution: str = "u3", layout: str = "hal
         ranks), ``peak_rss_mb`` (per rank, this run's peak), ``rss_at_start_mb``,
         ``rss_reset``, ``peak_rss_after_stage_mb`` and ``solver_options``.
     """
-    stages = MemoryStages(comm)
     reset = start_run(comm)
+    stages = MemoryStages(comm, resettable=reset)
     rss0 = comm.allgather(round(current_rss_mb(), 1))
     t0 = time.perf_counter()
+    domain = UnitSquare() if domain is None else domain
     with stages("particles"):
-        parts = api.make_particles(comm, UnitSquare(), n, layout, seed)
+        parts = api.make_particles(comm, domain, n, layout, seed)
+    problem = bench_problem(solution, int(getattr(domain, "dim", 2)))
     # the matrix and the KSP are freed before the output, as a one-call solve does
-    with api.assemble(parts, get_problem(solution), scheme, stages=stages) as system:
+    with api.assemble(parts, problem, scheme, stages=stages) as system:
         sol = system.solve(petsc_options=dict(petsc_options) if petsc_options else None)
         options = effective_options(system.solver)
     del parts
@@ -205,20 +250,25 @@ def measure_solve(comm, n: int, scheme, solution: str = "u3", layout: str = "hal
     del sol
     info["times"] = {s: times[s] for s in STAGES if s in times}
     info["total_s"] = total
-    info["peak_rss_mb"] = comm.allgather(round(peak_rss_mb(), 1))
+    info["peak_rss_mb"] = comm.allgather(round(stages.peak(), 1))
     info["rss_at_start_mb"] = rss0
     info["rss_reset"] = reset
-    hwm = comm.allgather(stages.hwm)
-    info["peak_rss_after_stage_mb"] = {
-        s: [round(h.get(s, 0.0), 1) for h in hwm] for s in STAGES if any(s in h for h in hwm)}
+    info["cpu_times"] = {s: t for s, t in stages.reduced_cpu().items()}
+    for key, got in (("peak_rss_after_stage_mb", stages.hwm),
+                     ("stage_peak_rss_mb", stages.stage_peak),
+                     ("rss_after_stage_mb", stages.rss_after),
+                     ("gap_peak_rss_mb", stages.gap_peak)):
+        per_rank = comm.allgather(got)
+        info[key] = {s: [round(h.get(s, 0.0), 1) for h in per_rank]
+                     for s in STAGES if any(s in h for h in per_rank)}
     info["solver_options"] = options
     return info
 
 
 def measure_baseline(comm, n: int, solution: str = "u3", repeat: int = 3,
-                     petsc_options: Mapping[str, Any] | None = None) -> dict:
+                     petsc_options: Mapping[str, Any] | None = None, dim: int = 2) -> dict:
     """The FD5 baseline on a grid of about ``n`` unknowns with :data:`BASELINE_OPTIONS`
-    (collective).
+    (collective); with ``dim=3`` FD7 on the unit cube's grid (:mod:`.fd7`).
 
     The FD5 system is assembled once and solved ``repeat`` times, each with a fresh KSP;
     the fastest PC setup + solve is reported (the yardstick should be as little noisy as
@@ -231,6 +281,8 @@ def measure_baseline(comm, n: int, solution: str = "u3", repeat: int = 3,
         run's), ``ksp_runs`` (setup + solve of every run), ``peak_rss_mb``, ``rss_reset``
         and ``solver_options``.
     """
+    if dim == 3:
+        return _measure_fd7(comm, n, solution, repeat, petsc_options)
     reset = start_run(comm)
     stages = Stages(comm)
     opts = baseline_options(petsc_options)
@@ -239,10 +291,12 @@ def measure_baseline(comm, n: int, solution: str = "u3", repeat: int = 3,
         parts = api.make_particles(comm, UnitSquare(), n, "grid", 0)
     with api.assemble(parts, get_problem(solution), api.get_method("fd5"),
                       stages=stages) as system:
+        cpu_runs: list[dict[str, float]] = []
         for _ in range(max(1, repeat)):
-            before = dict(stages.times)
+            before, cpu_before = dict(stages.times), dict(stages.cpu)
             sol = system.solve(petsc_options=opts)
             runs.append(stages.increments(before, KSP_STAGES))
+            cpu_runs.append(stages.increments(cpu_before, KSP_STAGES, cpu=True))
         options = effective_options(system.solver)
     del parts
     info = sol.to_dict()
@@ -253,20 +307,70 @@ def measure_baseline(comm, n: int, solution: str = "u3", repeat: int = 3,
     info["rss_reset"] = reset
     info["solver_options"] = options
     info["ksp_runs"] = [sum(t.values()) for t in runs]
+    cpu_all = stages.reduced_cpu()
+    info["cpu_times"] = {**{k: v for k, v in cpu_all.items() if k not in KSP_STAGES},
+                         **min(cpu_runs, key=lambda t: sum(t.values()))}
     return info
+
+
+def _measure_fd7(comm, n: int, solution: str, repeat: int,
+                 petsc_options: Mapping[str, Any] | None) -> dict:
+    """:func:`measure_baseline` in 3D: FD7 (:func:`.fd7.fd7_system`), solved ``repeat``
+    times by a fresh KSP each, the fastest counting."""
+    from sphpetsc.petsc.solver import KrylovSolver
+    from sphpetsc.studies.bench.fd7 import fd7_delta, fd7_system
+
+    reset = start_run(comm)
+    stages = Stages(comm)
+    opts = baseline_options(petsc_options)
+    problem = bench_problem(solution, 3)
+    with stages("assembly"):
+        A, b, pts, _, total = fd7_system(comm, n, problem)
+    runs, cpu_runs = [], []
+    x = A.createVecRight()
+    try:
+        for _ in range(max(1, repeat)):
+            before, cpu_before = dict(stages.times), dict(stages.cpu)
+            x.set(0.0)
+            solver = KrylovSolver(A, None, opts)
+            try:
+                sinfo = solver.solve(b, x, stages)
+                options = effective_options(solver)
+            finally:
+                solver.destroy()
+            runs.append(stages.increments(before, KSP_STAGES))
+            cpu_runs.append(stages.increments(cpu_before, KSP_STAGES, cpu=True))
+        delta = fd7_delta(comm, x, pts, problem)
+        nonzeros = int(A.getInfo()["nz_used"])
+    finally:
+        for obj in (x, A, b):
+            obj.destroy()
+    cpu_all = stages.reduced_cpu()
+    return {
+        "interior_particles": total, "iterations": sinfo.iterations,
+        "converged_reason": sinfo.converged_reason, "delta": delta, "nonzeros": nonzeros,
+        "times": {**{k: v for k, v in stages.reduced().items() if k not in KSP_STAGES},
+                  **min(runs, key=lambda t: sum(t.values()))},
+        "cpu_times": {**{k: v for k, v in cpu_all.items() if k not in KSP_STAGES},
+                      **min(cpu_runs, key=lambda t: sum(t.values()))},
+        "peak_rss_mb": comm.allgather(round(peak_rss_mb(), 1)), "rss_reset": reset,
+        "solver_options": options, "ksp_runs": [sum(t.values()) for t in runs],
+    }
 
 
 def bench_entry(comm, n: int, scheme, *, solution: str = "u3", layout: str = "halton",
                 seed: int = 0, output_root: str | None = None, write_output: bool = True,
-                baseline_repeat: int = 3, petsc_options: Mapping[str, Any] | None = None
-                ) -> dict:
+                baseline_repeat: int = 3, petsc_options: Mapping[str, Any] | None = None,
+                domain=None) -> dict:
     """The summary object of one (ranks, N): stages, ratios, memory, baseline (collective).
 
     ``baseline_repeat`` 0 solves no baseline (then ``ratios`` and ``baseline`` are None).
+    ``domain`` (default the unit square): a 3D one compares with FD7 instead of FD5.
     """
     load0 = load_average()
+    dim = int(getattr(domain, "dim", 2))
     info = measure_solve(comm, n, scheme, solution, layout, seed, output_root, write_output,
-                         petsc_options)
+                         petsc_options, domain)
     times = info["times"]
     nint = info["interior_particles"]
     presolve = sum(times.get(s, 0.0) for s in PRESOLVE_STAGES)
@@ -279,6 +383,8 @@ def bench_entry(comm, n: int, scheme, *, solution: str = "u3", layout: str = "ha
         "scheme_parameters": info["scheme_parameters"],
         "solution": info["solution"],
         "layout": info["layout"],
+        "domain": repr(domain) if domain is not None else "UnitSquare()",
+        "dim": dim,
         "times": times,
         "presolve_s": presolve,
         "ksp_s": ksp,
@@ -300,11 +406,16 @@ def bench_entry(comm, n: int, scheme, *, solution: str = "u3", layout: str = "ha
         "rss_at_start_mb": info["rss_at_start_mb"],
         "rss_reset": info["rss_reset"],
         "peak_rss_after_stage_mb": info["peak_rss_after_stage_mb"],
+        "stage_peak_rss_mb": info["stage_peak_rss_mb"],
+        "rss_after_stage_mb": info["rss_after_stage_mb"],
+        "gap_peak_rss_mb": info["gap_peak_rss_mb"],
+        "cpu_times": info["cpu_times"],
+        "cpu_ratios": None,
         "solver_options": info["solver_options"],
         "baseline": None,
     }
     if baseline_repeat > 0:
-        b = measure_baseline(comm, n, solution, baseline_repeat, petsc_options)
+        b = measure_baseline(comm, n, solution, baseline_repeat, petsc_options, dim)
         bt = b["times"]
         bksp = sum(bt.get(s, 0.0) for s in KSP_STAGES)
         entry["baseline_ksp_s"] = bksp
@@ -312,14 +423,24 @@ def bench_entry(comm, n: int, scheme, *, solution: str = "u3", layout: str = "ha
             **{s: t / bksp for s, t in times.items()},
             "presolve": presolve / bksp, "ksp": ksp / bksp, "total": info["total_s"] / bksp,
         }
+        cpu, bcpu = info["cpu_times"], b["cpu_times"]
+        bcpu_ksp = sum(bcpu.get(s, 0.0) for s in KSP_STAGES)
+        if bcpu_ksp > 0:
+            entry["cpu_ratios"] = {
+                **{s: t / bcpu_ksp for s, t in cpu.items()},
+                "presolve": sum(cpu.get(s, 0.0) for s in PRESOLVE_STAGES) / bcpu_ksp,
+                "ksp": sum(cpu.get(s, 0.0) for s in KSP_STAGES) / bcpu_ksp,
+                "total": sum(cpu.get(s, 0.0) for s in STAGES) / bcpu_ksp}
         entry["baseline"] = {
-            "method": "fd5", "layout": "grid", "unknowns": b["interior_particles"],
+            "method": "fd7" if dim == 3 else "fd5", "layout": "grid",
+            "unknowns": b["interior_particles"],
             "pc_setup_s": bt.get("pc setup"), "solve_s": bt.get("solve"),
             "ksp_s": bksp, "ksp_runs_s": b["ksp_runs"], "assembly_s": bt.get("assembly"),
             "times": bt,
             "iterations": b["iterations"], "converged_reason": b["converged_reason"],
             "delta": b["delta"], "nonzeros": b["nonzeros"], "peak_rss_mb": b["peak_rss_mb"],
             "solver_options": b["solver_options"],
+            "cpu_times": bcpu, "cpu_ksp_s": bcpu_ksp,
         }
     entry["load_before"] = load0
     entry["load_after"] = load_average()
@@ -346,27 +467,42 @@ def format_seconds(t: float | None) -> str:
 
 
 def format_entry(e: dict) -> str:
-    """The plain-text table of one (ranks, N)."""
+    """The plain-text table of one (ranks, N): every stage's wall and CPU seconds (maximum
+    over ranks), their ratios to the baseline's KSP, µs per particle, and the memory of
+    the stage (its peak, and what it left, MB, maximum over ranks)."""
     bksp = e.get("baseline_ksp_s")
+    b = e.get("baseline") or {}
+    base = b.get("method", "fd5").upper()
+    bcpu = b.get("cpu_ksp_s")
+    cpu = e.get("cpu_times") or {}
+    peak = e.get("stage_peak_rss_mb") or {}
+    after = e.get("rss_after_stage_mb") or {}
     n = e["interior_particles"]
     lines = [f"bench: {e['ranks']} rank(s), N = {n:,} interior particles ({e['scheme']}, "
-             f"{e['solution']}, {e['layout']}), {e['iterations']} iterations, "
-             f"δ {e['delta']:.2e}, {e['nonzeros_per_row']:.1f} nonzeros/row",
-             f"  {'stage':<18}{'seconds':>10}{'/ FD5 KSP':>11}{'µs/particle':>13}"]
-    rows = [(s, e["times"].get(s)) for s in STAGES]
-    rows += [("pre-solve", e["presolve_s"]), ("KSP (setup+solve)", e["ksp_s"]),
-             ("total", e["total_s"])]
-    for name, t in rows:
+             f"{e['solution']}, {e['layout']}, {e.get('domain', 'UnitSquare()')}), "
+             f"{e['iterations']} iterations, δ {e['delta']:.2e}, "
+             f"{e['nonzeros_per_row']:.1f} nonzeros/row",
+             f"  {'stage':<18}{'wall s':>9}{'/ ' + base:>8}{'cpu s':>9}{'/ ' + base:>8}"
+             f"{'µs/part':>9}{'peak MB':>9}{'after MB':>9}"]
+    rows = [(s, e["times"].get(s), cpu.get(s)) for s in STAGES]
+    rows += [("pre-solve", e["presolve_s"], sum(cpu.get(s, 0.0) for s in PRESOLVE_STAGES)),
+             ("KSP (setup+solve)", e["ksp_s"], sum(cpu.get(s, 0.0) for s in KSP_STAGES)),
+             ("total", e["total_s"], sum(cpu.get(s, 0.0) for s in STAGES))]
+    for name, t, c in rows:
         if t is None:
-            lines.append(f"  {name:<18}{'–':>10}")
+            lines.append(f"  {name:<18}{'–':>9}")
             continue
         ratio = f"{t / bksp:.2f}" if bksp else "–"
-        lines.append(f"  {name:<18}{t:>10.3f}{ratio:>11}{1e6 * t / n:>13.2f}")
-    b = e.get("baseline")
+        cratio = f"{c / bcpu:.2f}" if bcpu and c is not None else "–"
+        mem = (f"{max(peak[name]):>9.0f}{max(after[name]):>9.0f}" if name in peak
+               and name in after else "")
+        lines.append(f"  {name:<18}{t:>9.3f}{ratio:>8}{'–' if c is None else f'{c:.3f}':>9}"
+                     f"{cratio:>8}{1e6 * t / n:>9.2f}{mem}")
     if b:
-        lines.append(f"  baseline FD5 on a grid of {b['unknowns']:,} unknowns: PC setup "
+        lines.append(f"  baseline {base} on a grid of {b['unknowns']:,} unknowns: PC setup "
                      f"{b['pc_setup_s']:.3f} s + solve {b['solve_s']:.3f} s = {bksp:.3f} s "
-                     f"(best of {len(b['ksp_runs_s'])}), {b['iterations']} iterations")
+                     f"(best of {len(b['ksp_runs_s'])}; CPU {bcpu or 0.0:.3f} s), "
+                     f"{b['iterations']} iterations")
     rss = e["peak_rss_mb"]
     lines.append(f"  peak RSS per rank (MB): {', '.join(f'{v:.0f}' for v in rss)} "
                  f"(sum {sum(rss):.0f}{'' if e['rss_reset'] else ', cumulative'}); "

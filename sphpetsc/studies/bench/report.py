@@ -49,7 +49,8 @@ def load_results(paths: Iterable[str]) -> list:
 
 
 def split_results(objs: list) -> tuple[list[dict], list[dict]]:
-    """Bench entries (deduplicated by ranks, N and scheme: the later wins, sorted) and every
+    """Bench entries (deduplicated by ranks, N, scheme and domain: the later wins, sorted,
+    the unit square's first) and every
     time-to-accuracy summary among ``objs`` (lists of entries, entries, or TTA dicts)."""
     entries: dict[tuple, dict] = {}
     ttas = []
@@ -65,8 +66,10 @@ def split_results(objs: list) -> tuple[list[dict], list[dict]]:
         for e in obj:
             if not isinstance(e, dict) or "ranks" not in e or "interior_particles" not in e:
                 raise ValueError("bench --merge: an entry lacks 'ranks'/'interior_particles'")
-            entries[(e["ranks"], e["interior_particles"], e.get("scheme"))] = e
-    out = [entries[k] for k in sorted(entries, key=lambda k: (k[0], k[1], str(k[2])))]
+            entries[(e["ranks"], e["interior_particles"], e.get("scheme"),
+                     e.get("domain", _SQUARE))] = e
+    out = [entries[k] for k in sorted(entries, key=lambda k: (k[3] != _SQUARE, k[3], k[0],
+                                                               k[1], str(k[2])))]
     return out, ttas
 
 
@@ -111,16 +114,25 @@ def _machine_lines(results: list[dict]) -> list[str]:
             f"runs {min(loads):.1f}–{max(loads):.1f}.", ""]
 
 
+#: The domain of an entry that names none (the bench's default).
+_SQUARE = "UnitSquare()"
+#: The heads of the cells of :func:`_key`.
+KEY_HEAD = ["ranks", "N", "scheme"]
+
+
 def _key(e: dict) -> list[str]:
-    """The (ranks, N) cells of an entry's row."""
-    return [str(e["ranks"]), f"{e['interior_particles']:,}"]
+    """The (ranks, N, scheme) cells of an entry's row; a domain other than the unit square
+    follows the scheme's name (its class: ``lsq4p, Box``)."""
+    dom = e.get("domain", _SQUARE)
+    where = "" if dom == _SQUARE else f", {dom.split('(')[0]}"
+    return [str(e["ranks"]), f"{e['interior_particles']:,}", f"{e.get('scheme', '?')}{where}"]
 
 
 def _stage_sections(results: list[dict]) -> list[str]:
     cols = list(STAGES)
     short = [SHORT_NAMES[s] for s in cols]
     out = ["### Stage times (seconds)", ""]
-    out += _table(["ranks", "N", *short, "pre-solve", "KSP", "total", "its", "FD5 KSP"], [
+    out += _table([*KEY_HEAD, *short, "pre-solve", "KSP", "total", "its", "FD5 KSP"], [
         [*_key(e), *(format_seconds(e["times"].get(s)) for s in cols),
          format_seconds(e["presolve_s"]), format_seconds(e["ksp_s"]),
          format_seconds(e["total_s"]), str(e["iterations"]),
@@ -136,14 +148,68 @@ def _stage_sections(results: list[dict]) -> list[str]:
         out += ["", "### Ratio to the baseline's KSP time", "",
                 "Baseline: GMRES + BoomerAMG (PETSc's BoomerAMG defaults, rtol 1e-12) on the "
                 "5-point Laplacian with the same number of unknowns (grid), same ranks, same "
-                "run.", ""]
-        out += _table(["ranks", "N", *short, "pre-solve", "KSP", "total",
+                "run; in 3D (a domain after the scheme's name) the 7-point Laplacian on the "
+                "unit cube's grid (FD7).", ""]
+        out += _table([*KEY_HEAD, *short, "pre-solve", "KSP", "total",
                        "FD5 setup + solve s (its)"], rows)
+    cpu = [e for e in results if e.get("cpu_ratios")]
+    if cpu:
+        out += ["", "### CPU time, and its ratio to the baseline's KSP CPU time", "",
+                "Each rank's CPU time (`time.process_time`) of every stage, the maximum over "
+                "ranks, over the same of the baseline's KSP (PC setup + solve): what the load "
+                "of a shared machine does not inflate. *cpu s*: the seconds of pre-solve, "
+                "KSP and total (the sum of the stages).", ""]
+        out += _table([*KEY_HEAD, *short, "pre-solve", "KSP", "total", "cpu s (pre, KSP, "
+                       "total)", "baseline KSP cpu s"], [
+            [*_key(e), *(_fmt_r(e["cpu_ratios"].get(s)) for s in cols),
+             _fmt_r(e["cpu_ratios"].get("presolve")), _fmt_r(e["cpu_ratios"].get("ksp")),
+             _fmt_r(e["cpu_ratios"].get("total")),
+             ", ".join(format_seconds(v) for v in _cpu_sums(e)),
+             format_seconds((e.get("baseline") or {}).get("cpu_ksp_s"))] for e in cpu])
     out += ["", "### Cost per particle (µs per interior particle)", ""]
-    out += _table(["ranks", "N", *short], [
+    out += _table([*KEY_HEAD, *short], [
         [*_key(e), *("–" if e["us_per_particle"].get(s) is None
                     else f"{e['us_per_particle'][s]:.2f}" for s in cols)] for e in results])
     return out
+
+
+def _cpu_sums(e: dict) -> tuple[float, float, float]:
+    """(pre-solve, KSP, total) CPU seconds of an entry (sums of its stages)."""
+    c = e.get("cpu_times") or {}
+    pre = sum(c.get(s, 0.0) for s in STAGES[:6])
+    ksp = sum(c.get(s, 0.0) for s in ("pc setup", "solve"))
+    return pre, ksp, sum(c.get(s, 0.0) for s in STAGES)
+
+
+def _stage_memory(results: list[dict]) -> list[str]:
+    """The memory of each stage (entries that recorded it, N ≥ 10^5)."""
+    big = [e for e in results if e.get("stage_peak_rss_mb")
+           and e["interior_particles"] >= 100_000]
+    if not big:
+        return []
+    cols = [s for s in STAGES if any(s in e["stage_peak_rss_mb"] for e in big)]
+    rows = []
+    for e in big:
+        start = e.get("rss_at_start_mb") or [0.0] * e["ranks"]
+        peak, after = e["stage_peak_rss_mb"], e.get("rss_after_stage_mb") or {}
+
+        def cell(s, peak=peak, after=after, start=start):
+            if s not in peak:
+                return "–"
+            p = max(a - b for a, b in zip(peak[s], start))
+            left = max(a - b for a, b in zip(after[s], start)) if s in after else None
+            return f"{p:.0f}" + ("" if left is None else f" / {left:.0f}")
+        rows.append([*_key(e), *(cell(s) for s in cols),
+                     f"{max(above_start(e)):.0f}", f"{e['peak_rss_sum_mb']:.0f}"])
+    return ["", "### Memory of each stage", "",
+            "Per rank, MB above its resident set at the start of the run (maximum over "
+            "ranks): *peak / after*, the peak during the stage (the high-water mark is reset "
+            "when a stage starts) and what was resident when it ended (after its last call: "
+            "the halo and stencil run again for the few rows that reach past the first halo). "
+            "Freed arrays go back to the system (`pipeline.memory.allow_returning_memory`), "
+            "so a stage's peak is what it holds with what the stages before it left.", "",
+            *_table([*KEY_HEAD, *(SHORT_NAMES[s] for s in cols), "run peak", "sum MB"],
+                    rows)]
 
 
 def _memory_sections(results: list[dict]) -> list[str]:
@@ -151,7 +217,7 @@ def _memory_sections(results: list[dict]) -> list[str]:
            "Peak RSS: each rank's high-water mark during the run (reset at its start); "
            "*above start*: the same minus the rank's RSS when the run began (interpreter, "
            "MPI, PETSc, warm-up: about the same for every N).", ""]
-    out += _table(["ranks", "N", "its", "δ", "nonzeros/row", "peak RSS per rank MB", "sum MB",
+    out += _table([*KEY_HEAD, "its", "δ", "nonzeros/row", "peak RSS per rank MB", "sum MB",
                    "above start per rank MB"], [
         [*_key(e), str(e["iterations"]),
          f"{e['delta']:.2e}", f"{e['nonzeros_per_row']:.1f}",
@@ -173,8 +239,8 @@ def _memory_sections(results: list[dict]) -> list[str]:
                 "start of the run, MB (maximum over ranks); the mark only grows, so the "
                 "stage where it jumps sets the peak. The KD-tree queries and the fits run "
                 "in *stencil*.", ""]
-        out += _table(["ranks", "N", *(SHORT_NAMES[s] for s in cols)], rows)
-    return out
+        out += _table([*KEY_HEAD, *(SHORT_NAMES[s] for s in cols)], rows)
+    return out + _stage_memory(results)
 
 
 def tta_section(tta: dict) -> list[str]:
@@ -211,7 +277,14 @@ python benchmarks/targets.py docs/results/bench/bench.json docs/results/bench/be
   Laplacian (FD5 on a grid of about N unknowns), assembled once and solved 3 times with
   PETSc's BoomerAMG defaults (`bench.BASELINE_OPTIONS`), the fastest counting. Ratios to
   its KSP time keep numbers of a noisy machine comparable across runs.
-- **Memory**: each rank's resident-set high-water mark, reset at the start of each run.
+- **CPU time** of every stage too (`time.process_time`, the maximum over ranks), and its
+  ratio to the baseline's KSP CPU time: the load of a shared machine inflates wall times,
+  not these.
+- **Memory**: each rank's resident-set high-water mark, reset at the start of each run,
+  and at the start of every stage (the memory of each stage).
+- **3D**: `scripts/run bench --domain box:0,0,0,1,1,1` (or `ball:…`, `shell:…`) solves the
+  3D analogue of the solution on particles in that domain, against FD7 (the 7-point
+  Laplacian on the unit cube's grid of about N unknowns) in the same run.
 - **Time to accuracy**: the smallest count (steps ≤ 15 %) at which each method reaches
   the target δ, and the wall time of a full solve there (generation to solution).
 """
