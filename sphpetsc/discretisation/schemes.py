@@ -367,8 +367,13 @@ PRESETS: dict[str, Scheme] = {
 #: The 3D forms of the presets (:meth:`Scheme.in_dimension`), measured in
 #: docs/results/three_d/three_d_orders.md: ``lsq4p`` fits a quintic per particle to 85
 #: neighbours (56 monomials; the 2D 45 cannot determine it) with the 77-node ball rule of
-#: degree 9 and the global h (Halton and uniform random particles; clustered ones want
-#: ``smoothing="local"`` and 118 neighbours, docs/results/three_d/disorder.md); ``lsq`` is
+#: degree 9 and, as in 2D, the local h, the Lebesgue refit and the widening of poor rows
+#: (the particle-set rule carried to 3D, docs/results/three_d/disorder.md): on 20,000
+#: clustered particles in the cube, 2 ranks, the global h took 188 GMRES + AMG iterations
+#: with 279 nonzeros per row (96 rows still poor after three widenings), the local h 99
+#: with 138 (48), the same δ 5e-8; Halton and uniform random particles solve alike with
+#: either (3,000: δ 1.081e-7 / 1.081e-7 and 2.696e-7 / 2.693e-7; 118 neighbours cost
+#: uniform random particles 1.9× in δ at 10,000); ``lsq`` is
 #: the second-order row of 3D: Brookshaw's kernel on the 15-node rule of degree 5 with a
 #: cubic per particle to 36 (the per-node cubic of 2D costs 15–25× more in 3D for the
 #: same order). ``lsq6p`` (120 monomials, a 235-node rule) has no 3D form yet.
@@ -376,8 +381,8 @@ PRESETS_3D: dict[str, Scheme] = {
     "lsq": Scheme("lsq", quadrature=15, interpolation="lsqp", degree=3, neighbours=36,
                   dim=3),
     "lsq4p": Scheme("lsq4p", quadrature=77, interpolation="lsqp", degree=5, neighbours=85,
-                    kernel="corrected4", solver_options=_CORRECTED_AMG, lebesgue=_LEBESGUE,
-                    dim=3),
+                    kernel="corrected4", smoothing="local", solver_options=_CORRECTED_AMG,
+                    lebesgue=_LEBESGUE, dim=3),
 }
 
 #: The preset of the CLI and of every library call that is given no scheme (module doc).
