@@ -331,14 +331,18 @@ class LinearSystem:
         it up) cost less than that set-up. A fresh set-up becomes the new yardstick; a
         reuse that did not pay makes the next update set up afresh, and if it was the
         first reuse of its set-up, the next
-        :data:`~sphpetsc.pipeline.moving.REUSE_RETRY` updates too."""
+        :data:`~sphpetsc.pipeline.moving.REUSE_RETRY` updates too. The yardstick records
+        how its solve started (``start``: zero, the previous or the carried solution), so a
+        reuse is only judged against a set-up that started alike."""
         st = self._state
         st["reusing"] = False
         if not reused:
             st["fresh"] = {"iterations": iterations, "setup": times.get("pc setup", 0.0),
-                           "per_iteration": times.get("solve", 0.0) / max(iterations, 1)}
+                           "per_iteration": times.get("solve", 0.0) / max(iterations, 1),
+                           "start": st.pop("start", "zero")}
             st["reuse_count"] = 0
             return
+        st.pop("start", None)
         st["reuse_count"] = st.get("reuse_count", 0) + 1
         f = st.get("fresh")
         if f is None:
@@ -378,7 +382,7 @@ class LinearSystem:
         self.problem = problem
 
     def update_positions(self, points, *, reuse_preconditioner: bool | None = None,
-                         initial_guess: bool = True,
+                         initial_guess: bool | str = True,
                          log: Callable[[str], None] | None = None) -> None:
         """Re-assemble A and b for new positions of the same particles (an ISPH step);
         collective. The next :meth:`solve` reuses this system's KSP.
@@ -400,11 +404,18 @@ class LinearSystem:
             a reused solve's extra iterations (over those of the solve that set it up,
             at that solve's time per iteration, maximum over ranks) cost less than the
             set-up did; a first reuse that does not pay is retried only after
-            :data:`~sphpetsc.pipeline.moving.REUSE_RETRY` updates. A reused one that
-            fails is set up afresh; a repartition always sets it up afresh.
-        initial_guess : bool
+            :data:`~sphpetsc.pipeline.moving.REUSE_RETRY` updates. The solve that set it
+            up must have started as the next one will (zero, previous or carried guess):
+            the first update after :func:`~sphpetsc.api.assemble` (whose solve started
+            from zero) sets it up afresh. A reused one that fails is set up afresh; a
+            repartition always sets it up afresh.
+        initial_guess : bool or {'carried', 'previous'}
             Start the next solve from the previous solution (``KSPSetInitialGuessNonzero``;
-            the tolerance stays relative to ‖b‖, so the answer is as accurate).
+            the tolerance stays relative to ‖b‖, so the answer is as accurate). True or
+            ``'carried'``: that solution carried to the new positions by a local quadratic
+            fit (:func:`~sphpetsc.pipeline.moving.carried_guess`; docs/results/moving/: 13
+            instead of 21 iterations at 0.1·dx a step); ``'previous'``: its values as
+            they were; False: zero.
         log : callable, optional
             Progress messages.
 
@@ -489,6 +500,10 @@ class LinearSystem:
         st["radius"] = radius
         if renumber:
             self._set_partition(keys, radius)
+        guessing = bool(initial_guess) and not renumber and "last_x" in st
+        start = ("previous" if initial_guess == "previous" else "carried") if guessing \
+            else "zero"
+        st["start"] = start
         # the KSP keeps its type and options; its operators are the new matrices
         reuse = self.reuse_preconditioner if reuse_preconditioner is None \
             else reuse_preconditioner
@@ -498,8 +513,8 @@ class LinearSystem:
             elif st.get("skip", 0) > 0:
                 st["skip"] -= 1
                 reuse = False
-            else:
-                reuse = "fresh" in st
+            else:  # a yardstick that started as this solve will (guess or not)
+                reuse = st.get("fresh", {}).get("start") == start
         reuse = bool(reuse) and not renumber and self.solver is not None \
             and self.solver.own
         if self.solver is not None:
@@ -507,8 +522,12 @@ class LinearSystem:
             if self.solver.own:
                 self.solver.ksp.getPC().setReusePreconditioner(reuse)
         st["reusing"] = reuse
-        if initial_guess and not renumber and "last_x" in st:
-            st["guess"] = st["last_x"]
+        if guessing:
+            inner = ~own.boundary
+            with stages("initial guess"):
+                st["guess"] = moving.initial_guess(
+                    initial_guess, own.points[inner], pts[inner],
+                    self.petsc_index[inner] - self.own_range[0], st["last_x"])
         else:
             st.pop("guess", None)
         for obj in old:

@@ -57,9 +57,11 @@ def test_moved_system_solves_like_a_fresh_one(reuse):
             sol = system.solve()
             assert np.array_equal(sol.particles.points, pts)
             assert sol.meta["updates"] == step
-            # None: the first update reuses the set-up, later ones as it pays
-            if reuse is not None or step == 1:
-                assert sol.meta["preconditioner_reused"] == (reuse is not False)
+            # None: the first update sets up afresh (the solve of the assembly started from
+            # zero, this one from the carried guess: no yardstick that started alike),
+            # the second reuses that set-up; True and False as they say
+            expect = (step == 2) if reuse is None else reuse
+            assert sol.meta["preconditioner_reused"] == expect
             assert sol.meta["initial_guess"]
             fresh = sphpetsc.solve(replace(system.particles,
                                            points=system.particles.points.copy()), problem)
