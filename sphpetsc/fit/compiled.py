@@ -19,27 +19,28 @@ from __future__ import annotations
 import numpy as np
 
 from sphpetsc.fit.compiled_fits import fit_tables
-from sphpetsc.fit.compiled_kernels import lsq_kernel, particle_kernel
+from sphpetsc.fit.compiled_kernels import lsq_kernel, particle_kernel, sums_kernel
 from sphpetsc.fit.compiled_rows import rows_kernel
-from sphpetsc.fit.constants import QR_FROM
+from sphpetsc.fit.constants import LIMIT, QR_FROM
 from sphpetsc.fit.monomials import n_monomials
 from sphpetsc.fit.per_node import DEGREES
-from sphpetsc.fit.per_particle import per_particle
+from sphpetsc.fit.per_particle import PerParticleLeastSquares, per_particle
 from sphpetsc.fit.protocol import Interpolation, Interpolator, check_fit_arguments, grouped_queries
-from sphpetsc.fit.widening import not_determined, widen_rows, widened
+from sphpetsc.fit.widening import FINE, NOT_DETERMINED, not_determined, widen_rows, widened
 from sphpetsc.neighbours.cells import CellIndex, build_cells
 from sphpetsc.neighbours.compiled import first_radius_fallback
 from sphpetsc.neighbours.constants import BLOCK_BETA, BLOCK_OCCUPANCY
 
-__all__ = ["MAX_DEGREE", "CompiledLeastSquares", "CompiledPerParticle", "build_cells",
-           "kernels", "lsq_around", "particle_around"]
+__all__ = ["MAX_DEGREE", "CompiledLeastSquares", "CompiledPerParticle", "CompiledRowSums",
+           "build_cells",
+           "kernels", "lsq_around", "lsq_codes", "particle_around"]
 
 MAX_DEGREE = DEGREES[-1]
 
 
 def kernels() -> list:
     """The compiled kernels the rules call (for a count of their signatures)."""
-    return [lsq_kernel, particle_kernel, rows_kernel]
+    return [lsq_kernel, particle_kernel, rows_kernel, sums_kernel]
 
 
 def _check_queries(name: str, cells: CellIndex, degree: int, k: int) -> None:
@@ -86,6 +87,17 @@ def lsq_around(cells: CellIndex, degree: int, k: int, q: np.ndarray,
         not reproduce its monomials to 1e-4 (rank-deficient V; the coefficients are
         meaningless).
     """
+    res = lsq_codes(cells, degree, k, q, valid, beta)
+    res[3] = res[3] != 0
+    return tuple(res) if return_error else tuple(res[:4])
+
+
+def lsq_codes(cells: CellIndex, degree: int, k: int, q: np.ndarray,
+              valid: np.ndarray | None = None, beta: float = BLOCK_BETA,
+              lebesgue: float = np.inf) -> list:
+    """:func:`lsq_around` with the fits' codes (int8, :mod:`sphpetsc.fit.widening`: 1 not
+    determined, 3 a Lebesgue constant Σ|c| above ``lebesgue``, 0 fine) for ``bad``, and
+    the exactness errors: [indices, coefficients, reach, codes, errors]."""
     _check_queries("lsq_around", cells, degree, k)
     q = np.asarray(q, dtype=np.float64)
     if q.ndim != 3:
@@ -97,14 +109,12 @@ def lsq_around(cells: CellIndex, degree: int, k: int, q: np.ndarray,
     indices = np.empty((nq, k), dtype=np.int64)
     coefs = np.empty((nq, k))
     reach = np.empty(nq)
-    bad = np.empty(nq, dtype=np.bool_)
+    bad = np.empty(nq, dtype=np.int8)
     err = np.empty(nq)
     lsq_kernel(q, valid, int(degree), int(k), cells, float(beta),
-               first_radius_fallback(cells, k, beta), fit_tables(degree), indices, coefs,
-               reach, bad, err)
-    if return_error:
-        return indices, coefs, reach, bad, err
-    return indices, coefs, reach, bad
+               first_radius_fallback(cells, k, beta), fit_tables(degree), float(lebesgue),
+               indices, coefs, reach, bad, err)
+    return [indices, coefs, reach, bad, err]
 
 
 def particle_around(cells: CellIndex, degree: int, k: int, centres: np.ndarray, q: np.ndarray,
@@ -188,13 +198,18 @@ class CompiledLeastSquares(_CompiledFits, Interpolator):
         Refit a query whose k nearest do not determine the polynomial to its ⌈1.5 k'⌉
         nearest until one does (default: from degree 5 on, as the numpy path); without it
         such a query raises ``ValueError``.
+    lebesgue : float, optional
+        With ``widen``: a fit whose Lebesgue constant Σ|c| exceeds this is refitted
+        likewise, at most :data:`~sphpetsc.fit.constants.LEBESGUE_ROUNDS` times (default:
+        no bound).
     """
 
     name = "lsq"
 
     def __init__(self, points: np.ndarray, ids: np.ndarray, degree: int = 3, k: int = 20,
-                 widen: bool | None = None):
+                 widen: bool | None = None, lebesgue: float = np.inf):
         super().__init__(points, ids, degree, k, degree >= QR_FROM if widen is None else widen)
+        self.lebesgue = float(lebesgue)
         self._slot = np.full(0, -1, dtype=np.int64)
 
     def around(self, centres: np.ndarray, q: np.ndarray, valid: np.ndarray | None = None
@@ -205,7 +220,9 @@ class CompiledLeastSquares(_CompiledFits, Interpolator):
         """
         centres = np.asarray(centres, dtype=float).reshape(-1, 2)
         q = np.asarray(q, dtype=float).reshape(len(centres), -1, 2)
-        idx, coef, reach, bad = lsq_around(self.cells, self.degree, self.k, q, valid)
+        idx, coef, reach, code, _ = lsq_codes(self.cells, self.degree, self.k, q, valid,
+                                              lebesgue=self.lebesgue)
+        bad = code == NOT_DETERMINED if not self.widen else code != FINE
         if bad.any():
             qv = q.reshape(-1, 2) if valid is None else q[np.asarray(valid, dtype=bool)]
             if not self.widen:
@@ -216,7 +233,7 @@ class CompiledLeastSquares(_CompiledFits, Interpolator):
         return Interpolation(idx, coef, reach)
 
     def _fit(self, k: int, q: np.ndarray):
-        return lsq_around(self.cells, self.degree, k, q)
+        return lsq_codes(self.cells, self.degree, k, q, lebesgue=self.lebesgue)[:4]
 
     def assemble_chunk(self, rows: np.ndarray, xr: np.ndarray, q: np.ndarray,
                        valid: np.ndarray, w: np.ndarray, diag: np.ndarray,
@@ -272,7 +289,7 @@ class CompiledLeastSquares(_CompiledFits, Interpolator):
             c(rows, np.int64), c(xr), c(q), c(valid, np.bool_), c(w), c(diag), scale, drop,
             self.widen, c(is_bnd, np.bool_), c(gvals), self.degree, self.k, self.cells,
             BLOCK_BETA, first_radius_fallback(self.cells, self.k, BLOCK_BETA),
-            fit_tables(self.degree), self._slot, counts, cols, vals, rhs, reach)
+            fit_tables(self.degree), self.lebesgue, self._slot, counts, cols, vals, rhs, reach)
         return done, counts[:done], cols[:nnz], vals[:nnz], rhs[:done], reach[:done]
 
 
@@ -307,3 +324,22 @@ class CompiledPerParticle(_CompiledFits, Interpolator):
 
     def _fit(self, k, c, qc, vc):
         return particle_around(self.cells, self.degree, k, c, qc, vc, lebesgue=self.lebesgue)
+
+
+class CompiledRowSums(PerParticleLeastSquares):
+    """The rule ``lsqp`` in any dimension with its row sums compiled: the numpy rule
+    (:class:`~sphpetsc.fit.per_particle.PerParticleLeastSquares`: its KD-tree search,
+    refits and :meth:`around`) whose fits and row sums
+    (:meth:`~sphpetsc.fit.per_particle.PerParticleLeastSquares.row_sums`, what the stencil
+    asks of a 3D rule) run in :func:`~sphpetsc.fit.compiled_kernels.sums_kernel`: the same
+    QR as the 2D kernels, on z (d, k)."""
+
+    def _fit_sums(self, k: int, z: np.ndarray, e: np.ndarray, v: np.ndarray, w: np.ndarray):
+        s = len(z)
+        val, leb = np.empty((s, k)), np.empty(s)
+        sing = np.empty(s, dtype=np.bool_)
+        sums_kernel(np.ascontiguousarray(np.transpose(z, (0, 2, 1))), np.ascontiguousarray(e),
+                    np.ascontiguousarray(v, dtype=np.bool_), np.ascontiguousarray(w, dtype=float),
+                    fit_tables(self.degree, z.shape[2]),
+                    float(min(self.lebesgue, LIMIT)), val, leb, sing)
+        return val, leb, sing

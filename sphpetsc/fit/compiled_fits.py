@@ -33,7 +33,7 @@ from sphpetsc.neighbours.jit import kernel
 
 __all__ = ["FIT_MATH", "FitTables", "Scratch", "apply_q", "exactness_error", "fit_normal",
            "fit_qr", "fit_tables", "householder", "monomials_into", "qr_evaluate",
-           "qr_factor", "scratch"]
+           "qr_factor", "r_transposed_solve", "scratch"]
 
 #: numba's fastmath flags of the fits: reassociate and fuse, never assume finite values.
 FIT_MATH = {"reassoc", "contract", "arcp"}
@@ -61,8 +61,7 @@ class Scratch(NamedTuple):
     bd2: np.ndarray  #: (k,) squared distances of the k nearest
     slots: np.ndarray  #: (k,) their slots in the cell index's order
     idx: np.ndarray  #: (k,) their indices (the particles' original order)
-    zx: np.ndarray  #: (k,) scaled offsets, x
-    zy: np.ndarray  #: (k,) y
+    z: np.ndarray  #: (d, k) scaled offsets, one row per variable
     c: np.ndarray  #: (k,) coefficients
     mon: np.ndarray  #: (n2, k) monomials of the normal equations
     mom: np.ndarray  #: (n2,) moments
@@ -73,41 +72,42 @@ class Scratch(NamedTuple):
     cnorm: np.ndarray  #: (nm,) column norms of V
     rdiag: np.ndarray  #: (nm,) diagonal of R
     phi: np.ndarray  #: (nm, 1) monomials at an evaluation point
-    ex: np.ndarray  #: (1,) an evaluation point, scaled, x
-    ey: np.ndarray  #: (1,) y
+    e: np.ndarray  #: (d, 1) an evaluation point, scaled
     w: np.ndarray  #: (nm,) R⁻ᵀ φ
 
 
 @kernel()
-def scratch(nm, n2, k):
-    """A :class:`Scratch` for k neighbours, nm monomials (n2 of twice the degree)."""
+def scratch(nm, n2, k, d):
+    """A :class:`Scratch` for k neighbours in d variables, nm monomials (n2 of twice the
+    degree)."""
     return Scratch(np.empty(k), np.empty(k, dtype=np.int64), np.empty(k, dtype=np.int64),
-                   np.empty(k), np.empty(k),
+                   np.empty((d, k)),
                    np.empty(k), np.empty((n2, k)), np.empty(n2), np.empty((nm, nm)),
                    np.empty(nm), np.empty((nm, k)), np.empty(nm), np.empty(nm), np.empty(nm),
-                   np.empty((nm, 1)), np.empty(1), np.empty(1), np.empty(nm))
+                   np.empty((nm, 1)), np.empty((d, 1)), np.empty(nm))
 
 
 @numba.njit(inline="always")
-def monomials_into(out, zx, zy, k, count, parent, var, shift):
-    """Rows a − shift of ``out`` (1 ≤ a < count) ← the monomials a of (zx, zy) (k,), by
-    the recurrence (one product each); the constant's row is the caller's."""
-    ox, oy = out[1 - shift], out[2 - shift]
-    for m in range(k):
-        ox[m] = zx[m]
-        oy[m] = zy[m]
-    for a in range(3, count):  # 1-d row slices: unit-stride loops LLVM vectorises
-        oa, op = out[a - shift], out[parent[a] - shift]
-        za = zy if var[a] else zx
+def monomials_into(out, z, k, count, parent, var, shift):
+    """Rows a − shift of ``out`` (1 ≤ a < count) ← the monomials a of z (d, k), by the
+    recurrence (one product each; the d of degree 1 copied); the constant's row is the
+    caller's."""
+    d = z.shape[0]
+    for a in range(1, d + 1):  # x, y (, z): the monomials of degree 1 come first
+        oa, za = out[a - shift], z[a - 1]
+        for m in range(k):
+            oa[m] = za[m]
+    for a in range(d + 1, count):  # 1-d row slices: unit-stride loops LLVM vectorises
+        oa, op, za = out[a - shift], out[parent[a] - shift], z[var[a]]
         for m in range(k):
             oa[m] = op[m] * za[m]
 
 
 @kernel(fastmath=FIT_MATH, error_model="numpy")
-def fit_normal(zx, zy, k, parent, var, gidx, mon, mom, chol, y, c):
+def fit_normal(z, k, parent, var, gidx, mon, mom, chol, y, c):
     """Normal-equation fit of the numpy path (constant monomial last) into ``c``."""
     nm, n2 = gidx.shape[0], parent.shape[0]
-    monomials_into(mon, zx, zy, k, n2, parent, var, 0)
+    monomials_into(mon, z, k, n2, parent, var, 0)
     mom[0] = k
     for a in range(1, n2):
         ma = mon[a]
@@ -199,7 +199,7 @@ def apply_q(vt, tau, nref, c):
 
 
 @kernel(fastmath=FIT_MATH, error_model="numpy")
-def fit_qr(zx, zy, k, nm, parent, var, vt, tau, cnorm, rdiag, c, mon):
+def fit_qr(z, k, nm, parent, var, vt, tau, cnorm, rdiag, c, mon):
     """Householder QR fit: c = Q R⁻ᵀ e_const with the constant column last.
 
     ``vt`` (nm, k) holds the columns of V (one contiguous row per monomial): the
@@ -210,8 +210,8 @@ def fit_qr(zx, zy, k, nm, parent, var, vt, tau, cnorm, rdiag, c, mon):
     """
     for m in range(k):
         vt[nm - 1, m] = 1.0
-    monomials_into(vt, zx, zy, k, nm, parent, var, 1)
-    monomials_into(mon, zx, zy, k, nm, parent, var, 0)
+    monomials_into(vt, z, k, nm, parent, var, 1)
+    monomials_into(mon, z, k, nm, parent, var, 0)
     worst = householder(vt, k, nm, nm - 1, cnorm, tau, rdiag)
     # residual of the constant column: zero its first nm−1 entries, transform back
     rr = 0.0
@@ -246,28 +246,35 @@ def exactness_error(k, nm, mon, c):
 
 
 @kernel(fastmath=FIT_MATH, error_model="numpy")
-def qr_factor(zx, zy, k, nm, parent, var, vt, tau, rdiag, cnorm):
+def qr_factor(z, k, nm, parent, var, vt, tau, rdiag, cnorm):
     """Householder QR of the Vandermonde V (k × nm, monomials in the standard order with
     the constant first), stored transposed in ``vt`` (nm, k) (:func:`householder`).
     Returns min_j |R_jj| / ‖V_j‖."""
     for m in range(k):
         vt[0, m] = 1.0
-    monomials_into(vt, zx, zy, k, nm, parent, var, 0)
+    monomials_into(vt, z, k, nm, parent, var, 0)
     return householder(vt, k, nm, nm, cnorm, tau, rdiag)
 
 
-@kernel(fastmath=FIT_MATH, error_model="numpy")
-def qr_evaluate(ex, ey, k, nm, parent, var, vt, tau, rdiag, phi, w, c):
-    """Coefficients c (k,) of the fitted polynomial's value at the scaled point
-    (ex[0], ey[0]): c = Q R⁻ᵀ φ(e), from the factors of :func:`qr_factor`."""
+@numba.njit(inline="always")
+def r_transposed_solve(e, nm, parent, var, vt, rdiag, phi, w):
+    """w = R⁻ᵀ φ(e) (nm,) at the scaled point e (d, 1), R from :func:`qr_factor` (φ into
+    ``phi`` (nm, 1)): the fit's value at e is (Q [w; 0]) · u."""
     phi[0, 0] = 1.0
-    monomials_into(phi, ex, ey, 1, nm, parent, var, 0)
+    monomials_into(phi, e, 1, nm, parent, var, 0)
     for a in range(nm):  # Rᵀ w = φ (forward substitution; R[b, a] = vt[a, b])
         t = phi[a, 0]
         va = vt[a]
         for b in range(a):
             t -= va[b] * w[b]
         w[a] = t / rdiag[a]
+
+
+@kernel(fastmath=FIT_MATH, error_model="numpy")
+def qr_evaluate(e, k, nm, parent, var, vt, tau, rdiag, phi, w, c):
+    """Coefficients c (k,) of the fitted polynomial's value at the scaled point e (d, 1):
+    c = Q R⁻ᵀ φ(e), from the factors of :func:`qr_factor`."""
+    r_transposed_solve(e, nm, parent, var, vt, rdiag, phi, w)
     for i in range(nm):
         c[i] = w[i]
     for i in range(nm, k):

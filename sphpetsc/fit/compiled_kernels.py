@@ -12,7 +12,9 @@ Why no ``inline="always"`` helper, no NamedTuple field read in the query loop an
 function between the loop and the search: numba counts references to the arrays a
 function hands on to another, on every call, and an inlined helper's or a tuple's arrays
 likewise; once per query that cost 4 to 10 % of the per-node kernel at degree 3
-(docs/results/compiled_kernel/compiled_kernel.md). All on one thread; 2D queries.
+(docs/results/compiled_kernel/compiled_kernel.md). All on one thread. The search is 2D;
+the fits take z (d, k) in any dimension: :func:`sums_kernel`, the per-particle rows of 3D
+(their neighbours found by the numpy path's KD-tree), runs the same QR.
 """
 
 from __future__ import annotations
@@ -20,43 +22,47 @@ from __future__ import annotations
 import numpy as np
 
 from sphpetsc.fit.compiled_fits import (
+    FIT_MATH,
+    apply_q,
     exactness_error,
     fit_normal,
     fit_qr,
     qr_evaluate,
     qr_factor,
+    r_transposed_solve,
     scratch,
 )
 from sphpetsc.fit.constants import EXACTNESS, LIMIT, QR_FROM, RANK
 from sphpetsc.neighbours.compiled import k_nearest
 from sphpetsc.neighbours.jit import kernel
 
-__all__ = ["fit_nodes", "lsq_kernel", "particle_kernel"]
+__all__ = ["fit_nodes", "lsq_kernel", "particle_kernel", "sums_kernel"]
 
 
 @kernel(error_model="numpy")
-def fit_nodes(qs, valid, degree, k, cells, beta, fallback, tab, s, out_idx, out_coef,
-              out_reach, out_bad, out_err):
+def fit_nodes(qs, valid, degree, k, cells, beta, fallback, tab, lebesgue, s, out_idx,
+              out_coef, out_reach, out_bad, out_err):
     """The k nearest and the fit of every valid query of ``qs`` (M, P, 2), into rows 0, 1,
     … of the outputs (the valid queries, row-major): indices, coefficients, reach d_k,
-    ``bad`` where a coefficient is not finite, Σ|c| exceeds the limit, the fit does not
-    reproduce its monomials or (QR) V is rank deficient, and the exactness error. ``s``
-    is a :class:`~sphpetsc.fit.compiled_fits.Scratch` for k neighbours."""
+    ``bad`` (int8, the codes of :mod:`sphpetsc.fit.widening`): 1 where a coefficient is
+    not finite, Σ|c| exceeds the limit, the fit does not reproduce its monomials or (QR) V
+    is rank deficient, else 3 where Σ|c| exceeds ``lebesgue``, else 0; and the exactness
+    error. ``s`` is a :class:`~sphpetsc.fit.compiled_fits.Scratch` for k neighbours."""
     parent, var, gidx = tab
     nm = gidx.shape[0]
-    bd2, slots, idx, zx, zy, c, mon, mom, chol, y, vt, tau, cnorm, rdiag = s[:14]
+    bd2, slots, idx, z, c, mon, mom, chol, y, vt, tau, cnorm, rdiag = s[:13]
     row = 0
     for i in range(qs.shape[0]):
         for j in range(qs.shape[1]):
             if not valid[i, j]:
                 continue
             dk = k_nearest(cells, qs[i, j, 0], qs[i, j, 1], k, beta, fallback, bd2, slots,
-                           idx, zx, zy)
+                           idx, z)
             rank = np.inf
             if degree < QR_FROM:
-                fit_normal(zx, zy, k, parent, var, gidx, mon, mom, chol, y, c)
+                fit_normal(z, k, parent, var, gidx, mon, mom, chol, y, c)
             else:
-                rank = fit_qr(zx, zy, k, nm, parent, var, vt, tau, cnorm, rdiag, c, mon)
+                rank = fit_qr(z, k, nm, parent, var, vt, tau, cnorm, rdiag, c, mon)
             exact = exactness_error(k, nm, mon, c)
             total = 0.0
             for m in range(k):
@@ -64,18 +70,19 @@ def fit_nodes(qs, valid, degree, k, cells, beta, fallback, tab, s, out_idx, out_
                 out_coef[row, m] = c[m]
                 total += abs(c[m])
             out_reach[row] = dk
-            out_bad[row] = not (total <= LIMIT and exact <= EXACTNESS and rank > RANK)
+            out_bad[row] = (0 if total <= lebesgue else 3) if (
+                total <= LIMIT and exact <= EXACTNESS and rank > RANK) else 1
             out_err[row] = exact  # NaN too: not below the limits
             row += 1
 
 
 @kernel(error_model="numpy")
-def lsq_kernel(qs, valid, degree, k, cells, beta, fallback, tab, out_idx, out_coef,
-               out_reach, out_bad, out_err):
+def lsq_kernel(qs, valid, degree, k, cells, beta, fallback, tab, lebesgue, out_idx,
+               out_coef, out_reach, out_bad, out_err):
     """:func:`fit_nodes` of all queries, with its scratch."""
     parent, _, gidx = tab
-    fit_nodes(qs, valid, degree, k, cells, beta, fallback, tab,
-              scratch(gidx.shape[0], parent.shape[0], k), out_idx, out_coef, out_reach,
+    fit_nodes(qs, valid, degree, k, cells, beta, fallback, tab, lebesgue,
+              scratch(gidx.shape[0], parent.shape[0], k, 2), out_idx, out_coef, out_reach,
               out_bad, out_err)
 
 
@@ -90,8 +97,8 @@ def particle_kernel(centres, qs, valid, k, cells, beta, fallback, tab, lebesgue,
     constant) above ``lebesgue`` (coefficients still written); 0 = fine."""
     parent, var, gidx = tab
     nm = gidx.shape[0]
-    bd2, slots, idx, zx, zy, c, _, _, _, _, vt, tau, cnorm, rdiag, phi, ex, ey, w = scratch(
-        nm, parent.shape[0], k)
+    bd2, slots, idx, z, c, _, _, _, _, vt, tau, cnorm, rdiag, phi, e, w = scratch(
+        nm, parent.shape[0], k, 2)
     row = 0
     for i in range(qs.shape[0]):
         out_bad[i] = 0
@@ -106,8 +113,8 @@ def particle_kernel(centres, qs, valid, k, cells, beta, fallback, tab, lebesgue,
         if row == first:
             continue
         cx, cy = centres[i, 0], centres[i, 1]
-        dk = k_nearest(cells, cx, cy, k, beta, fallback, bd2, slots, idx, zx, zy)
-        worst = qr_factor(zx, zy, k, nm, parent, var, vt, tau, rdiag, cnorm)
+        dk = k_nearest(cells, cx, cy, k, beta, fallback, bd2, slots, idx, z)
+        worst = qr_factor(z, k, nm, parent, var, vt, tau, rdiag, cnorm)
         if not worst > RANK:  # NaN too
             out_bad[i] = 1
         elif dk < rmax:
@@ -122,9 +129,9 @@ def particle_kernel(centres, qs, valid, k, cells, beta, fallback, tab, lebesgue,
                 out_idx[r, m] = idx[m]
             out_reach[r] = dk + np.sqrt(ox * ox + oy * oy)
             if out_bad[i] == 0 or out_bad[i] == 3:
-                ex[0] = ox / dk
-                ey[0] = oy / dk
-                qr_evaluate(ex, ey, k, nm, parent, var, vt, tau, rdiag, phi, w, c)
+                e[0, 0] = ox / dk
+                e[1, 0] = oy / dk
+                qr_evaluate(e, k, nm, parent, var, vt, tau, rdiag, phi, w, c)
                 total = 0.0
                 for m in range(k):
                     out_coef[r, m] = c[m]
@@ -134,3 +141,69 @@ def particle_kernel(centres, qs, valid, k, cells, beta, fallback, tab, lebesgue,
                 elif total > lebesgue:
                     out_bad[i] = 3
             r += 1
+
+
+@kernel(fastmath=FIT_MATH, error_model="numpy")
+def sums_kernel(z, e, valid, w, tab, bound, out_val, out_leb, out_sing):
+    """One QR fit per centre and its row sum, in any dimension d: the compiled
+    :meth:`~sphpetsc.fit.per_particle.PerParticleLeastSquares.row_sums`.
+
+    Centre i fits its k neighbours at the scaled offsets ``z[i]`` (d, k); its row is
+    Σ_j w[i, j] c(e[i, j]) over the valid nodes (``e`` (M, P, d) the scaled node offsets),
+    written as Q [Σ_j w_ij R⁻ᵀ φ(e_ij); 0] into ``out_val[i]`` (k,). ``out_leb[i]``: the
+    fit's Lebesgue constant max_j Σ_m |c_m(e_ij)|, computed only where the bound
+    √k ‖R⁻ᵀ φ‖ exceeds ``bound`` (else 0: certified below it; NaN stays NaN);
+    ``out_sing[i]``: V rank deficient (the row is then meaningless)."""
+    parent, var, gidx = tab
+    nm = gidx.shape[0]
+    d, k = z.shape[1], z.shape[2]
+    _, _, _, _, c, _, _, _, _, vt, tau, cnorm, rdiag, phi, ev, _ = scratch(
+        nm, parent.shape[0], k, d)
+    ysum = np.empty(nm)
+    ys = np.empty((e.shape[1], nm))  # R⁻ᵀ φ at each valid node
+    root = np.sqrt(k)
+    for i in range(z.shape[0]):
+        out_leb[i] = 0.0
+        out_sing[i] = not qr_factor(z[i], k, nm, parent, var, vt, tau, rdiag, cnorm) > RANK
+        if out_sing[i]:  # NaN too
+            continue
+        for a in range(nm):
+            ysum[a] = 0.0
+        unsure = False
+        nv = 0
+        for j in range(e.shape[1]):
+            if not valid[i, j]:
+                continue
+            for a in range(d):
+                ev[a, 0] = e[i, j, a]
+            y = ys[nv]
+            r_transposed_solve(ev, nm, parent, var, vt, rdiag, phi, y)
+            nv += 1
+            t = 0.0
+            wij = w[i, j]
+            for a in range(nm):
+                t += y[a] * y[a]
+                ysum[a] += wij * y[a]
+            unsure = unsure or not root * np.sqrt(t) <= bound
+        if unsure:  # the Lebesgue constant node by node: c = Q [y; 0]
+            leb = 0.0
+            for r in range(nv):
+                y = ys[r]
+                for a in range(nm):
+                    c[a] = y[a]
+                for a in range(nm, k):
+                    c[a] = 0.0
+                apply_q(vt, tau, nm, c)
+                t = 0.0
+                for m in range(k):
+                    t += abs(c[m])
+                if leb == leb and not t <= leb:  # NaN sticks
+                    leb = t
+            out_leb[i] = leb
+        for a in range(nm):
+            c[a] = ysum[a]
+        for a in range(nm, k):
+            c[a] = 0.0
+        apply_q(vt, tau, nm, c)
+        for m in range(k):
+            out_val[i, m] = c[m]

@@ -15,33 +15,35 @@ import numpy as np
 
 from sphpetsc.fit.compiled_fits import scratch
 from sphpetsc.fit.compiled_kernels import fit_nodes
-from sphpetsc.fit.widening import wider
+from sphpetsc.fit.widening import refit_needed, wider
 from sphpetsc.neighbours.jit import kernel
 
 __all__ = ["rows_kernel"]
 
 _wider = numba.njit(inline="always")(wider)  # the widening's neighbour count
+_refit_needed = numba.njit(inline="always")(refit_needed)  # and its rule
 
 
 @kernel(error_model="numpy")
 def rows_kernel(rows, xr, qs, valid, w, diag, scale, drop, widen, is_bnd, gvals, degree, k,
-                cells, beta, fallback, tab, slot, out_cnt, out_col, out_val, out_rhs,
+                cells, beta, fallback, tab, lebesgue, slot, out_cnt, out_col, out_val, out_rhs,
                 out_reach):
     """Rows of −Δ_h from one fit per valid node, merged in place (see
     :meth:`sphpetsc.fit.compiled.CompiledLeastSquares.assemble_chunk`). ``slot`` (n + 1,)
     is −1 on entry and on return. A node whose k nearest do not determine the fit is
-    refitted to its ⌈1.5 k'⌉ nearest until they do (``widen``, as
-    :func:`sphpetsc.fit.widening.widened`). Returns (rows done, entries written): it stops
-    before a row with a node no fit determines (or any such node without ``widen``); the
-    caller's general path then raises."""
+    refitted to its ⌈1.5 k'⌉ nearest until they do, and one whose Lebesgue constant
+    exceeds ``lebesgue`` up to :data:`~sphpetsc.fit.constants.LEBESGUE_ROUNDS` times
+    (``widen``, the rule of :func:`sphpetsc.fit.widening.widened`). Returns (rows done,
+    entries written): it stops before a row with a node no fit determines (or any such
+    node without ``widen``); the caller's general path then raises."""
     parent, _, gidx = tab
     nm, n2 = gidx.shape[0], parent.shape[0]
-    s = scratch(nm, n2, k)
+    s = scratch(nm, n2, k, 2)
     nq = qs.shape[1]
     n = cells.points.shape[0]
     # the fits of one row's nodes, then of one widened node
     nidx, ncoef = np.empty((nq, k), dtype=np.int64), np.empty((nq, k))
-    nreach, nbad, nerr = np.empty(nq), np.empty(nq, dtype=np.bool_), np.empty(nq)
+    nreach, nbad, nerr = np.empty(nq), np.empty(nq, dtype=np.int8), np.empty(nq)
     ucol = np.empty(nq * k + 1, dtype=np.int64)
     usum = np.empty(nq * k + 1)
     nnz = 0
@@ -49,8 +51,8 @@ def rows_kernel(rows, xr, qs, valid, w, diag, scale, drop, widen, is_bnd, gvals,
         u = 0
         bsum = 0.0
         rmax = 0.0
-        fit_nodes(qs[i:i + 1], valid[i:i + 1], degree, k, cells, beta, fallback, tab, s, nidx,
-                  ncoef, nreach, nbad, nerr)
+        fit_nodes(qs[i:i + 1], valid[i:i + 1], degree, k, cells, beta, fallback, tab,
+                  lebesgue, s, nidx, ncoef, nreach, nbad, nerr)
         r = -1
         for j in range(nq):
             if not valid[i, j]:
@@ -58,15 +60,17 @@ def rows_kernel(rows, xr, qs, valid, w, diag, scale, drop, widen, is_bnd, gvals,
             r += 1
             qx, qy = qs[i, j, 0], qs[i, j, 1]
             kk, idx, coef, at, dk, bad = k, nidx, ncoef, r, nreach[r], nbad[r]
-            while bad and widen and kk < n:  # refit to the ⌈1.5 k'⌉ nearest
+            rounds = 0
+            while widen and kk < n and _refit_needed(bad, rounds):  # the ⌈1.5 k'⌉ nearest
                 kk = _wider(kk, n)
+                rounds += 1
                 idx, coef = np.empty((1, kk), dtype=np.int64), np.empty((1, kk))
-                wreach, wbad = np.empty(1), np.empty(1, dtype=np.bool_)
+                wreach, wbad = np.empty(1), np.empty(1, dtype=np.int8)
                 fit_nodes(qs[i:i + 1, j:j + 1], valid[i:i + 1, j:j + 1], degree, kk, cells,
-                          beta, fallback, tab, scratch(nm, n2, kk), idx, coef, wreach, wbad,
-                          np.empty(1))
+                          beta, fallback, tab, lebesgue, scratch(nm, n2, kk, 2), idx, coef,
+                          wreach, wbad, np.empty(1))
                 at, dk, bad = 0, wreach[0], wbad[0]
-            if bad:  # not determined even by all: the general path raises
+            if bad == 1:  # not determined even by all: the general path raises
                 for a in range(u):
                     slot[ucol[a]] = -1
                 return i, nnz

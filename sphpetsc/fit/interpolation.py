@@ -26,7 +26,8 @@ Rules
 The least-squares rules run through the compiled kernels (:mod:`sphpetsc.fit.compiled`, numba) when
 they import, and through the numpy code otherwise; ``SPHPETSC_BACKEND=numpy`` (or
 ``make_interpolator(..., backend="numpy")``) forces the numpy path, the reference. Points
-in 3D take the numpy path (the compiled kernels are 2D).
+in 3D take the numpy search; the rule ``lsqp`` there (the 3D presets') has its fits and row
+sums compiled (:class:`~sphpetsc.fit.compiled.CompiledRowSums`), ``lsq``/``lsqpa`` are numpy.
 """
 
 from __future__ import annotations
@@ -119,9 +120,10 @@ def make_interpolator(name: str, points: np.ndarray, ids: np.ndarray, spacing: f
     default is served by the numpy path. ``backend`` (one of :data:`BACKENDS`; default the
     environment variable ``SPHPETSC_BACKEND``, else ``auto``) picks the implementation of
     the least-squares rules: the compiled kernel (numba, one thread; ``workers`` is then
-    unused) or the numpy reference. Both give the same rows to rounding. ``lebesgue``
-    (``lsqp``/``lsqpa``): the bound on a fit's Lebesgue constant above which a centre is
-    refitted to more neighbours (:data:`LEBESGUE_ROUNDS`; default none).
+    unused) or the numpy reference. Both give the same rows to rounding. ``lebesgue``: the
+    bound on a fit's Lebesgue constant above which a centre (``lsqp``/``lsqpa``) or a
+    node (``lsq``, where it widens) is refitted to more neighbours
+    (:data:`LEBESGUE_ROUNDS`; default none).
     """
     if name == "nearest3":
         return Nearest3Interpolator(points, ids, workers)
@@ -130,7 +132,14 @@ def make_interpolator(name: str, points: np.ndarray, ids: np.ndarray, spacing: f
     if name not in LEAST_SQUARES:
         raise ValueError(f"interpolation must be one of {list(INTERPOLATIONS)}, got {name!r}")
     use = pick_backend(backend)
-    if np.shape(points)[1] != 2:  # the compiled kernels are 2D (module docstring)
+    dim = np.shape(points)[1]
+    if dim != 2:  # the compiled search is 2D: 3D takes the numpy rule, its row sums
+        if (use == "numba" and name == "lsqp" and fit in (None, "qr")  # compiled
+                and isinstance(degree, (int, np.integer)) and degree in DEGREES):
+            from sphpetsc.fit import compiled
+
+            return compiled.CompiledRowSums(points, ids, degree, neighbours, workers,
+                                            lebesgue=lebesgue)
         use = "numpy"
     default_fit = "qr" if degree >= QR_FROM else "cholesky"
     if name == "lsq" and fit is not None and fit != default_fit:
@@ -142,8 +151,10 @@ def make_interpolator(name: str, points: np.ndarray, ids: np.ndarray, spacing: f
         from sphpetsc.fit import compiled
 
         if name == "lsq":
-            return compiled.CompiledLeastSquares(points, ids, degree, neighbours)
+            return compiled.CompiledLeastSquares(points, ids, degree, neighbours,
+                                                 lebesgue=lebesgue)
         return compiled.CompiledPerParticle(points, ids, degree, neighbours, **per_particle)
     if name == "lsq":
-        return LeastSquaresInterpolator(points, ids, degree, neighbours, workers, fit=fit)
+        return LeastSquaresInterpolator(points, ids, degree, neighbours, workers, fit=fit,
+                                        lebesgue=lebesgue)
     return PerParticleLeastSquares(points, ids, degree, neighbours, workers, **per_particle)

@@ -4,7 +4,8 @@ A polynomial of total degree ``degree`` (1 to 7) is fitted to the k nearest part
 each query (ties by global id), on monomials centred at the query and scaled by the k-th
 distance, and evaluated there (:mod:`sphpetsc.fit.node_fits`). The search is the numpy
 path's grouped search (:class:`~sphpetsc.neighbours.candidates.CandidateSearch`); a fit
-its k nearest do not determine is widened (:mod:`sphpetsc.fit.widening`). This path is
+its k nearest do not determine, or whose Lebesgue constant Σ|c| exceeds the scheme's bound
+(``lebesgue``), is widened (:mod:`sphpetsc.fit.widening`). This path is
 the reference that the compiled kernel (:mod:`sphpetsc.fit.compiled`) is tested against.
 """
 
@@ -15,7 +16,7 @@ import numpy as np
 from sphpetsc.fit.constants import QR_FROM
 from sphpetsc.fit.node_fits import NodeFits
 from sphpetsc.fit.protocol import Interpolation, Interpolator, check_fit_arguments, grouped_queries
-from sphpetsc.fit.widening import not_determined, widen_rows, widened
+from sphpetsc.fit.widening import lebesgue_codes, not_determined, widen_rows, widened
 from sphpetsc.neighbours.candidates import CandidateSearch
 
 __all__ = ["DEGREES", "LeastSquaresInterpolator"]
@@ -34,19 +35,24 @@ class LeastSquaresInterpolator(Interpolator):
     and nothing else does. ``fit`` is the recipe (:data:`~sphpetsc.fit.node_fits.FITS`;
     default Cholesky below degree 5, QR from it). Widening (``widen``; default from degree
     5 on) refits a query whose k nearest do not determine the polynomial to its ⌈1.5 k'⌉
-    nearest until they do; without it such a query is a ``ValueError``.
+    nearest until they do; without it such a query is a ``ValueError``. With widening, a
+    fit whose Lebesgue constant Σ_m |c_m| exceeds ``lebesgue`` (default: no bound) is
+    refitted likewise, at most :data:`~sphpetsc.fit.constants.LEBESGUE_ROUNDS` times
+    (:func:`~sphpetsc.fit.widening.refit_needed`).
     """
 
     name = "lsq"
 
     def __init__(self, points: np.ndarray, ids: np.ndarray, degree: int = 3, k: int = 20,
-                 workers: int = 1, fit: str | None = None, widen: bool | None = None):
+                 workers: int = 1, fit: str | None = None, widen: bool | None = None,
+                 lebesgue: float = np.inf):
         check_fit_arguments("lsq", degree, k, len(points), DEGREES)
         self.fits = NodeFits(degree, ("qr" if degree >= QR_FROM else "cholesky")
                              if fit is None else fit)
         self.fit = self.fits.fit
         self.widen = degree >= QR_FROM if widen is None else bool(widen)
         self.degree, self.k, self.workers = int(degree), int(k), workers
+        self.lebesgue = float(lebesgue)
         self.search = CandidateSearch(points, ids, self.k, workers)
         self.points, self.ids = self.search.points, self.search.ids
 
@@ -96,13 +102,14 @@ class LeastSquaresInterpolator(Interpolator):
         zx = (self.points[idx, 0] - q[:, 0, None]) / dk[:, None]
         zy = (self.points[idx, 1] - q[:, 1, None]) / dk[:, None]
         coef = np.empty_like(zx)
-        return idx, coef, dk, self.fits.qr(zx, zy, coef)
+        return idx, coef, dk, lebesgue_codes(self.fits.qr(zx, zy, coef), coef, self.lebesgue)
 
     def _batch(self, c, q, valid, out_idx, out_coef, out_reach) -> np.ndarray:
         """Neighbours and fits of one batch of centres, written into the out arrays.
 
-        Returns the positions (in the batch's valid queries) of the fits that were not
-        determined (only with widening; otherwise they raise)."""
+        Returns the positions (in the batch's valid queries) of the fits to refit: not
+        determined or above the Lebesgue bound (only with widening; without it the first
+        raises, and the bound is not applied)."""
         rows, idx, px, py, dk = self.search.grouped(c, q, valid, self.k)
         out_idx[:] = idx
         out_reach[:] = dk
@@ -114,9 +121,10 @@ class LeastSquaresInterpolator(Interpolator):
         for lo in range(0, nq, _FIT_CHUNK):
             hi = min(nq, lo + _FIT_CHUNK)
             b = self.fits(px[lo:hi], py[lo:hi], out_coef[lo:hi])
+            if np.any(b) and not self.widen:
+                raise not_determined(self.name, self.k, self.degree, qv[rows[lo:hi][b][0]])
+            if self.widen:
+                b = lebesgue_codes(b, out_coef[lo:hi], self.lebesgue) != 0
             if np.any(b):
-                if not self.widen:
-                    raise not_determined(self.name, self.k, self.degree,
-                                         qv[rows[lo:hi][b][0]])
                 bad.append(lo + np.flatnonzero(b))
         return np.concatenate(bad) if bad else np.empty(0, dtype=np.int64)

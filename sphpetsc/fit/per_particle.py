@@ -206,42 +206,52 @@ class PerParticleLeastSquares(LeastSquaresInterpolator):
         out_val = np.zeros((m, k))
         out_reach = np.empty(int(first[-1]))
         bad = np.zeros(m, dtype=np.int8)
-        bound = min(self.lebesgue, LIMIT) / np.sqrt(k)  # ‖c‖₁ ≤ √k ‖c‖₂ = √k ‖y‖₂
-        for sel, c, idx, dk, vand in self._batches(k, centres, counts, _ROW_CHUNK):
-            rr = np.linalg.qr(vand, mode="r")  # Q = V R⁻¹ is never formed
-            with np.errstate(invalid="ignore", divide="ignore"):
-                worst = (np.abs(np.diagonal(rr, axis1=1, axis2=2))
-                         / np.linalg.norm(vand, axis=1)).min(axis=1)
+        for sel, c, idx, dk, z in self._batches(k, centres, counts, _ROW_CHUNK):
             off = q[sel] - c[:, None, :]
             dist = np.sqrt(np.einsum("...i,...i->...", off, off))
             v = valid[sel]
             rmax = np.where(v, dist, 0.0).max(axis=1)
-            sing = ~(worst > RANK)
-            rr[sing] = np.eye(rr.shape[1])  # placeholder: these centres are refitted
-            phi = monomials.values(off / dk[:, None, None], self.degree)  # (s, P, nm)
-            phi[~v] = 0.0
-            y = forward_substitution(rr, phi)
-            del phi
-            with np.errstate(invalid="ignore"):
-                unsure = ~(np.sqrt(np.einsum("sap,sap->sp", y, y)).max(axis=1) <= bound)
-            leb = np.zeros(len(sel))  # certified ≤ the bound: only compared with it
-            if unsure.any():  # the Lebesgue constant node by node (NaN stays NaN)
-                cu = vand[unsure] @ _backward(rr[unsure], y[unsure])  # (u, k, P)
-                leb[unsure] = np.where(v[unsure], np.abs(cu).sum(axis=1), 0.0).max(axis=1)
+            val, leb, sing = self._fit_sums(k, z, off / dk[:, None, None], v, w[sel])
             big = ~(leb <= LIMIT)
-            ysum = np.einsum("sap,sp->sa", y, w[sel])
             out_idx[sel] = idx
-            out_val[sel] = np.where((sing | big)[:, None], 0.0, np.einsum(
-                "ska,sa->sk", vand, _backward(rr, ysum[:, :, None])[:, :, 0]))
+            out_val[sel] = np.where((sing | big)[:, None], 0.0, val)
             rows = np.concatenate([np.arange(first[i], first[i + 1]) for i in sel])
             out_reach[rows] = (dk[:, None] + dist)[v]
             bad[sel] = np.where(sing | big, 1, np.where(dk < rmax, 2,
                                                         np.where(leb > self.lebesgue, 3, 0)))
         return out_idx, out_val, out_reach, bad
 
+    def _fit_sums(self, k: int, z: np.ndarray, e: np.ndarray, v: np.ndarray, w: np.ndarray):
+        """The fits of a batch of centres and their row sums: z (s, k, d) the neighbours'
+        scaled offsets, e (s, P, d) the nodes', ``v`` the valid nodes, ``w`` their
+        weights (0 where not valid). Returns (sums (s, k), Lebesgue constants (s,): 0 where
+        certified ≤ the bound, rank deficient (s,)). The numpy path; the compiled one is
+        :class:`sphpetsc.fit.compiled.CompiledRowSums`."""
+        vand = monomials.values(z, self.degree)
+        bound = min(self.lebesgue, LIMIT) / np.sqrt(k)  # ‖c‖₁ ≤ √k ‖c‖₂ = √k ‖y‖₂
+        rr = np.linalg.qr(vand, mode="r")  # Q = V R⁻¹ is never formed
+        with np.errstate(invalid="ignore", divide="ignore"):
+            worst = (np.abs(np.diagonal(rr, axis1=1, axis2=2))
+                     / np.linalg.norm(vand, axis=1)).min(axis=1)
+        sing = ~(worst > RANK)
+        rr[sing] = np.eye(rr.shape[1])  # placeholder: these centres are refitted
+        phi = monomials.values(e, self.degree)  # (s, P, nm)
+        phi[~v] = 0.0
+        y = forward_substitution(rr, phi)
+        del phi
+        with np.errstate(invalid="ignore"):
+            unsure = ~(np.sqrt(np.einsum("sap,sap->sp", y, y)).max(axis=1) <= bound)
+        leb = np.zeros(len(z))  # certified ≤ the bound: only compared with it
+        if unsure.any():  # the Lebesgue constant node by node (NaN stays NaN)
+            cu = vand[unsure] @ _backward(rr[unsure], y[unsure])  # (u, k, P)
+            leb[unsure] = np.where(v[unsure], np.abs(cu).sum(axis=1), 0.0).max(axis=1)
+        ysum = np.einsum("sap,sp->sa", y, w)
+        val = np.einsum("ska,sa->sk", vand, _backward(rr, ysum[:, :, None])[:, :, 0])
+        return val, leb, sing
+
     def _batches(self, k: int, centres: np.ndarray, counts: np.ndarray, chunk: int):
         """Per batch of ``chunk`` centres, those with queries: (their positions, centres,
-        k nearest, d_k, Vandermonde (s, k, nm) on z = (p − x_i)/d_k)."""
+        k nearest, d_k, the neighbours' offsets z = (p − x_i)/d_k (s, k, d))."""
         for lo in range(0, len(centres), chunk):
             sel = lo + np.flatnonzero(counts[lo:lo + chunk])
             if not len(sel):
@@ -249,8 +259,7 @@ class PerParticleLeastSquares(LeastSquaresInterpolator):
             c = centres[sel]
             idx, d2k = self.search.exact(c, k)
             dk = np.sqrt(d2k)
-            z = (self.points[idx] - c[:, None, :]) / dk[:, None, None]
-            yield sel, c, idx, dk, monomials.values(z, self.degree)
+            yield sel, c, idx, dk, (self.points[idx] - c[:, None, :]) / dk[:, None, None]
 
     def _fit_centres(self, k: int, centres: np.ndarray, q: np.ndarray, valid: np.ndarray):
         """One QR fit per centre to its k nearest (see the class docstring)."""
@@ -261,7 +270,8 @@ class PerParticleLeastSquares(LeastSquaresInterpolator):
         bad = np.zeros(len(centres), dtype=np.int8)
         counts = valid.sum(axis=1)
         first = np.concatenate([[0], np.cumsum(counts)])
-        for sel, c, idx, dk, vand in self._batches(k, centres, counts, _CHUNK):
+        for sel, c, idx, dk, z in self._batches(k, centres, counts, _CHUNK):
+            vand = monomials.values(z, self.degree)
             qq, rr = np.linalg.qr(vand)
             diag = np.abs(np.diagonal(rr, axis1=1, axis2=2))
             with np.errstate(invalid="ignore", divide="ignore"):

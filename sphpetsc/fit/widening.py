@@ -8,6 +8,13 @@ then the distance of the last neighbour used. The decision depends only on the k
 nearest, so the answer is still independent of the particles beyond the reach. Results
 of different widths are padded to the widest (the nearest neighbour's index, coefficient
 0: :func:`widen_rows`). Used by the numpy and the compiled rules alike.
+
+A fit that is determined but unstable, its Lebesgue constant Σ_m |c_m| at the query above
+the scheme's bound, is refitted the same way, at most
+:data:`~sphpetsc.fit.constants.LEBESGUE_ROUNDS` times, and the last fit kept
+(:func:`refit_needed`, the one rule of the per-node and the per-particle fits, numpy and
+compiled). A fit's state is a code: :data:`FINE`, :data:`NOT_DETERMINED`,
+:data:`UNCOVERED` (a per-particle fit's disk misses a query), :data:`UNSTABLE`.
 """
 
 from __future__ import annotations
@@ -16,7 +23,37 @@ from collections.abc import Callable
 
 import numpy as np
 
-__all__ = ["not_determined", "pad", "widen_rows", "widened", "wider"]
+from sphpetsc.fit.constants import LEBESGUE_ROUNDS
+
+__all__ = ["FINE", "NOT_DETERMINED", "UNCOVERED", "UNSTABLE", "lebesgue_codes",
+           "not_determined", "pad", "refit_needed", "widen_rows", "widened", "wider"]
+
+#: A fit's codes (int8): fine; its neighbours do not determine it (rank deficient V, or a
+#: coefficient sum above :data:`~sphpetsc.fit.constants.LIMIT`); its disk does not cover
+#: its queries (per particle); its Lebesgue constant is above the scheme's bound.
+FINE, NOT_DETERMINED, UNCOVERED, UNSTABLE = 0, 1, 2, 3
+
+
+def refit_needed(code, rounds):
+    """Whether a fit of state ``code`` after ``rounds`` refits is refitted to more
+    neighbours: not determined always, unstable for the first
+    :data:`~sphpetsc.fit.constants.LEBESGUE_ROUNDS` refits (then it is kept). Element-wise
+    on arrays; the compiled kernels run the same function (scalars).
+
+    Examples
+    --------
+    >>> refit_needed(np.array([0, 1, 3, 3]), np.array([0, 9, 0, 3])).tolist()
+    [False, True, True, False]
+    """
+    return (code == NOT_DETERMINED) | ((code == UNSTABLE) & (rounds < LEBESGUE_ROUNDS))
+
+
+def lebesgue_codes(bad: np.ndarray, coef: np.ndarray, bound: float) -> np.ndarray:
+    """Codes (int8) of per-node fits: :data:`NOT_DETERMINED` where ``bad``, else
+    :data:`UNSTABLE` where Σ_m |c_m| (the Lebesgue constant at the query) exceeds
+    ``bound``, else :data:`FINE` (the compiled kernels' test, in numpy)."""
+    over = np.abs(coef).sum(axis=1) > bound
+    return np.where(bad, NOT_DETERMINED, np.where(over, UNSTABLE, FINE)).astype(np.int8)
 
 
 def wider(k: int, n: int) -> int:
@@ -62,25 +99,29 @@ def widen_rows(idx, coef, reach, pos, w_idx, w_coef, w_reach):
 
 
 def widened(fit: Callable, q: np.ndarray, k: int, n: int, name: str, degree: int):
-    """Fits of the queries ``q`` whose k nearest did not determine the polynomial, to ever
-    more neighbours (module docstring).
+    """Fits of the queries ``q`` whose k nearest did not determine the polynomial, or gave
+    it a Lebesgue constant above the bound, to ever more neighbours (module docstring).
 
-    ``fit(k, q)`` returns (indices (Q, k), coefficients (Q, k), reach (Q,), bad (Q,)) for
-    the k nearest of each query, ``bad`` where the fit is not determined; ``n`` is the
+    ``fit(k, q)`` returns (indices (Q, k), coefficients (Q, k), reach (Q,), codes (Q,))
+    for the k nearest of each query, the codes of :func:`lebesgue_codes`; ``n`` is the
     number of source particles. Returns (indices, coefficients, reach), padded to the
     widest; a query not determined by all n particles is a ``ValueError``.
     """
     out = None
     todo = np.arange(len(q))
+    rounds = 0
     while len(todo):
         k = wider(k, n)
-        idx, coef, reach, bad = fit(k, q[todo])
+        rounds += 1
+        idx, coef, reach, code = fit(k, q[todo])
+        bad = code == NOT_DETERMINED
         if bad.any() and k == n:
             raise not_determined(name, k, degree, q[todo[np.argmax(bad)]])
-        done = ~bad
+        again = refit_needed(code, rounds) & (k < n)
+        done = ~again
         if out is None:  # the first round: every query, the bad ones redone below
             out = (idx, coef, reach)
         else:
             out = widen_rows(*out, todo[done], idx[done], coef[done], reach[done])
-        todo = todo[bad]
+        todo = todo[again]
     return out

@@ -30,11 +30,11 @@ def first_radius_fallback(cells: CellIndex, k: int, beta: float) -> float:
 
 
 @kernel(error_model="numpy")
-def k_nearest(cells, qx, qy, k, beta, fallback, bd2, bslot, idx, zx, zy):
+def k_nearest(cells, qx, qy, k, beta, fallback, bd2, bslot, idx, z):
     """The k nearest particles of (qx, qy) by (d², id) (module docstring): their d², slots
-    in the cell order, original indices and offsets p − q scaled by the k-th distance d_k
-    (what a fit centred at the query needs) into ``bd2``, ``bslot``, ``idx``, ``zx``,
-    ``zy`` (k,). The
+    in the cell order, original indices (into ``bd2``, ``bslot``, ``idx`` (k,)) and offsets
+    p − q scaled by the k-th distance d_k (what a fit centred at the query needs) into the
+    rows of ``z`` (2, k). The
     first block radius is β · the k-th neighbour distance estimated from the particle count
     in the block of cells around the query (``fallback`` where that block is empty,
     :func:`first_radius_fallback`). Returns d_k.
@@ -105,8 +105,8 @@ def k_nearest(cells, qx, qy, k, beta, fallback, bd2, bslot, idx, zx, zy):
                 for m in range(k):
                     j = bslot[m]
                     idx[m] = order[j]
-                    zx[m] = (pts[j, 0] - qx) / dk  # p − q as in the search: the same bits
-                    zy[m] = (pts[j, 1] - qy) / dk
+                    z[0, m] = (pts[j, 0] - qx) / dk  # p − q as in the search: the same bits
+                    z[1, m] = (pts[j, 1] - qy) / dk
                 return dk
             r = max(dk * (1.0 + 1e-9) + 4.0 * slack, 1.001 * r)
         else:

@@ -25,10 +25,10 @@ import numba
 __all__ = ["KERNEL_SOURCES", "kernel"]
 
 _PACKAGE = Path(__file__).resolve().parent.parent
-#: The modules holding compiled kernels or code they inline (relative to the package);
-#: :func:`kernel` refuses a function from any other.
+#: The modules holding compiled kernels or code they inline, or constants they freeze
+#: (relative to the package); :func:`kernel` refuses a function from any other.
 KERNEL_SOURCES = ("neighbours/compiled.py", "fit/compiled_fits.py", "fit/compiled_kernels.py",
-                  "fit/compiled_rows.py", "fit/widening.py")
+                  "fit/compiled_rows.py", "fit/widening.py", "fit/constants.py")
 
 
 def _writable(path: str) -> bool:

@@ -24,7 +24,7 @@ def test_every_kernel_is_stamped_with_all_sources():
                 found += 1
     assert found >= 10
     assert {k.__name__ for k in compiled.kernels()} == {"lsq_kernel", "particle_kernel",
-                                                        "rows_kernel"}
+                                                        "rows_kernel", "sums_kernel"}
 
 
 def test_a_kernel_outside_the_listed_sources_is_refused():
