@@ -8,10 +8,12 @@ inside; the direction is drawn by particle id, so every mode sees the same posit
 then ``LinearSystem.update_positions`` + ``solve``. The *fresh* solve is ``assemble`` +
 ``solve`` from scratch on the same positions, in the same run, after every step of the
 first mode; its u is compared with the step's by id. The step cost is the mean over steps
-2..n (the first one fills the KSP), wall time, the maximum over ranks; the stages are
-the maximum over ranks of each stage's time. Modes: the AMG hierarchy reused while it
-pays (the default, ``reuse_preconditioner=None``), always, or set up at every step, with
-the previous solution as initial guess or not.
+2..n (the first one fills the KSP) of the CPU time (``time.process_time``), the maximum
+over ranks (the machine is shared: wall time is quoted too); the stages are the maximum
+over ranks of each stage's wall time. Modes: the AMG hierarchy reused while it pays (the
+default, ``reuse_preconditioner=None``), always, or set up at every step, with the
+previous solution carried to the new positions as initial guess (the default), the
+previous solution as it was, or a zero guess.
 """
 
 from __future__ import annotations
@@ -33,14 +35,15 @@ from sphpetsc.studies.common import write_text
 
 COMMAND = "timeout -k 10 1800 mpiexec -n 2 .venv/bin/python benchmarks/moving.py"
 #: (label, reuse_preconditioner, initial_guess)
-MODES = (("default: AMG reused while it pays + initial guess", None, True),
-         ("AMG always reused + initial guess", True, True),
-         ("new AMG every step + initial guess", False, True),
-         ("new AMG every step, zero initial guess", False, False))
+MODES = (("default: AMG reused while it pays + carried guess", None, True),
+         ("new AMG every step + carried guess", False, True),
+         ("new AMG every step + previous u as guess", False, "previous"),
+         ("new AMG every step, zero initial guess", False, False),
+         ("AMG always reused + carried guess", True, True))
 #: The stages a step redoes for the new positions (the rows and the matrix).
 REBUILT = ("halo", "neighbour search", "stencil", "assembly")
-STAGES = ("partition", "halo", "neighbour search", "stencil", "assembly", "pc setup",
-          "solve")
+STAGES = ("partition", "halo", "neighbour search", "stencil", "assembly", "initial guess",
+          "pc setup", "solve")
 
 
 def move(comm, particles, step: int, seed: int, frac: float = 0.1) -> np.ndarray:
@@ -71,11 +74,14 @@ def _wall(comm, t0: float) -> float:
     return comm.allreduce(time.perf_counter() - t0, op=MPI.MAX)
 
 
+def _cpu(comm, c0: float) -> float:
+    return comm.allreduce(time.process_time() - c0, op=MPI.MAX)
+
+
 class Run:
     """One mode's system, stepped one step at a time."""
 
-    def __init__(self, comm, n: int, seed: int, label: str, reuse, guess: bool,
-                 fresh: bool):
+    def __init__(self, comm, n: int, seed: int, label: str, reuse, guess, fresh: bool):
         from sphpetsc.petsc.solver import Stages
 
         self.comm, self.seed, self.guess, self.fresh = comm, seed, guess, fresh
@@ -99,10 +105,12 @@ class Run:
         pts = move(comm, system.particles, step, self.seed)
         before = dict(self.stages.times)
         comm.Barrier()
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         system.update_positions(pts, initial_guess=self.guess)
         sol = system.solve()
-        row = {"step": step, "wall": _wall(comm, t0), "iterations": sol.iterations,
+        row = {"step": step, "cpu": _cpu(comm, c0), "wall": _wall(comm, t0),
+               "iterations": sol.iterations,
+               "relative_residual": sol.meta.get("relative_residual"),
                "delta": sol.delta, "reused": bool(sol.meta.get("preconditioner_reused")),
                "guess": bool(sol.meta.get("initial_guess")),
                "repartitions": sol.meta.get("repartitions", 0),
@@ -111,8 +119,9 @@ class Run:
             fp = replace(system.particles, points=system.particles.points.copy())
             fstages = Stages(comm)
             comm.Barrier()
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             fsol = sphpetsc.solve(fp, self.problem, stages=fstages)
+            row["fresh_cpu"] = _cpu(comm, c0)
             row["fresh_wall"] = _wall(comm, t0)
             row["fresh_iterations"] = fsol.iterations
             row["fresh_delta"] = fsol.delta
@@ -132,10 +141,10 @@ class Run:
         self.result["steps"].append(row)
         self.result["compilations_during_steps"] = comm.allreduce(
             _compiled_signatures() - self.sigs, op=MPI.MAX)
-        say(f"  {self.result['label'][:24]}, step {step}: {row['wall']:.2f} s, "
+        say(f"  {self.result['label'][:24]}, step {step}: {row['cpu']:.2f} s CPU, "
             f"{row['iterations']} its{' (AMG reused)' if row['reused'] else ''}, "
             f"δ {row['delta']:.3e}"
-            + (f"; fresh {row['fresh_wall']:.2f} s, {row['fresh_iterations']} its, "
+            + (f"; fresh {row['fresh_cpu']:.2f} s, {row['fresh_iterations']} its, "
                f"|u - u_fresh| {row['u_difference']:.1e}" if self.fresh else ""))
 
 
@@ -148,8 +157,11 @@ def page(result: dict) -> str:
     modes = result["modes"]
     main = modes[0]
     later = main["steps"][1:]
-    step = _mean(later, "wall")
-    fresh = _mean(later, "fresh_wall")
+    step, fresh = _mean(later, "cpu"), _mean(later, "fresh_cpu")
+    wstep, wfresh = _mean(later, "wall"), _mean(later, "fresh_wall")
+    diff = max(r["u_difference"] for r in main["steps"])
+    delta = min(r["fresh_delta"] for r in main["steps"])
+    relres = max(r.get("relative_residual") or 0.0 for r in main["steps"])
     lines = [
         "# Moving particles: a step of `update_positions` + `solve` against a fresh solve",
         "",
@@ -160,56 +172,65 @@ def page(result: dict) -> str:
         f"{result['steps']} steps done; each "
         "step moves every interior particle by 0.1·dx in a random direction (reflected at "
         "the walls). *Fresh* = `assemble` + `solve` from scratch on the same positions, "
-        "measured after every step of the first mode in the same run. Times: wall, "
-        "maximum over ranks; means over steps 2.." f"{result['steps_done']}. The modes "
-        "step in turn, so the machine's load falls on all of them alike. "
+        "measured after every step of the first mode in the same run. Times: CPU seconds "
+        "(`time.process_time`), the maximum over ranks, means over steps 2.."
+        f"{result['steps_done']}; the stage tables are wall seconds (maximum over ranks). "
+        "The modes step in turn, so the machine's load falls on all of them alike. "
         f"Load average at the start {result['load'][0]:.1f}, at the end "
         f"{result['load_end'][0]:.1f} (2 cores, shared).",
         "",
-        f"**A step costs {step / fresh:.2f}× a fresh solve** ({step:.2f} s against "
-        f"{fresh:.2f} s; target ≤ 0.6×) with the default (AMG reused while it pays, "
-        "previous solution as initial guess).",
+        f"**A step costs {step / fresh:.2f}× a fresh solve** in CPU time ({step:.2f} s "
+        f"against {fresh:.2f} s; wall {wstep / wfresh:.2f}×, {wstep:.2f} s against "
+        f"{wfresh:.2f} s; target ≤ 0.6×) with the default (AMG reused while it pays, the "
+        "previous solution carried to the new positions as initial guess).",
         "",
-        "| mode | step (s) | step / fresh | iterations (mean) | AMG reused in | pc setup (s) "
-        "| solve (s) |",
-        "|---|---|---|---|---|---|---|",
+        f"Accuracy: max |u − u_fresh| over the steps {diff:.1e}, against δ ≥ {delta:.2e} "
+        f"({diff / delta:.0e} of it). Both solves stop at ‖b − A u‖ ≤ 1e-12 ‖b‖ (right-"
+        "preconditioned GMRES, the true residual; PETSc's test is relative to ‖b‖ with a "
+        "nonzero initial guess too, so a warm start does not loosen it): the largest "
+        f"relative residual of a step was {relres:.1e}.",
+        "",
+        "| mode | step CPU (s) | step / fresh | iterations (mean) | AMG reused in "
+        "| initial guess (s) | pc setup (s) | solve (s) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for m in modes:
         rows = m["steps"][1:]
         # against the fresh solves of the same steps (the load changes over the run)
         same = [r for r in later if r["step"] <= len(m["steps"])]
-        f_same = _mean(same, "fresh_wall")
+        c = _mean(rows, "cpu")
         lines.append(
-            f"| {m['label']} ({len(m['steps'])} steps) | {_mean(rows, 'wall'):.3f} | "
-            f"{_mean(rows, 'wall') / f_same:.2f} "
+            f"| {m['label']} ({len(m['steps'])} steps) | {c:.3f} | "
+            f"{c / _mean(same, 'fresh_cpu'):.2f} "
             f"| {_mean(rows, 'iterations'):.1f} | {sum(r['reused'] for r in rows)} of "
-            f"{len(rows)} | {_mean(rows, 'stages', 'pc setup'):.3f} | "
+            f"{len(rows)} | {_mean(rows, 'stages', 'initial guess'):.3f} | "
+            f"{_mean(rows, 'stages', 'pc setup'):.3f} | "
             f"{_mean(rows, 'stages', 'solve'):.3f} |")
-    lines.append(f"| fresh solve | {fresh:.3f} | 1 | {_mean(later, 'fresh_iterations'):.1f} | – "
-                 f"| {_mean(later, 'fresh_stages', 'pc setup'):.3f} | "
+    lines.append(f"| fresh solve | {fresh:.3f} | 1 | {_mean(later, 'fresh_iterations'):.1f} "
+                 f"| – | – | {_mean(later, 'fresh_stages', 'pc setup'):.3f} | "
                  f"{_mean(later, 'fresh_stages', 'solve'):.3f} |")
-    lines += ["", "## Per stage (mean seconds per step, the default mode against fresh)", "",
-              "| stage | step | fresh | step / fresh |", "|---|---|---|---|"]
-    for s in STAGES:
-        a, b = _mean(later, "stages", s), _mean(later, "fresh_stages", s)
-        lines.append(f"| {s} | {a:.3f} | {b:.3f} | {a / b if b else float('nan'):.2f} |")
-    a = sum(_mean(later, "stages", s) for s in STAGES)
-    b = sum(_mean(later, "fresh_stages", s) for s in STAGES)
+    lines += ["", "## Per stage (mean wall seconds per step, the default mode against fresh)",
+              "", "| stage | step | fresh | step / fresh |", "|---|---|---|---|"]
+    for st in STAGES:
+        a, b = _mean(later, "stages", st), _mean(later, "fresh_stages", st)
+        lines.append(f"| {st} | {a:.3f} | {b:.3f} | {a / b if b else float('nan'):.2f} |")
+    a = sum(_mean(later, "stages", st) for st in STAGES)
+    b = sum(_mean(later, "fresh_stages", st) for st in STAGES)
     lines.append(f"| sum of stages | {a:.3f} | {b:.3f} | {a / b:.2f} |")
-    rebuilt = sum(_mean(later, "stages", s) for s in REBUILT)
+    rebuilt = sum(_mean(later, "stages", st) for st in REBUILT)
     lines += ["", f"What a step must rebuild (halo, neighbour search, stencil, assembly) is "
-              f"{rebuilt:.2f} s, **{rebuilt / fresh:.2f}× a fresh solve** on its own: the floor "
-              "of the ratio whatever the KSP saves."]
+              f"{rebuilt:.2f} s of wall, **{rebuilt / b:.2f}× a fresh solve's stages** on "
+              "its own: the floor of the ratio whatever the KSP saves."]
     lines += ["", "## Per step (the default mode)", "",
-              "| step | wall (s) | iterations | AMG reused | δ | fresh wall (s) | fresh its "
+              "| step | CPU (s) | iterations | AMG reused | δ | fresh CPU (s) | fresh its "
               "| fresh δ | max \\|u − u_fresh\\| |",
               "|---|---|---|---|---|---|---|---|---|"]
     for r in main["steps"]:
-        lines.append(f"| {r['step']} | {r['wall']:.3f} | {r['iterations']} | "
+        lines.append(f"| {r['step']} | {r['cpu']:.3f} | {r['iterations']} | "
                      f"{'yes' if r['reused'] else 'no'} | {r['delta']:.3e} | "
-                     f"{r['fresh_wall']:.3f} | {r['fresh_iterations']} | "
+                     f"{r['fresh_cpu']:.3f} | {r['fresh_iterations']} | "
                      f"{r['fresh_delta']:.3e} | {r['u_difference']:.1e} |")
-    lines += ["", f"First assembly + solve: {main['first']['wall']:.2f} s, "
+    lines += ["", f"First assembly + solve: {main['first']['wall']:.2f} s wall, "
               f"{main['first']['iterations']} iterations. Repartitions over the run: "
               f"{main['steps'][-1]['repartitions']}. New numba compilations during the steps:"
               f" {main['compilations_during_steps']} (the kernels stay warm)."]
@@ -219,34 +240,50 @@ def page(result: dict) -> str:
 
 NOTE = """## What stands in the way, and what pays
 
-- **The rows.** A step rebuilds what depends on the positions: the k-nearest-neighbour
-  search, every per-particle least-squares fit (45 neighbours, degree 5, with the
-  refits of poor rows) and the matrix. That is the same work as in a fresh assembly, and
-  the largest part of it (the stencil row of the tables), so it bounds the ratio from
-  below (the "floor" line above). Reusing the neighbour lists or the fits of earlier
-  positions would give other rows (a different discretisation, not the same one cheaper)
-  and break the property that a step solves to the u of a fresh assembly (here to
-  ~1e-13, the last column), so it is not done.
-- **What a step saves**: the partition (kept: the particles that left their rank's key
-  range are covered by small boxes in the halo exchange; none of the 20 steps needed a
-  new partition), the halo radius settled by the first assembly (one halo, one build of
-  the rows), the KSP object, part of the iterations (the previous solution as the
-  initial guess: about 2 of 21), and the AMG set-up while reusing it pays.
-- **AMG reuse** (PETSc's reuse-preconditioner flag on the KSP's PC): at 0.1·dx per step
-  a reused hierarchy costs 5–19 more iterations than a new one (25, 30, 36, 38 against
-  19–20 in the "always reused" mode, growing with its age), against a set-up that takes
-  about 6 iterations' time, so always reusing does not pay (pc setup + solve 6.2 s a step
-  against 4.4 s). The default reuses it only while the extra iterations cost less than
-  the set-up did (judged in-process from the stage times, the same on every rank; a
-  first reuse that does not pay is retried after 5 updates): here that costs the same as
-  a new set-up every step (4.4 s), and with slower particles (smaller steps) the reuse
-  pays for longer.
-- **Before this round** the fresh solve on 2 ranks built every row twice (its first halo
-  radius was below the rows' reach); assemble now starts from a radius that covers them
-  and rebuilds only the rows that reach further, so the fresh solve itself is faster,
-  and the ratio is against that faster fresh solve.
-- The machine is shared (the load average above): single step times vary by ±30 %; the
-  ratios are of means over the same steps.
+- **The rows are the floor.** A step rebuilds what depends on the positions: the
+  k-nearest-neighbour search, every per-particle least-squares fit (45 neighbours,
+  degree 5, with the refits of poor rows), the smoothing lengths and the matrix. That is
+  the work of a fresh assembly, and the largest part of it (the stencil row of the
+  stage table), so it bounds the ratio from below (the "floor" line). Every interior
+  particle moves at every step, so every row's Vandermonde matrix changes: no row can be
+  kept exactly, and reusing rows, neighbour lists or fits of earlier positions would give
+  another discretisation (|u − u_fresh| at the level of δ instead of the solver's
+  tolerance), so it is not done. The neighbour search proper (cell lists, k nearest) is
+  the "neighbour search" row, under 1 % of a step: Verlet-like reuse of its candidates
+  would save nothing measurable. The partition is kept (0 repartitions over the run):
+  particles that left their rank's key range are covered by small boxes in the halo.
+- **The initial guess (this round).** The solve stops at ‖b − A u‖ ≤ 1e-12 ‖b‖ whatever
+  the start, so a start closer to the answer saves iterations without changing what is
+  accepted. The previous solution *as it was* is a poor start here: the particles move
+  in random directions, so u_prev is off by Δx·∇u, a rough vector, and its residual
+  (8.8 ‖b‖ at step 1, measured apart with the same particles) is larger than that of
+  zero; it saved 2 of 21 iterations. `update_positions` now carries the previous solution
+  to the new positions (`sphpetsc.pipeline.moving.carried_guess`: u_i + q_i(x_new) −
+  q_i(x_old), q_i the least-squares quadratic of u on the 12 nearest earlier positions
+  of the rank's unknowns): residual 2.2e-3 ‖b‖, 13–14 iterations instead of 19–20
+  (previous u) and 21–22 (zero), δ to all its digits and |u − u_fresh| ≤ 1e-13 as
+  before. It costs about a third of a second of CPU per rank at 10^5 (the "initial guess"
+  stage), less than the 6–8 iterations it saves. In an ISPH step the particles move
+  with a smooth velocity and p changes in time as well; carrying the field to the new
+  positions removes the Δx·∇p part of the change there too.
+- **AMG reuse** (PETSc's reuse-preconditioner flag on the KSP's PC): a hierarchy of
+  earlier positions costs more iterations than a new one (with the carried guess about
+  18, 21, 24 … against 13–14, growing with its age), against a set-up that takes the time
+  of about 6 iterations. The default reuses it while the extra iterations cost less than
+  the set-up did, judged against a set-up whose solve started alike (the first update
+  after `assemble` sets up afresh: the assembly's own solve started from zero, and its 22
+  iterations made every reuse look cheap); at 0.1·dx per step that alternates a new
+  set-up with one or two reuses, and with slower particles the reuse pays for longer.
+- **Against the target.** With the rows at about half of a fresh solve, a step of 0.6×
+  leaves a tenth of a fresh solve for the initial guess, the AMG set-up and the
+  iterations together, about 4 iterations' worth: it would need a start within ~1e-9 of
+  the answer, which no interpolation of the previous solution reaches (the new rows'
+  truncation error alone moves u by about δ). So 0.6× is not reachable with rows equal to
+  a fresh assembly's; what is left to cut is the stencil itself (it would make the fresh
+  solve faster too).
+- The machine is shared (the load average above): CPU times are less inflated by the
+  load than wall times, single steps still vary by ±20 %; the ratios are of means over
+  the same steps.
 """
 
 

@@ -12,10 +12,14 @@ the first run after deleting the numba cache (``sphpetsc/__pycache__/*.nbi, *.nb
 
 Both versions are exported from git (``git archive``) into a temporary folder, so the
 measurement never touches the checkout's numba cache; *before* is ``--rev`` with the
-start-up files (``--files``) taken from ``--before``. The runs alternate (before, after,
-before, …) so that the load of the shared machine falls on both alike; the load average
-is recorded with every run. The *profile* times the imports of a run one after another
-in one process (best of 3), the same for both versions except for sphpetsc's own.
+start-up files (``FILES``) taken from ``--before``, or the package at ``--baseline`` as
+it is, or, with ``--patch`` alone (a change not committed yet, e.g. one left for another
+file's owner), ``--rev`` as it is; *after* is ``--rev`` with the patches applied. The
+runs alternate (before, after, before, …) so that the load of the shared machine falls
+on both alike; the load average is recorded with every run. The *profile* times the
+imports of a run one after another in one process (best of 3), the same for both versions
+except for sphpetsc's own; *where* says which heavy modules a serial default run imports
+before its first stage (outside the in-process time).
 """
 
 from __future__ import annotations
@@ -71,9 +75,46 @@ print("PROFILE " + json.dumps(out))
 """
 
 
-def export(rev: str, dest: Path, files_from: str | None = None) -> Path:
-    """The package at ``rev`` (with ``FILES`` from ``files_from``) in ``dest``, its .pyc
-    compiled."""
+#: A serial default run that records which of the heavy modules were imported before its
+#: first stage began (outside the in-process time) and which inside the stages.
+WHERE = r"""
+import sys, json, os, tempfile
+from sphpetsc.petsc import solver
+HEAVY = ("sympy", "scipy.stats", "numba", "meshio", "scipy.spatial", "scipy.sparse",
+         "petsc4py.PETSc", "mpi4py.MPI")
+seen = {}
+call = solver.Stages.__call__
+def first(self, name):
+    if not seen:
+        seen.update({m: m in sys.modules for m in HEAVY})
+    return call(self, name)
+solver.Stages.__call__ = first
+os.chdir(tempfile.mkdtemp())
+from sphpetsc.cli.main import main
+import contextlib, io
+with contextlib.redirect_stdout(io.StringIO()):
+    main([])
+print("WHERE " + json.dumps({m: ("before the stages" if seen.get(m) else
+                                 "in a stage" if m in sys.modules else "not imported")
+                             for m in HEAVY}))
+"""
+
+
+def where(tree: Path) -> dict:
+    """Module → ``before the stages`` / ``in a stage`` / ``not imported`` in a serial
+    default run of ``tree``."""
+    proc = subprocess.run([PY, "-c", WHERE], env=env_for(tree), capture_output=True,
+                          text=True, timeout=600, cwd=tempfile.gettempdir())
+    line = [ln for ln in proc.stdout.splitlines() if ln.startswith("WHERE ")]
+    if not line:
+        raise RuntimeError(proc.stderr[-2000:])
+    return json.loads(line[0][6:])
+
+
+def export(rev: str, dest: Path, files_from: str | None = None,
+           patches: tuple[str, ...] = ()) -> Path:
+    """The package at ``rev`` (with ``FILES`` from ``files_from``, then ``patches``
+    applied) in ``dest``, its .pyc compiled."""
     dest.mkdir(parents=True)
     arch = subprocess.run(["git", "archive", rev, "sphpetsc"], cwd=ROOT, check=True,
                           capture_output=True).stdout
@@ -83,6 +124,9 @@ def export(rev: str, dest: Path, files_from: str | None = None) -> Path:
             text = subprocess.run(["git", "show", f"{files_from}:{f}"], cwd=ROOT, check=True,
                                   capture_output=True).stdout
             (dest / f).write_bytes(text)
+    for p in patches:
+        subprocess.run(["patch", "-s", "-p1", "-i", str(Path(p).resolve())], cwd=dest,
+                       check=True)
     subprocess.run([PY, "-m", "compileall", "-q", str(dest / "sphpetsc")], check=True)
     return dest
 
@@ -188,8 +232,7 @@ def page(res: dict) -> str:
         "mpiexec's start to exit. *In-process*: the sum of the run's stage times (the "
         "summary's `times`, maximum over ranks of each). *Warm*: numba cache and .pyc present;"
         " *cold*: the first run after deleting the numba cache (`*.nbi`, `*.nbc`). "
-        f"*before* = `{res['rev']}` with {', '.join(f'`{f}`' for f in FILES)} of "
-        f"`{res['before']}`; *after* = `{res['rev']}`. Runs alternate before/after; "
+        f"{_versions(res)} Runs alternate before/after; "
         f"{res['rounds']} warm rounds. Load average (1 min) during the runs: "
         f"{min(res['loads']):.1f}–{max(res['loads']):.1f} on 2 shared cores, so "
         "single times are noisy; the ratio of each run is taken within that run.", "",
@@ -216,10 +259,26 @@ def page(res: dict) -> str:
               " s at the best run.",
               "", "## Where the time outside the stages goes (after; best of 3, one process, "
               "each import after the ones above it)", "", "| step | seconds |", "|---|---|"]
-    prof = va["after"]["profile"]
-    for k, v in prof.items():
-        lines.append(f"| {k} | {v:.3f} |")
-    lines.append(f"| sum | {sum(prof.values()):.3f} |")
+    if "profile" in va["before"] and va["before"] is not va["after"]:
+        pb, pa = va["before"]["profile"], va["after"]["profile"]
+        lines[-2:] = ["| step | before (s) | after (s) |", "|---|---|---|"]
+        for k in pa:
+            lines.append(f"| {k} | {pb.get(k, float('nan')):.3f} | {pa[k]:.3f} |")
+        lines.append(f"| sum | {sum(pb.values()):.3f} | {sum(pa.values()):.3f} |")
+    else:
+        prof = va["after"]["profile"]
+        for k, v in prof.items():
+            lines.append(f"| {k} | {v:.3f} |")
+        lines.append(f"| sum | {sum(prof.values()):.3f} |")
+    if "where" in va["after"]:
+        names = [n for n in ("before", "after") if "where" in va[n]]
+        lines += ["", "Where a default run (serial) imports the heavy modules: before its "
+                  "first stage (outside the in-process time) or inside a stage:", "",
+                  "| module | " + " | ".join(names) + " |",
+                  "|---|" + "---|" * len(names)]
+        for m in va["after"]["where"]:
+            lines.append(f"| `{m}` | " + " | ".join(va[n]["where"].get(m, "–")
+                                                    for n in names) + " |")
     if res.get("floor"):
         lines += ["", "The floor (process wall, best of 3):", "", "| process | seconds |",
                   "|---|---|"]
@@ -228,11 +287,34 @@ def page(res: dict) -> str:
     return "\n".join(lines)
 
 
+def _versions(res: dict) -> str:
+    """Which trees *before* and *after* were."""
+    after = f"`{res['rev']}`" + (" with " + ", ".join(f"`{p}`" for p in res["patches"])
+                                 if res.get("patches") else "")
+    if res.get("before"):
+        before = (f"`{res['rev']}` with {', '.join(f'`{f}`' for f in FILES)} of "
+                  f"`{res['before']}`")
+    elif res.get("baseline"):
+        before = f"`{res['baseline']}`"
+    elif res.get("patches"):
+        before = f"`{res['rev']}`"
+    else:
+        return f"*after* = {after} (no *before*: its rows repeat *after*)."
+    return f"*before* = {before}; *after* = {after}."
+
+
+NOTE = ""
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rev", default="HEAD", help="the version measured (after)")
     ap.add_argument("--before", default=None,
                     help="the revision whose start-up files make 'before'")
+    ap.add_argument("--baseline", default=None,
+                    help="the revision that is 'before', as it is")
+    ap.add_argument("--patch", action="append", default=[],
+                    help="a patch (-p1) applied to 'after' (repeatable)")
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--doc", default="docs/results/startup/startup.md")
     ap.add_argument("--json", default="docs/results/startup/startup.json")
@@ -253,11 +335,15 @@ def main(argv=None) -> int:
         return 0
     tmp = Path(tempfile.mkdtemp(prefix="sphpetsc-startup-"))
     try:
-        trees = {"after": export(args.rev, tmp / "after")}
+        trees = {"after": export(args.rev, tmp / "after", patches=tuple(args.patch))}
         if args.before:
             trees["before"] = export(args.rev, tmp / "before", files_from=args.before)
+        elif args.baseline or args.patch:
+            trees["before"] = export(args.baseline or args.rev, tmp / "before")
         res = {"command": COMMAND, "rev": _short(args.rev),
                "before": _short(args.before) if args.before else None,
+               "baseline": _short(args.baseline) if args.baseline else None,
+               "patches": [Path(p).name for p in args.patch],
                "rounds": args.rounds, "loads": [],
                "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
                "variants": {k: {"warm_runs": []} for k in trees}}
@@ -280,11 +366,11 @@ def main(argv=None) -> int:
             v["warm"] = summarise(v["warm_runs"])
             v["import_sphpetsc"] = import_time(tree)
             v["profile"] = profile(tree)
+            v["where"] = where(tree)
             drop_numba_cache(tree)
             v["cold_after_drop"] = default_run(tree)  # cold again, warm .pyc
         res["floor"] = floor()
-        if args.note:
-            res["note"] = Path(args.note).read_text()
+        res["note"] = Path(args.note).read_text() if args.note else NOTE
         if "before" not in trees:
             res["variants"]["before"] = res["variants"]["after"]
         write_text(args.json, json.dumps(res, indent=1) + "\n")
