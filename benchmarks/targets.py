@@ -1,6 +1,7 @@
 #!/usr/bin/env python
-"""Which targets of issue 11 a benchmark run meets: reads bench JSON (``scripts/bench``'s
-merged list) and time-to-accuracy JSON, prints a Markdown table of target, measured, verdict.
+"""Which targets of issues 11 and 17 a benchmark run meets: reads bench JSON
+(``scripts/bench``'s merged list) and time-to-accuracy JSON, prints a Markdown table of
+target, measured, verdict.
 
     python benchmarks/targets.py docs/results/bench/bench.json \\
         docs/results/bench/bench_tta.json [more.json ...]
@@ -9,7 +10,11 @@ merged list) and time-to-accuracy JSON, prints a Markdown table of target, measu
 The thresholds live here and nowhere in the package: a run's numbers are the package's, the
 verdict is this script's. A target whose numbers are not in the files is "not measured".
 Targets are for 2 ranks, ratios taken within one run; the stencil cost per particle per
-rank is (neighbour search + stencil) × ranks / N at the largest N of each scheme.
+rank is (neighbour search + stencil) × ranks / N at the largest N of each scheme. Issue 17's
+ratios are judged on CPU time where a run recorded it (each rank's ``time.process_time`` of
+every stage, the maximum over ranks, over the same of FD5's KSP in the same run: a shared
+machine's load inflates wall times, not these); the wall ratio is shown beside it. Only
+runs on the unit square count (a 3D run of the same scheme is another entry).
 """
 
 from __future__ import annotations
@@ -34,6 +39,13 @@ ITERATIONS_SPREAD = 0.3   # lsq4: iterations within ±30 % from 10^4 to 10^6
 TTA_OVER_FD5 = {1e-4: 2.0, 1e-6: 0.1}  # best scheme's time to δ over FD5's
 SPEEDUP_2_RANKS = 1.8     # 2 ranks over 1 rank at 10^6, end to end
 FLAT_RISE = 2.0           # per-particle cost of a stage "flat": rises by at most this
+#: Issue 17, the default (lsq4p) on 2 ranks.
+DEFAULT = "lsq4p"
+DEFAULT_STENCIL_US = 30.0     # at 10^6: search + stencil per particle per rank
+DEFAULT_ITS = {1_000_000: 30, 4_000_000: 35}
+DEFAULT_KSP_OVER_FD5 = 4.0    # at 10^6
+DEFAULT_TOTAL_OVER_FD5 = 8.0  # at 10^6: total over FD5's KSP
+DEFAULT_MEMORY_GB = 4.5       # at 4·10^6, peak RSS summed over ranks
 BASELINES = ("fd5", "p1fem")
 RANKS = 2
 MILLION = 1_000_000
@@ -45,16 +57,21 @@ def _verdict(ok: bool) -> str:
     return "met" if ok else "**missed**"
 
 
+def _square(e: dict) -> bool:
+    return e.get("domain", "UnitSquare()") == "UnitSquare()"
+
+
 def _get(results: list[dict], ranks: int, n: int, scheme: str) -> dict | None:
     for e in results:
-        if e["ranks"] == ranks and e["interior_particles"] == n and e.get("scheme") == scheme:
+        if (e["ranks"] == ranks and e["interior_particles"] == n and e.get("scheme") == scheme
+                and _square(e)):
             return e
     return None
 
 
 def _series(results: list[dict], ranks: int, scheme: str) -> list[dict]:
-    return sorted((e for e in results if e["ranks"] == ranks and e.get("scheme") == scheme),
-                  key=lambda e: e["interior_particles"])
+    return sorted((e for e in results if e["ranks"] == ranks and e.get("scheme") == scheme
+                   and _square(e)), key=lambda e: e["interior_particles"])
 
 
 def stencil_rows(results: list[dict]) -> list[Row]:
@@ -185,8 +202,66 @@ SECTIONS: tuple[Callable, ...] = (stencil_rows, lsq_rows, fourth_order_rows, spe
                                   flat_rows)
 
 
+def _ratio(e: dict, what: str) -> tuple[float | None, str]:
+    """(the ratio judged, its words) of ``what`` (``ksp`` or ``total``) over FD5's KSP:
+    CPU time where the run recorded it, else wall time."""
+    wall = (e.get("ratios") or {}).get(what)
+    cpu = (e.get("cpu_ratios") or {}).get(what)
+    b = e.get("baseline") or {}
+    if cpu is not None:
+        c = e.get("cpu_times") or {}
+        stages = ("pc setup", "solve") if what == "ksp" else STAGES
+        mine = sum(c.get(s, 0.0) for s in stages)
+        words = (f"CPU {mine:.1f} s / {b.get('cpu_ksp_s', 0.0):.2f} s = {cpu:.2f}×"
+                 + (f" (wall {wall:.2f}×)" if wall is not None else ""))
+        return cpu, words
+    if wall is None:
+        return None, "no baseline"
+    mine = e["ksp_s"] if what == "ksp" else e["total_s"]
+    return wall, f"wall {mine:.1f} s / {e['baseline_ksp_s']:.2f} s = {wall:.2f}×"
+
+
+def default_rows(results: list[dict]) -> list[Row]:
+    """Issue 17's targets of the default at 10^6 and 4·10^6 (2 ranks)."""
+    e1, e4 = _get(results, RANKS, MILLION, DEFAULT), _get(results, RANKS, 4 * MILLION, DEFAULT)
+    rows: list[Row] = []
+    name = f"{DEFAULT} at 10^6: stencil (search + stencil) ≤ {DEFAULT_STENCIL_US:g} µs per " \
+           "particle per rank"
+    if e1 is None:
+        rows.append((name, "not measured", "–"))
+    else:
+        t = e1["times"].get("neighbour search", 0.0) + e1["times"].get("stencil", 0.0)
+        us = 1e6 * t * e1["ranks"] / e1["interior_particles"]
+        c = e1.get("cpu_times")
+        if c:  # the CPU time, which load does not inflate
+            cu = 1e6 * (c.get("neighbour search", 0.0) + c.get("stencil", 0.0)) \
+                * e1["ranks"] / e1["interior_particles"]
+            rows.append((name, f"CPU {cu:.1f} µs (wall {us:.1f} µs)",
+                         _verdict(cu <= DEFAULT_STENCIL_US)))
+        else:
+            rows.append((name, f"{us:.1f} µs", _verdict(us <= DEFAULT_STENCIL_US)))
+    for n, e in ((MILLION, e1), (4 * MILLION, e4)):
+        limit = DEFAULT_ITS[n]
+        name = f"{DEFAULT} at {'10^6' if n == MILLION else '4·10^6'}: iterations ≤ {limit}"
+        rows.append((name, "not measured", "–") if e is None else
+                    (name, f"{e['iterations']} ({e['converged_reason']}, δ "
+                     f"{e['delta']:.2e})", _verdict(e["iterations"] <= limit)))
+    for what, limit, words in (("ksp", DEFAULT_KSP_OVER_FD5, "KSP"),
+                               ("total", DEFAULT_TOTAL_OVER_FD5, "total")):
+        name = f"{DEFAULT} at 10^6: {words} ≤ {limit:g}× the 5-point Laplacian's KSP"
+        r, text = _ratio(e1, what) if e1 is not None else (None, "not measured")
+        rows.append((name, text, "–" if r is None else _verdict(r <= limit)))
+    name = f"{DEFAULT} at 4·10^6: peak RSS summed ≤ {DEFAULT_MEMORY_GB:g} GB"
+    rows.append((name, "not measured", "–") if e4 is None else
+                (name, f"{e4['peak_rss_sum_mb'] / 1024:.2f} GB "
+                 f"({' + '.join(f'{m:.0f}' for m in e4['peak_rss_mb'])} MB)",
+                 _verdict(e4["peak_rss_sum_mb"] / 1024 <= DEFAULT_MEMORY_GB)))
+    return rows
+
+
 def targets(results: list[dict], ttas: list[dict]) -> list[Row]:
-    """(target, measured, verdict) of every target of issue 11."""
+    """(target, measured, verdict) of every target of issue 11 (issue 17's:
+    :func:`default_rows`)."""
     rows = [r for f in SECTIONS for r in f(results)]
     return rows + tta_rows(ttas)
 
@@ -210,11 +285,34 @@ OBSTACLES = {
         "particle valued at the 20 nodes, is the fourth-order preset that is fast (the "
         "default)."),
     "stencil-lsq4p": (
-        "At 10^6 it is 65 µs; per particle the search and fit cost rises with N (57 → 65 → "
-        "80 µs from 10^5 to 4·10^6) as each rank's particle arrays outgrow the caches: they "
-        "are stored in generation order, so a particle's candidates are scattered in memory. "
-        "Storing each rank's particles in cell order is the next step (it cut the merge "
-        "from 4.4 to 3.0 µs in a test of the compiled kernel)."),
+        "Since issue 17 the default's per-particle fits take 45 neighbours (30 before: "
+        "the rows every particle set can take), so each particle's search and 45 × 15 "
+        "fit does 1.5× the work it did when this target was met at 30 neighbours. The "
+        "candidate remedy of the issue, each rank's particles stored in cell order with "
+        "one candidate gather per particle, belongs to the search and fit kernels (fit/, "
+        "the stencil)."),
+    "default-total": (
+        "The stencil is most of it: the default's per-particle fits take 45 neighbours "
+        "since issue 17 (30 before: rows that every particle set can take), a 45 × 15 "
+        "least-squares fit per particle valued at the quadrature nodes, about 8–9× FD5's "
+        "KSP in CPU time on its own, against 3.8× for the whole KSP; generation, "
+        "partition, halo, search and assembly together are under 0.5×. The total falls "
+        "with the stencil's cost (the search and fit kernels, fit/ and the stencil), not "
+        "with the solver's."),
+    "default-memory": (
+        "The table of each stage's peak (above, and bench.md) says what holds it. Freed "
+        "arrays were never given back before this round (loading PETSc leaves glibc's "
+        "M_MMAP_MAX at 0), so every temporary stayed resident: 6.0 GB per rank. Now "
+        "the stages hold what they use: hypre's own matrix (45 nonzeros per row at 12 B, "
+        "1.1 GB per rank; PETSc's AIJ is converted in place instead of copied), BoomerAMG's "
+        "hierarchy (about 11 B per nonzero of A on top), GMRES's Krylov vectors "
+        "(iterations + 5 of 16 MB per rank), the particles, halo and rows' per-particle "
+        "arrays, and the interpreter, MPI and PETSc (about 270 MB per rank). The "
+        "stencil's row-quality test builds arrays of the rows' size (patch "
+        "E-row_quality_memory for its owner). Below 4.5 GB summed needs a matrix of fewer "
+        "nonzeros (45 per row is what every particle set needs) or the AMG built on a "
+        "sparser P (its hierarchy and hypre's copy shrink; [preconditioner.md]"
+        "(preconditioner.md): more iterations)."),
     "total-lsq4": (
         "`lsq4`'s pre-solve is its per-node stencil (above); `lsq4p`, the per-particle "
         "fourth-order default, meets this target."),
@@ -243,6 +341,11 @@ OBSTACLES = {
 
 def _obstacle_key(target: str) -> str | None:
     scheme = target.split(":")[0].split(" ")[0]
+    if scheme == DEFAULT and ("at 10^6: KSP" in target or "at 10^6: total" in target
+                              or "4·10^6: peak" in target or "iterations" in target):
+        key = ("default-memory" if "peak" in target else "default-ksp" if "KSP" in target
+               else "default-total" if "total" in target else "default-its")
+        return key if key in OBSTACLES else None
     if "stencil" in target:
         return f"stencil-{scheme}" if f"stencil-{scheme}" in OBSTACLES else None
     if "total" in target:
@@ -265,7 +368,7 @@ def _profile(e: dict) -> str:
     if e.get("peak_rss_mb"):
         extra += f", peak RSS {' + '.join(f'{m:.0f}' for m in e['peak_rss_mb'])} MB"
     base = e.get("baseline") or {}
-    if base:
+    if base.get("iterations") is not None:
         extra += (f"; FD5 baseline: {base['iterations']} its, PC setup "
                   f"{base['pc_setup_s']:.2f} s + solve {base['solve_s']:.2f} s")
     return (f"{e.get('scheme')} at N = {e['interior_particles']:,} on {e['ranks']} ranks: "
@@ -281,7 +384,8 @@ def missed_notes(rows: list[Row], results: list[dict]) -> list[str]:
             continue
         scheme = name.split(":")[0].split(" ")[0]
         es = _series(results, RANKS, scheme)
-        e = _get(results, RANKS, MILLION, scheme) or (es[-1] if es else None)
+        e = ((_get(results, RANKS, 4 * MILLION, scheme) if "4·10^6" in name else None)
+             or _get(results, RANKS, MILLION, scheme) or (es[-1] if es else None))
         key = _obstacle_key(name)
         profile = ""
         if e is not None:
@@ -292,10 +396,37 @@ def missed_notes(rows: list[Row], results: list[dict]) -> list[str]:
     return out
 
 
+def _stage_memory_line(e: dict) -> str:
+    """Each stage's peak per rank (MB above the run's start, maximum over ranks)."""
+    peak = e.get("stage_peak_rss_mb") or {}
+    start = e.get("rss_at_start_mb") or [0.0] * e["ranks"]
+    gaps = e.get("gap_peak_rss_mb") or {}
+    parts = [f"{s} {max(a - b for a, b in zip(peak[s], start)):.0f}" for s in STAGES
+             if s in peak]
+    top = max(((s, max(a - b for a, b in zip(v, start))) for s, v in gaps.items()),
+              key=lambda t: t[1], default=None)
+    gap = f"; between stages at most {top[1]:.0f} (before {top[0]})" if top else ""
+    return (f"peak of each stage per rank, MB above the start ({max(start):.0f} MB): "
+            + ", ".join(parts) + gap)
+
+
 def markdown(rows: list[Row], results: list[dict] | None = None) -> str:
-    out = ["### Targets (issue 11)", "", "| target | measured | |", "|---|---|---|"]
+    results = results or []
+    d17 = default_rows(results)
+    out = ["### Targets (issue 17: the default, 2 ranks)", "",
+           "| target | measured | |", "|---|---|---|"]
+    out += [f"| {a} | {b} | {c} |" for a, b, c in d17]
+    notes = missed_notes(d17, results)
+    e4 = _get(results, RANKS, 4 * MILLION, DEFAULT)
+    if e4 is not None and e4.get("stage_peak_rss_mb"):
+        notes.append(f"- **{DEFAULT} at 4·10^6, memory of each stage.** "
+                     + _stage_memory_line(e4) + ".")
+    if notes:
+        out += ["", "#### The missed targets: profile and what stands in the way", "",
+                *notes]
+    out += ["", "### Targets (issue 11)", "", "| target | measured | |", "|---|---|---|"]
     out += [f"| {a} | {b} | {c} |" for a, b, c in rows]
-    notes = missed_notes(rows, results or [])
+    notes = missed_notes(rows, results)
     if notes:
         out += ["", "### The missed targets: profile and what stands in the way", "",
                 "Stage seconds are the maximum over ranks; µs are per particle per rank.", "",

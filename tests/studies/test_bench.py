@@ -401,3 +401,39 @@ def test_peer_gmls_converges():
     d = [peer.solve_gmls(generate(UnitSquare(), n, "halton", 0), prob, 3, py)["delta"]
          for n in (1000, 4000)]
     assert d[1] < d[0] / 3  # second order or better: halving the spacing gains ≥ 3x
+
+
+def test_default_targets_of_issue_17(tmp_path):
+    """The default's targets: CPU ratios where recorded (the wall ratio beside), the 4·10^6
+    memory, and a 3D entry of the same scheme and N not mistaken for the square's."""
+    cpu = {s: 0.0 for s in bench.STAGES}
+    cpu.update({"stencil": 20.0, "pc setup": 2.0, "solve": 5.0})  # KSP 7 s, total 27 s
+    e1 = _entry(2, 10**6, "lsq4p", iterations=26, delta=3e-11, cpu_times=cpu,
+                cpu_ratios={"ksp": 3.5, "total": 13.5},
+                ratios={"ksp": 5.0, "total": 20.0}, baseline={"cpu_ksp_s": 2.0})
+    e4 = _entry(2, 4 * 10**6, "lsq4p", iterations=36, delta=8e-12, peak_rss_sum_mb=4000.0,
+                peak_rss_mb=[2000.0, 2000.0])
+    e3d = _entry(2, 10**6, "lsq4p", iterations=99, delta=1e-3, domain="Box(x0=0.0)")
+    (tmp_path / "b.json").write_text(json.dumps([e1, e4, e3d]))
+    proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "targets.py"),
+                           str(tmp_path / "b.json")],
+                          capture_output=True, text=True, timeout=60, check=True)
+    rows = {ln.split(" | ")[0].lstrip("| "): ln for ln in proc.stdout.splitlines()
+            if ln.startswith("| lsq4p")}
+
+    def verdict(prefix: str) -> str:
+        (row,) = [v for k, v in rows.items() if k.startswith(prefix)]
+        return row.rstrip(" |").rsplit(" | ", 1)[1]
+
+    assert verdict("lsq4p at 10^6: iterations") == "met"  # 26 (the 3D entry's 99 ignored)
+    assert verdict("lsq4p at 4·10^6: iterations") == "**missed**"  # 36 > 35
+    assert verdict("lsq4p at 10^6: KSP") == "met"  # CPU 3.5 ≤ 4, though wall 5.0
+    assert "CPU 7.0 s / 2.00 s = 3.50× (wall 5.00×)" in rows["lsq4p at 10^6: KSP ≤ 4× the "
+                                                              "5-point Laplacian's KSP"]
+    assert verdict("lsq4p at 10^6: total ≤ 8×") == "**missed**"  # 13.5 > 8
+    assert verdict("lsq4p at 4·10^6: peak RSS") == "met"  # 3.9 GB ≤ 4.5
+    # 1e6 · (search + stencil CPU) · ranks / N = 1e6 · 20 · 2 / 1e6 = 40 µs > 30
+    assert verdict("lsq4p at 10^6: stencil") == "**missed**"
+    # each missed target of the default says what stands in its way
+    notes = proc.stdout.split("#### The missed targets")[1].split("### Targets (issue 11)")[0]
+    assert "45 neighbours" in notes and "lsq4p at 10^6: total ≤ 8×" in notes

@@ -23,6 +23,7 @@ from sphpetsc import api
 from sphpetsc.exceptions import SolverError
 from sphpetsc.geometry.shapes import UnitSquare
 from sphpetsc.petsc.solver import Stages
+from sphpetsc.pipeline.memory import current_rss_mb, peak_rss_mb, reset_peak_rss
 from sphpetsc.problems.problem import get_problem
 from sphpetsc.studies.bench.measure import AMG_PREFIX, BASELINE_OPTIONS, format_seconds
 
@@ -115,6 +116,10 @@ AMG_SETS: dict[str, dict[str, str]] = {
     "hd-st0.5-fgmres": {**_HYPRE, _ST: "0.5", "ksp_type": "fgmres"},
     "hd-st0.5-restart30": {**_HYPRE, _ST: "0.5", "ksp_gmres_restart": "30"},
     "hd-restart300": {**_HYPRE, "ksp_gmres_restart": "300"},
+    # for the memory of lsq4p's solve at 4·10^6 (issue 17): hierarchies that hold less
+    "hd-st0.5-pmax2": {**_HYPRE, _ST: "0.5", "pc_hypre_boomeramg_P_max": "2"},
+    "hd-st0.5-trunc0.2": {**_HYPRE, _ST: "0.5", "pc_hypre_boomeramg_truncfactor": "0.2"},
+    "hd-st0.5-restart20": {**_HYPRE, _ST: "0.5", "ksp_gmres_restart": "20"},
 }
 
 #: PETSc's BoomerAMG defaults (the part of the baseline's options the sets modify).
@@ -204,16 +209,21 @@ def _amg_run(system, stages, name: str, petsc_options: Mapping[str, Any] | None)
     comm.Barrier()
     err, sol = None, None
     before = dict(stages.times)
+    reset_peak_rss()
+    rss0 = current_rss_mb()
     c0 = time.process_time()
     try:
         sol = system.solve(petsc_options=amg_options(name, petsc_options))
     except SolverError as exc:
         err = str(exc)
     cpu = comm.allreduce(time.process_time() - c0, op=MPI.MAX)
+    # the set's own memory: its KSP's peak above what the system held before it
+    extra = comm.allreduce(peak_rss_mb() - rss0, op=MPI.MAX)
     t = stages.increments(before)
     rec = {"set": name, "options": AMG_SETS[name], "ranks": comm.Get_size(),
            "interior_particles": system.to_dict()["interior_particles"],
            "pc_setup_s": t.get("pc setup"), "solve_s": t.get("solve"), "cpu_s": cpu,
+           "ksp_peak_mb": round(extra, 1),
            "iterations": None if sol is None else sol.iterations,
            "converged_reason": "DIVERGED" if sol is None else sol.converged_reason,
            "delta": None if sol is None else sol.delta, "error": err}
@@ -287,14 +297,15 @@ def format_amg_row(r: dict) -> str:
     return (f"  {r['set']:<28}{r['interior_particles']:>10,}  setup "
             f"{format_seconds(r['pc_setup_s'])} s, solve {format_seconds(r['solve_s'])} s "
             f"(CPU {format_seconds(r['cpu_s'])} s), {its} its, {r['converged_reason']}, "
-            f"operator complexity {r['complexity'].get('operator', float('nan')):.3f}")
+            f"operator complexity {r['complexity'].get('operator', float('nan')):.3f}, "
+            f"KSP peak +{r.get('ksp_peak_mb', float('nan')):.0f} MB per rank")
 
 
 def format_amg(rows: list[dict]) -> str:
     """Markdown table of AMG tuning results, fastest first within each size."""
     head = ("| N | ranks | option set | PC setup s | solve s | setup + solve s | CPU s | its | "
-            "levels | grid / operator complexity | result |\n"
-            "|---|---|---|---|---|---|---|---|---|---|---|")
+            "levels | grid / operator complexity | KSP peak MB per rank | result |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|---|")
     out = [head]
     key = sorted(rows, key=lambda r: (r["interior_particles"], r["ranks"],
                                       r["error"] is not None, r["ksp_s"]))
@@ -302,10 +313,11 @@ def format_amg(rows: list[dict]) -> str:
         its = "–" if r["iterations"] is None else r["iterations"]
         c = r.get("complexity") or {}
         cx = " / ".join(f"{c[k]:.3f}" if k in c else "?" for k in ("grid", "operator"))
+        mem = "–" if r.get("ksp_peak_mb") is None else f"{r['ksp_peak_mb']:.0f}"
         out.append(f"| {r['interior_particles']:,} | {r['ranks']} | {r['set']} | "
                    f"{format_seconds(r['pc_setup_s'])} | {format_seconds(r['solve_s'])} | "
                    f"{format_seconds(r['ksp_s'])} | {format_seconds(r.get('cpu_s'))} | {its} | "
-                   f"{c.get('levels', '?')} | {cx} | {r['converged_reason']} |")
+                   f"{c.get('levels', '?')} | {cx} | {mem} | {r['converged_reason']} |")
     return "\n".join(out)
 
 
