@@ -4,7 +4,7 @@
 ``bounds``, ``volume``, ``surface_area``, ``distance`` (positive inside), ``inside``,
 ``project``, ``boundary_sample`` / ``boundary_count`` / ``boundary_block``, ``tags``).
 
-Queries (our own numba code, :mod:`sphpetsc.geometry.surface_bvh3d`;
+Queries (our own numba code, :mod:`sphpetsc.geometry.bvh_kernels`;
 docs/results/surface_queries/surface_queries.md measures it against libigl, VTK and
 trimesh): a bounding-volume hierarchy over the triangles (median splits along the longest
 axis, leaves of 4), and for each query the nearest triangle by a
@@ -39,9 +39,10 @@ import warnings
 
 import numpy as np
 
+from sphpetsc.geometry.bvh import build_bvh
+from sphpetsc.geometry.bvh_kernels import LEAF, kernels, morton_keys
 from sphpetsc.geometry.protocol import BoundaryInfo, block_indices, unit_rows
 from sphpetsc.geometry.solids_core import BoundarySample, Solid
-from sphpetsc.geometry.surface_bvh3d import build_bvh, kernels, morton_keys
 
 __all__ = ["SurfaceMesh", "read_surface", "torus"]
 
@@ -150,7 +151,7 @@ class SurfaceMesh(Solid):
         self._enorm, self._vnorm = enorm, vnorm
         self._fedge = np.ascontiguousarray(einv.reshape(-1, 3))
         tlo, thi = tri.min(axis=1), tri.max(axis=1)
-        self._bvh = build_bvh(tlo, thi, tri.mean(axis=1))
+        self._bvh = build_bvh(tlo, thi, tri.mean(axis=1), LEAF)
         self._tlo, self._thi = tlo, thi
         self.face_tags = (np.full(len(f), "boundary", dtype=object) if face_tags is None
                           else np.asarray(face_tags, dtype=object))

@@ -1,7 +1,14 @@
-"""The numba kernels of :mod:`sphpetsc.geometry.surface` (3D triangle surfaces): the
-closest point on a triangle, the nearest-triangle search over a bounding-volume
-hierarchy, the segment–triangle crossing test, the minimum-distance thinning, and the
-BVH itself (median splits along the longest axis, leaves of :data:`LEAF` triangles).
+"""The numba kernels of the searches over a bounding-volume hierarchy
+(:func:`sphpetsc.geometry.bvh.build_bvh`): :func:`box_gap2`, the squared distance from a
+query point to a node's box, which every search prunes with; the nearest-segment query of
+:class:`~sphpetsc.geometry.segments.SegmentTree` (2D polygons); and for
+:mod:`sphpetsc.geometry.surface` (3D triangle surfaces) the closest point on a triangle,
+the nearest-triangle search (leaves of :data:`LEAF` triangles), the segment–triangle
+crossing test, the minimum-distance thinning, and the Morton keys that order the queries.
+
+One module on purpose: numba's disk cache of a kernel is refreshed when the kernel's own
+file changes, not when a function it inlines from another file does, so the kernels stay
+with the :func:`box_gap2` they inline.
 """
 
 from __future__ import annotations
@@ -9,13 +16,110 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["LEAF", "build_bvh", "closest", "crossing_kernel", "kernels", "morton_keys",
-           "nearest_kernel", "seg_tri", "thin_kernel"]
+__all__ = ["LEAF", "box_gap2", "closest", "closest_on_segment", "crossing_kernel", "kernels",
+           "morton_keys", "nearest_kernel", "nearest_segment_kernel", "seg_tri", "thin_kernel"]
 
 LEAF = 4  # triangles per leaf of the BVH
 
 
 # ---------------------------------------------------------------------------- numba kernels
+
+
+@njit(cache=True, inline="always")
+def box_gap2(lo, hi, k, pt):
+    """The squared distance from the point ``pt`` (a tuple of its d coordinates) to the box
+    [lo[k], hi[k]] (0 inside). A tuple, not an array row: its length is known when the
+    kernel is compiled, so the loop unrolls (a row of an (n, d) array measured 10–30 %
+    slower searches)."""
+    g = 0.0
+    for a in range(len(pt)):
+        e = max(lo[k, a] - pt[a], 0.0, pt[a] - hi[k, a])
+        g += e * e
+    return g
+
+
+# ---------------------------------------------------------------------------- 2D segments
+
+
+@njit(inline="always", cache=True)
+def closest_on_segment(x, y, ax, ay, bx, by):
+    """The nearest point of segment a→b to (x, y): t along it, the point, d²."""
+    ex, ey = bx - ax, by - ay
+    ll = ex * ex + ey * ey
+    t = ((x - ax) * ex + (y - ay) * ey) / ll if ll > 0 else 0.0
+    t = min(1.0, max(0.0, t))
+    cx, cy = ax + t * ex, ay + t * ey
+    return t, cx, cy, (x - cx) ** 2 + (y - cy) ** 2
+
+
+@njit(cache=True, nogil=True)
+def nearest_segment_kernel(p, order, ax, ay, bx, by, prv, nxt, lo, hi, left, right, start,
+                           end, dist, qx, qy, sign, seg):
+    """For every query point p[i] (in ``order``): the distance to the nearest segment,
+    the nearest point, ±1 inside / outside the loops and the segment (tree order)."""
+    stack = np.empty(128, dtype=np.int64)
+    prev = 0
+    for ii in range(order.size):
+        i = order[ii]
+        x, y = p[i, 0], p[i, 1]
+        pt = (x, y)
+        # the previous point's nearest segment bounds this one's distance
+        bt, bqx, bqy, best = closest_on_segment(x, y, ax[prev], ay[prev], bx[prev], by[prev])
+        bseg = prev
+        stack[0] = 0
+        top = 1
+        while top > 0:
+            top -= 1
+            k = stack[top]
+            if box_gap2(lo, hi, k, pt) >= best:
+                continue
+            if left[k] < 0:
+                for s in range(start[k], end[k]):
+                    t, cx, cy, d2 = closest_on_segment(x, y, ax[s], ay[s], bx[s], by[s])
+                    if d2 < best:
+                        best, bqx, bqy, bseg, bt = d2, cx, cy, s, t
+                continue
+            lch, rch = left[k], right[k]
+            dl, dr = box_gap2(lo, hi, lch, pt), box_gap2(lo, hi, rch, pt)
+            # the nearer child is searched first (pushed last); far ones are skipped
+            if dl <= dr:
+                if dr < best:
+                    stack[top] = rch
+                    top += 1
+                if dl < best:
+                    stack[top] = lch
+                    top += 1
+            else:
+                if dl < best:
+                    stack[top] = lch
+                    top += 1
+                if dr < best:
+                    stack[top] = rch
+                    top += 1
+        prev = bseg
+        dist[i] = np.sqrt(best)
+        qx[i] = bqx
+        qy[i] = bqy
+        # inside/outside from the nearest feature (the domain is left of every
+        # edge): an edge's side, or at a vertex the sum of its two edges' outward
+        # normals (the pseudo-normal)
+        s = bseg
+        ex, ey = bx[s] - ax[s], by[s] - ay[s]
+        if 0.0 < bt < 1.0:
+            side = ex * (y - ay[s]) - ey * (x - ax[s])
+        else:
+            o = prv[s] if bt <= 0.0 else nxt[s]
+            fx, fy = bx[o] - ax[o], by[o] - ay[o]
+            l1 = np.sqrt(ex * ex + ey * ey)
+            l2 = np.sqrt(fx * fx + fy * fy)
+            nx = ey / l1 + fy / l2
+            ny = -ex / l1 - fx / l2
+            side = -((x - bqx) * nx + (y - bqy) * ny)
+        sign[i] = 1.0 if side > 0.0 else -1.0
+        seg[i] = bseg
+
+
+# ---------------------------------------------------------------------------- 3D triangles
 
 # compiled on first call and cached (numba's on-disk cache needs module-level functions)
 @njit(cache=True, inline="always")
@@ -66,6 +170,7 @@ def nearest_kernel(p, order, tri, faces, lo, hi, left, right, start, end, perm, 
     for t in range(len(order)):
         i = order[t]
         px, py, pz = p[i, 0], p[i, 1], p[i, 2]
+        pt = (px, py, pz)
         f = prev  # the previous query's nearest triangle: a tight first bound
         bqx, bqy, bqz, bft = closest(px, py, pz, tri[f, 0, 0], tri[f, 0, 1], tri[f, 0, 2],
                                      tri[f, 1, 0], tri[f, 1, 1], tri[f, 1, 2],
@@ -77,10 +182,7 @@ def nearest_kernel(p, order, tri, faces, lo, hi, left, right, start, end, perm, 
         while top > 0:
             top -= 1
             k = stack[top]
-            dx = max(lo[k, 0] - px, 0.0, px - hi[k, 0])
-            dy = max(lo[k, 1] - py, 0.0, py - hi[k, 1])
-            dz = max(lo[k, 2] - pz, 0.0, pz - hi[k, 2])
-            if dx * dx + dy * dy + dz * dz >= best:
+            if box_gap2(lo, hi, k, pt) >= best:
                 continue
             if left[k] < 0:
                 for s in range(start[k], end[k]):
@@ -95,14 +197,8 @@ def nearest_kernel(p, order, tri, faces, lo, hi, left, right, start, end, perm, 
                         bqx, bqy, bqz = qx, qy, qz
                 continue
             lch, rch = left[k], right[k]
-            dl = 0.0
-            dr = 0.0
-            for a in range(3):
-                pv = p[i, a]
-                el = max(lo[lch, a] - pv, 0.0, pv - hi[lch, a])
-                er = max(lo[rch, a] - pv, 0.0, pv - hi[rch, a])
-                dl += el * el
-                dr += er * er
+            dl = box_gap2(lo, hi, lch, pt)
+            dr = box_gap2(lo, hi, rch, pt)
             # the nearer child on top of the stack: searched first, tightens the bound
             if dl < dr:
                 stack[top] = rch
@@ -231,7 +327,7 @@ def kernels() -> dict:
     return {"nearest": nearest_kernel, "crossing": crossing_kernel, "thin": thin_kernel}
 
 
-# ---------------------------------------------------------------------------- the BVH
+# ---------------------------------------------------------------------------- query order
 
 
 def morton_keys(c: np.ndarray, lo: np.ndarray, hi: np.ndarray, bits: int = 21) -> np.ndarray:
@@ -243,42 +339,3 @@ def morton_keys(c: np.ndarray, lo: np.ndarray, hi: np.ndarray, bits: int = 21) -
         for a in range(3):
             key |= ((g[:, a] >> np.uint64(b)) & np.uint64(1)) << np.uint64(3 * b + a)
     return key
-
-
-def build_bvh(tlo: np.ndarray, thi: np.ndarray, centroid: np.ndarray):
-    """A BVH over the triangles: each node's range split at the median centroid along
-    its longest axis, down to leaves of :data:`LEAF`; boxes bottom-up.
-
-    (Morton order with the index ranges halved builds faster but searched 1.7× slower:
-    2.27 against 1.31 CPU s for 2·10⁵ queries on a 10⁵-triangle torus.)"""
-    m = len(tlo)
-    perm = np.arange(m)
-    start, end, left, right = [0], [m], [-1], [-1]
-    i = 0
-    while i < len(start):  # breadth first: children get larger indices than parents
-        s, e = start[i], end[i]
-        if e - s > LEAF:
-            idx = perm[s:e]
-            c = centroid[idx]
-            axis = int(np.argmax(c.max(axis=0) - c.min(axis=0)))
-            half = (e - s) // 2
-            perm[s:e] = idx[np.argpartition(c[:, axis], half)]
-            left[i], right[i] = len(start), len(start) + 1
-            start += [s, s + half]
-            end += [s + half, e]
-            left += [-1, -1]
-            right += [-1, -1]
-        i += 1
-    start, end = np.array(start, np.int64), np.array(end, np.int64)
-    left, right = np.array(left, np.int64), np.array(right, np.int64)
-    lo = np.empty((len(start), 3))
-    hi = np.empty((len(start), 3))
-    leaf = np.flatnonzero(left < 0)
-    # leaves partition perm: their boxes by reduceat in range order, then parents
-    order = leaf[np.argsort(start[leaf])]
-    lo[order] = np.minimum.reduceat(tlo[perm], start[order], axis=0)
-    hi[order] = np.maximum.reduceat(thi[perm], start[order], axis=0)
-    for k in np.flatnonzero(left >= 0)[::-1]:
-        lo[k] = np.minimum(lo[left[k]], lo[right[k]])
-        hi[k] = np.maximum(hi[left[k]], hi[right[k]])
-    return perm, lo, hi, left, right, start, end
