@@ -55,7 +55,8 @@ from functools import cache
 from math import prod
 
 import numpy as np
-from scipy.special import roots_jacobi
+
+from sphpetsc.discretisation.circle_rules import MeanRule, radial_rule
 
 __all__ = [
     "BALL_DEGREES",
@@ -98,42 +99,9 @@ class SphereRule:
 
 
 @dataclass(frozen=True)
-class BallRule:
-    """A rule for the mean over the unit ball (centre first, then shell by shell, outwards).
-
-    Attributes
-    ----------
-    points : ndarray, shape (n, 3)
-        Nodes ξ_j, |ξ_j| < 1.
-    weights : ndarray, shape (n,)
-        Weights B_j > 0 summing to 1 (the rule averages over the ball).
-    degree : int
-        Polynomials of total degree ≤ ``degree`` are averaged exactly.
-    """
-
-    points: np.ndarray
-    weights: np.ndarray
-    degree: int
-
-    @property
-    def radii(self) -> np.ndarray:
-        """ρ_j = |ξ_j|."""
-        return np.linalg.norm(self.points, axis=1)
-
-    @property
-    def rho_max(self) -> float:
-        """The largest ρ_j: the shrink rule keeps h_i · ρ_max ≤ dist(x_i, ∂D)."""
-        return float(self.radii.max())
-
-    @property
-    def n(self) -> int:
-        """The number of nodes."""
-        return len(self.weights)
-
-    def integrate(self, fun, center=(0.0, 0.0, 0.0), h: float = 1.0) -> float:
-        """∫ ``fun`` over the ball of radius ``h`` about ``center`` (fun takes x, y, z)."""
-        p = np.asarray(center, dtype=float) + h * self.points
-        return float(4.0 / 3.0 * np.pi * h**3 * np.dot(self.weights, fun(*p.T)))
+class BallRule(MeanRule):
+    """A rule for the mean over the unit ball (a :class:`MeanRule` with points (n, 3):
+    centre first, then shell by shell, outwards; weights B_j > 0)."""
 
 
 # ------------------------------------------------------------------------ exact means
@@ -318,19 +286,6 @@ def derive_octahedral_rule(degree: int, kinds: tuple[str, ...], tries: int = 400
 # ------------------------------------------------------------------------ ball rules
 
 
-def _radau_t(free: int) -> tuple[np.ndarray, np.ndarray]:
-    """Nodes t (0 first) and weights of the Gauss–Radau rule for the ball's radial mean
-    (3/2) ∫₀¹ g(t) t^{1/2} dt with the fixed node t = 0 and ``free`` free nodes."""
-    x = roots_jacobi(free, 0.0, 1.5)[0] if free else np.empty(0)
-    t = np.r_[0.0, (x + 1.0) / 2.0]
-    # the weights from the moment conditions Σ w t^k = 3/(2k + 3), k < len(t) (a small,
-    # well-conditioned Vandermonde system; exactness to t^(2·free) then follows from the
-    # nodes being the Gauss nodes of t^{3/2})
-    vand = np.vander(t, len(t), increasing=True).T
-    w = np.linalg.solve(vand, 3.0 / (2.0 * np.arange(len(t)) + 3.0))
-    return t, w
-
-
 @cache
 def ball_rule(degree: int, sphere: str = "octahedral") -> BallRule:
     """The ball rule exact to ``degree``: the centre and ⌈⌊degree/2⌋/2⌉ shells.
@@ -366,7 +321,7 @@ def ball_rule(degree: int, sphere: str = "octahedral") -> BallRule:
     else:
         raise ValueError(f"ball_rule: sphere must be 'octahedral' or 'product', got {sphere!r}")
     powers = degree // 2  # t⁰ … t^⌊d/2⌋ must be exact
-    t, wt = _radau_t((powers + 1) // 2)  # Radau with 1 + r nodes: exact to t^(2r)
+    t, wt = radial_rule((powers + 1) // 2, True, 3)  # Radau, 1 + r nodes: exact to t^(2r)
     pts = [np.zeros((1, 3))]
     wts = [np.array([wt[0]])]
     for tk, wk in zip(t[1:], wt[1:]):

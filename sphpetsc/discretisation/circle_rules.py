@@ -33,24 +33,30 @@ from functools import cache
 import numpy as np
 from scipy.special import roots_jacobi
 
-__all__ = ["RULES", "CircleRule", "circle_rule", "polar_rule"]
+__all__ = ["RULES", "CircleRule", "MeanRule", "circle_rule", "polar_rule", "radial_rule"]
 
 #: The circle rules by point count (7 and 21 are the paper's).
 RULES = (7, 21, 43, 56)
 
 
+#: |B| of the unit ball in 2 and 3 dimensions (a rule averages; :meth:`MeanRule.integrate`
+#: multiplies by the ball's measure).
+_UNIT_BALL = {2: np.pi, 3: 4.0 / 3.0 * np.pi}
+
+
 @dataclass(frozen=True)
-class CircleRule:
-    """A quadrature rule on the unit disk.
+class MeanRule:
+    """A rule for the mean over the unit ball of R^d (d = 2: a disk, the circle rules; d =
+    3: :class:`~sphpetsc.discretisation.ball_rules.BallRule`).
 
     Attributes
     ----------
-    points : ndarray, shape (n, 2)
-        Nodes ξ_j in the unit disk (the centre first, if the rule has it).
+    points : ndarray, shape (n, d)
+        Nodes ξ_j in the unit ball (the centre first, if the rule has it).
     weights : ndarray, shape (n,)
-        Weights B_j, summing to 1 (the rule averages over the disk).
+        Weights B_j, summing to 1 (the rule averages over the ball).
     degree : int
-        Polynomials of total degree ≤ ``degree`` are integrated exactly.
+        Polynomials of total degree ≤ ``degree`` are averaged exactly.
     """
 
     points: np.ndarray
@@ -60,7 +66,7 @@ class CircleRule:
     @property
     def radii(self) -> np.ndarray:
         """ρ_j = |ξ_j|."""
-        return np.hypot(self.points[:, 0], self.points[:, 1])
+        return np.linalg.norm(self.points, axis=1)
 
     @property
     def rho_max(self) -> float:
@@ -69,13 +75,26 @@ class CircleRule:
 
     @property
     def n(self) -> int:
+        """The number of nodes."""
         return len(self.weights)
 
-    def integrate(self, fun, center=(0.0, 0.0), h: float = 1.0) -> float:
-        """∫ fun over the disk of radius ``h`` around ``center`` (fun takes x, y arrays)."""
-        x = center[0] + h * self.points[:, 0]
-        y = center[1] + h * self.points[:, 1]
-        return float(np.pi * h**2 * np.dot(self.weights, fun(x, y)))
+    def integrate(self, fun, center=None, h: float = 1.0) -> float:
+        """∫ ``fun`` over the ball of radius ``h`` around ``center`` (default the origin;
+        ``fun`` takes one array per coordinate: x, y or x, y, z)."""
+        d = self.points.shape[1]
+        c = np.zeros(d) if center is None else np.asarray(center, dtype=float)
+        p = c + h * self.points
+        return float(_UNIT_BALL[d] * h**d * np.dot(self.weights, fun(*p.T)))
+
+
+@dataclass(frozen=True)
+class CircleRule(MeanRule):
+    """A quadrature rule on the unit disk (a :class:`MeanRule` with points (n, 2))."""
+
+    @property
+    def radii(self) -> np.ndarray:
+        """ρ_j = |ξ_j| (``hypot``, as every pinned 2D result has them)."""
+        return np.hypot(self.points[:, 0], self.points[:, 1])
 
 
 def _ring(radius: float, count: int, weight: float) -> tuple[np.ndarray, np.ndarray]:
@@ -84,20 +103,28 @@ def _ring(radius: float, count: int, weight: float) -> tuple[np.ndarray, np.ndar
     return pts, np.full(count, weight)
 
 
-def _radial_gauss(count: int, centre: bool) -> tuple[np.ndarray, np.ndarray]:
-    """Nodes t and weights (summing to 1) of a Gauss rule on [0, 1] for dt: Gauss–Legendre
-    with ``count`` nodes, or Gauss–Radau with the node t = 0 and ``count`` free nodes."""
+def radial_rule(count: int, centre: bool, dim: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """Nodes t and weights (summing to 1) of a Gauss rule in t = ρ² for the mean over the
+    unit ball of R^dim of a function of ρ², (dim/2) ∫₀¹ g(t) t^(dim/2 − 1) dt.
+
+    ``centre``: Gauss–Radau with the node t = 0 (the centre) and ``count`` free nodes, the
+    Gauss nodes of the weight t^(dim/2) (Gauss–Jacobi α = 0, β = dim/2 on [−1, 1]); a rule
+    of 1 + r nodes is exact to t^(2r). Otherwise (2D only) Gauss–Legendre with ``count``
+    nodes, exact to t^(2 count − 1).
+    """
     if centre:
-        # the free nodes: the Gauss nodes of the measure t dt
-        x = roots_jacobi(count, 0.0, 1.0)[0] if count else np.empty(0)
+        x = roots_jacobi(count, 0.0, dim / 2.0)[0] if count else np.empty(0)
         t = np.r_[0.0, (x + 1.0) / 2.0]
-    else:
+    elif dim == 2:
         x, _ = np.polynomial.legendre.leggauss(count)
         t = (x + 1.0) / 2.0
-    # the weights from the moment conditions Σ w t^k = 1/(k + 1), k < len(t): exact on
-    # the polynomials the nodes were chosen for (a small, well-conditioned system)
+    else:
+        raise ValueError(f"radial_rule: without the centre only in 2D, got dim={dim}")
+    # the weights from the moment conditions Σ w t^k = dim/(2k + dim) (1/(k + 1) in 2D),
+    # k < len(t): exact on the polynomials the nodes were chosen for (a small,
+    # well-conditioned Vandermonde system)
     vand = np.vander(t, len(t), increasing=True).T
-    w = np.linalg.solve(vand, 1.0 / np.arange(1, len(t) + 1))
+    w = np.linalg.solve(vand, dim / (2.0 * np.arange(len(t)) + dim))
     return t, w
 
 
@@ -128,9 +155,9 @@ def polar_rule(degree: int, centre: bool = False) -> CircleRule:
     powers = degree // 2 + 1  # t⁰ … t^⌊d/2⌋
     if centre:
         free = powers // 2  # Radau with 1 + r nodes is exact to t^(2r)
-        t, wt = _radial_gauss(free, True)
+        t, wt = radial_rule(free, True)
     else:
-        t, wt = _radial_gauss((powers + 1) // 2, False)  # Gauss: r nodes, to t^(2r − 1)
+        t, wt = radial_rule((powers + 1) // 2, False)  # Gauss: r nodes, to t^(2r − 1)
     m = degree + 1
     pts, wts = [], []
     for tk, wk in zip(t, wt):
