@@ -214,13 +214,12 @@ def _skip(engine, a: int) -> None:
 
 
 def halton_engine(seed: int, d: int = 2):
-    """scipy's scrambled Halton engine in ``d`` dimensions, seeded by ``seed``."""
-    from scipy.stats import qmc
+    """The scrambled Halton engine in ``d`` dimensions, seeded by ``seed``: scipy 1.10's
+    ``qmc.Halton(d, scramble=True, seed=default_rng(seed))`` point for point
+    (:class:`~sphpetsc.particles.halton.ScrambledHalton`, without importing scipy.stats)."""
+    from sphpetsc.particles.halton import ScrambledHalton
 
-    try:
-        return qmc.Halton(d=d, scramble=True, rng=np.random.default_rng(seed))
-    except TypeError:  # scipy < 1.15 names it seed
-        return qmc.Halton(d=d, scramble=True, seed=np.random.default_rng(seed))
+    return ScrambledHalton(d, np.random.default_rng(seed))
 
 
 #: Interior particles made by :func:`generate` in a non-rectangular domain keep more than

@@ -49,12 +49,9 @@ def _split(total: int, part: tuple[int, int]) -> tuple[int, int]:
 
 
 def _halton(seed: int):
-    from scipy.stats import qmc
+    from sphpetsc.particles.halton import ScrambledHalton
 
-    try:
-        return qmc.Halton(d=3, scramble=True, rng=np.random.default_rng(seed))
-    except TypeError:  # scipy < 1.15 names it seed
-        return qmc.Halton(d=3, scramble=True, seed=np.random.default_rng(seed))
+    return ScrambledHalton(3, np.random.default_rng(seed))
 
 
 def _halton_block(seed: int, start: int, count: int) -> np.ndarray:
