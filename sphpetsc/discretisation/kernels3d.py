@@ -41,10 +41,10 @@ from pathlib import Path
 import numpy as np
 import sympy as sp
 
+from sphpetsc.discretisation.kernels import KERNELS, kernel_order
+
 __all__ = [
-    "KERNELS",
     "kernel_coefficients",
-    "kernel_order",
     "main",
     "node_weights",
     "radial_moment",
@@ -54,15 +54,13 @@ __all__ = [
     "write_page",
 ]
 
-#: The kernels, as in :data:`sphpetsc.discretisation.kernels.KERNELS`.
-KERNELS = ("brookshaw", "corrected4", "corrected6")
-_VANISHING = {"brookshaw": 0, "corrected4": 1, "corrected6": 2}
 _RHO = sp.Symbol("rho", positive=True)
 
 
 def _check(name: str, dim: int) -> None:
-    if name not in KERNELS:
-        raise ValueError(f"kernel must be one of {list(KERNELS)}, got {name!r}")
+    """``name`` one of :data:`~sphpetsc.discretisation.kernels.KERNELS` (the kernels and
+    their orders are the 2D module's, one list for both dimensions), ``dim`` 2 or 3."""
+    kernel_order(name)  # one line for an unknown kernel
     if dim not in (2, 3):
         raise ValueError(f"dim must be 2 or 3, got {dim!r}")
 
@@ -89,18 +87,12 @@ def kernel_coefficients(name: str = "corrected4", dim: int = 3) -> tuple[Fractio
     ['35']
     """
     _check(name, dim)
-    n = _VANISHING[name] + 1
+    n = kernel_order(name) // 2  # M₂ = 2 and the n − 1 moments after it vanish
     ks = [2] + [4 + 2 * i for i in range(n - 1)]
     a = sp.Matrix([[_term_moment(k, p, dim) for p in range(n)] for k in ks])
     b = sp.Matrix([2] + [0] * (n - 1))
     sol = a.LUsolve(b)
     return tuple(Fraction(int(sp.fraction(v)[0]), int(sp.fraction(v)[1])) for v in sol)
-
-
-def kernel_order(name: str) -> int:
-    """The order of the truncation error: 2, 4 or 6."""
-    _check(name, 3)
-    return 2 * (_VANISHING[name] + 1)
 
 
 def _w_expr(name: str, dim: int) -> sp.Expr:
@@ -199,7 +191,7 @@ def page() -> str:
     ]
     for dim in (2, 3):
         for name in KERNELS:
-            n = _VANISHING[name] + 1
+            n = kernel_order(name) // 2
             cond = "M₂ = 2" + "".join(f", M{_sub(4 + 2 * i)} = 0" for i in range(n - 1))
             coef = kernel_coefficients(name, dim)
             w = _w_text(coef)
@@ -246,7 +238,8 @@ def page() -> str:
         "Both are consistent (the residual p(x_i) − u_i is O(dx^{p+1}) for a degree-p fit, "
         "divided by h²); they differ in stability. The 3D prototype of issue 20 used "
         "W = 36: the fit's Laplacian alone (W = 0) grew worse with N. "
-        "[three_d_orders.md](three_d_orders.md) measures both choices.",
+        "[three_d_orders.md](../results/three_d/three_d_orders.md) quotes both choices as "
+        "measured by the serial prototype (the product's rows skip the centre: W = 21.6).",
         "",
         "## Rules",
         "",

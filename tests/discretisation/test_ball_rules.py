@@ -93,7 +93,7 @@ def test_bad_arguments():
 # ---------------------------------------------------------------------------- kernels
 
 
-@pytest.mark.parametrize("name", kernels3d.KERNELS)
+@pytest.mark.parametrize("name", kernel2d.KERNELS)
 def test_2d_coefficients_match_sphpetsc_kernel(name):
     assert kernels3d.kernel_coefficients(name, 2) == kernel2d.kernel_coefficients(name)
 
@@ -109,9 +109,9 @@ def test_3d_coefficients_and_weight_sums():
 
 
 @pytest.mark.parametrize("dim", [2, 3])
-@pytest.mark.parametrize("name", kernels3d.KERNELS)
+@pytest.mark.parametrize("name", kernel2d.KERNELS)
 def test_moments_vanish_and_next_does_not(dim, name):
-    order = kernels3d.kernel_order(name)
+    order = kernel2d.kernel_order(name)
     assert kernels3d.radial_moment(name, 2, dim) == 2
     for k in range(4, order + 1, 2):
         assert kernels3d.radial_moment(name, k, dim) == 0
@@ -130,7 +130,7 @@ def test_row_is_exact_on_polynomials_of_the_kernel_order(name, degree):
     polynomial of degree ≤ order + 1 (the kernel's vanishing moments)."""
     rule = ball_rule(degree)
     wj = kernels3d.node_weights(name, rule.weights, rule.radii)
-    order = kernels3d.kernel_order(name)
+    order = kernel2d.kernel_order(name)
     h, x = 0.3, np.array([0.2, -0.1, 0.4])
     for n in range(order + 2):
         for a, b, c in _monomials(n):
