@@ -22,6 +22,10 @@ A u = b with A = −Δ_h (positive diagonal), b_i = −f(x_i) + boundary terms.
     Galerkin linear finite elements on the Delaunay triangulation of the given particles:
     Σ_T K_T[i, m] u_m = −∫ f φ_i, with K_T the P1 stiffness of triangle T. Rows are *not*
     divided by a mass: they read K u = −M f (about −Δ_h u times the area around x_i).
+    A problem's coefficient k scales each K_T by k at the triangle's centroid: the rows of
+    −∇·(k∇u) = −f, exact for a k constant on each triangle (a mesh that follows the jumps
+    of a piecewise-constant k: the reference of the k-inclusion study,
+    docs/results/boundary_conditions/boundary_conditions.md).
 """
 
 from __future__ import annotations
@@ -61,6 +65,28 @@ def _csr(coo_r, coo_c, coo_v, m: int, n: int) -> sp.csr_matrix:
     return mat
 
 
+def _inputs(points, boundary, rows, who: str
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, LocalRows | None]:
+    """The row builders' arrays, checked, and the empty rows when there are no rows."""
+    points = np.asarray(points, dtype=float)
+    boundary = np.asarray(boundary, dtype=bool)
+    rows = np.asarray(rows, dtype=np.int64)
+    _check_rows(boundary, rows, who)
+    empty = None
+    if len(rows) == 0:
+        empty = _local_rows(rows, sp.csr_matrix((0, len(points))), np.zeros(0), np.zeros(0),
+                            np.zeros(0))
+    return points, boundary, rows, empty
+
+
+def _boundary_values(points: np.ndarray, boundary: np.ndarray, problem: Problem
+                     ) -> np.ndarray:
+    """g at the boundary particles, 0 elsewhere."""
+    gvals = np.zeros(len(points))
+    gvals[boundary] = problem.boundary_values(points[boundary])
+    return gvals
+
+
 def _local_rows(rows, mat, rhs, h, reach) -> LocalRows:
     return LocalRows(
         rows=rows,
@@ -73,14 +99,8 @@ def _local_rows(rows, mat, rhs, h, reach) -> LocalRows:
     )
 
 
-def fd5_rows(
-    points: np.ndarray,
-    boundary: np.ndarray,
-    ids: np.ndarray,
-    rows: np.ndarray,
-    problem: Problem,
-    spacing: float,
-) -> LocalRows:
+def fd5_rows(points: np.ndarray, boundary: np.ndarray, ids: np.ndarray, rows: np.ndarray,
+             problem: Problem, spacing: float) -> LocalRows:
     """Rows of the 5-point finite-difference −Δ_h for particles on a regular lattice.
 
     Parameters
@@ -111,13 +131,10 @@ def fd5_rows(
         particles are not a regular grid, e.g. layouts ``jitter`` or ``halton``).
     """
     del ids, spacing  # the lattice is read off the particles
-    points = np.asarray(points, dtype=float)
-    boundary = np.asarray(boundary, dtype=bool)
-    rows = np.asarray(rows, dtype=np.int64)
-    _check_rows(boundary, rows, "fd5_rows")
+    points, boundary, rows, empty = _inputs(points, boundary, rows, "fd5_rows")
+    if empty is not None:
+        return empty
     m, n = len(rows), len(points)
-    if m == 0:
-        return _local_rows(rows, sp.csr_matrix((0, n)), np.zeros(0), np.zeros(0), np.zeros(0))
     if n < 5:
         raise ValueError("fd5 needs particles on a regular grid (layout 'grid'); "
                          f"got only {n} particles")
@@ -154,8 +171,7 @@ def fd5_rows(
                   2.0 / (hn * (hn + hs)), 2.0 / (hs * (hn + hs))])  # (4, m): A_ik = −w
     diag = w.sum(axis=0)
     is_b = boundary[nb]
-    gvals = np.zeros(n)
-    gvals[boundary] = problem.boundary_values(points[boundary])
+    gvals = _boundary_values(points, boundary, problem)
     rhs = -problem.rhs(p) + np.sum(np.where(is_b, w * gvals[nb], 0.0), axis=0)
     local = np.broadcast_to(np.arange(m), (4, m))
     coo_r = np.concatenate([local[~is_b], np.arange(m)])
@@ -165,20 +181,15 @@ def fd5_rows(
     return _local_rows(rows, mat, rhs, np.sqrt(dx * dy), 1.01 * np.maximum(dx, dy))
 
 
-def p1fem_rows(
-    points: np.ndarray,
-    boundary: np.ndarray,
-    ids: np.ndarray,
-    rows: np.ndarray,
-    problem: Problem,
-    spacing: float,
-    rhs: str = "consistent",
-) -> LocalRows:
+def p1fem_rows(points: np.ndarray, boundary: np.ndarray, ids: np.ndarray, rows: np.ndarray,
+               problem: Problem, spacing: float, rhs: str = "consistent") -> LocalRows:
     """Rows of linear finite elements on the Delaunay triangulation of the given particles.
 
-    Row i is Σ_{T ∋ x_i} Σ_m K_T[i, m] u_m = −∫ f φ_i, with K_T[a, b] = ∫_T ∇φ_a·∇φ_b the
-    P1 stiffness; columns of boundary particles move to the right-hand side with g. The
-    rows are not divided by a mass (K u = −M f).
+    Row i is Σ_{T ∋ x_i} Σ_m K_T[i, m] u_m = −∫ f φ_i, with K_T[a, b] = ∫_T k ∇φ_a·∇φ_b the
+    P1 stiffness (k = 1 unless the problem has a k: then k at T's centroid, or the
+    harmonic mean of its vertices' values for a k per particle); columns of boundary
+    particles move to the right-hand side with g. The rows are not divided by a mass
+    (K u = −M f).
 
     The triangulation is that of :class:`sphpetsc.fit.interpolation.DelaunayInterpolator`:
     of the particles moved by 1e-7·spacing in a direction fixed by each global id, which
@@ -230,14 +241,11 @@ def p1fem_rows(
     """
     if rhs not in FEM_RHS:
         raise ValueError(f"p1fem rhs must be one of {list(FEM_RHS)}, got {rhs!r}")
-    points = np.asarray(points, dtype=float)
-    boundary = np.asarray(boundary, dtype=bool)
+    points, boundary, rows, empty = _inputs(points, boundary, rows, "p1fem_rows")
+    if empty is not None:
+        return empty
     ids = np.asarray(ids, dtype=np.int64)
-    rows = np.asarray(rows, dtype=np.int64)
-    _check_rows(boundary, rows, "p1fem_rows")
     m, n = len(rows), len(points)
-    if m == 0:
-        return _local_rows(rows, sp.csr_matrix((0, n)), np.zeros(0), np.zeros(0), np.zeros(0))
     if n < 3:
         raise ValueError(f"p1fem needs at least 3 particles, got {n}")
     moved = points + 1e-7 * spacing * tiebreak_offsets(ids)
@@ -265,6 +273,8 @@ def p1fem_rows(
     stiff = (gy[:, :, None] * gy[:, None, :] + gx[:, :, None] * gx[:, None, :]) / (
         4.0 * area[:, None, None]
     )  # (t, 3, 3)
+    if problem.k is not None:  # ∫_T k ∇φ_a·∇φ_b with k at the centroid
+        stiff = stiff * _triangle_k(problem, points, ids, simp)[:, None, None]
     # load −∫ f φ_a = −Σ_b M_ab f_b
     verts = np.unique(simp)
     fv = np.zeros(n)
@@ -274,8 +284,7 @@ def p1fem_rows(
         load = area[:, None] / 12.0 * (fs + fs.sum(axis=1, keepdims=True))
     else:
         load = area[:, None] / 3.0 * fs
-    gvals = np.zeros(n)
-    gvals[boundary] = problem.boundary_values(points[boundary])
+    gvals = _boundary_values(points, boundary, problem)
     ra = pos[simp]  # (t, 3) row position of each vertex, −1 if not a row
     is_row = ra >= 0
     out_rhs = -np.bincount(ra[is_row], weights=load[is_row], minlength=m)
@@ -300,6 +309,16 @@ def p1fem_rows(
     reach = np.zeros(m)
     np.maximum.at(reach, ra[is_row], dist[is_row])
     return _local_rows(rows, mat, out_rhs, h, reach * (1.0 + _REACH_MARGIN))
+
+
+def _triangle_k(problem: Problem, points: np.ndarray, ids: np.ndarray, simp: np.ndarray
+                ) -> np.ndarray:
+    """k of each triangle: at its centroid (k a function, an expression or a number), or
+    the harmonic mean of its vertices' values (k per particle)."""
+    if isinstance(problem.k, np.ndarray):
+        kv = problem.k_values(points[simp.ravel()], ids[simp.ravel()]).reshape(simp.shape)
+        return 3.0 / (1.0 / kv).sum(axis=1)
+    return problem.k_values(points[simp].mean(axis=1))
 
 
 _NONZEROS_PER_ROW = {"fd5": 5.0, "p1fem": 7.0}

@@ -278,3 +278,54 @@ def test_p1fem_reach_is_tight(layout):
         a, b = _by_id(one, parts.ids, n_ids), _by_id(part, sub.ids, n_ids)
         changed = abs(a[0] - b[0]).max() > 1e-6 * abs(a[0]).max() or abs(a[2] - b[2]).max() > 0
         assert changed, f"row {i}: reach is not tight"
+
+
+# --------------------------------------------------------------------------- a coefficient k
+
+
+def test_p1fem_takes_k_at_the_centroid():
+    """A constant k scales the stiffness (k = 2 with f: the solution of k = 1 with f/2), and
+    a smooth k keeps the second order (u = x² + y sin x, k = 1 + x y / 2; the halton
+    layout)."""
+    parts = particles(1600, "halton")
+    quad = QUADRATIC
+    halved = Problem(f=lambda x, y: 0.5 * quad.rhs(np.c_[x, y]), g=quad.g, exact=quad.exact)
+    mat1, lr1 = serial_system("p1fem", parts, halved)
+    mat2, lr2 = serial_system("p1fem", parts, Problem(f=quad.f, g=quad.g, exact=quad.exact,
+                                                      k=2.0))
+    np.testing.assert_allclose(mat2.toarray(), 2 * mat1.toarray(), rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(lr2.rhs, 2 * lr1.rhs, rtol=1e-13, atol=1e-13)
+    smooth = Problem(exact="x**2 + y*sin(x)", k="1 + x*y/2")
+    d = [solve("p1fem", particles(n, "halton"), smooth) for n in (1600, 6400)]
+    assert np.log2(d[0] / d[1]) > 1.7  # measured 2.2 (δ 1.6e-4 → 3.5e-5)
+
+
+def test_p1fem_inclusion_on_a_mesh_that_follows_the_jump():
+    """k = 10 in r < ½, 1 outside, in the unit disk, f = 0, g = x (the page's k inclusion):
+    on Halton particles with a ring on r = ½ (those within ½ dx of it or of ∂D removed) P1
+    with k at the centroids is second order against the exact solution (measured δ 1.7e-4
+    at 12,500, 5.9e-5 at 50,000)."""
+    from mpi4py import MPI
+
+    import sphpetsc
+
+    a, b, c = 8 / 35, 44 / 35, -9 / 35  # u = a x inside, (b + c/r²) x outside
+    problem = Problem(f="0", g="x", k="1 + 9*step(0.25 - x**2 - y**2)",
+                      exact=f"{a}*x*step(0.25 - x**2 - y**2) + ({b}*x + {c}*x/(x**2 + y**2))"
+                            "*step(x**2 + y**2 - 0.25)")
+    errs = []
+    for n in (3000, 12000):
+        parts = sphpetsc.make_particles(MPI.COMM_SELF, sphpetsc.Disk(0, 0, 1), n)
+        pts, bnd, dx = parts.points, parts.boundary, parts.spacing
+        r = np.hypot(*pts.T)
+        keep = bnd | ((np.abs(r - 0.5) > 0.5 * dx) & (r < 1 - 0.5 * dx))
+        m = int(np.ceil(np.pi / dx))
+        th = 2 * np.pi * np.arange(m) / m
+        nodes = np.vstack([pts[keep], 0.5 * np.c_[np.cos(th), np.sin(th)]])
+        boundary = np.r_[bnd[keep], np.zeros(m, dtype=bool)]
+        rows = np.flatnonzero(~boundary)
+        lr = p1fem_rows(nodes, boundary, np.arange(len(nodes)), rows, problem, dx)
+        u = spla.spsolve(lr.to_scipy(len(nodes))[:, rows].tocsc(), lr.rhs)
+        errs.append(delta(u, problem.exact_values(nodes[rows])))
+    assert errs[1] < 5e-4  # measured 7.5e-4 → 1.7e-4 (order 2.1)
+    assert np.log2(errs[0] / errs[1]) > 1.5
