@@ -198,8 +198,8 @@ def flux_rows(points: np.ndarray, ids: np.ndarray, fd: FluxData, degree: int,
 def interior_rows(points: np.ndarray, ids: np.ndarray, rows: np.ndarray, h: np.ndarray,
                   fd: FluxData, f: np.ndarray, nodes: np.ndarray, weights: np.ndarray,
                   degree: int, neighbours: int, per_particle: bool = True,
-                  k_gradient: np.ndarray | None = None, c: np.ndarray | None = None
-                  ) -> RowBlock:
+                  k_gradient: np.ndarray | None = None, c: np.ndarray | None = None,
+                  k_means: np.ndarray | None = None) -> RowBlock:
     """Rows of −∇·(k∇u) + c u = −f for the interior particles ``rows``, from fits whose
     flux neighbours enter by their condition (module docstring), unit-scaled as the
     stencil's rows are (divided by k_i Σ_j |w_j| / h_i²).
@@ -228,6 +228,12 @@ def interior_rows(points: np.ndarray, ids: np.ndarray, rows: np.ndarray, h: np.n
         ∇k at the rows' particles (default 0).
     c : ndarray (m,), optional
         The coefficient c ≥ 0 at the rows' particles (default 0).
+    k_means : ndarray (m, P), optional
+        A mean k̄_ij of k between x_i and each quadrature node x_ij = x_i + h_i ξ_j: the
+        *flux* form Σ_j w_j k̄_ij (P(x_ij) − u_i)/h_i² in place of k ΔP + ∇k·∇P
+        (``k_gradient`` is then unused). Consistent for a smooth k when
+        k̄_ij = k_i + ½ ∇k·(x_ij − x_i) + O(h²) (the rule's second moments give ∇k·∇u:
+        at least second order), and it takes a k that jumps; per node too.
 
     Returns
     -------
@@ -240,16 +246,21 @@ def interior_rows(points: np.ndarray, ids: np.ndarray, rows: np.ndarray, h: np.n
                         np.zeros(0), np.zeros(0))
     x = points[rows]
     kv = fd.k[rows]
-    if not per_particle and (k_gradient is not None and np.any(k_gradient != 0)):
+    if k_means is not None:
+        k_gradient = None
+    if not per_particle and k_means is None and (k_gradient is not None
+                                                 and np.any(k_gradient != 0)):
         raise ValueError("a variable k needs one fit per particle (scheme lsq4p, lsq6p); "
                          "the per-node schemes take a constant k")
     q = x[:, None, :] + h[:, None, None] * nodes[None, :, :]  # (m, P, d)
     w = weights[None, :] / h[:, None] ** 2
-    wsum = w.sum(axis=1)
+    # w_j k̄_ij / k_i (the product form: w_j)
+    kw = w if k_means is None else np.asarray(k_means, dtype=float) / kv[:, None] * w
+    wsum = kw.sum(axis=1)
     if per_particle:
         idx, _ = nearest_neighbours(points, x, neighbours, ids=ids)
         cf = fd.fit(points, x, idx, degree)
-        _, coef = cf.fits.weighted_values(q, w)  # Σ_j w_j P(x_ij)
+        _, coef = cf.fits.weighted_values(q, kw)  # Σ_j w_j (k̄_ij/k_i) P(x_ij)
         coef = kv[:, None] * coef
         if k_gradient is not None:
             _, grad = cf.fits.gradient()  # (m, d, K)
@@ -263,7 +274,7 @@ def interior_rows(points: np.ndarray, ids: np.ndarray, rows: np.ndarray, h: np.n
         _, cv = cf.fits.value(flat)  # (m P, K)
         cv = cv * _to_g(cf)
         idx = nidx.reshape(m, nq * neighbours)
-        coef = (cv.reshape(m, nq, neighbours) * w[:, :, None]).reshape(m, -1)
+        coef = (cv.reshape(m, nq, neighbours) * kw[:, :, None]).reshape(m, -1)
         coef = kv[:, None] * coef
     diag = kv * wsum + (0.0 if c is None else c)
     scale = h**2 / (kv * np.abs(weights).sum())

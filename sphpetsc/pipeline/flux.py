@@ -39,7 +39,7 @@ from sphpetsc.problems.conditions import Dirichlet, is_number
 from sphpetsc.problems.problem import Problem
 
 __all__ = ["SENTINEL", "ConditionRows", "boundary_rows", "check_pairing",
-           "condition_rows", "flux_data", "needs_conditions", "variable_k"]
+           "condition_rows", "flux_data", "harmonic_means", "needs_conditions", "variable_k"]
 
 #: g given to the stencil where no value is known: a row that used it has a NaN b_i,
 #: whatever its coefficient (a large number times a tiny coefficient hid in a finite b:
@@ -82,9 +82,11 @@ def check_pairing(problem: Problem, disc, has_flux: bool) -> None:
         raise ValueError(f"scheme {name} cannot carry Neumann or Robin rows (its "
                          f"{disc.interpolation} interpolation has no least-squares fit); "
                          "use lsq4p, lsq6p or lsq")
-    if variable_k(problem) and disc.interpolation != "lsqp":
+    if (variable_k(problem) and disc.interpolation != "lsqp"
+            and problem.k_form != "flux"):
         raise ValueError(f"a variable k needs one fit per particle (lsq4p, lsq6p); scheme "
-                         f"{name} fits per node and takes a constant k")
+                         f"{name} fits per node and takes a constant k, or a varying one "
+                         "in the flux form (Problem(k_form='flux'), second order)")
 
 
 @dataclass
@@ -189,6 +191,17 @@ def _add_diagonal(rows: LocalRows, extra: np.ndarray, n: int) -> LocalRows:
                    indices=m.indices.astype(np.int64), data=m.data)
 
 
+def harmonic_means(problem: Problem, centres: np.ndarray, h: np.ndarray, nodes: np.ndarray,
+                   k_centres: np.ndarray) -> np.ndarray:
+    """k̄_ij = 2 k_i k(x_ij)/(k_i + k(x_ij)) between each centre and its quadrature nodes
+    x_ij = x_i + h_i ξ_j (the flux form's k, :func:`~sphpetsc.discretisation.conditions.\
+interior_rows`): (m, P)."""
+    q = centres[:, None, :] + h[:, None, None] * nodes[None, :, :]
+    kn = problem.k_values(q.reshape(-1, q.shape[2])).reshape(q.shape[:2])
+    ki = k_centres[:, None]
+    return 2.0 * ki * kn / (ki + kn)
+
+
 def flux_data(problem: Problem, lp: Particles) -> tuple[FluxData, np.ndarray]:
     """Every local particle's condition as the fits need it, and k there.
 
@@ -248,8 +261,10 @@ def condition_rows(lp: Particles, rows: np.ndarray, domain, problem: Problem,
         return lr
     nodes, wq = scheme.row_nodes()  # the circle or the ball rule, by the scheme's dim
     sel = rows[redo]
-    kgrad = None
-    if varying:
+    kgrad = kmeans = None
+    if varying and problem.k_form == "flux":
+        kmeans = harmonic_means(problem, pts[sel], lr.h[redo], nodes, kv[sel])
+    elif varying:
         kgrad = problem.k_gradient_values(pts[sel])
         if kgrad is None:  # k given as a callable or per particle: the fit's ∇k
             plain = FluxData.from_conditions(np.full(len(pts), -1), fd.data, fd.alpha,
@@ -257,7 +272,7 @@ def condition_rows(lp: Particles, rows: np.ndarray, domain, problem: Problem,
             kgrad = gradients(pts, ids, kv, plain, scheme.degree, scheme.neighbours, at=sel)
     blk = interior_rows(pts, ids, sel, lr.h[redo], fd, problem.rhs(pts[sel]), nodes, wq,
                         scheme.degree, scheme.neighbours, scheme.interpolation == "lsqp",
-                        k_gradient=kgrad, c=None if c is None else c[redo])
+                        k_gradient=kgrad, c=None if c is None else c[redo], k_means=kmeans)
     sub = _to_local(blk, len(pts), lr.h[redo], np.maximum(lr.reach[redo], blk.reach),
                     lr.h[redo] ** 2 / (kv[sel] * np.abs(wq).sum()))
     return replace_rows(replace(lr, quality=None), redo, sub)

@@ -38,9 +38,9 @@ from sphpetsc.problems.conditions import (
 from sphpetsc.problems.symbolic import complete_problem
 
 # the conditions live in .conditions; their names are here too, where callers found them
-__all__ = ["DIRICHLET", "INTERIOR", "KINDS", "NEUMANN", "PAPER_SOLUTIONS", "ROBIN", "Condition",
-           "Dirichlet", "Neumann", "ParticleConditions", "Problem", "Robin", "get_problem",
-           "parse_bc", "parse_condition"]
+__all__ = ["DIRICHLET", "INTERIOR", "KINDS", "K_FORMS", "NEUMANN", "PAPER_SOLUTIONS", "ROBIN",
+           "Condition", "Dirichlet", "Neumann", "ParticleConditions", "Problem", "Robin",
+           "get_problem", "parse_bc", "parse_condition"]
 
 
 def _symbolic(v) -> bool:
@@ -73,6 +73,15 @@ class Problem:
     bc : mapping of str to condition, optional
         Tag → :class:`Dirichlet`, :class:`Neumann`, :class:`Robin` or a kind spec
         (``"neumann"``, ``"robin:2"``). Tags not named are Dirichlet; ``all`` is every tag.
+    k_form : {'product', 'flux'}, optional
+        How the rows take a varying k. ``'product'``: k ΔP + ∇k·∇P of the particle's fit
+        (the order of the scheme, for a smooth k; per-particle schemes only). ``'flux'``:
+        Σ_j w_j k̄_ij (P(x_ij) − u_i)/h², k̄_ij the harmonic mean of k at the particle and
+        at the quadrature node (consistent for a smooth k, any scheme, the per-node ones
+        too; the form for a k that jumps, whose ∇k is a delta the product form cannot
+        hold: about first order there). Default: ``'flux'``
+        when k is an expression with a ``step``, else ``'product'``
+        (docs/results/boundary_conditions/boundary_conditions.md, "k inclusion").
 
     Raises
     ------
@@ -101,6 +110,7 @@ class Problem:
     #: ∇u of the exact solution, points (m, d) → (m, d), when it is an expression.
     exact_gradient: Callable[[np.ndarray], np.ndarray] | None = field(default=None,
                                                                         repr=False)
+    k_form: str | None = None
 
     def __post_init__(self):
         if not isinstance(self.bc, Mapping):
@@ -124,11 +134,26 @@ class Problem:
                 object.__setattr__(self, key, val)
         elif self.k_gradient is None and (self.k is None or is_number(self.k)):
             object.__setattr__(self, "k_gradient", _zero_gradient)
+        self._set_k_form()
         for key in ("f", "g", "exact"):
             val = getattr(self, key)
             if val is not None and not callable(val):
                 raise ValueError(f"problem {key} must be a function of the coordinates or an "
                                  f"expression string, got {type(val).__name__}")
+
+    def _set_k_form(self) -> None:
+        """Resolve ``k_form`` (its default by k's expression), one line if it is wrong."""
+        form = self.k_form
+        if form is None:
+            from sphpetsc.problems.symbolic import has_step
+
+            form = "flux" if has_step(getattr(self.k, "expression", None)) else "product"
+        if form not in K_FORMS:
+            raise ValueError(f"k_form must be one of {', '.join(K_FORMS)}, got {form!r}")
+        if form == "flux" and isinstance(self.k, np.ndarray):
+            raise ValueError("k_form='flux' needs k at any point (a function or an "
+                             "expression), not one value per particle")
+        object.__setattr__(self, "k_form", form)
 
     @staticmethod
     def _check_coefficient(what: str, v) -> None:
@@ -321,6 +346,9 @@ class Problem:
                              f"({', '.join(f'{v:g}' for v in bad)})")
         return np.array(val)
 
+
+#: The forms of the rows for a varying k (:attr:`Problem.k_form`).
+K_FORMS = ("product", "flux")
 
 #: Condition codes of :class:`ParticleConditions`.
 INTERIOR, DIRICHLET, NEUMANN, ROBIN = -1, 0, 1, 2

@@ -12,6 +12,14 @@ coefficients k and c:
 * g = u; g_N = k ∇u·n; g_R = k ∇u·n + α u;
 
 and every expression is turned into a numpy function with ``lambdify``.
+
+``step(s)`` is 1 where s > 0, 0 where s < 0 and ½ on s = 0 (sympy's Heaviside): a
+piecewise-constant k such as ``1 + 9*step(0.25 - x**2 - y**2)`` (an inclusion). Its
+derivative, a delta on the jump, is taken as 0 in every derived datum (∇k, f, g_N, ∇u)
+of a problem with a step (elsewhere a delta, such as Δ of ``abs(x)``, is refused):
+they are the values away from the jump, which is f = ∇·(k∇u) when the exact solution's
+flux k ∇u·n is continuous across it (a solution of the interface problem). A k with a
+step takes the flux form of the rows (:attr:`~sphpetsc.problems.problem.Problem.k_form`).
 """
 
 from __future__ import annotations
@@ -30,7 +38,7 @@ from sphpetsc.problems.conditions import (
     is_number,
 )
 
-__all__ = ["FUNCTIONS", "complete_problem", "parse_expression"]
+__all__ = ["FUNCTIONS", "complete_problem", "has_step", "parse_expression"]
 
 #: Allowed functions: name → (sympy attribute, number of arguments).
 FUNCTIONS: dict[str, tuple[str, int]] = {
@@ -42,6 +50,7 @@ FUNCTIONS: dict[str, tuple[str, int]] = {
     "asinh": ("asinh", 1), "acosh": ("acosh", 1), "atanh": ("atanh", 1),
     "exp": ("exp", 1), "log": ("log", 1), "ln": ("log", 1), "sqrt": ("sqrt", 1),
     "abs": ("Abs", 1), "cbrt": ("cbrt", 1),
+    "step": ("Heaviside", 1), "heaviside": ("Heaviside", 1),
 }
 _NAMES = ("x", "y", "z", "pi", "e")
 _MAX_LENGTH = 2000
@@ -168,11 +177,32 @@ def _power(a, b):
     return a**b
 
 
-def _numeric(expr, text: str, what: str) -> Field:
+def _drop_deltas(expr, steps: bool):
+    """``expr`` with every DiracDelta replaced by 0 when the data have a step (``steps``:
+    the deltas are the step's derivative, module notes); else ``expr`` (a delta from
+    ``abs`` stays, and cannot be evaluated: one line)."""
+    import sympy
+
+    if not steps or not expr.has(sympy.DiracDelta):
+        return expr
+    return expr.replace(sympy.DiracDelta, lambda *args: sympy.S.Zero)
+
+
+def has_step(expr) -> bool:
+    """Whether a sympy expression (or None) holds a step (Heaviside): a k that jumps."""
+    if expr is None:
+        return False
+    import sympy
+
+    return bool(getattr(expr, "has", lambda *_: False)(sympy.Heaviside))
+
+
+def _numeric(expr, text: str, what: str, steps: bool = False) -> Field:
     """A numpy function of the coordinates (x, y) or (x, y, z) for ``expr`` (z is 0 when
     only two are given); constants broadcast to the input's shape."""
     import sympy
 
+    expr = _drop_deltas(expr, steps)
     syms = sympy.symbols("x y z", real=True)
     try:
         raw = sympy.lambdify(syms, expr, modules="numpy")
@@ -212,11 +242,12 @@ def _probed(fun, probe: tuple, expr, text: str, what: str, variables: str):
     return fun
 
 
-def _numeric_boundary(expr, text: str, what: str):
+def _numeric_boundary(expr, text: str, what: str, steps: bool = False):
     """Boundary data ``data(points (m, d), normals (m, d)) → (m,)`` for an expression in
     x, y, z, nx, ny, nz (z and n_z are 0 in 2D)."""
     import sympy
 
+    expr = _drop_deltas(expr, steps)
     syms = sympy.symbols("x y z nx ny nz", real=True)
     try:
         raw = sympy.lambdify(syms, expr, modules="numpy")
@@ -233,12 +264,12 @@ def _numeric_boundary(expr, text: str, what: str):
                    what, "x, y, z, nx, ny, nz")
 
 
-def _numeric_gradient(expr, text: str, what: str):
+def _numeric_gradient(expr, text: str, what: str, steps: bool = False):
     """∇ of an expression in x, y, z as a function of points (m, d) → (m, d)."""
     import sympy
 
     syms = sympy.symbols("x y z", real=True)
-    parts = [_numeric(sympy.diff(expr, v), text, f"∂{what}/∂{v}") for v in syms]
+    parts = [_numeric(sympy.diff(expr, v), text, f"∂{what}/∂{v}", steps) for v in syms]
 
     def grad(points):
         p = np.asarray(points, dtype=float)
@@ -293,15 +324,16 @@ def complete_problem(problem: Any) -> dict:
     u = symbolic(p.exact, "exact")
     kx = sympy.Integer(1) if p.k is None else symbolic(p.k, "k")
     cx = sympy.Integer(0) if p.c is None else symbolic(p.c, "c")
+    steps = any(has_step(e) for e in (u, kx, cx))  # the data have a jump: module notes
     if isinstance(p.exact, str):
         out["exact"] = _numeric(u, p.exact, "exact")
     for key, val, ex in (("k", p.k, kx), ("c", p.c, cx)):
         if isinstance(val, str):
             out[key] = _numeric(ex, val, key)
     if p.k_gradient is None and kx is not None:
-        out["k_gradient"] = _numeric_gradient(kx, str(kx), "k")
+        out["k_gradient"] = _numeric_gradient(kx, str(kx), "k", steps)
     if p.exact_gradient is None and u is not None:
-        out["exact_gradient"] = _numeric_gradient(u, str(u), "u")
+        out["exact_gradient"] = _numeric_gradient(u, str(u), "u", steps)
     text = p.exact if isinstance(p.exact, str) else str(u)
     if isinstance(p.f, str):
         out["f"] = _numeric(parse_expression(p.f, "f"), p.f, "f")
@@ -316,11 +348,11 @@ def complete_problem(problem: Any) -> dict:
         if p.k is None and p.c is None:
             # Δu exactly as before (the same expression, so the same numbers)
             f_expr = sympy.diff(u, x, 2) + sympy.diff(u, y, 2) + sympy.diff(u, z, 2)
-            out["f"] = _numeric(f_expr, text, "Δ(exact)")
+            out["f"] = _numeric(f_expr, text, "Δ(exact)", steps)
         else:
             f_expr = sum((sympy.diff(kx * sympy.diff(u, v), v) for v in (x, y, z)),
                          sympy.Integer(0)) - cx * u
-            out["f"] = _numeric(f_expr, text, "∇·(k∇u) − c u")
+            out["f"] = _numeric(f_expr, text, "∇·(k∇u) − c u", steps)
     if isinstance(p.g, str):
         out["g"] = _numeric(parse_expression(p.g, "g"), p.g, "g")
     elif p.g is None and u is not None:
@@ -354,7 +386,7 @@ def complete_problem(problem: Any) -> dict:
             flux = kx * (sympy.diff(u, x) * nx + sympy.diff(u, y) * ny
                          + sympy.diff(u, z) * nz)
             expr = flux if neumann else flux + sympy.Float(float(cond.alpha)) * u
-            data = _numeric_boundary(expr, text, what)
+            data = _numeric_boundary(expr, text, what, steps)
         elif not callable(data):
             raise ValueError(f"{what} must be a function of (points, normals), an expression "
                              f"in x, y, nx, ny or a number, got {type(data).__name__}")

@@ -174,3 +174,25 @@ def test_rows_touching_and_gradients():
 # The orders, GMRES iterations and the all-Neumann null space are tested through the
 # product's pipeline in tests/pipeline/test_bc_orders.py and test_boundary_conditions.py
 # (the serial harness these tests once drove is gone from benchmarks/boundary_conditions.py).
+
+
+def test_flux_form_rows():
+    """The flux form (k_means): with k̄ = k everywhere it is the product form with ∇k = 0,
+    to round-off; per node too, where a varying k is refused without it."""
+    pts, nrm, side = _square(20)
+    kv = np.full(len(pts), 2.5)
+    fd, u, grad = _flux_data(pts, nrm, side, [0, 3], deg=5, k=kv)
+    cr = circle_rule(21)
+    off = cr.radii > 0
+    w = node_weights("corrected4", cr.weights[off], cr.radii[off])
+    rows = np.flatnonzero((side < 0) & (pts[:, 0] < 0.2))
+    h = np.full(len(rows), 0.05)
+    f = np.zeros(len(rows))
+    kbar = np.full((len(rows), int(off.sum())), 2.5)
+    for per_particle, deg, nb in ((True, 5, 45), (False, 3, 20)):
+        a = interior_rows(pts, np.arange(len(pts)), rows, h, fd, f, cr.points[off], w, deg, nb,
+                          per_particle)
+        b = interior_rows(pts, np.arange(len(pts)), rows, h, fd, f, cr.points[off], w, deg, nb,
+                          per_particle, k_gradient=np.ones((len(rows), 2)), k_means=kbar)
+        np.testing.assert_allclose(b.vals, a.vals, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(b.rhs, a.rhs, rtol=1e-12, atol=1e-12)
