@@ -1,7 +1,9 @@
 """Time steps of the heat equation: assemble once, change only b at every step.
 
-u_t = Δu on the unit disk, t in [0, 0.5], with u = e^(−2t) sin x sin y (Δ(sin x sin y) =
-−2 sin x sin y, so no source is needed) and u = that on ∂D at every t.
+u_t = Δu on the unit disk, t in [0, 0.5], with u = g(t, ·) on ∂D at every t and g an
+exact solution: ``--case separable`` (the default), g = e^(−2t) sin x sin y (Δ(sin x sin y)
+= −2 sin x sin y, so no source is needed), or ``--case mixed``, g = e^(−2t) sin x sin y +
+e^(−t) cos y + xy, which is not a(t) g₀(x).
 
 **The time scheme: Crank–Nicolson.** (u^{n+1} − u^n)/dt = ½ (Δu^{n+1} + Δu^n) is
 
@@ -13,10 +15,17 @@ point, the slow damping of stiff modes (no L-stability), does not bite for smoot
 like these. The extra cost over BDF2 is one product A u^n per step, small beside a solve.
 
 **One matrix, one AMG set-up.** ``assemble`` builds A = S(cI − Δ_h) (S the rows'
-scaling, :attr:`~sphpetsc.LinearSystem.row_scale`) and b = −S f + b_g, where b_g is
-linear in the Dirichlet data. A problem with f = 0 and g = g₀ = sin x sin y has b = b_g₀;
-here g(t) = e^(−2t) g₀, so b_g(t) = e^(−2t) b_g₀ (a g that does not separate in t needs
-its b_g per step). S Δ_h u^n = S c u^n − A u^n + b_g(t_n), so step n + 1 solves
+scaling, :attr:`~sphpetsc.LinearSystem.row_scale`) and b = −S f + b_g, where b_g =
+S (Δ_h)_IB g_B is linear in the Dirichlet data g_B. For a g that changes in time, b_g(t)
+comes from the *lifting* G = g(t, ·) at every particle (any smooth extension of the
+boundary data into D; here g itself): S Δ_h G = S c G_I − A G_I + b_g, so
+
+    b_g(t) = A G_I(t) − S c G_I(t) + S ΔG(t),
+
+one product with A per step and ΔG evaluated at the particles, exact to the scheme's
+truncation error S (Δ_h − Δ) G (the line ``b_g check`` gives it at t = 0, where b_g is
+the assembled b). No assembly after the first. With S Δ_h u^n = S c u^n − A u^n +
+b_g(t_n), step n + 1 solves
 
     A u^{n+1} = 2 S c u^n − A u^n + b_g(t_n) + b_g(t_{n+1}),
 
@@ -25,12 +34,13 @@ does not change, so PETSc does not set it up again: the ``pc setup`` time of a s
 
 The last line is ``heat: error E step/solve R``: E the max error at t = 0.5 over the
 unknowns relative to max |u|, R the mean seconds of a step after the first over the
-seconds of one KSP solve of the same system. With ``--output DIR`` every 10th step goes
+seconds of one KSP solve of the same system (CPU seconds, the maximum over ranks: a loaded
+machine moves wall times by more than the ratio). With ``--output DIR`` every 10th step goes
 to ``DIR/heat_NNNN.pvtu`` and ``DIR/heat.pvd`` lists them with their times: ParaView opens
 the .pvd as one time series.
 
     mpiexec -n 2 python -m mpi4py examples/heat.py [--particles 20000] [--steps 50]
-        [--output DIR]
+        [--case separable|mixed] [--output DIR]
 """
 
 from __future__ import annotations
@@ -50,36 +60,49 @@ T_END = 0.5
 EVERY = 10  # steps between two files of the time series
 
 
-def g0(x, y):
-    return np.sin(x) * np.sin(y)
+def _separable(t, x, y):
+    return np.exp(-2.0 * t) * np.sin(x) * np.sin(y)
 
 
-def amplitude(t: float) -> float:
-    """u(x, t) = amplitude(t) g₀(x)."""
-    return float(np.exp(-2.0 * t))
+def _separable_laplacian(t, x, y):
+    return -2.0 * _separable(t, x, y)
+
+
+def _mixed(t, x, y):
+    return _separable(t, x, y) + np.exp(-t) * np.cos(y) + x * y
+
+
+def _mixed_laplacian(t, x, y):
+    return _separable_laplacian(t, x, y) - np.exp(-t) * np.cos(y)
+
+
+#: --case → (g(t, x, y), its Laplacian in x, y): exact solutions of u_t = Δu
+CASES = {"separable": (_separable, _separable_laplacian), "mixed": (_mixed, _mixed_laplacian)}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--particles", type=int, default=20_000)
     ap.add_argument("--steps", type=int, default=50)
+    ap.add_argument("--case", choices=sorted(CASES), default="separable")
     ap.add_argument("--output", type=Path, default=None)
     args = ap.parse_args()
+    g, lap_g = CASES[args.case]
     comm = MPI.COMM_WORLD
     dt = T_END / args.steps
     c = 2.0 / dt
 
     parts = sphpetsc.make_particles(comm, sphpetsc.Disk(0.0, 0.0, 1.0), args.particles,
                                     layout="halton", seed=1)
-    # f = 0, g = g₀: b is b_g₀; the steps make their own right-hand sides
-    problem = sphpetsc.Problem(f=lambda x, y: np.zeros_like(x), g=g0, c=c, name="heat")
+    # f = 0, g = g(0): b is b_g(0); the steps make their own right-hand sides
+    problem = sphpetsc.Problem(f=lambda x, y: np.zeros_like(x),
+                               g=lambda x, y: g(0.0, x, y), c=c, name="heat")
     system = sphpetsc.assemble(parts, problem)
     own = system.particles
     inner = system.interior_mask
     lo = system.own_range[0]
     rows = system.petsc_index[inner] - lo  # each own interior particle's row
     scale = system.row_scale
-    b_g0 = system.b.getArray().copy()
     x, y = system.A.createVecRight(), system.A.createVecLeft()
     pts = own.points
 
@@ -89,9 +112,23 @@ def main() -> None:
         return out
 
     def full_u(u_rows: np.ndarray, t: float) -> np.ndarray:
-        u = amplitude(t) * g0(*pts.T)  # the boundary particles hold g(t)
+        u = g(t, *pts.T)  # the boundary particles hold g(t)
         u[inner] = u_rows[rows]
         return u
+
+    def times_a(v: np.ndarray) -> np.ndarray:
+        x.setArray(v)
+        system.A.mult(x, y)
+        return y.getArray().copy()
+
+    def b_g(t: float) -> np.ndarray:
+        """The boundary part of b at t, from the lifting G = g(t, ·) (module notes)."""
+        lift = to_rows(g(t, *pts.T))
+        return times_a(lift) - scale * c * lift + scale * to_rows(lap_g(t, *pts.T))
+
+    b0 = system.b.getArray()
+    check = comm.allreduce(float(np.abs(b_g(0.0) - b0).max(initial=0.0)), op=MPI.MAX)
+    check /= comm.allreduce(float(np.abs(b0).max(initial=0.0)), op=MPI.MAX)
 
     files: list[tuple[float, Path]] = []
 
@@ -100,26 +137,25 @@ def main() -> None:
             return
         t = step * dt
         u = full_u(u_rows, t)
-        exact = amplitude(t) * g0(*pts.T)
+        exact = g(t, *pts.T)
         out = write_solution(args.output / f"heat_{step:04d}.pvtu", pts,
                              {"u": u, "exact": exact, "error": u - exact,
                               "id": own.ids, "boundary": own.boundary}, comm)
         files.append((t, out))
 
-    u_n = to_rows(g0(*pts.T))  # u⁰ = g₀
+    u_n = to_rows(g(0.0, *pts.T))  # u⁰ = g(0)
     write(0, u_n)
     seconds = []
+    b_n = b0.copy()  # b_g(t_0), as assembled
     for n in range(args.steps):
         comm.Barrier()
-        t0 = time.perf_counter()
-        x.setArray(u_n)
-        system.A.mult(x, y)  # A u^n
-        t_n, t_next = n * dt, (n + 1) * dt
-        rhs = 2.0 * c * scale * u_n - y.getArray() \
-            + (amplitude(t_n) + amplitude(t_next)) * b_g0
+        t0 = time.process_time()
+        b_next = b_g((n + 1) * dt)
+        rhs = 2.0 * c * scale * u_n - times_a(u_n) + b_n + b_next
+        b_n = b_next
         sol = system.solve(rhs=rhs)
         u_n = to_rows(sol.u)
-        seconds.append(comm.allreduce(time.perf_counter() - t0, op=MPI.MAX))
+        seconds.append(comm.allreduce(time.process_time() - t0, op=MPI.MAX))
         write(n + 1, u_n)
 
     # one KSP solve of the same system (the last step's b, from zero, its AMG set up):
@@ -131,14 +167,14 @@ def main() -> None:
     for _ in range(3):
         x.set(0.0)
         comm.Barrier()
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         system.solver.ksp.solve(last, x)
-        solves.append(comm.allreduce(time.perf_counter() - t0, op=MPI.MAX))
+        solves.append(comm.allreduce(time.process_time() - t0, op=MPI.MAX))
     one_solve = float(np.median(solves))
     last.destroy()
 
     u = full_u(u_n, T_END)
-    exact = amplitude(T_END) * g0(*pts.T)
+    exact = g(T_END, *pts.T)
     err = comm.allreduce(float(np.abs(u - exact)[inner].max(initial=0.0)), op=MPI.MAX)
     size = comm.allreduce(float(np.abs(exact).max(initial=0.0)), op=MPI.MAX)
     setups = sol.times.get("pc setup", 0.0)  # the last step's set-up: none
@@ -150,6 +186,7 @@ def main() -> None:
     if comm.rank == 0:
         per_step = float(np.mean(seconds[1:])) if len(seconds) > 1 else seconds[0]
         print(f"particles {parts.n_interior}")
+        print(f"case {args.case} b_g check {check:.2e}")
         print(f"steps {args.steps} dt {dt:.3e} iterations {sol.iterations}")
         print(f"step seconds {per_step:.4f} solve seconds {one_solve:.4f} "
               f"last pc setup {setups:.4f}")
