@@ -219,6 +219,7 @@ def summarise(runs: list[dict]) -> dict:
             "median_wall": statistics.median(walls),
             "median_in_process": statistics.median(inproc),
             "median_ratio": statistics.median(ratio),
+            "median_overhead": statistics.median(w - i for w, i in zip(walls, inproc)),
             "min_in_process": min(inproc), "runs": len(runs)}
 
 
@@ -237,9 +238,9 @@ def page(res: dict) -> str:
         f"{min(res['loads']):.1f}–{max(res['loads']):.1f} on 2 shared cores, so "
         "single times are noisy; the ratio of each run is taken within that run.", "",
         "| version | warm: best process wall (s) | its in-process (s) | ratio | median wall "
-        "| median in-process | median ratio | cold: wall (s) | cold in-process (s) | "
-        "`import sphpetsc` (s) |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| median in-process | median ratio | median overhead (s) | cold: wall (s) "
+        "| cold in-process (s) | `import sphpetsc` (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name in ("before", "after"):
         v = va[name]
@@ -247,7 +248,8 @@ def page(res: dict) -> str:
         lines.append(
             f"| {name} | {w['best_wall']:.2f} | {w['best_in_process']:.2f} | "
             f"{w['best_ratio']:.2f} | {w['median_wall']:.2f} | {w['median_in_process']:.2f} "
-            f"| {w['median_ratio']:.2f} | {c['wall']:.2f} | {c['in_process']:.2f} | "
+            f"| {w['median_ratio']:.2f} | {_overhead(v):.2f} | {c['wall']:.2f} "
+            f"| {c['in_process']:.2f} | "
             f"{1e3 * v['import_sphpetsc']:.1f} ms |")
     aw = va["after"]["warm"]
     quiet = max(res["loads"]) < 3.0  # 2 cores: a load above ~3 inflates every time
@@ -257,7 +259,7 @@ def page(res: dict) -> str:
               f"{aw['best_ratio']:.2f}× at the best run, {aw['median_ratio']:.2f}× median; "
               f"overhead (process wall − in-process) {aw['best_wall'] - aw['best_in_process']:.2f}"
               " s at the best run.",
-              "", "## Where the time outside the stages goes (after; best of 3, one process, "
+              "", "## Where the time outside the stages goes (best of 3, one process, "
               "each import after the ones above it)", "", "| step | seconds |", "|---|---|"]
     if "profile" in va["before"] and va["before"] is not va["after"]:
         pb, pa = va["before"]["profile"], va["after"]["profile"]
@@ -287,6 +289,12 @@ def page(res: dict) -> str:
     return "\n".join(lines)
 
 
+def _overhead(variant: dict) -> float:
+    """Median process wall − in-process of a variant's warm runs."""
+    runs = variant["warm_runs"]
+    return statistics.median(r["wall"] - r["in_process"] for r in runs)
+
+
 def _versions(res: dict) -> str:
     """Which trees *before* and *after* were."""
     after = f"`{res['rev']}`" + (" with " + ", ".join(f"`{p}`" for p in res["patches"])
@@ -303,7 +311,44 @@ def _versions(res: dict) -> str:
     return f"*before* = {before}; *after* = {after}."
 
 
-NOTE = ""
+NOTE = """## What changed, and what the numbers say
+
+**sympy is no longer imported by a 2D run** (`9f55760`, in both *after* trees): the 3D
+kernels' module (`kernels3d`, exact rationals by sympy) had come into
+`discretisation.schemes`' imports with the 3D work, so every run imported sympy before
+its first stage: 1.1–2.6 s of `sphpetsc.api` under this load (the profile's row), now
+0.1–0.25 s. `schemes` imports `kernels3d` only when a 3D scheme asks for its node
+weights. The *where* table checks it: sympy is "not imported" after.
+
+**The process ends without Python's module teardown** (`F-for-E-main-fast-exit.patch`,
+`sphpetsc/__main__.py`, measured here as a patch on *after*): after `main()` returns,
+PETSc (petsc4py's own exit handler, so `-log_view` and the like still print) and MPI are
+finalised, the streams flushed, and the process ends by `os._exit` with the run's exit
+code. The teardown of numba's, llvmlite's and scipy's modules that it skips took 2–3 s
+per 2-rank default run under this load (measured apart: 0.2 s from the last exit handler
+to mpiexec's exit instead of 3.0–3.3 s); exit codes are kept (0, and 2 for a usage
+error).
+
+**The result, at a load of 18–23 on 2 cores:** the time outside the stages (median over
+the warm runs) fell from about 14 s to under 5 s, and the warm ratio from 1.41–1.56 to
+1.15–1.19 (1.17 median). Every time here is inflated 10–20× by the load (a quiet default
+run's stages take about 1.4 s), and not by the same factor inside and outside the stages,
+so this does not prove the target on a quiet machine; the floor table (mpiexec + numpy +
+PETSc/MPI initialisation) is the part of the overhead that sphpetsc cannot remove.
+The in-process times of the two trees differ by this round's other changes to the rows.
+
+**What is left inside the stages** (the *where* table): `scipy.stats` (Halton, in the
+particles stage), `numba` and its 2 cached kernels (neighbour search and stencil stages)
+and `meshio` (output stage) are imported inside stages, so they count as in-process
+time: removing them makes the run faster but the ratio larger. A numpy Halton engine
+that gives scipy 1.10's scrambled points bit for bit (160 seed × dimension × start ×
+count cases compared, the golden and particle tests pass with it) is left as
+`F-for-D-halton-without-scipy-stats.patch` for `particles/layouts.py`; it removes
+scipy.stats (about 0.3 s quiet) from the default run.
+
+**Cold** (numba cache deleted): numba compiles the kernels a run calls, about 30–100 s
+of extra wall under this load; paid once per machine (`cache=True`).
+"""
 
 
 def main(argv=None) -> int:
@@ -325,8 +370,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.page_only:
         res = json.loads(Path(args.json).read_text())
-        if args.note:
-            res["note"] = Path(args.note).read_text()
+        res["note"] = Path(args.note).read_text() if args.note else NOTE
         if not res.get("floor"):
             res["floor"] = floor()
             res["loads"].append(os.getloadavg()[0])
