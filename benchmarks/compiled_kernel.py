@@ -16,11 +16,16 @@ Writes ``docs/results/compiled_kernel/compiled_kernel.md`` (``--out``) with:
 * the compile: import + first calls in a child process with a fresh ``NUMBA_CACHE_DIR``
   (cold cache), then again with that cache warm — kept out of the numbers above;
 * the default run (``scripts/run --quiet``, 2 ranks) wall time with a cold and a warm
-  cache.
+  cache;
+* with ``--three-d N`` instead, only the 3D table (``--out-3d``,
+  ``docs/results/compiled_kernel/compiled_kernel_3d.md``): the serial assembly of the 3D
+  presets on N Halton particles in the unit cube, numpy against the compiled row sums
+  (:class:`sphpetsc.fit.compiled.CompiledRowSums`), interleaved, best CPU of
+  ``--repeats``, and how far their matrices differ.
 
     .venv/bin/python benchmarks/compiled_kernel.py [--particles 40000] [--numpy-particles
         10000] [--repeats 3] [--before DIR] [--notes FILE] [--skip-compile] [--skip-run]
-        [--skip-stencil]
+        [--skip-stencil] [--three-d 20000 [--out-3d FILE]]
 """
 
 from __future__ import annotations
@@ -122,7 +127,17 @@ def main(argv=None) -> None:
     ap.add_argument("--out", default=str(page / "compiled_kernel.md"))
     ap.add_argument("--out-timings", default=str(page / "compiled_kernel_compile.md"),
                     help="the page of the compile and default-run timings")
+    ap.add_argument("--three-d", type=int, default=0,
+                    help="only the 3D table, at this many particles in the cube")
+    ap.add_argument("--out-3d", default=str(page / "compiled_kernel_3d.md"))
     args = ap.parse_args(argv)
+    if args.three_d:
+        lines = ["# The compiled 3D row sums", "", "Written by `" + " ".join(
+            ["benchmarks/compiled_kernel.py", *(argv or sys.argv[1:])]) + "`.", ""]
+        lines += three_d_table(args.three_d, args.repeats)
+        Path(args.out_3d).write_text("\n".join(lines))
+        print(f"wrote {args.out_3d}")
+        return
     if args.skip_stencil:
         args.out = args.out_timings
     load = os.getloadavg()
@@ -192,6 +207,74 @@ def stencil_table(args) -> list[str]:
                 print(lines[-1], flush=True)
     lines.append("")
     return lines
+
+
+def _assemble_3d(n: int, preset: str, backend: str) -> dict:
+    """One serial assembly of ``preset`` on n Halton particles in the unit cube: its CPU
+    seconds, the row sums' share, the matrix (scipy CSR)."""
+    from mpi4py import MPI
+
+    import sphpetsc
+    from sphpetsc.fit import per_particle
+    from sphpetsc.geometry.solids import Box
+    from sphpetsc.problems.expressions import problem_from_strings
+
+    os.environ["SPHPETSC_BACKEND"] = backend
+    parts = sphpetsc.make_particles(MPI.COMM_SELF, Box(), n, layout="halton", seed=1)
+    spent = [0.0]
+    row_sums = per_particle.PerParticleLeastSquares.row_sums
+
+    def timed(self, *a, **kw):
+        t = time.process_time()
+        try:
+            return row_sums(self, *a, **kw)
+        finally:
+            spent[0] += time.process_time() - t
+
+    per_particle.PerParticleLeastSquares.row_sums = timed
+    try:
+        t = time.process_time()
+        system = sphpetsc.assemble(parts, problem_from_strings(exact="exp(x)*sin(y)*cos(z)"),
+                                   sphpetsc.get_scheme(preset))
+        cpu = time.process_time() - t
+    finally:
+        per_particle.PerParticleLeastSquares.row_sums = row_sums
+    from scipy.sparse import csr_matrix
+
+    ia, ja, a = system.A.getValuesCSR()
+    return {"cpu": cpu, "sums": spent[0], "A": csr_matrix((a, ja, ia))}
+
+
+def three_d_table(n: int, repeats: int) -> list[str]:
+    """The 3D section (module docstring): per 3D preset, numpy and numba interleaved."""
+    load = os.getloadavg()
+    lines = [f"Load average at the start: {load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} "
+             "(2 cores); compare within a row.", "",
+             f"`sphpetsc.assemble` of {n:,} Halton particles in the unit cube on one core "
+             "(`COMM_SELF`), the 3D presets (`lsq4p`: a quintic per particle to 85 "
+             "neighbours, 56 monomials, the 77-node ball rule; `lsq`: a cubic to 36, 15 "
+             "nodes); best CPU of "
+             f"{repeats} each, the backends interleaved. `row sums` = the fits and their "
+             "row sums (the part that runs compiled; its neighbours come from the numpy "
+             "path's KD-tree either way), `assemble` = the whole serial assembly. µs per "
+             "particle.", "",
+             "| preset | numpy row sums | numba row sums | ratio | numpy assemble | "
+             "numba assemble | ratio | max ΔA / max A |", "|---|---|---|---|---|---|---|---|"]
+    _assemble_3d(500, "lsq", "numba")  # the compile, outside the numbers
+    for preset in ("lsq4p", "lsq"):
+        runs: dict[str, list] = {"numpy": [], "numba": []}
+        for rep in range(repeats):
+            for be in ("numpy", "numba") if rep % 2 == 0 else ("numba", "numpy"):
+                runs[be].append(_assemble_3d(n, preset, be))
+        a, b = (min(runs[be], key=lambda r: r["cpu"]) for be in ("numpy", "numba"))
+        diff = abs(a["A"] - b["A"]).max() / abs(a["A"]).max()
+        us = {k: 1e6 * v / n for k, v in (("a_s", a["sums"]), ("b_s", b["sums"]),
+                                          ("a", a["cpu"]), ("b", b["cpu"]))}
+        lines.append(f"| {preset} | {us['a_s']:.0f} | {us['b_s']:.0f} | "
+                     f"{us['b_s'] / us['a_s']:.3f} | {us['a']:.0f} | {us['b']:.0f} | "
+                     f"{us['b'] / us['a']:.3f} | {diff:.1e} |")
+        print(lines[-1], flush=True)
+    return [*lines, ""]
 
 
 def timings(args, lines: list[str]) -> None:
