@@ -184,6 +184,7 @@ def page(result: dict) -> str:
         f"{wfresh:.2f} s; target ≤ 0.6×) with the default (AMG reused while it pays, the "
         "previous solution carried to the new positions as initial guess).",
         "",
+        *([result["remark"], ""] if result.get("remark") else []),
         f"Accuracy: max |u − u_fresh| over the steps {diff:.1e}, against δ ≥ {delta:.2e} "
         f"({diff / delta:.0e} of it). Both solves stop at ‖b − A u‖ ≤ 1e-12 ‖b‖ (right-"
         "preconditioned GMRES, the true residual; PETSc's test is relative to ‖b‖ with a "
@@ -244,7 +245,7 @@ NOTE = """## What stands in the way, and what pays
   k-nearest-neighbour search, every per-particle least-squares fit (45 neighbours,
   degree 5, with the refits of poor rows), the smoothing lengths and the matrix. That is
   the work of a fresh assembly, and the largest part of it (the stencil row of the
-  stage table), so it bounds the ratio from below (the "floor" line). Every interior
+  stage table), so it bounds the ratio from below (the "floor" line, 0.4–0.5). Every interior
   particle moves at every step, so every row's Vandermonde matrix changes: no row can be
   kept exactly, and reusing rows, neighbour lists or fits of earlier positions would give
   another discretisation (|u − u_fresh| at the level of δ instead of the solver's
@@ -268,19 +269,20 @@ NOTE = """## What stands in the way, and what pays
   positions removes the Δx·∇p part of the change there too.
 - **AMG reuse** (PETSc's reuse-preconditioner flag on the KSP's PC): a hierarchy of
   earlier positions costs more iterations than a new one (with the carried guess about
-  18, 21, 24 … against 13–14, growing with its age), against a set-up that takes the time
+  18, 21, 25 … against 13–14, growing with its age), against a set-up that takes the time
   of about 6 iterations. The default reuses it while the extra iterations cost less than
   the set-up did, judged against a set-up whose solve started alike (the first update
   after `assemble` sets up afresh: the assembly's own solve started from zero, and its 22
   iterations made every reuse look cheap); at 0.1·dx per step that alternates a new
   set-up with one or two reuses, and with slower particles the reuse pays for longer.
-- **Against the target.** With the rows at about half of a fresh solve, a step of 0.6×
-  leaves a tenth of a fresh solve for the initial guess, the AMG set-up and the
-  iterations together, about 4 iterations' worth: it would need a start within ~1e-9 of
-  the answer, which no interpolation of the previous solution reaches (the new rows'
-  truncation error alone moves u by about δ). So 0.6× is not reachable with rows equal to
-  a fresh assembly's; what is left to cut is the stencil itself (it would make the fresh
-  solve faster too).
+- **Against the target.** With the rows at 0.4–0.5 of a fresh solve (the floor line),
+  a step of 0.6× leaves 0.1–0.2 of a fresh solve for the initial guess, the AMG and the
+  iterations together: a reused hierarchy and fewer than about 10 iterations, or a new
+  one and about 4. From 1e-12 ‖b‖ that needs a start within about 1e-8 ‖b‖ of the
+  answer; the carried guess starts at 2e-3 ‖b‖, and no interpolation of the previous
+  solution gets much closer, because the new rows' own discretisation error moves u by
+  about δ. So 0.6× is not reached with rows equal to a fresh assembly's; what is left to
+  cut is the stencil itself (which makes the fresh solve faster too).
 - The machine is shared (the load average above): CPU times are less inflated by the
   load than wall times, single steps still vary by ±20 %; the ratios are of means over
   the same steps.
@@ -300,10 +302,14 @@ def main(argv=None) -> int:
     ap.add_argument("--json", default="docs/results/moving/moving.json")
     ap.add_argument("--page-only", action="store_true",
                     help="rewrite the page from the JSON (no runs)")
+    ap.add_argument("--remark", default=None,
+                    help="a paragraph about this run, printed under the headline")
     args = ap.parse_args(argv)
     if args.page_only:
         result = json.loads(open(args.json).read())
         result["note"] = NOTE
+        if args.remark is not None:
+            result["remark"] = args.remark
         write_text(args.json, json.dumps(result, indent=1) + "\n")
         write_text(args.doc, page(result))
         return 0
