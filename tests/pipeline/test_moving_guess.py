@@ -71,3 +71,32 @@ def test_initial_guess_modes_and_row_order():
     assert np.array_equal(initial_guess("previous", old, new, rows, u), u)
     with pytest.raises(ValueError, match="initial_guess must be one of"):
         initial_guess("nearest", old, new, rows, u)
+
+
+def test_update_positions_starts_from_the_carried_guess():
+    # one system, the same move solved from each start: the carried guess needs fewer
+    # iterations than the previous solution as it was, and every start gives the same u
+    from mpi4py import MPI
+
+    import sphpetsc
+
+    problem = sphpetsc.get_problem("u3")
+    parts = sphpetsc.make_particles(MPI.COMM_WORLD, sphpetsc.UnitSquare(), 4000)
+    its, us = {}, {}
+    for mode in (True, "previous", False):
+        with sphpetsc.assemble(parts, problem) as system:
+            system.solve()
+            p = system.particles
+            inner = ~p.boundary
+            theta = np.random.default_rng(3).uniform(0, 2 * np.pi, int(p.ids.max()) + 1)
+            th = theta[p.ids[inner]]
+            pts = p.points.copy()
+            new = pts[inner] + 0.1 * p.spacing * np.column_stack([np.cos(th), np.sin(th)])
+            pts[inner] = 1.0 - np.abs(1.0 - np.abs(new))
+            system.update_positions(pts, reuse_preconditioner=False, initial_guess=mode)
+            sol = system.solve()
+            assert sol.meta["initial_guess"] == (mode is not False)
+            its[mode], us[mode] = sol.iterations, sol.u
+    assert its[True] < its["previous"] <= its[False]
+    assert np.abs(us[True] - us[False]).max() < 1e-10
+    assert np.abs(us["previous"] - us[False]).max() < 1e-10
