@@ -118,8 +118,9 @@ class Scheme:
         as defaults over the solver's and under the user's: e.g. BoomerAMG settings that
         suit the matrix of a corrected kernel.
     lebesgue : float
-        ``lsqp`` only: a particle's fit whose Lebesgue constant max_j Σ_m |c_m(x_ij)| at
-        its quadrature nodes exceeds this is refitted to ⌈1.5 k⌉ neighbours (up to
+        A particle's fit (``lsqp``) whose Lebesgue constant max_j Σ_m |c_m(x_ij)| at
+        its quadrature nodes exceeds this, or a node's fit (``lsq``, where it widens: from
+        degree 5 on) whose Σ_m |c_m| does, is refitted to ⌈1.5 k⌉ neighbours (up to
         :data:`~sphpetsc.fit.interpolation.LEBESGUE_ROUNDS` times); ``inf``: never.
     """
 
@@ -148,7 +149,8 @@ class Scheme:
                 "smoothed (local: for graded particles)"})
     solver_options: tuple[tuple[str, str], ...] = ()
     lebesgue: float = field(default=float("inf"), metadata={
-        "help": "lsqp: refit a particle whose fit's Lebesgue constant exceeds this"})
+        "help": "refit a fit (lsqp: a particle's; lsq from degree 5: a node's) whose "
+                "Lebesgue constant exceeds this"})
     #: The dimension of the rows (no flag: it is the domain's, :meth:`in_dimension`).
     dim: int = 2
 
@@ -345,15 +347,22 @@ _CORRECTED6_AMG = (("pc_hypre_boomeramg_strong_threshold", "0.7"),)
 #: degree 7 at k = 50, 5.3 for degree 5 at k = 45, 8,000 particles), while the median fit
 #: of uniform random particles has 14 (degree 7) and clustered ones up to 10⁵.
 _LEBESGUE = 20.0
+#: The per-node presets (``lsq4``, ``lsq6``) refit a node's fit above 10: at 2,000
+#: particles, 2 ranks, lsq4 on clustered / graded / disk-grid particles took 129 / 117 / 39
+#: iterations with no bound, 59 / 55 / 35 with 20 (disk-grid δ 8.2e-4 -> 2.7e-3), 42 / 45 /
+#: 18 with 10 (δ 9.4e-4, 1.0e-3, 7.9e-4); lsq6 154 / 79 / 40 unbounded, 131 / 149 / 52
+#: with 20, 59 / 66 / 29 with 10; Halton, grid, SPH-like unchanged, jitter 25 -> 21 and
+#: 37 -> 29 iterations at the same δ (docs/results/particle_sets/particle_sets.md).
+_LEBESGUE_NODE = 10.0
 
 PRESETS: dict[str, Scheme] = {
     "paper": Scheme("paper", quadrature=21, interpolation="nearest3"),
     "robust": Scheme("robust", quadrature=21, interpolation="delaunay"),
     "lsq": Scheme("lsq", quadrature=7, interpolation="lsq", degree=3, neighbours=20),
     "lsq4": Scheme("lsq4", quadrature=21, interpolation="lsq", degree=5, neighbours=30,
-                   kernel="corrected4", solver_options=_CORRECTED_AMG),
+                   kernel="corrected4", solver_options=_CORRECTED_AMG, lebesgue=_LEBESGUE_NODE),
     "lsq6": Scheme("lsq6", quadrature=43, interpolation="lsq", degree=7, neighbours=50,
-                   kernel="corrected6", solver_options=_CORRECTED_AMG),
+                   kernel="corrected6", solver_options=_CORRECTED_AMG, lebesgue=_LEBESGUE_NODE),
     # 45 neighbours and the local h: what keeps its rows and its solve good on any
     # particle set (module doc, docs/results/particle_sets/particle_sets.md)
     "lsq4p": Scheme("lsq4p", quadrature=21, interpolation="lsqp", degree=5, neighbours=45,
