@@ -1,16 +1,19 @@
-"""Disordered particles in 3D (sphpetsc.particles.sets3d) with serial3d's rows: the
-local h (smoothing3d) and the Lebesgue refit, which the 2D issue's rule carries over."""
+"""Disordered particles in 3D (sphpetsc.particles.sets3d) with the product's 3D rows: the
+local h (sphpetsc.discretisation.smoothing, 32 neighbours in 3D) and the refits of poor
+rows and of fits above the Lebesgue bound, which the 2D issue's rule carries over."""
 
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from sphpetsc.discretisation.serial3d import PRESETS, Scheme3D, assemble, relative_error, solve
-from sphpetsc.discretisation.smoothing3d import local_spacing3d
+from sphpetsc.discretisation.schemes import get_scheme
+from sphpetsc.discretisation.serial import solve_serial
+from sphpetsc.discretisation.smoothing import local_spacing
+from sphpetsc.discretisation.stencil import row_quality
 from sphpetsc.geometry.solids import Box
-from sphpetsc.particles.arrays3d import from_arrays3d
-from sphpetsc.particles.layouts3d import generate
+from sphpetsc.particles.arrays import from_arrays
+from sphpetsc.particles.layouts import generate
 from sphpetsc.particles.sets3d import particle_set3d
 from sphpetsc.problems.solutions3d import SOLUTIONS3D
 
@@ -34,36 +37,28 @@ def test_sets3d_inside_seeded_and_clustered():
 
 def test_local_spacing_is_the_mean_spacing_on_a_lattice_and_follows_density():
     p = generate(Box(), 8000, "grid")
-    x = p.points[~p.boundary]
-    s = local_spacing3d(p.points, x, Box().distance(x))
-    assert abs(np.median(s) / p.spacing - 1) < 0.03  # measured 0.981
-    assert s.min() > 0.88 * p.spacing and s.max() < 1.05 * p.spacing  # measured 0.908, 1.015
-    c = particle_set3d("clustered", Box(), 4000, seed=0)
-    sc = local_spacing3d(c, c, Box().distance(c))
-    assert sc.max() / sc.min() > 3  # clumps against background
-
-
-def test_scheme_checks_for_the_new_fields():
-    with pytest.raises(ValueError, match="smoothing must be"):
-        Scheme3D(smoothing="adaptive")
-    with pytest.raises(ValueError, match="lebesgue must be"):
-        Scheme3D(lebesgue=0.5)
+    s = local_spacing(p.points, p.ids, Box())[0][~p.boundary]
+    assert abs(np.median(s) / p.spacing - 1) < 0.03  # measured 0.977
+    assert s.min() > 0.88 * p.spacing and s.max() < 1.05 * p.spacing  # measured 0.903, 1.015
+    c = from_arrays(Box(), particle_set3d("clustered", Box(), 4000, seed=0))
+    sc = local_spacing(c.points, c.ids, Box())[0][~c.boundary]
+    assert sc.max() / sc.min() > 3  # clumps against background: measured 9.5
 
 
 def _solve(points, scheme):
-    p = from_arrays3d(Box(), points)
-    system = assemble(p.points, p.boundary, Box(), PR.rhs, PR.exact_values, scheme,
-                      spacing=p.spacing)
-    u, _ = solve(system, "lu")
-    diag, _ = system.row_quality()
-    return relative_error(u, PR.exact_values(p.points[system.interior])), diag, system
+    p = from_arrays(Box(), points)
+    sol = solve_serial(p, PR, scheme, workers=1)
+    diag, _ = row_quality(sol.rows)
+    return sol.delta, diag, np.diff(sol.rows.indptr)
 
 
-def test_clustered_particles_need_the_local_h():
+@pytest.mark.parametrize("smoothing", ["global", "local"])
+def test_clustered_particles_converge_with_refits(smoothing):
+    """The serial prototype (serial3d, no poor-row refits) measured 1.6e7 with 149 rows of
+    a_ii ≤ 0 here with the global h; the product's rows refit those rows to more
+    neighbours (stencil.POOR_ROW_RATIO) and converge with either h: measured 6.2e-6
+    (global) and 6.9e-6 (local), no a_ii ≤ 0, 1,093 and 1,101 rows refitted."""
     pts = particle_set3d("clustered", Box(), 1500, seed=0)
-    d_global, diag, _ = _solve(pts, PRESETS["lsq4p"])
-    rule = replace(PRESETS["lsq4p"], smoothing="local", lebesgue=20.0)
-    d_local, diag_l, system = _solve(pts, rule)
-    # measured 1.6e7 with 149 rows of a_ii ≤ 0, against 4.0e-6 and none
-    assert d_global > 1.0 and (diag <= 0).sum() > 50
-    assert d_local < 2e-5 and (diag_l <= 0).sum() == 0 and system.widened > 0
+    d, diag, nnz = _solve(pts, replace(get_scheme().in_dimension(3), smoothing=smoothing))
+    # a row of fits to 85 neighbours has at most 85 interior columns: more is a refit
+    assert d < 2e-5 and (diag <= 0).sum() == 0 and (nnz > 85).sum() > 300
