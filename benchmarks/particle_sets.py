@@ -4,6 +4,15 @@ Run (2 ranks; writes particle_sets.json and particle_sets.md in docs/results/par
 
     timeout -k 10 7200 mpiexec -n 2 .venv/bin/python benchmarks/particle_sets.py \\
         --counts 2000,20000 --label after
+    flock /work/scratch20/bigrun.lock nice -n 10 timeout -k 10 10800 mpiexec -n 2 \\
+        .venv/bin/python benchmarks/particle_sets.py --counts 200000 \\
+        --schemes lsq4p,lsq,lsq6p,robust --lu-max 200000 --label after
+
+Runs add to the JSON (a case measured again replaces its cell; each result records the
+library's commit, ``+`` when its files differed from it), so the 200,000 run can leave
+out the per-node presets (``lsq4``, ``lsq6``: about 10 minutes a case there). MUMPS LU
+runs up to ``--lu-max`` unknowns and only where the memory guard's estimate of it
+(:func:`sphpetsc.pipeline.memory.direct_solve_mb`) is below half the memory free.
 
 ``--before DIR`` solves with an older copy of the library instead (a folder holding it as
 the package ``sphpetsc_before``: ``git archive REV sphpetsc | tar -x -C DIR`` and rename),
@@ -79,12 +88,37 @@ def measure(lib, comm, kind: str, scheme: str, n: int, seed: int, lu_max: int) -
         except sys.modules["lib_errors"].SolverError as err:
             out["krylov"] = err.reason
             out["iterations"] = err.iterations
-        if out["unknowns"] <= lu_max:
+        if out["unknowns"] <= lu_max and _lu_fits(comm, out["unknowns"],
+                                                   out["nonzeros_per_row"]):
             try:
                 out["delta_lu"] = float(system.solve(petsc_options=LU).delta)
             except sys.modules["lib_errors"].SolverError as err:
                 out["delta_lu_error"] = err.reason
     return out
+
+
+def _lu_fits(comm, n: int, nnz_per_row: float) -> bool:
+    """The memory guard's yes for MUMPS LU of ``n`` unknowns (the safety net's own test,
+    with a margin for the other jobs of a shared machine): the same answer on every rank."""
+    from mpi4py import MPI
+
+    from sphpetsc.pipeline.memory import available_mb, direct_solve_mb
+
+    need = direct_solve_mb(n, nnz_per_row, comm.Get_size()) * comm.Get_size()
+    free = available_mb()
+    return bool(comm.allreduce(free is None or need < 0.5 * free, op=MPI.LAND))
+
+
+def _revision() -> str:
+    """The library's commit (short hash, ``+`` if its files differ from it)."""
+    import subprocess
+
+    def git(*a):
+        return subprocess.run(["git", "-C", str(ROOT), *a], capture_output=True,
+                              text=True).stdout.strip()
+
+    rev = git("rev-parse", "--short", "HEAD") or "unknown"
+    return rev + ("+" if git("status", "--porcelain", "--", "sphpetsc") else "")
 
 
 def main() -> None:
@@ -118,28 +152,46 @@ def main() -> None:
         solver = importlib.import_module(lib.__name__ + ".solver")
     sys.modules["lib_errors"] = solver
     path = Path(args.output)
-    data = json.loads(path.read_text()) if path.exists() else {}
     argv = list(sys.argv[1:])
     for flag in ("--before", "--output", "--page"):  # no path of this machine on the page
         if flag in argv and argv.index(flag) + 1 < len(argv):
             argv[argv.index(flag) + 1] = flag.strip("-").upper()
-    data.setdefault("commands", {})[args.label] = " ".join(argv)
-    results = data.setdefault("results", {})
+    rev = _revision() if not args.before else "DIR"
+    command = " ".join(argv) + f" (the library at {rev})"
+    mine: dict = {}
+    data: dict = {}
     for n in [int(c) for c in args.counts.split(",")]:
         for kind in args.sets.split(","):
             for scheme in args.schemes.split(","):
                 t = time.perf_counter()
                 r = measure(lib, comm, kind, scheme, n, args.seed, args.lu_max)
                 r["seconds"] = time.perf_counter() - t
+                r["library"] = rev
                 key = f"{kind}|{scheme}|{n}"
-                results.setdefault(key, {})[args.label] = r
+                mine[key] = r
                 if comm.rank == 0:
                     print(key, args.label, json.dumps(r), flush=True)
-                    from sphpetsc.studies.common import write_text
-
-                    write_text(path, json.dumps(data, indent=1, sort_keys=True))
+                    data = _merge(path, args.label, command, mine)
     if comm.rank == 0:
         render(data, args.page)
+
+
+def _merge(path: Path, label: str, command: str, mine: dict) -> dict:
+    """The JSON on disk with this run's results under ``label`` (read again before each
+    write: another run may be adding other counts to it meanwhile)."""
+    from sphpetsc.studies.common import write_text
+
+    data = json.loads(path.read_text()) if path.exists() else {}
+    cmds = data.setdefault("commands", {})
+    if isinstance(cmds.get(label), str):  # one command per label before 200,000
+        cmds[label] = [cmds[label]]
+    if command not in cmds.setdefault(label, []):
+        cmds[label].append(command)
+    results = data.setdefault("results", {})
+    for key, r in mine.items():
+        results.setdefault(key, {})[label] = r
+    write_text(path, json.dumps(data, indent=1, sort_keys=True))
+    return data
 
 
 def _cell(r: dict | None, halton: dict | None, default: bool) -> tuple[str, bool]:
@@ -181,8 +233,9 @@ def render(data: dict, page: str) -> None:
     lines = ["# Any particle set: iterations and δ by set × preset", "",
              "Written by `benchmarks/particle_sets.py` (its docstring says how the sets are "
              "made). Commands, 2 ranks:", ""]
-    for lab, cmd in data.get("commands", {}).items():
-        lines.append(f"- {lab}: `mpiexec -n 2 python benchmarks/particle_sets.py {cmd}`")
+    for lab, cmds in data.get("commands", {}).items():
+        for cmd in [cmds] if isinstance(cmds, str) else cmds:
+            lines.append(f"- {lab}: `mpiexec -n 2 python benchmarks/particle_sets.py {cmd}`")
     lines += ["", "Each cell: GMRES + BoomerAMG iterations / δ (u3, max relative error). "
               "*Italics*: a target missed (iterations above 2× Halton's at the same N, above "
               f"60 for the default `{DEFAULT_SCHEME}`, or δ above 3× MUMPS LU's on the same "
@@ -190,6 +243,8 @@ def render(data: dict, page: str) -> None:
     missed: dict[str, int] = {}
     for n in counts:
         for lab in labels:
+            if not any(lab in v for k, v in results.items() if k.endswith(f"|{n}")):
+                continue
             lines += [f"## N = {n:,}, {lab}", "",
                       "| set | " + " | ".join(schemes) + " |",
                       "|---" * (len(schemes) + 1) + "|"]
