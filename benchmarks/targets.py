@@ -13,7 +13,8 @@ Targets are for 2 ranks, ratios taken within one run; the stencil cost per parti
 rank is (neighbour search + stencil) × ranks / N at the largest N of each scheme. Issue 17's
 ratios are judged on CPU time where a run recorded it (each rank's ``time.process_time`` of
 every stage, the maximum over ranks, over the same of FD5's KSP in the same run: a shared
-machine's load inflates wall times, not these); the wall ratio is shown beside it. Only
+machine's load inflates them far less than wall times, though a rank that waits for the
+other in MPI spins and that counts); the wall ratio is shown beside it. Only
 runs on the unit square count (a 3D run of the same scheme is another entry).
 """
 
@@ -371,8 +372,9 @@ def _profile(e: dict) -> str:
     if base.get("iterations") is not None:
         extra += (f"; FD5 baseline: {base['iterations']} its, PC setup "
                   f"{base['pc_setup_s']:.2f} s + solve {base['solve_s']:.2f} s")
-    return (f"{e.get('scheme')} at N = {e['interior_particles']:,} on {e['ranks']} ranks: "
-            f"{stages}{extra}")
+    when = f" (run {e['date'][:16]} UTC)" if e.get("date") else ""
+    return (f"{e.get('scheme')} at N = {e['interior_particles']:,} on {e['ranks']} ranks"
+            f"{when}: {stages}{extra}")
 
 
 def missed_notes(rows: list[Row], results: list[dict]) -> list[str]:
@@ -446,8 +448,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     text = markdown(targets(results, ttas), results)
     print(text, end="")
-    if args.output:
-        write_text(args.output, text)
+    if args.output:  # the page says how it was made
+        command = " ".join(["python benchmarks/targets.py", *args.files, "--output",
+                            args.output])
+        write_text(args.output, f"Written by `{command}`.\n\n{text}")
     return 0
 
 

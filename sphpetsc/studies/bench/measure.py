@@ -230,9 +230,9 @@ def measure_solve(comm, n: int, scheme, solution: str = "u3", layout: str = "hal
     problem = bench_problem(solution, int(getattr(domain, "dim", 2)))
     # the matrix and the KSP are freed before the output, as a one-call solve does
     with api.assemble(parts, problem, scheme, stages=stages) as system:
+        del parts  # the system holds its own, partitioned: not a second set in the solve
         sol = system.solve(petsc_options=dict(petsc_options) if petsc_options else None)
         options = effective_options(system.solver)
-    del parts
     info = sol.to_dict()
     times = dict(info["times"])
     folder, temporary = None, False

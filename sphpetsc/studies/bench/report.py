@@ -156,9 +156,11 @@ def _stage_sections(results: list[dict]) -> list[str]:
     if cpu:
         out += ["", "### CPU time, and its ratio to the baseline's KSP CPU time", "",
                 "Each rank's CPU time (`time.process_time`) of every stage, the maximum over "
-                "ranks, over the same of the baseline's KSP (PC setup + solve): what the load "
-                "of a shared machine does not inflate. *cpu s*: the seconds of pre-solve, "
-                "KSP and total (the sum of the stages).", ""]
+                "ranks, over the same of the baseline's KSP (PC setup + solve): a shared "
+                "machine's load inflates these far less than wall times (not at all while a "
+                "rank computes alone; a rank waiting for the other in MPI spins, and that "
+                "counts). *cpu s*: the seconds of pre-solve, KSP and total (the sum of the "
+                "stages).", ""]
         out += _table([*KEY_HEAD, *short, "pre-solve", "KSP", "total", "cpu s (pre, KSP, "
                        "total)", "baseline KSP cpu s"], [
             [*_key(e), *(_fmt_r(e["cpu_ratios"].get(s)) for s in cols),
@@ -199,7 +201,10 @@ def _stage_memory(results: list[dict]) -> list[str]:
             p = max(a - b for a, b in zip(peak[s], start))
             left = max(a - b for a, b in zip(after[s], start)) if s in after else None
             return f"{p:.0f}" + ("" if left is None else f" / {left:.0f}")
+        gaps = e.get("gap_peak_rss_mb") or {}
+        gap = max((max(a - b for a, b in zip(v, start)) for v in gaps.values()), default=None)
         rows.append([*_key(e), *(cell(s) for s in cols),
+                     "–" if gap is None else f"{gap:.0f}",
                      f"{max(above_start(e)):.0f}", f"{e['peak_rss_sum_mb']:.0f}"])
     return ["", "### Memory of each stage", "",
             "Per rank, MB above its resident set at the start of the run (maximum over "
@@ -207,9 +212,11 @@ def _stage_memory(results: list[dict]) -> list[str]:
             "when a stage starts) and what was resident when it ended (after its last call: "
             "the halo and stencil run again for the few rows that reach past the first halo). "
             "Freed arrays go back to the system (`pipeline.memory.allow_returning_memory`), "
-            "so a stage's peak is what it holds with what the stages before it left.", "",
-            *_table([*KEY_HEAD, *(SHORT_NAMES[s] for s in cols), "run peak", "sum MB"],
-                    rows)]
+            "so a stage's peak is what it holds with what the stages before it left. "
+            "*between stages*: the largest peak outside every stage (the rows' checks "
+            "before the assembly, the solution's arrays after the solve).", "",
+            *_table([*KEY_HEAD, *(SHORT_NAMES[s] for s in cols), "between stages",
+                     "run peak", "sum MB"], rows)]
 
 
 def _memory_sections(results: list[dict]) -> list[str]:
@@ -263,10 +270,19 @@ scripts/bench --particles 10000 100000 1000000 --summary docs/results/bench/benc
     --plot docs/results/bench/bench_stages.png  # 1 and 2 ranks, a process each
 scripts/run bench --time-to-accuracy --target-delta 1e-4 \\
     --summary docs/results/bench/bench_tta.json
+# the default (lsq4p) at 10^6 and 4·10^6, and in 3D (issues 17 and 20), one run each:
+scripts/run bench --particles 1000000 --summary docs/results/bench/bench_1e6.json
+scripts/run bench --particles 4000000 --summary docs/results/bench/bench_4e6.json
+scripts/run bench --domain box:0,0,0,1,1,1 --particles 100000 \\
+    --summary docs/results/bench/bench_3d.json
 python -m sphpetsc bench --merge docs/results/bench/bench.json \\
-    docs/results/bench/bench_tta.json --table docs/results/bench/bench.md
+    docs/results/bench/bench_1e6.json docs/results/bench/bench_4e6.json \\
+    docs/results/bench/bench_3d.json docs/results/bench/bench_tta.json \\
+    --summary docs/results/bench/bench.json --table docs/results/bench/bench.md \\
+    --plot docs/results/bench/bench_stages.png
 # which targets are met:
-python benchmarks/targets.py docs/results/bench/bench.json docs/results/bench/bench_tta.json
+python benchmarks/targets.py docs/results/bench/bench.json docs/results/bench/bench_tta.json \\
+    --output docs/results/targets/targets.md
 ```
 
 - **A full solve**, every stage timed: particle generation, Morton partition, halo,
@@ -323,6 +339,8 @@ def plot_stages(results: list[dict], path: str | Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    # the unit square's runs (a 3D run is another problem, not a point of these curves)
+    results = [e for e in results if e.get("domain", _SQUARE) == _SQUARE] or results
     counts: dict[int, int] = {}
     for e in results:
         counts[e["ranks"]] = counts.get(e["ranks"], 0) + 1
