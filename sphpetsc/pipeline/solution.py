@@ -130,7 +130,11 @@ class Solution:
         return self.comm.Get_rank()
 
     def point_data(self) -> dict:
-        """Fields for the VTU output."""
+        """Fields for the VTU output: ``grad_u`` (and ``grad_error``) only where the
+        gradient was already taken (:meth:`gradient`, :meth:`gradient_error`) or the
+        problem has flux particles (where ∇u·n is data): its per-particle fits cost more
+        than the solve (at 10^6 particles on 2 ranks, 33 s of CPU in the output stage
+        against 17 s for the KSP), so a plain write does not make them."""
         p = self.particles
         data = {
             "u": self.u,
@@ -149,11 +153,14 @@ class Solution:
             kind = np.where(fd.flux[:n], 1, 0) + np.where(fd.alpha[:n] > 0, 1, 0)
             data["condition"] = np.where(fd.known[:n] | fd.flux[:n], kind, -1).astype(
                 np.int8)
-            grad = self.gradient()
-            data["grad_u"] = _three(grad)
-            if self.exact_gradient is not None:
-                ge = np.asarray(self.exact_gradient(p.points), dtype=float)
-                data["grad_error"] = _three(grad - ge)
+            # the same choice on every rank (the pieces of a .pvtu have the same fields):
+            # the flux count is global, and gradient_error is collective
+            if self._grad is not None or self.meta.get("flux_particles", 0) > 0:
+                grad = self.gradient()
+                data["grad_u"] = _three(grad)
+                if self.exact_gradient is not None:
+                    ge = np.asarray(self.exact_gradient(p.points), dtype=float)
+                    data["grad_error"] = _three(grad - ge)
         return data
 
     def to_dict(self) -> dict:
