@@ -292,6 +292,14 @@ OBSTACLES = {
         "candidate remedy of the issue, each rank's particles stored in cell order with "
         "one candidate gather per particle, belongs to the search and fit kernels (fit/, "
         "the stencil)."),
+    "default-ksp": (
+        "GMRES + BoomerAMG on 45 nonzeros per row, nonsymmetric: 26 iterations against "
+        "FD5's 10 on 5 nonzeros per row, each with a product by A of 9× FD5's entries and "
+        "a V-cycle over a hierarchy of A's size. In CPU time the ratio was 3.8–4.2× in "
+        "three runs at 10^6 on this shared machine (load 15–23), at the target's edge; on "
+        "a quiet machine the wall ratio was 5.4× (2026-12-19). The AMG sets that hold "
+        "less (hd-st0.5-agg1, -pmax2, -trunc0.2, -restart20 of `bench --amg-tuning`) are "
+        "not measured on lsq4p yet."),
     "default-total": (
         "The stencil is most of it: the default's per-particle fits take 45 neighbours "
         "since issue 17 (30 before: rows that every particle set can take), a 45 × 15 "
@@ -342,8 +350,9 @@ OBSTACLES = {
 
 def _obstacle_key(target: str) -> str | None:
     scheme = target.split(":")[0].split(" ")[0]
-    if scheme == DEFAULT and ("at 10^6: KSP" in target or "at 10^6: total" in target
-                              or "4·10^6: peak" in target or "iterations" in target):
+    if scheme == DEFAULT and ("5-point Laplacian" in target or "4·10^6: peak" in target
+                              or "at 10^6: iterations" in target
+                              or "at 4·10^6: iterations" in target):
         key = ("default-memory" if "peak" in target else "default-ksp" if "KSP" in target
                else "default-total" if "total" in target else "default-its")
         return key if key in OBSTACLES else None
@@ -412,6 +421,30 @@ def _stage_memory_line(e: dict) -> str:
             + ", ".join(parts) + gap)
 
 
+def _memory_extrapolation(results: list[dict]) -> list[str]:
+    """Where the 4·10^6 run of the default has no stage memory (it predates it): each
+    stage's peak at the largest N that has it, and the run peak per rank extrapolated to
+    4·10^6 on the line through the two largest such runs (said to be extrapolated)."""
+    es = [e for e in _series(results, RANKS, DEFAULT)
+          if e.get("stage_peak_rss_mb") and e["interior_particles"] >= MILLION]
+    if not es:
+        return []
+    big = es[-1]
+    out = [f"- **{DEFAULT}, memory of each stage at N = {big['interior_particles']:,}** "
+           f"(run {big.get('date', '?')[:16]} UTC): " + _stage_memory_line(big) + "."]
+    if len(es) >= 2:
+        (n1, p1), (n2, p2) = [(e["interior_particles"], max(e["peak_rss_mb"]))
+                              for e in es[-2:]]
+        if n2 > n1:
+            per_rank = p2 + (p2 - p1) / (n2 - n1) * (4 * MILLION - n2)
+            out.append(
+                f"- **{DEFAULT} at 4·10^6, extrapolated (not measured):** the peak per rank "
+                f"on the line through N = {n1:,} ({p1:.0f} MB) and {n2:,} ({p2:.0f} MB) "
+                f"is {per_rank:.0f} MB, {RANKS * per_rank / 1024:.1f} GB summed (target "
+                f"{DEFAULT_MEMORY_GB:g} GB).")
+    return out
+
+
 def markdown(rows: list[Row], results: list[dict] | None = None) -> str:
     results = results or []
     d17 = default_rows(results)
@@ -423,6 +456,8 @@ def markdown(rows: list[Row], results: list[dict] | None = None) -> str:
     if e4 is not None and e4.get("stage_peak_rss_mb"):
         notes.append(f"- **{DEFAULT} at 4·10^6, memory of each stage.** "
                      + _stage_memory_line(e4) + ".")
+    else:
+        notes += _memory_extrapolation(results)
     if notes:
         out += ["", "#### The missed targets: profile and what stands in the way", "",
                 *notes]
