@@ -1,132 +1,149 @@
-"""Disordered particles in 3D with serial3d's default row: docs/results/three_d/disorder.md.
+"""Disordered particles in the cube through the product: docs/results/three_d/disorder.md.
 
-    .venv/bin/python benchmarks/three_d_disorder.py [--n 10000] [--quick]
+    flock /work/scratch20/bigrun.lock nice -n 10 timeout -k 10 7200 mpiexec -n 2 \\
+        .venv/bin/python benchmarks/three_d_disorder.py --counts 20000
 
-Unit cube, u = eˣ sin y cos z + xyz (``p3``), uniform random and clustered interior
-particles (sphpetsc.particles.sets3d, seed 0) with the cube's boundary lattice at the mean
-spacing, and Halton for reference. Rows (sphpetsc.discretisation.serial3d): the preset
-lsq4p (k = 85 = 1.5× the 56 monomials, the global h) and the 2D issue's neighbourhood rule
-carried to 3D: k = 118 (2.1×), the local h (smoothing3d), refits above a Lebesgue bound
-of 20. Per case: δ by SuperLU, GMRES + pyamg smoothed aggregation iterations (rtol 1e-10,
-at most 300), the rows whose diagonal is not positive or whose off-diagonal ratio exceeds
-10, the fits refit. Serial numpy on one core of a shared machine.
+Unit cube, u = eˣ sin y cos z + xyz, Halton (the library's layout) and uniform random and
+clustered interior points (:func:`sphpetsc.particles.sets3d.particle_set3d`, seed 0)
+given with ``from_arrays`` (the library adds the boundary particles). Each system is
+assembled by :func:`sphpetsc.assemble` with the default scheme in 3D
+(:data:`~sphpetsc.discretisation.schemes.PRESETS_3D`: 85 neighbours, the local h, the
+Lebesgue refit and the widening of poor rows, the particle-set issue's rule) and, with
+``--global-h``, also with ``smoothing="global"`` (the 3D default before), and solved by
+GMRES + BoomerAMG and, up to ``--lu-max`` unknowns, MUMPS LU on the same matrix. Runs add
+to the JSON beside the page (a case measured again replaces its row); ``--render`` only
+writes the page.
 """
 
 from __future__ import annotations
 
-import os
-
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-os.environ.setdefault("OMP_NUM_THREADS", "1")
-
 import argparse
 import json
+import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from sphpetsc.discretisation.serial3d import POOR_ROW_RATIO, PRESETS, assemble, solve
-from sphpetsc.geometry.solids import Box
-from sphpetsc.particles.arrays3d import from_arrays3d
-from sphpetsc.particles.layouts3d import generate
-from sphpetsc.particles.sets3d import particle_set3d
-from sphpetsc.problems.solutions3d import SOLUTIONS3D
-
-PROBLEM = SOLUTIONS3D["p3"]
-BASE = PRESETS["lsq4p"]
-SCHEMES = {
-    "lsq4p (k 85, global h)": BASE,
-    "k 118, local h, Λ ≤ 20": replace(BASE, neighbours=118, smoothing="local", lebesgue=20.0),
-    "k 85, local h, Λ ≤ 20": replace(BASE, smoothing="local", lebesgue=20.0),
-}
+ROOT = Path(__file__).resolve().parents[1]
+EXACT = "exp(x)*sin(y)*cos(z) + x*y*z"
+SETS = ("halton", "random", "clustered")
+LU = {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"}
+#: the schemes by label: the default, and the global h it had before
+VARIANTS = {"default": {}, "global h": {"smoothing": "global"}}
 
 
-def particles(kind: str, n: int):
-    dom = Box()
+def measure(comm, kind: str, n: int, variant: str, lu_max: int) -> dict:
+    """One system in the cube: its rows, the Krylov solve and (small enough) LU."""
+    from mpi4py import MPI
+
+    import sphpetsc as lib
+    from sphpetsc.exceptions import SolverError
+    from sphpetsc.particles.sets3d import particle_set3d
+
+    dom = lib.domain_from_spec("box:0,0,0,1,1,1")
     if kind == "halton":
-        return generate(dom, n, "halton", seed=0)
-    return from_arrays3d(dom, particle_set3d(kind, dom, n, seed=0))
+        parts = lib.make_particles(comm, dom, n, layout="halton", seed=1)
+    else:
+        pts = particle_set3d(kind, dom, n, seed=0) if comm.rank == 0 else np.empty((0, 3))
+        parts = lib.from_arrays(dom, pts, comm=comm)
+    t0, c0 = time.perf_counter(), time.process_time()
+    system = lib.assemble(parts, lib.problem_from_strings(exact=EXACT),
+                          lib.get_scheme(**VARIANTS[variant]))
+    out: dict = {"assemble_seconds": time.perf_counter() - t0,
+                 "assemble_cpu": comm.allreduce(time.process_time() - c0, op=MPI.MAX)}
+    meta = system.to_dict()
+    out["unknowns"] = int(system.A.getSize()[0])
+    out["nonzeros_per_row"] = meta["nonzeros"] / out["unknowns"]
+    out["poor_rows"] = meta.get("poor_rows")
+    with system:
+        try:
+            sol = system.solve()
+            out["iterations"], out["delta"] = int(sol.iterations), float(sol.delta)
+            if sol.meta.get("solver_fallback"):
+                out["fallback"] = sol.meta["solver_fallback"][:200]
+        except SolverError as err:
+            out["krylov"], out["iterations"] = err.reason, err.iterations
+        if out["unknowns"] <= lu_max:
+            try:
+                out["delta_lu"] = float(system.solve(petsc_options=LU).delta)
+            except SolverError as err:
+                out["delta_lu_error"] = err.reason
+    return out
 
 
-def run(kind: str, n: int, scheme) -> dict:
-    p = particles(kind, n)
-    t0 = time.perf_counter()
-    system = assemble(p.points, p.boundary, Box(), PROBLEM.rhs, PROBLEM.exact_values,
-                      scheme, spacing=p.spacing)
-    t_asm = time.perf_counter() - t0
-    x = p.points[system.interior]
-    ue = PROBLEM.exact_values(x)
-    u_lu, _ = solve(system, "lu")
-    row = {"set": kind, "N": len(x), "delta_lu": float(np.abs(u_lu - ue).max()
-                                                       / np.abs(ue).max()),
-           "assemble_s": t_asm, "widened": system.widened,
-           "nnz_per_row": float(system.nnz_per_row.mean())}
-    diag, ratio = system.row_quality()
-    row["nonpositive_diagonal"] = int((diag <= 0).sum())
-    row["poor_rows"] = int((ratio > POOR_ROW_RATIO).sum())
-    row["max_ratio"] = float(ratio[np.isfinite(ratio)].max())
-    try:
-        u, info = solve(system, "amg", rtol=1e-10)
-        row["iterations"] = info["iterations"]
-        row["relative_residual"] = info["relative_residual"]
-        row["delta_amg"] = float(np.abs(u - ue).max() / np.abs(ue).max())
-    except Exception as exc:  # pyamg missing or a breakdown: the LU numbers stand
-        row["amg_error"] = f"{type(exc).__name__}: {exc}"
-    return row
+def render(data: dict, page: Path) -> None:
+    from sphpetsc.studies.common import write_text
 
-
-def render(data: dict) -> str:
-    out = ["# 3D: disordered particles with the default row (serial)", "",
-           f"Made by `{data['command']}`. Serial numpy/scipy on one core of a shared 2-core "
-           "machine. Unit cube, u = eˣ sin y cos z + xyz; uniform random and clustered "
-           "interior particles (sphpetsc.particles.sets3d) plus the cube's boundary "
-           "lattice, Halton for reference. δ by SuperLU and by GMRES + pyamg smoothed "
-           "aggregation (rtol 1e-10, at most 300 iterations: 300 means not converged). "
-           "Poor rows: a_ii ≤ 0 or Σ|a_im| > 10 a_ii (the 2D rule; counted, not refit in "
-           "3D). Refits: fits widened (rank-deficient or above the Lebesgue bound).", "",
-           "| rows | set | N | δ (LU) | GMRES+AMG iterations | δ (AMG) | a_ii ≤ 0 | poor "
-           "rows | worst ratio | refits | nonzeros per row | assemble s |",
-           "|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for name, rows in data["results"].items():
-        for r in rows:
-            its = r.get("iterations", "–")
-            out.append(f"| {name} | {r['set']} | {r['N']:,} | {r['delta_lu']:.2e} | {its} | "
-                       f"{r.get('delta_amg', float('nan')):.2e} | {r['nonpositive_diagonal']} | "
-                       f"{r['poor_rows']} | {r['max_ratio']:.1f} | {r['widened']} | "
-                       f"{r['nnz_per_row']:.0f} | {r['assemble_s']:.1f} |")
-    out += ["", "## Reading", "", data.get("reading", "(to be written from the table)"), ""]
-    return "\n".join(out)
+    lines = ["# 3D: disordered particles with the default rows", "",
+             "Written by `benchmarks/three_d_disorder.py` (its docstring says how the sets "
+             "and the rows are made). Commands, 2 ranks:", ""]
+    lines += [f"- `mpiexec -n 2 python benchmarks/three_d_disorder.py {c}`"
+              for c in data.get("commands", [])]
+    lines += ["", "Unit cube, u = eˣ sin y cos z + xyz. GMRES + BoomerAMG (the default "
+              "solver, rtol 1e-12) and MUMPS LU on the same matrix; poor rows: a_ii ≤ 0 or "
+              "Σ|a_im| > 10 a_ii after the widening. Wall seconds of the assembly on a "
+              "shared 2-core machine (the load of the other jobs varies).", "",
+              "| rows | set | N | iterations | δ | δ (LU) | nonzeros per row | poor rows | "
+              "assemble s |", "|---|---|---|---|---|---|---|---|---|"]
+    res = data.get("results", {})
+    for key in sorted(res, key=lambda k: (k.split("|")[0], int(k.split("|")[2]),
+                                          SETS.index(k.split("|")[1]))):
+        variant, kind, n = key.split("|")
+        r = res[key]
+        its = r.get("iterations")
+        its = f"**{r['krylov']}** ({its})" if "krylov" in r else str(its)
+        lu = f"{r['delta_lu']:.2e}" if "delta_lu" in r else "–"
+        delta = f"{r['delta']:.2e}" if "delta" in r else "–"
+        lines.append(f"| {variant} | {kind} | {int(n):,} | {its} | {delta} | {lu} | "
+                     f"{r['nonzeros_per_row']:.0f} | {r['poor_rows']} | "
+                     f"{r['assemble_seconds']:.0f} |")
+    write_text(page, "\n".join(lines) + "\n")
 
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--n", type=int, default=10000)
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--out", default="docs/results/three_d/disorder.md")
+    ap.add_argument("--counts", default="20000")
+    ap.add_argument("--sets", default=",".join(SETS))
+    ap.add_argument("--global-h", action="store_true", help="also the global h (before)")
+    ap.add_argument("--lu-max", type=int, default=30000)
+    ap.add_argument("--page", default=str(ROOT / "docs/results/three_d/disorder.md"))
     ap.add_argument("--render", action="store_true")
-    ap.add_argument("--reading", default=None, help="the page's reading (with --render)")
     args = ap.parse_args(argv)
-    out = Path(args.out)
-    js = out.with_suffix(".json")
+    page = Path(args.page)
+    js = page.with_suffix(".json")
+    data = json.loads(js.read_text()) if js.exists() else {}
+    if "results" in data and "commands" not in data:  # the serial3d page's: replaced
+        data = {}
     if args.render:
-        data = json.loads(js.read_text())
-        if args.reading:
-            data["reading"] = args.reading
-            js.write_text(json.dumps(data, indent=1))
-    else:
-        n = 1500 if args.quick else args.n
-        data = {"command": f"python benchmarks/three_d_disorder.py --n {n}", "results": {}}
-        for name, scheme in SCHEMES.items():
-            data["results"][name] = []
-            for kind in ("halton", "random", "clustered"):
-                data["results"][name].append(run(kind, n, scheme))
-                print(name, data["results"][name][-1], flush=True)
-                out.parent.mkdir(parents=True, exist_ok=True)
-                js.write_text(json.dumps(data, indent=1))
-    out.write_text(render(data))
-    print(f"wrote {out}")
+        render(data, page)
+        return
+    from mpi4py import MPI
+
+    from sphpetsc.studies.common import write_text
+
+    comm = MPI.COMM_WORLD
+    words = list(argv if argv is not None else sys.argv[1:])
+    if "--page" in words:  # no path of this machine on the page
+        i = words.index("--page")
+        del words[i:i + 2]
+    cmd = " ".join(words)
+    variants = ["default"] + (["global h"] if args.global_h else [])
+    for n in [int(c) for c in args.counts.split(",")]:
+        for kind in args.sets.split(","):
+            for variant in variants:
+                r = measure(comm, kind, n, variant, args.lu_max)
+                if comm.rank == 0:
+                    print(variant, kind, n, json.dumps(r), flush=True)
+                    data = json.loads(js.read_text()) if js.exists() else {}
+                    if "commands" not in data:
+                        data = {"commands": [], "results": {}}
+                    if cmd not in data["commands"]:
+                        data["commands"].append(cmd)
+                    data["results"][f"{variant}|{kind}|{n}"] = r
+                    write_text(js, json.dumps(data, indent=1, sort_keys=True))
+    if comm.rank == 0:
+        render(data, page)
 
 
 if __name__ == "__main__":
