@@ -231,9 +231,10 @@ def interior_rows(points: np.ndarray, ids: np.ndarray, rows: np.ndarray, h: np.n
     k_means : ndarray (m, P), optional
         A mean k̄_ij of k between x_i and each quadrature node x_ij = x_i + h_i ξ_j: the
         *flux* form Σ_j w_j k̄_ij (P(x_ij) − u_i)/h_i² in place of k ΔP + ∇k·∇P
-        (``k_gradient`` is then unused). Consistent for a smooth k when
-        k̄_ij = k_i + ½ ∇k·(x_ij − x_i) + O(h²) (the rule's second moments give ∇k·∇u:
-        at least second order), and it takes a k that jumps; per node too.
+        (``k_gradient`` is then unused). Its truncation error is second order for a smooth
+        k when k̄_ij = k_i + ½ ∇k·(x_ij − x_i) + O(h²) (the rule's second moments give
+        ∇k·∇u); measured on a smooth k, lsq4p keeps its order 5 and the per-node lsq
+        falls to 0.6 (the results page). It takes a k that jumps; per node too.
 
     Returns
     -------

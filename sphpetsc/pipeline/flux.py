@@ -37,6 +37,7 @@ from sphpetsc.geometry.protocol import boundary_info
 from sphpetsc.particles.container import Particles
 from sphpetsc.problems.conditions import Dirichlet, is_number
 from sphpetsc.problems.problem import Problem
+from sphpetsc.problems.symbolic import has_step
 
 __all__ = ["SENTINEL", "ConditionRows", "boundary_rows", "check_pairing",
            "condition_rows", "flux_data", "harmonic_means", "needs_conditions", "variable_k"]
@@ -70,7 +71,10 @@ def check_pairing(problem: Problem, disc, has_flux: bool) -> None:
     ------
     ValueError
         Flux conditions with a scheme whose fits cannot take them (``paper``,
-        ``robust``) or with a baseline; a variable k with a per-node scheme.
+        ``robust``) or with a baseline; a variable k with a per-node scheme, unless it is
+        an expression with a step in the flux form (where no form converges: the k
+        inclusion; a smooth k in the flux form gave lsq order 0.63,
+        docs/results/boundary_conditions/boundary_conditions.md).
     """
     name = getattr(disc, "name", "?")
     if not isinstance(disc, Scheme):
@@ -83,10 +87,11 @@ def check_pairing(problem: Problem, disc, has_flux: bool) -> None:
                          f"{disc.interpolation} interpolation has no least-squares fit); "
                          "use lsq4p, lsq6p or lsq")
     if (variable_k(problem) and disc.interpolation != "lsqp"
-            and problem.k_form != "flux"):
+            and not (problem.k_form == "flux" and has_step(getattr(problem.k, "expression",
+                                                                    None)))):
         raise ValueError(f"a variable k needs one fit per particle (lsq4p, lsq6p); scheme "
-                         f"{name} fits per node and takes a constant k, or a varying one "
-                         "in the flux form (Problem(k_form='flux'), second order)")
+                         f"{name} fits per node and takes a constant k, or a k with a step "
+                         "in the flux form (a smooth k in the flux form: order 0.6 for lsq)")
 
 
 @dataclass

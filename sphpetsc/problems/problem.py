@@ -77,9 +77,10 @@ class Problem:
         How the rows take a varying k. ``'product'``: k ΔP + ∇k·∇P of the particle's fit
         (the order of the scheme, for a smooth k; per-particle schemes only). ``'flux'``:
         Σ_j w_j k̄_ij (P(x_ij) − u_i)/h², k̄_ij the harmonic mean of k at the particle and
-        at the quadrature node (consistent for a smooth k, any scheme, the per-node ones
-        too; the form for a k that jumps, whose ∇k is a delta the product form cannot
-        hold: about first order there). Default: ``'flux'``
+        at the quadrature node (for a smooth k lsq4p keeps its order in it, the per-node
+        lsq does not and is refused; the form for a k that jumps, whose ∇k is a delta the
+        product form cannot hold, which any scheme takes: bounded there but not
+        converging, a few per cent on the page's inclusion). Default: ``'flux'``
         when k is an expression with a ``step``, else ``'product'``
         (docs/results/boundary_conditions/boundary_conditions.md, "k inclusion").
 

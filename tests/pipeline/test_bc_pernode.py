@@ -1,7 +1,7 @@
 """The per-node presets with flux conditions, the linear rules' refusal, and the flux form
 of a varying k (issue #19; docs/results/boundary_conditions/boundary_conditions.md):
 ``lsq4`` carries Neumann rows at its order, ``paper``/``robust`` are refused by one line,
-and ``Problem(k_form='flux')`` lets the per-node ``lsq`` take a varying k."""
+and the per-node ``lsq`` takes a varying k only with a step, in the flux form."""
 
 from __future__ import annotations
 
@@ -45,11 +45,14 @@ def test_linear_rules_refuse_flux_conditions(scheme):
         _delta(sphpetsc.UnitSquare(), 500, NEUMANN2, scheme)
 
 
-def test_flux_form_lets_lsq_take_a_varying_k():
-    # measured 8.6e-6 at 2,000 (the page's row "the same, flux form of k")
-    assert _delta(sphpetsc.UnitSquare(), 2000, NEUMANN2, "lsq", k=K, k_form="flux") < 3e-5
-    with pytest.raises(ValueError, match="or a varying one in the flux form"):
-        _delta(sphpetsc.UnitSquare(), 500, NEUMANN2, "lsq", k=K)
+def test_per_node_schemes_refuse_a_smooth_varying_k():
+    """In the flux form lsq measured order 0.63 on this k (8.6e-6 → 4.8e-6 from 2,000 to
+    12,500, the page), against 3.64 with k = 1: refused in either form; a k with a step
+    it takes in the flux form (tests/pipeline/test_inclusion.py)."""
+    for form in (None, "flux"):
+        with pytest.raises(ValueError, match=r"a variable k needs one fit per particle .* "
+                                             r"or a k with a step in the flux form"):
+            _delta(sphpetsc.UnitSquare(), 500, NEUMANN2, "lsq", k=K, k_form=form)
 
 
 def test_k_form_input():

@@ -1,7 +1,9 @@
 """The k inclusion (issue #19; the page's section "k inclusion"): k = 10 in r < ½ and 1
 outside in the unit disk, f = 0, u = x on ∂D, given as an expression with a step. Its
 exact solution (flux continuous across r = ½) is u = a x inside, (b + c/r²) x outside.
-The flux form converges about first order."""
+The flux form's error stays at a few per cent and does not converge (2 ranks, 2,000 to
+31,250: lsq 5.2e-2, 3.3e-2, 2.4e-2, 5.1e-2; lsq4p 9.5e-2, 1.6e-1, 3.3e-2, 8.1e-2):
+the tests pin that level."""
 
 from __future__ import annotations
 
@@ -39,12 +41,10 @@ def test_the_exact_solution_and_the_derived_data():
 
 
 @pytest.mark.slow
-def test_lsq_flux_form_order():
-    # measured (serial): δ 5.15e-2 → 3.26e-2, order 0.99 (the page: 2 ranks, the same)
-    d1 = _solve(2000, "lsq", k=K_STEP).delta
-    d2 = _solve(5000, "lsq", k=K_STEP).delta
-    assert d2 < 0.1
-    assert -2 * np.log(d2 / d1) / np.log(2.5) > 0.33
+def test_lsq_flux_form():
+    # measured (serial, as on 2 ranks): δ 5.15e-2 at 2,000, 3.26e-2 at 5,000
+    assert _solve(2000, "lsq", k=K_STEP).delta < 0.15
+    assert _solve(5000, "lsq", k=K_STEP).delta < 0.1
 
 
 @pytest.mark.slow
