@@ -133,9 +133,13 @@ def _fmt_t(t: dict) -> str:
 
 def render(data: dict) -> str:
     out = ["# 3D: the default row against FD7 and P1 FEM (serial)", "",
-           "Made by `" + data["command"] + "` (" + data["machine"] + "). **Serial numpy/"
+           "Made by `" + data["command"] + "` (" + data["machine"]
+           + (f"; load average {data['load'][0]} at the start, {data['load'][-1]} at the end: "
+              "the times are wall seconds of a shared machine, compare them as ratios"
+              if data.get("load") else "") + "). **Serial numpy/"
            "scipy on one core of a shared 2-core machine**: the product's rows assembled "
-           "whole, not the MPI pipeline ([three_d.md](three_d.md) runs that). Unit cube and unit ball, "
+           "whole, not the MPI pipeline ([three_d.md](three_d.md) runs that). Unit cube "
+           "and unit ball, "
            "u = eˣ sin y cos z + xyz, δ the relative max norm over each method's unknowns. "
            "lsq4p: the product's default row in 3D (degree-5 fit per "
            "particle to 85 neighbours, corrected4 kernel, 77-node ball rule), assembled "
@@ -206,7 +210,7 @@ def main(argv=None) -> None:
         counts = QUICK if args.quick else COUNTS
         cmd = "python benchmarks/three_d_baselines.py" + (" --quick" if args.quick else "")
         data = {"command": cmd, "machine": f"{platform.node()}, {os.cpu_count()} cores",
-                "results": {}}
+                "load": [" ".join(f"{v:.1f}" for v in os.getloadavg())], "results": {}}
         for dom_name, dom in (("cube", Box()), ("ball", Ball())):
             data["results"][dom_name] = {}
             for name, runner in RUNNERS.items():
@@ -215,6 +219,7 @@ def main(argv=None) -> None:
                     rows.append(runner(dom, n))
                     print(dom_name, name, rows[-1], flush=True)
                 data["results"][dom_name][name] = rows
+        data["load"].append(" ".join(f"{v:.1f}" for v in os.getloadavg()))
         data["reading"] = reading(data)
         out.parent.mkdir(parents=True, exist_ok=True)
         js.write_text(json.dumps(data, indent=1))
