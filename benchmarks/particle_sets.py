@@ -90,10 +90,19 @@ def measure(lib, comm, kind: str, scheme: str, n: int, seed: int, lu_max: int) -
             out["iterations"] = err.iterations
         if out["unknowns"] <= lu_max and _lu_fits(comm, out["unknowns"],
                                                    out["nonzeros_per_row"]):
+            # from 200,000 unknowns the default solve left A as hypre's own matrix, which
+            # MUMPS does not take (sphpetsc.petsc.solver.HYPRE_MATRIX_FROM): LU then solves
+            # the same rows assembled again
+            big = out["unknowns"] >= 200_000
+            again = (lib.assemble(parts, lib.get_problem("u3"), lib.get_scheme(scheme))
+                     if big else system)
             try:
-                out["delta_lu"] = float(system.solve(petsc_options=LU).delta)
+                out["delta_lu"] = float(again.solve(petsc_options=LU).delta)
             except sys.modules["lib_errors"].SolverError as err:
                 out["delta_lu_error"] = err.reason
+            finally:
+                if big:
+                    again.destroy()
     return out
 
 
@@ -268,15 +277,17 @@ def render(data: dict, page: str) -> None:
                   ""]
     lines += ["## Targets missed", ""]
     lines += [f"- {lab}: {missed.get(lab, 0)} cases" for lab in labels]
-    lines += ["", "What the fix is (sphpetsc/schemes.py, sphpetsc/stencil.py): `lsq4p` fits 45 "
-              "neighbours with the local h; every least-squares row that comes out poor "
-              "(diagonal ≤ 0, or Σ|a_im|/a_ii > 10) is refitted to 1.5× the neighbours; the "
-              "per-particle presets also refit any fit whose Lebesgue constant at its nodes "
-              "exceeds 20. What stands in the way of the rest: the per-node presets `lsq4` "
-              "and `lsq6` have no Lebesgue test (their fits are made per quadrature node, "
-              "inside the compiled row pass), and `lsq6p`'s 50 neighbours are 1.4× its 36 "
-              "monomials: 60 or 75 neighbours remove its excess iterations but cost it 10–60× "
-              "in δ on Halton and grid particles (8,000 particles, measured while choosing)."]
+    lines += ["", "What the fixes are (sphpetsc/discretisation/schemes.py and stencil.py): "
+              "`lsq4p` fits 45 neighbours with the local h; every least-squares row that comes "
+              "out poor (diagonal ≤ 0, or Σ|a_im|/a_ii > 10) is refitted to 1.5× the "
+              "neighbours; the per-particle presets refit any fit whose Lebesgue constant at "
+              "its nodes exceeds 20, and the per-node presets `lsq4` and `lsq6` any node's fit "
+              "above 10 (the compiled per-node pass has the test since 2fbfc07); `lsq6p`'s "
+              "BoomerAMG takes the strong threshold 0.7 (0.5 for the other corrected kernels). "
+              "Each run's library commit is in its command above: a cell keeps the last run "
+              "that measured it, and the commits between the runs change no row of the presets "
+              "a later run left out. At 200,000 only the default was run (the per-node presets "
+              "take about 10 minutes a case there)."]
     write_text(page, "\n".join(lines) + "\n")
 
 
