@@ -134,13 +134,18 @@ def page(result: dict) -> str:
         "",
         "Problem: Δu = f, u = eˣ sin y cos z + xyz on ∂D; scrambled Halton particles (seed "
         "0), boundary particles on ∂D at about the interior spacing dx = (|D|/N)^{1/3}; "
-        "h = 2 dx with the shrink rule h_i = min(h, dist(x_i, ∂D)/ρ_max); rows unit-scaled; "
+        "h_i = 2 s_i for `lsq4p` (s_i the local spacing of its 32 nearest: the 3D preset's "
+        "local h) and h = 2 dx for `lsq`, with the shrink rule h_i = min(h_i, dist(x_i, "
+        "∂D)/ρ_max); the refits of poor rows (and, for `lsq4p`, of fits above the Lebesgue "
+        "bound 20); rows unit-scaled; "
         "δ = max|u − u_exact| / max|u_exact| over the interior particles, from SuperLU. "
         "Domains: the unit cube, the unit ball, the shell 0.5 < |x| < 1, and `torus.stl`: a "
         "torus (R = 1, r = 0.35) of 24,000 triangles written as STL and read back through "
         "meshio (`sphpetsc.geometry.surface.read_surface`; its boundary particles are the "
         "area-weighted, thinned sample). Several runs shared the machine (the load is "
-        "given per run, separated by /).",
+        "given per run, separated by /). `lsq4p with k = 101` was run on the cube only, to "
+        "keep the run within the time the machine had. Domains in the tables below: "
+        + ", ".join(dict.fromkeys(c["domain"] for c in result["orders"])) + ".",
         "",
         "## Neighbour counts (unit cube)",
         "",
@@ -198,7 +203,7 @@ def _reading(result: dict) -> list[str]:
                    f"{', '.join(c['domain'] for c in cases)}{verdict}; nonzeros per row "
                    f"{min(nnz):.0f}–{max(nnz):.0f} on average; GMRES + smoothed aggregation "
                    + (f"{min(its)}–{max(its)} iterations" if its else "not run")
-                   + f"; rows {min(fit):.0f}–{max(fit):.0f} µs per particle (numpy, "
+                   + f"; rows {min(fit):.0f}–{max(fit):.0f} µs per particle ("
                    "search, fits and assembly).")
     out += [
         "",
