@@ -89,10 +89,12 @@ def make_particles(comm, domain, n: int, layout: str = "halton", seed: int = 0) 
     return replace(parts, comm=comm)
 
 
-def write(solution: Solution, path) -> str:
+def write(solution: Solution, path, gradient: bool = True) -> str:
     """Write the solution as ``.vtu`` (one rank) or ``.vtu`` pieces + ``.pvtu`` (several);
-    collective, all-or-nothing. Returns the path of the main file."""
+    collective, all-or-nothing. Returns the path of the main file. ``gradient=False``
+    leaves out ``grad_u``/``grad_error`` (:meth:`Solution.point_data`)."""
     from sphpetsc.io.vtu import write_solution
 
-    return str(write_solution(path, solution.particles.points, solution.point_data(),
+    return str(write_solution(path, solution.particles.points,
+                              solution.point_data(gradient=gradient),
                               comm=solution.comm))

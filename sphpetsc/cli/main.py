@@ -80,6 +80,9 @@ def _build_parser() -> Parser:
     o.add_argument("--output", default="sphpetsc-output/", metavar="PATH",
                    help="a .vtu or .pvtu file name, or a folder (sphpetsc-output/)")
     o.add_argument("--no-output", action="store_true", help="write no VTU files")
+    o.add_argument("--no-gradient", action="store_true",
+                   help="leave grad_u and grad_error out of the VTU files (their fits cost "
+                        "about as much as the stencil)")
     o.add_argument("--summary", metavar="FILE", default=None,
                    help="also write the JSON summary here")
     o.add_argument("--plot", metavar="FILE.png", default=None,
@@ -195,7 +198,7 @@ def run_solve(comm, args, stages, petsc_options: dict | None = None) -> dict:
     info["output"] = None
     if out_path is not None:
         with stages("output"):
-            info["output"] = api.write(sol, out_path)
+            info["output"] = api.write(sol, out_path, gradient=not args.no_gradient)
         info["times"]["output"] = stages.reduced()["output"]
     if args.plot:
         _plot(comm, sol, args.plot, problem)

@@ -129,12 +129,18 @@ class Solution:
     def rank(self) -> int:
         return self.comm.Get_rank()
 
-    def point_data(self) -> dict:
-        """Fields for the VTU output: ``grad_u`` (and ``grad_error``) only where the
-        gradient was already taken (:meth:`gradient`, :meth:`gradient_error`) or the
-        problem has flux particles (where ∇u·n is data): its per-particle fits cost more
-        than the solve (at 10^6 particles on 2 ranks, 33 s of CPU in the output stage
-        against 17 s for the KSP), so a plain write does not make them."""
+    def point_data(self, gradient: bool = True) -> dict:
+        """Fields for the VTU output.
+
+        Parameters
+        ----------
+        gradient : bool
+            Write ``grad_u`` (and ``grad_error`` with the exact gradient), from the
+            scheme's fit of the solution. Its per-particle fits are numpy: at 10^6
+            particles on 2 ranks they take about 33 s of CPU, twice the KSP, so a caller
+            that only needs u (the bench) passes False. The choice must be the same on
+            every rank: the pieces of a ``.pvtu`` share one set of fields.
+        """
         p = self.particles
         data = {
             "u": self.u,
@@ -153,9 +159,7 @@ class Solution:
             kind = np.where(fd.flux[:n], 1, 0) + np.where(fd.alpha[:n] > 0, 1, 0)
             data["condition"] = np.where(fd.known[:n] | fd.flux[:n], kind, -1).astype(
                 np.int8)
-            # the same choice on every rank (the pieces of a .pvtu have the same fields):
-            # the flux count is global, and gradient_error is collective
-            if self._grad is not None or self.meta.get("flux_particles", 0) > 0:
+            if gradient and self.values.degree is not None:
                 grad = self.gradient()
                 data["grad_u"] = _three(grad)
                 if self.exact_gradient is not None:

@@ -101,3 +101,22 @@ def test_convergence_counts_seed_fit_points_caps_and_replot(tmp_path):
                 "--layouts", "jitter", "--output", str(out), "--quiet"], timeout=120)
     assert (out / "convergence.csv").read_bytes() == before
     assert (out / "convergence_u3.png").stat().st_size > 0
+
+
+def test_vtu_carries_the_gradient_unless_no_gradient(tmp_path):
+    """A Dirichlet run's VTU has grad_u (issue 19: glyphs in ParaView) with its error
+    against the exact gradient; --no-gradient leaves both out."""
+    exact = "exp(x)*sin(y) + x*y"
+    run_mpi(2, [*BASE, "--exact", exact, "--output", str(tmp_path / "g.pvtu")], timeout=180)
+    run_mpi(2, [*BASE, "--exact", exact, "--no-gradient", "--output",
+                str(tmp_path / "n.pvtu")], timeout=180)
+    pts, data = read_solution(tmp_path / "g.pvtu")
+    x, y = pts[:, 0], pts[:, 1]
+    want = np.stack([np.exp(x) * np.sin(y) + y, np.exp(x) * np.cos(y) + x,
+                     np.zeros_like(x)], axis=1)
+    assert data["grad_u"].shape == (len(pts), 3)
+    # lsq4p at 800 particles, 2 ranks: max |grad_u - grad u| measured 2.0e-6
+    assert np.abs(data["grad_u"] - want).max() < 6e-6
+    assert np.abs(data["grad_error"] - (data["grad_u"] - want)).max() < 1e-12
+    _, plain = read_solution(tmp_path / "n.pvtu")
+    assert "grad_u" not in plain and "grad_error" not in plain and "u" in plain

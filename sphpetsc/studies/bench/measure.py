@@ -240,7 +240,9 @@ def measure_solve(comm, n: int, scheme, solution: str = "u3", layout: str = "hal
         if write_output:
             folder, temporary = _output_dir(comm, output_root, f"{comm.Get_size()}ranks_{n}")
             with stages("output"):
-                api.write(sol, folder + "/")
+                # u as the earlier rounds' benches wrote it: the gradient's numpy fits
+                # (about the stencil's cost) are a post-process, not the solve
+                api.write(sol, folder + "/", gradient=False)
             times["output"] = stages.reduced()["output"]
         comm.Barrier()
         total = _max_time(comm, time.perf_counter() - t0)
