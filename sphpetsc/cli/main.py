@@ -86,7 +86,9 @@ def _build_parser() -> Parser:
     o.add_argument("--summary", metavar="FILE", default=None,
                    help="also write the JSON summary here")
     o.add_argument("--plot", metavar="FILE.png", default=None,
-                   help="draw u (and the error, when known) over the domain into a PNG")
+                   help="draw u (and the error, when known) over the domain into a PNG; in "
+                        "3D the mid-plane slices x, y, z of u and |u - u_exact| with the "
+                        "domain's section")
     o.add_argument("--quiet", action="store_true",
                    help="no progress lines (the summary is printed)")
     return p
