@@ -173,12 +173,19 @@ def page(result: dict) -> str:
         it = " / ".join(
             "–" if r.get("amg_iterations") is None else
             f"{r['amg_iterations']} ({r['amg_delta']:.1e})" for r in rows)
-        lines.append(f"| {case['domain']} | {case['scheme']} | {case['k']} | {ds} | {od} | "
+        lines.append(f"| {case['domain']} | {case['scheme']} | {_k3(case)} | {ds} | {od} | "
                      f"{nz} | {fit} | {fill} | {it} |")
     lines += ["", "## Reading", ""]
     lines += _reading(result)
     lines.append("")
     return "\n".join(lines)
+
+
+def _k3(case: dict) -> int:
+    """The neighbour count of a case's rows: its scheme's in 3D (runs before f6dbed4 stored
+    the 2D preset's count under ``k``)."""
+    sch = schemes().get(case["scheme"])
+    return case["k"] if sch is None else sch.in_dimension(3).neighbours
 
 
 def _reading(result: dict) -> list[str]:
@@ -298,7 +305,8 @@ def main(argv: list[str] | None = None) -> int:
                       f"{r['assemble_s']:.1f}s", flush=True)
             result["orders"] = [c for c in result["orders"]
                                 if (c["domain"], c["scheme"]) != (dname, sname)]
-            result["orders"].append({"domain": dname, "scheme": sname, "k": sch.neighbours,
+            result["orders"].append({"domain": dname, "scheme": sname,
+                                     "k": sch.in_dimension(3).neighbours,
                                      "rows": rows, "orders": orders(rows)})
             out.with_suffix(".json").write_text(json.dumps(result, indent=1))
     result["load_end"] = " ".join(f"{v:.1f}" for v in os.getloadavg())
