@@ -245,7 +245,8 @@ NOTE = """## What stands in the way, and what pays
   k-nearest-neighbour search, every per-particle least-squares fit (45 neighbours,
   degree 5, with the refits of poor rows), the smoothing lengths and the matrix. That is
   the work of a fresh assembly, and the largest part of it (the stencil row of the
-  stage table), so it bounds the ratio from below (the "floor" line, 0.4–0.5). Every interior
+  stage table), so it bounds the ratio from below (the "floor" line: 0.40–0.62 of a
+  fresh solve's stages in this round's runs, 0.62 in the one above). Every interior
   particle moves at every step, so every row's Vandermonde matrix changes: no row can be
   kept exactly, and reusing rows, neighbour lists or fits of earlier positions would give
   another discretisation (|u − u_fresh| at the level of δ instead of the solver's
@@ -273,10 +274,13 @@ NOTE = """## What stands in the way, and what pays
   of about 6 iterations. The default reuses it while the extra iterations cost less than
   the set-up did, judged against a set-up whose solve started alike (the first update
   after `assemble` sets up afresh: the assembly's own solve started from zero, and its 22
-  iterations made every reuse look cheap); at 0.1·dx per step that alternates a new
-  set-up with one or two reuses, and with slower particles the reuse pays for longer.
-- **Against the target.** With the rows at 0.4–0.5 of a fresh solve (the floor line),
-  a step of 0.6× leaves 0.1–0.2 of a fresh solve for the initial guess, the AMG and the
+  iterations made every reuse look cheap). In the run above it reused the hierarchy in
+  13 of 19 steps (19.2 iterations on average); over steps 2–3 a new set-up at every step
+  did a little better (0.78–0.83× against 0.83–0.85× for the default, same steps): the
+  judgement weighs the stages' wall times, which the load makes noisy. With slower
+  particles the reuse pays for longer.
+- **Against the target.** With the rows at 0.4–0.6 of a fresh solve (the floor line),
+  a step of 0.6× leaves at most 0.1–0.2 of a fresh solve for the initial guess, the AMG and the
   iterations together: a reused hierarchy and fewer than about 10 iterations, or a new
   one and about 4. From 1e-12 ‖b‖ that needs a start within about 1e-8 ‖b‖ of the
   answer; the carried guess starts at 2e-3 ‖b‖, and no interpolation of the previous
