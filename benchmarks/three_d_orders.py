@@ -102,6 +102,15 @@ def orders(rows: list[dict]) -> list[float]:
             for a, b in zip(rows, rows[1:])]
 
 
+def fitted_order(rows: list[dict]) -> float | None:
+    """The order over all the counts: the least-squares slope of log δ against
+    log N^(−1/3) (the issue's "order over three counts"; a pair's order is noisier)."""
+    if len(rows) < 2:
+        return None
+    x = -np.log([r["n"] for r in rows]) / 3.0
+    return float(np.polyfit(x, np.log([r["delta"] for r in rows]), 1)[0])
+
+
 #: Labels of the page's schemes (the first is the 3D preset ``lsq4p``).
 DEFAULT = "lsq4p (k = 85, W = 21.6)"
 K101 = "lsq4p with k = 101"
@@ -159,9 +168,10 @@ def page(result: dict) -> str:
         "",
         "## Orders",
         "",
-        "| domain | scheme | k | δ at N ≈ 3,600 / 12,700 / 30,500 | orders | nonzeros per row "
-        "(mean; min–max) | rows µs per particle | LU fill | GMRES+SA iterations (δ) |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| domain | scheme | k | δ at N ≈ 3,600 / 12,700 / 30,500 | orders (pairs) | order (all "
+        "counts) | nonzeros per row (mean; min–max) | rows µs per particle | LU fill | "
+        "GMRES+SA iterations (δ) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for case in result["orders"]:
         rows = case["rows"]
@@ -173,8 +183,10 @@ def page(result: dict) -> str:
         it = " / ".join(
             "–" if r.get("amg_iterations") is None else
             f"{r['amg_iterations']} ({r['amg_delta']:.1e})" for r in rows)
+        fo = fitted_order(rows)
+        fos = "–" if fo is None else f"{fo:.2f}"
         lines.append(f"| {case['domain']} | {case['scheme']} | {_k3(case)} | {ds} | {od} | "
-                     f"{nz} | {fit} | {fill} | {it} |")
+                     f"{fos} | {nz} | {fit} | {fill} | {it} |")
     lines += ["", "## Reading", ""]
     lines += _reading(result)
     lines.append("")
@@ -199,15 +211,17 @@ def _reading(result: dict) -> list[str]:
         lows = [min(c["orders"]) for c in cases if c["orders"]]
         if not lows:
             continue
+        fitted = [fitted_order(c["rows"]) for c in cases if len(c["rows"]) > 1]
         nnz = [r["nnz_mean"] for c in cases for r in c["rows"]]
         its = [r["amg_iterations"] for c in cases for r in c["rows"]
                if r.get("amg_iterations") is not None]
         fit = [r["assemble_us_per_particle"] for c in cases for r in c["rows"]]
         target = targets.get(name)
         verdict = ("" if target is None else
-                   f" (target ≥ {target}: {'met' if min(lows) >= target else 'NOT met'})")
-        out.append(f"- **{name}**: lowest observed order {min(lows):.2f} over "
-                   f"{', '.join(c['domain'] for c in cases)}{verdict}; nonzeros per row "
+                   f" (target ≥ {target}: {'met' if min(fitted) >= target else 'NOT met'})")
+        out.append(f"- **{name}**: lowest order over all counts {min(fitted):.2f} over "
+                   f"{', '.join(c['domain'] for c in cases)}{verdict}, lowest between "
+                   f"two counts {min(lows):.2f}; nonzeros per row "
                    f"{min(nnz):.0f}–{max(nnz):.0f} on average; GMRES + smoothed aggregation "
                    + (f"{min(its)}–{max(its)} iterations" if its else "not run")
                    + f"; rows {min(fit):.0f}–{max(fit):.0f} µs per particle ("
