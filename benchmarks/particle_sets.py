@@ -284,10 +284,14 @@ def render(data: dict, page: str) -> None:
               "its nodes exceeds 20, and the per-node presets `lsq4` and `lsq6` any node's fit "
               "above 10 (the compiled per-node pass has the test since 2fbfc07); `lsq6p`'s "
               "BoomerAMG takes the strong threshold 0.7 (0.5 for the other corrected kernels). "
-              "Each run's library commit is in its command above: a cell keeps the last run "
-              "that measured it, and the commits between the runs change no row of the presets "
-              "a later run left out. At 200,000 only the default was run (the per-node presets "
-              "take about 10 minutes a case there)."]
+              "Each run's library commit is in its command above; a cell keeps the last run "
+              "that measured it. At 20,000 the cells of `lsq`, `robust` and `lsq4p` are from "
+              "the run at 0e4af8e (their rows have not changed since), and those of `lsq4` and "
+              "`lsq6` that no later command names (grid and SPH-like, and `lsq6` on jitter and "
+              "disk-grid) are too: they predate the per-node bound, which at 2,000 left grid "
+              "and SPH-like as they were. At 200,000 only the default was run, without LU "
+              "where the command says `--lu-max 0` (the per-node presets take about 10 "
+              "minutes a case there; the machine's big-run queue was full)."]
     write_text(page, "\n".join(lines) + "\n")
 
 
