@@ -354,6 +354,8 @@ _LEBESGUE = 20.0
 #: with 20, 59 / 66 / 29 with 10; Halton, grid, SPH-like unchanged, jitter 25 -> 21 and
 #: 37 -> 29 iterations at the same δ (docs/results/particle_sets/particle_sets.md).
 _LEBESGUE_NODE = 10.0
+#: The bound an interpolation takes when it replaces a preset's own (:func:`get_scheme`).
+_INTERPOLATION_LEBESGUE = {"lsqp": _LEBESGUE, "lsqpa": _LEBESGUE}
 
 PRESETS: dict[str, Scheme] = {
     "paper": Scheme("paper", quadrature=21, interpolation="nearest3"),
@@ -412,4 +414,10 @@ def get_scheme(name: str = DEFAULT_SCHEME, **overrides) -> Scheme:
     if name not in PRESETS:
         raise ValueError(f"scheme must be one of {list(PRESETS)}, got {name!r}")
     fields = {k: v for k, v in overrides.items() if v is not None}
+    interp = fields.get("interpolation", PRESETS[name].interpolation)
+    if interp != PRESETS[name].interpolation and "lebesgue" not in fields:
+        # a bound was measured for its fit (per node 10, per particle 20): another fit
+        # takes its own (lsq4's 10 on the anchored per-particle fit: 700 Halton particles,
+        # delta 2.5e-3 -> 6.7e-2; with 20, 2.0e-3)
+        fields["lebesgue"] = _INTERPOLATION_LEBESGUE.get(interp, float("inf"))
     return replace(PRESETS[name], **fields) if fields else PRESETS[name]
