@@ -172,6 +172,7 @@ class LinearSystem:
             to try).
         """
         from sphpetsc.petsc.solver import (
+            HYPRE_MATRIX_FROM,
             SINGULAR_OPTIONS,
             KrylovSolver,
             attach_null_spaces,
@@ -191,6 +192,17 @@ class LinearSystem:
             if self.solver is not None:
                 self.solver.destroy()
             self.solver = KrylovSolver(self.A, self.P, petsc_options, defaults, ksp=ksp)
+            if self.A.getType() == "hypre" and self.solver.ksp.getPC().getType() != "hypre":
+                # an earlier default solve gave A to hypre (hypre_operator): MUMPS, ILU
+                # and the rest take only PETSc's AIJ, and PETSc 3.18 crashed (SEGV) when
+                # this matrix was converted back for them
+                self.solver.destroy()
+                self.solver = None
+                raise SolverError(
+                    "this system's A was handed to hypre by its first (default) solve "
+                    f"(>= {HYPRE_MATRIX_FROM:,} unknowns, to save a copy of A): assemble it "
+                    "again for another preconditioner, or give those options to the first "
+                    "solve", reason="OPERATOR_IS_HYPRE")
         if self.solver.own and not singular:
             # BoomerAMG on A: hypre's own matrix, not a copy of it beside PETSc's AIJ
             # (the largest saving of the solve's memory; the conversion is what PCSetUp

@@ -25,6 +25,9 @@ def test_hypre_matrix_solves_as_the_aij_one():
         assert h["delta"] == pytest.approx(a["delta"], rel=1e-4)
         # LU of the hypre matrix (an AIJ copy) gives the Krylov answer
         assert h["lu_iterations"] == 1 and h["lu_gap"] < 1e-8
+        # MUMPS after the hypre hand-over: refused in one line, and the defaults still work
+        assert h["refusal"][1] == "OPERATOR_IS_HYPRE" and "assemble it again" in h["refusal"][0]
+        assert a["refusal"] is None and h["after_gap"] < 1e-9
 
 
 def test_threshold_is_a_large_system():
