@@ -259,7 +259,7 @@ KNOWN_CAUSES: dict[str, dict[str, str]] = {"properties": {
 }, "properties_seed4_patched": {
     "wrong answer": (
         "Cause: small systems too ill-conditioned for any solver to give x + y to 1e-8, "
-        "yet below the singular threshold 1e13 of stencil.check_small_system: the smallest "
+        "yet below the singular threshold 1e13 of quality.check_small_system: the smallest "
         "case's condition number is 4.5e11 and LU (which the patch now uses) misses x + y by "
         "7.8e-7. All nine are clustered sets (disk: lsq4 1, lsq6 2, lsq6p 4; L shape: lsq6p "
         "2) that were clear errors without the patch (the smallest: DIVERGED_BREAKDOWN at "

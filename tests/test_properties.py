@@ -137,7 +137,7 @@ def test_serial_reference_refuses_the_singular_paper_matrix():
     """Found by the properties: the paper's rule on 20 scattered particles (3 vanishing rows).
 
     The serial reference solve returned δ ≈ 12 for u = x + y; now both paths raise
-    ``singular matrix: 3 row(s) of −Δ_h vanish`` (the one check, stencil.check_singular_rows).
+    ``singular matrix: 3 row(s) of −Δ_h vanish`` (the one check, quality.check_singular_rows).
     """
     pts = np.random.default_rng(0).uniform(0, 1, (20, 2))
     res = solve_one((0.0, 0.0, 1.0, 1.0), pts, "paper")

@@ -28,7 +28,7 @@ takes 0.7, which its rows on clustered and graded particles need.
 Any particle set: ``lsq4p``'s 45 neighbours and local h remove the spurious modes that
 uniform random, clustered and graded particles gave with 30 and the global h; every
 least-squares preset refits its poor rows
-(:data:`~sphpetsc.discretisation.stencil.POOR_ROW_RATIO`) to more neighbours, and the
+(:data:`~sphpetsc.discretisation.quality.POOR_ROW_RATIO`) to more neighbours, and the
 per-particle ones every fit whose Lebesgue constant exceeds 20 (``lebesgue``)
 (docs/results/particle_sets/particle_sets.md).
 """

@@ -13,14 +13,13 @@ from typing import Any
 import numpy as np
 import scipy.sparse.linalg as spla
 
-from sphpetsc.discretisation.schemes import Scheme, get_scheme
-from sphpetsc.discretisation.stencil import (
+from sphpetsc.discretisation.quality import (
     SMALL_SYSTEM,
-    LocalRows,
-    assemble_rows,
     check_singular_rows,
     check_small_system,
 )
+from sphpetsc.discretisation.schemes import Scheme, get_scheme
+from sphpetsc.discretisation.stencil import LocalRows, assemble_rows
 from sphpetsc.particles.container import Particles
 from sphpetsc.problems.errors import delta, l2_error
 from sphpetsc.problems.problem import Problem

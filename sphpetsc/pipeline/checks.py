@@ -9,8 +9,8 @@ from typing import Any
 import numpy as np
 
 from sphpetsc.collective import collective_errors
+from sphpetsc.discretisation.quality import check_small_system
 from sphpetsc.discretisation.schemes import Scheme
-from sphpetsc.discretisation.stencil import check_small_system
 from sphpetsc.particles.container import Particles
 from sphpetsc.particles.validation import find_duplicates
 from sphpetsc.problems.problem import Problem

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from sphpetsc.discretisation.stencil import SMALL_SYSTEM
+from sphpetsc.discretisation.quality import SMALL_SYSTEM
 from sphpetsc.exceptions import SolverError
 from sphpetsc.pipeline.poor_rows import describe_poor
 

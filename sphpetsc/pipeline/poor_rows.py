@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from sphpetsc.discretisation.stencil import POOR_ROW_RATIO, LocalRows, row_quality
+from sphpetsc.discretisation.quality import POOR_ROW_RATIO, row_quality
+from sphpetsc.discretisation.stencil import LocalRows
 from sphpetsc.particles.container import Particles
 
 __all__ = ["WORST_ROWS", "describe_poor", "poor_rows"]
@@ -16,7 +17,7 @@ WORST_ROWS = 3
 
 def poor_rows(comm, rows: LocalRows, lp: Particles) -> dict:
     """``poor_rows`` (the count of rows poor by
-    :data:`~sphpetsc.discretisation.stencil.POOR_ROW_RATIO` over all ranks) and
+    :data:`~sphpetsc.discretisation.quality.POOR_ROW_RATIO` over all ranks) and
     ``worst_rows`` (the worst :data:`WORST_ROWS`: point, diagonal, ratio); collective."""
     diag, ratio = rows.quality if rows.quality is not None else row_quality(rows)
     bad = np.flatnonzero(~(ratio <= POOR_ROW_RATIO))

@@ -16,14 +16,9 @@ import numpy as np
 
 from sphpetsc.collective import collective_errors
 from sphpetsc.discretisation.baselines import Baseline
+from sphpetsc.discretisation.quality import SMALL_SYSTEM, check_singular_rows
 from sphpetsc.discretisation.schemes import Scheme
-from sphpetsc.discretisation.stencil import (
-    SMALL_SYSTEM,
-    LocalRows,
-    assemble_rows,
-    check_singular_rows,
-    scheme_interpolator,
-)
+from sphpetsc.discretisation.stencil import LocalRows, assemble_rows, scheme_interpolator
 from sphpetsc.parallel import partition as parallel
 from sphpetsc.particles.container import Particles
 from sphpetsc.pipeline.checks import check_duplicates, check_small

@@ -171,7 +171,7 @@ class Solution:
         """The JSON summary, keys in the order of :data:`SUMMARY_KEYS`.
 
         ``poor_rows`` counts the rows whose diagonal is not positive or whose off-diagonal
-        sum is large (:data:`~sphpetsc.discretisation.stencil.POOR_ROW_RATIO`),
+        sum is large (:data:`~sphpetsc.discretisation.quality.POOR_ROW_RATIO`),
         ``worst_rows`` names the worst few, and ``solver_fallback`` says which direct
         solve replaced a failed Krylov solve (None: none did).
         """

@@ -181,7 +181,7 @@ def test_flux_form_rows():
     to round-off; per node too, where a varying k is refused without it."""
     pts, nrm, side = _square(20)
     kv = np.full(len(pts), 2.5)
-    fd, u, grad = _flux_data(pts, nrm, side, [0, 3], deg=5, k=kv)
+    fd, _u, _grad = _flux_data(pts, nrm, side, [0, 3], deg=5, k=kv)
     cr = circle_rule(21)
     off = cr.radii > 0
     w = node_weights("corrected4", cr.weights[off], cr.radii[off])

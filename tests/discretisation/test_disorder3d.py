@@ -7,10 +7,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from sphpetsc.discretisation.quality import row_quality
 from sphpetsc.discretisation.schemes import get_scheme
 from sphpetsc.discretisation.serial import solve_serial
 from sphpetsc.discretisation.smoothing import local_spacing
-from sphpetsc.discretisation.stencil import row_quality
 from sphpetsc.geometry.solids import Box
 from sphpetsc.particles.arrays import from_arrays
 from sphpetsc.particles.layouts import generate
@@ -56,7 +56,7 @@ def _solve(points, scheme):
 def test_clustered_particles_converge_with_refits(smoothing):
     """The serial prototype (serial3d, no poor-row refits) measured 1.6e7 with 149 rows of
     a_ii ≤ 0 here with the global h; the product's rows refit those rows to more
-    neighbours (stencil.POOR_ROW_RATIO) and converge with either h: measured 6.2e-6
+    neighbours (quality.POOR_ROW_RATIO) and converge with either h: measured 6.2e-6
     (global) and 6.9e-6 (local), no a_ii ≤ 0, 1,093 and 1,101 rows refitted."""
     pts = particle_set3d("clustered", Box(), 1500, seed=0)
     d, diag, nnz = _solve(pts, replace(get_scheme().in_dimension(3), smoothing=smoothing))

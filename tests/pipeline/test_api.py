@@ -81,7 +81,8 @@ def test_zero_row_check_with_empty_last_rows():
     # a rank's last rows empty (found by the long property profile: reduceat IndexError)
     import numpy as np
 
-    from sphpetsc.discretisation.stencil import LocalRows, check_singular_rows
+    from sphpetsc.discretisation.quality import check_singular_rows
+    from sphpetsc.discretisation.stencil import LocalRows
     from sphpetsc.petsc.solver import SolverError
 
     rows = LocalRows(rows=np.arange(3), indptr=np.array([0, 2, 2, 2]),
