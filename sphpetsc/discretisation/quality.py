@@ -85,6 +85,7 @@ def row_quality(rows: LocalRows) -> tuple[np.ndarray, np.ndarray]:
 
     Examples
     --------
+    >>> from sphpetsc.discretisation.stencil import LocalRows
     >>> r = LocalRows(np.array([0, 1]), np.array([0, 2, 4]), np.array([0, 1, 0, 1]),
     ...               np.array([1.0, -0.5, 2.0, -0.1]), np.zeros(2), np.ones(2),
     ...               np.zeros(2), np.ones(2))
