@@ -295,9 +295,11 @@ OBSTACLES = {
     "default-ksp": (
         "GMRES + BoomerAMG on 45 nonzeros per row, nonsymmetric: 26 iterations against "
         "FD5's 10 on 5 nonzeros per row, each with a product by A of 9× FD5's entries and "
-        "a V-cycle over a hierarchy of A's size. In CPU time the ratio was 3.8–4.2× in "
-        "three runs at 10^6 on this shared machine (load 15–23), at the target's edge; on "
-        "a quiet machine the wall ratio was 5.4× (2026-12-19). The AMG sets that hold "
+        "a V-cycle over a hierarchy of A's size. Under load (15–23 on 2 cores) the CPU "
+        "ratio read 3.8–4.2× in three runs, because FD5's short solve suffers the load "
+        "more; on a quiet machine it was 5.4× (2026-12-19: 10.4 s against 1.92 s) and "
+        "6.6× (2026-12-20: 8.3 s against 1.25 s: our KSP got faster, FD5's more). The "
+        "AMG sets that hold "
         "less (hd-st0.5-agg1, -pmax2, -trunc0.2, -restart20 of `bench --amg-tuning`) are "
         "not measured on lsq4p yet."),
     "default-total": (

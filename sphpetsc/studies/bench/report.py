@@ -271,14 +271,16 @@ scripts/bench --particles 10000 100000 1000000 --summary docs/results/bench/benc
 scripts/run bench --time-to-accuracy --target-delta 1e-4 \\
     --summary docs/results/bench/bench_tta.json
 # the default (lsq4p) at 10^6 and 1.5·10^6, and in 3D (issues 17 and 20), one run each
-# (its 4·10^6 entry in bench.json is the run of 2026-12-19; a new one: --particles 4000000)
+# under load; then 10^6 and 4·10^6 on a quiet machine (the later entries count)
 scripts/run bench --particles 1000000 --summary docs/results/bench/bench_1e6.json
 scripts/run bench --particles 1500000 --summary docs/results/bench/bench_1p5e6.json
 scripts/run bench --domain box:0,0,0,1,1,1 --particles 100000 \\
     --summary docs/results/bench/bench_3d.json
+scripts/run bench --particles 1000000 4000000 --summary docs/results/bench/bench_quiet.json
 python -m sphpetsc bench --merge docs/results/bench/bench.json \\
     docs/results/bench/bench_1e6.json docs/results/bench/bench_1p5e6.json \\
     docs/results/bench/bench_3d.json docs/results/bench/bench_tta.json \\
+    docs/results/bench/bench_quiet.json \\
     --summary docs/results/bench/bench.json --table docs/results/bench/bench.md \\
     --plot docs/results/bench/bench_stages.png
 # which targets are met:
