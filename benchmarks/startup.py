@@ -313,41 +313,34 @@ def _versions(res: dict) -> str:
 
 NOTE = """## What changed, and what the numbers say
 
-**sympy is no longer imported by a 2D run** (`9f55760`, in both *after* trees): the 3D
-kernels' module (`kernels3d`, exact rationals by sympy) had come into
-`discretisation.schemes`' imports with the 3D work, so every run imported sympy before
-its first stage: 1.1–2.6 s of `sphpetsc.api` under this load (the profile's row), now
-0.1–0.25 s. `schemes` imports `kernels3d` only when a 3D scheme asks for its node
-weights. The *where* table checks it: sympy is "not imported" after.
+Measured with `python benchmarks/startup.py --baseline ff5c19c --rev HEAD --rounds 4` on
+a quiet machine (load 1.2–1.3 on 2 cores, nothing else running): *before* is the package
+at the start of the round, *after* has the three changes below.
 
-**The process ends without Python's module teardown** (`F-for-E-main-fast-exit.patch`,
-`sphpetsc/__main__.py`, measured here as a patch on *after*): after `main()` returns,
-PETSc (petsc4py's own exit handler, so `-log_view` and the like still print) and MPI are
-finalised, the streams flushed, and the process ends by `os._exit` with the run's exit
-code. The teardown of numba's, llvmlite's and scipy's modules that it skips took 2–3 s
-per 2-rank default run under this load (measured apart: 0.2 s from the last exit handler
-to mpiexec's exit instead of 3.0–3.3 s); exit codes are kept (0, and 2 for a usage
-error).
+**sympy is no longer imported by a 2D run** (`9f55760`): the 3D kernels' module
+(`kernels3d`, exact rationals by sympy) had come into `discretisation.schemes`' imports
+with the 3D work, so every run imported sympy before its first stage (the profile's
+`sphpetsc.api` row: 0.20 → 0.02 s). `schemes` imports `kernels3d` only when a 3D scheme
+asks for its node weights. The *where* table checks it: sympy is "not imported" after.
 
-**The result, at a load of 18–23 on 2 cores:** the time outside the stages (median over
-the warm runs) fell from about 14 s to under 5 s, and the warm ratio from 1.41–1.56 to
-1.15–1.19 (1.17 median). Every time here is inflated 10–20× by the load (a quiet default
-run's stages take about 1.4 s), and not by the same factor inside and outside the stages,
-so this does not prove the target on a quiet machine; the floor table (mpiexec + numpy +
-PETSc/MPI initialisation) is the part of the overhead that sphpetsc cannot remove.
-The in-process times of the two trees differ by this round's other changes to the rows.
+**The process ends without Python's module teardown** (`66ac6c7`, `sphpetsc/__main__.py`):
+after `main()` returns, PETSc (petsc4py's own exit handler, so `-log_view` and the like
+still print) and MPI are finalised, the streams flushed, and the process ends by
+`os._exit` with the run's exit code (0, and 2 for a usage error). The teardown of numba's,
+llvmlite's and scipy's modules it skips is most of the drop in the *median overhead*
+column (1.14 → 0.57 s).
 
-**What is left inside the stages** (the *where* table): `scipy.stats` (Halton, in the
-particles stage), `numba` and its 2 cached kernels (neighbour search and stencil stages)
-and `meshio` (output stage) are imported inside stages, so they count as in-process
-time: removing them makes the run faster but the ratio larger. A numpy Halton engine
+**Halton without scipy.stats** (`b9fe4d1`, `sphpetsc/particles/halton.py`): a numpy engine
 that gives scipy 1.10's scrambled points bit for bit (160 seed × dimension × start ×
-count cases compared, the golden and particle tests pass with it) is left as
-`F-for-D-halton-without-scipy-stats.patch` for `particles/layouts.py`; it removes
-scipy.stats (about 0.3 s quiet) from the default run.
+count cases compared; the golden tests pass with it), so a default run imports no
+scipy.stats (the *where* table) and the layouts no longer move with the installed scipy.
 
-**Cold** (numba cache deleted): numba compiles the kernels a run calls, about 30–100 s
-of extra wall under this load; paid once per machine (`cache=True`).
+**What is left:** the floor table (mpiexec + numpy + PETSc/MPI initialisation, 0.46 s) is
+most of the remaining 0.57 s outside the stages; `numba`, its 2 cached kernels and
+`meshio` are imported inside stages and count as in-process time.
+
+**Cold** (numba cache deleted): numba compiles the kernels a run calls, a few seconds
+here (the *cold* columns); paid once per machine (`cache=True`).
 """
 
 
