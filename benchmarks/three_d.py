@@ -36,14 +36,12 @@ CUBE = "box:0,0,0,1,1,1"
 COUNTS = (5000, 20000, 100000)
 #: What the peak memory column holds (the --big run was made with the gradient patch)
 MEMORY_NOTE = (
-    "Peak memory: up to 10^5 particles it is the CLI's own, whose gradient fits after "
-    "the solve (grad_error; sphpetsc.discretisation.conditions.gradients) hold the QR "
-    "factors of every own particle at once, (N/2, 85, 56) doubles: 4.6 GB per rank at "
-    "10^5, 19 GB at 10^6. The 10^6 run fitted with them in batches of 1,024 centres "
-    "(the gradient batching, since committed, run through a driver that loads it), "
-    "which leaves 537 / 552 / 2,689 MiB per rank at 3·10^4 / 10^5 / 10^6 "
-    "(tests/data/memory.json runs_3d). Its stencil ran in 274 s (547 µs per row and "
-    "rank), the gradients another ~6 min, outside the wall time.")
+    "Peak memory: the CLI's own, with the gradient error (grad_error) taken after the solve "
+    "by fits in batches of 1,024 centres (sphpetsc.discretisation.conditions.gradients). "
+    "The 10^6 row is `scripts/run --domain box:0,0,0,1,1,1 --exact EXPR --particles "
+    "1000000 --no-output` with the compiled 3D fits (2fbfc07): stencil 125 s (250 µs per "
+    "row and rank; 274 s with the numpy fits of the previous round), peak 2,456 MiB per "
+    "rank (2,689 before); the gradients came after, outside the wall time.")
 STAGES = ("particles", "partition", "halo", "neighbour search", "stencil", "assembly",
           "pc setup", "solve")
 
@@ -98,9 +96,9 @@ def render(data: dict) -> str:
     base = data["baselines"]
     lines = [
         "# 3D through the product: lsq4p on 2 ranks against FD7 and P1 FEM", "",
-        f"Made by `python benchmarks/three_d.py --big SUMMARY` ({data['machine']}; other "
-        f"sessions' tests shared the 2 cores, load average {data['load']}, so the times "
-        "are upper bounds that vary by 2–3× between runs). lsq4p: the product's pipeline, "
+        f"Made by `python benchmarks/three_d.py --big SUMMARY` ({data['machine']}; load "
+        f"average {data['load']} during the lsq4p runs; the baselines' times are those of "
+        "their own page, measured under its load). lsq4p: the product's pipeline, "
         "`scripts/run` "
         "on **2 MPI ranks**, GMRES + BoomerAMG, scrambled Halton particles. FD7 and P1 FEM: "
         "**serial** numpy/scipy (CG + pyamg Ruge–Stüben), read from "
