@@ -58,7 +58,7 @@ from sphpetsc.fit.protocol import Interpolation, Interpolator
 from sphpetsc.geometry.protocol import Domain
 from sphpetsc.problems.problem import Problem
 
-__all__ = ["NEAR_BOUNDARY", "LocalRows", "assemble_rows", "csr_positions", "replace_rows",
+__all__ = ["NEAR_BOUNDARY", "LocalRows", "assemble_rows", "replace_rows",
            "scheme_interpolator", "smoothing_lengths"]
 
 _ROW_CHUNK = 1 << 11  # rows per vectorised batch (bounds temporary memory)
@@ -206,68 +206,64 @@ def scheme_interpolator(scheme: Scheme, points: np.ndarray, ids: np.ndarray, spa
 WIDEN_ROUNDS = 3
 
 
-def csr_positions(indptr: np.ndarray, rows: np.ndarray) -> np.ndarray:
-    """The positions in a CSR's entry arrays of the entries of ``rows``, row after row.
+def replace_rows(base: LocalRows, pos: np.ndarray, sub: LocalRows | None = None,
+                 which: np.ndarray | None = None) -> LocalRows:
+    """``base`` with its rows ``pos`` (ascending) replaced by the rows ``which`` of ``sub``
+    (default: all of them, in order) — the same particles' rows, made otherwise: from wider
+    fits, or on a larger halo.
+
+    Every per-row array (rhs, h, reach, scale, quality) follows the rows. The kept rows are
+    copied run by run between the replaced ones, so nothing but the result and its inputs
+    is held (no arrays of entry positions: at 10^6 particles those set the halo merge's
+    peak); ``base`` itself comes back when nothing is replaced.
 
     Examples
     --------
-    >>> csr_positions(np.array([0, 2, 3, 6]), np.array([2, 0])).tolist()
-    [3, 4, 5, 0, 1]
-    """
-    cnt = indptr[rows + 1] - indptr[rows]
-    if not len(cnt):
-        return np.zeros(0, dtype=np.int64)
-    first = np.repeat(indptr[rows] - np.concatenate([[0], np.cumsum(cnt)[:-1]]), cnt)
-    return first + np.arange(int(cnt.sum()))
-
-
-def replace_rows(base: LocalRows, pos: np.ndarray, sub: LocalRows | None = None,
-                 which: np.ndarray | None = None, columns: np.ndarray | None = None
-                 ) -> LocalRows:
-    """``base`` with its rows ``pos`` replaced by the rows ``which`` of ``sub`` (the same
-    particles' rows, made otherwise: from wider fits, or on a larger halo).
-
-    Every per-row array (rhs, h, reach, scale, quality) follows the rows. ``columns``, if
-    given, maps ``base``'s column indices to ``sub``'s particle numbering (``base`` was
-    built on a smaller set of particles); ``sub``'s columns are taken as they are.
+    >>> base = LocalRows(np.arange(3), np.array([0, 2, 3, 5]), np.array([0, 1, 1, 0, 2]),
+    ...                  np.array([1., 2., 3., 4., 5.]), np.zeros(3), np.ones(3),
+    ...                  np.ones(3))
+    >>> sub = LocalRows(np.array([1]), np.array([0, 2]), np.array([0, 1]),
+    ...                 np.array([7., 8.]), np.array([9.]), np.array([2.]), np.array([3.]))
+    >>> out = replace_rows(base, np.array([1]), sub)
+    >>> out.indptr.tolist(), out.data.tolist(), out.rhs.tolist()
+    ([0, 2, 4, 6], [1.0, 2.0, 7.0, 8.0, 4.0, 5.0], [0.0, 9.0, 0.0])
     """
     pos = np.asarray(pos, dtype=np.int64)
-    if which is None:
-        which = np.arange(len(pos))
     if sub is None or not len(pos):
-        pos, sub = np.zeros(0, dtype=np.int64), None
-    if not len(pos) and columns is None:
         return base
-    m = len(base.rows)
+    which = np.arange(len(pos)) if which is None else np.asarray(which, dtype=np.int64)
     counts = np.diff(base.indptr)
-    if sub is not None:
-        counts[pos] = np.diff(sub.indptr)[which]
-    indptr = np.zeros(m + 1, dtype=base.indptr.dtype)
+    counts[pos] = np.diff(sub.indptr)[which]
+    indptr = np.zeros(len(counts) + 1, dtype=base.indptr.dtype)
     np.cumsum(counts, out=indptr[1:])
     indices = np.empty(int(indptr[-1]), dtype=base.indices.dtype)
     data = np.empty(int(indptr[-1]), dtype=base.data.dtype)
-    kept = np.setdiff1d(np.arange(m), pos, assume_unique=True)
-    src, dst = csr_positions(base.indptr, kept), csr_positions(indptr, kept)
-    indices[dst] = base.indices[src] if columns is None else columns[base.indices[src]]
-    data[dst] = base.data[src]
+
+    def copy(src: LocalRows, a: int, b: int, d: int) -> None:  # src's entries a..b-1
+        indices[d:d + b - a] = src.indices[a:b]
+        data[d:d + b - a] = src.data[a:b]
+
+    bp, sp = base.indptr, sub.indptr
+    prev = 0
+    for p, w in zip(pos.tolist(), which.tolist()):
+        copy(base, bp[prev], bp[p], indptr[prev])  # the kept rows prev..p-1
+        copy(sub, sp[w], sp[w + 1], indptr[p])
+        prev = p + 1
+    copy(base, bp[prev], bp[-1], indptr[prev])
     fields: dict = {}
-    if sub is not None:
-        src, dst = csr_positions(sub.indptr, which), csr_positions(indptr, pos)
-        indices[dst] = sub.indices[src]
-        data[dst] = sub.data[src]
-        for name in ("rhs", "h", "reach", "scale"):
-            value = getattr(base, name)
-            if value is not None:
-                value = value.copy()
-                value[pos] = getattr(sub, name)[which]
-            fields[name] = value
-        quality = None
-        if base.quality is not None and sub.quality is not None:
-            quality = tuple(a.copy() for a in base.quality)
-            for a, b in zip(quality, sub.quality):
-                a[pos] = b[which]
-        fields["quality"] = quality
-    return replace(base, indptr=indptr, indices=indices, data=data, **fields)
+    for name in ("rhs", "h", "reach", "scale"):
+        value = getattr(base, name)
+        if value is not None:
+            value = value.copy()
+            value[pos] = getattr(sub, name)[which]
+        fields[name] = value
+    quality = None
+    if base.quality is not None and sub.quality is not None:
+        quality = tuple(a.copy() for a in base.quality)
+        for a, b in zip(quality, sub.quality):
+            a[pos] = b[which]
+    return replace(base, indptr=indptr, indices=indices, data=data, quality=quality,
+                   **fields)
 
 
 def _assemble(points, boundary, ids, domain, problem, scheme, row_scaling, rows, h, h_reach,

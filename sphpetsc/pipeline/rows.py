@@ -9,7 +9,6 @@ of ranks.
 
 from __future__ import annotations
 
-from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -18,7 +17,12 @@ from sphpetsc.collective import collective_errors
 from sphpetsc.discretisation.baselines import Baseline
 from sphpetsc.discretisation.quality import SMALL_SYSTEM, check_singular_rows
 from sphpetsc.discretisation.schemes import Scheme
-from sphpetsc.discretisation.stencil import LocalRows, assemble_rows, scheme_interpolator
+from sphpetsc.discretisation.stencil import (
+    LocalRows,
+    assemble_rows,
+    replace_rows,
+    scheme_interpolator,
+)
 from sphpetsc.parallel import partition as parallel
 from sphpetsc.particles.container import Particles
 from sphpetsc.pipeline.checks import check_duplicates, check_small
@@ -33,7 +37,6 @@ __all__ = [
     "method_rows",
     "petsc_columns",
     "petsc_system",
-    "splice_rows",
     "unit_diagonal",
 ]
 
@@ -130,70 +133,12 @@ def merge_rows(old: LocalRows, old_lp: Particles, new: LocalRows | None, lp: Par
     order = np.argsort(lp.ids, kind="stable")
     where = order[np.searchsorted(lp.ids, old_lp.ids, sorter=order)]
     # old's columns in the larger halo's numbering, written over old's own (old is not
-    # used again), then the redone rows spliced in: two arrays of the rows' size at most,
-    # where replace_rows's positions and gathers held four more (the run's peak at 10^6)
+    # used again), then the redone rows spliced in: two arrays of the rows' size at most
     old.indices = petsc_columns(where, old.indices, old.indices.dtype)
-    merged = splice_rows(old, np.flatnonzero(redo), new)
+    merged = replace_rows(old, np.flatnonzero(redo), new)
     merged.search_seconds = (getattr(old, "search_seconds", 0.0)
                              + (getattr(new, "search_seconds", 0.0) if new is not None else 0.0))
     return merged
-
-
-def splice_rows(base: LocalRows, pos: np.ndarray, sub: LocalRows | None) -> LocalRows:
-    """``base`` with its rows ``pos`` (ascending) replaced by the rows of ``sub`` in order,
-    as :func:`~sphpetsc.discretisation.stencil.replace_rows` does, but copying the runs of
-    kept rows between them slice by slice: no array of positions or gathered entries, so
-    the new rows and ``base`` are all that is held (``base`` itself when nothing changes).
-
-    Examples
-    --------
-    >>> base = LocalRows(np.arange(3), np.array([0, 2, 3, 5]), np.array([0, 1, 1, 0, 2]),
-    ...                  np.array([1., 2., 3., 4., 5.]), np.zeros(3), np.ones(3),
-    ...                  np.ones(3))
-    >>> sub = LocalRows(np.array([1]), np.array([0, 2]), np.array([0, 1]),
-    ...                 np.array([7., 8.]), np.array([9.]), np.array([2.]), np.array([3.]))
-    >>> out = splice_rows(base, np.array([1]), sub)
-    >>> out.indptr.tolist(), out.data.tolist(), out.rhs.tolist()
-    ([0, 2, 4, 6], [1.0, 2.0, 7.0, 8.0, 4.0, 5.0], [0.0, 9.0, 0.0])
-    """
-    pos = np.asarray(pos, dtype=np.int64)
-    if sub is None or not len(pos):
-        return base
-    counts = np.diff(base.indptr)
-    counts[pos] = np.diff(sub.indptr)
-    indptr = np.zeros(len(counts) + 1, dtype=base.indptr.dtype)
-    np.cumsum(counts, out=indptr[1:])
-    indices = np.empty(int(indptr[-1]), dtype=base.indices.dtype)
-    data = np.empty(int(indptr[-1]), dtype=base.data.dtype)
-    bp, sp = base.indptr, sub.indptr
-
-    def run(lo: int, hi: int) -> None:  # base's rows lo..hi-1, unchanged
-        a, b, d = bp[lo], bp[hi], indptr[lo]
-        indices[d:d + b - a] = base.indices[a:b]
-        data[d:d + b - a] = base.data[a:b]
-
-    prev = 0
-    for k, p in enumerate(pos.tolist()):
-        run(prev, p)
-        a, b, d = sp[k], sp[k + 1], indptr[p]
-        indices[d:d + b - a] = sub.indices[a:b]
-        data[d:d + b - a] = sub.data[a:b]
-        prev = p + 1
-    run(prev, len(counts))
-    fields: dict = {}
-    for name in ("rhs", "h", "reach", "scale"):
-        value = getattr(base, name)
-        if value is not None:
-            value = value.copy()
-            value[pos] = getattr(sub, name)[: len(pos)]
-        fields[name] = value
-    quality = None
-    if base.quality is not None and sub.quality is not None:
-        quality = tuple(a.copy() for a in base.quality)
-        for a, b in zip(quality, sub.quality):
-            a[pos] = b[: len(pos)]
-    return replace(base, indptr=indptr, indices=indices, data=data, quality=quality,
-                   **fields)
 
 
 def method_rows(disc: Discretisation, stages, lp: Particles, rows, domain, problem,

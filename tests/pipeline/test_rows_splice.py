@@ -1,6 +1,7 @@
 """The halo's second attempt merges the rows of the first with the few rebuilt ones
-(:func:`sphpetsc.pipeline.rows.merge_rows`): the lean splice gives exactly what
-:func:`~sphpetsc.discretisation.stencil.replace_rows` gives, and maps columns in place."""
+(:func:`sphpetsc.pipeline.rows.merge_rows`), as the poor-row widening does: the one
+splice, :func:`~sphpetsc.discretisation.stencil.replace_rows`, gives each row exactly
+(against a row-by-row rebuild), and the columns are mapped in place."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import numpy as np
 import pytest
 
 from sphpetsc.discretisation.stencil import LocalRows, replace_rows
-from sphpetsc.pipeline.rows import petsc_columns, splice_rows
+from sphpetsc.pipeline.rows import petsc_columns
 
 
 def _rows(rng, m, n_cols, lo=1, hi=9, quality=True):
@@ -22,16 +23,42 @@ def _rows(rng, m, n_cols, lo=1, hi=9, quality=True):
                      quality=(rng.random(m), rng.random(m)) if quality else None)
 
 
+def _rebuilt(base, pos, sub, which):
+    """The expected rows, one by one: row i of ``base``, or row which[k] of ``sub`` at
+    pos[k]; per-row arrays alike."""
+    take = dict(zip(pos.tolist(), which.tolist()))
+    cols, vals, ptr = [], [], [0]
+    for i in range(len(base.rows)):
+        src, r = (sub, take[i]) if i in take else (base, i)
+        a, b = src.indptr[r], src.indptr[r + 1]
+        cols += src.indices[a:b].tolist()
+        vals += src.data[a:b].tolist()
+        ptr.append(len(cols))
+    per_row = {name: np.array([getattr(sub if i in take else base, name)[take.get(i, i)]
+                               for i in range(len(base.rows))])
+               for name in ("rhs", "h", "reach", "scale")}
+    quality = tuple(np.array([(sub if i in take else base).quality[q][take.get(i, i)]
+                              for i in range(len(base.rows))]) for q in range(2))
+    return np.array(ptr), np.array(cols), np.array(vals), per_row, quality
+
+
 @pytest.mark.parametrize("picks", [[0], [5, 6, 7], [0, 13, 39], list(range(40))])
-def test_splice_is_replace_rows(picks):
+@pytest.mark.parametrize("subset", [False, True])
+def test_replace_rows_gives_each_row(picks, subset):
     rng = np.random.default_rng(len(picks))
-    base, sub = _rows(rng, 40, 100), _rows(rng, len(picks), 100, lo=0, hi=20)
+    extra = 3 if subset else 0  # sub has rows not used: which picks among them
+    base, sub = _rows(rng, 40, 100), _rows(rng, len(picks) + extra, 100, lo=0, hi=20)
     pos = np.array(picks)
-    want = replace_rows(base, pos, sub)
-    got = splice_rows(base, pos, sub)
-    for name in ("indptr", "indices", "data", "rhs", "h", "reach", "scale"):
-        np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
-    for a, b in zip(got.quality, want.quality):
+    which = (np.sort(rng.choice(len(picks) + extra, len(picks), replace=False)) if subset
+             else np.arange(len(picks)))
+    got = replace_rows(base, pos, sub, which if subset else None)
+    indptr, indices, data, per_row, quality = _rebuilt(base, pos, sub, which)
+    np.testing.assert_array_equal(got.indptr, indptr)
+    np.testing.assert_array_equal(got.indices, indices)
+    np.testing.assert_array_equal(got.data, data)
+    for name, want in per_row.items():
+        np.testing.assert_array_equal(getattr(got, name), want, err_msg=name)
+    for a, b in zip(got.quality, quality):
         np.testing.assert_array_equal(a, b)
     assert got.indices.dtype == np.int32
 
@@ -39,7 +66,7 @@ def test_splice_is_replace_rows(picks):
 def test_nothing_to_splice_keeps_the_rows():
     rng = np.random.default_rng(0)
     base = _rows(rng, 10, 30)
-    assert splice_rows(base, np.zeros(0, dtype=np.int64), None) is base
+    assert replace_rows(base, np.zeros(0, dtype=np.int64), None) is base
 
 
 def test_columns_are_mapped_in_place_by_chunks(monkeypatch):
