@@ -99,14 +99,6 @@ def cover_boxes(points: np.ndarray, cell: float) -> np.ndarray:
                       np.maximum.reduceat(p, starts, axis=0)])
 
 
-def _quadratic(d: np.ndarray) -> np.ndarray:
-    """The monomials x_j, x_j x_l (j ≤ l) of offsets ``d`` (..., dim), the constant left out."""
-    dim = d.shape[-1]
-    cols = [d[..., j] for j in range(dim)]
-    cols += [d[..., j] * d[..., m] for j in range(dim) for m in range(j, dim)]
-    return np.stack(cols, axis=-1)
-
-
 def carried_guess(old: np.ndarray, new: np.ndarray, u: np.ndarray,
                   k: int | None = None) -> np.ndarray:
     """The solution ``u`` at positions ``old`` (m, d) carried to the moved positions ``new``
@@ -142,7 +134,7 @@ def carried_guess(old: np.ndarray, new: np.ndarray, u: np.ndarray,
     >>> bool(np.abs(carried_guess(old, new, f(old)) - f(new)).max() < 1e-12)
     True
     """
-    from scipy.spatial import cKDTree
+    from sphpetsc.fit.least_squares import fit, nearest_neighbours
 
     old = np.asarray(old, dtype=float)
     new = np.asarray(new, dtype=float)
@@ -153,23 +145,13 @@ def carried_guess(old: np.ndarray, new: np.ndarray, u: np.ndarray,
     k = min(k, m)
     if k < 2 * n_mono:
         return u.copy()
-    _, nb = cKDTree(old).query(old, k=k)
-    off = old[nb] - old[:, None, :]
-    scale = np.sqrt((off ** 2).sum(axis=-1).max(axis=1))[:, None]  # k-th neighbour's distance
-    scale[scale == 0.0] = 1.0
-    v = np.concatenate([np.ones((m, k, 1)), _quadratic(off / scale[:, :, None])], axis=-1)
-    vt = v.transpose(0, 2, 1)
-    gram = np.matmul(vt, v)
-    rhs = np.matmul(vt, u[nb][..., None])
-    try:
-        coef = np.linalg.solve(gram, rhs)[..., 0]
-    except np.linalg.LinAlgError:  # some fit is singular (its neighbours on a conic)
-        ev = np.linalg.eigvalsh(gram)
-        ok = ev[:, 0] > 1e-12 * ev[:, -1]
-        coef = np.zeros((m, n_mono))
-        coef[ok] = np.linalg.solve(gram[ok], rhs[ok])[..., 0]
-    change = (_quadratic((new - old) / scale) * coef[:, 1:]).sum(axis=-1)
-    change[~np.isfinite(change)] = 0.0
+    nb, _ = nearest_neighbours(old, old, k)
+    fits = fit(old, old, nb, 2)
+    # q_i at the new and the old position, as weights on u at the neighbours
+    _, c = fits.value(np.stack([new, old], axis=1))  # (m, 2, k)
+    change = ((c[:, 0] - c[:, 1]) * u[nb]).sum(axis=1)
+    # an undetermined fit (its neighbours on a conic) or a non-finite change: u kept
+    change[~fits.determined | ~np.isfinite(change)] = 0.0
     return u + change
 
 
