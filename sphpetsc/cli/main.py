@@ -81,8 +81,9 @@ def _build_parser() -> Parser:
                    help="a .vtu or .pvtu file name, or a folder (sphpetsc-output/)")
     o.add_argument("--no-output", action="store_true", help="write no VTU files")
     o.add_argument("--no-gradient", action="store_true",
-                   help="leave grad_u and grad_error out of the VTU files (their fits cost "
-                        "about as much as the stencil)")
+                   help="take no gradient: no grad_u and grad_error in the VTU files and "
+                        "no grad_error in the summary (its fits cost about as much as the "
+                        "stencil)")
     o.add_argument("--summary", metavar="FILE", default=None,
                    help="also write the JSON summary here")
     o.add_argument("--plot", metavar="FILE.png", default=None,
@@ -194,7 +195,7 @@ def run_solve(comm, args, stages, petsc_options: dict | None = None) -> dict:
                     stages=stages, log=say)
     say(f"solved: {sol.iterations} iterations, {sol.converged_reason}"
         + ("" if sol.delta is None else f", delta {sol.delta:.3e}"))
-    if sol.values is not None and sol.values.degree is not None:
+    if not args.no_gradient and sol.values is not None and sol.values.degree is not None:
         sol.gradient_error()  # collective: every rank, before the summary
     info = sol.to_dict()
     info["output"] = None

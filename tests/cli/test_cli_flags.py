@@ -105,11 +105,12 @@ def test_convergence_counts_seed_fit_points_caps_and_replot(tmp_path):
 
 def test_vtu_carries_the_gradient_unless_no_gradient(tmp_path):
     """A Dirichlet run's VTU has grad_u (issue 19: glyphs in ParaView) with its error
-    against the exact gradient; --no-gradient leaves both out."""
+    against the exact gradient; --no-gradient leaves both out, and the summary's
+    grad_error too."""
     exact = "exp(x)*sin(y) + x*y"
     run_mpi(2, [*BASE, "--exact", exact, "--output", str(tmp_path / "g.pvtu")], timeout=180)
     run_mpi(2, [*BASE, "--exact", exact, "--no-gradient", "--output",
-                str(tmp_path / "n.pvtu")], timeout=180)
+                str(tmp_path / "n.pvtu"), "--summary", str(tmp_path / "n.json")], timeout=180)
     pts, data = read_solution(tmp_path / "g.pvtu")
     x, y = pts[:, 0], pts[:, 1]
     want = np.stack([np.exp(x) * np.sin(y) + y, np.exp(x) * np.cos(y) + x,
@@ -120,3 +121,5 @@ def test_vtu_carries_the_gradient_unless_no_gradient(tmp_path):
     assert np.abs(data["grad_error"] - (data["grad_u"] - want)).max() < 1e-12
     _, plain = read_solution(tmp_path / "n.pvtu")
     assert "grad_u" not in plain and "grad_error" not in plain and "u" in plain
+    # nor the summary's gradient error: --no-gradient takes no gradient at all
+    assert "grad_error" not in json.loads((tmp_path / "n.json").read_text())
