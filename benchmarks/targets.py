@@ -287,7 +287,7 @@ OBSTACLES = {
         "default)."),
     "stencil-lsq4p": (
         "Since issue 17 the default's per-particle fits take 45 neighbours (30 before: "
-        "the rows every particle set can take), so each particle's search and 45 × 15 "
+        "the rows every particle set can take), so each particle's search and 45 × 21 "
         "fit does 1.5× the work it did when this target was met at 30 neighbours. The "
         "candidate remedy of the issue, each rank's particles stored in cell order with "
         "one candidate gather per particle, belongs to the search and fit kernels (fit/, "
@@ -304,7 +304,7 @@ OBSTACLES = {
         "not measured on lsq4p yet."),
     "default-total": (
         "The stencil is most of it: the default's per-particle fits take 45 neighbours "
-        "since issue 17 (30 before: rows that every particle set can take), a 45 × 15 "
+        "since issue 17 (30 before: rows that every particle set can take), a 45 × 21 "
         "least-squares fit per particle valued at the quadrature nodes, about 8–9× FD5's "
         "KSP in CPU time on its own, against 3.8× for the whole KSP; generation, "
         "partition, halo, search and assembly together are under 0.5×. The total falls "
@@ -355,8 +355,9 @@ def _obstacle_key(target: str) -> str | None:
     if scheme == DEFAULT and ("5-point Laplacian" in target or "4·10^6: peak" in target
                               or "at 10^6: iterations" in target
                               or "at 4·10^6: iterations" in target):
-        key = ("default-memory" if "peak" in target else "default-ksp" if "KSP" in target
-               else "default-total" if "total" in target else "default-its")
+        # "total" first: the total target's name ends in "the 5-point Laplacian's KSP" too
+        key = ("default-memory" if "peak" in target else "default-total" if "total" in target
+               else "default-ksp" if "KSP" in target else "default-its")
         return key if key in OBSTACLES else None
     if "stencil" in target:
         return f"stencil-{scheme}" if f"stencil-{scheme}" in OBSTACLES else None
@@ -405,8 +406,35 @@ def missed_notes(rows: list[Row], results: list[dict]) -> list[str]:
             run = (e["ranks"], e["interior_particles"], e.get("scheme"))
             profile = ("Profile: as above. " if run in shown else f"Profile: {_profile(e)}. ")
             shown.add(run)
-        out.append(f"- **{name}.** {profile}" + (OBSTACLES[key] if key else ""))
+        text = OBSTACLES[key] if key else ""
+        if key == "default-total" and e is not None and total_floor(e) is not None:
+            text += " " + total_floor(e)[1]
+        out.append(f"- **{name}.** {profile}" + text)
     return out
+
+
+def total_floor(e: dict) -> tuple[float, str] | None:
+    """The least total over FD5's KSP that the run allows when its stencil and its KSP both
+    meet their own targets, the other stages as measured: (ratio, its words), or None
+    without CPU times. It says whether the total target can be met by those two at all."""
+    c, b = e.get("cpu_times") or {}, (e.get("baseline") or {}).get("cpu_ksp_s")
+    if not c or not b:
+        return None
+    stencil = DEFAULT_STENCIL_US * 1e-6 * e["interior_particles"] / e["ranks"]
+    ksp = DEFAULT_KSP_OVER_FD5 * b
+    rest = sum(v for k, v in c.items() if k in STAGES
+               and k not in ("neighbour search", "stencil", "pc setup", "solve"))
+    floor = (stencil + ksp + rest) / b
+    room = max(0.0, DEFAULT_TOTAL_OVER_FD5 * b - ksp - rest) / stencil * DEFAULT_STENCIL_US
+    return floor, (
+        f"With the stencil at its target ({DEFAULT_STENCIL_US:g} µs: {stencil:.1f} s per rank "
+        f"at this N) and the KSP at its own ({DEFAULT_KSP_OVER_FD5:g}× FD5's {b:.2f} s: "
+        f"{ksp:.1f} s), the other stages as measured ({rest:.1f} s), the total would be "
+        f"{floor:.1f}× FD5's KSP: the {DEFAULT_TOTAL_OVER_FD5:g}× target "
+        + ("cannot be met by meeting the other two; it asks for a stencil of at most "
+           f"{room:.0f} µs "
+           "per particle per rank with the KSP at its target."
+           if floor > DEFAULT_TOTAL_OVER_FD5 else "is within reach of those two."))
 
 
 def _stage_memory_line(e: dict) -> str:

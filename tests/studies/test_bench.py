@@ -437,3 +437,9 @@ def test_default_targets_of_issue_17(tmp_path):
     # each missed target of the default says what stands in its way
     notes = proc.stdout.split("#### The missed targets")[1].split("### Targets (issue 11)")[0]
     assert "45 neighbours" in notes and "lsq4p at 10^6: total ≤ 8×" in notes
+    total = notes.split("lsq4p at 10^6: total ≤ 8×")[1].split("\n- **")[0]
+    assert "The stencil is most of it" in total  # the total's own obstacle, not the KSP's
+    # stencil at 30 µs (15 s per rank) + KSP at 4 × 2 s + other stages 0 s = 23 s = 11.5×
+    assert "the total would be 11.5× FD5's KSP" in total and "cannot be met" in total
+    # 8 × 2 s − 8 s = 8 s of stencil = 16 µs per particle per rank
+    assert "at most 16 µs" in total
