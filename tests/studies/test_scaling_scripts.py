@@ -82,3 +82,24 @@ def test_preconditioner_script(tmp_path):
     assert 0 < rob["pmat_nonzeros"] < a["nonzeros"]  # robust's P is sparser than lsq's A
     assert rob["build_p_s"] > 0
     assert "| 3,000 | robust |" in doc.read_text()
+
+
+@pytest.mark.mpi
+def test_moving_bench_through_scripts_bench(tmp_path):
+    """``scripts/bench --moving``, the issue's moving-particle bench from a checkout: two
+    ranks, steps against fresh solves on the same positions, the page and JSON written
+    where the flags say (not into docs/)."""
+    doc, js = tmp_path / "moving.md", tmp_path / "moving.json"
+    proc = subprocess.run([str(ROOT / "scripts" / "bench"), "--moving", "--particles", "2000",
+                           "--steps", "2", "--modes", "1", "--doc", str(doc), "--json", str(js)],
+                          capture_output=True, text=True, timeout=600, env=dict(os.environ),
+                          cwd=tmp_path)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-4000:]
+    data = json.loads(js.read_text())
+    assert data["ranks"] == 2 and data["particles"] == 2000 and data["steps_done"] == 2
+    steps = data["modes"][0]["steps"]
+    assert [s["step"] for s in steps] == [1, 2]
+    # a step's rows are a fresh assembly's on the same positions: the same u to round-off
+    assert max(s["u_difference"] for s in steps) < 1e-10
+    assert all(0 < s["iterations"] <= 60 and s["delta"] < 1e-3 for s in steps)
+    assert "a fresh solve" in doc.read_text()
