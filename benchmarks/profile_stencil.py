@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Profile the pre-solve of the ``lsq`` preset: neighbour search, fits, row assembly.
+"""Profile the pre-solve of a preset: neighbour search, fits, smoothing, row assembly.
 
 Runs :func:`sphpetsc.discretisation.stencil.assemble_rows` serially (one core, as one MPI rank
 would) on
@@ -10,11 +10,16 @@ N Halton particles of the unit square and prints microseconds per interior parti
              the compiled kernel fuses search and fit, so there it is the index alone),
 * fit      — the least-squares fits (the rest of the interpolator's time; with the
              compiled per-node rule, whose one pass builds whole rows, the merge too),
+* smoothing — the smoothing lengths (the local h's search and averaging passes),
+* quality  — the poor-row test of the rows,
 * assembly — everything else in ``assemble_rows`` (quadrature points, boundary terms,
-             CSR rows, row scaling),
+             CSR rows, row scaling, the widened fits of poor rows),
 
-the median over ``--repeat`` runs (wall clock; ``cpu`` is the process's CPU time of the
-whole, less sensitive to other processes on a shared machine), and the process's peak RSS
+each in CPU time (one thread: the machine may be shared; ``total`` is the wall clock,
+``cpu`` the process's CPU time of the whole),
+the particles stored in Morton (Z-curve) order, as a rank of the pipeline holds its own
+(``--order generated`` keeps the generator's order, which scatters each search over
+memory), the median over ``--repeat`` runs, and the process's peak RSS
 (at start and at the end). BLAS runs on one thread, as on an MPI rank (``scripts/mpienv``).
 
     .venv/bin/python benchmarks/profile_stencil.py --particles 100000 --repeat 3
@@ -54,9 +59,9 @@ class _Timed(Interpolator):
             self.assemble_chunk = self._assemble_chunk
 
     def _timed(self, fun, *args):
-        t0 = time.perf_counter()
+        t0 = _clock()
         out = fun(*args)
-        self.seconds += time.perf_counter() - t0
+        self.seconds += _clock() - t0
         return out
 
     def __call__(self, q):
@@ -71,6 +76,34 @@ class _Timed(Interpolator):
         return self._timed(self.itp.assemble_chunk, *args)
 
 
+#: The phases' clock: this process's CPU time (one thread; the machine may be shared).
+_clock = time.process_time
+
+
+class _Phase:
+    """Times the calls of a module's function (patched in place while the profile runs)."""
+
+    def __init__(self, module, name: str):
+        self.module, self.name = module, name
+        self.fun = getattr(module, name, None)
+        self.seconds = 0.0
+
+    def __enter__(self):
+        if self.fun is not None:
+            def timed(*args, **kwargs):
+                t0 = _clock()
+                try:
+                    return self.fun(*args, **kwargs)
+                finally:
+                    self.seconds += _clock() - t0
+            setattr(self.module, self.name, timed)
+        return self
+
+    def __exit__(self, *exc):
+        if self.fun is not None:
+            setattr(self.module, self.name, self.fun)
+
+
 def _module(package: str, *names: str):
     """The first of ``names`` that ``package`` has (an older copy has the flat layout)."""
     for name in names:
@@ -83,7 +116,7 @@ def _module(package: str, *names: str):
 
 def run(n: int, layout: str = "halton", seed: int = 0, scheme_name: str = "lsq",
         package: str = "sphpetsc", interpolation: str | None = None,
-        backend: str | None = None):
+        backend: str | None = None, order: str = "morton"):
     """µs per interior particle of each part (module docstring); ``interpolation``
     replaces the preset's rule (e.g. ``lsqp``), ``backend`` picks the least-squares
     kernel (``make_interpolator``; default: ``SPHPETSC_BACKEND``, else numba)."""
@@ -96,38 +129,112 @@ def run(n: int, layout: str = "halton", seed: int = 0, scheme_name: str = "lsq",
 
     dom = UnitSquare()
     p = generate(dom, n, layout, seed=seed)
+    points, boundary, ids = p.points, p.boundary, p.ids
+    if order == "morton":  # as a rank holds its particles (the partition's curve order)
+        from sphpetsc.neighbours.morton import morton_keys
+
+        perm = np.argsort(morton_keys(points, dom.bounds), kind="stable")
+        points, boundary, ids = points[perm], boundary[perm], ids[perm]
     scheme = get_scheme(scheme_name)
     if interpolation is not None:
         scheme = dataclasses.replace(scheme, interpolation=interpolation)
     extra = {} if backend is None else {"backend": backend}
-    rows = np.flatnonzero(~p.boundary)
+    rows = np.flatnonzero(~boundary)
+    stencil = _module(package, "discretisation.stencil", "stencil")
     c0 = time.process_time()
-    t0 = time.perf_counter()
-    itp = make_interpolator(scheme.interpolation, p.points, p.ids, p.spacing, scheme.degree,
+    w0 = time.perf_counter()
+    t0 = _clock()
+    itp = make_interpolator(scheme.interpolation, points, ids, p.spacing, scheme.degree,
                             scheme.neighbours, workers=1, bounds=dom.bounds,
                             lebesgue=scheme.lebesgue, **extra)
-    t_build = time.perf_counter() - t0
+    t_build = _clock() - t0
     s_build = getattr(itp, "search_seconds", 0.0)  # the build, already in t_build
     timed = _Timed(itp)
-    t0 = time.perf_counter()
-    lr = assemble_rows(p.points, p.boundary, p.ids, rows, dom, get_problem("u3"), scheme,
-                       p.spacing, workers=1, interpolator=timed)
-    t_total = time.perf_counter() - t0
+    with _Phase(stencil, "row_smoothing_lengths") as smooth, \
+            _Phase(stencil, "row_quality") as quality:
+        t0 = _clock()
+        lr = assemble_rows(points, boundary, ids, rows, dom, get_problem("u3"), scheme,
+                           p.spacing, workers=1, interpolator=timed)
+        t_total = _clock() - t0
     cpu = time.process_time() - c0
+    wall = time.perf_counter() - w0
     queries = getattr(itp, "search_seconds", 0.0) - s_build  # the queries' search share
     search = t_build + queries
     fit = timed.seconds - queries
-    assembly = t_total - timed.seconds
+    assembly = t_total - timed.seconds - smooth.seconds - quality.seconds
     m = len(rows)
     return {
         "search": 1e6 * search / m,
         "fit": 1e6 * fit / m,
+        "smoothing": 1e6 * smooth.seconds / m,
+        "quality": 1e6 * quality.seconds / m,
         "assembly": 1e6 * assembly / m,
-        "total": 1e6 * (t_build + t_total) / m,
+        "total": 1e6 * wall / m,
         "cpu": 1e6 * cpu / m,
         "nnz_per_row": lr.nnz / m,
         "rows": m,
     }
+
+
+def kernel_split(n: int, scheme_name: str = "lsq4p", seed: int = 0) -> dict:
+    """µs per particle (CPU) of the compiled per-particle row's parts, on the interior
+    particles of N Halton particles in Morton order, one query per particle: the k-nearest
+    search, + the Householder QR of the fit, + the row's functional (the nodes' R⁻ᵀφ, the
+    Lebesgue bound, Q applied once: :func:`sphpetsc.fit.compiled_kernels.row_sum`), each
+    part the difference of loops that stop after it (the scheme's nodes at h = κ·dx, all
+    particles taken as centres)."""
+    import numba
+
+    from sphpetsc import UnitSquare, generate, get_scheme
+    from sphpetsc.fit.compiled_fits import fit_tables, qr_factor, scratch
+    from sphpetsc.fit.compiled_kernels import row_sum
+    from sphpetsc.neighbours.cells import build_cells
+    from sphpetsc.neighbours.compiled import first_radius_fallback, k_nearest
+    from sphpetsc.neighbours.constants import BLOCK_BETA, BLOCK_OCCUPANCY
+    from sphpetsc.neighbours.morton import morton_keys
+
+    @numba.njit
+    def loop(cells, q, k, fallback, tab, xi, lebesgue, upto):
+        parent, var, gidx = tab
+        nm = gidx.shape[0]
+        s = scratch(nm, parent.shape[0], k, 2)
+        nq = xi.shape[0]
+        e, valid, w = np.empty((nq, 2)), np.ones(nq, dtype=np.bool_), np.ones(nq)
+        ys, ev, wv, ysum = np.empty((nm, nq)), np.empty((2, nq)), np.empty(nq), np.empty(nm)
+        acc = 0.0
+        for i in range(q.shape[0]):
+            dk = k_nearest(cells, q[i, 0], q[i, 1], k, BLOCK_BETA, fallback, s.bd2, s.slots,
+                           s.idx, s.z)
+            acc += dk
+            if upto == 1:
+                acc += qr_factor(s.z, k, nm, parent, var, s.vt, s.tau, s.rdiag, s.cnorm)
+            elif upto == 2:
+                for j in range(nq):
+                    e[j, 0] = xi[j, 0] / dk
+                    e[j, 1] = xi[j, 1] / dk
+                leb, worst = row_sum(s.z, k, e, valid, w, tab, np.sqrt(k), lebesgue, s, ys,
+                                     ev, wv, ysum)
+                acc += leb + worst
+        return acc
+
+    dom = UnitSquare()
+    p = generate(dom, n, "halton", seed=seed)
+    pts = p.points[np.argsort(morton_keys(p.points, dom.bounds), kind="stable")]
+    scheme = get_scheme(scheme_name)
+    k = scheme.neighbours
+    cells = build_cells(pts, np.arange(len(pts)), k, BLOCK_OCCUPANCY)
+    fallback = first_radius_fallback(cells, k, BLOCK_BETA)
+    tab = fit_tables(scheme.degree)
+    xi = np.ascontiguousarray(scheme.row_nodes()[0] * scheme.kappa * p.spacing)
+    q = np.ascontiguousarray(pts)
+    bound = min(scheme.lebesgue, 1e6)
+    times = []
+    for upto in (0, 1, 2):
+        loop(cells, q[:50], k, fallback, tab, xi, bound, upto)  # compile
+        t0 = _clock()
+        loop(cells, q, k, fallback, tab, xi, bound, upto)
+        times.append(1e6 * (_clock() - t0) / len(q))
+    return {"search": times[0], "qr": times[1] - times[0], "row functional": times[2] - times[1]}
 
 
 def main(argv=None) -> int:
@@ -136,12 +243,16 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=1, help="runs; the median is printed")
     ap.add_argument("--layout", default="halton", choices=["halton", "grid", "jitter"])
     ap.add_argument("--scheme", default="lsq")
+    ap.add_argument("--order", default="morton", choices=["morton", "generated"],
+                    help="storage order of the particles (default: a rank's, Morton)")
     ap.add_argument("--interpolation", default=None, help="replace the preset's rule (lsqp)")
     ap.add_argument("--backend", default=None, choices=["auto", "numba", "numpy"],
                     help="least-squares kernel (default: SPHPETSC_BACKEND, else numba)")
     ap.add_argument("--package", default="sphpetsc",
                     help="import this package instead (e.g. a renamed copy of older code)")
     ap.add_argument("--json", action="store_true", help="print one JSON line instead")
+    ap.add_argument("--kernel-split", action="store_true",
+                    help="also the compiled per-particle row's parts (search, QR, functional)")
     args = ap.parse_args(argv)
     pkg = importlib.import_module(args.package)  # imports before RSS
     _module(args.package, "fit.interpolation", "interpolation")
@@ -152,6 +263,7 @@ def main(argv=None) -> int:
         kw["interpolation"] = args.interpolation
     if args.backend:
         kw["backend"] = args.backend
+    kw["order"] = args.order
     # first calls outside the clock (numba loads its cached machine code on the first call)
     run(600, args.layout, scheme_name=args.scheme, package=args.package, **kw)
     rss0 = peak_rss_mb()
@@ -160,16 +272,20 @@ def main(argv=None) -> int:
     med = {key: statistics.median(r[key] for r in runs) for key in runs[0]}
     out = {**med, "particles": args.particles, "repeat": len(runs), "rss_start_mb": rss0,
            "peak_rss_mb": peak_rss_mb()}
+    if args.kernel_split:
+        out["kernel"] = kernel_split(args.particles, args.scheme)
     if args.json:
         print(json.dumps(out))
         return 0
     print(f"assemble_rows, scheme {args.scheme}, {args.layout}, N = {args.particles} "
           f"({med['rows']:.0f} rows, {med['nnz_per_row']:.1f} nonzeros/row), "
           f"median of {len(runs)}:")
-    for key in ("search", "fit", "assembly", "total", "cpu"):
+    for key in ("search", "fit", "smoothing", "quality", "assembly", "total", "cpu"):
         vals = " ".join(f"{r[key]:7.2f}" for r in runs)
         print(f"  {key:9s} {med[key]:8.2f} µs/particle   (runs: {vals})")
     print(f"  peak RSS {out['peak_rss_mb']:.1f} MB (after the imports {rss0:.1f} MB)")
+    for key, value in out.get("kernel", {}).items():
+        print(f"  kernel: {key:15s} {value:6.2f} µs/particle")
     return 0
 
 

@@ -20,7 +20,7 @@ import numpy as np
 
 from sphpetsc.fit.compiled_fits import fit_tables
 from sphpetsc.fit.compiled_kernels import lsq_kernel, particle_kernel, sums_kernel
-from sphpetsc.fit.compiled_rows import rows_kernel
+from sphpetsc.fit.compiled_rows import particle_rows_kernel, rows_kernel
 from sphpetsc.fit.constants import LIMIT, QR_FROM
 from sphpetsc.fit.monomials import n_monomials
 from sphpetsc.fit.per_node import DEGREES
@@ -40,7 +40,7 @@ MAX_DEGREE = DEGREES[-1]
 
 def kernels() -> list:
     """The compiled kernels the rules call (for a count of their signatures)."""
-    return [lsq_kernel, particle_kernel, rows_kernel, sums_kernel]
+    return [lsq_kernel, particle_kernel, particle_rows_kernel, rows_kernel, sums_kernel]
 
 
 def _check_queries(name: str, cells: CellIndex, degree: int, k: int) -> None:
@@ -314,6 +314,8 @@ class CompiledPerParticle(_CompiledFits, Interpolator):
         super().__init__(points, ids, degree, k, True if widen is None else widen)
         self.lebesgue = float(lebesgue)
         self.anchor = bool(anchor)
+        # whole rows in one pass (one functional per row); the anchored rule has none
+        self.assemble_chunk = None if self.anchor else self._assemble_rows
 
     def around(self, centres: np.ndarray, q: np.ndarray, valid: np.ndarray | None = None
                ) -> Interpolation:
@@ -321,6 +323,43 @@ class CompiledPerParticle(_CompiledFits, Interpolator):
         centres, q, valid = grouped_queries(centres, q, valid)
         return per_particle(self._fit, self.points, centres, q, valid, self.k, self.widen,
                             self.name, self.degree, self.anchor)
+
+    def _assemble_rows(self, rows: np.ndarray, xr: np.ndarray, q: np.ndarray,
+                       valid: np.ndarray, w: np.ndarray, diag: np.ndarray,
+                       scale: np.ndarray | None, is_bnd: np.ndarray, gvals: np.ndarray):
+        """Rows of −Δ_h for one chunk in one compiled pass, a fit and one functional per
+        row (:func:`~sphpetsc.fit.compiled_rows.particle_rows_kernel`): the arguments and
+        results of :meth:`CompiledLeastSquares.assemble_chunk` (``done`` < m: the row
+        ``done`` is one that no fit determines, for the general path to report)."""
+        m = valid.shape[0]
+        drop = scale is not None
+        scale = np.ones(m) if scale is None else np.ascontiguousarray(scale, dtype=float)
+
+        def c(a, dtype=float):
+            return np.ascontiguousarray(a, dtype=dtype)
+
+        rows, xr, q, valid = c(rows, np.int64), c(xr), c(q), c(valid, np.bool_)
+        w, diag, is_bnd, gvals = c(w), c(diag), c(is_bnd, np.bool_), c(gvals)
+        counts, rhs, reach = np.empty(m, dtype=np.int64), np.empty(m), np.empty(m)
+        cap = m * (self.k + 1) + 64
+        cols, vals = np.empty(cap, dtype=np.int32), np.empty(cap)
+        fallback = first_radius_fallback(self.cells, self.k, BLOCK_BETA)
+        lo = nnz = 0
+        while True:
+            done, used, failed = particle_rows_kernel(
+                rows[lo:], xr[lo:], q[lo:], valid[lo:], w[lo:], diag[lo:], scale[lo:], drop,
+                self.widen, is_bnd, gvals, self.k, self.cells, BLOCK_BETA, fallback,
+                fit_tables(self.degree), self.lebesgue, counts[lo:], cols[nnz:],
+                vals[nnz:], rhs[lo:], reach[lo:])
+            lo, nnz = lo + done, nnz + used
+            if lo == m or failed:
+                break
+            # widened rows filled the room: grow it for the rest
+            cap = nnz + (m - lo) * (self.k + 1) + 2 * (len(cols) - nnz) + 1024
+            cols2, vals2 = np.empty(cap, dtype=np.int32), np.empty(cap)
+            cols2[:nnz], vals2[:nnz] = cols[:nnz], vals[:nnz]
+            cols, vals = cols2, vals2
+        return lo, counts[:lo], cols[:nnz], vals[:nnz], rhs[:lo], reach[:lo]
 
     def _fit(self, k, c, qc, vc):
         return particle_around(self.cells, self.degree, k, c, qc, vc, lebesgue=self.lebesgue)

@@ -33,7 +33,7 @@ from sphpetsc.neighbours.jit import kernel
 
 __all__ = ["FIT_MATH", "FitTables", "Scratch", "apply_q", "exactness_error", "fit_normal",
            "fit_qr", "fit_tables", "householder", "monomials_into", "qr_evaluate",
-           "qr_factor", "r_transposed_solve", "scratch"]
+           "qr_factor", "r_transposed_solve", "r_transposed_solve_many", "scratch"]
 
 #: numba's fastmath flags of the fits: reassociate and fuse, never assume finite values.
 FIT_MATH = {"reassoc", "contract", "arcp"}
@@ -268,6 +268,28 @@ def r_transposed_solve(e, nm, parent, var, vt, rdiag, phi, w):
         for b in range(a):
             t -= va[b] * w[b]
         w[a] = t / rdiag[a]
+
+
+@numba.njit(inline="always")
+def r_transposed_solve_many(e, p, nm, parent, var, vt, rdiag, y):
+    """Y = R⁻ᵀ Φ (nm, p) at p scaled points e (d, ≥ p) at once, R from
+    :func:`qr_factor`: column j of ``y`` is :func:`r_transposed_solve` of point j, each
+    step a unit-stride loop over the points (vectorised)."""
+    y0 = y[0]
+    for j in range(p):
+        y0[j] = 1.0
+    monomials_into(y, e, p, nm, parent, var, 0)  # Φ
+    for a in range(nm):  # Rᵀ Y = Φ, row a of Y after rows 0 … a − 1 (R[b, a] = vt[a, b])
+        ya = y[a]
+        va = vt[a]
+        for b in range(a):
+            yb = y[b]
+            rba = va[b]
+            for j in range(p):
+                ya[j] -= rba * yb[j]
+        inv = rdiag[a]
+        for j in range(p):
+            ya[j] /= inv
 
 
 @kernel(fastmath=FIT_MATH, error_model="numpy")

@@ -29,14 +29,14 @@ from sphpetsc.fit.compiled_fits import (
     fit_qr,
     qr_evaluate,
     qr_factor,
-    r_transposed_solve,
+    r_transposed_solve_many,
     scratch,
 )
 from sphpetsc.fit.constants import EXACTNESS, LIMIT, QR_FROM, RANK
 from sphpetsc.neighbours.compiled import k_nearest
 from sphpetsc.neighbours.jit import kernel
 
-__all__ = ["fit_nodes", "lsq_kernel", "particle_kernel", "sums_kernel"]
+__all__ = ["fit_nodes", "lsq_kernel", "particle_kernel", "row_sum", "sums_kernel"]
 
 
 @kernel(error_model="numpy")
@@ -144,66 +144,89 @@ def particle_kernel(centres, qs, valid, k, cells, beta, fallback, tab, lebesgue,
 
 
 @kernel(fastmath=FIT_MATH, error_model="numpy")
-def sums_kernel(z, e, valid, w, tab, bound, out_val, out_leb, out_sing):
-    """One QR fit per centre and its row sum, in any dimension d: the compiled
-    :meth:`~sphpetsc.fit.per_particle.PerParticleLeastSquares.row_sums`.
+def row_sum(z, k, e, valid, w, tab, root, bound, s, ys, ev, wv, ysum):
+    """One QR fit to k neighbours at the scaled offsets ``z`` (d, k) and its row sum over
+    the valid nodes: the row's one linear functional Σ_j w_j c(e_j) = Q [Σ_j w_j R⁻ᵀ φ(e_j);
+    0] into ``s.c`` (k,), one application of Q instead of one per node.
 
-    Centre i fits its k neighbours at the scaled offsets ``z[i]`` (d, k); its row is
-    Σ_j w[i, j] c(e[i, j]) over the valid nodes (``e`` (M, P, d) the scaled node offsets),
-    written as Q [Σ_j w_ij R⁻ᵀ φ(e_ij); 0] into ``out_val[i]`` (k,). ``out_leb[i]``: the
-    fit's Lebesgue constant max_j Σ_m |c_m(e_ij)|, computed only where the bound
-    √k ‖R⁻ᵀ φ‖ exceeds ``bound`` (else 0: certified below it; NaN stays NaN);
-    ``out_sing[i]``: V rank deficient (the row is then meaningless)."""
+    ``e`` (P, d) are the nodes' scaled offsets, ``valid`` (P,) the nodes wanted, ``w`` (P,)
+    their weights; ``s`` a :class:`~sphpetsc.fit.compiled_fits.Scratch` for k neighbours
+    in d variables; work arrays ``ys`` (nm, P), ``ev`` (d, P), ``wv`` (P,), ``ysum`` (nm,).
+    Returns (Lebesgue constant max_j Σ_m |c_m(e_j)|, the rank measure min_j |R_jj|/‖V_j‖).
+    The Lebesgue constant is computed node by node only where the bound
+    √k ‖R⁻ᵀ φ(e_j)‖ ≥ Σ|c(e_j)| (``root`` = √k) exceeds ``bound``; else it is returned as
+    0 (certified below it). NaN stays NaN; where V is rank deficient (rank ≤ RANK)
+    nothing else is computed."""
     parent, var, gidx = tab
     nm = gidx.shape[0]
+    d = z.shape[0]
+    c, vt, tau, cnorm, rdiag = s.c, s.vt, s.tau, s.cnorm, s.rdiag
+    worst = qr_factor(z, k, nm, parent, var, vt, tau, rdiag, cnorm)
+    if not worst > RANK:  # NaN too
+        return 0.0, worst
+    nv = 0
+    for j in range(e.shape[0]):  # the valid nodes, side by side
+        if valid[j]:
+            for a in range(d):
+                ev[a, nv] = e[j, a]
+            wv[nv] = w[j]
+            nv += 1
+    r_transposed_solve_many(ev, nv, nm, parent, var, vt, rdiag, ys)  # R⁻ᵀ φ per node
+    unsure = False
+    for j in range(nv):
+        t = 0.0
+        for a in range(nm):
+            t += ys[a, j] * ys[a, j]
+        unsure = unsure or not root * np.sqrt(t) <= bound
+    for a in range(nm):
+        ya = ys[a]
+        t = 0.0
+        for j in range(nv):
+            t += wv[j] * ya[j]
+        ysum[a] = t
+    leb = 0.0
+    if unsure:  # the Lebesgue constant node by node: c = Q [y; 0]
+        for r in range(nv):
+            for a in range(nm):
+                c[a] = ys[a, r]
+            for a in range(nm, k):
+                c[a] = 0.0
+            apply_q(vt, tau, nm, c)
+            t = 0.0
+            for m in range(k):
+                t += abs(c[m])
+            if leb == leb and not t <= leb:  # NaN sticks
+                leb = t
+    for a in range(nm):
+        c[a] = ysum[a]
+    for a in range(nm, k):
+        c[a] = 0.0
+    apply_q(vt, tau, nm, c)
+    return leb, worst
+
+
+@kernel(fastmath=FIT_MATH, error_model="numpy")
+def sums_kernel(z, e, valid, w, tab, bound, out_val, out_leb, out_sing):
+    """:func:`row_sum` of every centre, in any dimension d: the compiled
+    :meth:`~sphpetsc.fit.per_particle.PerParticleLeastSquares.row_sums`.
+
+    Centre i fits its k neighbours at the scaled offsets ``z[i]`` (d, k); its row
+    Σ_j w[i, j] c(e[i, j]) over the valid nodes (``e`` (M, P, d) the scaled node offsets)
+    goes to ``out_val[i]`` (k,), its Lebesgue constant (0 where certified ≤ ``bound``) to
+    ``out_leb[i]``; ``out_sing[i]``: V rank deficient (the row is then meaningless)."""
+    parent, _, gidx = tab
+    nm = gidx.shape[0]
     d, k = z.shape[1], z.shape[2]
-    _, _, _, _, c, _, _, _, _, vt, tau, cnorm, rdiag, phi, ev, _ = scratch(
-        nm, parent.shape[0], k, d)
-    ysum = np.empty(nm)
-    ys = np.empty((e.shape[1], nm))  # R⁻ᵀ φ at each valid node
+    s = scratch(nm, parent.shape[0], k, d)
+    ys, ev = np.empty((nm, e.shape[1])), np.empty((d, e.shape[1]))
+    wv, ysum = np.empty(e.shape[1]), np.empty(nm)
     root = np.sqrt(k)
     for i in range(z.shape[0]):
-        out_leb[i] = 0.0
-        out_sing[i] = not qr_factor(z[i], k, nm, parent, var, vt, tau, rdiag, cnorm) > RANK
-        if out_sing[i]:  # NaN too
+        leb, worst = row_sum(z[i], k, e[i], valid[i], w[i], tab, root, bound, s, ys, ev, wv,
+                             ysum)
+        out_leb[i] = leb
+        out_sing[i] = not worst > RANK
+        if out_sing[i]:
             continue
-        for a in range(nm):
-            ysum[a] = 0.0
-        unsure = False
-        nv = 0
-        for j in range(e.shape[1]):
-            if not valid[i, j]:
-                continue
-            for a in range(d):
-                ev[a, 0] = e[i, j, a]
-            y = ys[nv]
-            r_transposed_solve(ev, nm, parent, var, vt, rdiag, phi, y)
-            nv += 1
-            t = 0.0
-            wij = w[i, j]
-            for a in range(nm):
-                t += y[a] * y[a]
-                ysum[a] += wij * y[a]
-            unsure = unsure or not root * np.sqrt(t) <= bound
-        if unsure:  # the Lebesgue constant node by node: c = Q [y; 0]
-            leb = 0.0
-            for r in range(nv):
-                y = ys[r]
-                for a in range(nm):
-                    c[a] = y[a]
-                for a in range(nm, k):
-                    c[a] = 0.0
-                apply_q(vt, tau, nm, c)
-                t = 0.0
-                for m in range(k):
-                    t += abs(c[m])
-                if leb == leb and not t <= leb:  # NaN sticks
-                    leb = t
-            out_leb[i] = leb
-        for a in range(nm):
-            c[a] = ysum[a]
-        for a in range(nm, k):
-            c[a] = 0.0
-        apply_q(vt, tau, nm, c)
         for m in range(k):
-            out_val[i, m] = c[m]
+            out_val[i, m] = s.c[m]

@@ -14,11 +14,20 @@ import numba
 import numpy as np
 
 from sphpetsc.fit.compiled_fits import scratch
-from sphpetsc.fit.compiled_kernels import fit_nodes
-from sphpetsc.fit.widening import refit_needed, wider
+from sphpetsc.fit.compiled_kernels import fit_nodes, row_sum
+from sphpetsc.fit.constants import LEBESGUE_ROUNDS, LIMIT, RANK
+from sphpetsc.fit.widening import (
+    FINE,
+    NOT_DETERMINED,
+    UNCOVERED,
+    UNSTABLE,
+    refit_needed,
+    wider,
+)
+from sphpetsc.neighbours.compiled import k_nearest
 from sphpetsc.neighbours.jit import kernel
 
-__all__ = ["rows_kernel"]
+__all__ = ["particle_rows_kernel", "rows_kernel"]
 
 _wider = numba.njit(inline="always")(wider)  # the widening's neighbour count
 _refit_needed = numba.njit(inline="always")(refit_needed)  # and its rule
@@ -129,3 +138,112 @@ def rows_kernel(rows, xr, qs, valid, w, diag, scale, drop, widen, is_bnd, gvals,
         out_rhs[i] = bsum
         out_reach[i] = rmax
     return qs.shape[0], nnz
+
+
+@kernel(error_model="numpy")
+def particle_rows_kernel(rows, xr, qs, valid, w, diag, scale, drop, widen, is_bnd, gvals, k,
+                         cells, beta, fallback, tab, lebesgue, out_cnt, out_col, out_val,
+                         out_rhs, out_reach):
+    """Rows of −Δ_h from one fit per row (the rule ``lsqp``, 2D; see
+    :meth:`sphpetsc.fit.compiled.CompiledPerParticle.assemble_chunk`): the centre's k
+    nearest (:func:`~sphpetsc.neighbours.compiled.k_nearest`), its fit and the row's
+    functional Σ_j w_ij c(x_ij) (:func:`~sphpetsc.fit.compiled_kernels.row_sum`), negated
+    into the row's sorted columns with the diagonal Σ_j w_ij; boundary columns go to the
+    right-hand side. A centre is refitted to its ⌈1.5 k'⌉ nearest while its fit is not
+    determined or its disk misses a node, and while its Lebesgue constant exceeds
+    ``lebesgue`` for the first :data:`~sphpetsc.fit.constants.LEBESGUE_ROUNDS` refits (the
+    rule of :func:`sphpetsc.fit.per_particle.per_particle_widened`; ``widen`` off: no
+    refit). Returns (rows done, entries written, failed): it stops before a row that no
+    fit determines (``failed``, for the caller's general path to report) or whose entries
+    do not fit in ``out_col``."""
+    parent, _, gidx = tab
+    nm, n2 = gidx.shape[0], parent.shape[0]
+    nq = qs.shape[1]
+    n = cells.points.shape[0]
+    bound = min(lebesgue, LIMIT)
+    s = scratch(nm, n2, k, 2)
+    e = np.empty((nq, 2))
+    ys, ev, wv, ysum = np.empty((nm, nq)), np.empty((2, nq)), np.empty(nq), np.empty(nm)
+    ucol = np.empty(k + 1, dtype=np.int64)
+    usum = np.empty(k + 1)
+    nnz = 0
+    for i in range(qs.shape[0]):
+        cx, cy = xr[i, 0], xr[i, 1]
+        rmax = 0.0
+        nv = 0
+        for j in range(nq):
+            if valid[i, j]:
+                rmax = max(rmax, np.sqrt((qs[i, j, 0] - cx) ** 2 + (qs[i, j, 1] - cy) ** 2))
+                nv += 1
+        u = 0
+        bsum = 0.0
+        reach = 0.0
+        if nv > 0:
+            kk, rounds, sk = k, 0, s
+            while True:
+                dk = k_nearest(cells, cx, cy, kk, beta, fallback, sk.bd2, sk.slots, sk.idx,
+                               sk.z)
+                if dk < rmax:  # the fit's disk misses a node
+                    code = UNCOVERED
+                else:
+                    for j in range(nq):
+                        e[j, 0] = (qs[i, j, 0] - cx) / dk
+                        e[j, 1] = (qs[i, j, 1] - cy) / dk
+                    leb, worst = row_sum(sk.z, kk, e, valid[i], w[i], tab, np.sqrt(kk),
+                                         bound, sk, ys, ev, wv, ysum)
+                    code = (NOT_DETERMINED if not (worst > RANK and leb <= LIMIT)
+                            else UNSTABLE if leb > lebesgue else FINE)
+                if code == FINE:
+                    break
+                if code == UNSTABLE and (rounds >= LEBESGUE_ROUNDS or kk == n or not widen):
+                    break  # well determined, only not as stable as wished: kept
+                if kk == n or not widen:
+                    return i, nnz, True
+                kk = _wider(kk, n)
+                rounds += 1
+                sk = scratch(nm, n2, kk, 2)
+                if kk + 1 > len(ucol):
+                    ucol, usum = np.empty(kk + 1, dtype=np.int64), np.empty(kk + 1)
+            reach = dk + 2.0 * rmax  # as the general path: d_k + |x_ij − x_i| + |x_ij − x_i|
+            for m in range(kk):  # −Σ_j w_ij c_m(x_ij), boundary columns to the rhs
+                col = sk.idx[m]
+                v = -sk.c[m]
+                if is_bnd[col]:
+                    bsum += v * gvals[col]
+                else:
+                    ucol[u] = col
+                    usum[u] = v
+                    u += 1
+        col = rows[i]  # the diagonal, after the fit's entry of its own particle
+        a = 0
+        while a < u and ucol[a] != col:
+            a += 1
+        if a < u:
+            usum[a] += diag[i]
+        else:
+            ucol[u] = col
+            usum[u] = diag[i]
+            u += 1
+        if nnz + u > out_col.shape[0]:  # out of room: the rest to the caller
+            return i, nnz, False
+        for a in range(1, u):  # insertion sort by column (the k + 1 columns are unique)
+            ca, va = ucol[a], usum[a]
+            b = a
+            while b > 0 and ucol[b - 1] > ca:
+                ucol[b] = ucol[b - 1]
+                usum[b] = usum[b - 1]
+                b -= 1
+            ucol[b] = ca
+            usum[b] = va
+        cnt = 0
+        for a in range(u):
+            v = usum[a] * scale[i]
+            if v != 0.0 or not drop:  # exact zeros of scaled rows dropped, as in numpy
+                out_col[nnz] = ucol[a]
+                out_val[nnz] = v
+                nnz += 1
+                cnt += 1
+        out_cnt[i] = cnt
+        out_rhs[i] = bsum
+        out_reach[i] = reach
+    return qs.shape[0], nnz, False

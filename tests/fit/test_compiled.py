@@ -319,12 +319,19 @@ class _GeneralPath(Interpolator):
     ("lsq", "square", "grid", 400, {"row_scaling": "none"}),
     ("lsq4", "disk", "halton", 500, {}),
     ("lsq4", "square", "grid", 500, {}),  # nodes next to ∂D widen: those rows fall back
-    ("lsq6", "polygon", "jitter", 400, {"smoothing": "local"})])
+    ("lsq6", "polygon", "jitter", 400, {"smoothing": "local"}),
+    ("lsq4p", "square", "halton", 600, {}),
+    ("lsq4p", "disk", "jitter", 600, {}),
+    ("lsq4p", "polygon", "halton", 600, {"boundary": "floor"}),
+    ("lsq4p", "square", "grid", 500, {"row_scaling": "none"}),
+    ("lsq4p", "square", "random", 2000, {}),  # Lebesgue refits and poor rows widened
+    ("lsq6p", "disk", "halton", 500, {})])
 def test_whole_row_kernel_matches_general_path(preset, domain, layout, n, option):
-    """The per-node rule's one-pass rows (CompiledLeastSquares.assemble_chunk) against the
-    same fits merged by numpy (the general path) and against the numpy reference: the same
-    matrix, right-hand side and reach to 1e-12 of each row's size, near ∂D, with local h,
-    the floor boundary rule, unscaled rows, curved and polygonal boundaries."""
+    """The one-pass rows (CompiledLeastSquares.assemble_chunk per node,
+    CompiledPerParticle's one functional per row) against the same fits merged by numpy
+    (the general path) and against the numpy reference: the same matrix, right-hand side
+    and reach to 1e-12 of each row's size, near ∂D, with local h, the floor boundary rule,
+    unscaled rows, curved and polygonal boundaries, the preset's Lebesgue bound."""
     from sphpetsc import Disk, Polygon
     from sphpetsc.discretisation.stencil import assemble_rows
     from sphpetsc.fit.interpolation import make_interpolator
@@ -334,13 +341,18 @@ def test_whole_row_kernel_matches_general_path(preset, domain, layout, n, option
     option = dict(option)
     scaling = option.pop("row_scaling", "unit")
     scheme = get_scheme(preset, **option)
-    p = generate(dom, n, layout, seed=5)
+    if layout == "random":
+        from sphpetsc.particles.arrays import from_arrays
+
+        p = from_arrays(dom, 0.001 + 0.998 * np.random.default_rng(1).random((n, 2)))
+    else:
+        p = generate(dom, n, layout, seed=5)
     rows = np.flatnonzero(~p.boundary)
     out = []
     for backend, wrap in (("numba", False), ("numba", True), ("numpy", False)):
         itp = make_interpolator(scheme.interpolation, p.points, p.ids, p.spacing,
                                 scheme.degree, scheme.neighbours, bounds=dom.bounds,
-                                backend=backend)
+                                backend=backend, lebesgue=scheme.lebesgue)
         assert (backend == "numba") == (itp.assemble_chunk is not None)
         out.append(assemble_rows(p.points, p.boundary, p.ids, rows, dom, get_problem("u3"),
                                  scheme, p.spacing, row_scaling=scaling,
@@ -354,7 +366,11 @@ def test_whole_row_kernel_matches_general_path(preset, domain, layout, n, option
     tol_ref = 1e-12 if scheme.degree <= 5 else 2e-11
     if scheme.boundary == "floor":
         tol_ref = 1e-11
-    for other, tol in ((general, 1e-13), (ref, tol_ref)):
+    # against the general path: the same fits; the per-particle kernel solves R⁻ᵀφ for all
+    # nodes at once (another rounding order than node by node), which the degree-7 fits'
+    # conditioning lifts to ~6e-13 of a row (lsq6p; 4e-15 at degree 5)
+    tol_general = 1e-13 if scheme.degree <= 5 else 2e-12
+    for other, tol in ((general, tol_general), (ref, tol_ref)):
         dev = abs(mf - other.to_scipy(len(p.points))).max(axis=1).toarray()[:, 0]
         assert np.all(dev <= tol * size), np.max(dev / size)
         np.testing.assert_allclose(fused.rhs, other.rhs, rtol=tol,

@@ -223,7 +223,7 @@ def test_every_rule_meets_the_protocol(name, backend):
     itp = make_interpolator(name, p.points, p.ids, p.spacing, backend=backend)
     assert isinstance(itp, Interpolator) and itp.name == name
     assert itp.shared_rows == (name in ("lsqp", "lsqpa"))
-    assert (itp.assemble_chunk is not None) == (name == "lsq" and backend == "numba")
+    assert (itp.assemble_chunk is not None) == (name in ("lsq", "lsqp") and backend == "numba")
     assert itp.search_seconds >= 0.0
     centres = p.points[~p.boundary][:20]
     q = centres[:, None, :] + 0.3 * p.spacing * np.array([[1.0, 0.0], [0.0, 1.0], [-1, 0]])
