@@ -28,6 +28,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+from sphpetsc.fit.interpolation import pick_backend
 from sphpetsc.geometry.protocol import Domain
 
 __all__ = [
@@ -96,6 +97,48 @@ def _spacing_inside(r: np.ndarray, d: np.ndarray, k: int, dim: int) -> np.ndarra
     return np.cbrt((4.0 / 3.0 * np.pi * r**3 - np.pi * cap**2 * (3 * r - cap) / 3.0) / k)
 
 
+def _nearest(points: np.ndarray, ids: np.ndarray, k: int, workers: int,
+             compiled: bool) -> np.ndarray:
+    """The k nearest of every point (itself included): the compiled cell search in 2D
+    (``compiled``; by (d², id)), else the KD-tree. Which of the particles tied at the k-th
+    distance comes back may differ; their weight is 0."""
+    if points.shape[1] == 2 and compiled:
+        from sphpetsc.neighbours.compiled import nearest_of_points
+
+        return nearest_of_points(points, ids, k)
+    return np.ascontiguousarray(cKDTree(points).query(points, k=k, workers=workers)[1],
+                                dtype=np.int64)
+
+
+def _numpy_spacing(points: np.ndarray, ids: np.ndarray, nb: np.ndarray, dist: np.ndarray,
+                   k: int, passes: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`local_spacing` from the neighbour lists ``nb`` in numpy (the reference of
+    :mod:`sphpetsc.discretisation.compiled_smoothing`, and the path without numba)."""
+    n = len(points)
+    d2 = ((points[nb] - points[:, None, :]) ** 2).sum(axis=2)  # (n, k+1), self included
+    r2 = d2.max(axis=1)
+    r = np.sqrt(r2)
+    s = _spacing_inside(r, dist, k, points.shape[1])
+    w = np.clip(1.0 - d2 / r2[:, None], 0.0, None) ** 2
+    # sum in global-id order, the zero weights (ties at r_k) last: order-independent
+    key = np.where(w > 0, ids[nb], np.iinfo(np.int64).max)
+    order = np.argsort(key, axis=1, kind="stable")
+    nb = np.take_along_axis(nb, order, axis=1)
+    w = np.take_along_axis(w, order, axis=1)
+    dn = np.sqrt(np.take_along_axis(d2, order, axis=1))
+    wsum = np.zeros(n)
+    for c in range(k + 1):
+        wsum += w[:, c]
+    reach = r.copy()
+    for _ in range(passes):
+        acc = np.zeros(n)
+        for c in range(k + 1):
+            acc += w[:, c] * s[nb[:, c]]
+        s = acc / wsum
+        reach = np.maximum(reach, (dn + reach[nb]).max(axis=1))
+    return s, reach
+
+
 def local_spacing(points: np.ndarray, ids: np.ndarray, domain: Domain,
                   k: int | None = None, passes: int = LOCAL_PASSES,
                   workers: int = 1) -> tuple[np.ndarray, np.ndarray]:
@@ -120,36 +163,27 @@ def local_spacing(points: np.ndarray, ids: np.ndarray, domain: Domain,
         s_i is exact (equal to the value from the whole particle set) wherever every
         particle within reach_i of x_i is present.
     """
-    points = np.asarray(points, dtype=float)
+    points = np.ascontiguousarray(points, dtype=float)
     n = len(points)
     if k is None:
         k = LOCAL_NEIGHBOURS if points.shape[1] == 2 else LOCAL_NEIGHBOURS_3D
     if n <= k:
         raise ValueError(f"local smoothing length: {n} particles, need more than {k} "
                          "(use smoothing='global' for so few particles)")
-    _, nb = cKDTree(points).query(points, k=k + 1, workers=workers)
-    d2 = ((points[nb] - points[:, None, :]) ** 2).sum(axis=2)  # (n, k+1), self included
-    r2 = d2.max(axis=1)
-    r = np.sqrt(r2)
+    compiled = pick_backend() == "numba"
+    nb = _nearest(points, ids, k + 1, workers, compiled)  # (n, k+1), self included
     dist = np.abs(domain.distance(points))
+    if not compiled:
+        return _numpy_spacing(points, ids, nb, dist, k, passes)
+    from sphpetsc.discretisation.compiled_smoothing import neighbour_weights, smoothing_passes
+
+    # the same values as the numpy reference, without its (n, k+1) temporaries
+    w, r2 = np.empty(nb.shape), np.empty(n)
+    neighbour_weights(points, nb, np.ascontiguousarray(ids, dtype=np.int64), w, r2)
+    r = np.sqrt(r2)
     s = _spacing_inside(r, dist, k, points.shape[1])
-    w = np.clip(1.0 - d2 / r2[:, None], 0.0, None) ** 2
-    # sum in global-id order, the zero weights (ties at r_k) last: order-independent
-    key = np.where(w > 0, ids[nb], np.iinfo(np.int64).max)
-    order = np.argsort(key, axis=1, kind="stable")
-    nb = np.take_along_axis(nb, order, axis=1)
-    w = np.take_along_axis(w, order, axis=1)
-    dn = np.sqrt(np.take_along_axis(d2, order, axis=1))
-    wsum = np.zeros(n)
-    for c in range(k + 1):
-        wsum += w[:, c]
     reach = r.copy()
-    for _ in range(passes):
-        acc = np.zeros(n)
-        for c in range(k + 1):
-            acc += w[:, c] * s[nb[:, c]]
-        s = acc / wsum
-        reach = np.maximum(reach, (dn + reach[nb]).max(axis=1))
+    smoothing_passes(points, nb, w, s, reach, int(passes))
     return s, reach
 
 

@@ -15,10 +15,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from sphpetsc.neighbours.cells import CellIndex
+from sphpetsc.neighbours.cells import CellIndex, build_cells
+from sphpetsc.neighbours.constants import BLOCK_BETA, BLOCK_OCCUPANCY
 from sphpetsc.neighbours.jit import kernel
 
-__all__ = ["first_radius_fallback", "k_nearest"]
+__all__ = ["first_radius_fallback", "k_nearest", "nearest_lists", "nearest_of_points"]
 
 
 def first_radius_fallback(cells: CellIndex, k: int, beta: float) -> float:
@@ -111,3 +112,26 @@ def k_nearest(cells, qx, qy, k, beta, fallback, bd2, bslot, idx, z):
             r = max(dk * (1.0 + 1e-9) + 4.0 * slack, 1.001 * r)
         else:
             r = 2.0 * r + cell
+
+
+@kernel(error_model="numpy")
+def nearest_lists(cells, q, k, beta, fallback, out_idx):
+    """:func:`k_nearest` of every query of ``q`` (Q, 2): the original indices (Q, k) of
+    its k nearest, in (d², id) order."""
+    bd2, slots = np.empty(k), np.empty(k, dtype=np.int64)
+    idx, z = np.empty(k, dtype=np.int64), np.empty((2, k))
+    for i in range(q.shape[0]):
+        k_nearest(cells, q[i, 0], q[i, 1], k, beta, fallback, bd2, slots, idx, z)
+        for m in range(k):
+            out_idx[i, m] = idx[m]
+
+
+def nearest_of_points(points: np.ndarray, ids: np.ndarray, k: int) -> np.ndarray:
+    """The k nearest of every particle among ``points`` (n, 2) (itself included), by
+    (d², id), through one cell index: indices (n, k)."""
+    points = np.ascontiguousarray(points, dtype=float)
+    cells = build_cells(points, ids, k, BLOCK_OCCUPANCY)
+    idx = np.empty((len(points), k), dtype=np.int64)
+    fallback = first_radius_fallback(cells, k, BLOCK_BETA)
+    nearest_lists(cells, points, int(k), BLOCK_BETA, fallback, idx)
+    return idx

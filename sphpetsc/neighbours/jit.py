@@ -28,7 +28,8 @@ _PACKAGE = Path(__file__).resolve().parent.parent
 #: The modules holding compiled kernels or code they inline, or constants they freeze
 #: (relative to the package); :func:`kernel` refuses a function from any other.
 KERNEL_SOURCES = ("neighbours/compiled.py", "fit/compiled_fits.py", "fit/compiled_kernels.py",
-                  "fit/compiled_rows.py", "fit/widening.py", "fit/constants.py")
+                  "fit/compiled_rows.py", "fit/widening.py", "fit/constants.py",
+                  "discretisation/compiled_smoothing.py")
 
 
 def _writable(path: str) -> bool:

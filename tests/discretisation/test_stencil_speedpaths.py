@@ -249,3 +249,31 @@ def test_profile_script_runs_small():
                          capture_output=True, text=True, timeout=120, check=True).stdout
     for part in ("search", "fit", "assembly", "total", "peak RSS"):
         assert part in out, out
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_compiled_local_spacing_is_the_numpy_reference(dim):
+    """The local smoothing length through the compiled kernels (the cell search in 2D,
+    the weights and passes of discretisation.compiled_smoothing) carries the numpy
+    reference's bits on the same neighbour lists (clumped random points, ids not in
+    storage order), and the same values from its own 2D search."""
+    pytest.importorskip("numba")
+    from sphpetsc.discretisation import smoothing
+    from sphpetsc.geometry.solids import Box
+
+    rng = np.random.default_rng(dim)
+    n = 3000
+    pts = 0.01 + 0.98 * rng.random((n, dim))
+    pts[: n // 4] = 0.3 + 0.05 * rng.random((n // 4, dim))  # a clump
+    ids = rng.permutation(n)
+    dom = UnitSquare() if dim == 2 else Box(0, 0, 0, 1, 1, 1)
+    s, reach = smoothing.local_spacing(pts, ids, dom)
+    k = smoothing.LOCAL_NEIGHBOURS if dim == 2 else smoothing.LOCAL_NEIGHBOURS_3D
+    dist = np.abs(dom.distance(pts))
+    for compiled_search in ([True, False] if dim == 2 else [False]):
+        nb = smoothing._nearest(pts, ids, k + 1, 1, compiled_search)
+        s_ref, reach_ref = smoothing._numpy_spacing(pts, ids, nb, dist, k, smoothing.LOCAL_PASSES)
+        np.testing.assert_array_equal(s, s_ref)
+        if compiled_search or dim == 3:  # the same lists: the same reach too
+            np.testing.assert_array_equal(reach, reach_ref)
+    assert np.median(s[: n // 4]) < 0.3 * np.median(s[n // 4:])  # the clump is dense

@@ -9,12 +9,13 @@ numba = pytest.importorskip("numba")
 
 
 def test_every_kernel_is_stamped_with_all_sources():
+    from sphpetsc.discretisation import compiled_smoothing
     from sphpetsc.fit import compiled, compiled_fits, compiled_kernels, compiled_rows
     from sphpetsc.neighbours import compiled as search
     from sphpetsc.neighbours import jit
 
     found = 0
-    for mod in (compiled_fits, compiled_kernels, compiled_rows, search):
+    for mod in (compiled_fits, compiled_kernels, compiled_rows, search, compiled_smoothing):
         for obj in vars(mod).values():
             if isinstance(obj, numba.core.registry.CPUDispatcher) \
                     and obj.__module__ == mod.__name__:
@@ -23,8 +24,8 @@ def test_every_kernel_is_stamped_with_all_sources():
                 assert obj._cache._cache_file._source_stamp[1] == jit._STAMP, obj
                 found += 1
     assert found >= 10
-    assert {k.__name__ for k in compiled.kernels()} == {"lsq_kernel", "particle_kernel",
-                                                        "rows_kernel", "sums_kernel"}
+    assert {k.__name__ for k in compiled.kernels()} == {
+        "lsq_kernel", "particle_kernel", "particle_rows_kernel", "rows_kernel", "sums_kernel"}
 
 
 def test_a_kernel_outside_the_listed_sources_is_refused():
