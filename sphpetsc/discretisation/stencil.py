@@ -188,7 +188,7 @@ def assemble_rows(
         sub = _assemble(*args, rows[todo], h[todo], h_reach[todo], wide)
         sub.quality = row_quality(sub)
         better = sub.quality[1] < ratio[todo]  # a widened row replaces a poor one if better
-        out = replace_rows(out, todo[better], sub, np.flatnonzero(better))
+        out = replace_rows(out, todo[better], sub, np.flatnonzero(better), in_place=True)
     return out
 
 
@@ -207,7 +207,7 @@ WIDEN_ROUNDS = 3
 
 
 def replace_rows(base: LocalRows, pos: np.ndarray, sub: LocalRows | None = None,
-                 which: np.ndarray | None = None) -> LocalRows:
+                 which: np.ndarray | None = None, in_place: bool = False) -> LocalRows:
     """``base`` with its rows ``pos`` (ascending) replaced by the rows ``which`` of ``sub``
     (default: all of them, in order) — the same particles' rows, made otherwise: from wider
     fits, or on a larger halo.
@@ -215,7 +215,9 @@ def replace_rows(base: LocalRows, pos: np.ndarray, sub: LocalRows | None = None,
     Every per-row array (rhs, h, reach, scale, quality) follows the rows. The kept rows are
     copied run by run between the replaced ones, so nothing but the result and its inputs
     is held (no arrays of entry positions: at 10^6 particles those set the halo merge's
-    peak); ``base`` itself comes back when nothing is replaced.
+    peak); ``base`` itself comes back when nothing is replaced. With ``in_place`` (a
+    caller that drops ``base``) the kept runs move inside ``base``'s own arrays, which are
+    resized, and ``base`` is returned changed: no second copy of the rows at any time.
 
     Examples
     --------
@@ -227,6 +229,8 @@ def replace_rows(base: LocalRows, pos: np.ndarray, sub: LocalRows | None = None,
     >>> out = replace_rows(base, np.array([1]), sub)
     >>> out.indptr.tolist(), out.data.tolist(), out.rhs.tolist()
     ([0, 2, 4, 6], [1.0, 2.0, 7.0, 8.0, 4.0, 5.0], [0.0, 9.0, 0.0])
+    >>> replace_rows(base, np.array([1]), sub, in_place=True).data.tolist()
+    [1.0, 2.0, 7.0, 8.0, 4.0, 5.0]
     """
     pos = np.asarray(pos, dtype=np.int64)
     if sub is None or not len(pos):
@@ -236,34 +240,71 @@ def replace_rows(base: LocalRows, pos: np.ndarray, sub: LocalRows | None = None,
     counts[pos] = np.diff(sub.indptr)[which]
     indptr = np.zeros(len(counts) + 1, dtype=base.indptr.dtype)
     np.cumsum(counts, out=indptr[1:])
-    indices = np.empty(int(indptr[-1]), dtype=base.indices.dtype)
-    data = np.empty(int(indptr[-1]), dtype=base.data.dtype)
-
-    def copy(src: LocalRows, a: int, b: int, d: int) -> None:  # src's entries a..b-1
-        indices[d:d + b - a] = src.indices[a:b]
-        data[d:d + b - a] = src.data[a:b]
-
     bp, sp = base.indptr, sub.indptr
-    prev = 0
-    for p, w in zip(pos.tolist(), which.tolist()):
-        copy(base, bp[prev], bp[p], indptr[prev])  # the kept rows prev..p-1
-        copy(sub, sp[w], sp[w + 1], indptr[p])
-        prev = p + 1
-    copy(base, bp[prev], bp[-1], indptr[prev])
+    # the kept runs of rows: base's entries src[r]..src[r] + size[r] go to dst[r]
+    first = np.r_[0, pos + 1]
+    last = np.r_[pos, len(counts)]
+    src, dst, size = bp[first], indptr[first], bp[last] - bp[first]
+    in_place = in_place and base.indices.flags.owndata and base.data.flags.owndata
+    if in_place:
+        indices, data = base.indices, base.data
+        total = int(indptr[-1])
+        if total > len(data):
+            indices.resize(total, refcheck=False)
+            data.resize(total, refcheck=False)
+        # runs moving left in ascending order, then those moving right in descending
+        # order: no run is written over another's entries before they moved
+        shift = dst - src
+        left = np.flatnonzero(shift < 0)
+        right = np.flatnonzero(shift > 0)[::-1]
+        for r in np.r_[left, right].tolist():
+            _move(indices, data, int(src[r]), int(dst[r]), int(size[r]))
+    else:
+        indices = np.empty(int(indptr[-1]), dtype=base.indices.dtype)
+        data = np.empty(int(indptr[-1]), dtype=base.data.dtype)
+        for a, d, n in zip(src.tolist(), dst.tolist(), size.tolist()):
+            indices[d:d + n] = base.indices[a:a + n]
+            data[d:d + n] = base.data[a:a + n]
+    for p, w in zip(pos.tolist(), which.tolist()):  # the new rows
+        a, b, d = sp[w], sp[w + 1], indptr[p]
+        indices[d:d + b - a] = sub.indices[a:b]
+        data[d:d + b - a] = sub.data[a:b]
+    if in_place and int(indptr[-1]) < len(data):
+        indices.resize(int(indptr[-1]), refcheck=False)
+        data.resize(int(indptr[-1]), refcheck=False)
     fields: dict = {}
     for name in ("rhs", "h", "reach", "scale"):
         value = getattr(base, name)
         if value is not None:
-            value = value.copy()
+            value = value if in_place else value.copy()
             value[pos] = getattr(sub, name)[which]
         fields[name] = value
     quality = None
     if base.quality is not None and sub.quality is not None:
-        quality = tuple(a.copy() for a in base.quality)
+        quality = tuple(a if in_place else a.copy() for a in base.quality)
         for a, b in zip(quality, sub.quality):
             a[pos] = b[which]
-    return replace(base, indptr=indptr, indices=indices, data=data, quality=quality,
-                   **fields)
+    if not in_place:
+        return replace(base, indptr=indptr, indices=indices, data=data, quality=quality,
+                       **fields)
+    base.indptr, base.indices, base.data, base.quality = indptr, indices, data, quality
+    for name, value in fields.items():
+        setattr(base, name, value)
+    return base
+
+
+#: Entries per step of :func:`_move` (bounds the temporary of an overlapping copy).
+_MOVE_CHUNK = 1 << 20
+
+
+def _move(indices: np.ndarray, data: np.ndarray, src: int, dst: int, n: int) -> None:
+    """Entries src..src + n − 1 of both arrays to dst.., a chunk at a time in the
+    direction of the move, so a chunk's source is never overwritten before it is read."""
+    starts = range(0, n, _MOVE_CHUNK)
+    for a in (starts if dst < src else reversed(starts)):
+        b = min(n, a + _MOVE_CHUNK)
+        indices[dst + a:dst + b] = indices[src + a:src + b]
+        data[dst + a:dst + b] = data[src + a:src + b]
 
 
 def _assemble(points, boundary, ids, domain, problem, scheme, row_scaling, rows, h, h_reach,

@@ -133,9 +133,9 @@ def merge_rows(old: LocalRows, old_lp: Particles, new: LocalRows | None, lp: Par
     order = np.argsort(lp.ids, kind="stable")
     where = order[np.searchsorted(lp.ids, old_lp.ids, sorter=order)]
     # old's columns in the larger halo's numbering, written over old's own (old is not
-    # used again), then the redone rows spliced in: two arrays of the rows' size at most
+    # used again), then the redone rows spliced in, in old's own arrays: the rows' size
     old.indices = petsc_columns(where, old.indices, old.indices.dtype)
-    merged = replace_rows(old, np.flatnonzero(redo), new)
+    merged = replace_rows(old, np.flatnonzero(redo), new, in_place=True)
     merged.search_seconds = (getattr(old, "search_seconds", 0.0)
                              + (getattr(new, "search_seconds", 0.0) if new is not None else 0.0))
     return merged

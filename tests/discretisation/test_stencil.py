@@ -299,3 +299,39 @@ def test_subset_missing_a_used_particle_differs(scheme):
         _compare(full, sub, p.ids, sub_p.ids)
 
 
+
+
+@pytest.mark.parametrize("grow", [0, 3, 12])
+@pytest.mark.parametrize("picks", [[0], [2, 3, 9], [0, 17, 39], list(range(0, 40, 3))])
+def test_replace_rows_in_place_equals_the_copy(picks, grow, monkeypatch):
+    """The in-place splice (runs moved inside base's arrays, chunk by chunk, left before
+    right) gives the copy's rows exactly, whether the new rows are shorter or longer, and
+    hands back base itself; chunks of 3 entries make the moves overlap."""
+    from sphpetsc.discretisation import stencil
+
+    monkeypatch.setattr(stencil, "_MOVE_CHUNK", 3)
+    rng = np.random.default_rng(len(picks) + grow)
+
+    def rows(m, lo, hi):
+        counts = rng.integers(lo, hi, size=m)
+        indptr = np.r_[0, np.cumsum(counts)]
+        nnz = int(indptr[-1])
+        return stencil.LocalRows(np.arange(m), indptr,
+                                 rng.integers(0, 99, nnz).astype(np.int32),
+                                 rng.normal(size=nnz), rng.normal(size=m), rng.random(m),
+                                 rng.random(m), rng.random(m),
+                                 quality=(rng.random(m), rng.random(m)))
+
+    base, sub = rows(40, 2, 9), rows(len(picks), 0, 2 + grow)
+    pos = np.array(picks)
+    want = stencil.replace_rows(base, pos, sub)
+    copy = stencil.LocalRows(base.rows, base.indptr.copy(), base.indices.copy(),
+                             base.data.copy(), base.rhs.copy(), base.h.copy(),
+                             base.reach.copy(), base.scale.copy(),
+                             quality=tuple(a.copy() for a in base.quality))
+    got = stencil.replace_rows(copy, pos, sub, in_place=True)
+    assert got is copy
+    for name in ("indptr", "indices", "data", "rhs", "h", "reach", "scale"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
+    for a, b in zip(got.quality, want.quality):
+        np.testing.assert_array_equal(a, b)
