@@ -29,7 +29,8 @@ Any particle set: ``lsq4p``'s 45 neighbours and local h remove the spurious mode
 uniform random, clustered and graded particles gave with 30 and the global h; every
 least-squares preset refits its poor rows
 (:data:`~sphpetsc.discretisation.quality.POOR_ROW_RATIO`) to more neighbours, and the
-per-particle ones every fit whose Lebesgue constant exceeds 20 (``lebesgue``)
+per-particle ones every fit whose Lebesgue constant exceeds 20 (``lebesgue``), the
+per-node ones ``lsq4`` and ``lsq6`` every node's fit above 4.5 and 6
 (docs/results/particle_sets/particle_sets.md).
 """
 
@@ -347,13 +348,20 @@ _CORRECTED6_AMG = (("pc_hypre_boomeramg_strong_threshold", "0.7"),)
 #: degree 7 at k = 50, 5.3 for degree 5 at k = 45, 8,000 particles), while the median fit
 #: of uniform random particles has 14 (degree 7) and clustered ones up to 10⁵.
 _LEBESGUE = 20.0
-#: The per-node presets (``lsq4``, ``lsq6``) refit a node's fit above 10: at 2,000
-#: particles, 2 ranks, lsq4 on clustered / graded / disk-grid particles took 129 / 117 / 39
-#: iterations with no bound, 59 / 55 / 35 with 20 (disk-grid δ 8.2e-4 -> 2.7e-3), 42 / 45 /
-#: 18 with 10 (δ 9.4e-4, 1.0e-3, 7.9e-4); lsq6 154 / 79 / 40 unbounded, 131 / 149 / 52
-#: with 20, 59 / 66 / 29 with 10; Halton, grid, SPH-like unchanged, jitter 25 -> 21 and
-#: 37 -> 29 iterations at the same δ (docs/results/particle_sets/particle_sets.md).
-_LEBESGUE_NODE = 10.0
+#: The per-node presets refit a node's fit above a bound of their own: ``lsq4`` 4.5,
+#: ``lsq6`` 6 (10 for both before, 20 before that). With 10, at 20,000 particles, 2 ranks,
+#: lsq4 took 111 / 144 / 129 iterations on uniform random / clustered / graded particles
+#: against Halton's 28; with 6 49 / 52 / 58, 5 40 / 46 / 48, 4.5 39 / 45 / 47 (Halton 29),
+#: 4 32 / 39 / 46, while at 2,000 5 gave graded 118 (10: 45; 6: 38; 4.5: 33; 4: 29).
+#: lsq6 with 6: 84 / 62 / 75, jitter 158 -> 25, disk-grid 152 -> 38 (Halton 46 -> 45).
+#: Fits of ordered particles rarely reach the bounds: Halton, grid, jitter and SPH-like
+#: keep their δ (lsq4 Halton 20,000: 5.75e-7 / 5.82e-7 / 6.00e-7 / 6.34e-7 with 6 / 5 /
+#: 4.5 / 4 against 5.72e-7 with 10; grid the same), while a tighter bound widens more
+#: fits of disordered sets and costs them up to 2× in δ (lsq4 random 20,000: 8.4e-7 ->
+#: 1.8e-6 with 4.5, the δ of MUMPS LU on the same rows)
+#: (docs/results/particle_sets/particle_sets.md).
+_LEBESGUE_LSQ4 = 4.5
+_LEBESGUE_LSQ6 = 6.0
 #: The bound an interpolation takes when it replaces a preset's own (:func:`get_scheme`).
 _INTERPOLATION_LEBESGUE = {"lsqp": _LEBESGUE, "lsqpa": _LEBESGUE}
 
@@ -362,9 +370,9 @@ PRESETS: dict[str, Scheme] = {
     "robust": Scheme("robust", quadrature=21, interpolation="delaunay"),
     "lsq": Scheme("lsq", quadrature=7, interpolation="lsq", degree=3, neighbours=20),
     "lsq4": Scheme("lsq4", quadrature=21, interpolation="lsq", degree=5, neighbours=30,
-                   kernel="corrected4", solver_options=_CORRECTED_AMG, lebesgue=_LEBESGUE_NODE),
+                   kernel="corrected4", solver_options=_CORRECTED_AMG, lebesgue=_LEBESGUE_LSQ4),
     "lsq6": Scheme("lsq6", quadrature=43, interpolation="lsq", degree=7, neighbours=50,
-                   kernel="corrected6", solver_options=_CORRECTED_AMG, lebesgue=_LEBESGUE_NODE),
+                   kernel="corrected6", solver_options=_CORRECTED_AMG, lebesgue=_LEBESGUE_LSQ6),
     # 45 neighbours and the local h: what keeps its rows and its solve good on any
     # particle set (module doc, docs/results/particle_sets/particle_sets.md)
     "lsq4p": Scheme("lsq4p", quadrature=21, interpolation="lsqp", degree=5, neighbours=45,
