@@ -139,8 +139,12 @@ class Run:
                 diff = max(abs(ua[i] - ub[i]) for i in ua)
             row["u_difference"] = comm.bcast(diff, root=0)
         self.result["steps"].append(row)
-        self.result["compilations_during_steps"] = comm.allreduce(
-            _compiled_signatures() - self.sigs, op=MPI.MAX)
+        new = comm.allreduce(_compiled_signatures() - self.sigs, op=MPI.MAX)
+        if step == 1:  # the first update loads the guess's kernel (or compiles it)
+            self.result["compilations_first_step"] = new
+            self.sigs += new
+        else:
+            self.result["compilations_during_steps"] = new
         say(f"  {self.result['label'][:24]}, step {step}: {row['cpu']:.2f} s CPU, "
             f"{row['iterations']} its{' (AMG reused)' if row['reused'] else ''}, "
             f"δ {row['delta']:.3e}"
@@ -233,8 +237,11 @@ def page(result: dict) -> str:
                      f"{r['fresh_delta']:.3e} | {r['u_difference']:.1e} |")
     lines += ["", f"First assembly + solve: {main['first']['wall']:.2f} s wall, "
               f"{main['first']['iterations']} iterations. Repartitions over the run: "
-              f"{main['steps'][-1]['repartitions']}. New numba compilations during the steps:"
-              f" {main['compilations_during_steps']} (the kernels stay warm)."]
+              f"{main['steps'][-1]['repartitions']}. New numba compilations (or loads from "
+              f"numba's cache): {main.get('compilations_first_step', 0)} in the first step "
+              "(the carried guess's kernel, which the assembly does not use), "
+              f"{main.get('compilations_during_steps', 0)} after it (the kernels stay "
+              "warm)."]
     lines += ["", result.get("note", ""), ""]
     return "\n".join(lines)
 

@@ -1,7 +1,8 @@
 """Particles that moved (an ISPH step) for :meth:`sphpetsc.api.LinearSystem.update_positions`:
 the new positions checked, the moved boundary particles' tags looked up again, and boxes
-that cover the particles that left their rank's range along the curve, and the previous
-solution carried to the new positions as the next solve's initial guess."""
+that cover the particles that left their rank's range along the curve, the previous
+solution carried to the new positions as the next solve's initial guess, and the rule that
+says when an AMG set-up of earlier positions is renewed."""
 
 from __future__ import annotations
 
@@ -11,9 +12,9 @@ import numpy as np
 
 from sphpetsc.particles.container import Particles
 
-__all__ = ["GUESS_MODES", "GUESS_NEIGHBOURS", "REUSE_RETRY", "STRAY_LIMIT",
-           "carried_guess", "cover_boxes", "initial_guess", "moved_points",
-           "retag_moved_boundary"]
+__all__ = ["GUESS_DEGREE", "GUESS_MODES", "GUESS_NEIGHBOURS", "REUSE_RETRY", "STRAY_LIMIT",
+           "carried_guess", "cover_boxes", "initial_guess", "judge_reuse", "moved_points",
+           "retag_moved_boundary", "setup_record"]
 
 #: :meth:`~sphpetsc.api.LinearSystem.update_positions` partitions again when more than
 #: this fraction of some rank's particles have left its key range along the curve.
@@ -21,12 +22,65 @@ STRAY_LIMIT = 0.05
 #: After a first reuse of an AMG set-up that did not pay, this many updates set it up
 #: afresh before a reuse is tried again (the motion may slow down).
 REUSE_RETRY = 5
-#: Nearest earlier positions (of this rank's unknowns) in each particle's quadratic fit of
-#: the carried initial guess (2D; 3D takes twice as many as the fit has monomials).
-GUESS_NEIGHBOURS = 12
+#: Degree of each particle's fit of the carried initial guess, by dimension: quartic in 2D
+#: (docs/results/moving: its start needs 7-8 iterations at 10^5 particles and 0.1·dx a
+#: step, where the quadratic's needed 13-14 and the cubic's 10), quadratic in 3D.
+GUESS_DEGREE = {2: 4, 3: 2}
+#: Nearest earlier positions (of this rank's unknowns) in each of those fits, by
+#: dimension (4/3 and 2 times the fits' monomials).
+GUESS_NEIGHBOURS = {2: 20, 3: 20}
 #: ``initial_guess`` of :meth:`~sphpetsc.api.LinearSystem.update_positions`: True (the
 #: same as ``"carried"``), ``"carried"``, ``"previous"`` or False.
 GUESS_MODES = (True, False, "carried", "previous")
+
+
+def setup_record(setup: float, iterations: int, solve: float, start: str) -> dict:
+    """The yardstick of an AMG set-up for :func:`judge_reuse`: its set-up and solve
+    seconds, its iterations and how that solve started (``start``)."""
+    t = solve / max(iterations, 1)
+    return {"iterations": iterations, "setup": setup, "per_iteration": t, "start": start,
+            "total": setup + iterations * t, "solves": 1, "last": iterations * t,
+            "growth": 0.0}
+
+
+def judge_reuse(record: dict, iterations: int) -> tuple[bool, int]:
+    """After a solve that reused the set-up of ``record`` (:func:`setup_record`, updated
+    here) in ``iterations``: whether the next update sets up afresh, and how many updates
+    after that do too.
+
+    The set-up's cost is shared by the solves that reuse it, and each reuse costs more
+    iterations than the last (the hierarchy ages), so it is renewed when the next reuse,
+    predicted as this one plus its growth over the last, would cost more than the mean
+    cost per solve of the set-up so far (its set-up and every solve with it): the renewal
+    rule of a replacement problem. Costs are iterations at the set-up's solve time per
+    iteration. A first reuse that cost more than the set-up's own solve and set-up
+    together did not pay at all: :data:`REUSE_RETRY` updates set up afresh after it.
+
+    Examples
+    --------
+    The iterations measured at 10^5 particles (docs/results/moving): 7 with a new set-up
+    worth 6 iterations, then 10 and 14 reusing it. The second reuse would cost more than
+    the mean, so the set-up is renewed after the first.
+
+    >>> rec = setup_record(0.39, 7, 0.46, "carried")
+    >>> judge_reuse(rec, 10)
+    (True, 0)
+    >>> judge_reuse(setup_record(0.39, 7, 0.46, "carried"), 7)
+    (False, 0)
+    >>> judge_reuse(setup_record(0.39, 7, 0.46, "carried"), 30)
+    (True, 5)
+    """
+    t = record["per_iteration"]
+    cost = iterations * t
+    first = record["solves"] == 1
+    record["total"] += cost
+    record["solves"] += 1
+    record["growth"] = max(cost - record["last"], 0.0)
+    record["last"] = cost
+    if cost + record["growth"] <= record["total"] / record["solves"]:
+        return False, 0
+    alone = record["setup"] + record["iterations"] * t  # a solve with a new set-up
+    return True, REUSE_RETRY if first and cost > alone else 0
 
 
 def moved_points(own: Particles, points) -> np.ndarray:
@@ -103,13 +157,16 @@ def carried_guess(old: np.ndarray, new: np.ndarray, u: np.ndarray,
                   k: int | None = None) -> np.ndarray:
     """The solution ``u`` at positions ``old`` (m, d) carried to the moved positions ``new``
     (the same particles, in the same order): u_i + q_i(new_i) − q_i(old_i), with q_i the
-    least-squares quadratic of u on the k nearest old positions of particle i.
+    least-squares polynomial (degree :data:`GUESS_DEGREE`) of u on the k nearest old
+    positions of particle i.
 
     The initial guess of a solve after a move: the field of the last solve at the new
-    positions, to the fit's error (q's change over the step, O(|Δx| h²)), where ``u`` itself
-    is the field at the old ones, off by Δx·∇u. Each rank fits its own unknowns only (one-
-    sided fits at the rank's edges: a guess, not a row). Particles whose fit is singular,
-    and sets of fewer than twice the monomials, keep u.
+    positions, to the fit's error (q's change over the step, O(|Δx| h^p)), where ``u``
+    itself is the field at the old ones, off by Δx·∇u. Each rank fits its own unknowns only
+    (one-sided fits at the rank's edges: a guess, not a row). In 2D the fits run through the
+    compiled kernels (:func:`sphpetsc.fit.compiled.particle_around`) when numba imports,
+    else through the numpy least squares (the same fits to rounding). Particles whose fit
+    is not determined, and sets of fewer than k points, keep u.
 
     Parameters
     ----------
@@ -118,8 +175,7 @@ def carried_guess(old: np.ndarray, new: np.ndarray, u: np.ndarray,
     u : ndarray (m,)
         The solution at ``old``.
     k : int, optional
-        Neighbours per fit (default :data:`GUESS_NEIGHBOURS` in 2D, twice the monomials
-        in 3D).
+        Neighbours per fit (default :data:`GUESS_NEIGHBOURS` of the dimension).
 
     Returns
     -------
@@ -130,29 +186,49 @@ def carried_guess(old: np.ndarray, new: np.ndarray, u: np.ndarray,
     >>> rng = np.random.default_rng(0)
     >>> old = rng.random((400, 2))
     >>> new = old + 1e-3
-    >>> f = lambda p: p[:, 0] ** 2 + 3 * p[:, 1]
-    >>> bool(np.abs(carried_guess(old, new, f(old)) - f(new)).max() < 1e-12)
+    >>> f = lambda p: p[:, 0] ** 4 - p[:, 0] * p[:, 1] ** 2 + 3 * p[:, 1]
+    >>> bool(np.abs(carried_guess(old, new, f(old)) - f(new)).max() < 1e-11)
     True
     """
-    from sphpetsc.fit.least_squares import fit, nearest_neighbours
-
     old = np.asarray(old, dtype=float)
     new = np.asarray(new, dtype=float)
     u = np.asarray(u, dtype=float)
     m, dim = old.shape
-    n_mono = 1 + dim + dim * (dim + 1) // 2
-    k = k or (GUESS_NEIGHBOURS if dim == 2 else 2 * n_mono)
-    k = min(k, m)
-    if k < 2 * n_mono:
+    degree = GUESS_DEGREE[dim]
+    k = k or GUESS_NEIGHBOURS[dim]
+    if m < k:
         return u.copy()
-    nb, _ = nearest_neighbours(old, old, k)
-    fits = fit(old, old, nb, 2)
-    # q_i at the new and the old position, as weights on u at the neighbours
-    _, c = fits.value(np.stack([new, old], axis=1))  # (m, 2, k)
+    if dim == 2 and _compiled():
+        from sphpetsc.fit.compiled import particle_around
+        from sphpetsc.neighbours.cells import build_cells
+
+        cells = build_cells(old, np.arange(m), k)
+        q = np.ascontiguousarray(np.stack([new, old], axis=1))  # (m, 2, 2)
+        nb, c, _, code = particle_around(cells, degree, k, old, q)
+        c = c.reshape(m, 2, k)
+        nb = nb.reshape(m, 2, k)[:, 0]
+        # the kernels' codes: 1 a rank-deficient fit, 2 a query outside the fit's disk
+        # (a move longer than the k-th distance; its coefficients are not written)
+        undetermined = (code == 1) | (code == 2)
+    else:
+        from sphpetsc.fit.least_squares import fit, nearest_neighbours
+
+        nb, _ = nearest_neighbours(old, old, k)
+        fits = fit(old, old, nb, degree)
+        # q_i at the new and the old position, as weights on u at the neighbours
+        _, c = fits.value(np.stack([new, old], axis=1))  # (m, 2, k)
+        undetermined = ~fits.determined
     change = ((c[:, 0] - c[:, 1]) * u[nb]).sum(axis=1)
-    # an undetermined fit (its neighbours on a conic) or a non-finite change: u kept
-    change[~fits.determined | ~np.isfinite(change)] = 0.0
+    # an undetermined fit (its neighbours on a curve) or a non-finite change: u kept
+    change[undetermined | ~np.isfinite(change)] = 0.0
     return u + change
+
+
+def _compiled() -> bool:
+    """Whether the least-squares rules run compiled here (numba imports, not forced off)."""
+    from sphpetsc.fit.interpolation import pick_backend
+
+    return pick_backend() == "numba"
 
 
 def initial_guess(mode, old: np.ndarray, new: np.ndarray, rows: np.ndarray,

@@ -339,19 +339,17 @@ class LinearSystem:
         )
 
     def _judge_reuse(self, reused: bool, iterations: int, times: dict) -> None:
-        """Whether a reused AMG set-up paid: its extra iterations (over the solve that set
-        it up) cost less than that set-up. A fresh set-up becomes the new yardstick; a
-        reuse that did not pay makes the next update set up afresh, and if it was the
-        first reuse of its set-up, the next
-        :data:`~sphpetsc.pipeline.moving.REUSE_RETRY` updates too. The yardstick records
-        how its solve started (``start``: zero, the previous or the carried solution), so a
-        reuse is only judged against a set-up that started alike."""
+        """Whether the next update reuses the AMG set-up
+        (:func:`~sphpetsc.pipeline.moving.judge_reuse`): a fresh set-up becomes the new
+        yardstick, recording how its solve started (``start``: zero, the previous or the
+        carried solution), so a reuse is only judged against a set-up that started
+        alike."""
         st = self._state
         st["reusing"] = False
         if not reused:
-            st["fresh"] = {"iterations": iterations, "setup": times.get("pc setup", 0.0),
-                           "per_iteration": times.get("solve", 0.0) / max(iterations, 1),
-                           "start": st.pop("start", "zero")}
+            st["fresh"] = moving.setup_record(times.get("pc setup", 0.0), iterations,
+                                              times.get("solve", 0.0),
+                                              st.pop("start", "zero"))
             st["reuse_count"] = 0
             return
         st.pop("start", None)
@@ -359,10 +357,10 @@ class LinearSystem:
         f = st.get("fresh")
         if f is None:
             return
-        extra = (iterations - f["iterations"]) * f["per_iteration"]
-        if extra > f["setup"]:
+        rebuild, skip = moving.judge_reuse(f, iterations)
+        if rebuild:
             st["rebuild"] = True
-            st["skip"] = moving.REUSE_RETRY if st["reuse_count"] == 1 else 0
+            st["skip"] = skip
 
     def update_source(self, problem: Problem) -> None:
         """Make :attr:`b` that of ``problem``, whose boundary values g are the same: only the
@@ -412,11 +410,13 @@ class LinearSystem:
         reuse_preconditioner : bool, optional
             True: keep the AMG hierarchy of earlier positions (PETSc's
             ``KSPSetReusePreconditioner``); False: set it up for the new matrix. None
-            (default, :attr:`reuse_preconditioner`): reuse it while it pays, i.e. while
-            a reused solve's extra iterations (over those of the solve that set it up,
-            at that solve's time per iteration, maximum over ranks) cost less than the
-            set-up did; a first reuse that does not pay is retried only after
-            :data:`~sphpetsc.pipeline.moving.REUSE_RETRY` updates. The solve that set it
+            (default, :attr:`reuse_preconditioner`): reuse it while it pays, i.e. until
+            the next reuse, predicted from the last one's iterations and their growth
+            (at the time per iteration of the solve that set it up, maximum over
+            ranks), would cost more than the mean cost per solve of that set-up so far
+            (set-up included); a first reuse that cost more than a solve with a new
+            set-up is retried only after :data:`~sphpetsc.pipeline.moving.REUSE_RETRY`
+            updates. The solve that set it
             up must have started as the next one will (zero, previous or carried guess):
             the first update after :func:`~sphpetsc.api.assemble` (whose solve started
             from zero) sets it up afresh. A reused one that fails is set up afresh; a
@@ -424,9 +424,10 @@ class LinearSystem:
         initial_guess : bool or {'carried', 'previous'}
             Start the next solve from the previous solution (``KSPSetInitialGuessNonzero``;
             the tolerance stays relative to ‖b‖, so the answer is as accurate). True or
-            ``'carried'``: that solution carried to the new positions by a local quadratic
-            fit (:func:`~sphpetsc.pipeline.moving.carried_guess`; docs/results/moving/: 13
-            instead of 21 iterations at 0.1·dx a step); ``'previous'``: its values as
+            ``'carried'``: that solution carried to the new positions by a local quartic
+            fit in 2D (:func:`~sphpetsc.pipeline.moving.carried_guess`;
+            docs/results/moving/: 7-8 instead of 21 iterations at 0.1·dx a step, 13-14 with
+            a quadratic); ``'previous'``: its values as
             they were; False: zero.
         log : callable, optional
             Progress messages.

@@ -1,5 +1,6 @@
 """The initial guess after a move (sphpetsc.pipeline.moving.carried_guess/initial_guess):
-the previous solution carried to the new positions by local quadratic fits."""
+the previous solution carried to the new positions by local least-squares fits (quartic
+in 2D, compiled or numpy; quadratic in 3D)."""
 
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ def _moved(m: int, dim: int, step: float, seed: int = 0):
 
 
 @pytest.mark.parametrize("dim", [2, 3])
-def test_quadratics_are_carried_exactly(dim):
+def test_polynomials_of_the_fit_degree_are_carried_exactly(dim):
     old, new = _moved(2000, dim, 0.01)
 
     def f(p):
@@ -29,8 +30,34 @@ def test_quadratics_are_carried_exactly(dim):
     assert np.abs(f(old) - f(new)).max() > 1e-2  # u itself is far off
 
 
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_quartics_are_carried_exactly_in_2d(backend, monkeypatch):
+    monkeypatch.setenv("SPHPETSC_BACKEND", backend)
+    old, new = _moved(3000, 2, 0.01, seed=4)
+
+    def f(p):
+        x, y = p[:, 0], p[:, 1]
+        return 1.0 - x ** 4 + 2.0 * x ** 3 * y - y ** 4 + 0.5 * x * y ** 2
+
+    g = carried_guess(old, new, f(old))
+    assert np.abs(g - f(new)).max() < 1e-11
+    assert np.abs(f(old) - f(new)).max() > 1e-3
+
+
+def test_compiled_and_numpy_guesses_agree(monkeypatch):
+    m = 20_000
+    old, new = _moved(m, 2, 0.1 / np.sqrt(m), seed=5)
+    u = np.sin(2 * np.pi * old[:, 0]) * np.sin(2 * np.pi * old[:, 1])
+    monkeypatch.setenv("SPHPETSC_BACKEND", "numba")
+    a = carried_guess(old, new, u)
+    monkeypatch.setenv("SPHPETSC_BACKEND", "numpy")
+    b = carried_guess(old, new, u)
+    assert np.abs(a - u).max() > 1e-3  # the carry moved u
+    assert np.abs(a - b).max() < 1e-12
+
+
 def test_smooth_field_error_is_the_fits_not_the_motion():
-    # 0.1 dx steps on 20,000 points: the carried guess is off by O(|dx| h^2), u by dx.grad u
+    # 0.1 dx steps on 20,000 points: the carried guess is off by O(|dx| h^4), u by dx.grad u
     m = 20_000
     old, new = _moved(m, 2, 0.1 / np.sqrt(m))
 
@@ -40,12 +67,12 @@ def test_smooth_field_error_is_the_fits_not_the_motion():
     err_u = np.abs(f(old) - f(new)).max()
     err_g = np.abs(carried_guess(old, new, f(old)) - f(new)).max()
     assert err_u > 1e-3
-    assert err_g < 1e-3 * err_u
+    assert err_g < 1e-6 * err_u
 
 
 def test_few_or_degenerate_points_keep_u():
-    old, new = _moved(8, 2, 0.01)  # fewer than twice the 6 monomials
-    u = np.arange(8.0)
+    old, new = _moved(16, 2, 0.01)  # fewer than the fit's 20 neighbours
+    u = np.arange(16.0)
     assert np.array_equal(carried_guess(old, new, u), u)
     # all on one line: every fit is singular, and u is kept
     line = np.column_stack([np.linspace(0, 1, 50), np.zeros(50)])
