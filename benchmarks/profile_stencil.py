@@ -35,6 +35,7 @@ import os
 import statistics
 import sys
 import time
+from pathlib import Path
 
 # one thread per process, as the MPI ranks run (set before numpy loads BLAS)
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -237,6 +238,66 @@ def kernel_split(n: int, scheme_name: str = "lsq4p", seed: int = 0) -> dict:
     return {"search": times[0], "qr": times[1] - times[0], "row functional": times[2] - times[1]}
 
 
+_PHASES = ("search", "fit", "smoothing", "quality", "assembly", "cpu", "total")
+
+
+def _child(args, before: str | None) -> dict:
+    """One profile in a fresh process (``before``: a directory whose ``sphpetsc`` is an
+    older copy, put first on the path)."""
+    import subprocess
+
+    env = dict(os.environ)
+    if before:
+        env["PYTHONPATH"] = before + os.pathsep + env.get("PYTHONPATH", "")
+    cmd = [sys.executable, __file__, "--json", "--particles", str(args.particles),
+           "--scheme", args.scheme, "--order", args.order, "--layout", args.layout]
+    if args.kernel_split and not before:
+        cmd.append("--kernel-split")
+    out = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def write_page(args, argv: list[str]) -> None:
+    """The page ``args.page``: this code's profile, and with ``--before`` an older copy's,
+    run in alternation (``--repeat`` each), the median of each phase (CPU µs per row)."""
+    load0 = os.getloadavg()
+    labels = ["this code"] + ([args.before_label] if args.before else [])
+    runs: dict[str, list[dict]] = {lab: [] for lab in labels}
+    for r in range(max(1, args.repeat)):
+        order = labels if r % 2 == 0 else labels[::-1]
+        for lab in order:
+            runs[lab].append(_child(args, args.before if lab != "this code" else None))
+    load1 = os.getloadavg()
+    shown = ["DIR" if a == args.before else a for a in argv]
+    lines = [f"# The {args.scheme} stencil of one rank, phase by phase", "",
+             "Written by `benchmarks/profile_stencil.py " + " ".join(shown) + "`.", "",
+             f"`assemble_rows` on {args.particles:,} {args.layout} particles of the unit "
+             f"square ({args.order} order), one process, one thread, u3; each phase the "
+             "median CPU time of the runs in µs per row (the machine's load average "
+             f"{load0[0]:.1f} at the start, {load1[0]:.1f} at the end, 2 cores: CPU time, "
+             "not wall). search: the cell index; fit: the compiled pass (search, fit, row, "
+             "refits); smoothing: the local h; quality: the poor-row test; assembly: the "
+             "rest (nodes, boundary terms, CSR, the widened rows).", "",
+             "| code | " + " | ".join(_PHASES[:-1]) + " | wall | peak RSS (MB) |",
+             "|---" * (len(_PHASES) + 2) + "|"]
+    for lab in labels:
+        med = {k: statistics.median(r[k] for r in runs[lab]) for k in _PHASES}
+        peak = max(r["peak_rss_mb"] - r["rss_start_mb"] for r in runs[lab])
+        lines.append(f"| {lab} | " + " | ".join(f"{med[k]:.2f}" for k in _PHASES)
+                     + f" | +{peak:.0f} |")
+    kernel = [r["kernel"] for r in runs["this code"] if "kernel" in r]
+    if kernel:
+        lines += ["", "The compiled pass's parts (this code, µs per particle, CPU, median): "
+                  + ", ".join(f"{k} {statistics.median(x[k] for x in kernel):.2f}"
+                              for k in kernel[0])
+                  + "; the rest of `fit` is the row's merge, the refits and the calls."]
+    rows = runs["this code"][0]
+    lines += ["", f"{rows['rows']:,} rows, {rows['nnz_per_row']:.1f} nonzeros per row; "
+              f"{len(runs['this code'])} run(s) each.", ""]
+    Path(args.page).write_text("\n".join(lines))
+    print(f"wrote {args.page}")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--particles", type=int, default=100_000, help="interior particles N")
@@ -253,7 +314,16 @@ def main(argv=None) -> int:
     ap.add_argument("--json", action="store_true", help="print one JSON line instead")
     ap.add_argument("--kernel-split", action="store_true",
                     help="also the compiled per-particle row's parts (search, QR, functional)")
+    ap.add_argument("--page", default=None,
+                    help="write a Markdown page of the profile (each run in its own process)")
+    ap.add_argument("--before", default=None,
+                    help="with --page: a directory holding an older copy of the package "
+                         "(e.g. git archive <commit> sphpetsc), profiled in alternation")
+    ap.add_argument("--before-label", default="before", help="its name on the page")
     args = ap.parse_args(argv)
+    if args.page:
+        write_page(args, list(sys.argv[1:] if argv is None else argv))
+        return 0
     pkg = importlib.import_module(args.package)  # imports before RSS
     _module(args.package, "fit.interpolation", "interpolation")
     _ = pkg.assemble_rows

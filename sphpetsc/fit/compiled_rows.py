@@ -33,6 +33,31 @@ _wider = numba.njit(inline="always")(wider)  # the widening's neighbour count
 _refit_needed = numba.njit(inline="always")(refit_needed)  # and its rule
 
 
+@numba.njit(inline="always")
+def _write_row(ucol, usum, u, scale, drop, out_col, out_val, nnz):
+    """A row's u unique columns ``ucol`` and sums ``usum`` sorted by column (insertion: u ~
+    50) and written from entry ``nnz`` on, times ``scale``, the exact zeros of scaled rows
+    dropped (``drop``), as in numpy. Returns (entries written in all, this row's)."""
+    for a in range(1, u):
+        ca, va = ucol[a], usum[a]
+        b = a
+        while b > 0 and ucol[b - 1] > ca:
+            ucol[b] = ucol[b - 1]
+            usum[b] = usum[b - 1]
+            b -= 1
+        ucol[b] = ca
+        usum[b] = va
+    cnt = 0
+    for a in range(u):
+        v = usum[a] * scale
+        if v != 0.0 or not drop:
+            out_col[nnz] = ucol[a]
+            out_val[nnz] = v
+            nnz += 1
+            cnt += 1
+    return nnz, cnt
+
+
 @kernel(error_model="numpy")
 def rows_kernel(rows, xr, qs, valid, w, diag, scale, drop, widen, is_bnd, gvals, degree, k,
                 cells, beta, fallback, tab, lebesgue, slot, out_cnt, out_col, out_val, out_rhs,
@@ -117,24 +142,7 @@ def rows_kernel(rows, xr, qs, valid, w, diag, scale, drop, widen, is_bnd, gvals,
             slot[ucol[a]] = -1
         if nnz + u > out_col.shape[0]:  # (widened rows) out of room: the rest to the caller
             return i, nnz
-        for a in range(1, u):  # insertion sort by column (u ~ 50 unique columns)
-            ca, va = ucol[a], usum[a]
-            b = a
-            while b > 0 and ucol[b - 1] > ca:
-                ucol[b] = ucol[b - 1]
-                usum[b] = usum[b - 1]
-                b -= 1
-            ucol[b] = ca
-            usum[b] = va
-        cnt = 0
-        for a in range(u):
-            v = usum[a] * scale[i]
-            if v != 0.0 or not drop:  # exact zeros of scaled rows dropped, as in numpy
-                out_col[nnz] = ucol[a]
-                out_val[nnz] = v
-                nnz += 1
-                cnt += 1
-        out_cnt[i] = cnt
+        nnz, out_cnt[i] = _write_row(ucol, usum, u, scale[i], drop, out_col, out_val, nnz)
         out_rhs[i] = bsum
         out_reach[i] = rmax
     return qs.shape[0], nnz
@@ -226,24 +234,7 @@ def particle_rows_kernel(rows, xr, qs, valid, w, diag, scale, drop, widen, is_bn
             u += 1
         if nnz + u > out_col.shape[0]:  # out of room: the rest to the caller
             return i, nnz, False
-        for a in range(1, u):  # insertion sort by column (the k + 1 columns are unique)
-            ca, va = ucol[a], usum[a]
-            b = a
-            while b > 0 and ucol[b - 1] > ca:
-                ucol[b] = ucol[b - 1]
-                usum[b] = usum[b - 1]
-                b -= 1
-            ucol[b] = ca
-            usum[b] = va
-        cnt = 0
-        for a in range(u):
-            v = usum[a] * scale[i]
-            if v != 0.0 or not drop:  # exact zeros of scaled rows dropped, as in numpy
-                out_col[nnz] = ucol[a]
-                out_val[nnz] = v
-                nnz += 1
-                cnt += 1
-        out_cnt[i] = cnt
+        nnz, out_cnt[i] = _write_row(ucol, usum, u, scale[i], drop, out_col, out_val, nnz)
         out_rhs[i] = bsum
         out_reach[i] = reach
     return qs.shape[0], nnz, False
