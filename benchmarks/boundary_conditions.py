@@ -29,6 +29,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from shared import fitted_order, order
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "docs" / "results" / "boundary_conditions"
@@ -234,22 +235,6 @@ def inclusion_product_form(n: int) -> dict:
     d = sol.to_dict()
     return dict(study="k inclusion, product form", scheme="lsq4p", n=n, ranks=1,
                 delta_exact=d["delta"], l2_error=d["l2_error"], iterations=d["iterations"])
-
-
-def order(a: dict, b: dict, key: str = "delta") -> float | None:
-    """The order in dx ∝ N^(−1/2) between two measurements."""
-    if not (a.get(key) and b.get(key)):
-        return None
-    return float(-2 * np.log(b[key] / a[key]) / np.log(b["n"] / a["n"]))
-
-
-def fitted_order(rows: list[dict], key: str = "delta") -> float | None:
-    """The least-squares slope of log δ against log N^(−1/2) over every count."""
-    rs = [r for r in rows if r.get(key)]
-    if len(rs) < 2:
-        return None
-    x = -0.5 * np.log([r["n"] for r in rs])
-    return float(np.polyfit(x, np.log([r[key] for r in rs]), 1)[0])
 
 
 def _fmt(v) -> str:

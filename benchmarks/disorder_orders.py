@@ -27,7 +27,7 @@ by the scheme's own GMRES + BoomerAMG; δ is the package's (the solution's ``del
 :func:`sphpetsc.delta`, the max relative error over interior particles). The order is in
 dx ∝ N^(−1/2), N the interior count: between two counts 2·log(δ₁/δ₂)/log(N₂/N₁), and
 over all the counts the least-squares slope of log δ against log N^(−1/2) (the order the
-target judges; :func:`boundary_conditions.order` and ``fitted_order``).
+target judges; :func:`shared.order` and ``fitted_order``).
 
 Runs add to the JSON (a case measured again replaces its entry, each with the library's
 commit, ``+`` when its files differed from it) and the page shows every case the JSON
@@ -39,14 +39,12 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
-from boundary_conditions import fitted_order, order
-from shared import ROOT, portable_command, results
+from shared import fitted_order, library_commit, order, portable_command, results
 
 from sphpetsc.studies.convergence import FLOOR
 
@@ -116,16 +114,6 @@ def measure(comm, kind: str, scheme: str, problem, n: int, seed: int,
     out["cpu_seconds"] = float(comm.allreduce(time.process_time() - c0, op=MPI.MAX))
     out["seconds"] = time.perf_counter() - t0
     return out
-
-
-def library_commit() -> str:
-    """The library's commit (short hash, ``+`` if its files differ from it)."""
-    def git(*a: str) -> str:
-        return subprocess.run(["git", "-C", str(ROOT), *a], capture_output=True,
-                              text=True).stdout.strip()
-
-    rev = git("rev-parse", "--short", "HEAD") or "unknown"
-    return rev + ("+" if git("status", "--porcelain", "--", "sphpetsc") else "")
 
 
 def key(kind: str, scheme: str, solution: str, seed: int, n: int) -> str:

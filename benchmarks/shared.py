@@ -9,7 +9,10 @@ from __future__ import annotations
 
 import os
 import shlex
+import subprocess
 from pathlib import Path
+
+import numpy as np
 
 from sphpetsc.studies.processes import shell_exports
 
@@ -31,6 +34,17 @@ def mpi_env(path: Path = ROOT / "scripts" / "mpienv") -> dict[str, str]:
 
 #: ``scripts/mpienv``'s variables, for the mpiexec jobs a benchmark starts.
 MPI_ENV = mpi_env()
+
+
+def library_commit() -> str:
+    """The library's commit, as a results page records it: the short hash, with ``+`` when
+    the package's files differ from it (the run measured uncommitted code)."""
+    def git(*a: str) -> str:
+        return subprocess.run(["git", "-C", str(ROOT), *a], capture_output=True,
+                              text=True).stdout.strip()
+
+    rev = git("rev-parse", "--short", "HEAD") or "unknown"
+    return rev + ("+" if git("status", "--porcelain", "--", "sphpetsc") else "")
 
 
 def portable(path: str | os.PathLike) -> str:
@@ -55,3 +69,21 @@ def portable_command(script: str, argv: list[str]) -> str:
         return portable(arg) if arg.startswith("/") else arg
 
     return " ".join(["python", f"benchmarks/{script}", *(shlex.quote(one(a)) for a in argv)])
+
+
+def order(a: dict, b: dict, key: str = "delta", dim: int = 2) -> float | None:
+    """The observed order between two measurements (dicts with ``n`` and ``key``), in
+    dx ∝ N^(−1/dim): dim·log(δ_a/δ_b)/log(N_b/N_a); None if either value is missing."""
+    if not (a.get(key) and b.get(key)):
+        return None
+    return float(-dim * np.log(b[key] / a[key]) / np.log(b["n"] / a["n"]))
+
+
+def fitted_order(rows: list[dict], key: str = "delta", dim: int = 2) -> float | None:
+    """The order over every count: the least-squares slope of log δ against log N^(−1/dim)
+    (rows without ``key`` left out; None below two)."""
+    rs = [r for r in rows if r.get(key)]
+    if len(rs) < 2:
+        return None
+    x = -np.log([r["n"] for r in rs]) / dim
+    return float(np.polyfit(x, np.log([r[key] for r in rs]), 1)[0])

@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 from scipy.sparse.linalg import splu
+from shared import fitted_order, order
 
 from sphpetsc.discretisation.baselines3d import amg_solve
 from sphpetsc.discretisation.schemes import get_scheme
@@ -98,17 +99,7 @@ def run_case(domain, n: int, scheme, amg: bool = True) -> dict:
 
 def orders(rows: list[dict]) -> list[float]:
     """Observed orders between consecutive counts: δ ∝ N^(−p/3)."""
-    return [float(-3.0 * np.log(b["delta"] / a["delta"]) / np.log(b["n"] / a["n"]))
-            for a, b in zip(rows, rows[1:])]
-
-
-def fitted_order(rows: list[dict]) -> float | None:
-    """The order over all the counts: the least-squares slope of log δ against
-    log N^(−1/3) (the issue's "order over three counts"; a pair's order is noisier)."""
-    if len(rows) < 2:
-        return None
-    x = -np.log([r["n"] for r in rows]) / 3.0
-    return float(np.polyfit(x, np.log([r["delta"] for r in rows]), 1)[0])
+    return [order(a, b, dim=3) for a, b in zip(rows, rows[1:])]
 
 
 #: Labels of the page's schemes (the first is the 3D preset ``lsq4p``).
@@ -183,7 +174,7 @@ def page(result: dict) -> str:
         it = " / ".join(
             "–" if r.get("amg_iterations") is None else
             f"{r['amg_iterations']} ({r['amg_delta']:.1e})" for r in rows)
-        fo = fitted_order(rows)
+        fo = fitted_order(rows, dim=3)
         fos = "–" if fo is None else f"{fo:.2f}"
         lines.append(f"| {case['domain']} | {case['scheme']} | {_k3(case)} | {ds} | {od} | "
                      f"{fos} | {nz} | {fit} | {fill} | {it} |")
@@ -211,7 +202,7 @@ def _reading(result: dict) -> list[str]:
         lows = [min(c["orders"]) for c in cases if c["orders"]]
         if not lows:
             continue
-        fitted = [fitted_order(c["rows"]) for c in cases if len(c["rows"]) > 1]
+        fitted = [fitted_order(c["rows"], dim=3) for c in cases if len(c["rows"]) > 1]
         nnz = [r["nnz_mean"] for c in cases for r in c["rows"]]
         its = [r["amg_iterations"] for c in cases for r in c["rows"]
                if r.get("amg_iterations") is not None]
