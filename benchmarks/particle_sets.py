@@ -276,22 +276,35 @@ def render(data: dict, page: str) -> None:
                   "case that LU solved" + (", except " + "; ".join(far) if far else "") + ".",
                   ""]
     lines += ["## Targets missed", ""]
-    lines += [f"- {lab}: {missed.get(lab, 0)} cases" for lab in labels]
+    lines += [f"- {lab}: {missed.get(lab, 0)} case" + ("" if missed.get(lab, 0) == 1 else "s")
+              for lab in labels]
     lines += ["", "What the fixes are (sphpetsc/discretisation/schemes.py and stencil.py): "
               "`lsq4p` fits 45 neighbours with the local h; every least-squares row that comes "
               "out poor (diagonal ≤ 0, or Σ|a_im|/a_ii > 10) is refitted to 1.5× the "
               "neighbours; the per-particle presets refit any fit whose Lebesgue constant at "
               "its nodes exceeds 20, and the per-node presets `lsq4` and `lsq6` any node's fit "
-              "above 10 (the compiled per-node pass has the test since 2fbfc07); `lsq6p`'s "
-              "BoomerAMG takes the strong threshold 0.7 (0.5 for the other corrected kernels). "
-              "Each run's library commit is in its command above; a cell keeps the last run "
-              "that measured it. At 20,000 the cells of `lsq`, `robust` and `lsq4p` are from "
-              "the run at 0e4af8e (their rows have not changed since), and those of `lsq4` and "
-              "`lsq6` that no later command names (grid and SPH-like, and `lsq6` on jitter and "
-              "disk-grid) are too: they predate the per-node bound, which at 2,000 left grid "
-              "and SPH-like as they were. At 200,000 only the default was run, without LU "
-              "where the command says `--lu-max 0` (the per-node presets take about 10 "
-              "minutes a case there; the machine's big-run queue was full)."]
+              "above 4.5 and 6 (the compiled per-node pass has the test since 2fbfc07); "
+              "`lsq6p`'s BoomerAMG takes the strong threshold 0.7 (0.5 for the other "
+              "corrected kernels). Each run's library commit is in its command above (`+`: "
+              "files differed from it, here other helpers' work in progress); a cell keeps "
+              "the last run that measured it.",
+              "",
+              "The per-node bounds (0f2db7a): with 10 for both, the `lsq4` and `lsq6` cells "
+              "missed 9 targets, at 20,000 `lsq4` random / clustered / graded 111 / 144 / "
+              "129 iterations (Halton 28) and `lsq6` jitter / random / clustered / graded / "
+              "disk-grid 158 / 126 / 127 / 166 / 152 (Halton 46), at 2,000 `lsq6` graded 66 "
+              "(Halton 32). Every `lsq4` and `lsq6` cell at 2,000 and 20,000 is from the runs "
+              "with the new bounds (the 20,000 runs at 78e0a86+ and 27be10c+ had schemes.py "
+              "as committed in 0f2db7a). The tighter bound widens more fits of the disordered "
+              "sets, whose δ grows up to 2× (lsq4 random 20,000: 8.4e-7 → 1.8e-6; still the "
+              "δ of LU on the same rows), while Halton, grid, jitter and SPH-like keep theirs "
+              "(schemes.py's comment has the scan: neighbour counts 36/40/45, the local h, "
+              "the strong threshold 0.7, bounds 4-6).",
+              "",
+              "At 20,000 the cells of `lsq`, `robust` and `lsq4p` are from the run at 0e4af8e "
+              "(their rows have not changed since). At 200,000 LU was not run where the "
+              "command says `--lu-max 0` (the second assembly LU needs there doubles a case's "
+              "cost); the run at dde798f was stopped after its first case (Halton, `lsq`)."]
     write_text(page, "\n".join(lines) + "\n")
 
 

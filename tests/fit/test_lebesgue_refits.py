@@ -48,6 +48,32 @@ def test_per_node_lebesgue_refits_one_answer(preset):
     assert (np.diff(a.indptr) > np.diff(free.indptr))[changed].any()  # wider fits
 
 
+@pytest.mark.parametrize(("preset", "halton_share"), [("lsq4", 0.1), ("lsq6", 0.2)])
+def test_per_node_preset_bounds(preset, halton_share):
+    """The presets' own bounds (lsq4 4.5, lsq6 6; schemes.py): numba and numpy give the
+    same rows; they touch most rows of uniform random particles (a fit of any of the row's
+    nodes refitted) and few of Halton's (measured 89 % / 90 % against 7.7 % / 17 %, the
+    Halton ones near the boundary: 1,500 and 700 particles)."""
+    from sphpetsc import generate
+
+    n = 1500 if preset == "lsq4" else 700
+    dom, p = _random(n)
+    scheme = get_scheme(preset)
+    assert scheme.lebesgue == {"lsq4": 4.5, "lsq6": 6.0}[preset]
+    a = _rows(p, dom, scheme, scheme.lebesgue, "numba")
+    b = _rows(p, dom, scheme, scheme.lebesgue, "numpy")
+    size = abs(a).max(axis=1).toarray()[:, 0]
+    tol = 1e-12 if scheme.degree <= 5 else 2e-11
+    assert np.all(abs(a - b).max(axis=1).toarray()[:, 0] <= tol * size)
+    for pts, low, high in ((p, 0.5, 1.0), (generate(dom, n, "halton", seed=3), 0.0,
+                                           halton_share)):
+        free = _rows(pts, dom, scheme, np.inf, "numba")
+        bound = _rows(pts, dom, scheme, scheme.lebesgue, "numba")
+        size = abs(bound).max(axis=1).toarray()[:, 0]
+        changed = (abs(bound - free).max(axis=1).toarray()[:, 0] > 1e-8 * size).mean()
+        assert low < changed <= high
+
+
 @pytest.mark.parametrize("backend", ["numba", "numpy"])
 def test_per_node_fit_above_the_bound_is_refitted(backend):
     """A query's fit with Σ|c| above the bound is refitted to ⌈1.5 k⌉ (up to three times),
