@@ -120,6 +120,37 @@ AMG_SETS: dict[str, dict[str, str]] = {
     "hd-st0.5-pmax2": {**_HYPRE, _ST: "0.5", "pc_hypre_boomeramg_P_max": "2"},
     "hd-st0.5-trunc0.2": {**_HYPRE, _ST: "0.5", "pc_hypre_boomeramg_truncfactor": "0.2"},
     "hd-st0.5-restart20": {**_HYPRE, _ST: "0.5", "ksp_gmres_restart": "20"},
+    # lsq4p's KSP against FD5's (issue 17): cheaper setups and cycles of the same A;
+    # no_CF: smoothing in natural order, not C points then F points (hypre's CF-ordered
+    # l1-Gauss-Seidel goes over the rows twice a sweep)
+    "hd-st0.5-agg1-pmis": {**_HYPRE, _ST: "0.5", "pc_hypre_boomeramg_agg_nl": "1",
+                           "pc_hypre_boomeramg_coarsen_type": "PMIS"},
+    "hd-st0.25-agg1": {**_HYPRE, _ST: "0.25", "pc_hypre_boomeramg_agg_nl": "1"},
+    "hd-st0.5-pmax3": {**_HYPRE, _ST: "0.5", "pc_hypre_boomeramg_P_max": "3"},
+    "hd-st0.5-ext+i-mm": {**_HYPRE, _ST: "0.5", "pc_hypre_boomeramg_interp_type": "ext+i-mm"},
+    "hd-st0.5-noCF": {**_HYPRE, _ST: "0.5", "pc_hypre_boomeramg_no_CF": "true"},
+    "hd-st0.5-down0": {**_HYPRE, _ST: "0.5", "pc_hypre_boomeramg_grid_sweeps_down": "0"},
+    "hd-st0.5-l1jac": {**_HYPRE, _ST: "0.5",
+                       "pc_hypre_boomeramg_relax_type_down": "l1scaled-Jacobi",
+                       "pc_hypre_boomeramg_relax_type_up": "l1scaled-Jacobi"},
+    "hd-st0.5-bcgs": {**_HYPRE, _ST: "0.5", "ksp_type": "bcgs"},
+    "hd-st0.5-agg1-bcgs": {**_HYPRE, _ST: "0.5", "pc_hypre_boomeramg_agg_nl": "1",
+                           "ksp_type": "bcgs"},
+    "hd-noCF": {**_HYPRE, "pc_hypre_boomeramg_no_CF": "true"},
+    "hd-noCF-pmax3": {**_HYPRE, "pc_hypre_boomeramg_no_CF": "true",
+                      "pc_hypre_boomeramg_P_max": "3"},
+    "hd-st0.5-noCF-pmax3": {**_HYPRE, _ST: "0.5", "pc_hypre_boomeramg_no_CF": "true",
+                            "pc_hypre_boomeramg_P_max": "3"},
+    "hd-st0.5-noCF-bcgs": {**_HYPRE, _ST: "0.5", "pc_hypre_boomeramg_no_CF": "true",
+                           "ksp_type": "bcgs"},
+    "hd-noCF-bcgs": {**_HYPRE, "pc_hypre_boomeramg_no_CF": "true", "ksp_type": "bcgs"},
+    "hd-st0.4-noCF": {**_HYPRE, _ST: "0.4", "pc_hypre_boomeramg_no_CF": "true"},
+    "hd-st0.5-noCF-trunc0.2": {**_HYPRE, _ST: "0.5", "pc_hypre_boomeramg_no_CF": "true",
+                               "pc_hypre_boomeramg_truncfactor": "0.2"},
+    # natural order, the sweeps reversed: backward on the way down, forward on the way up
+    "hd-st0.5-noCF-sym": {**_HYPRE, _ST: "0.5", "pc_hypre_boomeramg_no_CF": "true",
+                          "pc_hypre_boomeramg_relax_type_down": "backward-l1-Gauss-Seidel",
+                          "pc_hypre_boomeramg_relax_type_up": "l1-Gauss-Seidel"},
 }
 
 #: PETSc's BoomerAMG defaults (the part of the baseline's options the sets modify).
