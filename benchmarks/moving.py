@@ -248,55 +248,68 @@ def page(result: dict) -> str:
 
 NOTE = """## What stands in the way, and what pays
 
-- **The rows are the floor.** A step rebuilds what depends on the positions: the
-  k-nearest-neighbour search, every per-particle least-squares fit (45 neighbours,
-  degree 5, with the refits of poor rows), the smoothing lengths and the matrix. That is
-  the work of a fresh assembly, and the largest part of it (the stencil row of the
-  stage table), so it bounds the ratio from below (the "floor" line: 0.40–0.62 of a
-  fresh solve's stages in this round's runs, 0.62 in the one above). Every interior
-  particle moves at every step, so every row's Vandermonde matrix changes: no row can be
-  kept exactly, and reusing rows, neighbour lists or fits of earlier positions would give
-  another discretisation (|u − u_fresh| at the level of δ instead of the solver's
-  tolerance), so it is not done. The neighbour search proper (cell lists, k nearest) is
-  the "neighbour search" row, under 1 % of a step: Verlet-like reuse of its candidates
-  would save nothing measurable. The partition is kept (0 repartitions over the run):
-  particles that left their rank's key range are covered by small boxes in the halo.
-- **The initial guess (this round).** The solve stops at ‖b − A u‖ ≤ 1e-12 ‖b‖ whatever
-  the start, so a start closer to the answer saves iterations without changing what is
-  accepted. The previous solution *as it was* is a poor start here: the particles move
-  in random directions, so u_prev is off by Δx·∇u, a rough vector, and its residual
-  (8.8 ‖b‖ at step 1, measured apart with the same particles) is larger than that of
-  zero; it saved 2 of 21 iterations. `update_positions` now carries the previous solution
-  to the new positions (`sphpetsc.pipeline.moving.carried_guess`: u_i + q_i(x_new) −
-  q_i(x_old), q_i the least-squares quadratic of u on the 12 nearest earlier positions
-  of the rank's unknowns): residual 2.2e-3 ‖b‖, 13–14 iterations instead of 19–20
-  (previous u) and 21–22 (zero), δ to all its digits and |u − u_fresh| ≤ 1e-13 as
-  before. It costs about a third of a second of CPU per rank at 10^5 (the "initial guess"
-  stage), less than the 6–8 iterations it saves. In an ISPH step the particles move
-  with a smooth velocity and p changes in time as well; carrying the field to the new
-  positions removes the Δx·∇p part of the change there too.
+- **The rows.** A step rebuilds what depends on the positions: each particle's 45
+  nearest, its degree-5 fit and row (one compiled pass per row), the local smoothing
+  lengths, the row-quality test and the matrix. That is the work of a fresh assembly
+  less its partition and the second attempt of its halo (a step starts from the last
+  radius): the "floor" line above. The rows must equal a fresh assembly's (|u − u_fresh|
+  at the solver's tolerance, above), and every interior particle moves at every step, so
+  no row, fit or neighbour list of earlier positions is kept. Neighbour lists with a skin
+  (Verlet) would spare the search inside the row kernel and nothing else: measured apart,
+  the k = 45 search of 50,000 centres takes 0.14 s CPU of the kernel's ~0.6 s per rank,
+  so at most ~0.1 s of a ~2 s step (not done: it needs the compiled row kernel to take
+  candidate lists, kept by global id across the halo's refreshes).
+- **The initial guess.** The solve stops at ‖b − A u‖ ≤ 1e-12 ‖b‖ whatever the start,
+  so a closer start saves iterations without changing what is accepted.
+  `update_positions` carries the previous solution to the new positions
+  (`sphpetsc.pipeline.moving.carried_guess`: u_i + q_i(x_new) − q_i(x_old), q_i the
+  least-squares quartic of u on the 20 nearest earlier positions of the rank's unknowns,
+  through the compiled per-particle fits). Measured apart (10^5, 2 ranks, the first
+  step, a new AMG set-up, load 9–12):
+
+  | start | ‖b − A x₀‖ / ‖b‖ | iterations | guess CPU (s) |
+  |---|---|---|---|
+  | zero | 1 | 21 | 0 |
+  | the previous u as it was | 8.8 | 19 | 0 |
+  | carried, linear, 6 nearest (numpy) | 7.5e-2 | 15 | 0.26 |
+  | carried, quadratic, 12 nearest (numpy; the last round's) | 2.2e-3 | 13 | 0.45–0.50 |
+  | carried, cubic, 20 nearest (numpy) | 1.9e-5 | 10 | 0.92–0.99 |
+  | carried, quartic, 20 nearest (compiled; the default) | 3.0e-7 | 7–8 | 0.19–0.27 |
+  | carried, quintic, 26 nearest (compiled) | 1.6e-8 | 6–7 | 0.31 |
+  | u_exact at the new positions | 2.3e-8 | 8–9 | – |
+
+  The quartic start is as close as the exact solution (whose residual is the new rows'
+  discretisation error), so 7–8 iterations are about the floor of this preconditioner
+  from any start; the quintic saves one iteration (~0.05 s) for ~0.1 s more fitting.
+  In an ISPH step the particles move with a smooth velocity and p changes in time as
+  well; carrying the field removes the Δx·∇p part of the change there too.
 - **AMG reuse** (PETSc's reuse-preconditioner flag on the KSP's PC): a hierarchy of
-  earlier positions costs more iterations than a new one (with the carried guess about
-  18, 21, 25 … against 13–14, growing with its age), against a set-up that takes the time
-  of about 6 iterations. The default reuses it while the extra iterations cost less than
-  the set-up did, judged against a set-up whose solve started alike (the first update
-  after `assemble` sets up afresh: the assembly's own solve started from zero, and its 22
-  iterations made every reuse look cheap). In the run above it reused the hierarchy in
-  13 of 19 steps (19.2 iterations on average); over steps 2–3 a new set-up at every step
-  did a little better (0.78–0.83× against 0.83–0.85× for the default, same steps): the
-  judgement weighs the stages' wall times, which the load makes noisy. With slower
-  particles the reuse pays for longer.
-- **Against the target.** With the rows at 0.4–0.6 of a fresh solve (the floor line),
-  a step of 0.6× leaves at most 0.1–0.2 of a fresh solve for the initial guess, the AMG and the
-  iterations together: a reused hierarchy and fewer than about 10 iterations, or a new
-  one and about 4. From 1e-12 ‖b‖ that needs a start within about 1e-8 ‖b‖ of the
-  answer; the carried guess starts at 2e-3 ‖b‖, and no interpolation of the previous
-  solution gets much closer, because the new rows' own discretisation error moves u by
-  about δ. So 0.6× is not reached with rows equal to a fresh assembly's; what is left to
-  cut is the stencil itself (which makes the fresh solve faster too).
+  earlier positions costs more iterations with every step it ages (from the carried
+  start about 7–8 with a new one, 10–12 at one step old, 14 at two), against a set-up
+  worth about 7 iterations. The default renews it by the renewal rule of a replacement
+  problem (`sphpetsc.pipeline.moving.judge_reuse`): when the next reuse, predicted from
+  the last one and its growth, would cost more than the set-up's mean cost per solve so
+  far (set-up included). Here that reuses each set-up once (the "AMG reused in" column);
+  the previous rule (reuse until one reuse's extra iterations cost more than the set-up)
+  reused it twice, the second at 14 iterations. A new set-up at every step costs about
+  as much as the default (the table's second row is over steps 2–4 only, where the
+  default's own steps cost 0.68×; 2.10 against 2.09 s CPU over 8 steps in a run apart),
+  and a set-up kept for ever costs more as it ages (15 iterations on average over steps
+  2–4); with slower particles the reuse pays for longer.
+- **Against the target (not met).** What a step cannot spare is the rows (the "floor"
+  line), the guess's fits and a solve of 7–12 iterations with a set-up every other
+  step; the fresh solve pays the same rows plus its partition, a second halo attempt, a
+  set-up and 22 iterations from zero. Shares of a step's CPU per rank (cProfile in CPU
+  time on rank 0 and 1, a run apart on the same code, a step with a new set-up): row
+  kernel 0.56–0.59 s, KSP set-up 0.37–0.42 s (every other step), KSP solve 0.40–0.48 s
+  (8 iterations), guess 0.21 s, the row-quality test 0.08–0.11 s, the PETSc matrix
+  0.09 s, the smoothing lengths' search 0.05 s. 0.6× of the fresh solve's CPU is about
+  1.75 s: ~0.3 s below a step today, more than the search (Verlet) and the matrix's
+  creation together could spare; what is left is the row kernel's fits (which a fresh
+  solve pays alike) and the AMG set-up and cycle.
 - The machine is shared (the load average above): CPU times are less inflated by the
-  load than wall times, single steps still vary by ±20 %; the ratios are of means over
-  the same steps.
+  load than wall times (the stage tables are wall), single steps still vary by ±20 %;
+  the ratios are of means over the same steps.
 """
 
 
