@@ -109,3 +109,20 @@ def test_moved_system_two_ranks():
     assert len(res["errors"]) == 2
     assert "rank 1" in res["errors"][0] and "NaN" in res["errors"][0]
     assert "rank 0" in res["errors"][1] and "shape" in res["errors"][1]
+
+
+def test_amg_setup_renewed_when_the_next_reuse_would_cost_more_than_the_mean():
+    from sphpetsc.pipeline.moving import REUSE_RETRY, judge_reuse, setup_record
+
+    # a set-up worth 6 iterations (0.39 s at 0.0657 s each), its own solve 7 iterations
+    rec = setup_record(0.39, 7, 0.46, "carried")
+    assert judge_reuse(rec, 7) == (False, 0)  # as cheap as a new set-up's solve: kept
+    # 9 iterations, growing by 2 a step: the next (11, 0.72 s) would cost more than the
+    # mean so far ((0.39 + 0.46 + 0.46 + 0.59) / 3 = 0.63 s): renewed, retried at once
+    assert judge_reuse(rec, 9) == (True, 0)
+    assert rec["solves"] == 3 and abs(rec["total"] - (0.39 + 0.46 * 2 + 9 * 0.46 / 7)) < 1e-12
+    # a first reuse that costs more than a new set-up and its solve: not soon again
+    assert judge_reuse(setup_record(0.39, 7, 0.46, "zero"), 21) == (True, REUSE_RETRY)
+    # slow motion: the reuses stay cheap, the set-up is kept
+    rec = setup_record(0.39, 7, 0.46, "carried")
+    assert [judge_reuse(rec, n)[0] for n in (7, 8, 8, 8, 8)] == [False] * 5
