@@ -304,7 +304,10 @@ def render(data: dict, page: str) -> None:
               "At 20,000 the cells of `lsq`, `robust` and `lsq4p` are from the run at 0e4af8e "
               "(their rows have not changed since). At 200,000 LU was not run where the "
               "command says `--lu-max 0` (the second assembly LU needs there doubles a case's "
-              "cost); the run at dde798f was stopped after its first case (Halton, `lsq`)."]
+              "cost); the run at dde798f was stopped after its first case (Halton, `lsq`). "
+              "The misses left there are open (issue 17): the iterations of `lsq`, `lsq4`, "
+              "`lsq6` and `lsq6p` on the disordered sets grow faster with N than Halton's, "
+              "so bounds measured at 2,000 and 20,000 do not hold the ratio at 200,000."]
     write_text(page, "\n".join(lines) + "\n")
 
 
