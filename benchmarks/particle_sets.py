@@ -41,8 +41,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+from shared import ROOT, library_commit
 
-ROOT = Path(__file__).resolve().parents[1]
 SETS = ("halton", "grid", "jitter", "random", "clustered", "sph", "graded", "disk-grid")
 SCHEMES = ("lsq", "robust", "lsq4", "lsq6", "lsq4p", "lsq6p")
 LU = {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"}
@@ -118,18 +118,6 @@ def _lu_fits(comm, n: int, nnz_per_row: float) -> bool:
     return bool(comm.allreduce(free is None or need < 0.5 * free, op=MPI.LAND))
 
 
-def _revision() -> str:
-    """The library's commit (short hash, ``+`` if its files differ from it)."""
-    import subprocess
-
-    def git(*a):
-        return subprocess.run(["git", "-C", str(ROOT), *a], capture_output=True,
-                              text=True).stdout.strip()
-
-    rev = git("rev-parse", "--short", "HEAD") or "unknown"
-    return rev + ("+" if git("status", "--porcelain", "--", "sphpetsc") else "")
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--counts", default="2000,20000")
@@ -165,7 +153,7 @@ def main() -> None:
     for flag in ("--before", "--output", "--page"):  # no path of this machine on the page
         if flag in argv and argv.index(flag) + 1 < len(argv):
             argv[argv.index(flag) + 1] = flag.strip("-").upper()
-    rev = _revision() if not args.before else "DIR"
+    rev = library_commit() if not args.before else "DIR"
     command = " ".join(argv) + f" (the library at {rev})"
     mine: dict = {}
     data: dict = {}
