@@ -336,6 +336,17 @@ def _is_int(v) -> bool:
 
 #: BoomerAMG for the moment-corrected kernels' matrices (module doc).
 _CORRECTED_AMG = (("pc_hypre_boomeramg_strong_threshold", "0.5"),)
+#: ``lsq4p``'s: the same, smoothing in natural order instead of C points then F points
+#: (``no_CF``), backward l1-Gauss-Seidel on the way down and forward on the way up. hypre's
+#: C/F-ordered sweep costs about two natural ones: PC setup + solve, CPU, 2 ranks, Halton,
+#: 2·10^5: 3.09 s C/F, 2.19 s this (22 / 23 iterations); 10^6: 10.6 s C/F, 6.76 s this
+#: (26 / 25 iterations) (docs/results/amg_tuning/amg_tuning.md). Forward
+#: down alone took 108 iterations on 200,000 graded particles (C/F: 34); reversed 36, and
+#: every particle set at 2,000 / 20,000 / 200,000 stays within 2 iterations of C/F with
+#: the same δ (docs/results/amg_tuning/particle_sets.md).
+_CORRECTED4P_AMG = (*_CORRECTED_AMG, ("pc_hypre_boomeramg_no_CF", "true"),
+                    ("pc_hypre_boomeramg_relax_type_down", "backward-l1-Gauss-Seidel"),
+                    ("pc_hypre_boomeramg_relax_type_up", "l1-Gauss-Seidel"))
 #: ``lsq6p``'s: a strong threshold of 0.7. Its rows on clustered and graded particles took
 #: 82 and 89 iterations at 0.5 against Halton's 39 (20,000 particles, 2 ranks, the same
 #: matrices): 64 and 72 at 0.7 (Halton 43, jitter 38), 127 and 142 at 0.25, 108 and 117
@@ -376,7 +387,7 @@ PRESETS: dict[str, Scheme] = {
     # 45 neighbours and the local h: what keeps its rows and its solve good on any
     # particle set (module doc, docs/results/particle_sets/particle_sets.md)
     "lsq4p": Scheme("lsq4p", quadrature=21, interpolation="lsqp", degree=5, neighbours=45,
-                    kernel="corrected4", smoothing="local", solver_options=_CORRECTED_AMG,
+                    kernel="corrected4", smoothing="local", solver_options=_CORRECTED4P_AMG,
                     lebesgue=_LEBESGUE),
     "lsq6p": Scheme("lsq6p", quadrature=43, interpolation="lsqp", degree=7, neighbours=50,
                     kernel="corrected6", solver_options=_CORRECTED6_AMG, lebesgue=_LEBESGUE),
