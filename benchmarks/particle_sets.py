@@ -273,7 +273,10 @@ def render(data: dict, page: str) -> None:
               "its nodes exceeds 20, and the per-node presets `lsq4` and `lsq6` any node's fit "
               "above 4.5 and 6 (the compiled per-node pass has the test since 2fbfc07); "
               "`lsq6p`'s BoomerAMG takes the strong threshold 0.7 (0.5 for the other "
-              "corrected kernels). Each run's library commit is in its command above (`+`: "
+              "corrected kernels), and `lsq4p`'s smooths in natural order with reversed "
+              "sweeps (dcb7964: half the cost of the C/F-ordered sweep, within 2 iterations "
+              "of it on every set, docs/results/amg_tuning/particle_sets.md). Each run's "
+              "library commit is in its command above (`+`: "
               "files differed from it, here other helpers' work in progress); a cell keeps "
               "the last run that measured it.",
               "",
@@ -289,8 +292,9 @@ def render(data: dict, page: str) -> None:
               "(schemes.py's comment has the scan: neighbour counts 36/40/45, the local h, "
               "the strong threshold 0.7, bounds 4-6).",
               "",
-              "At 20,000 the cells of `lsq`, `robust` and `lsq4p` are from the run at 0e4af8e "
-              "(their rows have not changed since). At 200,000 LU was not run where the "
+              "At 20,000 the cells of `lsq` and `robust` are from the run at 0e4af8e "
+              "(their rows have not changed since); every `lsq4p` cell is from the runs at "
+              "dcb7964, with its present solver options. At 200,000 LU was not run where the "
               "command says `--lu-max 0` (the second assembly LU needs there doubles a case's "
               "cost); the run at dde798f was stopped after its first case (Halton, `lsq`). "
               "The misses left there are open (issue 17): the iterations of `lsq`, `lsq4`, "
