@@ -222,8 +222,9 @@ def _ratio(e: dict, what: str) -> tuple[float | None, str]:
     return wall, f"wall {mine:.1f} s / {e['baseline_ksp_s']:.2f} s = {wall:.2f}×"
 
 
-def default_rows(results: list[dict]) -> list[Row]:
-    """Issue 17's targets of the default at 10^6 and 4·10^6 (2 ranks)."""
+def default_rows(results: list[dict], repeats: list[dict] | None = None) -> list[Row]:
+    """Issue 17's targets of the default at 10^6 and 4·10^6 (2 ranks); ``repeats``: other
+    runs of the default at 10^6, whose KSP and total ratios are shown beside the run's."""
     e1, e4 = _get(results, RANKS, MILLION, DEFAULT), _get(results, RANKS, 4 * MILLION, DEFAULT)
     rows: list[Row] = []
     name = f"{DEFAULT} at 10^6: stencil (search + stencil) ≤ {DEFAULT_STENCIL_US:g} µs per " \
@@ -247,11 +248,24 @@ def default_rows(results: list[dict]) -> list[Row]:
         rows.append((name, "not measured", "–") if e is None else
                     (name, f"{e['iterations']} ({e['converged_reason']}, δ "
                      f"{e['delta']:.2e})", _verdict(e["iterations"] <= limit)))
+    # other runs of the same case (files given after the first): FD5's short KSP varies
+    # most between runs, so each ratio is its own run's and all of them are shown
+    again = [e for e in repeats or [] if e1 is not None and e["ranks"] == RANKS
+             and e["interior_particles"] == MILLION and e.get("scheme") == DEFAULT
+             and _square(e)]
     for what, limit, words in (("ksp", DEFAULT_KSP_OVER_FD5, "KSP"),
                                ("total", DEFAULT_TOTAL_OVER_FD5, "total")):
         name = f"{DEFAULT} at 10^6: {words} ≤ {limit:g}× the 5-point Laplacian's KSP"
         r, text = _ratio(e1, what) if e1 is not None else (None, "not measured")
-        rows.append((name, text, "–" if r is None else _verdict(r <= limit)))
+        verdict = "–" if r is None else _verdict(r <= limit)
+        more = [x for x in (_ratio(e, what)[0] for e in again) if x is not None]
+        if r is not None and more:
+            every = [r, *more]
+            met = sum(x <= limit for x in every)
+            text += (f"; {len(every)} runs: " + ", ".join(f"{x:.2f}×" for x in every))
+            verdict = ("met" if met == len(every) else "**missed**" if met == 0
+                       else f"met in {met} of {len(every)} runs")
+        rows.append((name, text, verdict))
     name = f"{DEFAULT} at 4·10^6: peak RSS summed ≤ {DEFAULT_MEMORY_GB:g} GB"
     rows.append((name, "not measured", "–") if e4 is None else
                 (name, f"{e4['peak_rss_sum_mb'] / 1024:.2f} GB "
@@ -273,12 +287,14 @@ OBSTACLES = {
     "stencil-lsq": (
         "Each `lsq` particle makes 6 least-squares fits (one per quadrature node off the "
         "centre, the paper's reading), each a k-nearest search and a 20 × 10 fit. The "
-        "compiled kernel's profile ([compiled_kernel.md](compiled_kernel.md)): about 2.7 µs "
+        "compiled kernel's profile "
+        "([compiled_kernel.md](../compiled_kernel/compiled_kernel.md)): about 2.7 µs "
         "of search and 1.9 µs of fit per node, 4.4 µs to merge the row; the fits are "
         "latency-bound (k = 20 is too short to vectorise). A floor of about 12 µs would need "
         "one candidate gather per particle shared by its 6 nodes, which is not built. One "
         "fit per particle (`lsqp`) costs a sixth, but at degree 3 it is about 5× less "
-        "accurate at equal N ([fit_per_particle.md](fit_per_particle.md)), so `lsq` keeps "
+        "accurate at equal N "
+        "([fit_per_particle.md](../fit_per_particle/fit_per_particle.md)), so `lsq` keeps "
         "its fits; the per-particle fourth-order preset `lsq4p` is the default."),
     "stencil-lsq4": (
         "`lsq4` fits per node: 20 quintic fits to 30 neighbours per particle (Householder "
@@ -286,44 +302,35 @@ OBSTACLES = {
         "particle valued at the 20 nodes, is the fourth-order preset that is fast (the "
         "default)."),
     "stencil-lsq4p": (
-        "Since issue 17 the default's per-particle fits take 45 neighbours (30 before: "
-        "the rows every particle set can take), so each particle's search and 45 × 21 "
-        "fit does 1.5× the work it did when this target was met at 30 neighbours. The "
-        "candidate remedy of the issue, each rank's particles stored in cell order with "
-        "one candidate gather per particle, belongs to the search and fit kernels (fit/, "
-        "the stencil)."),
+        "Each particle's row is one compiled pass (search of its 45 nearest, one Householder "
+        "QR of 45 × 21, the row as one linear functional of the fit, the Lebesgue test "
+        "only where its cheap bound is above the limit); the split of one rank's 500,000 "
+        "rows is in [profile_lsq4p.md](../stencil/profile_lsq4p.md)."),
     "default-ksp": (
-        "GMRES + BoomerAMG on 45 nonzeros per row, nonsymmetric: 26 iterations against "
-        "FD5's 10 on 5 nonzeros per row, each with a product by A of 9× FD5's entries and "
-        "a V-cycle over a hierarchy of A's size. Under load (15–23 on 2 cores) the CPU "
-        "ratio read 3.8–4.2× in three runs, because FD5's short solve suffers the load "
-        "more; on a quiet machine it was 5.4× (2026-12-19: 10.4 s against 1.92 s) and "
-        "6.6× (2026-12-20: 8.3 s against 1.25 s: our KSP got faster, FD5's more). The "
-        "AMG sets that hold "
-        "less (hd-st0.5-agg1, -pmax2, -trunc0.2, -restart20 of `bench --amg-tuning`) are "
-        "not measured on lsq4p yet."),
+        "GMRES + BoomerAMG on 45 nonzeros per row, nonsymmetric: 25 iterations against "
+        "FD5's 10 on 5 nonzeros per row; BoomerAMG smooths in natural order with reversed "
+        "sweeps, which costs half of hypre's C/F-ordered sweep "
+        "([amg_tuning.md](../amg_tuning/amg_tuning.md)). What is left is mostly the PC "
+        "setup (coarsening and the Galerkin products of a 45-nonzero matrix), about twice "
+        "FD5's whole KSP; the options that make it cheaper (aggressive coarsening, P_max 2, "
+        "strong threshold 0.25) double the iterations or break the graded sets. FD5's "
+        "short KSP varies most between runs on the same quiet machine (1.4–2.0 s at "
+        "10^6), so the ratio does too."),
     "default-total": (
-        "The stencil is most of it: the default's per-particle fits take 45 neighbours "
-        "since issue 17 (30 before: rows that every particle set can take), a 45 × 21 "
-        "least-squares fit per particle valued at the quadrature nodes, about 8–9× FD5's "
-        "KSP in CPU time on its own, against 3.8× for the whole KSP; generation, "
-        "partition, halo, search and assembly together are under 0.5×. The total falls "
-        "with the stencil's cost (the search and fit kernels, fit/ and the stencil), not "
-        "with the solver's."),
+        "The stencil is most of it (see the profile); generation, partition, halo, "
+        "search and assembly together are about FD5's KSP again."),
     "default-memory": (
-        "The table of each stage's peak (above, and bench.md) says what holds it. Freed "
-        "arrays were never given back before this round (loading PETSc leaves glibc's "
-        "M_MMAP_MAX at 0), so every temporary stayed resident: 6.0 GB per rank. Now "
-        "the stages hold what they use: hypre's own matrix (45 nonzeros per row at 12 B, "
-        "1.1 GB per rank; PETSc's AIJ is converted in place instead of copied), BoomerAMG's "
-        "hierarchy (about 11 B per nonzero of A on top), GMRES's Krylov vectors "
+        "The table of each stage's peak (above, and bench.md) says what holds it: the "
+        "solve sets the peak, with hypre's own matrix (45 nonzeros per row at 12 B, "
+        "1.1 GB per rank at 4·10^6; PETSc's AIJ is converted in place, not copied), "
+        "BoomerAMG's hierarchy (operator complexity 1.3), GMRES's Krylov vectors "
         "(iterations + 5 of 16 MB per rank), the particles, halo and rows' per-particle "
-        "arrays, and the interpreter, MPI and PETSc (about 270 MB per rank). The "
-        "stencil's row-quality test builds arrays of the rows' size (patch "
-        "E-row_quality_memory for its owner). Below 4.5 GB summed needs a matrix of fewer "
-        "nonzeros (45 per row is what every particle set needs) or the AMG built on a "
-        "sparser P (its hierarchy and hypre's copy shrink; [preconditioner.md]"
-        "(preconditioner.md): more iterations)."),
+        "arrays, and the interpreter, MPI and PETSc (about 210 MB per rank at a fresh "
+        "start; a run after a smaller one in the same process starts higher). BiCGStab "
+        "would hold 0.4 GB per rank less but is 2× slower on graded sets. Below 4.5 GB "
+        "summed needs a matrix of fewer nonzeros (45 per row is what every particle set "
+        "needs) or the AMG built on a sparser P (its hierarchy and hypre's copy shrink; "
+        "[preconditioner.md](../preconditioner/preconditioner.md): more iterations)."),
     "total-lsq4": (
         "`lsq4`'s pre-solve is its per-node stencil (above); `lsq4p`, the per-particle "
         "fourth-order default, meets this target."),
@@ -336,16 +343,17 @@ OBSTACLES = {
         "and is nonsymmetric: each BoomerAMG level costs several times more to build and to "
         "apply, and GMRES needs more iterations (see the profile). A sparser preconditioning "
         "matrix (P = robust, 23 nonzeros per row) cuts the KSP by a third but costs more to "
-        "build than it saves ([preconditioner.md](preconditioner.md)); the AMG settings are "
-        "already tuned ([amg_tuning.md](amg_tuning.md)). Most of the iterations buy "
+        "build than it saves ([preconditioner.md](../preconditioner/preconditioner.md)); "
+        "the AMG settings are "
+        "already tuned ([amg_tuning.md](../amg_tuning/amg_tuning.md)). Most of the iterations buy "
         "nothing at this N: at rtol 1e-6 δ is the same to 0.03 % with 10 iterations "
-        "instead of 17 ([rtol.md](rtol.md)), but the comparison here keeps both at rtol "
+        "instead of 17 ([rtol.md](../rtol/rtol.md)), but the comparison here keeps both at rtol "
         "1e-12."),
     "memory": (
         "Each rank's resident set is its interpreter, MPI and PETSc (the *above start* "
         "column of bench.md separates them), the matrix (51 nonzeros per row: 12 bytes each "
         "in AIJ) and BoomerAMG's hierarchy, which is of the same size again. The model of "
-        "[memory.md](memory.md) fits these peaks within 30 %; the fourth-order default "
+        "[memory.md](../memory/memory.md) fits these peaks within 30 %; the fourth-order default "
         "`lsq4p` has 29 nonzeros per row."),
 }
 
@@ -394,7 +402,7 @@ def missed_notes(rows: list[Row], results: list[dict]) -> list[str]:
     and what stands in the way (:data:`OBSTACLES`)."""
     out, shown = [], set()
     for name, _, verdict in rows:
-        if verdict != "**missed**":
+        if verdict != "**missed**" and not verdict.startswith("met in"):
             continue
         scheme = name.split(":")[0].split(" ")[0]
         es = _series(results, RANKS, scheme)
@@ -475,9 +483,10 @@ def _memory_extrapolation(results: list[dict]) -> list[str]:
     return out
 
 
-def markdown(rows: list[Row], results: list[dict] | None = None) -> str:
+def markdown(rows: list[Row], results: list[dict] | None = None,
+             repeats: list[dict] | None = None) -> str:
     results = results or []
-    d17 = default_rows(results)
+    d17 = default_rows(results, repeats)
     out = ["### Targets (issue 17: the default, 2 ranks)", "",
            "| target | measured | |", "|---|---|---|"]
     out += [f"| {a} | {b} | {c} |" for a, b, c in d17]
@@ -505,17 +514,23 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("files", nargs="+", help="bench and time-to-accuracy JSON files")
     ap.add_argument("--output", metavar="FILE", help="also write the Markdown table here")
+    ap.add_argument("--repeats", nargs="+", metavar="FILE", default=[],
+                    help="bench JSON files of other runs of the default at 10^6 (each ratio "
+                         "within its own run, shown beside the main run's)")
     args = ap.parse_args(argv)
     try:
         results, ttas = split_results(load_results(args.files))
+        # each file read alone: a merge keeps one entry per case, and these are that case again
+        repeats = [e for f in args.repeats for e in split_results(load_results([f]))[0]]
     except ValueError as exc:
         print(f"targets: error: {exc}", file=sys.stderr)
         return 2
-    text = markdown(targets(results, ttas), results)
+    text = markdown(targets(results, ttas), results, repeats)
     print(text, end="")
     if args.output:  # the page says how it was made
         command = " ".join(["python benchmarks/targets.py", *args.files, "--output",
-                            args.output])
+                            args.output, *(["--repeats", *args.repeats] if args.repeats
+                                           else [])])
         write_text(args.output, f"Written by `{command}`.\n\n{text}")
     return 0
 

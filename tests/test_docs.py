@@ -6,8 +6,10 @@ installed (no package registry reachable).
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 from conftest import ROOT
@@ -77,3 +79,23 @@ def test_no_page_quotes_a_path_of_the_machine_it_was_made_on():
              for i, line in enumerate(p.read_text(encoding="utf-8").splitlines(), 1)
              if bad.search(line)]
     assert not found, found
+
+
+#: Pages the site's build writes (docs/conf.py), which a clone does not hold.
+_GENERATED = {"results.rst", "index.rst"}
+
+
+def test_every_relative_link_of_the_pages_resolves():
+    """A Markdown link to a file of the checkout (README and every page under docs/) names a
+    file that exists, relative to the page: results pages move between study folders, and a
+    link written for the old folder reads fine but leads nowhere (MyST does not warn)."""
+    pages = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
+    broken = []
+    for page in pages:
+        for link in re.findall(r"\]\(([^)\s]+)\)", page.read_text(encoding="utf-8")):
+            path = link.split("#")[0]
+            if not path or re.match(r"[a-z]+:", link) or Path(path).name in _GENERATED:
+                continue
+            if not (page.parent / path).exists():
+                broken.append(f"{page.relative_to(ROOT)}: {link}")
+    assert len(pages) > 40 and not broken, broken

@@ -1,6 +1,7 @@
-"""The compiled (numba) steps of the local smoothing length (:func:`sphpetsc.discretisation.
-smoothing.local_spacing`): the neighbours' weights in global-id order, and the averaging
-passes, over neighbour lists of any dimension, without temporaries of the lists' size.
+"""The compiled (numba) steps of the local smoothing length
+(:func:`~sphpetsc.discretisation.smoothing.local_spacing`): the neighbours' weights in
+global-id order, and the averaging passes, over neighbour lists of any dimension, without
+temporaries of the lists' size.
 
 Each computes what the numpy expressions of the module docstring of
 :mod:`sphpetsc.discretisation.smoothing` compute, in the same order and without fused or

@@ -436,10 +436,35 @@ def test_default_targets_of_issue_17(tmp_path):
     assert verdict("lsq4p at 10^6: stencil") == "**missed**"
     # each missed target of the default says what stands in its way
     notes = proc.stdout.split("#### The missed targets")[1].split("### Targets (issue 11)")[0]
-    assert "45 neighbours" in notes and "lsq4p at 10^6: total ≤ 8×" in notes
+    assert "one compiled pass" in notes and "lsq4p at 10^6: total ≤ 8×" in notes
     total = notes.split("lsq4p at 10^6: total ≤ 8×")[1].split("\n- **")[0]
     assert "The stencil is most of it" in total  # the total's own obstacle, not the KSP's
     # stencil at 30 µs (15 s per rank) + KSP at 4 × 2 s + other stages 0 s = 23 s = 11.5×
     assert "the total would be 11.5× FD5's KSP" in total and "cannot be met" in total
     # 8 × 2 s − 8 s = 8 s of stencil = 16 µs per particle per rank
     assert "at most 16 µs" in total
+
+
+def test_default_targets_with_repeated_runs(tmp_path):
+    """Other runs of the default at 10^6 (``--repeats``, each file read alone) put their own
+    ratios beside the run's: a KSP met in one run and missed in the other is said so, and
+    its note says what stands in the way."""
+    cpu = {s: 0.0 for s in bench.STAGES}
+    cpu.update({"stencil": 10.0, "pc setup": 2.0, "solve": 5.0})
+    runs = [_entry(2, 10**6, "lsq4p", iterations=25, delta=3e-11, cpu_times=cpu,
+                   cpu_ratios={"ksp": ksp, "total": 3 * ksp},
+                   ratios={"ksp": ksp, "total": 3 * ksp}, baseline={"cpu_ksp_s": 7.0 / ksp})
+            for ksp in (3.5, 4.5, 4.6)]
+    files = []
+    for i, e in enumerate(runs):
+        files.append(tmp_path / f"r{i}.json")
+        files[-1].write_text(json.dumps([e]))
+    proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "targets.py"),
+                           str(files[0]), "--repeats", str(files[1]), str(files[2])],
+                          capture_output=True, text=True, timeout=60, check=True)
+    (ksp,) = [ln for ln in proc.stdout.splitlines() if ln.startswith("| lsq4p at 10^6: KSP ≤")]
+    assert "3 runs: 3.50×, 4.50×, 4.60×" in ksp and ksp.endswith("| met in 1 of 3 runs |")
+    (total,) = [ln for ln in proc.stdout.splitlines()
+                if ln.startswith("| lsq4p at 10^6: total ≤ 8×")]
+    assert total.endswith("| **missed** |")  # 10.5, 13.5, 13.8 > 8
+    assert "- **lsq4p at 10^6: KSP ≤ 4×" in proc.stdout.split("#### The missed targets")[1]

@@ -277,6 +277,9 @@ scripts/run bench --particles 1500000 --summary docs/results/bench/bench_1p5e6.j
 scripts/run bench --domain box:0,0,0,1,1,1 --particles 100000 \\
     --summary docs/results/bench/bench_3d.json
 scripts/run bench --particles 1000000 4000000 --summary docs/results/bench/bench_quiet.json
+# the same 10^6 twice more, right after (FD5's short KSP varies most between runs)
+scripts/run bench --particles 1000000 --no-output \\
+    --summary docs/results/bench/bench_1e6_repeat1.json   # and bench_1e6_repeat2.json
 python -m sphpetsc bench --merge docs/results/bench/bench.json \\
     docs/results/bench/bench_1e6.json docs/results/bench/bench_1p5e6.json \\
     docs/results/bench/bench_3d.json docs/results/bench/bench_tta.json \\
@@ -285,7 +288,8 @@ python -m sphpetsc bench --merge docs/results/bench/bench.json \\
     --plot docs/results/bench/bench_stages.png
 # which targets are met:
 python benchmarks/targets.py docs/results/bench/bench.json docs/results/bench/bench_tta.json \\
-    --output docs/results/targets/targets.md
+    --output docs/results/targets/targets.md --repeats \\
+    docs/results/bench/bench_1e6_repeat1.json docs/results/bench/bench_1e6_repeat2.json
 ```
 
 - **A full solve**, every stage timed: particle generation, Morton partition, halo,
