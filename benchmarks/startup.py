@@ -339,8 +339,10 @@ scipy.stats (the *where* table) and the layouts no longer move with the installe
 most of the remaining 0.57 s outside the stages; `numba`, its 2 cached kernels and
 `meshio` are imported inside stages and count as in-process time.
 
-**Cold** (numba cache deleted): numba compiles the kernels a run calls, a few seconds
-here (the *cold* columns); paid once per machine (`cache=True`).
+**Cold** (numba cache deleted): numba compiles the kernels a run calls (the *cold*
+columns; about 15 s since the default's rows are one fused compiled pass and its local h
+compiled too); paid once per checkout (`cache=True`), and `scripts/setup` pays it: it ends
+with a small serial solve of the default scheme, so the first `scripts/run` is warm.
 """
 
 
