@@ -186,7 +186,9 @@ def page(result: dict) -> str:
         f"**A step costs {step / fresh:.2f}× a fresh solve** in CPU time ({step:.2f} s "
         f"against {fresh:.2f} s; wall {wstep / wfresh:.2f}×, {wstep:.2f} s against "
         f"{wfresh:.2f} s; target ≤ 0.6×) with the default (AMG reused while it pays, the "
-        "previous solution carried to the new positions as initial guess).",
+        "previous solution carried to the new positions as initial guess)"
+        + ("." if step <= 0.6 * fresh else
+           f": 0.6× is {0.6 * fresh:.2f} s, {step - 0.6 * fresh:.2f} s below a step."),
         "",
         *([result["remark"], ""] if result.get("remark") else []),
         f"Accuracy: max |u − u_fresh| over the steps {diff:.1e}, against δ ≥ {delta:.2e} "
@@ -289,13 +291,13 @@ NOTE = """## What stands in the way, and what pays
   worth about 7 iterations. The default renews it by the renewal rule of a replacement
   problem (`sphpetsc.pipeline.moving.judge_reuse`): when the next reuse, predicted from
   the last one and its growth, would cost more than the set-up's mean cost per solve so
-  far (set-up included). Here that reuses each set-up once (the "AMG reused in" column);
-  the previous rule (reuse until one reuse's extra iterations cost more than the set-up)
-  reused it twice, the second at 14 iterations. A new set-up at every step costs about
-  as much as the default (the table's second row is over steps 2–4 only, where the
-  default's own steps cost 0.68×; 2.10 against 2.09 s CPU over 8 steps in a run apart),
-  and a set-up kept for ever costs more as it ages (15 iterations on average over steps
-  2–4); with slower particles the reuse pays for longer.
+  far (set-up included); how often that reuses a set-up is the "AMG reused in" column.
+  Under load (5–6, a run of 2654169) it reused each set-up once, where the previous
+  rule (reuse until one reuse's extra iterations cost more than the set-up) reused it
+  twice, the second at 14 iterations; a new set-up at every step cost about as much as
+  the default there (2.10 against 2.09 s CPU over 8 steps in a run apart). The other
+  modes' rows of the table are over their few steps only; with slower particles the
+  reuse pays for longer.
 - **Against the target (not met).** What a step cannot spare is the rows (the "floor"
   line), the guess's fits and a solve of 7–12 iterations with a set-up every other
   step; the fresh solve pays the same rows plus its partition, a second halo attempt, a
@@ -303,10 +305,10 @@ NOTE = """## What stands in the way, and what pays
   time on rank 0 and 1, a run apart on the same code, a step with a new set-up): row
   kernel 0.56–0.59 s, KSP set-up 0.37–0.42 s (every other step), KSP solve 0.40–0.48 s
   (8 iterations), guess 0.21 s, the row-quality test 0.08–0.11 s, the PETSc matrix
-  0.09 s, the smoothing lengths' search 0.05 s. 0.6× of the fresh solve's CPU is about
-  1.75 s: ~0.3 s below a step today, more than the search (Verlet) and the matrix's
-  creation together could spare; what is left is the row kernel's fits (which a fresh
-  solve pays alike) and the AMG set-up and cycle.
+  0.09 s, the smoothing lengths' search 0.05 s. The gap to 0.6× (the headline) is more
+  than the search (Verlet) and the matrix's creation together could spare; what is left
+  is the row kernel's fits (which a fresh solve pays alike) and the AMG set-up and
+  cycle.
 - The machine is shared (the load average above): CPU times are less inflated by the
   load than wall times (the stage tables are wall), single steps still vary by ±20 %;
   the ratios are of means over the same steps.
