@@ -67,14 +67,20 @@ POOR_ROW_RATIO = 10.0
 _QUALITY_BLOCK = 1 << 16
 
 
-def _row_abs_sums(rows: LocalRows) -> np.ndarray:
-    """Σ_m |A_im| of every row, a block of rows at a time."""
-    m = len(rows.rows) if rows.rows is not None else len(rows.indptr) - 1
-    out = np.zeros(m)
+def _blocks(rows: LocalRows):
+    """The rows a block at a time: (lo, hi, the block's entries a:b, each entry's row in
+    the block) — temporaries of a block's size, not of the rows'."""
+    m = len(rows.indptr) - 1
     for lo in range(0, m, _QUALITY_BLOCK):
         hi = min(m, lo + _QUALITY_BLOCK)
         a, b = int(rows.indptr[lo]), int(rows.indptr[hi])
-        owner = np.repeat(np.arange(hi - lo), np.diff(rows.indptr[lo:hi + 1]))
+        yield lo, hi, a, b, np.repeat(np.arange(hi - lo), np.diff(rows.indptr[lo:hi + 1]))
+
+
+def _row_abs_sums(rows: LocalRows) -> np.ndarray:
+    """Σ_m |A_im| of every row, a block of rows at a time."""
+    out = np.zeros(len(rows.indptr) - 1)
+    for lo, hi, a, b, owner in _blocks(rows):
         out[lo:hi] = np.bincount(owner, weights=np.abs(rows.data[a:b]), minlength=hi - lo)
     return out
 
@@ -93,14 +99,11 @@ def row_quality(rows: LocalRows) -> tuple[np.ndarray, np.ndarray]:
     >>> diag.tolist(), ratio.tolist()
     ([1.0, -0.1], [0.5, inf])
     """
-    m = len(rows.rows)
+    m = len(rows.indptr) - 1
     absrow, diag = np.zeros(m), np.zeros(m)
     # a block of rows at a time: the temporaries (owner, |a|, the diagonal mask) stay
     # small instead of ~25 B per nonzero (the stencil stage's peak at 10^6 particles)
-    for lo in range(0, m, _QUALITY_BLOCK):
-        hi = min(m, lo + _QUALITY_BLOCK)
-        a, b = int(rows.indptr[lo]), int(rows.indptr[hi])
-        owner = np.repeat(np.arange(hi - lo), np.diff(rows.indptr[lo:hi + 1]))
+    for lo, hi, a, b, owner in _blocks(rows):
         data = rows.data[a:b]
         absrow[lo:hi] = np.bincount(owner, weights=np.abs(data), minlength=hi - lo)
         on_diag = rows.indices[a:b] == rows.rows[lo:hi][owner]

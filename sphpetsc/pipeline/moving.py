@@ -200,6 +200,7 @@ def carried_guess(old: np.ndarray, new: np.ndarray, u: np.ndarray,
         return u.copy()
     if dim == 2 and _compiled():
         from sphpetsc.fit.compiled import particle_around
+        from sphpetsc.fit.widening import NOT_DETERMINED, UNCOVERED
         from sphpetsc.neighbours.cells import build_cells
 
         cells = build_cells(old, np.arange(m), k)
@@ -207,9 +208,9 @@ def carried_guess(old: np.ndarray, new: np.ndarray, u: np.ndarray,
         nb, c, _, code = particle_around(cells, degree, k, old, q)
         c = c.reshape(m, 2, k)
         nb = nb.reshape(m, 2, k)[:, 0]
-        # the kernels' codes: 1 a rank-deficient fit, 2 a query outside the fit's disk
-        # (a move longer than the k-th distance; its coefficients are not written)
-        undetermined = (code == 1) | (code == 2)
+        # a rank-deficient fit, or a query outside the fit's disk (a move longer than the
+        # k-th distance; its coefficients are not written)
+        undetermined = (code == NOT_DETERMINED) | (code == UNCOVERED)
     else:
         from sphpetsc.fit.least_squares import fit, nearest_neighbours
 
