@@ -8,8 +8,8 @@ Writes ``docs/results/compiled_kernel/compiled_kernel.md`` (``--out``) with:
   index / fits / the stencil's own numpy (``benchmarks/profile_stencil.py``), wall and CPU
   time, the compiled kernel against the numpy path (``SPHPETSC_BACKEND=numpy``), against
   the targets of issue 11 (≤ 15, ≤ 65, ≤ 140 µs);
-* with ``--before DIR`` (a directory holding an older copy of the package renamed
-  ``sphpetsc_before``, e.g. ``git archive <commit> sphpetsc``), that copy's compiled kernel
+* with ``--before REV`` (a git revision, exported and renamed ``sphpetsc_before`` by
+  ``shared.export_library``; or a folder that holds such a copy), that copy's compiled kernel
   beside it, measured in the same process and interleaved with this one (run by run, the
   order alternating), and the ratio of the best CPU times; ``--notes FILE`` appends a
   paragraph (e.g. the reason for a regression) to the page;
@@ -24,7 +24,7 @@ Writes ``docs/results/compiled_kernel/compiled_kernel.md`` (``--out``) with:
   ``--repeats``, and how far their matrices differ.
 
     .venv/bin/python benchmarks/compiled_kernel.py [--particles 40000] [--numpy-particles
-        10000] [--repeats 3] [--before DIR] [--notes FILE] [--skip-compile] [--skip-run]
+        10000] [--repeats 3] [--before REV] [--notes FILE] [--skip-compile] [--skip-run]
         [--skip-stencil] [--three-d 20000 [--out-3d FILE]]
 """
 
@@ -47,6 +47,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 import profile_stencil  # noqa: E402
+from shared import before_library  # noqa: E402
 
 #: issue 11's targets, µs per particle per rank (the compiled peer's per-node cost)
 TARGETS = {"lsq": 15.0, "lsq4": 65.0, "lsq6": 140.0}
@@ -115,7 +116,8 @@ def main(argv=None) -> None:
                     help="particles of the (slow) numpy reference runs")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--before", default=None,
-                    help="directory with an older copy of the package named sphpetsc_before")
+                    help="an older library: a git revision, or a folder holding it as the "
+                         "package sphpetsc_before")
     ap.add_argument("--presets", default="lsq,lsq4,lsq6")
     ap.add_argument("--skip-compile", action="store_true")
     ap.add_argument("--skip-run", action="store_true", help="no scripts/run timing")
@@ -131,6 +133,8 @@ def main(argv=None) -> None:
                     help="only the 3D table, at this many particles in the cube")
     ap.add_argument("--out-3d", default=str(page / "compiled_kernel_3d.md"))
     args = ap.parse_args(argv)
+    if args.before:
+        args.before = before_library(args.before)
     if args.three_d:
         lines = ["# The compiled 3D row sums", "", "Written by `" + " ".join(
             ["benchmarks/compiled_kernel.py", *(argv or sys.argv[1:])]) + "`.", ""]

@@ -42,6 +42,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import numpy as np  # noqa: E402
+from shared import before_library  # noqa: E402
 
 from sphpetsc.fit.protocol import Interpolator  # noqa: E402
 from sphpetsc.pipeline.memory import peak_rss_mb  # noqa: E402
@@ -268,7 +269,7 @@ def write_page(args, argv: list[str]) -> None:
         for lab in order:
             runs[lab].append(_child(args, args.before if lab != "this code" else None))
     load1 = os.getloadavg()
-    shown = ["DIR" if a == args.before else a for a in argv]
+    shown = argv
     lines = [f"# The {args.scheme} stencil of one rank, phase by phase", "",
              "Written by `benchmarks/profile_stencil.py " + " ".join(shown) + "`.", "",
              f"`assemble_rows` on {args.particles:,} {args.layout} particles of the unit "
@@ -317,12 +318,17 @@ def main(argv=None) -> int:
     ap.add_argument("--page", default=None,
                     help="write a Markdown page of the profile (each run in its own process)")
     ap.add_argument("--before", default=None,
-                    help="with --page: a directory holding an older copy of the package "
-                         "(e.g. git archive <commit> sphpetsc), profiled in alternation")
+                    help="with --page: an older library, profiled in alternation: a git "
+                         "revision, or a folder holding it as the package sphpetsc")
     ap.add_argument("--before-label", default="before", help="its name on the page")
     args = ap.parse_args(argv)
     if args.page:
-        write_page(args, list(sys.argv[1:] if argv is None else argv))
+        argv = list(sys.argv[1:] if argv is None else argv)
+        if args.before:  # a folder is this machine's: the page names it DIR
+            if Path(args.before).is_dir():
+                argv = ["DIR" if a == args.before else a for a in argv]
+            args.before = before_library(args.before, "sphpetsc")
+        write_page(args, argv)
         return 0
     pkg = importlib.import_module(args.package)  # imports before RSS
     _module(args.package, "fit.interpolation", "interpolation")

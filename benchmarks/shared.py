@@ -7,9 +7,14 @@ Helpers that tests use as well live in the package (``sphpetsc.studies.particle_
 
 from __future__ import annotations
 
+import atexit
 import os
+import re
 import shlex
+import shutil
 import subprocess
+import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -87,3 +92,55 @@ def fitted_order(rows: list[dict], key: str = "delta", dim: int = 2) -> float | 
         return None
     x = -np.log([r["n"] for r in rs]) / dim
     return float(np.polyfit(x, np.log([r[key] for r in rs]), 1)[0])
+
+
+def export_library(rev: str, dest: Path, *, package: str = "sphpetsc",
+                   files_from: str | None = None, files: tuple[str, ...] = (),
+                   patches: tuple[str, ...] = ()) -> Path:
+    """The library at git revision ``rev`` as the package ``package`` in the new folder
+    ``dest``; returns ``dest`` (put it first on ``sys.path`` or ``PYTHONPATH``).
+
+    ``files`` are taken from revision ``files_from`` instead, then ``patches`` are applied
+    (``patch -p1``). A ``package`` other than ``sphpetsc`` renames the copy and rewrites
+    its own absolute imports, so an older library loads in the same process as this one
+    (the benchmarks' ``--before``). The .pyc files are compiled; the numba cache starts
+    empty beside the copy's sources.
+    """
+    dest.mkdir(parents=True)
+    archive = subprocess.run(["git", "archive", rev, "sphpetsc"], cwd=ROOT, check=True,
+                             capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(dest)], input=archive, check=True)
+    for f in files if files_from else ():
+        text = subprocess.run(["git", "show", f"{files_from}:{f}"], cwd=ROOT, check=True,
+                              capture_output=True).stdout
+        (dest / f).write_bytes(text)
+    for p in patches:
+        subprocess.run(["patch", "-s", "-p1", "-i", str(Path(p).resolve())], cwd=dest,
+                       check=True)
+    if package != "sphpetsc":
+        (dest / "sphpetsc").rename(dest / package)
+        word = re.compile(r"\bsphpetsc\b")
+        for src in (dest / package).rglob("*.py"):
+            src.write_text(word.sub(package, src.read_text()))
+    subprocess.run([sys.executable, "-m", "compileall", "-q", str(dest / package)],
+                   check=True)
+    return dest
+
+
+def before_library(spec: str, package: str = "sphpetsc_before") -> str:
+    """The folder that holds the older library a ``--before SPEC`` names: SPEC itself when
+    it is a folder that has ``package`` in it, else the git revision SPEC exported there
+    by :func:`export_library` (into a temporary folder removed when the process ends)."""
+    if (Path(spec) / package).is_dir():
+        return spec
+    if Path(spec).exists():
+        raise SystemExit(f"--before {spec}: that folder has no package {package!r}; give a "
+                         f"git revision (e.g. HEAD~3) or a folder that holds {package}/")
+    probe = subprocess.run(["git", "rev-parse", "--verify", "--quiet", f"{spec}^{{commit}}"],
+                           cwd=ROOT, capture_output=True, text=True)
+    if probe.returncode:
+        raise SystemExit(f"--before {spec}: neither a folder nor a git revision of this "
+                         "repository; give a commit (e.g. HEAD~3) or a folder")
+    tmp = Path(tempfile.mkdtemp(prefix="sphpetsc-before-"))
+    atexit.register(shutil.rmtree, tmp, True)
+    return str(export_library(spec, tmp / "lib", package=package))

@@ -36,7 +36,7 @@ import time
 from datetime import datetime, timezone
 from pathlib import Path
 
-from shared import MPI_ENV, ROOT
+from shared import MPI_ENV, ROOT, export_library
 
 from sphpetsc.studies.common import write_text
 
@@ -109,26 +109,6 @@ def where(tree: Path) -> dict:
     if not line:
         raise RuntimeError(proc.stderr[-2000:])
     return json.loads(line[0][6:])
-
-
-def export(rev: str, dest: Path, files_from: str | None = None,
-           patches: tuple[str, ...] = ()) -> Path:
-    """The package at ``rev`` (with ``FILES`` from ``files_from``, then ``patches``
-    applied) in ``dest``, its .pyc compiled."""
-    dest.mkdir(parents=True)
-    arch = subprocess.run(["git", "archive", rev, "sphpetsc"], cwd=ROOT, check=True,
-                          capture_output=True).stdout
-    subprocess.run(["tar", "-x", "-C", str(dest)], input=arch, check=True)
-    if files_from:
-        for f in FILES:
-            text = subprocess.run(["git", "show", f"{files_from}:{f}"], cwd=ROOT, check=True,
-                                  capture_output=True).stdout
-            (dest / f).write_bytes(text)
-    for p in patches:
-        subprocess.run(["patch", "-s", "-p1", "-i", str(Path(p).resolve())], cwd=dest,
-                       check=True)
-    subprocess.run([PY, "-m", "compileall", "-q", str(dest / "sphpetsc")], check=True)
-    return dest
 
 
 def drop_numba_cache(tree: Path) -> None:
@@ -374,11 +354,12 @@ def main(argv=None) -> int:
         return 0
     tmp = Path(tempfile.mkdtemp(prefix="sphpetsc-startup-"))
     try:
-        trees = {"after": export(args.rev, tmp / "after", patches=tuple(args.patch))}
+        trees = {"after": export_library(args.rev, tmp / "after", patches=tuple(args.patch))}
         if args.before:
-            trees["before"] = export(args.rev, tmp / "before", files_from=args.before)
+            trees["before"] = export_library(args.rev, tmp / "before", files_from=args.before,
+                                              files=FILES)
         elif args.baseline or args.patch:
-            trees["before"] = export(args.baseline or args.rev, tmp / "before")
+            trees["before"] = export_library(args.baseline or args.rev, tmp / "before")
         res = {"command": COMMAND, "rev": _short(args.rev),
                "before": _short(args.before) if args.before else None,
                "baseline": _short(args.baseline) if args.baseline else None,
