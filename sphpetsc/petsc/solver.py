@@ -16,6 +16,7 @@ import numpy as np
 from sphpetsc.exceptions import SolverError
 
 __all__ = [
+    "CONVERSION_TIMES",
     "DEFAULT_OPTIONS",
     "OPTIONS_PREFIX",
     "SINGULAR_OPTIONS",
@@ -265,6 +266,10 @@ def build_matrix(comm, own_range: tuple[int, int], n_global: int, indptr: np.nda
 #: (docs/results/bench/bench.md, the memory of each stage).
 HYPRE_MATRIX_FROM = 200_000
 
+#: (wall, CPU) seconds of this process's last in-place conversion by :func:`hypre_operator`
+#: (for the bench, which counts it in every repeat of a solve: only a first solve pays it).
+CONVERSION_TIMES: list[tuple[float, float]] = []
+
 
 def hypre_operator(ksp, A) -> bool:
     """Make the AIJ matrix ``A``, the operator and preconditioning matrix of ``ksp``, hypre's
@@ -287,8 +292,10 @@ def hypre_operator(ksp, A) -> bool:
             or A.getSize()[0] < HYPRE_MATRIX_FROM
             or A.getType() not in (PETSc.Mat.Type.MPIAIJ, PETSc.Mat.Type.SEQAIJ)):
         return False
+    t0, c0 = time.perf_counter(), time.process_time()
     A.convert(PETSc.Mat.Type.HYPRE, A)
     ksp.setOperators(A, A)
+    CONVERSION_TIMES[:] = [(time.perf_counter() - t0, time.process_time() - c0)]
     return True
 
 

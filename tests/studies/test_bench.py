@@ -77,6 +77,57 @@ def test_baseline_is_pinned_and_best_of_three(small_bench):
     assert e["solver_options"]["ksp_rtol"] == "1e-10"
     assert e["solver_options"]["pc_hypre_boomeramg_coarsen_type"] == "HMIS"
     assert 1e-10 * 0.01 < e["relative_residual"] <= 1e-10
+    # the method's KSP is the best of as many fresh KSPs as the baseline's
+    assert len(e["ksp_runs_s"]) == 3 and e["ksp_s"] == pytest.approx(min(e["ksp_runs_s"]))
+    # 2,000 unknowns stay PETSc AIJ (below HYPRE_MATRIX_FROM): no conversion to count
+    assert e["conversion_s"] == 0.0 and b["conversion_s"] == 0.0
+
+
+class _Clock:
+    """Stage times that a fake solve advances (what best_ksp reads of a Stages)."""
+
+    def __init__(self):
+        self.times: dict = {}
+        self.cpu: dict = {}
+
+    def add(self, stage, wall, cpu):
+        self.times[stage] = self.times.get(stage, 0.0) + wall
+        self.cpu[stage] = self.cpu.get(stage, 0.0) + cpu
+
+
+def test_best_ksp_counts_the_conversion_in_every_repeat():
+    """Only the first solve converts A to hypre (0.5 s wall, 0.4 s CPU, inside its PC
+    setup): every repeat is charged it, so a repeat cannot win by skipping it."""
+    from mpi4py import MPI
+
+    from sphpetsc.petsc import solver
+
+    clock = _Clock()
+    setups, solves = [1.5, 1.0, 1.1], [2.0, 1.5, 1.2]
+
+    def solve(i):
+        if i == 0:
+            solver.CONVERSION_TIMES[:] = [(0.5, 0.4)]
+        clock.add("pc setup", setups[i], setups[i] - 0.1)
+        clock.add("solve", solves[i], solves[i])
+        return f"solution {i}"
+
+    got = measure.best_ksp(MPI.COMM_SELF, clock, solve, 3)
+    assert got["solution"] == "solution 2"
+    assert got["runs"] == pytest.approx([3.5, 3.0, 2.8])
+    assert got["times"] == pytest.approx({"pc setup": 1.6, "solve": 1.2})
+    assert got["cpu_runs"] == pytest.approx([3.4, 2.8, 2.6])
+    assert got["conversion_s"] == 0.5 and got["conversion_cpu_s"] == 0.4
+    # one solve: its own times as they are (the conversion is already in them)
+    clock2 = _Clock()
+
+    def once(i):
+        solver.CONVERSION_TIMES[:] = [(0.5, 0.4)]
+        clock2.add("pc setup", 1.5, 1.4)
+        clock2.add("solve", 2.0, 2.0)
+
+    one = measure.best_ksp(MPI.COMM_SELF, clock2, once, 1)
+    assert one["runs"] == pytest.approx([3.5]) and one["repeats_s"] == 0.0
 
 
 @pytest.mark.mpi

@@ -2,9 +2,11 @@
 FD5 5-point baseline solved in the same run on the same ranks.
 
 Both go through the public pipeline (:func:`sphpetsc.assemble`, then
-:meth:`~sphpetsc.api.LinearSystem.solve`); the baseline's "best of R" is R solves with
-:data:`BASELINE_OPTIONS` on one assembled FD5 system (each solve a fresh KSP, so each pays
-its own AMG set-up).
+:meth:`~sphpetsc.api.LinearSystem.solve`), and both sides' KSP is the best of R solves of
+one assembled system (:func:`best_ksp`): each solve a fresh KSP, so each pays its own AMG
+set-up; a large system's first solve also hands A to hypre in place
+(:func:`~sphpetsc.petsc.solver.hypre_operator`), which the later ones find done, so that
+conversion is timed on its own and counted in every repeat.
 """
 
 from __future__ import annotations
@@ -16,11 +18,11 @@ import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 from sphpetsc import api
 from sphpetsc.geometry.shapes import UnitSquare
-from sphpetsc.petsc.solver import DEFAULT_OPTIONS, OPTIONS_PREFIX, Stages
+from sphpetsc.petsc.solver import CONVERSION_TIMES, DEFAULT_OPTIONS, OPTIONS_PREFIX, Stages
 from sphpetsc.pipeline.memory import current_rss_mb, peak_rss_mb, reset_peak_rss
 from sphpetsc.problems.problem import get_problem
 from sphpetsc.studies.bench.machine import load_average, machine_info, utc_now
@@ -34,6 +36,7 @@ __all__ = [
     "MemoryStages",
     "baseline_options",
     "bench_entry",
+    "best_ksp",
     "effective_options",
     "format_entry",
     "format_seconds",
@@ -159,6 +162,58 @@ def _max_time(comm, seconds: float) -> float:
     return comm.allreduce(seconds, op=MPI.MAX)
 
 
+def best_ksp(comm, stages: Stages, solve: Callable[[int], Any], repeat: int) -> dict:
+    """Call ``solve(i)`` ``repeat`` times (at least once; each a fresh KSP on one assembled
+    system, timed in ``stages``) and keep the fastest KSP, every repeat paying the same
+    costs (collective).
+
+    Only the first solve of a large system converts A to hypre's matrix in place (the later
+    ones find it converted): that conversion's time (rank by rank) is taken out of the run
+    that paid it and added to every run's PC setup, as an AIJ operator would make each set-up
+    pay it.
+
+    Returns
+    -------
+    dict
+        ``solution`` (the last solve's result), ``times`` and ``cpu_times`` (the PC setup and
+        solve of the run fastest by wall time, and of the run fastest by CPU time, maximum
+        over ranks), ``runs`` (every run's setup + solve wall seconds), ``cpu_runs``,
+        ``conversion_s`` and ``conversion_cpu_s`` (maximum over ranks, 0 if none), and
+        ``repeats_s``: the wall time of the runs after the first (maximum over ranks).
+    """
+    local: list[tuple[dict, dict]] = []
+    conv = (0.0, 0.0)
+    sol = None
+    t_first = time.perf_counter()
+    for i in range(max(1, repeat)):
+        if i == 1:
+            t_first = time.perf_counter()
+        before, cpu_before = dict(stages.times), dict(stages.cpu)
+        CONVERSION_TIMES.clear()
+        sol = solve(i)
+        wall = {s: stages.times.get(s, 0.0) - before.get(s, 0.0) for s in KSP_STAGES}
+        cpu = {s: stages.cpu.get(s, 0.0) - cpu_before.get(s, 0.0) for s in KSP_STAGES}
+        if CONVERSION_TIMES:  # this run converted A: its own part, added back below
+            conv = CONVERSION_TIMES[0]
+            wall["pc setup"] -= conv[0]
+            cpu["pc setup"] -= conv[1]
+        local.append((wall, cpu))
+    repeats = time.perf_counter() - t_first if repeat > 1 else 0.0
+
+    def with_conversion(t: dict, c: float) -> dict:
+        return {s: _max_time(comm, v + (c if s == "pc setup" else 0.0)) for s, v in t.items()}
+
+    walls = [with_conversion(w, conv[0]) for w, _ in local]
+    cpus = [with_conversion(c, conv[1]) for _, c in local]
+    return {"solution": sol,
+            "times": min(walls, key=lambda t: sum(t.values())),
+            "cpu_times": min(cpus, key=lambda t: sum(t.values())),
+            "runs": [sum(t.values()) for t in walls], "cpu_runs": [sum(t.values()) for t in cpus],
+            "conversion_s": _max_time(comm, conv[0]),
+            "conversion_cpu_s": _max_time(comm, conv[1]),
+            "repeats_s": _max_time(comm, repeats)}
+
+
 def _output_dir(comm, root: str | None, tag: str) -> tuple[str, bool]:
     """The folder of one run's VTU output (the same on every rank) and whether it is
     temporary."""
@@ -190,7 +245,8 @@ def bench_problem(solution: str, dim: int = 2):
 
 def measure_solve(comm, n: int, scheme, solution: str = "u3", layout: str = "halton",
                   seed: int = 0, output_root: str | None = None, write_output: bool = True,
-                  petsc_options: Mapping[str, Any] | None = None, domain=None) -> dict:
+                  petsc_options: Mapping[str, Any] | None = None, domain=None,
+                  repeat: int = 1) -> dict:
     """One full solve on ``n`` interior particles, every stage timed (collective).
 
     Parameters
@@ -211,14 +267,20 @@ def measure_solve(comm, n: int, scheme, solution: str = "u3", layout: str = "hal
     domain : Domain, optional
         Where the particles are (default the unit square); a 3D domain solves the 3D
         analogue of ``solution``.
+    repeat : int
+        Solve the assembled system this many times, each with a fresh KSP, and report the
+        fastest PC setup + solve (:func:`best_ksp`: the conversion of A to hypre's matrix,
+        which only the first solve does, counted in every one).
 
     Returns
     -------
     dict
         The solution's summary (:meth:`~sphpetsc.api.Solution.to_dict`) with ``times``
         holding every stage in :data:`STAGES` order, ``total_s`` (end to end, max over
-        ranks), ``peak_rss_mb`` (per rank, this run's peak), ``rss_at_start_mb``,
-        ``rss_reset``, ``peak_rss_after_stage_mb`` and ``solver_options``.
+        ranks, with the first solve: the repeats' time left out), ``ksp_runs``,
+        ``conversion_s``, ``conversion_cpu_s`` (:func:`best_ksp`), ``peak_rss_mb`` (per
+        rank, this run's peak), ``rss_at_start_mb``, ``rss_reset``,
+        ``peak_rss_after_stage_mb`` and ``solver_options``.
     """
     reset = start_run(comm)
     stages = MemoryStages(comm, resettable=reset)
@@ -231,10 +293,17 @@ def measure_solve(comm, n: int, scheme, solution: str = "u3", layout: str = "hal
     # the matrix and the KSP are freed before the output, as a one-call solve does
     with api.assemble(parts, problem, scheme, stages=stages) as system:
         del parts  # the system holds its own, partitioned: not a second set in the solve
-        sol = system.solve(petsc_options=dict(petsc_options) if petsc_options else None)
+
+        def solve(i: int):
+            # the first as a user's default solve; the repeats with a fresh KSP each
+            opts = dict(petsc_options or {})
+            return system.solve(petsc_options=opts if opts or i else None)
+
+        best = best_ksp(comm, stages, solve, repeat)
+        sol = best["solution"]
         options = effective_options(system.solver)
     info = sol.to_dict()
-    times = dict(info["times"])
+    times = {**info["times"], **best["times"]}
     folder, temporary = None, False
     try:
         if write_output:
@@ -245,7 +314,7 @@ def measure_solve(comm, n: int, scheme, solution: str = "u3", layout: str = "hal
                 api.write(sol, folder + "/", gradient=False)
             times["output"] = stages.reduced()["output"]
         comm.Barrier()
-        total = _max_time(comm, time.perf_counter() - t0)
+        total = _max_time(comm, time.perf_counter() - t0) - best["repeats_s"]
     finally:
         if temporary:
             _remove_dir(comm, folder)
@@ -255,7 +324,10 @@ def measure_solve(comm, n: int, scheme, solution: str = "u3", layout: str = "hal
     info["peak_rss_mb"] = comm.allgather(round(stages.peak(), 1))
     info["rss_at_start_mb"] = rss0
     info["rss_reset"] = reset
-    info["cpu_times"] = {s: t for s, t in stages.reduced_cpu().items()}
+    info["cpu_times"] = {**stages.reduced_cpu(), **best["cpu_times"]}
+    info["ksp_runs"] = best["runs"]
+    info["conversion_s"] = best["conversion_s"]
+    info["conversion_cpu_s"] = best["conversion_cpu_s"]
     for key, got in (("peak_rss_after_stage_mb", stages.hwm),
                      ("stage_peak_rss_mb", stages.stage_peak),
                      ("rss_after_stage_mb", stages.rss_after),
@@ -274,44 +346,37 @@ def measure_baseline(comm, n: int, solution: str = "u3", repeat: int = 3,
 
     The FD5 system is assembled once and solved ``repeat`` times, each with a fresh KSP;
     the fastest PC setup + solve is reported (the yardstick should be as little noisy as
-    it can be).
+    it can be), every run paying the conversion of A to hypre's matrix that only the first
+    does (:func:`best_ksp`), as the method's runs do.
 
     Returns
     -------
     dict
         The last solve's summary, with ``times`` (assembly stages and the fastest KSP
-        run's), ``ksp_runs`` (setup + solve of every run), ``peak_rss_mb``, ``rss_reset``
-        and ``solver_options``.
+        run's), ``ksp_runs`` (setup + solve of every run), ``conversion_s``,
+        ``conversion_cpu_s``, ``peak_rss_mb``, ``rss_reset`` and ``solver_options``.
     """
     if dim == 3:
         return _measure_fd7(comm, n, solution, repeat, petsc_options)
     reset = start_run(comm)
     stages = Stages(comm)
     opts = baseline_options(petsc_options)
-    runs: list[dict[str, float]] = []
     with stages("particles"):
         parts = api.make_particles(comm, UnitSquare(), n, "grid", 0)
     with api.assemble(parts, get_problem(solution), api.get_method("fd5"),
                       stages=stages) as system:
-        cpu_runs: list[dict[str, float]] = []
-        for _ in range(max(1, repeat)):
-            before, cpu_before = dict(stages.times), dict(stages.cpu)
-            sol = system.solve(petsc_options=opts)
-            runs.append(stages.increments(before, KSP_STAGES))
-            cpu_runs.append(stages.increments(cpu_before, KSP_STAGES, cpu=True))
+        best = best_ksp(comm, stages, lambda i: system.solve(petsc_options=opts), repeat)
         options = effective_options(system.solver)
     del parts
-    info = sol.to_dict()
-    best = min(runs, key=lambda t: sum(t.values()))
-    info["times"] = {**{k: v for k, v in info["times"].items() if k not in KSP_STAGES},
-                     **best}
+    info = best["solution"].to_dict()
+    info["times"] = {**info["times"], **best["times"]}
     info["peak_rss_mb"] = comm.allgather(round(peak_rss_mb(), 1))
     info["rss_reset"] = reset
     info["solver_options"] = options
-    info["ksp_runs"] = [sum(t.values()) for t in runs]
-    cpu_all = stages.reduced_cpu()
-    info["cpu_times"] = {**{k: v for k, v in cpu_all.items() if k not in KSP_STAGES},
-                         **min(cpu_runs, key=lambda t: sum(t.values()))}
+    info["ksp_runs"] = best["runs"]
+    info["conversion_s"] = best["conversion_s"]
+    info["conversion_cpu_s"] = best["conversion_cpu_s"]
+    info["cpu_times"] = {**stages.reduced_cpu(), **best["cpu_times"]}
     return info
 
 
@@ -328,35 +393,33 @@ def _measure_fd7(comm, n: int, solution: str, repeat: int,
     problem = bench_problem(solution, 3)
     with stages("assembly"):
         A, b, pts, _, total = fd7_system(comm, n, problem)
-    runs, cpu_runs = [], []
     x = A.createVecRight()
+    options: dict = {}
+
+    def solve(i: int):
+        x.set(0.0)
+        solver = KrylovSolver(A, None, opts)
+        try:
+            options.update(effective_options(solver))
+            return solver.solve(b, x, stages)
+        finally:
+            solver.destroy()
+
     try:
-        for _ in range(max(1, repeat)):
-            before, cpu_before = dict(stages.times), dict(stages.cpu)
-            x.set(0.0)
-            solver = KrylovSolver(A, None, opts)
-            try:
-                sinfo = solver.solve(b, x, stages)
-                options = effective_options(solver)
-            finally:
-                solver.destroy()
-            runs.append(stages.increments(before, KSP_STAGES))
-            cpu_runs.append(stages.increments(cpu_before, KSP_STAGES, cpu=True))
+        best = best_ksp(comm, stages, solve, repeat)
+        sinfo = best["solution"]
         delta = fd7_delta(comm, x, pts, problem)
         nonzeros = int(A.getInfo()["nz_used"])
     finally:
         for obj in (x, A, b):
             obj.destroy()
-    cpu_all = stages.reduced_cpu()
     return {
         "interior_particles": total, "iterations": sinfo.iterations,
         "converged_reason": sinfo.converged_reason, "delta": delta, "nonzeros": nonzeros,
-        "times": {**{k: v for k, v in stages.reduced().items() if k not in KSP_STAGES},
-                  **min(runs, key=lambda t: sum(t.values()))},
-        "cpu_times": {**{k: v for k, v in cpu_all.items() if k not in KSP_STAGES},
-                      **min(cpu_runs, key=lambda t: sum(t.values()))},
+        "times": {**stages.reduced(), **best["times"]},
+        "cpu_times": {**stages.reduced_cpu(), **best["cpu_times"]},
         "peak_rss_mb": comm.allgather(round(peak_rss_mb(), 1)), "rss_reset": reset,
-        "solver_options": options, "ksp_runs": [sum(t.values()) for t in runs],
+        "solver_options": options, "ksp_runs": best["runs"],
     }
 
 
@@ -366,13 +429,15 @@ def bench_entry(comm, n: int, scheme, *, solution: str = "u3", layout: str = "ha
                 domain=None) -> dict:
     """The summary object of one (ranks, N): stages, ratios, memory, baseline (collective).
 
-    ``baseline_repeat`` 0 solves no baseline (then ``ratios`` and ``baseline`` are None).
+    ``baseline_repeat`` 0 solves no baseline (then ``ratios`` and ``baseline`` are None);
+    otherwise both the method's and the baseline's KSP are the best of that many fresh
+    KSPs on their assembled systems, with the same rule (:func:`best_ksp`).
     ``domain`` (default the unit square): a 3D one compares with FD7 instead of FD5.
     """
     load0 = load_average()
     dim = int(getattr(domain, "dim", 2))
     info = measure_solve(comm, n, scheme, solution, layout, seed, output_root, write_output,
-                         petsc_options, domain)
+                         petsc_options, domain, repeat=max(1, baseline_repeat))
     times = info["times"]
     nint = info["interior_particles"]
     presolve = sum(times.get(s, 0.0) for s in PRESOLVE_STAGES)
@@ -413,6 +478,9 @@ def bench_entry(comm, n: int, scheme, *, solution: str = "u3", layout: str = "ha
         "gap_peak_rss_mb": info["gap_peak_rss_mb"],
         "cpu_times": info["cpu_times"],
         "cpu_ratios": None,
+        "ksp_runs_s": info["ksp_runs"],
+        "conversion_s": info["conversion_s"],
+        "conversion_cpu_s": info["conversion_cpu_s"],
         "solver_options": info["solver_options"],
         "baseline": None,
     }
@@ -438,6 +506,8 @@ def bench_entry(comm, n: int, scheme, *, solution: str = "u3", layout: str = "ha
             "unknowns": b["interior_particles"],
             "pc_setup_s": bt.get("pc setup"), "solve_s": bt.get("solve"),
             "ksp_s": bksp, "ksp_runs_s": b["ksp_runs"], "assembly_s": bt.get("assembly"),
+            "conversion_s": b.get("conversion_s", 0.0),
+            "conversion_cpu_s": b.get("conversion_cpu_s", 0.0),
             "times": bt,
             "iterations": b["iterations"], "converged_reason": b["converged_reason"],
             "delta": b["delta"], "nonzeros": b["nonzeros"], "peak_rss_mb": b["peak_rss_mb"],
@@ -500,10 +570,17 @@ def format_entry(e: dict) -> str:
                and name in after else "")
         lines.append(f"  {name:<18}{t:>9.3f}{ratio:>8}{'–' if c is None else f'{c:.3f}':>9}"
                      f"{cratio:>8}{1e6 * t / n:>9.2f}{mem}")
+    runs = e.get("ksp_runs_s") or []
+    if len(runs) > 1:
+        lines.append(f"  KSP: best of {len(runs)} fresh KSPs "
+                     f"({', '.join(f'{t:.3f}' for t in runs)} s), each with A's conversion to "
+                     f"hypre ({e.get('conversion_s') or 0.0:.3f} s, CPU "
+                     f"{e.get('conversion_cpu_s') or 0.0:.3f} s)")
     if b:
         lines.append(f"  baseline {base} on a grid of {b['unknowns']:,} unknowns: PC setup "
                      f"{b['pc_setup_s']:.3f} s + solve {b['solve_s']:.3f} s = {bksp:.3f} s "
-                     f"(best of {len(b['ksp_runs_s'])}; CPU {bcpu or 0.0:.3f} s), "
+                     f"(best of {len(b['ksp_runs_s'])}, each with A's conversion to hypre, "
+                     f"{b.get('conversion_s') or 0.0:.3f} s; CPU {bcpu or 0.0:.3f} s), "
                      f"{b['iterations']} iterations")
     rss = e["peak_rss_mb"]
     lines.append(f"  peak RSS per rank (MB): {', '.join(f'{v:.0f}' for v in rss)} "
