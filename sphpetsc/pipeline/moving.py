@@ -12,9 +12,9 @@ import numpy as np
 
 from sphpetsc.particles.container import Particles
 
-__all__ = ["GUESS_DEGREE", "GUESS_MODES", "GUESS_NEIGHBOURS", "REUSE_RETRY", "STRAY_LIMIT",
-           "carried_guess", "cover_boxes", "initial_guess", "judge_reuse", "moved_points",
-           "retag_moved_boundary", "setup_record"]
+__all__ = ["GUESS_DEGREE", "GUESS_MODES", "GUESS_NEIGHBOURS", "GUESS_SKIN", "REUSE_RETRY",
+           "STRAY_LIMIT", "GuessLists", "carried_guess", "cover_boxes", "initial_guess",
+           "judge_reuse", "moved_points", "retag_moved_boundary", "setup_record"]
 
 #: :meth:`~sphpetsc.api.LinearSystem.update_positions` partitions again when more than
 #: this fraction of some rank's particles have left its key range along the curve.
@@ -29,6 +29,12 @@ GUESS_DEGREE = {2: 4, 3: 2}
 #: Nearest earlier positions (of this rank's unknowns) in each of those fits, by
 #: dimension (4/3 and 2 times the fits' monomials).
 GUESS_NEIGHBOURS = {2: 20, 3: 20}
+#: The carried guess's neighbour lists are kept across updates (Verlet-style) until the
+#: particles have moved, summed over the updates since the lists were found, more than this
+#: many mean spacings: a guess's fit needs a neighbourhood, not the nearest. Measured on
+#: 10^5 Halton particles moved 0.1 dx, sin(3x)cos(2y) + x³ carried: rms error 3.7e-13 on
+#: the 20 nearest, 4.3e-13 on lists found 0.5 dx earlier, 7.9e-13 at 1 dx, 3.4e-12 at 2.
+GUESS_SKIN = 0.5
 #: ``initial_guess`` of :meth:`~sphpetsc.api.LinearSystem.update_positions`: True (the
 #: same as ``"carried"``), ``"carried"``, ``"previous"`` or False.
 GUESS_MODES = (True, False, "carried", "previous")
@@ -153,8 +159,45 @@ def cover_boxes(points: np.ndarray, cell: float) -> np.ndarray:
                       np.maximum.reduceat(p, starts, axis=0)])
 
 
+class GuessLists:
+    """The neighbour lists of :func:`carried_guess`, kept across updates while the
+    particles have moved less than :data:`GUESS_SKIN` spacings since they were found.
+
+    Attributes
+    ----------
+    lists : ndarray of int (m, k) or None
+        Each unknown's k nearest at the positions they were found at (row indices).
+    drift : float
+        The largest move of one particle, summed over the updates since then.
+    built : int
+        How many times lists were found (a search).
+    """
+
+    def __init__(self) -> None:
+        self.lists: np.ndarray | None = None
+        self.drift = 0.0
+        self.built = 0
+
+    def current(self, old: np.ndarray, new: np.ndarray, k: int, spacing: float
+                ) -> np.ndarray:
+        """The lists for a move ``old`` → ``new`` (m, 2): the kept ones, or the k nearest
+        of ``old`` found again (no lists yet, another count, or moved too far)."""
+        from sphpetsc.neighbours.compiled import nearest_of_points
+
+        step = float(np.sqrt(((new - old) ** 2).sum(axis=1)).max()) if len(old) else 0.0
+        keep = (self.lists is not None and self.lists.shape == (len(old), k)
+                and self.drift + step <= GUESS_SKIN * spacing)
+        if not keep:
+            self.lists = nearest_of_points(np.ascontiguousarray(old), np.arange(len(old)), k)
+            self.drift = 0.0
+            self.built += 1
+        self.drift += step
+        return self.lists
+
+
 def carried_guess(old: np.ndarray, new: np.ndarray, u: np.ndarray,
-                  k: int | None = None) -> np.ndarray:
+                  k: int | None = None, lists: GuessLists | None = None,
+                  spacing: float = 0.0) -> np.ndarray:
     """The solution ``u`` at positions ``old`` (m, d) carried to the moved positions ``new``
     (the same particles, in the same order): u_i + q_i(new_i) − q_i(old_i), with q_i the
     least-squares polynomial (degree :data:`GUESS_DEGREE`) of u on the k nearest old
@@ -163,10 +206,13 @@ def carried_guess(old: np.ndarray, new: np.ndarray, u: np.ndarray,
     The initial guess of a solve after a move: the field of the last solve at the new
     positions, to the fit's error (q's change over the step, O(|Δx| h^p)), where ``u``
     itself is the field at the old ones, off by Δx·∇u. Each rank fits its own unknowns only
-    (one-sided fits at the rank's edges: a guess, not a row). In 2D the fits run through the
-    compiled kernels (:func:`sphpetsc.fit.compiled.particle_around`) when numba imports,
-    else through the numpy least squares (the same fits to rounding). Particles whose fit
-    is not determined, and sets of fewer than k points, keep u.
+    (one-sided fits at the rank's edges: a guess, not a row). In 2D the fits run compiled
+    when numba imports: with ``lists`` (a :class:`GuessLists` kept by the caller, and the
+    mean ``spacing``) on neighbour lists kept across updates, by the normal equations
+    (:func:`sphpetsc.fit.carry.carry_changes`), else on the k nearest through
+    :func:`sphpetsc.fit.compiled.particle_around` (QR); without numba through the numpy
+    least squares (the same fits to rounding). Particles whose fit is not determined, and
+    sets of fewer than k points, keep u.
 
     Parameters
     ----------
@@ -176,6 +222,11 @@ def carried_guess(old: np.ndarray, new: np.ndarray, u: np.ndarray,
         The solution at ``old``.
     k : int, optional
         Neighbours per fit (default :data:`GUESS_NEIGHBOURS` of the dimension).
+    lists : GuessLists, optional
+        Neighbour lists kept between calls (2D, compiled).
+    spacing : float
+        The mean particle spacing (with ``lists``: their skin is
+        :data:`GUESS_SKIN` of it).
 
     Returns
     -------
@@ -198,7 +249,12 @@ def carried_guess(old: np.ndarray, new: np.ndarray, u: np.ndarray,
     k = k or GUESS_NEIGHBOURS[dim]
     if m < k:
         return u.copy()
-    if dim == 2 and _compiled():
+    undetermined = np.zeros(m, dtype=bool)
+    if dim == 2 and _compiled() and lists is not None:
+        from sphpetsc.fit.carry import carry_changes
+
+        change = carry_changes(old, new, u, lists.current(old, new, k, spacing), degree)
+    elif dim == 2 and _compiled():
         from sphpetsc.fit.compiled import particle_around
         from sphpetsc.fit.widening import NOT_DETERMINED, UNCOVERED
         from sphpetsc.neighbours.cells import build_cells
@@ -211,6 +267,7 @@ def carried_guess(old: np.ndarray, new: np.ndarray, u: np.ndarray,
         # a rank-deficient fit, or a query outside the fit's disk (a move longer than the
         # k-th distance; its coefficients are not written)
         undetermined = (code == NOT_DETERMINED) | (code == UNCOVERED)
+        change = ((c[:, 0] - c[:, 1]) * u[nb]).sum(axis=1)
     else:
         from sphpetsc.fit.least_squares import fit, nearest_neighbours
 
@@ -219,7 +276,7 @@ def carried_guess(old: np.ndarray, new: np.ndarray, u: np.ndarray,
         # q_i at the new and the old position, as weights on u at the neighbours
         _, c = fits.value(np.stack([new, old], axis=1))  # (m, 2, k)
         undetermined = ~fits.determined
-    change = ((c[:, 0] - c[:, 1]) * u[nb]).sum(axis=1)
+        change = ((c[:, 0] - c[:, 1]) * u[nb]).sum(axis=1)
     # an undetermined fit (its neighbours on a curve) or a non-finite change: u kept
     change[undetermined | ~np.isfinite(change)] = 0.0
     return u + change
@@ -233,11 +290,13 @@ def _compiled() -> bool:
 
 
 def initial_guess(mode, old: np.ndarray, new: np.ndarray, rows: np.ndarray,
-                  u: np.ndarray) -> np.ndarray:
+                  u: np.ndarray, lists: GuessLists | None = None,
+                  spacing: float = 0.0) -> np.ndarray:
     """The initial guess of the solve after a move, in row order: the previous solution
     ``u`` (row order) carried to the new positions (``mode`` True or ``"carried"``,
-    :func:`carried_guess`) or as it was (``"previous"``). ``old``, ``new``: this rank's
-    unknowns' positions, in particle order; ``rows``: their local rows."""
+    :func:`carried_guess`, on the kept ``lists`` if given) or as it was (``"previous"``).
+    ``old``, ``new``: this rank's unknowns' positions, in particle order; ``rows``: their
+    local rows."""
     if mode not in GUESS_MODES or mode is False:
         raise ValueError(f"initial_guess must be one of {GUESS_MODES[:1] + GUESS_MODES[2:]}"
                          f" (or False), got {mode!r}")
@@ -245,4 +304,4 @@ def initial_guess(mode, old: np.ndarray, new: np.ndarray, rows: np.ndarray,
         return np.array(u, dtype=float)
     po, pn = np.empty_like(old), np.empty_like(new)
     po[rows], pn[rows] = old, new
-    return carried_guess(po, pn, u)
+    return carried_guess(po, pn, u, lists=lists, spacing=spacing)

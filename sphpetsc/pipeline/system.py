@@ -535,12 +535,17 @@ class LinearSystem:
             if self.solver.own:
                 self.solver.ksp.getPC().setReusePreconditioner(reuse)
         st["reusing"] = reuse
+        if renumber:  # rows renumbered: the guess's kept neighbour lists are void
+            st.pop("guess_lists", None)
         if guessing:
             inner = ~own.boundary
+            lists = st.setdefault("guess_lists", moving.GuessLists())
             with stages("initial guess"):
                 st["guess"] = moving.initial_guess(
                     initial_guess, own.points[inner], pts[inner],
-                    self.petsc_index[inner] - self.own_range[0], st["last_x"])
+                    self.petsc_index[inner] - self.own_range[0], st["last_x"],
+                    lists=lists, spacing=own.spacing)
+            self._meta["guess_list_searches"] = lists.built
         else:
             st.pop("guess", None)
         for obj in old:

@@ -7,7 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sphpetsc.pipeline.moving import carried_guess, initial_guess
+from sphpetsc.fit.carry import carry_changes
+from sphpetsc.pipeline.moving import GUESS_SKIN, GuessLists, carried_guess, initial_guess
 
 
 def _moved(m: int, dim: int, step: float, seed: int = 0):
@@ -79,6 +80,61 @@ def test_few_or_degenerate_points_keep_u():
     g = carried_guess(line, line + np.array([0.001, 0.0]), line[:, 0] ** 2)
     assert np.all(np.isfinite(g))
     assert np.array_equal(g, line[:, 0] ** 2)
+
+
+def test_kept_lists_carry_as_the_nearest_do(monkeypatch):
+    # the normal equations on kept lists (what update_positions uses) against the QR fits
+    # on the nearest: the same polynomial space on the same points at the first call
+    monkeypatch.setenv("SPHPETSC_BACKEND", "numba")
+    m = 20_000
+    dx = 1 / np.sqrt(m)
+    old, new = _moved(m, 2, 0.1 * dx, seed=6)
+
+    def f(p):
+        return np.sin(3.0 * p[:, 0]) * np.cos(2.0 * p[:, 1]) + p[:, 0] ** 3
+
+    lists = GuessLists()
+    a = carried_guess(old, new, f(old), lists=lists, spacing=dx)
+    b = carried_guess(old, new, f(old))
+    assert lists.built == 1 and lists.lists.shape == (m, 20)
+    assert np.abs(a - b).max() < 1e-11
+    first = np.abs(a - f(new)).max()
+    assert first < 1e-6 * np.abs(f(old) - f(new)).max()
+    # the lists kept while the particles move on (0.1 dx a move, 4 in the skin): the
+    # carries stay as close
+    for _ in range(3):
+        old, new = new, new + (new - old)
+        g = carried_guess(old, new, f(old), lists=lists, spacing=dx)
+        assert np.abs(g - f(new)).max() < 2.0 * first
+    assert lists.built == 1
+
+
+def test_lists_are_found_again_past_the_skin():
+    m, dx = 2000, 0.02
+    old = np.random.default_rng(7).random((m, 2))
+    step = np.array([0.09 * dx, 0.0])
+    lists = GuessLists()
+    calls = int(GUESS_SKIN / 0.09)  # moves that fit in the skin
+    for _ in range(calls):
+        lists.current(old, old + step, 20, dx)
+        old = old + step
+    assert lists.built == 1
+    assert np.isclose(lists.drift, calls * 0.09 * dx)
+    lists.current(old, old + step, 20, dx)  # past it: a new search
+    assert lists.built == 2 and np.isclose(lists.drift, 0.09 * dx)
+    lists.current(old, old, 24, dx)  # another count: a new search
+    assert lists.built == 3 and lists.lists.shape == (m, 24)
+
+
+def test_carry_changes_checks_and_singular_fits():
+    old = np.column_stack([np.linspace(0, 1, 50), np.zeros(50)])  # on a line: singular
+    nb = np.argsort(np.abs(old[:, None, 0] - old[None, :, 0]), axis=1)[:, :20]
+    ch = carry_changes(old, old + 0.001, old[:, 0] ** 2, nb, 4)
+    assert np.array_equal(ch, np.zeros(50))
+    with pytest.raises(ValueError, match="at least 15 neighbours"):
+        carry_changes(old, old, old[:, 0], nb[:, :10], 4)
+    with pytest.raises(ValueError, match="positions of shape"):
+        carry_changes(old[:, :1], old[:, :1], old[:, 0], nb, 4)
 
 
 def test_initial_guess_modes_and_row_order():
