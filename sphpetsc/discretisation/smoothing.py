@@ -203,7 +203,45 @@ def row_smoothing_lengths(points: np.ndarray, ids: np.ndarray, rows: np.ndarray,
         hr: np.ndarray | float = h
         reach = np.zeros(len(rows))
     else:
-        s, reach_all = local_spacing(points, ids, domain, workers=workers)
-        hr = kappa * s[rows]
-        reach = reach_all[rows]
+        s_rows, reach = _rows_spacing(points, ids, rows, domain, workers)
+        hr = kappa * s_rows
     return NEAR_BOUNDARY[boundary_rule](points[rows], domain, hr, rho_max), reach
+
+
+#: Rows fewer than this share of the points (the few rows a grown halo builds again) get
+#: their local spacing from the points near them only (:func:`_rows_spacing`).
+SUBSET_SHARE = 0.25
+
+
+def _rows_spacing(points: np.ndarray, ids: np.ndarray, rows: np.ndarray, domain: Domain,
+                  workers: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`local_spacing`'s s and reach at ``rows``, the same values as from all of
+    ``points``; for few rows computed on the points within a radius D_i of each row.
+
+    Exact by the reach: s_i and R_i depend only on the particles within R_i of x_i, so a
+    subset holding every point within D_i of x_i gives the whole set's values wherever
+    R_i ≤ D_i. D_i starts at 10 times the row's k-th neighbour distance r_k (R_i is
+    (2·passes + 1) r_k for evenly spread neighbours, up to 9 r_k measured in clumps) and
+    grows where R_i did not fit, to the larger of 1.5 D_i and the R_i found on the subset;
+    past :data:`SUBSET_SHARE` of the points the whole set is used.
+    """
+    n = len(points)
+    if len(rows) == 0 or len(rows) > SUBSET_SHARE * n:
+        s, reach = local_spacing(points, ids, domain, workers=workers)
+        return s[rows], reach[rows]
+    tree = cKDTree(points)
+    k = LOCAL_NEIGHBOURS if points.shape[1] == 2 else LOCAL_NEIGHBOURS_3D
+    radius = 10.0 * tree.query(points[rows], k=k + 1, workers=workers)[0][:, -1]
+    while True:
+        balls = tree.query_ball_point(points[rows], radius, workers=workers,
+                                      return_sorted=False)
+        subset = np.unique(np.concatenate([np.asarray(b, dtype=np.int64) for b in balls]))
+        if len(subset) > SUBSET_SHARE * n:
+            s, reach = local_spacing(points, ids, domain, workers=workers)
+            return s[rows], reach[rows]
+        s, reach = local_spacing(points[subset], ids[subset], domain, workers=workers)
+        at = np.searchsorted(subset, rows)  # every row is in its own ball
+        short = reach[at] > radius
+        if not short.any():
+            return s[at], reach[at]
+        radius = np.where(short, np.maximum(1.5 * radius, reach[at]), radius)

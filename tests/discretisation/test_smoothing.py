@@ -121,6 +121,45 @@ def test_local_rows_from_a_subset_within_reach_equal_full():
     assert s_cut[cut.index(r)] != s_all[r]
 
 
+@pytest.mark.parametrize("layout", ["random", "graded", "clustered"])
+def test_few_rows_get_the_whole_sets_spacing_from_the_points_near_them(layout, monkeypatch):
+    """The rows a grown halo builds again (a band, a clump: few of the points) get s and
+    the reach bit for bit as from every point, but local_spacing runs on a small subset
+    (it took 1.5 s of a 10^6 run's 12.7 s stencil per rank on all own + halo points)."""
+    from sphpetsc.discretisation import smoothing
+
+    rng = np.random.default_rng(7)
+    n = 100_000
+    if layout == "random":
+        pts = 0.001 + 0.998 * rng.random((n, 2))
+    elif layout == "graded":
+        t = rng.random(n)
+        pts = np.column_stack([0.2 * t + 0.8 * t**2, rng.random(n)])
+    else:  # 12 Gaussian clumps and a uniform background
+        centres = rng.random((12, 2))
+        pts = np.vstack([np.clip(centres[rng.integers(0, 12, 2 * n // 3)]
+                                 + 0.03 * rng.standard_normal((2 * n // 3, 2)), 1e-3, 1 - 1e-3),
+                         rng.random((n - 2 * n // 3, 2))])
+    ids = rng.permutation(n).astype(np.int64)
+    s_all, reach_all = local_spacing(pts, ids, DOM)
+    sizes = []
+    real = smoothing.local_spacing
+    monkeypatch.setattr(smoothing, "local_spacing",
+                        lambda p, *a, **k: sizes.append(len(p)) or real(p, *a, **k))
+    band = np.flatnonzero(pts[:, 0] > 0.995)
+    clump = np.flatnonzero(np.hypot(*(pts - 0.4).T) < 0.02)
+    for rows in (band, clump):
+        sizes.clear()
+        s, reach = smoothing._rows_spacing(pts, ids, rows, DOM, 1)
+        assert np.array_equal(s, s_all[rows]) and np.array_equal(reach, reach_all[rows])
+        assert sizes and max(sizes) < 0.25 * n, sizes
+    # many rows: the whole set, as before
+    sizes.clear()
+    rows = np.arange(0, n, 2)
+    s, _ = smoothing._rows_spacing(pts, ids, rows, DOM, 1)
+    assert sizes == [n] and np.array_equal(s, s_all[rows])
+
+
 @pytest.mark.mpi
 def test_local_rule_same_solution_on_1_2_3_ranks(tmp_path):
     """Graded particles on the L shape: the halo loop must grow the halo (the local h of a
