@@ -7,6 +7,7 @@ import json
 import math
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -249,6 +250,32 @@ def test_amg_tuning_runs(tmp_path):
     # HMIS coarsens harder than Falgout: fewer levels' worth of operator
     assert rows[1]["complexity"]["operator"] < rows[0]["complexity"]["operator"]
     assert "| option set |" in proc.stdout
+
+
+def test_amg_sweep_leaves_the_conversion_out(monkeypatch):
+    """The sweep's first solve hands A to hypre for every set after it: that conversion
+    (made 0.5 s slower here) is not charged to the set that happens to run first."""
+    from mpi4py import MPI
+
+    from sphpetsc import get_method
+    from sphpetsc.petsc import solver
+
+    real = solver.hypre_operator
+
+    def slow(ksp, A):
+        t0 = time.perf_counter()
+        done = real(ksp, A)
+        if done:
+            time.sleep(0.5)
+            solver.CONVERSION_TIMES[:] = [(time.perf_counter() - t0, 0.0)]
+        return done
+
+    monkeypatch.setattr(solver, "HYPRE_MATRIX_FROM", 100)
+    monkeypatch.setattr(solver, "hypre_operator", slow)
+    rows = amg.amg_sweep(MPI.COMM_SELF, get_method("lsq"), [400],
+                         ["hypre-defaults", "hd-st0.5"])
+    assert [r["iterations"] > 0 for r in rows] == [True, True]
+    assert all(r["pc_setup_s"] < 0.4 and r["cpu_s"] < 0.4 for r in rows), rows
 
 
 def test_amg_options_and_statistics():

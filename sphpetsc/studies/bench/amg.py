@@ -22,7 +22,7 @@ from typing import Any, Callable, Iterator, Mapping
 from sphpetsc import api
 from sphpetsc.exceptions import SolverError
 from sphpetsc.geometry.shapes import UnitSquare
-from sphpetsc.petsc.solver import Stages
+from sphpetsc.petsc.solver import CONVERSION_TIMES, Stages
 from sphpetsc.pipeline.memory import current_rss_mb, peak_rss_mb, reset_peak_rss
 from sphpetsc.problems.problem import get_problem
 from sphpetsc.studies.bench.measure import AMG_PREFIX, BASELINE_OPTIONS, format_seconds
@@ -49,6 +49,11 @@ _SW = "pc_hypre_boomeramg_grid_sweeps_all"
 _HYPRE = {**_HMIS, "pc_hypre_boomeramg_P_max": "4",
           "pc_hypre_boomeramg_relax_type_down": "l1-Gauss-Seidel",
           "pc_hypre_boomeramg_relax_type_up": "backward-l1-Gauss-Seidel"}
+
+#: Natural-order smoothing with the sweeps reversed: backward l1-GS down, forward up.
+_SYM = {"pc_hypre_boomeramg_no_CF": "true",
+        "pc_hypre_boomeramg_relax_type_down": "backward-l1-Gauss-Seidel",
+        "pc_hypre_boomeramg_relax_type_up": "l1-Gauss-Seidel"}
 
 #: BoomerAMG option sets tried by ``--amg-tuning`` (name → options; {} = PETSc's defaults).
 AMG_SETS: dict[str, dict[str, str]] = {
@@ -148,9 +153,19 @@ AMG_SETS: dict[str, dict[str, str]] = {
     "hd-st0.5-noCF-trunc0.2": {**_HYPRE, _ST: "0.5", "pc_hypre_boomeramg_no_CF": "true",
                                "pc_hypre_boomeramg_truncfactor": "0.2"},
     # natural order, the sweeps reversed: backward on the way down, forward on the way up
-    "hd-st0.5-noCF-sym": {**_HYPRE, _ST: "0.5", "pc_hypre_boomeramg_no_CF": "true",
-                          "pc_hypre_boomeramg_relax_type_down": "backward-l1-Gauss-Seidel",
-                          "pc_hypre_boomeramg_relax_type_up": "l1-Gauss-Seidel"},
+    "hd-st0.5-noCF-sym": {**_HYPRE, _ST: "0.5", **_SYM},
+    # lsq4p's options (the set above) with one setup or cycle knob changed (issue 17)
+    "hd-st0.5-noCF-sym-mc500": {**_HYPRE, _ST: "0.5", **_SYM,
+                                "pc_hypre_boomeramg_max_coarse_size": "500"},
+    "hd-st0.5-noCF-sym-pmax5": {**_HYPRE, _ST: "0.5", **_SYM, "pc_hypre_boomeramg_P_max": "5"},
+    "hd-st0.5-noCF-sym-trunc0.2": {**_HYPRE, _ST: "0.5", **_SYM,
+                                   "pc_hypre_boomeramg_truncfactor": "0.2"},
+    "hd-st0.5-noCF-sym-keeptr": {**_HYPRE, _ST: "0.5", **_SYM,
+                                 "pc_hypre_boomeramg_keeptranspose": "true"},
+    "hd-st0.5-noCF-sym-down0": {**_HYPRE, _ST: "0.5", **_SYM,
+                                "pc_hypre_boomeramg_grid_sweeps_down": "0"},
+    "hd-st0.5-noCF-sym-extcc": {**_HYPRE, _ST: "0.5", **_SYM,
+                                "pc_hypre_boomeramg_interp_type": "ext+i-cc"},
 }
 
 #: PETSc's BoomerAMG defaults (the part of the baseline's options the sets modify).
@@ -232,7 +247,8 @@ def amg_statistics(system, options: Mapping[str, Any]) -> dict:
 
 def _amg_run(system, stages, name: str, petsc_options: Mapping[str, Any] | None) -> dict:
     """PC setup + solve with AMG set ``name``: wall and CPU seconds (max over ranks; CPU
-    time does not count the time another process had the core), iterations."""
+    time does not count the time another process had the core), iterations; without the
+    in-place conversion of A to hypre's matrix, which only the sweep's first solve does."""
     from mpi4py import MPI
 
     comm = system.comm
@@ -243,11 +259,17 @@ def _amg_run(system, stages, name: str, petsc_options: Mapping[str, Any] | None)
     reset_peak_rss()
     rss0 = current_rss_mb()
     c0 = time.process_time()
+    CONVERSION_TIMES.clear()
     try:
         sol = system.solve(petsc_options=amg_options(name, petsc_options))
     except SolverError as exc:
         err = str(exc)
-    cpu = comm.allreduce(time.process_time() - c0, op=MPI.MAX)
+    # the first solve of a large system also hands A to hypre (once for all the sets):
+    # left out, so that the set that happens to run first is not charged it
+    conv = CONVERSION_TIMES[0] if CONVERSION_TIMES else (0.0, 0.0)
+    cpu = comm.allreduce(time.process_time() - c0 - conv[1], op=MPI.MAX)
+    if conv[0]:
+        stages.times["pc setup"] = stages.times.get("pc setup", 0.0) - conv[0]
     # the set's own memory: its KSP's peak above what the system held before it
     extra = comm.allreduce(peak_rss_mb() - rss0, op=MPI.MAX)
     t = stages.increments(before)
