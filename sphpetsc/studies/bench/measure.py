@@ -325,7 +325,7 @@ def measure_solve(comm, n: int, scheme, solution: str = "u3", layout: str = "hal
     info["rss_at_start_mb"] = rss0
     info["rss_reset"] = reset
     info["cpu_times"] = {**stages.reduced_cpu(), **best["cpu_times"]}
-    info["ksp_runs"] = best["runs"]
+    info["ksp_runs"], info["ksp_cpu_runs"] = best["runs"], best["cpu_runs"]
     info["conversion_s"] = best["conversion_s"]
     info["conversion_cpu_s"] = best["conversion_cpu_s"]
     for key, got in (("peak_rss_after_stage_mb", stages.hwm),
@@ -373,7 +373,7 @@ def measure_baseline(comm, n: int, solution: str = "u3", repeat: int = 3,
     info["peak_rss_mb"] = comm.allgather(round(peak_rss_mb(), 1))
     info["rss_reset"] = reset
     info["solver_options"] = options
-    info["ksp_runs"] = best["runs"]
+    info["ksp_runs"], info["ksp_cpu_runs"] = best["runs"], best["cpu_runs"]
     info["conversion_s"] = best["conversion_s"]
     info["conversion_cpu_s"] = best["conversion_cpu_s"]
     info["cpu_times"] = {**stages.reduced_cpu(), **best["cpu_times"]}
@@ -419,7 +419,7 @@ def _measure_fd7(comm, n: int, solution: str, repeat: int,
         "times": {**stages.reduced(), **best["times"]},
         "cpu_times": {**stages.reduced_cpu(), **best["cpu_times"]},
         "peak_rss_mb": comm.allgather(round(peak_rss_mb(), 1)), "rss_reset": reset,
-        "solver_options": options, "ksp_runs": best["runs"],
+        "solver_options": options, "ksp_runs": best["runs"], "ksp_cpu_runs": best["cpu_runs"],
     }
 
 
@@ -479,6 +479,7 @@ def bench_entry(comm, n: int, scheme, *, solution: str = "u3", layout: str = "ha
         "cpu_times": info["cpu_times"],
         "cpu_ratios": None,
         "ksp_runs_s": info["ksp_runs"],
+        "ksp_cpu_runs_s": info["ksp_cpu_runs"],
         "conversion_s": info["conversion_s"],
         "conversion_cpu_s": info["conversion_cpu_s"],
         "solver_options": info["solver_options"],
@@ -506,6 +507,7 @@ def bench_entry(comm, n: int, scheme, *, solution: str = "u3", layout: str = "ha
             "unknowns": b["interior_particles"],
             "pc_setup_s": bt.get("pc setup"), "solve_s": bt.get("solve"),
             "ksp_s": bksp, "ksp_runs_s": b["ksp_runs"], "assembly_s": bt.get("assembly"),
+            "ksp_cpu_runs_s": b.get("ksp_cpu_runs"),
             "conversion_s": b.get("conversion_s", 0.0),
             "conversion_cpu_s": b.get("conversion_cpu_s", 0.0),
             "times": bt,
