@@ -307,6 +307,33 @@ def _move(indices: np.ndarray, data: np.ndarray, src: int, dst: int, n: int) -> 
         data[dst + a:dst + b] = data[src + a:src + b]
 
 
+def _node_reach(xi: np.ndarray) -> float:
+    """ρ + _ON_BOUNDARY for the row nodes ``xi`` (ρ of the farthest), with room for
+    rounding: a row farther than h_i times this from ∂D has no node on it."""
+    return (float(np.sqrt((xi**2).sum(axis=1)).max()) + _ON_BOUNDARY) * (1 + 1e-6)
+
+
+def _nodes_on_boundary(domain, q: np.ndarray, dist: np.ndarray, h: np.ndarray,
+                       node_reach: float, outside_ok: bool) -> np.ndarray:
+    """(m, nq) mask of the nodes ``q`` (m, nq, d) of rows at signed distance ``dist`` from
+    ∂D, smoothing lengths ``h``, that lie on ∂D (within _ON_BOUNDARY·h_i; with
+    ``outside_ok`` also the nodes outside D, which the fit values).
+
+    A node is within h_i·ρ of x_i and the signed distance is 1-Lipschitz, so only a row
+    with dist(x_i) ≤ h_i (ρ + _ON_BOUNDARY) = h_i·``node_reach`` can have such a node: the
+    distance is evaluated at those rows' nodes only (it was 5 % of the stencil at all).
+    """
+    m, nq = q.shape[:2]
+    on_bnd = np.zeros((m, nq), dtype=bool)
+    near = np.flatnonzero(dist <= h * node_reach)
+    if len(near):
+        dq = domain.distance(q[near].reshape(-1, q.shape[2]))
+        if outside_ok:
+            dq = np.abs(dq)
+        on_bnd[near] = (dq <= _ON_BOUNDARY * np.repeat(h[near], nq)).reshape(len(near), nq)
+    return on_bnd
+
+
 def _assemble(points, boundary, ids, domain, problem, scheme, row_scaling, rows, h, h_reach,
               interpolator) -> LocalRows:
     """The rows ``rows`` (smoothing lengths ``h``, their reach ``h_reach``) from the fits of
@@ -329,6 +356,8 @@ def _assemble(points, boundary, ids, domain, problem, scheme, row_scaling, rows,
     rhs = -f
     reach = np.empty(m_all)
     csr = _CsrBuilder(m_all)
+    d_rows = domain.distance(points[rows])
+    node_reach = _node_reach(xi)
     # an interpolator that assembles whole rows itself (the compiled per-node rule); it
     # stops before a row with a fit to widen, which then takes the general path below
     fused = interpolator.assemble_chunk
@@ -342,10 +371,7 @@ def _assemble(points, boundary, ids, domain, problem, scheme, row_scaling, rows,
         xr = points[r]
         q = xr[:, None, :] + hr[:, None, None] * xi[None, :, :]  # (m, nq, d)
         w = wq[None, :] / hr[:, None] ** 2  # (m, nq)
-        dq_bnd = domain.distance(q.reshape(-1, q.shape[2]))
-        if outside_ok:  # nodes outside D (the boundary rule puts them there): the fit's
-            dq_bnd = np.abs(dq_bnd)
-        on_bnd = (dq_bnd <= _ON_BOUNDARY * np.repeat(hr, nq)).reshape(m, nq)
+        on_bnd = _nodes_on_boundary(domain, q, d_rows[lo:hi], hr, node_reach, outside_ok)
         inner = ~on_bnd
         gsum = None
         if np.any(on_bnd):  # a node on ∂D takes g there

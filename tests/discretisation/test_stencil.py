@@ -9,6 +9,9 @@ import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
 from sphpetsc import (
+    Annulus,
+    Disk,
+    LShape,
     Problem,
     Rectangle,
     UnitSquare,
@@ -20,10 +23,12 @@ from sphpetsc import (
     solve_serial,
 )
 from sphpetsc.discretisation.circle_rules import RULES
+from sphpetsc.discretisation.schemes import PRESETS_3D
 from sphpetsc.discretisation.stencil import smoothing_lengths
 from sphpetsc.fit.interpolation import (
     make_interpolator,
 )
+from sphpetsc.geometry.solids import Ball
 
 DOM = UnitSquare()
 
@@ -335,3 +340,45 @@ def test_replace_rows_in_place_equals_the_copy(picks, grow, monkeypatch):
         np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
     for a, b in zip(got.quality, want.quality):
         np.testing.assert_array_equal(a, b)
+
+
+def _plate():
+    from sphpetsc.geometry.polygon import Polygon
+
+    square = [(0, 0), (2, 0), (2, 1), (0, 1)]
+    hole = [(0.5, 0.3), (0.5, 0.7), (0.9, 0.7), (0.9, 0.3)]
+    return Polygon(square, holes=[hole])
+
+
+@pytest.mark.parametrize("make", [UnitSquare, lambda: Disk(0.5, 0.5, 0.5),
+                                  lambda: Annulus(0.0, 0.0, 0.3, 1.0), LShape, _plate, Ball])
+@pytest.mark.parametrize("outside_ok", [False, True])
+def test_nodes_on_the_boundary_are_found_from_the_near_rows_alone(make, outside_ok):
+    """The stencil evaluates the distance only at the nodes of rows within h_i·ρ of ∂D:
+    the same mask as at every node, on particles up to ∂D and smoothing lengths that put
+    nodes on it (h_i = dist/ρ, the shrink rule) and past it (the floor rule)."""
+    from sphpetsc.discretisation import stencil
+
+    dom = make()
+    dim = getattr(dom, "dim", 2)
+    sch = PRESETS_3D["lsq4p"] if dim == 3 else get_scheme("lsq4p")
+    xi, _ = sch.row_nodes()
+    rho = float(np.sqrt((xi**2).sum(axis=1)).max())
+    p = generate(dom, 3000, "halton")
+    x = p.points[~p.boundary]
+    dist = dom.distance(x)
+    rng = np.random.default_rng(3)
+    pick = rng.random(len(x))
+    h = np.select([pick < 0.3, pick < 0.6], [dist / rho, rng.uniform(0.5, 3.0, len(x)) * dist],
+                  0.02 * dist / rho)  # on ∂D, across it, well inside
+    h = np.maximum(h, 1e-6)
+    q = x[:, None, :] + h[:, None, None] * xi[None, :, :]
+    dq = dom.distance(q.reshape(-1, dim))
+    want = ((np.abs(dq) if outside_ok else dq) <= 1e-9 * np.repeat(h, len(xi))
+            ).reshape(len(x), len(xi))
+    reach = stencil._node_reach(xi)
+    assert rho < reach < 1.001 * rho
+    got = stencil._nodes_on_boundary(dom, q, dist, h, reach, outside_ok)
+    assert np.array_equal(got, want)
+    assert (dq < 0).any() and (want.any() or outside_ok)  # nodes across ∂D and on it
+    assert (dist > reach * h).sum() > 0.3 * len(x)  # rows skipped
