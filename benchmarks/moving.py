@@ -31,6 +31,7 @@ import numpy as np
 from mpi4py import MPI
 
 import sphpetsc
+from sphpetsc.pipeline.moving import GUESS_SKIN
 from sphpetsc.studies.common import write_text
 
 COMMAND = "timeout -k 10 1800 mpiexec -n 2 .venv/bin/python benchmarks/moving.py"
@@ -64,10 +65,10 @@ def move(comm, particles, step: int, seed: int, frac: float = 0.1) -> np.ndarray
 def _compiled_signatures() -> int:
     """How many machine-code specialisations the numba kernels hold (a new one = a
     compilation)."""
-    from sphpetsc.fit import compiled
+    from sphpetsc.fit import carry, compiled
 
-    return sum(len(getattr(f, "signatures", ())) for f in vars(compiled).values()
-               if hasattr(f, "signatures"))
+    return sum(len(getattr(f, "signatures", ())) for mod in (compiled, carry)
+               for f in vars(mod).values() if hasattr(f, "signatures"))
 
 
 def _wall(comm, t0: float) -> float:
@@ -114,6 +115,7 @@ class Run:
                "delta": sol.delta, "reused": bool(sol.meta.get("preconditioner_reused")),
                "guess": bool(sol.meta.get("initial_guess")),
                "repartitions": sol.meta.get("repartitions", 0),
+               "guess_searches": sol.meta.get("guess_list_searches", 0),
                "stages": self.stages.increments(before, STAGES)}
         if self.fresh:
             fp = replace(system.particles, points=system.particles.points.copy())
@@ -239,8 +241,11 @@ def page(result: dict) -> str:
                      f"{r['fresh_delta']:.3e} | {r['u_difference']:.1e} |")
     lines += ["", f"First assembly + solve: {main['first']['wall']:.2f} s wall, "
               f"{main['first']['iterations']} iterations. Repartitions over the run: "
-              f"{main['steps'][-1]['repartitions']}. New numba compilations (or loads from "
-              f"numba's cache): {main.get('compilations_first_step', 0)} in the first step "
+              f"{main['steps'][-1]['repartitions']}. The carried guess's neighbour lists "
+              f"were searched {main['steps'][-1].get('guess_searches', 0)} times in "
+              f"{len(main['steps'])} steps (kept within {GUESS_SKIN} dx of motion). New "
+              "numba compilations (or loads from numba's cache): "
+              f"{main.get('compilations_first_step', 0)} in the first step "
               "(the carried guess's kernel, which the assembly does not use), "
               f"{main.get('compilations_during_steps', 0)} after it (the kernels stay "
               "warm)."]
@@ -250,65 +255,95 @@ def page(result: dict) -> str:
 
 NOTE = """## What stands in the way, and what pays
 
-- **The rows.** A step rebuilds what depends on the positions: each particle's 45
-  nearest, its degree-5 fit and row (one compiled pass per row), the local smoothing
-  lengths, the row-quality test and the matrix. That is the work of a fresh assembly
-  less its partition and the second attempt of its halo (a step starts from the last
-  radius): the "floor" line above. The rows must equal a fresh assembly's (|u − u_fresh|
-  at the solver's tolerance, above), and every interior particle moves at every step, so
-  no row, fit or neighbour list of earlier positions is kept. Neighbour lists with a skin
-  (Verlet) would spare the search inside the row kernel and nothing else: measured apart,
-  the k = 45 search of 50,000 centres takes 0.14 s CPU of the kernel's ~0.6 s per rank,
-  so at most ~0.1 s of a ~2 s step (not done: it needs the compiled row kernel to take
-  candidate lists, kept by global id across the halo's refreshes).
+- **A step's profile** (cProfile in CPU time, rank 0 of 2, 4 steps after a warm one,
+  10^5 particles, a run apart before the guess below; load 2 → 7 during it, 2.43 s a
+  step with the profiler on): the compiled row kernel 0.88 s, the KSP's iterations
+  0.45, the carried guess 0.31 (its QR kernel 0.28), the local smoothing lengths 0.17
+  (their 17 nearest 0.08, weights and passes 0.06), the distance to ∂D of every
+  quadrature node 0.10 (`Domain.distance` on the 21 nodes of each row), PETSc's
+  `createAIJ` 0.10, the KSP set-up 0.11 (a mean: one new set-up in 4 steps), the
+  row-quality test 0.04, the duplicate check 0.04, the halo 0.02. No halo splice (a
+  step starts from the last radius: one attempt) and no widened rows to speak of.
+  All but the guess, the set-up and the iterations a fresh solve pays alike: the
+  "floor" line above.
+- **The rows must be rebuilt.** Every interior particle moves at every step, so every
+  row's 45 neighbours moved and its degree-5 fit changes (the QR and the row's
+  functional are two thirds of the kernel, docs/results/stencil/profile_lsq4p.md);
+  the rows must equal a fresh assembly's (|u − u_fresh| at the solver's tolerance,
+  above). What a step could spare is the search, measured apart (serial, the 10^5
+  rows, load 12–15, CPU):
+  - *Verlet lists for the 45 nearest* (not built): the kernel's search is 0.51–0.60 s
+    of 2.55 s for the rows. Candidate lists of the K nearest kept between steps and
+    the 45 picked from them by (d², id) give the same lists bit for bit (a prototype,
+    checked against the cell search) while d₄₅ < r_K − 2·(the motion since the lists
+    were found): with K = 70 for 2 steps of 0.1 dx (11 % of the rows fail at the 4th),
+    K = 90 for 5. Picking costs 0.15–0.18 s against the search's 0.51–0.57 s, finding
+    the K = 90 lists 1.14 s: over a cycle of 5 steps 0.37 s a step against 0.57, about
+    0.1 s per rank per step under that load, 4–7 % of a step. The search runs inside
+    the compiled row kernel (`fit.compiled_rows.particle_rows_kernel`), which would
+    have to take the lists.
+  - *The smoothing length h*: lsq4p's local h = κ·s_i, s_i from the 16 nearest and
+    three averaging passes, changes by 0.5 % (median) to 3 % (max) in one 0.1 dx move
+    (20,000 Halton, serial). Rows with the old s (the new positions' shrink at ∂D kept)
+    are not the fresh ones: |u − u_fresh| 1.0e-8 against δ 1.0e-7 (δ 1.02e-7 against
+    9.9e-8 fresh after 1 move, 1.01e-7 against 1.05e-7 after 5), for 0.06–0.09 s per
+    rank spared; not taken (u would no longer be the fresh solve's). Its 17 nearest
+    are a prefix of the rows' 45 for a rank's own particles: with Verlet lists h costs
+    its weights and passes only.
+  - *The nodes' distance to ∂D*: only rows within h·ρ_max of ∂D can have a node on
+    it (for a domain whose distance is a signed distance), 2–3 % of them at 10^5;
+    the other rows' check could be skipped, ~0.1 s per rank in a step and in a fresh
+    solve alike.
 - **The initial guess.** The solve stops at ‖b − A u‖ ≤ 1e-12 ‖b‖ whatever the start,
   so a closer start saves iterations without changing what is accepted.
   `update_positions` carries the previous solution to the new positions
   (`sphpetsc.pipeline.moving.carried_guess`: u_i + q_i(x_new) − q_i(x_old), q_i the
-  least-squares quartic of u on the 20 nearest earlier positions of the rank's unknowns,
-  through the compiled per-particle fits). Measured apart (10^5, 2 ranks, the first
-  step, a new AMG set-up, load 9–12):
+  least-squares quartic of u on 20 earlier positions of the rank's unknowns). Its
+  neighbour lists are kept across steps (`moving.GuessLists`, a Verlet-style reuse:
+  searched again once the particles moved 0.5 dx since) and the quartic is fitted by
+  the normal equations from the moments (`sphpetsc.fit.carry`), the same guess as the
+  QR's on the 20 nearest to 4e-13 (10^5, smooth field; rms error 3.7e-13 on the
+  nearest, 4.3e-13 on lists 0.5 dx stale, 7.9e-13 at 1 dx). Systems stepping in turn
+  (10^5, 2 ranks, 8 steps, load 8–13): 2.5× cheaper than the QR guess on a search
+  each step (0.58 against 1.46 s of wall at that load), the same iterations (8 with a
+  new AMG at every step), a step 0.32 s CPU cheaper. Starts measured apart (10^5, 2
+  ranks, the first step, a new AMG set-up, load 9–12, before the kept lists):
 
   | start | ‖b − A x₀‖ / ‖b‖ | iterations | guess CPU (s) |
   |---|---|---|---|
   | zero | 1 | 21 | 0 |
   | the previous u as it was | 8.8 | 19 | 0 |
   | carried, linear, 6 nearest (numpy) | 7.5e-2 | 15 | 0.26 |
-  | carried, quadratic, 12 nearest (numpy; the last round's) | 2.2e-3 | 13 | 0.45–0.50 |
+  | carried, quadratic, 12 nearest (numpy) | 2.2e-3 | 13 | 0.45–0.50 |
   | carried, cubic, 20 nearest (numpy) | 1.9e-5 | 10 | 0.92–0.99 |
-  | carried, quartic, 20 nearest (compiled; the default) | 3.0e-7 | 7–8 | 0.19–0.27 |
-  | carried, quintic, 26 nearest (compiled) | 1.6e-8 | 6–7 | 0.31 |
+  | carried, quartic, 20 nearest (compiled QR; the last round's) | 3.0e-7 | 7–8 | 0.19–0.27 |
+  | carried, quintic, 26 nearest (compiled QR) | 1.6e-8 | 6–7 | 0.31 |
   | u_exact at the new positions | 2.3e-8 | 8–9 | – |
 
   The quartic start is as close as the exact solution (whose residual is the new rows'
   discretisation error), so 7–8 iterations are about the floor of this preconditioner
-  from any start; the quintic saves one iteration (~0.05 s) for ~0.1 s more fitting.
+  from any start; a cheaper, lower-degree fit costs 2–6 iterations (0.04–0.12 s) more.
   In an ISPH step the particles move with a smooth velocity and p changes in time as
   well; carrying the field removes the Δx·∇p part of the change there too.
 - **AMG reuse** (PETSc's reuse-preconditioner flag on the KSP's PC): a hierarchy of
   earlier positions costs more iterations with every step it ages (from the carried
   start about 7–8 with a new one, 10–12 at one step old, 14 at two), against a set-up
-  worth about 7 iterations. The default renews it by the renewal rule of a replacement
-  problem (`sphpetsc.pipeline.moving.judge_reuse`): when the next reuse, predicted from
-  the last one and its growth, would cost more than the set-up's mean cost per solve so
-  far (set-up included); how often that reuses a set-up is the "AMG reused in" column.
-  Under load (5–6, a run of 2654169) it reused each set-up once, where the previous
-  rule (reuse until one reuse's extra iterations cost more than the set-up) reused it
-  twice, the second at 14 iterations; a new set-up at every step cost about as much as
-  the default there (2.10 against 2.09 s CPU over 8 steps in a run apart). The other
-  modes' rows of the table are over their few steps only; with slower particles the
-  reuse pays for longer.
-- **Against the target (not met).** What a step cannot spare is the rows (the "floor"
-  line), the guess's fits and a solve of 7–12 iterations with a set-up every other
-  step; the fresh solve pays the same rows plus its partition, a second halo attempt, a
-  set-up and 22 iterations from zero. Shares of a step's CPU per rank (cProfile in CPU
-  time on rank 0 and 1, a run apart on the same code, a step with a new set-up): row
-  kernel 0.56–0.59 s, KSP set-up 0.37–0.42 s (every other step), KSP solve 0.40–0.48 s
-  (8 iterations), guess 0.21 s, the row-quality test 0.08–0.11 s, the PETSc matrix
-  0.09 s, the smoothing lengths' search 0.05 s. The gap to 0.6× (the headline) is more
-  than the search (Verlet) and the matrix's creation together could spare; what is left
-  is the row kernel's fits (which a fresh solve pays alike) and the AMG set-up and
-  cycle.
+  worth about 11 iterations. The default renews it by the renewal rule of a
+  replacement problem (`sphpetsc.pipeline.moving.judge_reuse`): when the next reuse,
+  predicted from the last one and its growth, would cost more than the set-up's mean
+  cost per solve so far (set-up included); how often that reuses a set-up is the "AMG
+  reused in" column. Systems stepping in turn over 16 steps (10^5, 2 ranks, load
+  13–16, CPU a step over steps 2–16): the rule 2.18 s (9 of 15 reused; 7–9
+  iterations with a new set-up, 11–13 reusing it), always reused 2.44 s (the
+  iterations grow 10 → 28), a new set-up at every step 2.29 s (8 iterations): the
+  "always reused" mode of the table is cheaper over its few first steps only.
+- **Against the target (not met).** A step's rows (the "floor" line) are what a fresh
+  solve's are, less its partition and a second halo attempt; on top a step pays the
+  guess and 8–14 iterations with a set-up every third step, a fresh solve a set-up
+  and 22–24 iterations from zero. 0.6× would leave the guess, the set-up and the
+  iterations less than 0.1× of a fresh solve: below one new set-up. Verlet lists, the
+  nodes' distance check and the smoothing length's search together would spare about
+  0.2 s per rank of the rows (above), most of it in a fresh solve too.
 - The machine is shared (the load average above): CPU times are less inflated by the
   load than wall times (the stage tables are wall), single steps still vary by ±20 %;
   the ratios are of means over the same steps.
