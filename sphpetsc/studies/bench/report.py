@@ -297,9 +297,15 @@ python benchmarks/targets.py docs/results/bench/bench.json docs/results/bench/be
   stage is a PETSc log stage (`-log_view` breaks it down); its time is the wall time
   between push and pop, the maximum over ranks.
 - **A baseline in the same run on the same ranks**: GMRES + BoomerAMG on the 5-point
-  Laplacian (FD5 on a grid of about N unknowns), assembled once and solved 3 times with
-  PETSc's BoomerAMG defaults (`bench.BASELINE_OPTIONS`), the fastest counting. Ratios to
-  its KSP time keep numbers of a noisy machine comparable across runs.
+  Laplacian (FD5 on a grid of about N unknowns) with PETSc's BoomerAMG defaults
+  (`bench.BASELINE_OPTIONS`). Ratios to its KSP time keep numbers of a noisy machine
+  comparable across runs.
+- **Both KSPs are measured alike**: each system is assembled once and solved 3 times
+  (`--baseline-repeat`), each solve a fresh KSP that pays its own AMG set-up, and the
+  fastest PC setup + solve counts. From 200,000 unknowns the first solve hands A to hypre
+  in place (MATHYPRE), which the later solves find done: that conversion is timed on its
+  own and added to every solve's PC setup, on both sides. *total* is end to end with one
+  solve (the repeats left out).
 - **CPU time** of every stage too (`time.process_time`, the maximum over ranks), and its
   ratio to the baseline's KSP CPU time: the load of a shared machine inflates wall times,
   not these.
