@@ -20,6 +20,7 @@ __all__ = [
     "direct_solve_mb",
     "estimate_peak_mb",
     "peak_rss_mb",
+    "release_free_memory",
     "reset_peak_rss",
 ]
 
@@ -66,6 +67,39 @@ _M_MMAP_MAX = -4
 _MMAP_MAX_DEFAULT = 65536
 
 
+def _libc():
+    """glibc through ctypes (None off glibc)."""
+    import ctypes
+    import ctypes.util
+
+    name = ctypes.util.find_library("c")
+    if name is None:
+        return None
+    try:
+        libc = ctypes.CDLL(name)
+        libc.mallopt  # noqa: B018 - glibc's, or AttributeError
+    except (OSError, AttributeError):
+        return None
+    return libc
+
+
+def release_free_memory() -> bool:
+    """Give the heap's free pages back to the system (glibc's ``malloc_trim(0)``); True if
+    called (False off glibc).
+
+    Blocks below glibc's mmap threshold (which grows to 32 MiB as large blocks are freed)
+    come from the heap, and a heap's free pages between live blocks stay resident: hypre's
+    per-row arrays and a solve's smaller arrays leave hundreds of MB so after they are
+    freed (measured: 184 MB free of a 197 MB heap after a 10^6-row solve, resident until
+    this call). Costs about 10 ms per GB of free heap.
+    """
+    libc = _libc()
+    if libc is None or not hasattr(libc, "malloc_trim"):
+        return False
+    libc.malloc_trim(0)
+    return True
+
+
 def allow_returning_memory() -> bool:
     """Let glibc serve large allocations by ``mmap`` again, so that a freed array goes back
     to the system; True if it was set (False off glibc).
@@ -77,17 +111,10 @@ def allow_returning_memory() -> bool:
     this call it is returned). Called once when the package first loads PETSc
     (:mod:`sphpetsc.petsc.solver`).
     """
-    import ctypes
-    import ctypes.util
-
-    name = ctypes.util.find_library("c")
-    if name is None:
+    libc = _libc()
+    if libc is None:
         return False
-    try:
-        libc = ctypes.CDLL(name)
-        return bool(libc.mallopt(_M_MMAP_MAX, _MMAP_MAX_DEFAULT))
-    except (OSError, AttributeError):
-        return False
+    return bool(libc.mallopt(_M_MMAP_MAX, _MMAP_MAX_DEFAULT))
 
 
 # --------------------------------------------------------------------------------------------
