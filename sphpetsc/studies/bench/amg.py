@@ -164,6 +164,9 @@ AMG_SETS: dict[str, dict[str, str]] = {
                                  "pc_hypre_boomeramg_keeptranspose": "true"},
     "hd-st0.5-noCF-sym-down0": {**_HYPRE, _ST: "0.5", **_SYM,
                                 "pc_hypre_boomeramg_grid_sweeps_down": "0"},
+    "hd-st0.4-noCF-sym": {**_HYPRE, _ST: "0.4", **_SYM},
+    "hd-st0.45-noCF-sym": {**_HYPRE, _ST: "0.45", **_SYM},
+    "hd-st0.55-noCF-sym": {**_HYPRE, _ST: "0.55", **_SYM},
     "hd-st0.5-noCF-sym-extcc": {**_HYPRE, _ST: "0.5", **_SYM,
                                 "pc_hypre_boomeramg_interp_type": "ext+i-cc"},
 }
