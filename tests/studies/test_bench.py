@@ -82,7 +82,8 @@ def test_baseline_is_pinned_and_best_of_three(small_bench):
     assert len(e["ksp_runs_s"]) == 3 and e["ksp_s"] == pytest.approx(min(e["ksp_runs_s"]))
     cpu = e["cpu_times"]["pc setup"] + e["cpu_times"]["solve"]
     assert cpu == pytest.approx(min(e["ksp_cpu_runs_s"]))
-    assert len(b["ksp_cpu_runs_s"]) == 3 and b["cpu_ksp_s"] == pytest.approx(min(b["ksp_cpu_runs_s"]))
+    assert len(b["ksp_cpu_runs_s"]) == 3
+    assert b["cpu_ksp_s"] == pytest.approx(min(b["ksp_cpu_runs_s"]))
     # 2,000 unknowns stay PETSc AIJ (below HYPRE_MATRIX_FROM): no conversion to count
     assert e["conversion_s"] == 0.0 and b["conversion_s"] == 0.0
 
