@@ -290,10 +290,10 @@ NOTE = """## What stands in the way, and what pays
     rank spared; not taken (u would no longer be the fresh solve's). Its 17 nearest
     are a prefix of the rows' 45 for a rank's own particles: with Verlet lists h costs
     its weights and passes only.
-  - *The nodes' distance to ∂D*: only rows within h·ρ_max of ∂D can have a node on
-    it (for a domain whose distance is a signed distance), 2–3 % of them at 10^5;
-    the other rows' check could be skipped, ~0.1 s per rank in a step and in a fresh
-    solve alike.
+  - *The nodes' distance to ∂D* (0.10 s in the profile): only rows within h·ρ_max of
+    ∂D can have a node on it (2–3 % of them at 10^5); the stencil measures only
+    theirs since 2b6b3bd (`discretisation.stencil`), which this run has, in a step
+    and a fresh solve alike.
 - **The initial guess.** The solve stops at ‖b − A u‖ ≤ 1e-12 ‖b‖ whatever the start,
   so a closer start saves iterations without changing what is accepted.
   `update_positions` carries the previous solution to the new positions
@@ -306,8 +306,25 @@ NOTE = """## What stands in the way, and what pays
   nearest, 4.3e-13 on lists 0.5 dx stale, 7.9e-13 at 1 dx). Systems stepping in turn
   (10^5, 2 ranks, 8 steps, load 8–13): 2.5× cheaper than the QR guess on a search
   each step (0.58 against 1.46 s of wall at that load), the same iterations (8 with a
-  new AMG at every step), a step 0.32 s CPU cheaper. Starts measured apart (10^5, 2
-  ranks, the first step, a new AMG set-up, load 9–12, before the kept lists):
+  new AMG at every step), a step 0.32 s CPU cheaper. Its degree and neighbours
+  against the iterations, on the kept lists (10^5, 2 ranks, a new AMG at every step,
+  steps 2–5, load 13–19; the fit's and the search's CPU per particle serially, load
+  18; the search is paid once in about 5 steps):
+
+  | fit on the kept lists | ‖b − A x₀‖ / ‖b‖ | iterations | fit (µs) | search (µs) |
+  |---|---|---|---|---|
+  | quadratic, 8 | 1.6e-3 | 14 | 0.57 | 2.24 |
+  | cubic, 12 | 2.1e-5 | 11 | 0.89 | 2.66 |
+  | cubic, 16 | 1.7e-5 | 11 | 1.12 | 3.00 |
+  | quartic, 18 | 2.7e-7 | 8 | 2.46 | 3.87 |
+  | quartic, 20 (the default) | 3.1e-7 | 8 | 2.26 | 3.78 |
+  | quintic, 26 | 1.6e-8 | 7 | 3.79 | 4.51 |
+
+  At ~0.02 s an iteration and 50,000 unknowns a rank, the cubic's 3 more iterations
+  cost about what its cheaper fit saves (~0.06 s), the quintic's one fewer less than
+  its fit costs more: the quartic is kept. The starts of the last round, measured
+  apart (10^5, 2 ranks, the first step, a new AMG set-up, load 9–12, a search each
+  step):
 
   | start | ‖b − A x₀‖ / ‖b‖ | iterations | guess CPU (s) |
   |---|---|---|---|
@@ -341,9 +358,10 @@ NOTE = """## What stands in the way, and what pays
   solve's are, less its partition and a second halo attempt; on top a step pays the
   guess and 8–14 iterations with a set-up every third step, a fresh solve a set-up
   and 22–24 iterations from zero. 0.6× would leave the guess, the set-up and the
-  iterations less than 0.1× of a fresh solve: below one new set-up. Verlet lists, the
-  nodes' distance check and the smoothing length's search together would spare about
-  0.2 s per rank of the rows (above), most of it in a fresh solve too.
+  iterations less than 0.1× of a fresh solve: below one new set-up. Verlet lists for
+  the rows' 45 nearest and the smoothing length's 17 would spare about 0.1–0.15 s per
+  rank of a step's rows (above); the rest of the rows is their fits, which a fresh
+  solve pays alike.
 - The machine is shared (the load average above): CPU times are less inflated by the
   load than wall times (the stage tables are wall), single steps still vary by ±20 %;
   the ratios are of means over the same steps.
