@@ -21,6 +21,10 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+# numba's cache needs a writable place before the decorator below asks for one: the
+# package's fallback (a read-only install without a home) is set up by importing it
+import sphpetsc.neighbours.jit  # noqa: F401
+
 __all__ = ["carry_changes"]
 
 
