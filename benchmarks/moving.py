@@ -353,7 +353,11 @@ NOTE = """## What stands in the way, and what pays
   13–16, CPU a step over steps 2–16): the rule 2.18 s (9 of 15 reused; 7–9
   iterations with a new set-up, 11–13 reusing it), always reused 2.44 s (the
   iterations grow 10 → 28), a new set-up at every step 2.29 s (8 iterations): the
-  "always reused" mode of the table is cheaper over its few first steps only.
+  "always reused" mode of the table is cheaper over its few first steps only. A
+  cheaper set-up does not pay either (a new KSP after one step, from the carried
+  start, 2 ranks, load 17, CPU of set-up + solve, best of 3): lsq4p's options 0.88 s
+  (7 iterations), with aggressive coarsening (agg_nl 1) 1.18 s (16), strong threshold
+  0.6 1.04 s (8), P_max 2 1.18 s (11), truncation 0.2 0.91 s (8).
 - **Against the target (not met).** A step's rows (the "floor" line) are what a fresh
   solve's are, less its partition and a second halo attempt; on top a step pays the
   guess and 8–14 iterations with a set-up every third step, a fresh solve a set-up
