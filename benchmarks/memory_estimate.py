@@ -129,6 +129,11 @@ def probe(n: int) -> dict:
             for k in out}
 
 
+def _probe_n(p: dict) -> int:
+    """The probe's interior particles (rank 0's rows, doubled, to the nearest 1,000)."""
+    return int(round(2 * p["rows"], -3))
+
+
 def budget_parts(p: dict) -> dict:
     """Per rank: the parts of a probe's solve peak, in bytes per row or per nonzero."""
     rows, nnz = p["rows"], p["nonzeros"]
@@ -176,7 +181,7 @@ def budget_section(probes: list[dict], source: str) -> list[str]:
     """The budget's markdown: each probe's parts, the sum at 4·10^6, the nnz/row allowed."""
     mb = 2.0**20
     lines = ["", "## Budget of the default (lsq4p) at 4·10^6 on 2 ranks", "",
-             f"Measured by `{source}` (2 ranks, Halton, the bench's u3; one probe a size: "
+             f"Measured by {source} (2 ranks, Halton, the bench's u3; one probe a size: "
              "`--probe N` under mpiexec, saved in `docs/results/memory/budget.json`). Each "
              "step's resident set per rank (the larger rank), the freed heap trimmed before "
              "each reading; *held* = after assembly, less the start and A's AIJ "
@@ -190,7 +195,7 @@ def budget_section(probes: list[dict], source: str) -> list[str]:
         b = budget_parts(p)
         parts.append(b)
         lines.append(
-            f"| {2 * p['rows']:,} | {p['rows']:,} | {b['nnz_per_row']:.1f} | "
+            f"| {_probe_n(p):,} | {p['rows']:,} | {b['nnz_per_row']:.1f} | "
             f"{b['iterations']} | {b['start_mb']:.0f} | {b['held_b_row']:.0f} | "
             f"{b['matrix_b_nnz']:.1f} | {b['hand_over_b_row']:.0f} | {b['amg_b_nnz']:.1f} | "
             f"{b['krylov_vectors']:.1f} | {b['solution_b_row']:.0f} | "
@@ -219,7 +224,7 @@ def budget_section(probes: list[dict], source: str) -> list[str]:
     lines += [
         "",
         f"At 4·10^6 (2·10^6 rows a rank, {k:.0f} nonzeros a row and {its} iterations as the "
-        f"bench's lsq4p), from the {2 * probes[-1]['rows']:,} probe's parts ({vec:.0f} "
+        f"bench's lsq4p), from the {_probe_n(probes[-1]):,} probe's parts ({vec:.0f} "
         "Krylov vectors as there; GMRES allocates them in blocks):",
         "",
         f"- the solve's peak per rank: start {fixed / mb:.0f} + held "
@@ -359,9 +364,10 @@ def main(argv: list[str] | None = None) -> int:
         "global ids or a rank's nonzeros beyond 2^31 − 1 (32-bit PetscInt).",
     ]
     if probes:
-        cmd = ("python benchmarks/memory_estimate.py"
-               + (f" --budget {' '.join(str(n) for n in a.budget)}" if a.budget
-                  else f" --budget-from {portable(a.budget_from)}"))
+        sizes = " ".join(str(_probe_n(p)) for p in probes)
+        cmd = f"`python benchmarks/memory_estimate.py --budget {sizes}`"
+        if a.budget_from:
+            cmd += f" (rendered again by `--budget-from {portable(a.budget_from)}`)"
         lines += budget_section(probes, cmd)
     lines.append("")
     a.output.parent.mkdir(parents=True, exist_ok=True)
