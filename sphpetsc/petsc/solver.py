@@ -294,6 +294,17 @@ def hypre_operator(ksp, A) -> bool:
         return False
     t0, c0 = time.perf_counter(), time.process_time()
     A.convert(PETSc.Mat.Type.HYPRE, A)
+    # PETSc 3.18's in-place conversion sets MAT_SORTED_FULL on the AIJ it replaces, not
+    # on the new matrix, whose assembly then re-creates hypre's per-row auxiliary arrays
+    # that nothing uses (364 B a row: 94 MB per rank of 632 at 5·10^5 on 2 ranks, about
+    # 0.7 GB per rank at 4·10^6). Setting it and assembling again frees them (the same
+    # matrix: lsq4p 5·10^5 takes 24 iterations to the same δ, bit for bit), and the
+    # freed heap goes back to the system (tests/pipeline/test_memory_hypre.py)
+    A.setOption(PETSc.Mat.Option.SORTED_FULL, True)
+    A.assemble()
+    from sphpetsc.pipeline.memory import release_free_memory
+
+    release_free_memory()
     ksp.setOperators(A, A)
     CONVERSION_TIMES[:] = [(time.perf_counter() - t0, time.process_time() - c0)]
     return True

@@ -18,7 +18,7 @@ from sphpetsc.particles.container import Particles
 from sphpetsc.pipeline import moving
 from sphpetsc.pipeline.checks import comm_of
 from sphpetsc.pipeline.direct import DIRECT_CONDITION, direct_solve, safety_net
-from sphpetsc.pipeline.memory import peak_rss_mb
+from sphpetsc.pipeline.memory import peak_rss_mb, release_free_memory
 from sphpetsc.pipeline.moving import cover_boxes, moved_points, retag_moved_boundary
 from sphpetsc.pipeline.rows import Discretisation, halo_and_rows, petsc_system
 from sphpetsc.pipeline.solution import Solution
@@ -583,6 +583,10 @@ class LinearSystem:
             if obj is not None:
                 obj.destroy()
                 setattr(self, name, None)
+        # hypre's and the solve's smaller blocks stay resident in the heap once freed: a
+        # 5·10^5 solve left 327 MB per rank (start 208), 229 after this; the next run's
+        # start (the bench's 4·10^6 after its 10^6: 501 MB per rank) is what it leaves
+        release_free_memory()
 
     def __enter__(self) -> LinearSystem:
         return self

@@ -58,9 +58,6 @@ def test_release_free_memory_returns_freed_heap_blocks():
         assert freed > 100.0, (before, freed)
 
 
-@pytest.mark.xfail(strict=True, reason="until sphpetsc/petsc/solver.py's hypre_operator "
-                   "frees hypre's auxiliary rows (/work/scratch20/patches/"
-                   "M-hypre-aux-rows.patch, for K)")
 def test_hand_over_to_hypre_keeps_no_auxiliary_rows():
     from sphpetsc.petsc.solver import hypre_operator
 
