@@ -299,7 +299,24 @@ def render(data: dict, page: str) -> None:
               "cost); the run at dde798f was stopped after its first case (Halton, `lsq`). "
               "The misses left there are open (issue 17): the iterations of `lsq`, `lsq4`, "
               "`lsq6` and `lsq6p` on the disordered sets grow faster with N than Halton's, "
-              "so bounds measured at 2,000 and 20,000 do not hold the ratio at 200,000."]
+              "so bounds measured at 2,000 and 20,000 do not hold the ratio at 200,000.",
+              "",
+              "The `banded` columns are the library at 725cb6a with the patch "
+              "P-banded-smoothing applied (not yet in the library; its runs imported that "
+              "copy, so the commit in their commands above is the checkout's, not theirs): "
+              "`smoothing=\"banded\"`, the global h wherever a particle's own spacing is "
+              "within 1.25× of the mean and the local h beyond it, given to every "
+              "preset of those columns. Halton, grid and jitter particles lie inside the band "
+              "(s_i/dx 0.83-1.07 at 2,000 to 200,000), so their rows are the global rule's "
+              "bit for bit and their cells are the `after` ones. The patch gives it to `lsq` "
+              "and `lsq6p` only: `lsq4`'s graded rows at 2,000 take 105 iterations with it "
+              "(Halton 23). At 200,000 it brings `lsq` clustered from 34 to 27 iterations "
+              "(limit 30) and `lsq6p` clustered from 256 to 122 (at its limit, 2× 61) and "
+              "graded from 133 to 94, with δ 1.4-3× smaller on clustered and graded sets at "
+              "every N. What stays missed at 200,000 with it: `lsq6p` uniform random (123 -> "
+              "128; 98 % of its particles are inside the band), `lsq4` graded and `lsq6` "
+              "random / clustered / graded (`lsq6` clustered with the band: 176 against "
+              "156; not fixed this round, issue 17 has the measurements)."]
     write_text(page, "\n".join(lines) + "\n")
 
 
