@@ -18,7 +18,9 @@ bench (default, :mod:`.measure`)
     time between push and pop, the maximum over ranks. In the same run and on the same
     ranks a baseline is solved: GMRES + BoomerAMG on the 5-point Laplacian (the ``fd5``
     discretisation on a grid with about N unknowns, assembled once and solved
-    ``--baseline-repeat`` times, the fastest counting) with the solver options of
+    ``--baseline-repeat`` times, the fastest counting, as the method's own system is;
+    :func:`.measure.best_ksp` charges every run the conversion of A to hypre's matrix that
+    only the first does) with the solver options of
     :data:`BASELINE_OPTIONS`, whatever the method's defaults or the command line's
     BoomerAMG options say. Every stage is also printed as a ratio to the baseline's KSP
     time (PC setup + solve), which makes numbers of this noisy machine comparable across
@@ -155,8 +157,9 @@ def _parser() -> Parser:
     g.add_argument("--no-baseline", action="store_true",
                    help="skip the FD5 baseline (ratios are then not printed)")
     g.add_argument("--baseline-repeat", type=positive_int, default=3, metavar="R",
-                   help="PC setup + solve runs of the baseline on its matrix; the fastest "
-                        "counts (3)")
+                   help="PC setup + solve runs of the method and of the baseline, each on "
+                        "its own matrix; the fastest counts, A's conversion to hypre in "
+                        "every run (3)")
     g.add_argument("--output", metavar="DIR", default=None,
                    help="write the VTU output under this folder and keep it (default: a "
                         "temporary folder, removed after each size)")
