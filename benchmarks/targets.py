@@ -308,29 +308,32 @@ OBSTACLES = {
         "rows is in [profile_lsq4p.md](../stencil/profile_lsq4p.md)."),
     "default-ksp": (
         "GMRES + BoomerAMG on 45 nonzeros per row, nonsymmetric: 25 iterations against "
-        "FD5's 10 on 5 nonzeros per row; BoomerAMG smooths in natural order with reversed "
-        "sweeps, which costs half of hypre's C/F-ordered sweep "
-        "([amg_tuning.md](../amg_tuning/amg_tuning.md)). What is left is mostly the PC "
-        "setup (coarsening and the Galerkin products of a 45-nonzero matrix), about twice "
-        "FD5's whole KSP; the options that make it cheaper (aggressive coarsening, P_max 2, "
-        "strong threshold 0.25) double the iterations or break the graded sets. FD5's "
-        "short KSP varies most between runs on the same quiet machine (1.4–2.0 s at "
-        "10^6), so the ratio does too."),
+        "FD5's 10 on 5 nonzeros per row, each V-cycle 1.2–1.8× FD5's, and a PC setup "
+        "2.5–3× FD5's (PETSc's log events at 10^6: V-cycles are 80–85 % of the solve, the "
+        "matrix product 9–13 %, GMRES's orthogonalisation 3–4 %). BoomerAMG already "
+        "smooths in natural order with reversed sweeps (half of hypre's C/F-ordered "
+        "sweep); truncation, P_max 5, a larger coarsest grid, PMIS, coarse smoothers, "
+        "GMRES's restart and refinement gain nothing beyond noise, and strong threshold "
+        "0.45 (21 iterations instead of 23 at 200,000) breaks the disk grid "
+        "([amg_tuning.md](../amg_tuning/amg_tuning.md)). Both KSPs are the best of 3 "
+        "fresh ones, each paying A's conversion to hypre; the two systems are solved one "
+        "after the other, so a change of load between them moves the ratio."),
     "default-total": (
         "The stencil is most of it (see the profile); generation, partition, halo, "
         "search and assembly together are about FD5's KSP again."),
     "default-memory": (
-        "The table of each stage's peak (above, and bench.md) says what holds it: the "
-        "solve sets the peak, with hypre's own matrix (45 nonzeros per row at 12 B, "
-        "1.1 GB per rank at 4·10^6; PETSc's AIJ is converted in place, not copied), "
-        "BoomerAMG's hierarchy (operator complexity 1.3), GMRES's Krylov vectors "
-        "(iterations + 5 of 16 MB per rank), the particles, halo and rows' per-particle "
-        "arrays, and the interpreter, MPI and PETSc (about 210 MB per rank at a fresh "
-        "start; a run after a smaller one in the same process starts higher). BiCGStab "
-        "would hold 0.4 GB per rank less but is 2× slower on graded sets. Below 4.5 GB "
-        "summed needs a matrix of fewer nonzeros (45 per row is what every particle set "
-        "needs) or the AMG built on a sparser P (its hierarchy and hypre's copy shrink; "
-        "[preconditioner.md](../preconditioner/preconditioner.md): more iterations)."),
+        "The table of each stage's peak (above, and bench.md) says where it is, and "
+        "[memory.md](../memory/memory.md)'s budget what holds it, measured part by part: "
+        "A at 12 B a nonzero (1.0 GB per rank at 4·10^6, 45 a row), BoomerAMG's "
+        "hierarchy, 31 Krylov vectors (0.5 GB), the arrays the system keeps (130 B a "
+        "row) and the interpreter, MPI and PETSc (208 MB per rank at a fresh start). "
+        "hypre's unused per-row arrays, which PETSc 3.18's in-place conversion re-created "
+        "(0.7 GB per rank), are freed now, and a destroyed system gives its heap back. "
+        "What is left over the target is that A exists twice at two moments: our rows "
+        "and PETSc's copy in the assembly (24 B a nonzero at once), and PETSc's AIJ and "
+        "hypre's matrix in the hand-over. Under 4.5 GB summed needs one copy at a time "
+        "(rows fed into hypre's matrix block by block as they are made, not built), or "
+        "at most about 32 nonzeros a row (every particle set needs 45)."),
     "total-lsq4": (
         "`lsq4`'s pre-solve is its per-node stencil (above); `lsq4p`, the per-particle "
         "fourth-order default, meets this target."),
