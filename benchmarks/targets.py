@@ -320,7 +320,12 @@ OBSTACLES = {
         "after the other, so a change of load between them moves the ratio."),
     "default-total": (
         "The stencil is most of it (see the profile); generation, partition, halo, "
-        "search and assembly together are about FD5's KSP again."),
+        "search and assembly together are about FD5's KSP again. The ratio divides "
+        "compute-bound stages by a memory-bound KSP, so it moves with the machine even "
+        "within one run's pairing: FD5's KSP at 10^6 took 1.4–1.7 s CPU on the quiet "
+        "runs of 725cb6a and 3.2–3.7 s on those of this page (ours 1.8× slower too), "
+        "while the stencil kept its 11–12 s; with FD5's KSP at 2.0 s (the quiet runs' "
+        "plus the conversion now counted) the same stages would be 13–15×."),
     "default-memory": (
         "The table of each stage's peak (above, and bench.md) says where it is, and "
         "[memory.md](../memory/memory.md)'s budget what holds it, measured part by part: "
