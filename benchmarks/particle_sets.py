@@ -14,9 +14,9 @@ out the per-node presets (``lsq4``, ``lsq6``: about 10 minutes a case there). MU
 runs up to ``--lu-max`` unknowns and only where the memory guard's estimate of it
 (:func:`sphpetsc.pipeline.memory.direct_solve_mb`) is below half the memory free.
 
-``--before DIR`` solves with an older copy of the library instead (a folder holding it as
-the package ``sphpetsc_before``: ``git archive REV sphpetsc | tar -x -C DIR`` and rename),
-with the same particles; ``--label`` names the column the results go to, and the page
+``--before REV`` solves with an older library instead (a git revision, exported and renamed
+``sphpetsc_before`` by ``shared.export_library``, or a folder holding such a copy), with
+the same particles; ``--label`` names the column the results go to, and the page
 shows every label the JSON holds side by side.
 ``--from docs/results/particle_sets/particle_sets.json`` only
 re-renders the page.
@@ -41,7 +41,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from shared import ROOT, library_commit
+from shared import ROOT, before_library, library_commit
 
 SETS = ("halton", "grid", "jitter", "random", "clustered", "sph", "graded", "disk-grid")
 SCHEMES = ("lsq", "robust", "lsq4", "lsq6", "lsq4p", "lsq6p")
@@ -127,7 +127,8 @@ def main() -> None:
     ap.add_argument("--lu-max", type=int, default=60000, help="LU up to this many unknowns")
     ap.add_argument("--label", default="after", help="the column the results go to")
     ap.add_argument("--before", default=None,
-                    help="folder holding an older library as the package sphpetsc_before")
+                    help="an older library: a git revision, or a folder holding it as the "
+                         "package sphpetsc_before")
     ap.add_argument("--output", default=str(ROOT / "docs/results/particle_sets/particle_sets.json"))
     ap.add_argument("--page", default=str(ROOT / "docs/results/particle_sets/particle_sets.md"))
     ap.add_argument("--from", dest="from_json", default=None)
@@ -138,8 +139,9 @@ def main() -> None:
     from mpi4py import MPI
 
     comm = MPI.COMM_WORLD
+    folder = bool(args.before) and Path(args.before).is_dir()  # else a git revision
     if args.before:
-        sys.path.insert(0, args.before)
+        sys.path.insert(0, before_library(args.before))
         lib = importlib.import_module("sphpetsc_before")
     else:
         lib = importlib.import_module("sphpetsc")
@@ -151,9 +153,9 @@ def main() -> None:
     path = Path(args.output)
     argv = list(sys.argv[1:])
     for flag in ("--before", "--output", "--page"):  # no path of this machine on the page
-        if flag in argv and argv.index(flag) + 1 < len(argv):
+        if flag in argv and argv.index(flag) + 1 < len(argv) and (flag != "--before" or folder):
             argv[argv.index(flag) + 1] = flag.strip("-").upper()
-    rev = library_commit() if not args.before else "DIR"
+    rev = library_commit() if not args.before else "DIR" if folder else args.before
     command = " ".join(argv) + f" (the library at {rev})"
     mine: dict = {}
     data: dict = {}
@@ -301,28 +303,28 @@ def render(data: dict, page: str) -> None:
               "`lsq6` and `lsq6p` on the disordered sets grow faster with N than Halton's, "
               "so bounds measured at 2,000 and 20,000 do not hold the ratio at 200,000.",
               "",
-              "The `banded` columns are the library at 725cb6a with the patch "
-              "P-banded-smoothing applied (not yet in the library; its runs imported that "
-              "copy, so the commit in their commands above is the checkout's, not theirs): "
-              "`smoothing=\"banded\"`, the global h wherever a particle's own spacing is "
-              "within 1.25× of the mean and the local h beyond it, given to every "
-              "preset of those columns. Halton, grid and jitter particles lie inside the band "
-              "(s_i/dx 0.83-1.07 at 2,000 to 200,000), so their rows are the global rule's "
-              "bit for bit and their cells are the `after` ones. The patch gives it to `lsq` "
-              "and `lsq6p` only: `lsq4`'s graded rows at 2,000 take 105 iterations with it "
-              "(Halton 23). At 200,000 it brings `lsq` clustered from 34 to 27 iterations "
-              "(limit 30) and `lsq6p` clustered from 256 to 122 (at its limit, 2× 61) and "
-              "graded from 133 to 94, with δ 1.4-3× smaller on clustered and graded sets at "
-              "every N. Left with it at 200,000: `lsq6p` uniform random (123 -> 128; 98 % "
-              "of its particles are inside the band), which the patch's second part, "
-              "`lsq6p`'s strong threshold 0.8 (0.7 in these columns), brings to 107 against "
-              "Halton's 76, and every `lsq6p` cell at 2,000 / 20,000 / 200,000 then meets "
-              "its target (the same command with `--schemes lsq6p --label th8` to another "
-              "page: clustered 42 / 65 / 133, graded 47 / 80 / 110, jitter 30 / 48 / 125, "
-              "Halton 35 / 52 / 76, δ within 3× of LU's at 2,000 and 20,000; not yet in "
-              "these columns). Not fixed this round: `lsq4` graded and `lsq6` random / "
-              "clustered / graded (`lsq6` clustered with the band: 176 against 156; issue "
-              "17 has the measurements)."]
+              "The `banded` columns were run on the library at 725cb6a with the patch "
+              "P-banded-smoothing (those runs imported that copy, so the commit in their "
+              "commands above is the checkout's, not theirs); the rule is now `lsq`'s and "
+              "`lsq6p`'s (`smoothing=\"banded\"`; the later changes to the local spacing and "
+              "the stencil's boundary test give the same rows bit for bit): the global h "
+              "wherever a particle's own spacing is within 1.25× of the mean and the local "
+              "h beyond it, given to every preset of those columns. Halton, grid and jitter "
+              "particles lie inside the band (s_i/dx 0.83-1.07 at 2,000 to 200,000), so "
+              "their rows are the global rule's bit for bit and their cells are the `after` "
+              "ones. `lsq4` keeps the global h: its graded rows at 2,000 take 105 iterations "
+              "with the band (Halton 23). At 200,000 the band brings `lsq` clustered from 34 "
+              "to 27 iterations (limit 30) and `lsq6p` clustered from 256 to 122 (at its "
+              "limit, 2× 61) and graded from 133 to 94, with δ 1.4-3× smaller on clustered "
+              "and graded sets at every N. Left at 200,000: `lsq6p` uniform random (123 -> "
+              "128 against 122; 98 % of its particles are inside the band). A strong "
+              "threshold of 0.8 for `lsq6p` was measured and not taken (the same command "
+              "with `--schemes lsq6p --label th8` to another page): random 107, but "
+              "clustered 133, graded 110 and Halton 76 at 200,000 (35 / 52 / 76 against "
+              "35 / 43 / 61 at 2,000 / 20,000 / 200,000), so it slows the ordered and "
+              "clustered sets to pass one set. Not fixed this round: `lsq4` graded and "
+              "`lsq6` random / clustered / graded (`lsq6` clustered with the band: 176 "
+              "against 156; issue 17 has the measurements)."]
     write_text(page, "\n".join(lines) + "\n")
 
 

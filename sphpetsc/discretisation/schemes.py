@@ -31,7 +31,10 @@ least-squares preset refits its poor rows
 (:data:`~sphpetsc.discretisation.quality.POOR_ROW_RATIO`) to more neighbours, and the
 per-particle ones every fit whose Lebesgue constant exceeds 20 (``lebesgue``), the
 per-node ones ``lsq4`` and ``lsq6`` every node's fit above 4.5 and 6
-(docs/results/particle_sets/particle_sets.md).
+(docs/results/particle_sets/particle_sets.md). ``lsq`` and ``lsq6p`` take the banded h
+(``smoothing="banded"``, :mod:`sphpetsc.discretisation.smoothing`): the global h wherever
+a particle's own spacing is within 1.25× of the mean, the local one beyond, so Halton,
+grid and jitter rows are the global rule's bit for bit (:data:`_BANDED`).
 """
 
 from __future__ import annotations
@@ -110,10 +113,11 @@ class Scheme:
         The radial weight of the row, one of :data:`~sphpetsc.discretisation.kernels.KERNELS`:
         ``brookshaw`` (the paper's) or a moment-corrected one.
     smoothing : str
-        ``global`` (h = κ·dx, dx the mean spacing; the paper's) or ``local`` (h_i = κ·s_i,
+        ``global`` (h = κ·dx, dx the mean spacing; the paper's), ``local`` (h_i = κ·s_i,
         s_i the particle's own spacing from its nearest neighbours, smoothed; for graded
-        particles: :mod:`sphpetsc.discretisation.smoothing`). The boundary rule applies on
-        top of either.
+        particles) or ``banded`` (the global h unless s_i is 1.25× off dx, the local one
+        beyond; for any particle set): :mod:`sphpetsc.discretisation.smoothing`. The
+        boundary rule applies on top of any of them.
     solver_options : tuple of (str, str)
         PETSc options of this scheme's own (name without the leading dash → value), applied
         as defaults over the solver's and under the user's: e.g. BoomerAMG settings that
@@ -146,8 +150,9 @@ class Scheme:
         "choices": tuple(KERNELS), "help": "kernel of the Laplacian integral"})
     smoothing: str = field(default="global", metadata={
         "choices": tuple(SMOOTHING),
-        "help": "h_i = kappa × the mean spacing (global) or × each particle's own spacing, "
-                "smoothed (local: for graded particles)"})
+        "help": "h_i = kappa × the mean spacing (global), × each particle's own spacing, "
+                "smoothed (local: for graded particles), or the global one unless the own "
+                "spacing is 1.25× off the mean (banded: for any particle set)"})
     solver_options: tuple[tuple[str, str], ...] = ()
     lebesgue: float = field(default=float("inf"), metadata={
         "help": "refit a fit (lsqp: a particle's; lsq from degree 5: a node's) whose "
@@ -347,12 +352,30 @@ _CORRECTED_AMG = (("pc_hypre_boomeramg_strong_threshold", "0.5"),)
 _CORRECTED4P_AMG = (*_CORRECTED_AMG, ("pc_hypre_boomeramg_no_CF", "true"),
                     ("pc_hypre_boomeramg_relax_type_down", "backward-l1-Gauss-Seidel"),
                     ("pc_hypre_boomeramg_relax_type_up", "l1-Gauss-Seidel"))
-#: ``lsq6p``'s: a strong threshold of 0.7. Its rows on clustered and graded particles took
+#: ``lsq6p``'s: a higher strong threshold. Its rows on clustered and graded particles took
 #: 82 and 89 iterations at 0.5 against Halton's 39 (20,000 particles, 2 ranks, the same
 #: matrices): 64 and 72 at 0.7 (Halton 43, jitter 38), 127 and 142 at 0.25, 108 and 117
 #: with two sweeps; the rows, and so δ, are the same
 #: (docs/results/particle_sets/particle_sets.md).
+#: With the banded h (:data:`_BANDED`) 0.8 was measured and not taken: at 200,000 it gives
+#: uniform random particles 107 iterations instead of 128, but clustered 133 instead of
+#: 122, graded 110 instead of 94 and Halton 76 instead of 61 (2,000 / 20,000 / 200,000:
+#: 35 / 52 / 76 against 35 / 43 / 61), slowing ordered and clustered sets to pass one set.
 _CORRECTED6_AMG = (("pc_hypre_boomeramg_strong_threshold", "0.7"),)
+
+#: ``lsq`` and ``lsq6p`` take the banded h (module doc). 200,000 particles, 2 ranks, GMRES +
+#: BoomerAMG iterations / δ, global -> banded: ``lsq`` clustered 34 / 3.4e-4 -> 27 / 1.1e-4
+#: (limit 2× Halton's 15), graded 29 / 2.7e-4 -> 25 / 1.0e-4, uniform random 24 -> 24
+#: (1.348e-5 -> 1.342e-5); ``lsq6p`` clustered 256 / 4.0e-11 -> 122 / 2.4e-11 (Halton 61),
+#: graded 133 / 2.5e-11 -> 94 / 1.8e-11, random 123 -> 128 (98 % of uniform random
+#: particles are inside the band: still over 2× Halton's 61, :data:`_CORRECTED6_AMG`);
+#: Halton the same to every digit. At 20,000 and
+#: 2,000 every cell keeps its target, clustered and graded δ 1.2-3× smaller (``lsq``
+#: clustered 26 -> 22). The local h of ``lsq`` costs Halton 17-23 % in δ; ``lsq4``'s
+#: graded rows at 2,000 took 105 iterations with the band (33 without; Halton 23) and
+#: ``lsq6``'s clustered ones at 200,000 176 (156), so both keep the global h
+#: (docs/results/particle_sets/particle_sets.md).
+_BANDED = "banded"
 
 #: The per-particle presets refit a particle whose fit has a Lebesgue constant above this
 #: at its nodes (module doc): no fit of Halton or grid particles reaches it (largest 17 for
@@ -379,7 +402,8 @@ _INTERPOLATION_LEBESGUE = {"lsqp": _LEBESGUE, "lsqpa": _LEBESGUE}
 PRESETS: dict[str, Scheme] = {
     "paper": Scheme("paper", quadrature=21, interpolation="nearest3"),
     "robust": Scheme("robust", quadrature=21, interpolation="delaunay"),
-    "lsq": Scheme("lsq", quadrature=7, interpolation="lsq", degree=3, neighbours=20),
+    "lsq": Scheme("lsq", quadrature=7, interpolation="lsq", degree=3, neighbours=20,
+                  smoothing=_BANDED),
     "lsq4": Scheme("lsq4", quadrature=21, interpolation="lsq", degree=5, neighbours=30,
                    kernel="corrected4", solver_options=_CORRECTED_AMG, lebesgue=_LEBESGUE_LSQ4),
     "lsq6": Scheme("lsq6", quadrature=43, interpolation="lsq", degree=7, neighbours=50,
@@ -390,7 +414,8 @@ PRESETS: dict[str, Scheme] = {
                     kernel="corrected4", smoothing="local", solver_options=_CORRECTED4P_AMG,
                     lebesgue=_LEBESGUE),
     "lsq6p": Scheme("lsq6p", quadrature=43, interpolation="lsqp", degree=7, neighbours=50,
-                    kernel="corrected6", solver_options=_CORRECTED6_AMG, lebesgue=_LEBESGUE),
+                    kernel="corrected6", smoothing=_BANDED, solver_options=_CORRECTED6_AMG,
+                    lebesgue=_LEBESGUE),
 }
 
 

@@ -12,8 +12,18 @@
     particles, against the global h): docs/results/graded/graded.md and
     docs/results/stencil/stencil.md.
 
-On top of either, the near-boundary rule of the scheme (:data:`NEAR_BOUNDARY`), today the
-paper's shrink h_i = min(h_i, dist(x_i, ∂D)/ρ_max).
+``banded`` (ours, for any particle set)
+    The global h wherever the local spacing s_i is within a factor :data:`BAND` of dx
+    (1/BAND ≤ s_i/dx ≤ BAND), and the local h moved by that factor outside it:
+    h_i = h·(s_i/dx)·BAND below the band, h·(s_i/dx)/BAND above it, so h_i is continuous
+    in s_i. Halton, grid and jitter particles lie inside the band (s_i/dx from 0.83 to
+    1.07 at 2,000 to 200,000 particles), so their rows are those of the global rule bit
+    for bit, while clustered and graded particles (s_i/dx from 0.22 to 2.2) get a local
+    h where their spacing departs from the mean
+    (docs/results/particle_sets/particle_sets.md).
+
+On top of any of them, the near-boundary rule of the scheme (:data:`NEAR_BOUNDARY`), today
+the paper's shrink h_i = min(h_i, dist(x_i, ∂D)/ρ_max).
 
 Rank invariance of the local rule: a row's h_i depends on the particles within a radius
 R_i that is tracked exactly (R⁰_i = r_k(i), Rᵖ_i = max(Rᵖ⁻¹_i, max_j d_ij + Rᵖ⁻¹_j)), and
@@ -32,6 +42,7 @@ from sphpetsc.fit.interpolation import pick_backend
 from sphpetsc.geometry.protocol import Domain
 
 __all__ = [
+    "BAND",
     "FLOOR",
     "LOCAL_NEIGHBOURS",
     "LOCAL_NEIGHBOURS_3D",
@@ -39,6 +50,7 @@ __all__ = [
     "NEAR_BOUNDARY",
     "OUTSIDE_NODES",
     "SMOOTHING",
+    "banded_factor",
     "floored_lengths",
     "local_spacing",
     "row_smoothing_lengths",
@@ -46,7 +58,9 @@ __all__ = [
 ]
 
 #: The smoothing-length rules a :class:`~sphpetsc.discretisation.schemes.Scheme` may name.
-SMOOTHING = ("global", "local")
+SMOOTHING = ("global", "local", "banded")
+#: ``banded``: the factor around the mean spacing within which h stays the global one.
+BAND = 1.25
 #: Neighbours of the local spacing estimate (a grid gives s = 0.99 dx with 16: the 16th
 #: neighbour is at √5 dx, π·5/16 = 0.98).
 LOCAL_NEIGHBOURS = 16
@@ -187,14 +201,22 @@ def local_spacing(points: np.ndarray, ids: np.ndarray, domain: Domain,
     return s, reach
 
 
+def banded_factor(t: np.ndarray) -> np.ndarray:
+    """h_i / h of the ``banded`` rule at t = s_i / dx: 1 for 1/BAND ≤ t ≤ BAND, t·BAND
+    below, t/BAND above (module doc)."""
+    t = np.asarray(t, dtype=float)
+    return np.where(t < 1.0 / BAND, t * BAND, np.where(t > BAND, t / BAND, 1.0))
+
+
 def row_smoothing_lengths(points: np.ndarray, ids: np.ndarray, rows: np.ndarray,
                           domain: Domain, rule: str, boundary_rule: str, h: float,
                           kappa: float, rho_max: float,
                           workers: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """h_i of the rows ``rows`` and the radius each depends on (0 for the global rule).
 
-    ``rule`` is ``global`` (h_i = h) or ``local`` (h_i = κ·s_i, :func:`local_spacing`),
-    then the near-boundary rule ``boundary_rule`` of :data:`NEAR_BOUNDARY` on top.
+    ``rule`` is ``global`` (h_i = h), ``local`` (h_i = κ·s_i, :func:`local_spacing`) or
+    ``banded`` (h_i = h·:func:`banded_factor` (κ·s_i/h)), then the near-boundary rule
+    ``boundary_rule`` of :data:`NEAR_BOUNDARY` on top.
     """
     if rule not in SMOOTHING:
         raise ValueError(f"smoothing must be one of {list(SMOOTHING)}, got {rule!r}")
@@ -205,6 +227,8 @@ def row_smoothing_lengths(points: np.ndarray, ids: np.ndarray, rows: np.ndarray,
     else:
         s_rows, reach = _rows_spacing(points, ids, rows, domain, workers)
         hr = kappa * s_rows
+        if rule == "banded":
+            hr = h * banded_factor(hr / h)
     return NEAR_BOUNDARY[boundary_rule](points[rows], domain, hr, rho_max), reach
 
 

@@ -211,9 +211,41 @@ def test_graded_generate_bad_input(kwargs, match):
         generate(DOM, 100, **{"layout": "halton", **kwargs})
 
 
+@pytest.mark.parametrize("layout", ["halton", "grid", "jitter"])
+def test_banded_h_is_the_global_one_on_ordered_particles(layout):
+    """The banded rule leaves ordered sets' rows as the global rule's, bit for bit."""
+    p = generate(DOM, 3000, layout, seed=1)
+    rows = np.flatnonzero(~p.boundary)
+    args = ("shrink", 2 * p.spacing, 2.0, 1.0)
+    hb, _ = row_smoothing_lengths(p.points, p.ids, rows, DOM, "banded", *args)
+    hg, _ = row_smoothing_lengths(p.points, p.ids, rows, DOM, "global", *args)
+    assert np.array_equal(hb, hg)
+
+
+def test_banded_h_follows_the_local_spacing_outside_the_band():
+    """Outside [1/BAND, BAND]·dx the banded h is the local one moved by BAND, continuous."""
+    from sphpetsc.discretisation.smoothing import BAND, banded_factor
+
+    t = np.array([0.2, 1 / BAND, 0.9, 1.0, BAND, 2.0])
+    assert np.allclose(banded_factor(t), [0.2 * BAND, 1.0, 1.0, 1.0, 1.0, 2.0 / BAND])
+    rng = np.random.default_rng(3)
+    pts = np.vstack([0.5 + 0.02 * rng.standard_normal((1500, 2)), rng.random((1500, 2))])
+    pts = pts[(pts > 0.01).all(axis=1) & (pts < 0.99).all(axis=1)]
+    ids = np.arange(len(pts), dtype=np.int64)
+    rows = np.arange(len(pts))
+    dx = 1 / np.sqrt(len(pts))
+    args = ("shrink", 2 * dx, 2.0, 1.0)
+    hb, _ = row_smoothing_lengths(pts, ids, rows, DOM, "banded", *args)
+    hl, _ = row_smoothing_lengths(pts, ids, rows, DOM, "local", *args)
+    dense = hl < 2 * dx / BAND
+    assert dense.sum() > 1000  # the clump
+    assert np.allclose(hb[dense], np.minimum(BAND * hl[dense], DOM.distance(pts[dense])))
+
+
 def test_scheme_smoothing_field():
-    assert get_scheme("lsq").smoothing == "global"
-    assert "smoothing" not in get_scheme("lsq").as_dict()
+    assert get_scheme("lsq4").smoothing == "global"
+    assert "smoothing" not in get_scheme("lsq4").as_dict()
+    assert get_scheme("lsq").smoothing == get_scheme("lsq6p").smoothing == "banded"
     assert get_scheme("lsq", smoothing="local").as_dict()["smoothing"] == "local"
     with pytest.raises(ValueError, match="smoothing must be one of"):
         get_scheme("lsq", smoothing="adaptive")

@@ -263,8 +263,10 @@ def _compare(full, sub, ids_full, ids_sub):
 @pytest.mark.parametrize("layout", ["grid", "halton"])
 @pytest.mark.parametrize("scheme", ["paper", "robust", "lsq"])
 def test_rows_from_subset_within_reach_equal_full(layout, scheme):
-    p = generate(DOM, 900, layout, seed=2)
     sch = get_scheme(scheme)
+    # a row's h under lsq's banded rule depends on the local spacing within ~12 spacings
+    # (whether h_i is the global h or not): a real subset takes more particles
+    p = generate(DOM, 900 if sch.smoothing == "global" else 6000, layout, seed=2)
     prob = get_problem("u3")
     rows = _chosen_rows(p)
     full = assemble_rows(p.points, p.boundary, p.ids, rows, DOM, prob, sch, p.spacing)
