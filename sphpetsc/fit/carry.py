@@ -12,27 +12,28 @@ moments Σ_m z_m^γ (the monomials of degree ≤ 2p, as
 About 3k flops a particle at degree 4 and 20 neighbours, against the QR of
 :func:`sphpetsc.fit.compiled.particle_around` and its search.
 
-The kernel calls no other kernel (it is compiled and cached by ``numba.njit`` alone:
-numba's cache checks this file, which is all its machine code comes from).
+The monomials and the Cholesky factor are the fits' own (:func:`~sphpetsc.fit.compiled_fits.
+monomials_into`, :func:`~sphpetsc.fit.compiled_fits.moment_cholesky`), compiled in through
+:func:`sphpetsc.neighbours.jit.kernel`, whose stamp of the kernel sources recompiles this
+kernel when they change.
 """
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
-# numba's cache needs a writable place before the decorator below asks for one: the
-# package's fallback (a read-only install without a home) is set up by importing it
-import sphpetsc.neighbours.jit  # noqa: F401
+from sphpetsc.fit.compiled_fits import FIT_MATH, moment_cholesky, monomials_into
+from sphpetsc.neighbours.jit import kernel
 
 __all__ = ["carry_changes"]
 
 
-@numba.njit(cache=True, error_model="numpy", fastmath={"reassoc", "contract", "arcp"})
+@kernel(fastmath=FIT_MATH, error_model="numpy")
 def _changes(old, new, u, nb, parent, var, gidx, out):  # pragma: no cover - compiled
     m, k = nb.shape
     nm, n2 = gidx.shape[0], parent.shape[0]
     mon = np.empty((n2, k))
+    z = np.empty((2, k))
     mom = np.empty(n2)
     ph = np.empty(nm)
     chol = np.empty((nm, nm))
@@ -51,14 +52,12 @@ def _changes(old, new, u, nb, parent, var, gidx, out):  # pragma: no cover - com
         s = np.sqrt(s2)
         for a in range(k):
             j = nb[i, a]
-            mon[0, a] = 1.0
-            mon[1, a] = (old[j, 0] - cx) / s
-            mon[2, a] = (old[j, 1] - cy) / s
-        for b in range(3, n2):
-            p, v = parent[b], var[b] + 1
-            for a in range(k):
-                mon[b, a] = mon[p, a] * mon[v, a]
-        for b in range(n2):
+            z[0, a] = (old[j, 0] - cx) / s
+            z[1, a] = (old[j, 1] - cy) / s
+            mon[0, a] = 1.0  # the constant's row (Vᵀu's last entry), the caller's
+        monomials_into(mon, z, k, n2, parent, var, 0)
+        mom[0] = k
+        for b in range(1, n2):
             t = 0.0
             for a in range(k):
                 t += mon[b, a]
@@ -76,22 +75,7 @@ def _changes(old, new, u, nb, parent, var, gidx, out):  # pragma: no cover - com
             for a in range(k):
                 t += mon[row, a] * u[nb[i, a]]
             vu[b] = t
-        ok = True
-        for c in range(nm):  # Cholesky (lower) of G[a, b] = mom[gidx[a, b]]
-            t = mom[gidx[c, c]]
-            for p in range(c):
-                t -= chol[c, p] * chol[c, p]
-            if not t > 0.0:
-                ok = False
-                break
-            piv = np.sqrt(t)
-            chol[c, c] = piv
-            for r in range(c + 1, nm):
-                t = mom[gidx[r, c]]
-                for p in range(c):
-                    t -= chol[r, p] * chol[c, p]
-                chol[r, c] = t / piv
-        if not ok:
+        if not moment_cholesky(mom, gidx, nm, chol):
             continue
         for r in range(nm):  # L w = φ(e) − φ(0)
             t = ph[r]

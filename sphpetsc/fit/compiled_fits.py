@@ -32,7 +32,8 @@ from sphpetsc.fit import monomials
 from sphpetsc.neighbours.jit import kernel
 
 __all__ = ["FIT_MATH", "FitTables", "Scratch", "apply_q", "exactness_error", "fit_normal",
-           "fit_qr", "fit_tables", "householder", "monomials_into", "qr_evaluate",
+           "fit_qr", "fit_tables", "householder", "moment_cholesky", "monomials_into",
+           "qr_evaluate",
            "qr_factor", "r_transposed_solve", "r_transposed_solve_many", "scratch"]
 
 #: numba's fastmath flags of the fits: reassociate and fuse, never assume finite values.
@@ -103,6 +104,26 @@ def monomials_into(out, z, k, count, parent, var, shift):
             oa[m] = op[m] * za[m]
 
 
+@numba.njit(inline="always")
+def moment_cholesky(mom, gidx, nm, chol):
+    """The lower Cholesky factor of the Gram matrix G_ab = mom[gidx[a, b]] into ``chol``;
+    False if a pivot was not positive (the factor then holds NaN: not a fit)."""
+    ok = True
+    for j in range(nm):
+        t = mom[gidx[j, j]]
+        for p in range(j):
+            t -= chol[j, p] * chol[j, p]
+        ok = ok and t > 0.0
+        piv = np.sqrt(t)
+        chol[j, j] = piv
+        for i in range(j + 1, nm):
+            t = mom[gidx[i, j]]
+            for p in range(j):
+                t -= chol[i, p] * chol[j, p]
+            chol[i, j] = t / piv
+    return ok
+
+
 @kernel(fastmath=FIT_MATH, error_model="numpy")
 def fit_normal(z, k, parent, var, gidx, mon, mom, chol, y, c):
     """Normal-equation fit of the numpy path (constant monomial last) into ``c``."""
@@ -115,18 +136,7 @@ def fit_normal(z, k, parent, var, gidx, mon, mom, chol, y, c):
         for m in range(k):
             t += ma[m]
         mom[a] = t
-    # Cholesky (lower) of G_ab = mom[gidx[a, b]]
-    for j in range(nm):
-        t = mom[gidx[j, j]]
-        for p in range(j):
-            t -= chol[j, p] * chol[j, p]
-        piv = np.sqrt(t)
-        chol[j, j] = piv
-        for i in range(j + 1, nm):
-            t = mom[gidx[i, j]]
-            for p in range(j):
-                t -= chol[i, p] * chol[j, p]
-            chol[i, j] = t / piv
+    moment_cholesky(mom, gidx, nm, chol)
     # G y = e_last: L w = e_last gives w = e_last / L_ll, then Lᵀ y = w
     y[nm - 1] = 1.0 / chol[nm - 1, nm - 1] ** 2
     for i in range(nm - 2, -1, -1):

@@ -29,7 +29,7 @@ _PACKAGE = Path(__file__).resolve().parent.parent
 #: (relative to the package); :func:`kernel` refuses a function from any other.
 KERNEL_SOURCES = ("neighbours/compiled.py", "fit/compiled_fits.py", "fit/compiled_kernels.py",
                   "fit/compiled_rows.py", "fit/widening.py", "fit/constants.py",
-                  "discretisation/compiled_smoothing.py")
+                  "fit/carry.py", "discretisation/compiled_smoothing.py")
 
 
 def _writable(path: str) -> bool:
