@@ -217,8 +217,13 @@ class Stages:
         """What the stages ``names`` added since ``before`` (a copy of :attr:`times`, or of
         :attr:`cpu` with ``cpu=True``), maximum over ranks (collective): the times of one
         solve among several."""
+        return self._max(self.local_increments(before, names, cpu))
+
+    def local_increments(self, before: dict, names: tuple[str, ...] = ("pc setup", "solve"),
+                         cpu: bool = False) -> dict:
+        """:meth:`increments` on this rank alone (no communication)."""
         now = self.cpu if cpu else self.times
-        return self._max({n: now.get(n, 0.0) - before.get(n, 0.0) for n in names})
+        return {n: now.get(n, 0.0) - before.get(n, 0.0) for n in names}
 
     def reduced(self) -> dict:
         """Stage times, maximum over ranks (collective)."""

@@ -99,6 +99,10 @@ class _Clock:
         self.times[stage] = self.times.get(stage, 0.0) + wall
         self.cpu[stage] = self.cpu.get(stage, 0.0) + cpu
 
+    from sphpetsc.petsc.solver import Stages
+
+    local_increments = Stages.local_increments
+
 
 def test_best_ksp_counts_the_conversion_in_every_repeat():
     """Only the first solve converts A to hypre (0.5 s wall, 0.4 s CPU, inside its PC

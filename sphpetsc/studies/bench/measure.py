@@ -191,8 +191,8 @@ def best_ksp(comm, stages: Stages, solve: Callable[[int], Any], repeat: int) -> 
         before, cpu_before = dict(stages.times), dict(stages.cpu)
         CONVERSION_TIMES.clear()
         sol = solve(i)
-        wall = {s: stages.times.get(s, 0.0) - before.get(s, 0.0) for s in KSP_STAGES}
-        cpu = {s: stages.cpu.get(s, 0.0) - cpu_before.get(s, 0.0) for s in KSP_STAGES}
+        wall = stages.local_increments(before, KSP_STAGES)
+        cpu = stages.local_increments(cpu_before, KSP_STAGES, cpu=True)
         if CONVERSION_TIMES:  # this run converted A: its own part, added back below
             conv = CONVERSION_TIMES[0]
             wall["pc setup"] -= conv[0]
