@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 import resource
 
@@ -67,8 +68,10 @@ _M_MMAP_MAX = -4
 _MMAP_MAX_DEFAULT = 65536
 
 
+@functools.cache
 def _libc():
-    """glibc through ctypes (None off glibc)."""
+    """glibc through ctypes (None off glibc); looked up once (``find_library`` runs
+    ``ldconfig``), as every destroyed system and every hand-over to hypre asks for it."""
     import ctypes
     import ctypes.util
 
