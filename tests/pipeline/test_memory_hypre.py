@@ -15,7 +15,6 @@ from __future__ import annotations
 import gc
 
 import numpy as np
-import pytest
 
 from sphpetsc.pipeline.memory import current_rss_mb, release_free_memory
 
@@ -42,9 +41,10 @@ def _system():
 
 
 def test_release_free_memory_returns_freed_heap_blocks():
-    # 400 MB in blocks of 1 MB (below glibc's mmap threshold once large blocks were freed,
-    # so they come from the heap), every other one freed: resident until trimmed
-    blocks = [np.ones(1 << 17) for _ in range(400)]
+    # 400 MB in blocks of 64 KB (below glibc's default mmap threshold of 128 KB, which
+    # stays fixed once PETSc's start-up has called mallopt: so they come from the heap in
+    # any process), every other one freed: resident until trimmed
+    blocks = [np.ones(1 << 13) for _ in range(6400)]
     del blocks[::2]
     gc.collect()
     before = current_rss_mb()
