@@ -250,22 +250,22 @@ def _rows_spacing(points: np.ndarray, ids: np.ndarray, rows: np.ndarray, domain:
     past :data:`SUBSET_SHARE` of the points the whole set is used.
     """
     n = len(points)
-    if len(rows) == 0 or len(rows) > SUBSET_SHARE * n:
-        s, reach = local_spacing(points, ids, domain, workers=workers)
-        return s[rows], reach[rows]
-    tree = cKDTree(points)
-    k = LOCAL_NEIGHBOURS if points.shape[1] == 2 else LOCAL_NEIGHBOURS_3D
-    radius = 10.0 * tree.query(points[rows], k=k + 1, workers=workers)[0][:, -1]
-    while True:
-        balls = tree.query_ball_point(points[rows], radius, workers=workers,
-                                      return_sorted=False)
-        subset = np.unique(np.concatenate([np.asarray(b, dtype=np.int64) for b in balls]))
-        if len(subset) > SUBSET_SHARE * n:
-            s, reach = local_spacing(points, ids, domain, workers=workers)
-            return s[rows], reach[rows]
-        s, reach = local_spacing(points[subset], ids[subset], domain, workers=workers)
-        at = np.searchsorted(subset, rows)  # every row is in its own ball
-        short = reach[at] > radius
-        if not short.any():
-            return s[at], reach[at]
-        radius = np.where(short, np.maximum(1.5 * radius, reach[at]), radius)
+    if 0 < len(rows) <= SUBSET_SHARE * n:
+        tree = cKDTree(points)
+        k = LOCAL_NEIGHBOURS if points.shape[1] == 2 else LOCAL_NEIGHBOURS_3D
+        radius = 10.0 * tree.query(points[rows], k=k + 1, workers=workers)[0][:, -1]
+        while True:
+            balls = tree.query_ball_point(points[rows], radius, workers=workers,
+                                          return_sorted=False)
+            subset = np.unique(np.concatenate([np.asarray(b, dtype=np.int64)
+                                               for b in balls]))
+            if len(subset) > SUBSET_SHARE * n:
+                break  # the whole set, below
+            s, reach = local_spacing(points[subset], ids[subset], domain, workers=workers)
+            at = np.searchsorted(subset, rows)  # every row is in its own ball
+            short = reach[at] > radius
+            if not short.any():
+                return s[at], reach[at]
+            radius = np.where(short, np.maximum(1.5 * radius, reach[at]), radius)
+    s, reach = local_spacing(points, ids, domain, workers=workers)
+    return s[rows], reach[rows]
